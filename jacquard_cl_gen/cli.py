@@ -1,0 +1,81 @@
+"""The ``jcl-gen`` command line.
+
+Commands are thin: each lives in ``jacquard_cl_gen/commands/<verb>.py`` as a
+click command named ``command``, parses its options, calls one library
+function and prints. They are loaded lazily so that ``jcl-gen --help`` and the
+data commands never import torch.
+"""
+import importlib
+import sys
+import traceback
+
+import click
+
+from . import __version__
+from .errors import JclError
+from .progress import set_quiet
+
+# verb -> (module, one-line help shown by `jcl-gen --help`)
+COMMANDS = {
+    "sample": ("sample", "Write a synthetic dataset in the exact Jacquard layout."),
+    "build": ("build", "Build the benchmark from a recipe: HDF5 + manifest."),
+    "verify": ("verify", "Check a build (and its sources) against a manifest."),
+    "info": ("info", "Describe a build: tasks, splits, counts, classes, orders."),
+    "preview": ("preview", "Draw a contact sheet: one row per task, grasps overlaid."),
+    "score": ("score", "Score predictions from any framework against a build."),
+    "train": ("train", "Train the reference GR-ConvNet with a continual-learning method."),
+    "report": ("report", "Turn training results into Table 1 and Figure 6."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module_name, short_help = COMMANDS[name]
+        try:
+            module = importlib.import_module(f"jacquard_cl_gen.commands.{module_name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"jacquard_cl_gen.commands.{module_name}":
+                raise
+            return None
+        command = module.command
+        command.short_help = command.short_help or short_help
+        return command
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except JclError as exc:
+            if ctx.obj and ctx.obj.get("debug"):
+                traceback.print_exc()
+            click.echo(f"jcl-gen: error: {exc}", err=True)
+            sys.exit(2)
+        except KeyboardInterrupt:
+            click.echo("jcl-gen: interrupted", err=True)
+            sys.exit(130)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="jcl-gen")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bars or status lines.")
+@click.option("--debug", is_flag=True, help="Show the Python traceback of an error.")
+@click.pass_context
+def main(ctx, quiet, debug):
+    """Build, load and score the Jacquard-CL continual grasp detection benchmark.
+
+    Typical session:
+
+    \b
+      jcl-gen build recipes/default.yaml --sample   # synthetic sample, whole pipeline
+      jcl-gen verify out/                            # re-hash against the manifest
+      jcl-gen preview out/ -o sheet.png              # look at the ten tasks
+      jcl-gen train out/ --method replay --quick -o results/
+      jcl-gen report results/ -o report/
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+    set_quiet(quiet)

@@ -1,0 +1,102 @@
+"""Grasp rectangles: rows, corners, angles and exact geometric transforms.
+
+A grasp is a row ``(x, y, theta_deg, opening, jaw)`` in **Jacquard's
+convention**: continuous pixel coordinates of the image it belongs to (pixel
+``(r, c)`` covers ``[c, c+1) x [r, r+1)``, y down), ``theta_deg`` positive =
+clockwise as displayed, ``opening`` = side along the grasp axis (between the
+jaws), ``jaw`` = side across it. Arrays of rows have shape ``(N, 5)``.
+
+Every transform here moves rectangles exactly as the matching image operation
+in :mod:`jacquard_cl_gen.grasp.transforms` moves pixels.
+"""
+import numpy as np
+
+FIELDS = ("x", "y", "theta_deg", "opening", "jaw")
+X, Y, THETA, OPENING, JAW = range(5)
+
+
+def as_rows(grasps) -> np.ndarray:
+    """``grasps`` as a float64 ``(N, 5)`` array (a single row becomes ``(1, 5)``)."""
+    rows = np.asarray(grasps, dtype=np.float64)
+    if rows.ndim == 1 and rows.size == 5:
+        rows = rows[None, :]
+    if rows.size == 0:
+        return np.zeros((0, 5), dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] != 5:
+        raise ValueError(f"grasp rows must have shape (N, 5), got {rows.shape}")
+    return rows
+
+
+def wrap_half_turn(angle_rad):
+    """Wrap angles (radians) to ``[-pi/2, pi/2)``: a grasp and its 180° turn are one grasp."""
+    return (np.asarray(angle_rad, dtype=np.float64) + np.pi / 2) % np.pi - np.pi / 2
+
+
+def phi(grasps) -> np.ndarray:
+    """Counter-clockwise grasp angle in radians, ``-theta`` wrapped to ``[-pi/2, pi/2)``. Shape ``(N,)``."""
+    rows = as_rows(grasps)
+    return wrap_half_turn(-np.deg2rad(rows[:, THETA]))
+
+
+def theta_from_phi(phi_rad) -> np.ndarray:
+    """Jacquard ``theta_deg`` (clockwise positive) from a counter-clockwise angle in radians."""
+    return -np.rad2deg(np.asarray(phi_rad, dtype=np.float64))
+
+
+def axes(grasps):
+    """Unit vectors ``u`` (along the grasp axis) and ``v`` (across), each ``(N, 2)`` in (x, y-down)."""
+    theta = np.deg2rad(as_rows(grasps)[:, THETA])
+    u = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    v = np.stack([-np.sin(theta), np.cos(theta)], axis=1)
+    return u, v
+
+
+def corners(grasps) -> np.ndarray:
+    """Rectangle corners, ``(N, 4, 2)`` float64 (x, y), in a consistent winding order."""
+    rows = as_rows(grasps)
+    u, v = axes(rows)
+    centre = rows[:, None, [X, Y]]
+    half_u = (rows[:, OPENING] / 2)[:, None] * u
+    half_v = (rows[:, JAW] / 2)[:, None] * v
+    signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64)
+    return centre + signs[None, :, 0, None] * half_u[:, None, :] + signs[None, :, 1, None] * half_v[:, None, :]
+
+
+def area(grasps) -> np.ndarray:
+    """Rectangle areas in square pixels, ``(N,)``."""
+    rows = as_rows(grasps)
+    return rows[:, OPENING] * rows[:, JAW]
+
+
+def compact(grasps) -> np.ndarray:
+    """The compact (middle-third) region used for the training maps: ``opening / 3``, full jaw."""
+    rows = as_rows(grasps).copy()
+    rows[:, OPENING] /= 3.0
+    return rows
+
+
+def scale(grasps, factor: float) -> np.ndarray:
+    """Rows of an image resized by ``factor`` (whole image, no crop): x, y, opening, jaw scaled."""
+    rows = as_rows(grasps).copy()
+    rows[:, [X, Y, OPENING, JAW]] *= factor
+    return rows
+
+
+def rot90(grasps, k: int, size: float) -> np.ndarray:
+    """Rows after ``np.rot90(image, k)`` of a ``size`` x ``size`` image (k counter-clockwise quarter turns)."""
+    rows = as_rows(grasps).copy()
+    for _ in range(int(k) % 4):
+        x, y = rows[:, X].copy(), rows[:, Y].copy()
+        rows[:, X], rows[:, Y] = y, size - x
+        rows[:, THETA] -= 90.0
+    rows[:, THETA] = (rows[:, THETA] + 180.0) % 360.0 - 180.0
+    return rows
+
+
+def zoom(grasps, factor: float, size: float) -> np.ndarray:
+    """Rows after keeping the central ``factor * size`` square and resizing it back to ``size``."""
+    rows = as_rows(grasps).copy()
+    half = size / 2.0
+    rows[:, [X, Y]] = (rows[:, [X, Y]] - half) / factor + half
+    rows[:, [OPENING, JAW]] /= factor
+    return rows

@@ -1,0 +1,25 @@
+"""Shared fixtures: real Jacquard-layout files from the generator, real builds."""
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+RECIPES = ROOT / "recipes"
+
+
+@pytest.fixture(scope="session")
+def tiny_sample(tmp_path_factory) -> Path:
+    """A tiny synthetic Jacquard release (exact layout + metadata.csv), made once per session."""
+    from jacquard_cl_gen.sample import generate_sample
+    out = tmp_path_factory.mktemp("tiny-sample") / "jacquard"
+    generate_sample(out, scale="tiny", seed=0)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_build(tiny_sample, tmp_path_factory):
+    """``recipes/tiny.yaml`` built from the tiny sample; returns the BuildResult."""
+    from jacquard_cl_gen.build import build
+    out = tmp_path_factory.mktemp("tiny-build") / "out"
+    return build(RECIPES / "tiny.yaml", out, jacquard_root=tiny_sample,
+                 metadata=tiny_sample / "metadata.csv", workers=1)
