@@ -4,6 +4,14 @@ See ``docs/benchmark.md`` and the output contract. ``/tasks/<task_id>/<split>/``
 holds the arrays below; arrays that do not change between tasks are stored
 once and hard-linked into every task group.
 """
+import json
+import zlib
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .errors import BuildError, VerifyError
 
 FORMAT = "jacquard-cl"
 FORMAT_VERSION = 1
@@ -20,3 +28,370 @@ ROOT_ATTRS = ("format", "format_version", "name", "version", "tool_version", "re
 def split_group(task_id: str, split: str) -> str:
     """HDF5 path of one task's split group."""
     return f"/tasks/{task_id}/{split}"
+
+
+# ---------------------------------------------------------------------------
+# Storage choices. Every per-sample array is chunked one sample per chunk so a
+# reader decompresses exactly what it asks for. Byte-identical output needs a
+# fixed creation order (see ``BuildWriter``) and no timestamps.
+
+#: datasets that are the same in every task and therefore stored once and
+#: hard-linked: the first task that uses them owns the storage.
+SHARED_ARRAYS = (DEPTH, MASK, LABEL, SAMPLE_ID, GRASPS, GRASP_OFFSETS)
+#: rows per chunk of the ``(M, 5)`` grasp table (M is not a multiple of samples).
+GRASP_CHUNK_ROWS = 4096
+#: filters per dataset name; measured in ``benchmarks/build.py`` (see docs/benchmark.md).
+FILTERS = {
+    RGB: {"compression": "gzip", "compression_opts": 1, "shuffle": False},
+    DEPTH: {"compression": "gzip", "compression_opts": 4, "shuffle": True},
+    MASK: {"compression": "gzip", "compression_opts": 4, "shuffle": False},
+    GRASPS: {"compression": "gzip", "compression_opts": 4, "shuffle": True},
+}
+#: extension of the contract: ``/tasks`` attribute listing task ids in recipe order.
+TASK_IDS_ATTR = "task_ids"
+
+
+def task_group(task_id: str) -> str:
+    """HDF5 path of one task's group."""
+    return f"/tasks/{task_id}"
+
+
+def encode_strings(strings) -> np.ndarray:
+    """Strings as a fixed-length, NUL-padded UTF-8 array (``|S<L>``, L = longest, at least 1).
+
+    Fixed-length strings need no global heap, so ``h5dump``, MATLAB ``h5read`` and
+    C readers see plain character arrays; h5py users call ``.asstr()`` or
+    :func:`read_strings`.
+    """
+    encoded = [str(s).encode("utf-8") for s in strings]
+    length = max([1] + [len(e) for e in encoded])
+    return np.array(encoded, dtype=f"S{length}")
+
+
+def write_strings(group, name, strings):
+    """Create dataset ``name``: :func:`encode_strings` stored with the UTF-8 character set.
+
+    Written with the file type as memory type: HDF5 converts no ASCII -> UTF-8 strings.
+    """
+    data = encode_strings(strings)
+    dataset = group.create_dataset(name, shape=data.shape, track_times=False,
+                                   dtype=h5py.string_dtype("utf-8", length=data.dtype.itemsize))
+    if data.size:
+        dataset.id.write(h5py.h5s.ALL, h5py.h5s.ALL, data, mtype=dataset.id.get_type())
+    return dataset
+
+
+def read_strings(dataset) -> list:
+    """A string dataset (fixed or variable length) as a list of ``str``."""
+    return [v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in dataset[()]]
+
+
+def open_build(path):
+    """Open a build file read-only; raise ``VerifyError`` unless it is a jacquard-cl file."""
+    path = Path(path)
+    if not path.is_file():
+        raise VerifyError(f"{path}: no such build file")
+    try:
+        handle = h5py.File(path, "r")
+    except OSError as exc:
+        raise VerifyError(f"{path}: not an HDF5 file ({exc})") from None
+    if handle.attrs.get("format") != FORMAT:
+        handle.close()
+        raise VerifyError(f"{path}: not a {FORMAT} build (root attribute 'format' missing or different)")
+    return handle
+
+
+def read_root_attrs(handle) -> dict:
+    """Root attributes with ``classes`` and ``orders`` decoded from JSON and numbers as Python types."""
+    attrs = {}
+    for key in ROOT_ATTRS:
+        if key not in handle.attrs:
+            continue
+        value = handle.attrs[key]
+        if isinstance(value, bytes):
+            value = value.decode("utf-8")
+        if isinstance(value, np.generic):
+            value = value.item()
+        attrs[key] = json.loads(value) if key in ("classes", "orders") else value
+    return attrs
+
+
+def read_task_ids(handle) -> list:
+    """Task ids in recipe order (the ``task_ids`` attribute of ``/tasks``, else sorted names)."""
+    tasks = handle["tasks"]
+    if TASK_IDS_ATTR in tasks.attrs:
+        return list(json.loads(tasks.attrs[TASK_IDS_ATTR]))
+    return sorted(tasks)
+
+
+def array_links(handle) -> dict:
+    """Every per-split array, grouped by the HDF5 object that stores it.
+
+    Returns
+    -------
+    dict
+        ``{storage_path: [path, ...]}`` where paths are ``tasks/<id>/<split>/<name>``
+        without the leading slash, the first path of each list is the storage
+        path (first in recipe/split/array order) and the others are hard links
+        to the same object.
+    """
+    groups = {}
+    for task_id in read_task_ids(handle):
+        for split in SPLITS:
+            group = handle.get(split_group(task_id, split))
+            if group is None:
+                continue
+            for name in ARRAYS:
+                if name in group:
+                    path = f"tasks/{task_id}/{split}/{name}"
+                    groups.setdefault(group[name].id, []).append(path)
+    return {paths[0]: paths for paths in groups.values()}
+
+
+def encode_chunk(name: str, sample: np.ndarray) -> bytes:
+    """One sample of dataset ``name`` as the bytes HDF5 stores for its chunk.
+
+    Applies the filters of :data:`FILTERS` (byte shuffle, then deflate) exactly as
+    the HDF5 filter pipeline would, so that workers can compress in parallel and
+    the single writer stores chunks with ``write_direct_chunk``.
+    """
+    data = np.ascontiguousarray(sample)
+    options = FILTERS.get(name)
+    if options is None:
+        return data.tobytes()
+    raw = data.view(np.uint8).reshape(-1, data.dtype.itemsize)
+    raw = raw.T.tobytes() if options["shuffle"] and data.dtype.itemsize > 1 else raw.tobytes()
+    return zlib.compress(raw, options["compression_opts"])
+
+
+class BuildWriter:
+    """The one writer of a build file; datasets are created up front, samples streamed in.
+
+    Parameters
+    ----------
+    path : Path
+        File to create (the caller renames it into place).
+    attrs : dict
+        Root attributes, written in :data:`ROOT_ATTRS` order.
+    classes : list of str
+        Class names in label order.
+    tasks : list of (task_id, description, ops_json, changes_depth)
+        In recipe order.
+    splits : dict
+        ``{split: (sample_ids, labels, grasp_counts)}``, samples in sample-id order.
+    image_size : int
+        Output side S in pixels.
+
+    Notes
+    -----
+    Shared arrays are owned by the first task (depth by the first task that does
+    not change it) and hard-linked into the others; tasks whose operations
+    change depth get their own depth dataset. Everything is created in a fixed
+    order (tasks in recipe order, splits in :data:`SPLITS` order, arrays in
+    :data:`ARRAYS` order) and no dataset records times, so equal inputs give
+    equal bytes.
+    """
+
+    def __init__(self, path, *, attrs, classes, tasks, splits, image_size):
+        self.path = Path(path)
+        self.size = int(image_size)
+        self.tasks = [(t[0], bool(t[3])) for t in tasks]
+        self._file = h5py.File(self.path, "w")
+        self._rgb, self._depth, self._mask, self._grasps = {}, {}, {}, {}
+        self._grasp_buffer, self._written, self._grasp_rows, self._offsets = {}, {}, {}, {}
+        f = self._file
+        for key in ROOT_ATTRS:
+            f.attrs[key] = attrs[key]
+        write_strings(f, "classes", classes)
+        root = f.create_group("tasks")
+        root.attrs[TASK_IDS_ATTR] = json.dumps([t[0] for t in tasks])
+        groups = {}
+        for task_id, description, ops_json, _ in tasks:
+            group = root.create_group(task_id)
+            group.attrs["description"] = description
+            group.attrs["ops"] = ops_json
+            groups[task_id] = group
+        for split in SPLITS:
+            self._create_split(groups, split, *splits[split])
+
+    def _dataset(self, group, name, shape, dtype, chunks=None, data=None):
+        options = dict(FILTERS.get(name, {})) if chunks else {}
+        return group.create_dataset(name, shape=shape, dtype=dtype, data=data, chunks=chunks,
+                                    track_times=False, **options)
+
+    def _create_split(self, groups, split, sample_ids, labels, grasp_counts):
+        n, s = len(sample_ids), self.size
+        offsets = np.concatenate([[0], np.cumsum(np.asarray(grasp_counts, dtype=np.int64))])
+        m = int(offsets[-1])
+        shared = {}
+        depth_owner = next((t for t, changes in self.tasks if not changes), None)
+        self._written[split] = np.zeros(n, dtype=bool)
+        self._grasp_buffer[split] = []
+        for task_id, changes_depth in self.tasks:
+            group = groups[task_id].create_group(split)
+            for name in ARRAYS:
+                if name in shared and not (name == DEPTH and changes_depth):
+                    group[name] = shared[name]
+                    continue
+                if name == RGB:
+                    self._rgb[task_id, split] = self._dataset(group, RGB, (n, s, s, 3), np.uint8, (1, s, s, 3))
+                    continue
+                if name == DEPTH:
+                    ds = self._dataset(group, DEPTH, (n, s, s), np.float32, (1, s, s))
+                    self._depth[task_id, split] = ds
+                elif name == MASK:
+                    ds = self._mask[split] = self._dataset(group, MASK, (n, s, s), np.uint8, (1, s, s))
+                elif name == LABEL:
+                    ds = self._dataset(group, LABEL, None, None, data=np.asarray(labels, dtype=np.int64))
+                elif name == SAMPLE_ID:
+                    ds = write_strings(group, SAMPLE_ID, sample_ids)
+                elif name == GRASPS:
+                    rows = max(1, min(m, GRASP_CHUNK_ROWS))
+                    ds = self._grasps[split] = self._dataset(group, GRASPS, (m, 5), np.float32, (rows, 5))
+                else:
+                    ds = self._dataset(group, GRASP_OFFSETS, None, None, data=offsets)
+                if name != DEPTH or task_id == depth_owner:
+                    shared[name] = ds
+        self._offsets[split] = offsets
+
+    def write_sample(self, split, index, chunks, grasps):
+        """Store sample ``index`` of ``split``.
+
+        Parameters
+        ----------
+        chunks : dict
+            ``{(RGB, task_id): bytes, (DEPTH, task_id): bytes, (DEPTH, None): bytes,
+            (MASK, None): bytes}`` from :func:`encode_chunk`; ``(DEPTH, task_id)``
+            only for tasks that change depth.
+        grasps : ndarray, (k, 5) float32
+            This sample's grasp rows at the output size.
+        """
+        offsets = self._offsets[split]
+        if len(grasps) != offsets[index + 1] - offsets[index]:
+            raise BuildError(f"sample {index} of {split}: {len(grasps)} grasps, expected "
+                             f"{offsets[index + 1] - offsets[index]} (source changed during the build?)")
+        at = (index, 0, 0, 0)
+        for task_id, changes_depth in self.tasks:
+            self._rgb[task_id, split].id.write_direct_chunk(at, chunks[RGB, task_id])
+            if changes_depth:
+                self._depth[task_id, split].id.write_direct_chunk(at[:3], chunks[DEPTH, task_id])
+        if (DEPTH, None) in chunks:
+            owner = next(t for t, changes in self.tasks if not changes)
+            self._depth[owner, split].id.write_direct_chunk(at[:3], chunks[DEPTH, None])
+        self._mask[split].id.write_direct_chunk(at[:3], chunks[MASK, None])
+        self._written[split][index] = True
+        self._push_grasps(split, np.asarray(grasps, dtype=np.float32))
+
+    def _push_grasps(self, split, rows, final=False):
+        # Whole chunks only, so each grasp chunk is compressed exactly once.
+        buffer = self._grasp_buffer[split]
+        buffer.append(rows)
+        pending = sum(len(b) for b in buffer)
+        dataset = self._grasps[split]
+        if pending < GRASP_CHUNK_ROWS and not final:
+            return
+        block = np.concatenate(buffer) if buffer else np.zeros((0, 5), np.float32)
+        start = self._grasp_rows.get(split, 0)
+        whole = len(block) if final else (len(block) // GRASP_CHUNK_ROWS) * GRASP_CHUNK_ROWS
+        if whole:
+            dataset[start:start + whole] = block[:whole]
+        self._grasp_rows[split] = start + whole
+        self._grasp_buffer[split] = [block[whole:]]
+
+    def finish(self):
+        """Flush the grasp tables, check every sample arrived, close the file."""
+        for split in SPLITS:
+            self._push_grasps(split, np.zeros((0, 5), np.float32), final=True)
+            missing = np.flatnonzero(~self._written[split])
+            if missing.size:
+                raise BuildError(f"{self.path}: {missing.size} samples of {split} were never written")
+        self._file.close()
+
+    def abort(self):
+        """Close the file without checks (the caller deletes it)."""
+        try:
+            self._file.close()
+        except Exception:  # closing a half-written file must not hide the original error
+            pass
+
+
+def find_build(target) -> Path:
+    """The ``.h5`` of a build: ``target`` itself, or the one ``.h5`` in the folder ``target``."""
+    target = Path(target)
+    if target.is_file():
+        return target
+    if not target.is_dir():
+        raise VerifyError(f"{target}: no such build folder or file")
+    found = sorted(target.glob("*.h5"))
+    if len(found) != 1:
+        raise VerifyError(f"{target}: expected one .h5 build file, found {len(found)}")
+    return found[0]
+
+
+def describe(target) -> dict:
+    """Everything ``jcl-gen info`` shows, from the file's attributes and its ``manifest.json``.
+
+    Returns
+    -------
+    dict
+        ``path``, ``bytes``, ``attrs`` (decoded root attributes), ``tasks``
+        (``[{id, description, ops}]`` in recipe order), ``counts``
+        (``{split: {"samples", "grasps"}}``), ``libraries`` (from the manifest, if any).
+    """
+    path = find_build(target)
+    with open_build(path) as handle:
+        attrs = read_root_attrs(handle)
+        tasks = [{"id": t, "description": str(handle[task_group(t)].attrs.get("description", "")),
+                  "ops": json.loads(handle[task_group(t)].attrs.get("ops", "{}"))}
+                 for t in read_task_ids(handle)]
+        counts = {}
+        first = tasks[0]["id"] if tasks else None
+        for split in SPLITS:
+            group = handle.get(split_group(first, split)) if first else None
+            if group is not None:
+                counts[split] = {"samples": int(group[LABEL].shape[0]), "grasps": int(group[GRASPS].shape[0])}
+    libraries = {}
+    manifest = path.with_name("manifest.json")
+    if manifest.is_file():
+        try:
+            libraries = json.loads(manifest.read_text(encoding="utf-8")).get("libraries", {})
+        except ValueError:
+            libraries = {}
+    return {"path": str(path), "bytes": path.stat().st_size, "attrs": attrs, "tasks": tasks,
+            "counts": counts, "libraries": libraries}
+
+
+def _ops_summary(ops) -> str:
+    if not ops:
+        return "original rendering"
+    parts = []
+    for key, value in ops.items():
+        if isinstance(value, dict):
+            kind = value.get("kind") or value.get("type") or value.get("family") or ""
+            parts.append(f"{key}={kind}" if kind else key)
+        elif value is not None:
+            parts.append(f"{key}={value}")
+    return ", ".join(parts) or "original rendering"
+
+
+def format_description(info: dict) -> str:
+    """The text ``jcl-gen info`` prints for :func:`describe`'s result."""
+    a = info["attrs"]
+    lines = [f"{info['path']}  ({info['bytes'] / 2**20:.1f} MiB)",
+             f"benchmark  {a.get('name')} {a.get('version')}  (format {a.get('format')} "
+             f"v{a.get('format_version')}, built by jacquard-cl-gen {a.get('tool_version')})",
+             f"images     {a.get('image_size')} px (from {a.get('source_size')} px), "
+             f"width_scale {a.get('width_scale')}",
+             f"recipe     sha256 {a.get('recipe_sha256')}",
+             "classes    " + ", ".join(f"{i}={c}" for i, c in enumerate(a.get("classes", []))),
+             "splits     " + ", ".join(f"{s} {c['samples']} scenes / {c['grasps']} grasps"
+                                      for s, c in info["counts"].items()),
+             f"tasks      {len(info['tasks'])}"]
+    for task in info["tasks"]:
+        lines.append(f"  {task['id']:<6} {task['description']}  [{_ops_summary(task['ops'])}]")
+    lines.append("orders")
+    for i, order in enumerate(a.get("orders", [])):
+        lines.append(f"  {i}: " + " ".join(order))
+    if info["libraries"]:
+        lines.append("libraries  " + ", ".join(f"{k} {v}" for k, v in sorted(info["libraries"].items())))
+    return "\n".join(lines)

@@ -1,0 +1,127 @@
+"""Samples per second of GraspDataset (augmentation + maps) vs decoding the Jacquard files each time.
+
+The baseline does what the public GG-CNN / GR-ConvNet loaders do for every sample: decode the
+1024² RGB PNG and the depth TIFF, parse grasps.txt, resize to the training size, then apply the
+same augmentation, normalisation and map drawing as ours (so only the storage differs). Both run
+on the same scenes in the same process; the ratio is what counts.
+
+Usage::
+
+    python benchmarks/loader.py                         # tiny sample + recipes/tiny.yaml at 224 px
+    python benchmarks/loader.py --sample DIR --build OUT_OR_H5 [--task T5 --split train]
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from jacquard_cl_gen import data
+from jacquard_cl_gen.grasp import draw_maps
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def make_build(workdir: Path, size: int) -> tuple[Path, Path]:
+    """Generate the tiny sample and build recipes/tiny.yaml at ``size`` px under ``workdir``."""
+    from jacquard_cl_gen.build import build
+    from jacquard_cl_gen.sample import generate_sample
+    sample = Path(generate_sample(workdir / "jacquard", scale="tiny", seed=0))
+    recipe = yaml.safe_load((ROOT / "recipes" / "tiny.yaml").read_text())
+    recipe["image_size"] = size
+    recipe_path = workdir / f"tiny-{size}.yaml"
+    recipe_path.write_text(yaml.safe_dump(recipe, sort_keys=False))
+    result = build(recipe_path, workdir / "out", jacquard_root=sample, metadata=sample / "metadata.csv",
+                   workers=1)
+    return sample, Path(result.h5_path)
+
+
+def source_files(sample_root: Path, sample_ids: list[str]) -> list[tuple[Path, Path, Path]]:
+    """(RGB.png, perfect_depth.tiff, grasps.txt) of each scene, found anywhere under the root."""
+    by_name = {p.name: p for p in sample_root.rglob("*_grasps.txt")}
+    files = []
+    for sample_id in sample_ids:
+        object_id, scene = sample_id.split("/")
+        grasps = by_name[f"{scene}_{object_id}_grasps.txt"]
+        stem = grasps.name[:-len("grasps.txt")]
+        files.append((grasps.with_name(stem + "RGB.png"), grasps.with_name(stem + "perfect_depth.tiff"), grasps))
+    return files
+
+
+def baseline_item(files, size: int, width_scale: float, key: str, epoch: int):
+    """One sample the public way: decode, parse, resize, then our augmentation and maps."""
+    rgb_path, depth_path, grasps_path = files
+    image = cv2.cvtColor(cv2.imread(str(rgb_path), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    depth = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED).astype(np.float32)
+    rows = [[float(v) for v in line.split(";")] for line in grasps_path.read_text().splitlines() if line.strip()]
+    grasps = np.asarray(rows, dtype=np.float64)
+    factor = size / image.shape[0]
+    image = cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+    depth = cv2.resize(depth, (size, size), interpolation=cv2.INTER_AREA)
+    grasps[:, [0, 1, 3, 4]] *= factor
+    sample = data.Sample(image, depth, np.zeros((size, size), np.uint8), 0, grasps, key)
+    k, zoom = data.augmentation(0, epoch, key)
+    moved = data.transform_sample(sample, rotation=k, zoom=zoom)
+    x = data.network_input(moved.image, moved.depth)
+    maps = np.stack(draw_maps(moved.grasps, size, width_scale))
+    return x, maps
+
+
+def rate(fn, count: int, repeats: int) -> float:
+    """Best samples/s over ``repeats`` passes of ``fn(i)`` for i < count."""
+    best = np.inf
+    for epoch in range(repeats):
+        start = time.perf_counter()
+        for i in range(count):
+            fn(i, epoch)
+        best = min(best, time.perf_counter() - start)
+    return count / best
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sample", type=Path, help="Jacquard-format root the build was made from")
+    parser.add_argument("--build", type=Path, help="build folder or .h5 (default: build the tiny recipe)")
+    parser.add_argument("--size", type=int, default=224, help="image size of the default build")
+    parser.add_argument("--task", default="T5")
+    parser.add_argument("--split", default="train")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    import torch  # noqa: F401  (the dataset under test)
+    from jacquard_cl_gen.torch import GraspDataset
+
+    with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
+        if args.build is None:
+            print(f"building recipes/tiny.yaml at {args.size} px from the tiny sample ...", flush=True)
+            args.sample, args.build = make_build(Path(tmp), args.size)
+        elif args.sample is None:
+            parser.error("--sample is needed with --build (the baseline decodes the source files)")
+        dataset = GraspDataset(args.build, args.task, args.split, augment=True)
+        files = source_files(args.sample, dataset.sample_ids)
+        keys = [f"{args.task}/{args.split}/{sid}" for sid in dataset.sample_ids]
+        count, size = len(dataset), dataset.size
+
+        def ours(i, epoch):
+            dataset.set_epoch(epoch)
+            return dataset[i]
+
+        def theirs(i, epoch):
+            return baseline_item(files[i], size, dataset.width_scale, keys[i], epoch)
+
+        ours(0, 0), theirs(0, 0)  # warm caches and imports alike
+        ours_rate = rate(ours, count, args.repeats)
+        base_rate = rate(theirs, count, args.repeats)
+        print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, best of {args.repeats} passes")
+        print(f"baseline (decode PNG + TIFF + grasps.txt, resize, augment, maps): {base_rate:8.1f} samples/s")
+        print(f"GraspDataset (HDF5 chunk per sample, augment, maps):              {ours_rate:8.1f} samples/s")
+        print(f"ratio: {ours_rate / base_rate:.1f}x (target >= 20x)")
+        dataset.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,18 @@
+"""``jcl-gen preview``: thin wrapper of :func:`jacquard_cl_gen.preview.contact_sheet`."""
+import click
+
+
+@click.command("preview")
+@click.argument("target", type=click.Path(path_type=str))
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=str), required=True,
+              help="PNG to write.")
+@click.option("--scenes", type=click.IntRange(min=1), default=6, show_default=True,
+              help="Scenes per row (the same in every row).")
+@click.option("--split", type=click.Choice(["train", "val", "test"]), default="test", show_default=True)
+@click.option("--grasps", "grasps_per_scene", type=click.IntRange(min=0), default=10, show_default=True,
+              help="Grasp rectangles drawn per scene.")
+def command(target, output, scenes, split, grasps_per_scene):
+    """A contact sheet of TARGET: one row per task, the same scenes, grasps overlaid."""
+    from ..preview import contact_sheet
+    path = contact_sheet(target, output, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene)
+    click.echo(str(path))

@@ -1,0 +1,20 @@
+"""``jcl-gen sample DIR``: write a synthetic dataset in the exact Jacquard layout."""
+import click
+
+from ..progress import echo
+
+
+@click.command("sample")
+@click.argument("directory", type=click.Path(file_okay=False, path_type=str))
+@click.option("--scale", type=click.Choice(["tiny", "demo"]), default="demo", show_default=True,
+              help="tiny: a few scenes per category (tests); demo: >= 150 scenes per category.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Same seed, same bytes.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes (default: the CPU count). The output does not depend on it.")
+@click.option("--force", is_flag=True, help="Replace DIR if it exists and is not empty.")
+def command(directory, scale, seed, workers, force):
+    """Write a synthetic Jacquard release (+ ShapeNetSem-style metadata.csv) to DIRECTORY."""
+    from ..sample import write_sample
+
+    summary = write_sample(directory, scale=scale, seed=seed, workers=workers, force=force)
+    echo(summary.line())

@@ -1,0 +1,27 @@
+"""``jcl-gen verify``: thin wrapper of :func:`jacquard_cl_gen.manifest.verify`."""
+import sys
+
+import click
+
+
+@click.command("verify")
+@click.argument("target", type=click.Path(path_type=str))
+@click.option("--manifest", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Reference manifest (default: the build's own manifest.json).")
+@click.option("--sources", type=click.Path(file_okay=False, path_type=str), default=None,
+              help="Jacquard root: also re-hash every source file the manifest lists.")
+def command(target, manifest, sources):
+    """Re-hash the build in TARGET (folder or .h5) against a manifest; exit 0 only if all match."""
+    from ..manifest import verify
+    report = verify(target, manifest=manifest, sources=sources)
+    for line in report.notes:
+        click.echo(f"note: {line}")
+    for line in report.mismatches:
+        click.echo(f"MISMATCH {line}")
+    checked = f"{report.checked_arrays} arrays" + (
+        f", {report.checked_sources} source files" if sources is not None else "")
+    if report.ok:
+        click.echo(f"OK: {report.h5_path} matches {report.manifest_path} ({checked})")
+        return
+    click.echo(f"FAILED: {len(report.mismatches)} mismatches ({checked} checked)", err=True)
+    sys.exit(1)

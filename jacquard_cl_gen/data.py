@@ -1,0 +1,375 @@
+"""Reading a build with numpy: one task's split as lazy arrays and samples.
+
+A build is one HDF5 file (``<out>/<name>.h5``, layout in the output contract
+and :mod:`jacquard_cl_gen.store`). :func:`load` opens one ``(task, split)``
+group; images stay on disk (h5py datasets, one chunk per sample) and are read
+when indexed, while the small per-sample arrays (labels, ids, grasp offsets)
+are read once. Nothing here imports torch.
+
+The per-sample pipeline that the PyTorch dataset applies is here too, in
+numpy, for any framework: :func:`augmentation` (the paper's random rotation
+and zoom, derived from sha256), :func:`transform_sample` (resize, rotate,
+zoom pixels and rectangles alike) and :func:`network_input` (the reference
+trainer's normalisation).
+
+Examples
+--------
+>>> from jacquard_cl_gen import load
+>>> with load("out", "T5", "train") as train:      # doctest: +SKIP
+...     sample = train[0]
+...     sample.image.shape, sample.grasps.shape
+((224, 224, 3), (87, 5))
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Iterator, NamedTuple
+
+import cv2
+import h5py
+import numpy as np
+
+from . import store
+from .errors import JclError
+from .grasp import rectangles, transforms
+
+
+class LoadError(JclError):
+    """A build file cannot be read as a Jacquard-CL build (or the task/split does not exist)."""
+
+
+class Sample(NamedTuple):
+    """One scene of one task's split, at the build's image size ``S``.
+
+    Attributes
+    ----------
+    image : ndarray, (S, S, 3) uint8
+        RGB in RGB order, as rendered for the task.
+    depth : ndarray, (S, S) float32
+        Depth in metres.
+    mask : ndarray, (S, S) uint8
+        Object coverage, 0 (background) .. 255 (object).
+    label : int
+        Class index into :attr:`Split.classes`.
+    grasps : ndarray, (M, 5) float32
+        Rows ``x, y, theta_deg, opening, jaw`` in pixels at size ``S``, Jacquard convention.
+    sample_id : str
+        ``"<object_id>/<scene>"``.
+    """
+
+    image: np.ndarray
+    depth: np.ndarray
+    mask: np.ndarray
+    label: int
+    grasps: np.ndarray
+    sample_id: str
+
+
+def build_file(path) -> Path:
+    """The ``.h5`` file of a build given the build folder or the file itself.
+
+    Raises
+    ------
+    LoadError
+        When the path does not exist, or a folder holds no or several ``.h5`` files.
+    """
+    path = Path(path)
+    if path.is_dir():
+        found = sorted(path.glob("*.h5"))
+        if len(found) != 1:
+            what = "no .h5 file" if not found else f"{len(found)} .h5 files ({', '.join(p.name for p in found)})"
+            raise LoadError(f"{path}: build folder holds {what}; pass the .h5 file itself")
+        return found[0]
+    if not path.is_file():
+        raise LoadError(f"{path}: no such build file or folder")
+    return path
+
+
+def open_build(path) -> h5py.File:
+    """Open a build read-only after checking that it is a Jacquard-CL file."""
+    file_path = build_file(path)
+    try:
+        handle = h5py.File(file_path, "r")
+    except OSError as exc:
+        raise LoadError(f"{file_path}: not a readable HDF5 file ({exc})") from None
+    fmt = handle.attrs.get("format")
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if fmt != store.FORMAT:
+        handle.close()
+        raise LoadError(f"{file_path}: root attribute format is {fmt!r}, expected {store.FORMAT!r}")
+    return handle
+
+
+def _attr_json(handle: h5py.File, name: str):
+    if name not in handle.attrs:
+        raise LoadError(f"{handle.filename}: root attribute {name!r} missing")
+    value = handle.attrs[name]
+    if isinstance(value, bytes):
+        value = value.decode()
+    try:
+        return json.loads(value)
+    except (TypeError, ValueError):
+        raise LoadError(f"{handle.filename}: root attribute {name!r} is not JSON") from None
+
+
+def _task_ids(handle: h5py.File) -> list[str]:
+    group = handle.get("tasks")
+    if group is None:
+        raise LoadError(f"{handle.filename}: group /tasks missing")
+    if "task_ids" in group.attrs:
+        value = group.attrs["task_ids"]
+        return [str(t) for t in json.loads(value.decode() if isinstance(value, bytes) else value)]
+    return list(group.keys())
+
+
+def _classes(handle: h5py.File) -> list[str]:
+    if "classes" in handle:
+        return [str(c) for c in handle["classes"].asstr()[()]]
+    return [str(c) for c in _attr_json(handle, "classes")]
+
+
+def _orders(handle: h5py.File) -> list[list[str]]:
+    task_ids = _task_ids(handle)
+    result = []
+    for order in _attr_json(handle, "orders"):
+        # an order is a list of task ids; tolerate positions into the recipe order
+        result.append([task_ids[t] if isinstance(t, int) else str(t) for t in order])
+    return result
+
+
+def tasks(path) -> list[str]:
+    """Task ids of a build in recipe order (e.g. ``["T0", ..., "T9"]``)."""
+    with open_build(path) as handle:
+        return _task_ids(handle)
+
+
+def orders(path) -> list[list[str]]:
+    """The build's task orders for evaluation: one list of task ids per order."""
+    with open_build(path) as handle:
+        return _orders(handle)
+
+
+def classes(path) -> list[str]:
+    """Class names in label order (label ``i`` is ``classes(path)[i]``)."""
+    with open_build(path) as handle:
+        return _classes(handle)
+
+
+class Split:
+    """One task's split of a build, read lazily from the HDF5 file.
+
+    Use :func:`load` to make one. ``len(split)`` samples; ``split[n]`` is a
+    :class:`Sample`; the image arrays :attr:`rgb` ``(N, S, S, 3) uint8``,
+    :attr:`depth` ``(N, S, S) float32`` and :attr:`mask` ``(N, S, S) uint8``
+    are h5py datasets (slice them to read: ``split.rgb[2:4]``). Close the
+    file with :meth:`close` or use the split as a context manager.
+    """
+
+    def __init__(self, path, task: str, split: str):
+        self._file = open_build(path)
+        try:
+            self._init(task, split)
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _init(self, task: str, split: str) -> None:
+        handle = self._file
+        task_ids = _task_ids(handle)
+        if task not in task_ids:
+            raise LoadError(f"{handle.filename}: unknown task {task!r}; valid tasks: {', '.join(task_ids)}")
+        if split not in store.SPLITS:
+            raise LoadError(f"{handle.filename}: unknown split {split!r}; valid splits: {', '.join(store.SPLITS)}")
+        name = store.split_group(task, split)
+        if name not in handle:
+            raise LoadError(f"{handle.filename}: group {name} missing")
+        group = handle[name]
+        missing = [a for a in store.ARRAYS if a not in group]
+        if missing:
+            raise LoadError(f"{handle.filename}: {name} lacks {', '.join(missing)}")
+        self.path = Path(handle.filename)
+        self.task = task
+        self.split = split
+        self.image_size = int(handle.attrs["image_size"])
+        self.width_scale = float(handle.attrs.get("width_scale", self.image_size / 2))
+        self.classes = _classes(handle)
+        self.rgb = group[store.RGB]
+        self.depth = group[store.DEPTH]
+        self.mask = group[store.MASK]
+        self._grasps = group[store.GRASPS]
+        self.labels = np.asarray(group[store.LABEL][()], dtype=np.int64)
+        self.sample_ids = [str(s) for s in group[store.SAMPLE_ID].asstr()[()]]
+        self.grasp_offsets = np.asarray(group[store.GRASP_OFFSETS][()], dtype=np.int64)
+        n = len(self.labels)
+        if len(self.sample_ids) != n or len(self.grasp_offsets) != n + 1 or self.rgb.shape[0] != n:
+            raise LoadError(f"{handle.filename}: {name} arrays disagree on the number of samples")
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def _index(self, n) -> int:
+        size = len(self)
+        n = int(n)
+        if n < 0:
+            n += size
+        if not 0 <= n < size:
+            raise IndexError(f"sample {n} out of range for {self.task}/{self.split} ({size} samples)")
+        return n
+
+    def grasps(self, n: int) -> np.ndarray:
+        """Grasp rows of sample ``n``, ``(M, 5)`` float32, pixels at the build's image size."""
+        n = self._index(n)
+        start, stop = self.grasp_offsets[n], self.grasp_offsets[n + 1]
+        return np.asarray(self._grasps[start:stop], dtype=np.float32).reshape(-1, 5)
+
+    def all_grasps(self) -> list[np.ndarray]:
+        """Grasp rows of every sample (one read of the whole array): list of ``(M_n, 5)`` float32."""
+        rows = np.asarray(self._grasps[()], dtype=np.float32).reshape(-1, 5)
+        return np.split(rows, self.grasp_offsets[1:-1])
+
+    def __getitem__(self, n) -> Sample:
+        n = self._index(n)
+        return Sample(image=self.rgb[n], depth=self.depth[n], mask=self.mask[n],
+                      label=int(self.labels[n]), grasps=self.grasps(n), sample_id=self.sample_ids[n])
+
+    def __iter__(self) -> Iterator[Sample]:
+        for n in range(len(self)):
+            yield self[n]
+
+    def close(self) -> None:
+        """Close the HDF5 file (arrays read so far stay valid)."""
+        self._file.close()
+
+    def __enter__(self) -> "Split":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (f"Split({str(self.path)!r}, task={self.task!r}, split={self.split!r}, "
+                f"n={len(self)}, image_size={self.image_size})")
+
+
+def load(path, task: str, split: str) -> Split:
+    """Open one task's split of a build.
+
+    Parameters
+    ----------
+    path : str or Path
+        The build folder (holding one ``.h5``) or the ``.h5`` file.
+    task : str
+        Task id, e.g. ``"T5"``; see :func:`tasks`.
+    split : {"train", "val", "test"}
+
+    Returns
+    -------
+    Split
+        Lazy view of the split; close it (or use ``with``) when done.
+
+    Raises
+    ------
+    LoadError
+        Unknown task or split (the message lists the valid ones), or not a build file.
+    """
+    return Split(path, task, split)
+
+
+# --- the per-sample pipeline shared by every framework (numpy only) ---------------------------
+
+def augmentation(seed: int, epoch: int, key: str, rotations=(0, 1, 2, 3),
+                 zoom_range=(0.6, 1.0)) -> tuple[int, float]:
+    """The paper's random augmentation of one sample, derived from sha256 (no RNG state).
+
+    Parameters
+    ----------
+    seed, epoch : int
+        Run seed and epoch; a new epoch draws new parameters.
+    key : str
+        Identifies the sample, e.g. ``"T5/train/<object_id>/<scene>"``.
+    rotations : sequence of int
+        Allowed counter-clockwise quarter turns (``np.rot90`` sense).
+    zoom_range : (float, float)
+        Zoom factors ``lo <= z <= hi`` within ``(0, 1]`` (the central ``z * S`` square is kept).
+
+    Returns
+    -------
+    (k, z) : (int, float)
+        Quarter turns and zoom factor. Same arguments give the same values on every machine.
+    """
+    lo, hi = (float(v) for v in zoom_range)
+    if not 0.0 < lo <= hi <= 1.0:
+        raise ValueError(f"zoom_range must satisfy 0 < lo <= hi <= 1, got {tuple(zoom_range)}")
+    if len(rotations) == 0:
+        raise ValueError("rotations must hold at least one quarter-turn count")
+    digest = hashlib.sha256(f"{seed}:{epoch}:{key}".encode()).digest()
+    k = int(rotations[int.from_bytes(digest[:8], "big") % len(rotations)]) % 4
+    z = lo + (hi - lo) * (int.from_bytes(digest[8:16], "big") / 2.0 ** 64)
+    return k, float(z)
+
+
+def transform_sample(sample: Sample, size: int | None = None, rotation: int = 0,
+                     zoom: float = 1.0) -> Sample:
+    """Resize, rotate and zoom one sample; pixels and grasp rows move identically.
+
+    Parameters
+    ----------
+    sample : Sample
+        As read from a :class:`Split` (square images of size ``S``).
+    size : int, optional
+        Output size; image, depth and mask are resized with ``cv2.INTER_AREA`` (whole image,
+        no crop) and grasps scaled by ``size / S``. ``None`` keeps ``S``.
+    rotation : int
+        Counter-clockwise quarter turns, as ``np.rot90`` (:func:`.grasp.rectangles.rot90`).
+    zoom : float
+        In ``(0, 1]``: keep the central ``zoom * size`` square and resize it back
+        (bilinear for image, depth and the soft mask; :func:`.grasp.rectangles.zoom`).
+
+    Returns
+    -------
+    Sample
+        New arrays (same dtypes); ``grasps`` ``(M, 5)`` at the output size, float32 (float64 when
+        the input rows are float64, so that chained transforms lose nothing). Rows whose
+        rectangle leaves the image are kept: the transform is exact, the map drawing clips.
+    """
+    image, depth, mask = sample.image, sample.depth, sample.mask
+    # float32 rows stay float32; float64 rows stay float64 (chained transforms then stay exact)
+    out_dtype = np.float64 if np.asarray(sample.grasps).dtype == np.float64 else np.float32
+    grasps = rectangles.as_rows(sample.grasps)
+    source = image.shape[0]
+    if size is not None and int(size) != source:
+        size = int(size)
+        image, depth, mask = (cv2.resize(a, (size, size), interpolation=cv2.INTER_AREA)
+                              for a in (image, depth, mask))
+        grasps = rectangles.scale(grasps, size / source)
+    out = image.shape[0]
+    if rotation % 4:
+        image, depth, mask = (transforms.rot90_image(a, rotation) for a in (image, depth, mask))
+        grasps = rectangles.rot90(grasps, rotation, out)
+    if zoom != 1.0:
+        image, depth, mask = (transforms.zoom_image(a, zoom) for a in (image, depth, mask))
+        grasps = rectangles.zoom(grasps, zoom, out)
+    return sample._replace(image=np.ascontiguousarray(image), depth=np.ascontiguousarray(depth),
+                           mask=np.ascontiguousarray(mask), grasps=grasps.astype(out_dtype))
+
+
+def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False) -> np.ndarray:
+    """The reference trainer's input: channels depth, R, G, B, each ``(S, S)`` float32.
+
+    Depth minus its own mean, clipped to ``[-1, 1]`` (metres); RGB divided by 255 minus its
+    global mean (one mean over all pixels and channels), as the GR-ConvNet loaders do.
+
+    Returns
+    -------
+    ndarray, (4, S, S) float32 (``(1, S, S)`` with ``depth_only``)
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    depth_channel = np.clip(depth - depth.mean(dtype=np.float64).astype(np.float32), -1.0, 1.0)
+    if depth_only:
+        return depth_channel[None]
+    rgb = np.asarray(image, dtype=np.float32) / np.float32(255.0)
+    rgb -= rgb.mean(dtype=np.float64).astype(np.float32)
+    return np.concatenate([depth_channel[None], np.moveaxis(rgb, -1, 0)], axis=0)

@@ -1,0 +1,200 @@
+"""From predicted maps to grasp rectangles (decoding).
+
+The canonical procedure (``docs/metrics.md``): smooth quality (σ = 2), cos 2φ
+and sin 2φ (σ = 2) and width (σ = 1) with a Gaussian truncated at 4σ; take
+φ = atan2(sin, cos) / 2 **after** smoothing (so the ±90° wrap is not blurred);
+peaks are local maxima of the smoothed quality in a (2d + 1)² window that reach
+the threshold, strongest first; each peak becomes a rectangle centred on the
+peak pixel's centre. Every parameter is a field of :class:`DecodeConfig`.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from typing import Optional
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DecodeConfig:
+    """Every parameter of the decoding, in pixels at ``reference_size``.
+
+    Attributes
+    ----------
+    quality_sigma, angle_sigma, width_sigma : float
+        Gaussian σ (pixels at ``reference_size``) for the quality map, the
+        cos 2φ / sin 2φ maps and the width map. 0 disables smoothing.
+    truncate : float
+        Kernel radius in σ: radius = ``int(truncate * σ + 0.5)`` pixels.
+    min_distance : int
+        ``d``: peaks are maxima of a (2d + 1)² window and no two peaks are
+        closer than ``d`` pixels (Chebyshev) — at ``reference_size``.
+    threshold : float
+        Smoothed quality a peak must reach (``>=``).
+    jaw_ratio : float
+        Jaw = opening × ``jaw_ratio``.
+    width_scale : float or None
+        ``W``: width map value 1 = opening of ``W`` pixels at the map size;
+        None means ``S / 2`` for ``S × S`` maps.
+    reference_size : int
+        Map size the pixel parameters are given for. For maps of size ``S``
+        σ scales by ``S / reference_size`` and ``d`` becomes
+        ``max(1, round(min_distance * S / reference_size))``.
+    """
+
+    quality_sigma: float = 2.0
+    angle_sigma: float = 2.0
+    width_sigma: float = 1.0
+    truncate: float = 4.0
+    min_distance: int = 10
+    threshold: float = 0.2
+    jaw_ratio: float = 0.5
+    width_scale: Optional[float] = None
+    reference_size: int = 224
+
+    def __post_init__(self):
+        for name in ("quality_sigma", "angle_sigma", "width_sigma", "truncate"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"DecodeConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if int(self.min_distance) != self.min_distance or self.min_distance < 0:
+            raise ValueError(f"DecodeConfig.min_distance must be an integer >= 0, got {self.min_distance}")
+        if self.width_scale is not None and not self.width_scale > 0:
+            raise ValueError(f"DecodeConfig.width_scale must be positive, got {self.width_scale}")
+        if not self.reference_size > 0 or not self.jaw_ratio > 0:
+            raise ValueError("DecodeConfig.reference_size and jaw_ratio must be positive")
+
+    def to_dict(self) -> dict:
+        """The fields as a JSON-ready dict (recorded in every score output)."""
+        return asdict(self)
+
+    def with_width_scale(self, width_scale: float) -> "DecodeConfig":
+        """A copy with ``width_scale`` set (e.g. to a build's)."""
+        return replace(self, width_scale=float(width_scale))
+
+    def sigma_at(self, sigma: float, size: int) -> float:
+        """σ in pixels for ``size`` × ``size`` maps."""
+        return float(sigma) * size / self.reference_size
+
+    def min_distance_at(self, size: int) -> int:
+        """Peak distance ``d`` in pixels for ``size`` × ``size`` maps (at least 1)."""
+        return max(1, int(round(self.min_distance * size / self.reference_size)))
+
+    def width_scale_at(self, size: int) -> float:
+        """``W`` in pixels for ``size`` × ``size`` maps."""
+        return float(self.width_scale) if self.width_scale is not None else size / 2.0
+
+
+DEFAULT_DECODE = DecodeConfig()
+
+
+def gaussian(image: np.ndarray, sigma: float, truncate: float) -> np.ndarray:
+    """Gaussian smoothing with edge replication, ``(H, W)`` float64 in and out.
+
+    The kernel radius is ``int(truncate * sigma + 0.5)`` (as scipy / skimage);
+    ``sigma == 0`` returns a copy.
+    """
+    image = np.asarray(image, dtype=np.float64)
+    if sigma <= 0:
+        return image.copy()
+    radius = int(truncate * sigma + 0.5)
+    kernel = cv2.getGaussianKernel(2 * radius + 1, sigma, cv2.CV_64F)
+    return cv2.sepFilter2D(image, cv2.CV_64F, kernel, kernel, borderType=cv2.BORDER_REPLICATE)
+
+
+def find_peaks(quality: np.ndarray, min_distance: int, threshold: float, k: int) -> np.ndarray:
+    """Peaks of a (smoothed) quality map, strongest first.
+
+    A pixel is a candidate when it equals the maximum of its ``(2d + 1)²``
+    window and is ``>= threshold``. Adjacent candidates are exactly equal (each
+    is in the other's window), so each 8-connected group of them is one
+    plateau and gives one candidate: its pixel nearest the plateau's centroid
+    (a drawn map's plateau is centred on the rectangle, its first pixel is
+    not). Candidates are then taken strongest first (ties: lower row, then
+    lower column); a candidate within Chebyshev distance ``d`` of an accepted
+    peak is dropped.
+
+    Parameters
+    ----------
+    quality : ndarray, (S, S) float64
+    min_distance : int
+        ``d`` in pixels.
+    threshold : float
+    k : int
+
+    Returns
+    -------
+    ndarray, (P, 2) int64
+        ``(row, column)`` of at most ``k`` peaks.
+    """
+    if k <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    window = np.ones((2 * min_distance + 1,) * 2, dtype=np.uint8)
+    local_max = cv2.dilate(quality, window, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+    candidate = (quality >= local_max) & (quality >= threshold)
+    if not candidate.any():
+        return np.zeros((0, 2), dtype=np.int64)
+    _, labels, _, centroids = cv2.connectedComponentsWithStats(candidate.astype(np.uint8), connectivity=8)
+    rows, columns = np.nonzero(candidate)
+    plateau = labels[rows, columns]
+    off_centre = ((columns - centroids[plateau, 0]) ** 2 + (rows - centroids[plateau, 1]) ** 2)
+    # one candidate per plateau: nearest its centroid, then row-major
+    order = np.lexsort((columns, rows, off_centre, plateau))
+    first = order[np.r_[True, plateau[order][1:] != plateau[order][:-1]]]
+    rows, columns = rows[first], columns[first]
+    order = np.lexsort((columns, rows, -quality[rows, columns]))
+    rows, columns = rows[order], columns[order]
+    peaks = []
+    alive = np.ones(len(rows), dtype=bool)
+    while len(peaks) < k and alive.any():
+        best = int(np.argmax(alive))
+        peaks.append((rows[best], columns[best]))
+        alive &= np.maximum(np.abs(rows - rows[best]), np.abs(columns - columns[best])) > min_distance
+    return np.asarray(peaks, dtype=np.int64).reshape(-1, 2)
+
+
+def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = DEFAULT_DECODE) -> np.ndarray:
+    """Decode up to ``k`` grasp rectangles from one image's predicted maps.
+
+    Parameters
+    ----------
+    quality, cos, sin, width : array_like, (S, S) float
+        Predicted grasp quality, cos 2φ, sin 2φ (φ counter-clockwise) and
+        width (opening / W) maps.
+    k : int
+        At most this many grasps.
+    config : DecodeConfig
+
+    Returns
+    -------
+    ndarray, (P, 5) float64, P <= k
+        Rows ``x, y, theta_deg, opening, jaw`` in pixels at size ``S``,
+        Jacquard convention (theta clockwise, in [-90, 90]); strongest first.
+    """
+    maps = [np.asarray(m, dtype=np.float64) for m in (quality, cos, sin, width)]
+    shape = maps[0].shape
+    if len(shape) != 2 or shape[0] != shape[1] or any(m.shape != shape for m in maps):
+        raise ValueError(f"maps must be four (S, S) arrays, got {[m.shape for m in maps]}")
+    size = shape[0]
+    smooth = lambda image, sigma: gaussian(image, config.sigma_at(sigma, size), config.truncate)  # noqa: E731
+    quality_s = smooth(maps[0], config.quality_sigma)
+    peaks = find_peaks(quality_s, config.min_distance_at(size), config.threshold, int(k))
+    if len(peaks) == 0:
+        return np.zeros((0, 5), dtype=np.float64)
+    rows, columns = peaks[:, 0], peaks[:, 1]
+    cos_s = smooth(maps[1], config.angle_sigma)[rows, columns]
+    sin_s = smooth(maps[2], config.angle_sigma)[rows, columns]
+    width_s = smooth(maps[3], config.width_sigma)[rows, columns]
+    phi = np.arctan2(sin_s, cos_s) / 2.0
+    opening = width_s * config.width_scale_at(size)
+    return np.column_stack([columns + 0.5, rows + 0.5, -np.rad2deg(phi), opening,
+                            opening * config.jaw_ratio]).astype(np.float64)
+
+
+def decode_batch(quality, cos, sin, width, k: int = 1, config: DecodeConfig = DEFAULT_DECODE) -> list:
+    """:func:`decode_grasps` for every image of ``(N, S, S)`` map batches: list of ``(P_n, 5)`` arrays."""
+    quality, cos, sin, width = (np.asarray(m) for m in (quality, cos, sin, width))
+    if quality.ndim != 3:
+        raise ValueError(f"map batches must be (N, S, S), got {quality.shape}")
+    return [decode_grasps(quality[n], cos[n], sin[n], width[n], k=k, config=config)
+            for n in range(len(quality))]

@@ -1,0 +1,195 @@
+"""The rectangle metric (Jiang et al. 2011) with exact IoU, and the grasp accuracies.
+
+A predicted grasp succeeds when some ground-truth rectangle of its image has
+an angle difference of at most 30° (modulo 180°) **and** an IoU strictly above
+0.25. IoU is exact: the rotated rectangles are intersected as convex polygons
+(:mod:`jacquard_cl_gen.grasp.polygon`), for every (prediction, ground truth)
+pair of an image at once. Definitions: ``docs/metrics.md``.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from .polygon import intersection_area
+from .rectangles import JAW, OPENING, THETA, as_rows, corners
+
+IOU_THRESHOLD = 0.25
+ANGLE_THRESHOLD_DEG = 30.0
+TEN_GRASP_K = 10
+
+
+def grasp_iou(pred, gt) -> np.ndarray:
+    """Exact intersection over union of every pair of rotated rectangles.
+
+    Parameters
+    ----------
+    pred : array_like, (K, 5)
+        Predicted grasp rows ``x, y, theta_deg, opening, jaw`` (pixels, Jacquard convention).
+    gt : array_like, (M, 5)
+        Ground-truth rows of the same image, same units.
+
+    Returns
+    -------
+    ndarray, (K, M) float64
+        IoU in [0, 1]; 0 where either rectangle has zero area.
+    """
+    pred, gt = as_rows(pred), as_rows(gt)
+    k, m = len(pred), len(gt)
+    if k == 0 or m == 0:
+        return np.zeros((k, m), dtype=np.float64)
+    return _pair_iou(np.repeat(pred, m, axis=0), np.tile(gt, (k, 1))).reshape(k, m)
+
+
+def angle_difference_deg(pred, gt) -> np.ndarray:
+    """Angle difference modulo 180° of every pair, ``(K, M)`` float64 in [0, 90] degrees."""
+    pred, gt = as_rows(pred), as_rows(gt)
+    diff = pred[:, None, THETA] - gt[None, :, THETA]
+    return np.abs((diff + 90.0) % 180.0 - 90.0)
+
+
+def grasp_success(pred, gt, iou_threshold: float = IOU_THRESHOLD,
+                  angle_threshold_deg: float = ANGLE_THRESHOLD_DEG) -> np.ndarray:
+    """Which predicted grasps of one image succeed under the rectangle metric.
+
+    Parameters
+    ----------
+    pred : array_like, (K, 5)
+        Predicted rows (pixels at the image size, Jacquard convention).
+    gt : array_like, (M, 5)
+        All ground-truth rows of the image.
+    iou_threshold : float
+        IoU must be strictly greater than this (0.25).
+    angle_threshold_deg : float
+        Angle difference modulo 180° must be at most this (30°).
+
+    Returns
+    -------
+    ndarray, (K,) bool
+        True where some ground-truth rectangle matches both criteria.
+    """
+    pred, gt = as_rows(pred), as_rows(gt)
+    if len(pred) == 0 or len(gt) == 0:
+        return np.zeros(len(pred), dtype=bool)
+    close_angle = angle_difference_deg(pred, gt) <= angle_threshold_deg
+    # IoU only where the angle already matches: most pairs are decided without clipping
+    iou = np.zeros(close_angle.shape, dtype=np.float64)
+    rows, cols = np.nonzero(close_angle)
+    if len(rows):
+        iou[rows, cols] = _pair_iou(pred[rows], gt[cols])
+    return np.any(close_angle & (iou > iou_threshold), axis=1)
+
+
+def _pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """IoU of rectangle ``a[i]`` with ``b[i]`` for every i, ``(P,)`` float64."""
+    area_a, area_b = np.abs(a[:, OPENING] * a[:, JAW]), np.abs(b[:, OPENING] * b[:, JAW])
+    nonzero = (area_a > 0) & (area_b > 0)
+    inter = np.zeros(len(a), dtype=np.float64)
+    if nonzero.any():
+        inter[nonzero] = intersection_area(corners(a[nonzero]), corners(b[nonzero]))
+    inter = np.minimum(inter, np.minimum(area_a, area_b))
+    union = np.where(nonzero, area_a + area_b - inter, 1.0)
+    return np.where(nonzero, inter / union, 0.0)
+
+
+def _check_lengths(predictions: Sequence, ground_truths: Sequence) -> int:
+    if len(predictions) != len(ground_truths):
+        raise ValueError(f"{len(predictions)} prediction sets for {len(ground_truths)} images")
+    if len(predictions) == 0:
+        raise ValueError("no images to score")
+    return len(predictions)
+
+
+def one_grasp_accuracy(predictions: Sequence, ground_truths: Sequence) -> float:
+    """1-GA: fraction of images whose first (strongest) predicted grasp succeeds.
+
+    Parameters
+    ----------
+    predictions : sequence of array_like, each (K_i, 5)
+        Predicted rows per image, strongest first; an image with no row counts as a failure.
+    ground_truths : sequence of array_like, each (M_i, 5)
+        Ground-truth rows per image.
+
+    Returns
+    -------
+    float
+        Successes / number of images, in [0, 1].
+    """
+    n = _check_lengths(predictions, ground_truths)
+    hits = sum(bool(grasp_success(as_rows(p)[:1], g).any()) for p, g in zip(predictions, ground_truths))
+    return hits / n
+
+
+def ten_grasp_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K) -> float:
+    """10-GA: successful grasps among the first ``k`` per image over ``k`` x number of images.
+
+    A grasp that was not produced (fewer than ``k`` rows) counts as an attempted, failed grasp,
+    so predicting fewer peaks can never raise the score.
+
+    Returns
+    -------
+    float
+        In [0, 1].
+    """
+    n = _check_lengths(predictions, ground_truths)
+    hits = sum(int(grasp_success(as_rows(p)[:k], g).sum()) for p, g in zip(predictions, ground_truths))
+    return hits / (k * n)
+
+
+def class_accuracy(logits_or_labels, labels) -> float:
+    """Ac: fraction of correct class predictions.
+
+    Parameters
+    ----------
+    logits_or_labels : array_like, (N, C) float or (N,) int
+        Class scores (argmax taken; ties go to the lowest class) or predicted labels.
+    labels : array_like, (N,) int
+        True labels.
+    """
+    scores = np.asarray(logits_or_labels)
+    labels = np.asarray(labels).reshape(-1)
+    predicted = scores.argmax(axis=1) if scores.ndim == 2 else scores.reshape(-1)
+    if len(predicted) != len(labels):
+        raise ValueError(f"{len(predicted)} class predictions for {len(labels)} labels")
+    if len(labels) == 0:
+        raise ValueError("no labels to score")
+    return float(np.mean(predicted.astype(np.int64) == labels.astype(np.int64)))
+
+
+def score_grasps(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K) -> dict:
+    """1-GA and 10-GA of decoded grasps (each image's rows strongest first).
+
+    Returns
+    -------
+    dict
+        ``{"one_grasp": float, "ten_grasp": float}``.
+    """
+    return {"one_grasp": one_grasp_accuracy(predictions, ground_truths),
+            "ten_grasp": ten_grasp_accuracy(predictions, ground_truths, k=k)}
+
+
+def score_maps(quality, cos, sin, width, ground_truths: Sequence, config=None) -> dict:
+    """Decode a batch of predicted maps and score them: what a trainer calls on its test set.
+
+    Parameters
+    ----------
+    quality, cos, sin, width : array_like, (N, S, S) float
+        Predicted maps (numpy, or anything ``np.asarray`` converts, e.g. CPU tensors).
+    ground_truths : sequence of array_like, each (M_n, 5)
+        Ground-truth rows per image, pixels at size ``S``.
+    config : DecodeConfig, optional
+        Decoding parameters; :data:`~jacquard_cl_gen.grasp.decode.DEFAULT_DECODE` when None.
+        Set its ``width_scale`` to the build's when that is not ``S / 2``.
+
+    Returns
+    -------
+    dict
+        ``{"one_grasp": float, "ten_grasp": float}``; 1-GA uses the strongest of the
+        ten decoded grasps, which is exactly the k = 1 decoding.
+    """
+    from .decode import DEFAULT_DECODE, decode_batch
+
+    decoded = decode_batch(quality, cos, sin, width, k=TEN_GRASP_K,
+                           config=DEFAULT_DECODE if config is None else config)
+    return score_grasps(decoded, ground_truths)

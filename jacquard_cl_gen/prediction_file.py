@@ -1,0 +1,248 @@
+"""The predictions file scored by ``jcl-gen score``: layout, reader and writer.
+
+One file, HDF5 (``.h5`` / ``.hdf5``) or NPZ (``.npz``), with the same paths
+(NPZ keys are the HDF5 dataset paths)::
+
+    format = "jacquard-cl-predictions", format_version = 1      root attributes (NPZ: 0-d keys)
+    order  = '["T5", "T0", ...]'                                JSON, needed with after/
+    tasks/<task_id>/quality, cos, sin, width   (N, S, S) float  predicted maps, or
+    tasks/<task_id>/grasps         (M, 5) float                 decoded rows, strongest first
+    tasks/<task_id>/grasp_offsets  (N + 1,) int                 rows of sample n: grasps[off[n]:off[n+1]]
+    tasks/<task_id>/class_logits   (N, C) float                 optional
+    tasks/<task_id>/sample_id      (N,) str                     optional, checked against the build
+    after/<i>/tasks/<task_id>/...                               same, after training order[0..i]
+
+``N`` samples of the scored split in the build's sample order, ``S`` the
+build's ``image_size``. Reference: ``docs/metrics.md``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+from typing import Mapping, Optional, Sequence
+
+import h5py
+import numpy as np
+
+from .errors import PredictionError
+
+PREDICTIONS_FORMAT = "jacquard-cl-predictions"
+PREDICTIONS_FORMAT_VERSION = 1
+MAP_NAMES = ("quality", "cos", "sin", "width")
+ARRAY_NAMES = MAP_NAMES + ("grasps", "grasp_offsets", "class_logits", "sample_id")
+ATTR_NAMES = ("format", "format_version", "order")
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def _text(value) -> str:
+    value = value.item() if isinstance(value, np.ndarray) else value
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+class Predictions:
+    """A checked view of a predictions file; arrays are read when asked for."""
+
+    def __init__(self, path, build_tasks: Sequence[str]):
+        self.path = Path(path)
+        self.name = self.path.name
+        self._handle, self._keys, attrs = _open(self.path)
+        fmt = attrs.get("format")
+        if fmt is not None and _text(fmt) != PREDICTIONS_FORMAT:
+            self.close()
+            raise PredictionError(f"{self.name}: format is {_text(fmt)!r}, expected {PREDICTIONS_FORMAT!r}"
+                                  " (is this a build rather than predictions?)")
+        self._sets = {}
+        for key in self._keys:
+            self._add(key, build_tasks)
+        top = self._sets.get(None, {})
+        self.tasks = [t for t in build_tasks if t in top]
+        positions = sorted(p for p in self._sets if p is not None)
+        if not self.tasks and not positions:
+            raise PredictionError(f"{self.name}: holds no tasks/<task_id>/ nor after/<i>/tasks/<task_id>/ groups")
+        for expected, position in enumerate(positions):
+            if position != expected:
+                raise PredictionError(f"{self.name}: after/{expected} missing (after/ rows must be 0, 1, 2, ...)")
+        self.after = positions
+        self.order = self._order(attrs.get("order"), build_tasks) if positions else []
+        for position in positions:
+            held = self._sets[position]
+            lacking = [t for t in self.order if t not in held]
+            if lacking:
+                raise PredictionError(f"{self.name}: after/{position}/tasks lacks {', '.join(lacking)} of the order")
+            extra = [t for t in held if t not in self.order]
+            if extra:
+                raise PredictionError(f"{self.name}: after/{position}/tasks/{extra[0]}: task not in the order")
+        if len(positions) > len(self.order):
+            raise PredictionError(f"{self.name}: after/{len(self.order)}: more rows than tasks in the order")
+
+    def _add(self, key: str, build_tasks: Sequence[str]) -> None:
+        parts = key.split("/")
+        if len(parts) == 1 and parts[0] in ATTR_NAMES:
+            return
+        if len(parts) == 3 and parts[0] == "tasks":
+            position, task_id, name = None, parts[1], parts[2]
+        elif len(parts) == 5 and parts[0] == "after" and parts[2] == "tasks":
+            if not parts[1].isdigit():
+                raise PredictionError(f"{self.name}: {key}: after/<i> needs an integer position, got {parts[1]!r}")
+            position, task_id, name = int(parts[1]), parts[3], parts[4]
+        else:
+            raise PredictionError(f"{self.name}: {key}: unexpected array; expected tasks/<task_id>/<name> "
+                                  "or after/<i>/tasks/<task_id>/<name>")
+        if task_id not in build_tasks:
+            raise PredictionError(f"{self.name}: {key}: unknown task {task_id!r} (build tasks: {', '.join(build_tasks)})")
+        if name not in ARRAY_NAMES:
+            raise PredictionError(f"{self.name}: {key}: unknown array {name!r} (expected one of {', '.join(ARRAY_NAMES)})")
+        self._sets.setdefault(position, {}).setdefault(task_id, {})[name] = key
+
+    def _order(self, value, build_tasks: Sequence[str]) -> list:
+        if value is None:
+            raise PredictionError(f"{self.name}: after/ rows need the root attribute 'order' (JSON list of task ids)")
+        try:
+            order = json.loads(_text(value))
+        except ValueError:
+            raise PredictionError(f"{self.name}: attribute 'order' is not JSON") from None
+        if not isinstance(order, list) or not order or not all(isinstance(t, str) for t in order):
+            raise PredictionError(f"{self.name}: attribute 'order' must be a JSON list of task ids")
+        for task_id in order:
+            if task_id not in build_tasks:
+                raise PredictionError(f"{self.name}: order: unknown task {task_id!r} (build tasks: {', '.join(build_tasks)})")
+        if len(set(order)) != len(order):
+            raise PredictionError(f"{self.name}: order: lists a task twice")
+        return order
+
+    def all_tasks(self) -> list:
+        """Every task id with predictions (top-level first)."""
+        return self.tasks + [t for t in self.order if t not in self.tasks]
+
+    @staticmethod
+    def prefix(position: Optional[int], task_id: str) -> str:
+        """Path of one prediction set: ``tasks/T0`` or ``after/3/tasks/T0``."""
+        return f"tasks/{task_id}" if position is None else f"after/{position}/tasks/{task_id}"
+
+    def arrays(self, position: Optional[int], task_id: str) -> dict:
+        """The arrays of one prediction set, read now: name -> ndarray."""
+        keys = self._sets[position][task_id]
+        return {name: np.asarray(self._handle[key][()]) for name, key in keys.items()}
+
+    def close(self) -> None:
+        self._handle.close()
+
+
+def _open(path: Path):
+    """(handle, dataset paths, root attributes) of an HDF5 or NPZ file."""
+    if not path.is_file():
+        raise PredictionError(f"{path}: no such predictions file")
+    if path.suffix.lower() == ".npz":
+        try:
+            handle = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, zipfile.BadZipFile) as exc:
+            raise PredictionError(f"{path.name}: not a readable NPZ file ({exc})") from None
+        keys = sorted(handle.files)
+        return handle, keys, {k: handle[k] for k in ATTR_NAMES if k in keys}
+    try:
+        handle = h5py.File(path, "r")
+    except OSError:
+        raise PredictionError(f"{path.name}: not a readable HDF5 or NPZ predictions file") from None
+    keys = []
+    handle.visititems(lambda name, obj: keys.append(name) if isinstance(obj, h5py.Dataset) else None)
+    return handle, sorted(keys), dict(handle.attrs)
+
+
+def open_predictions(path, build_tasks: Sequence[str]) -> Predictions:
+    """Open and check the structure of a predictions file against a build's task ids."""
+    return Predictions(path, list(build_tasks))
+
+
+def _set_arrays(task_id: str, arrays: Mapping) -> dict:
+    """One prediction set as name -> ndarray in the file's dtypes."""
+    unknown = [k for k in arrays if k not in ARRAY_NAMES]
+    if unknown:
+        raise ValueError(f"task {task_id}: unknown prediction array {unknown[0]!r}; expected {ARRAY_NAMES}")
+    out = {}
+    for name, values in arrays.items():
+        if name == "grasps" and not isinstance(values, np.ndarray):
+            rows = [np.asarray(r, dtype=np.float64).reshape(-1, 5) for r in values]
+            out["grasps"] = np.concatenate(rows) if rows else np.zeros((0, 5))
+            out["grasp_offsets"] = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+        elif name == "sample_id":
+            out[name] = np.asarray([str(s) for s in values], dtype=str)
+        elif name == "grasp_offsets":
+            out.setdefault(name, np.asarray(values, dtype=np.int64))
+        else:
+            out[name] = np.asarray(values, dtype=np.float64 if name == "grasps" else np.float32)
+    return out
+
+
+def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[Sequence[Mapping]] = None,
+                      order: Optional[Sequence[str]] = None) -> Path:
+    """Write a predictions file for ``jcl-gen score`` (``.h5``/``.hdf5`` or ``.npz`` by suffix).
+
+    Parameters
+    ----------
+    path : str or Path
+    tasks : mapping task_id -> mapping, optional
+        One evaluation (e.g. the final model). Each value maps array names to arrays:
+        ``quality``, ``cos``, ``sin``, ``width`` ``(N, S, S)``; or ``grasps`` as a list of
+        ``(K_n, 5)`` rows per sample (offsets computed) or an ``(M, 5)`` array with
+        ``grasp_offsets`` ``(N + 1,)``; optional ``class_logits`` ``(N, C)`` and ``sample_id``.
+    after : sequence of such mappings, optional
+        ``after[i]``: predictions for every task of ``order`` after training ``order[0..i]``.
+    order : sequence of str, optional
+        The run's task order (required with ``after``).
+
+    Returns
+    -------
+    Path
+        The file written (to a temporary name first, then renamed); same inputs, same bytes.
+    """
+    path = Path(path)
+    if after and not order:
+        raise ValueError("write_predictions: after= needs order=")
+    arrays = {}
+    for task_id, values in sorted((tasks or {}).items()):
+        arrays.update({f"tasks/{task_id}/{k}": v for k, v in _set_arrays(task_id, values).items()})
+    for position, sets in enumerate(after or []):
+        for task_id, values in sorted(sets.items()):
+            arrays.update({f"after/{position}/tasks/{task_id}/{k}": v for k, v in _set_arrays(task_id, values).items()})
+    attrs = {"format": PREDICTIONS_FORMAT, "format_version": PREDICTIONS_FORMAT_VERSION}
+    if order:
+        attrs["order"] = json.dumps(list(order))
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        if path.suffix.lower() == ".npz":
+            _write_npz(tmp, arrays, attrs)
+        else:
+            _write_hdf5(tmp, arrays, attrs)
+        tmp.replace(path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _write_npz(path: Path, arrays: dict, attrs: dict) -> None:
+    # zip entries with a fixed date: np.savez stamps the current time, which breaks same-bytes output
+    entries = {**{k: np.asarray(v) for k, v in attrs.items()}, **arrays}
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for key in sorted(entries):
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with archive.open(info, "w", force_zip64=True) as stream:
+                np.lib.format.write_array(stream, np.ascontiguousarray(entries[key]), allow_pickle=False)
+
+
+def _write_hdf5(path: Path, arrays: dict, attrs: dict) -> None:
+    with h5py.File(path, "w") as handle:
+        for key, value in attrs.items():
+            handle.attrs[key] = value
+        for key in sorted(arrays):
+            value = arrays[key]
+            if value.dtype.kind == "U":
+                handle.create_dataset(key, data=value.astype(object), dtype=h5py.string_dtype(), track_times=False)
+            elif value.ndim == 3 and value.size:
+                handle.create_dataset(key, data=value, chunks=(1,) + value.shape[1:], compression="gzip",
+                                      compression_opts=4, shuffle=True, track_times=False)
+            else:
+                handle.create_dataset(key, data=value, track_times=False)

@@ -1,0 +1,128 @@
+"""Contact sheets of a build: one row per task (recipe order), the same scenes in every row.
+
+Grasp rectangles are drawn from the stored rows with
+:func:`jacquard_cl_gen.grasp.rectangles.corners`: jaw sides in red, the other
+two sides in green, so a reader sees at once that the rectangles follow the
+pixels of every task.
+"""
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from . import store
+from .errors import JclError
+from .grasp.rectangles import corners
+
+#: tiles are enlarged by a whole factor until at least this many pixels wide
+MIN_TILE = 160
+LABEL_WIDTH = 96
+GAP = 4
+_JAW_BGR, _SIDE_BGR, _TEXT_BGR = (40, 40, 230), (60, 200, 60), (235, 235, 235)
+_SUBPIXEL_BITS = 4
+
+
+def spread_indices(n_available: int, n_wanted: int) -> np.ndarray:
+    """``min(n_wanted, n_available)`` indices spread evenly over ``range(n_available)``, ``(K,)`` int64."""
+    k = min(int(n_wanted), int(n_available))
+    if k <= 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.unique(np.floor(np.arange(k) * (n_available / k)).astype(np.int64))
+
+
+def draw_grasps(image_bgr: np.ndarray, grasps: np.ndarray, factor: float) -> np.ndarray:
+    """Draw grasp rectangles on a BGR tile, in place.
+
+    Parameters
+    ----------
+    image_bgr : ndarray, (T, T, 3) uint8
+        The tile, already enlarged by ``factor``.
+    grasps : ndarray, (k, 5)
+        Rows at the stored image size, Jacquard convention.
+    factor : float
+        Tile pixels per stored pixel.
+    """
+    if len(grasps) == 0:
+        return image_bgr
+    pts = np.rint(corners(grasps) * factor * (1 << _SUBPIXEL_BITS)).astype(np.int32)  # (k, 4, 2)
+    # corners go +u+v, -u+v, -u-v, +u-v: sides 1-2 and 3-0 lie across the axis, i.e. the jaws
+    jaws = np.ascontiguousarray(np.concatenate([pts[:, [1, 2]], pts[:, [3, 0]]]))   # (2k, 2, 2)
+    sides = np.ascontiguousarray(np.concatenate([pts[:, [0, 1]], pts[:, [2, 3]]]))
+    cv2.polylines(image_bgr, list(sides), False, _SIDE_BGR, 1, cv2.LINE_AA, _SUBPIXEL_BITS)
+    cv2.polylines(image_bgr, list(jaws), False, _JAW_BGR, 2, cv2.LINE_AA, _SUBPIXEL_BITS)
+    return image_bgr
+
+
+def _label(width: int, height: int, text: str, sub: str = "") -> np.ndarray:
+    strip = np.full((height, width, 3), 32, dtype=np.uint8)
+    cv2.putText(strip, text, (8, height // 2), cv2.FONT_HERSHEY_SIMPLEX, 0.7, _TEXT_BGR, 2, cv2.LINE_AA)
+    if sub:
+        cv2.putText(strip, sub[:14], (8, height // 2 + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _TEXT_BGR, 1,
+                    cv2.LINE_AA)
+    return strip
+
+
+def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_scene: int = 10) -> np.ndarray:
+    """The contact sheet as an RGB image.
+
+    Parameters
+    ----------
+    target : path
+        A build folder or ``.h5``.
+    scenes : int
+        Scenes per row, spread evenly over the split (the same scenes in every row).
+    split : {"train", "val", "test"}
+    grasps_per_scene : int
+        Rectangles drawn per scene, spread evenly over its grasp rows.
+
+    Returns
+    -------
+    ndarray, (H, W, 3) uint8, RGB
+    """
+    if split not in store.SPLITS:
+        raise JclError(f"--split {split!r}: expected one of {', '.join(store.SPLITS)}")
+    with store.open_build(store.find_build(target)) as handle:
+        task_ids = store.read_task_ids(handle)
+        first = handle[store.split_group(task_ids[0], split)]
+        n = first[store.LABEL].shape[0]
+        if n == 0:
+            raise JclError(f"{target}: split {split!r} holds no scenes")
+        picks = spread_indices(n, scenes)
+        size = int(handle.attrs["image_size"])
+        factor = max(1, -(-MIN_TILE // size))
+        tile = size * factor
+        offsets = first[store.GRASP_OFFSETS][()]
+        grasps = [first[store.GRASPS][offsets[i]:offsets[i + 1]] for i in picks]
+        grasps = [g[spread_indices(len(g), grasps_per_scene)] for g in grasps]
+        width = LABEL_WIDTH + len(picks) * (tile + GAP)
+        rows = []
+        for task_id in task_ids:
+            group = handle[store.split_group(task_id, split)]
+            row = [_label(LABEL_WIDTH, tile, task_id, str(handle[store.task_group(task_id)].attrs["description"]))]
+            for index, rects in zip(picks, grasps):
+                bgr = cv2.cvtColor(group[store.RGB][int(index)], cv2.COLOR_RGB2BGR)
+                bgr = cv2.resize(bgr, (tile, tile), interpolation=cv2.INTER_NEAREST)
+                row += [np.full((tile, GAP, 3), 32, np.uint8), draw_grasps(bgr, rects, factor)]
+            rows.append(np.concatenate(row, axis=1))
+            rows.append(np.full((GAP, width, 3), 32, np.uint8))
+    return cv2.cvtColor(np.concatenate(rows[:-1], axis=0), cv2.COLOR_BGR2RGB)
+
+
+def contact_sheet(target, output, *, scenes: int = 6, split: str = "test", grasps_per_scene: int = 10) -> Path:
+    """Write :func:`render_sheet` as a PNG at ``output`` (temp name + rename); returns the path."""
+    output = Path(output)
+    if not output.parent.is_dir():
+        raise JclError(f"{output}: folder {output.parent} does not exist")
+    sheet = render_sheet(target, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene)
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise JclError(f"{output}: PNG encoding failed")
+    tmp = output.with_name(f"{output.name}.tmp-{os.getpid()}")
+    try:
+        tmp.write_bytes(encoded.tobytes())
+        os.replace(tmp, output)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return output

@@ -1,0 +1,252 @@
+"""The recipe as frozen dataclasses, and the parser that validates a whole recipe up front."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+from jacquard_cl_gen.recipe.fields import Context, to_json
+from jacquard_cl_gen.recipe.ops import (BlurSpec, LightSpec, read_background, read_blur,
+                                        read_light)
+from jacquard_cl_gen.recipe.yamltree import Tree
+from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset
+
+NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
+DEPTHS = ("perfect", "stereo")
+GROUP_BY = ("image", "object")
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    """Where the Jacquard release and the category metadata are (paths relative to the recipe)."""
+    root: Path | None = None
+    metadata: Path | None = None
+    depth: str = "perfect"
+
+
+@dataclass(frozen=True)
+class SelectSpec:
+    """How many scenes per category, and the seed of the sha256 ordering that picks them."""
+    per_category: int = 150
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SplitSpec:
+    """Scene counts per split (stratified by category, largest remainder) and how scenes group."""
+    train: int
+    val: int
+    test: int
+    group_by: str = "image"
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task: an id, a description, a seed and its (optional) operations."""
+    id: str
+    description: str
+    seed: int
+    background: object = None   # one of the *Background specs of recipe.ops, or None
+    light: LightSpec | None = None
+    blur: BlurSpec | None = None
+
+    def ops(self) -> dict:
+        """The resolved operations with every parameter (defaults filled), JSON-ready.
+
+        ``{"seed": int, "background": {...}, "light": {...}, "blur": {...}}`` with only the
+        operations the task has; ``{"seed": ...}`` alone for the original task.
+        """
+        data = {"seed": self.seed}
+        for name in ("background", "light", "blur"):
+            spec = getattr(self, name)
+            if spec is not None:
+                data[name] = to_json(spec)
+        return data
+
+    @property
+    def changes_depth(self) -> bool:
+        """Whether the task alters depth (only a blur with ``depth: true`` does)."""
+        return self.blur is not None and bool(self.blur.depth)
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A validated recipe. Exactly one of ``categories`` / ``top`` is set."""
+    path: Path | None
+    text: str
+    sha256: str
+    name: str
+    version: str
+    source: SourceSpec
+    categories: tuple | None
+    top: int | None
+    select: SelectSpec
+    splits: SplitSpec
+    image_size: int
+    tasks: tuple
+    orders: tuple
+
+    @property
+    def task_ids(self) -> tuple:
+        return tuple(task.id for task in self.tasks)
+
+    def task(self, task_id: str) -> TaskSpec:
+        for task in self.tasks:
+            if task.id == task_id:
+                return task
+        raise KeyError(task_id)
+
+
+TOP_KEYS = ("name", "version", "source", "categories", "select", "splits", "image_size",
+            "tasks", "orders")
+
+
+def default_task_seed(task_id: str) -> int:
+    """The seed of a task that names none: the first 4 bytes of ``sha256(f"task:{id}")``."""
+    return int.from_bytes(hashlib.sha256(f"task:{task_id}".encode()).digest()[:4], "little")
+
+
+def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Recipe:
+    """Validate the YAML tree and build the :class:`Recipe` (every error a RecipeError)."""
+    from jacquard_cl_gen.select import hash_order
+
+    ctx = Context(filename, tree)
+    base_dir = path.parent if path is not None else Path.cwd()
+    doc = ctx.mapping(tree.value if tree.value is not None else {}, (), TOP_KEYS,
+                      required=("name", "version", "categories", "splits", "tasks"))
+    name = ctx.string(doc["name"], ("name",), NAME_PATTERN, "a file-safe name (letters, digits, _ . -)")
+    version = ctx.string(doc["version"], ("version",))
+    source = _source(ctx, doc.get("source"), base_dir)
+    categories, top = _categories(ctx, doc["categories"])
+    select = _select(ctx, doc.get("select"))
+    n_classes = top if top is not None else len(categories)
+    splits = _splits(ctx, doc["splits"], select.per_category * n_classes)
+    image_size = ctx.number(doc.get("image_size", 224), ("image_size",), 8, 1024, integer=True)
+    tasks = _tasks(ctx, doc["tasks"], base_dir)
+    ids = [task.id for task in tasks]
+    orders = _orders(ctx, doc.get("orders"), ids, hash_order)
+    return Recipe(path=path, text=text, sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
+                  name=name, version=version, source=source, categories=categories, top=top,
+                  select=select, splits=splits, image_size=image_size, tasks=tuple(tasks),
+                  orders=orders)
+
+
+def _source(ctx, value, base_dir) -> SourceSpec:
+    value = ctx.mapping({} if value is None else value, ("source",), ("root", "metadata", "depth"))
+    paths = {}
+    for key in ("root", "metadata"):
+        raw = value.get(key)
+        if raw is None:
+            paths[key] = None
+        else:
+            text = ctx.string(raw, ("source", key))
+            paths[key] = Path(text) if Path(text).is_absolute() else base_dir / text
+    depth = ctx.choice(value.get("depth", "perfect"), ("source", "depth"), DEPTHS)
+    return SourceSpec(root=paths["root"], metadata=paths["metadata"], depth=depth)
+
+
+def _categories(ctx, value, path=("categories",)):
+    if isinstance(value, dict):
+        ctx.mapping(value, path, ("top",), required=("top",))
+        return None, ctx.number(value["top"], path + ("top",), 1, 1000, integer=True)
+    items = ctx.sequence(value, path, min_length=1)
+    specs, seen = [], {}
+    for index, item in enumerate(items):
+        where = path + (index,)
+        item = ctx.mapping(item, where, ("name", "synsets", "labels"), required=("name",))
+        name = ctx.string(item["name"], where + ("name",))
+        if name in seen:
+            raise ctx.error(where + ("name",), f"category '{name}' already given at {path[0]}[{seen[name]}]")
+        seen[name] = index
+        synsets = []
+        for i, synset in enumerate(ctx.sequence(item.get("synsets", []), where + ("synsets",))):
+            raw = ctx.tree.raw.get(where + ("synsets", i), synset)   # as written: 02691156 is not octal
+            try:
+                synsets.append(normalize_synset(str(raw)))
+            except ValueError:
+                raise ctx.error(where + ("synsets", i), f"not a WordNet synset offset: {raw!r}") from None
+        labels = tuple(ctx.string(label, where + ("labels", i))
+                       for i, label in enumerate(ctx.sequence(item.get("labels", []), where + ("labels",))))
+        specs.append(CategorySpec(name=name, synsets=tuple(synsets), labels=labels))
+    return tuple(specs), None
+
+
+def _select(ctx, value) -> SelectSpec:
+    value = ctx.mapping({} if value is None else value, ("select",), ("per_category", "seed"))
+    return SelectSpec(
+        per_category=ctx.number(value.get("per_category", 150), ("select", "per_category"), 1,
+                                integer=True),
+        seed=ctx.number(value.get("seed", 0), ("select", "seed"), 0, integer=True))
+
+
+def _splits(ctx, value, n_selected: int) -> SplitSpec:
+    path = ("splits",)
+    value = ctx.mapping(value, path, ("train", "val", "test", "group_by", "seed"),
+                        required=("train", "val", "test"))
+    counts = {key: ctx.number(value[key], path + (key,), 1 if key != "val" else 0, integer=True)
+              for key in ("train", "val", "test")}
+    if sum(counts.values()) > n_selected:
+        raise ctx.error(path, f"train + val + test = {sum(counts.values())} exceeds the "
+                              f"{n_selected} scenes selected (select.per_category x categories)")
+    return SplitSpec(**counts,
+                     group_by=ctx.choice(value.get("group_by", "image"), path + ("group_by",), GROUP_BY),
+                     seed=ctx.number(value.get("seed", 0), path + ("seed",), 0, integer=True))
+
+
+def _tasks(ctx, value, base_dir) -> list:
+    items = ctx.sequence(value, ("tasks",), min_length=1)
+    tasks, seen = [], {}
+    for index, item in enumerate(items):
+        where = ("tasks", index)
+        item = ctx.mapping(item, where, ("id", "description", "seed", "background", "light", "blur"),
+                           required=("id",))
+        task_id = ctx.string(item["id"], where + ("id",), NAME_PATTERN,
+                             "a valid task id (letters, digits, _ . -)")
+        if task_id in seen:
+            raise ctx.error(where + ("id",), f"duplicate task id '{task_id}' (also tasks[{seen[task_id]}])")
+        seen[task_id] = index
+        description = item.get("description", "")
+        if not isinstance(description, str):
+            raise ctx.error(where + ("description",), "must be a string")
+        seed = (ctx.number(item["seed"], where + ("seed",), 0, integer=True) if "seed" in item
+                else default_task_seed(task_id))
+        ops = {}
+        for key, reader in (("background", lambda v, p: read_background(ctx, v, p, base_dir)),
+                            ("light", lambda v, p: read_light(ctx, v, p)),
+                            ("blur", lambda v, p: read_blur(ctx, v, p))):
+            if item.get(key) is not None:
+                ops[key] = reader(item[key], where + (key,))
+        tasks.append(TaskSpec(id=task_id, description=description, seed=seed, **ops))
+    return tasks
+
+
+def _orders(ctx, value, ids: list, hash_order) -> tuple:
+    if value is None:
+        return (tuple(ids),)
+    items = ctx.sequence(value, ("orders",), min_length=1)
+    orders = []
+    for index, item in enumerate(items):
+        where = ("orders", index)
+        if isinstance(item, dict):
+            ctx.mapping(item, where, ("seed",), required=("seed",))
+            seed = ctx.number(item["seed"], where + ("seed",), 0, integer=True)
+            orders.append(tuple(hash_order(seed, ids)))
+            continue
+        order = ctx.sequence(item, where)
+        for i, task_id in enumerate(order):
+            if task_id not in ids:
+                raise ctx.error(where + (i,), f"unknown task {task_id!r}{_near(task_id, ids)}")
+        duplicates = sorted({t for t in order if order.count(t) > 1})
+        missing = [t for t in ids if t not in order]
+        if duplicates or missing:
+            what = ", ".join(filter(None, [duplicates and f"repeats {', '.join(duplicates)}",
+                                           missing and f"misses {', '.join(missing)}"]))
+            raise ctx.error(where, f"is not a permutation of the tasks: {what}")
+        orders.append(tuple(order))
+    return tuple(orders)
+
+
+def _near(word, options) -> str:
+    from jacquard_cl_gen.recipe.fields import suggestion
+    return suggestion(word, options)

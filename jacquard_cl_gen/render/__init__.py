@@ -1,0 +1,66 @@
+"""Render one task of one scene: background, light, blur, each a pure function.
+
+:func:`render_task` is the only entry point the build calls; the operations
+live in :mod:`.backgrounds`, :mod:`.light`, :mod:`.blur` and :mod:`.composite`.
+"""
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from jacquard_cl_gen.render.backgrounds import render_background
+from jacquard_cl_gen.render.blur import gaussian_blur
+from jacquard_cl_gen.render.composite import PreparedScene, composite, prepare_scene
+from jacquard_cl_gen.render.light import apply_light
+from jacquard_cl_gen.render.pixels import to_uint8
+
+__all__ = ["PreparedScene", "prepare_scene", "composite", "render_task", "task_rng",
+           "render_background", "apply_light", "gaussian_blur"]
+
+
+def task_rng(task_seed: int, sample_id: str) -> np.random.Generator:
+    """The generator of one (task, scene): PCG64 seeded by ``sha256(f"{task_seed}:{sample_id}")``.
+
+    Independent of worker count and scene order, identical on every machine.
+    """
+    digest = hashlib.sha256(f"{task_seed}:{sample_id}".encode("utf-8")).digest()
+    return np.random.Generator(np.random.PCG64(int.from_bytes(digest[:16], "little")))
+
+
+def render_task(task, prepared: PreparedScene, sample_id: str) -> tuple[np.ndarray, np.ndarray]:
+    """Render ``task`` for one prepared scene.
+
+    Parameters
+    ----------
+    task : TaskSpec
+        Its ``background``, ``light`` and ``blur`` (each optional) are applied in that order:
+        composite over the new background, relight, blur.
+    prepared : PreparedScene
+        The scene at the output size.
+    sample_id : str
+        ``"<object_id>/<scene>"``; with ``task.seed`` it seeds every random choice.
+
+    Returns
+    -------
+    rgb : numpy.ndarray
+        ``(S, S, 3)`` uint8. A task without operations returns ``prepared.rgb`` itself.
+    depth : numpy.ndarray
+        ``(S, S)`` float32 metres; ``prepared.depth`` itself unless the blur asks for depth.
+    """
+    if task.background is None and task.light is None and task.blur is None:
+        return prepared.rgb, prepared.depth
+    rng = task_rng(task.seed, sample_id)
+    if task.background is not None:
+        background = render_background(task.background, prepared.size, rng)
+        image = composite(prepared.fg_premul, prepared.alpha, background)
+    else:
+        image = prepared.rgb.astype(np.float32) * np.float32(1.0 / 255.0)
+    if task.light is not None:
+        image = apply_light(image, prepared.alpha, task.light)
+    depth = prepared.depth
+    if task.blur is not None:
+        image = gaussian_blur(image, task.blur.sigma)
+        if task.blur.depth:
+            depth = gaussian_blur(depth, task.blur.sigma)
+    return to_uint8(image), depth

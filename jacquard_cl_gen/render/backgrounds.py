@@ -1,0 +1,180 @@
+"""Procedural and image backgrounds, one pure function per family.
+
+Every function takes the family's frozen spec (see :mod:`jacquard_cl_gen.recipe.ops`),
+the output side ``S`` and a seeded generator, and returns an ``(S, S, 3)``
+float32 RGB image in ``[0, 1]``. Spatial parameters count features across the
+whole image (rings, tiles, threads per image side), so a texture looks the same
+at 64 and 224 pixels. Random offsets and phases come from the generator, which
+the caller seeds from the task seed and the sample id: each scene gets its own
+deterministic variant.
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+import cv2
+import numpy as np
+
+from jacquard_cl_gen.errors import RecipeError
+from jacquard_cl_gen.render.noise import mix, rgb01, unit_grid, value_noise
+from jacquard_cl_gen.render.pixels import channels
+
+
+def wood(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Planks of wood: long growth rings (sawtooth light-to-dark), gently bent by noise, fine grain
+    streaks, a shade per plank and dark seams between planks."""
+    x, y = unit_grid(size)
+    planks = max(int(spec.planks), 1)
+    plank = np.minimum((y[:, 0] * planks).astype(np.int64), planks - 1)          # (S,) plank per row
+    # each plank is cut from a different log: its own ring centre, phase and shade
+    centre_x = rng.uniform(-0.5, 1.5, planks).astype(np.float32)[plank][:, None]
+    centre_y = rng.uniform(-1.5, -0.6, planks).astype(np.float32)[plank][:, None]
+    phase = rng.random(planks).astype(np.float32)[plank][:, None]
+    shade = (1 + rng.uniform(-0.08, 0.08, planks)).astype(np.float32)[plank][:, None]
+    across = (y * planks - plank[:, None]).astype(np.float32)                      # 0..1 in a plank
+    # rings are circles around a pith outside the plank, stretched along x (the grain direction)
+    distance = np.sqrt(((x - centre_x) * np.float32(0.25 * planks)) ** 2 + (across - centre_y) ** 2)
+    bend = value_noise(rng, size, (2, 3 * planks), octaves=3)
+    ring = distance * np.float32(spec.rings) + phase + np.float32(spec.turbulence) * bend
+    tone = (ring - np.floor(ring)) ** 3                                         # late wood: dark, thin
+    grain = value_noise(rng, size, (3, 64 * planks), octaves=2)
+    tone = np.clip(tone * np.float32(1 - spec.grain) + np.float32(spec.grain) * grain, 0, 1)
+    gain = np.broadcast_to(shade, (size, size))
+    if planks > 1:
+        seam_px = np.abs(y * planks - np.round(y * planks)) * np.float32(size / planks)
+        gain = gain * (1 - 0.6 * np.clip(1.25 - seam_px, 0, 1))
+    return np.clip(mix(rgb01(spec.light), rgb01(spec.dark), tone, gain), 0, 1)
+
+
+def tiles(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """A square tile grid: anti-aliased grout lines, a random tint per tile, a little glaze mottling."""
+    x, y = unit_grid(size)
+    count = int(spec.count)
+    u = x * count + np.float32(rng.random())
+    v = y * count + np.float32(rng.random())
+    fu, fv = u - np.floor(u), v - np.floor(v)
+    tile_px = np.float32(size / count)
+    edge = np.minimum(np.minimum(fu, 1 - fu), np.minimum(fv, 1 - fv)) * tile_px
+    grout = np.clip(np.float32(spec.grout_width) * tile_px / 2 - edge + np.float32(0.5), 0, 1)
+    iu, iv = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    tint_table = rng.uniform(-1, 1, (count + 2, count + 2)).astype(np.float32)
+    glaze = value_noise(rng, size, 8, octaves=2) - np.float32(0.5)
+    face = (1 + np.float32(spec.tint) * tint_table[iv, iu] + np.float32(spec.noise) * glaze) * (1 - grout)
+    color, grout_color = rgb01(spec.color), rgb01(spec.grout)
+    return np.clip(channels(lambda k: color[k] * face + grout_color[k] * grout), 0, 1)
+
+
+def marble(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Marble: a light cloudy base crossed by veins following a sine of turbulent noise
+    (``sin(2π(scale · u + turbulence · fbm))``), sharp main veins over soft secondary ones."""
+    x, y = unit_grid(size)
+    angle = rng.uniform(0, math.pi)
+    along = x * np.float32(math.cos(angle)) + y * np.float32(math.sin(angle))
+    two_pi = np.float32(2 * np.pi)
+    turbulence = value_noise(rng, size, 2, octaves=5, persistence=0.5)
+    wave = np.sin(two_pi * (np.float32(spec.scale) * along + np.float32(spec.turbulence) * turbulence
+                            + np.float32(rng.random())))
+    vein = cv2.pow(1 - np.abs(wave), float(spec.sharpness))
+    soft = value_noise(rng, size, 3, octaves=4, persistence=0.5)
+    wave2 = np.sin(two_pi * (np.float32(1.7 * spec.scale) * along
+                             + np.float32(spec.turbulence) * soft))
+    vein = np.maximum(vein, np.float32(0.3) * cv2.pow(1 - np.abs(wave2), float(spec.sharpness) / 3))
+    cloud = np.float32(0.9) + np.float32(0.1) * value_noise(rng, size, 3, octaves=3)
+    base, vein_color = rgb01(spec.base), rgb01(spec.vein)
+    return np.clip(channels(lambda k: base[k] * cloud * (1 - vein) + vein_color[k] * vein), 0, 1)
+
+
+def noise(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Fractal value noise mapped through a palette of two or more colours (256-level lookup)."""
+    field = value_noise(rng, size, int(spec.cells), octaves=int(spec.octaves),
+                        persistence=float(spec.persistence))
+    palette = np.stack([rgb01(c) for c in spec.colors])                      # (K, 3)
+    stops = np.linspace(0, 255, len(palette))
+    levels = np.arange(256)
+    table = np.stack([np.interp(levels, stops, palette[:, k]) for k in range(3)], -1)
+    level = cv2.convertScaleAbs(field, alpha=255.0)
+    return cv2.LUT(cv2.merge([level, level, level]), table.astype(np.float32)[None])
+
+
+def fabric(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Woven cloth: warp (vertical) and weft (horizontal) threads crossing over and under in a
+    ``plain`` (1/1) or ``twill`` (2/2, diagonal ribs) weave; each thread is shaded round and has
+    its own shade, plus a faint dye mottling."""
+    x, y = unit_grid(size)
+    threads = int(spec.threads)
+    u = x * threads + np.float32(rng.random())
+    v = y * threads + np.float32(rng.random())
+    iu, iv = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    fu, fv = u - iu, v - iv
+    period = 4 if spec.weave == "twill" else 2
+    warp_on_top = ((iu + iv) % period) < period // 2
+    # one shade per thread, indexed by the thread number
+    warp_shade = 1 + spec.jitter * rng.standard_normal(threads + 2).astype(np.float32)
+    weft_shade = 1 + spec.jitter * rng.standard_normal(threads + 2).astype(np.float32)
+    warp_round = (1 - np.float32(spec.contrast) * (1 - np.sin(np.float32(np.pi) * fu))) * warp_shade[iu]
+    weft_round = (1 - np.float32(spec.contrast) * (1 - np.sin(np.float32(np.pi) * fv))) * weft_shade[iv]
+    mottle = np.float32(0.92) + np.float32(0.08) * value_noise(rng, size, 6, octaves=2)
+    warp, weft = rgb01(spec.warp), rgb01(spec.weft)
+    return np.clip(channels(lambda k: np.where(warp_on_top, warp[k] * warp_round,
+                                               weft[k] * weft_round) * mottle), 0, 1)
+
+
+def plain(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """One colour darkened toward the corners (vignetting), with faint sensor-like noise."""
+    x, y = unit_grid(size)
+    cx, cy = (0.5 + rng.uniform(-0.05, 0.05, 2)).astype(np.float32)
+    radius2 = ((x - cx) ** 2 + (y - cy) ** 2) * np.float32(2.0)                 # 1 at the corners
+    falloff = 1 - np.float32(spec.vignette) * np.minimum(radius2, np.float32(1.5)) ** np.float32(1.5)
+    grain = (rng.random((size, size), dtype=np.float32) - np.float32(0.5)) * np.float32(2 * spec.noise)
+    color = rgb01(spec.color)
+    gain = falloff + grain
+    return np.clip(channels(lambda k: color[k] * gain), 0, 1)
+
+
+@functools.lru_cache(maxsize=8)
+def _load_image(path: str, sha256: str, size: int, fit: str, repeats: int):
+    """Read a user image and resize it once for ``fit`` (cached; ``sha256`` keys its content).
+
+    Returns ``(picture, tile_height, tile_width)``. ``cover``: ``(S, S, 3)``; ``tile``: the tile
+    repeated to cover ``tile + S`` on each side, so a window at any offset is a plain slice.
+    """
+    bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise RecipeError(f"{path}: background image cannot be read")
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / np.float32(255.0)
+    height, width = rgb.shape[:2]
+    target = size if fit == "cover" else max(1, int(round(size / repeats)))
+    scale = target / min(height, width)
+    new_w, new_h = max(target, int(round(width * scale))), max(target, int(round(height * scale)))
+    interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC
+    resized = np.clip(cv2.resize(rgb, (new_w, new_h), interpolation=interpolation), 0, 1)
+    if fit == "cover":
+        top, left = (new_h - size) // 2, (new_w - size) // 2
+        resized = resized[top:top + size, left:left + size]
+    else:
+        reps_y, reps_x = -(-(new_h + size) // new_h), -(-(new_w + size) // new_w)
+        resized = np.tile(resized, (reps_y, reps_x, 1))
+    resized = np.ascontiguousarray(resized)
+    resized.setflags(write=False)
+    return resized, new_h, new_w
+
+
+def image(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """A user image: ``cover`` scales it to cover the frame and crops the centre; ``tile`` repeats
+    it ``repeats`` times across the image from a random offset (per sample)."""
+    picture, tile_h, tile_w = _load_image(str(spec.path), spec.sha256, size, spec.fit,
+                                          int(spec.repeats))
+    if spec.fit == "cover":
+        return picture.copy()
+    top, left = int(rng.integers(tile_h)), int(rng.integers(tile_w))
+    return picture[top:top + size, left:left + size].copy()
+
+
+FAMILIES = {"wood": wood, "tiles": tiles, "marble": marble, "noise": noise,
+            "fabric": fabric, "plain": plain, "image": image}
+
+
+def render_background(spec, size: int, rng: np.random.Generator) -> np.ndarray:
+    """The background of ``spec.family`` at ``size``: ``(S, S, 3)`` float32 RGB in ``[0, 1]``."""
+    return FAMILIES[spec.family](spec, size, rng)

@@ -1,0 +1,108 @@
+"""Illumination changes applied to a composited RGB image.
+
+The order is fixed and documented in ``docs/recipes.md``: the object's soft
+cast shadow darkens the background, then colour temperature, gain, the
+directional gradient and the additive brightness, then the gamma curve.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from jacquard_cl_gen.render.pixels import curve, times_color, times_plane
+
+NEUTRAL_KELVIN = 6500.0
+
+
+def kelvin_to_rgb(kelvin: float) -> np.ndarray:
+    """Approximate sRGB colour of a black body at ``kelvin`` (1000–40000 K), each channel in ``[0, 1]``.
+
+    A piecewise logarithmic / power fit of the Planckian locus; good enough for
+    a warm (low K) or cool (high K) cast, not for colorimetry.
+    """
+    t = float(np.clip(kelvin, 1000.0, 40000.0)) / 100.0
+    if t <= 66:
+        red = 255.0
+        green = 99.4708025861 * math.log(t) - 161.1195681661
+        blue = 0.0 if t <= 19 else 138.5177312231 * math.log(t - 10) - 305.0447927307
+    else:
+        red = 329.698727446 * (t - 60) ** -0.1332047592
+        green = 288.1221695283 * (t - 60) ** -0.0755148492
+        blue = 255.0
+    return np.clip(np.array([red, green, blue], dtype=np.float32), 0, 255) / np.float32(255.0)
+
+
+def temperature_gain(kelvin: float) -> np.ndarray:
+    """Per-channel multipliers ``(3,)`` float32 turning neutral (6500 K) light into ``kelvin`` light."""
+    gain = kelvin_to_rgb(kelvin) / kelvin_to_rgb(NEUTRAL_KELVIN)
+    return (gain / gain.max()).astype(np.float32) if kelvin < NEUTRAL_KELVIN else gain.astype(np.float32)
+
+
+def gradient_field(size: int, direction_deg: float, strength: float) -> np.ndarray:
+    """Multiplicative light falloff ``(S, S)`` float32: ``1 + strength`` on the lit side, ``1 - strength``
+    opposite. ``direction_deg`` is where the light comes from, counter-clockwise from the image's
+    +x axis as displayed (0 = from the right, 90 = from the top)."""
+    axis = (np.arange(size, dtype=np.float32) + 0.5) / size * 2 - 1               # -1..1
+    dx, dy = math.cos(math.radians(direction_deg)), -math.sin(math.radians(direction_deg))
+    projection = (axis[None, :] * dx + axis[:, None] * dy) / (abs(dx) + abs(dy))
+    return (1 + strength * projection).astype(np.float32)
+
+
+def shadow_field(alpha: np.ndarray, offset: tuple[float, float], blur: float,
+                 opacity: float) -> np.ndarray:
+    """Multiplicative shadow ``(S, S)`` float32 in ``[1 - opacity, 1]``.
+
+    The object's alpha shifted by ``offset`` = ``(dx, dy)`` output pixels (y down), blurred by a
+    Gaussian of ``blur`` pixels and weighted by ``1 - alpha`` so that only the background darkens.
+    """
+    size = alpha.shape[0]
+    matrix = np.array([[1, 0, offset[0]], [0, 1, offset[1]]], dtype=np.float64)
+    cast = cv2.warpAffine(alpha, matrix, (size, size), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    if blur > 0:
+        cast = cv2.GaussianBlur(cast, (0, 0), sigmaX=blur, borderType=cv2.BORDER_CONSTANT)
+    return (1 - opacity * np.clip(cast, 0, 1) * (1 - alpha)).astype(np.float32)
+
+
+def apply_light(image: np.ndarray, alpha: np.ndarray, spec) -> np.ndarray:
+    """Relight a composited image.
+
+    Parameters
+    ----------
+    image : numpy.ndarray
+        ``(S, S, 3)`` float32 RGB in ``[0, 1]``.
+    alpha : numpy.ndarray
+        ``(S, S)`` float32 object coverage in ``[0, 1]`` (for the cast shadow).
+    spec : LightSpec
+        ``gain`` (multiplier), ``brightness`` (added, in ``[-1, 1]``), ``gamma`` (output = input **
+        gamma, so > 1 darkens the mid-tones), ``temperature`` (Kelvin, 6500 neutral), optional
+        ``gradient`` and ``shadow``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(S, S, 3)`` float32 RGB in ``[0, 1]``.
+    """
+    size = image.shape[0]
+    out = times_color(image, np.float32(spec.gain) * temperature_gain(spec.temperature))
+    spatial = None
+    if spec.shadow is not None:
+        spatial = shadow_field(alpha, spec.shadow.offset, spec.shadow.blur, spec.shadow.opacity)
+    if spec.gradient is not None:
+        ramp = gradient_field(size, spec.gradient.direction_deg, spec.gradient.strength)
+        spatial = ramp if spatial is None else spatial * ramp
+    if spatial is not None:
+        out = times_plane(out, spatial)
+    if spec.brightness:
+        out = out + np.float32(spec.brightness)
+    if spec.gamma != 1.0:
+        # the curve on 8-bit levels: the output is 8-bit anyway, and a lookup is ~10x a power
+        return curve(out, gamma_table(spec.gamma))
+    return np.clip(out, 0, 1)
+
+
+def gamma_table(gamma: float) -> np.ndarray:
+    """``(256,)`` float32: level ``i`` → ``(i / 255) ** gamma``."""
+    return ((np.arange(256, dtype=np.float64) / 255.0) ** float(gamma)).astype(np.float32)

@@ -1,0 +1,165 @@
+"""Writing a whole synthetic release: temp folder, process pool, rename, summary."""
+import multiprocessing
+import os
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import BuildError
+from ..progress import progress
+from . import catalog, metadata, scene
+
+
+@dataclass(frozen=True)
+class SampleSummary:
+    """What :func:`write_sample` wrote.
+
+    Attributes
+    ----------
+    path : Path
+        The release folder.
+    objects, scenes, grasps : int
+        Objects (image folders), scenes and grasp lines in total.
+    per_category : dict
+        ``category key -> (scenes, grasp lines)``.
+    bytes : int
+        Size of all files on disk.
+    seconds : float
+        Wall-clock time of the generation.
+    """
+
+    path: Path
+    objects: int
+    scenes: int
+    grasps: int
+    per_category: dict
+    bytes: int
+    seconds: float
+
+    def line(self) -> str:
+        """One-line human summary."""
+        return (f"wrote {self.scenes} scenes of {self.objects} objects, {self.grasps} grasp lines, "
+                f"{self.bytes / 1e6:.1f} MB in {self.seconds:.1f} s to {self.path}")
+
+
+def _init_worker():
+    import cv2
+    cv2.setNumThreads(1)  # one process per core already
+
+
+def _write_one(spec, root):
+    return spec.index, scene.write_object(spec, Path(root))
+
+
+def _tree_bytes(root: Path) -> int:
+    return sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
+
+
+def _check_target(out: Path, force: bool):
+    if out.exists() and not out.is_dir():
+        raise BuildError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise BuildError(f"{out}: folder exists and is not empty (use --force to replace it)")
+
+
+def write_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, force: bool = False,
+                 objects_per_category=None) -> SampleSummary:
+    """Write a synthetic release in the exact Jacquard layout, plus ``metadata.csv``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The release folder to create. Written to a temporary sibling folder
+        and renamed at the end, so it is never left half written.
+    scale : {"tiny", "demo"}
+        ``tiny``: 2 objects per benchmark category, 1 per distractor category;
+        ``demo``: 32 and 8. Five scenes per object.
+    seed : int
+        Same seed, same bytes, whatever ``workers``.
+    workers : int, optional
+        Processes; default the CPU count. 1 runs in this process.
+    force : bool
+        Replace an existing non-empty ``out_dir``.
+    objects_per_category : int, optional
+        Override of the benchmark categories' object count (for tests).
+
+    Returns
+    -------
+    SampleSummary
+
+    Raises
+    ------
+    BuildError
+        ``out_dir`` exists and is not empty (without ``force``), or is a file.
+    """
+    if scale not in catalog.SCALES:
+        raise BuildError(f"sample scale {scale!r}: expected one of {', '.join(catalog.SCALES)}")
+    started = time.perf_counter()
+    out = Path(out_dir)
+    _check_target(out, force)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    objects = catalog.plan_objects(scale, int(seed), objects_per_category)
+    temp = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    if temp.exists():
+        shutil.rmtree(temp)
+    temp.mkdir()
+    try:
+        counts = _write_objects(objects, temp, workers)
+        text = metadata.format_metadata(metadata.metadata_rows(objects, scale, int(seed)))
+        (temp / "metadata.csv").write_text(text, encoding="utf-8", newline="")
+        _replace(temp, out)
+    except BaseException:
+        shutil.rmtree(temp, ignore_errors=True)
+        raise
+    per_category = {}
+    for spec in objects:
+        scenes, lines = per_category.get(spec.category.key, (0, 0))
+        per_category[spec.category.key] = (scenes + len(counts[spec.index]), lines + sum(counts[spec.index]))
+    return SampleSummary(path=out, objects=len(objects), scenes=sum(s for s, _ in per_category.values()),
+                         grasps=sum(g for _, g in per_category.values()), per_category=per_category,
+                         bytes=_tree_bytes(out), seconds=time.perf_counter() - started)
+
+
+def _write_objects(objects, root: Path, workers):
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    if workers < 1:
+        raise BuildError(f"--workers {workers}: must be at least 1")
+    counts = {}
+    bar = progress(total=len(objects) * catalog.SCENES_PER_OBJECT, desc="sample", unit="scene")
+    try:
+        if workers == 1 or len(objects) == 1:
+            for spec in objects:
+                counts[spec.index] = scene.write_object(spec, root)
+                bar.update(catalog.SCENES_PER_OBJECT)
+        else:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=min(workers, len(objects)), mp_context=context,
+                                     initializer=_init_worker) as pool:
+                futures = [pool.submit(_write_one, spec, str(root)) for spec in objects]
+                for future in as_completed(futures):
+                    index, scene_counts = future.result()
+                    counts[index] = scene_counts
+                    bar.update(catalog.SCENES_PER_OBJECT)
+    finally:
+        bar.close()
+    return counts
+
+
+def _replace(temp: Path, out: Path):
+    """Move the finished ``temp`` folder to ``out``, replacing what is there."""
+    if out.is_dir():
+        old = out.parent / f".{out.name}.old-{os.getpid()}"
+        out.rename(old)
+        temp.rename(out)
+        shutil.rmtree(old)
+    else:
+        temp.rename(out)
+
+
+def generate_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, force: bool = False,
+                    objects_per_category=None) -> Path:
+    """Write a synthetic Jacquard release (see :func:`write_sample`); returns its folder."""
+    return write_sample(out_dir, scale, seed, workers, force=force,
+                        objects_per_category=objects_per_category).path

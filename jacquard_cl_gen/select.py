@@ -1,0 +1,182 @@
+"""Choosing scenes per category and splitting them, by sha256 ordering (no library RNG).
+
+Ordering candidates by ``sha256(f"{seed}:{key}")`` makes the choice the same on
+every machine and numpy version, and independent of the order the scenes were
+found in.
+"""
+from __future__ import annotations
+
+import hashlib
+from collections import defaultdict
+
+from jacquard_cl_gen.errors import BuildError
+
+SPLIT_NAMES = ("train", "val", "test")
+
+
+def hash_order(seed, keys) -> list:
+    """``keys`` sorted by ``sha256(f"{seed}:{key}")`` (ties, which need equal keys, by the key)."""
+    return sorted(keys, key=lambda key: (hashlib.sha256(f"{seed}:{key}".encode("utf-8")).digest(),
+                                         str(key)))
+
+
+def select_scenes(candidates, per_category: int, seed: int, class_names) -> list:
+    """Pick ``per_category`` scenes of every class.
+
+    Parameters
+    ----------
+    candidates : iterable of (str, str, int)
+        ``(sample_id, object_id, label)`` of every usable scene; label indexes ``class_names``.
+    per_category : int
+        Scenes to keep per class (``select.per_category``).
+    seed : int
+        ``select.seed``: per class the first ``per_category`` scenes in :func:`hash_order` of the
+        sample ids are kept.
+    class_names : sequence of str
+        Class names in label order (for messages, and the number of classes).
+
+    Returns
+    -------
+    list of (str, str, int)
+        The selected ``(sample_id, object_id, label)``, sorted by sample id.
+
+    Raises
+    ------
+    BuildError
+        A class has fewer scenes than asked, a label is out of range, a sample id repeats.
+    """
+    by_label = defaultdict(dict)
+    seen = set()
+    for sample_id, object_id, label in candidates:
+        label = int(label)
+        if not 0 <= label < len(class_names):
+            raise BuildError(f"scene '{sample_id}': label {label} is not one of the "
+                             f"{len(class_names)} categories")
+        if sample_id in seen:
+            raise BuildError(f"scene '{sample_id}' is listed twice")
+        seen.add(sample_id)
+        by_label[label][sample_id] = (sample_id, object_id, label)
+    selected = []
+    for label, name in enumerate(class_names):
+        scenes = by_label.get(label, {})
+        if len(scenes) < per_category:
+            raise BuildError(f"category '{name}': found {len(scenes)} scenes, "
+                             f"select.per_category asks for {per_category}")
+        selected.extend(scenes[s] for s in hash_order(seed, scenes)[:per_category])
+    return sorted(selected)
+
+
+def split_quotas(class_counts: dict, totals) -> dict:
+    """Stratified split sizes per class by largest remainder.
+
+    Split by split, each split's total is shared among the classes in proportion to the scenes
+    each class still has (integer floors, the leftover going to the largest remainders, ties to
+    the lower label); the last split takes what remains. Row sums (per class) and column sums
+    (per split) are therefore exact.
+
+    Parameters
+    ----------
+    class_counts : dict[int, int]
+        Scenes per label.
+    totals : sequence of int
+        Scenes per split; must sum to ``sum(class_counts.values())``.
+
+    Returns
+    -------
+    dict[int, list[int]]
+        Label → scenes per split, in the order of ``totals``.
+    """
+    labels = sorted(class_counts)
+    remaining = {c: int(class_counts[c]) for c in labels}
+    quotas = {c: [0] * len(totals) for c in labels}
+    for split, total in enumerate(totals[:-1]):
+        pool = sum(remaining.values())
+        if pool == 0:
+            break
+        floors = {c: remaining[c] * total // pool for c in labels}
+        remainders = {c: remaining[c] * total % pool for c in labels}
+        leftover = total - sum(floors.values())
+        for c in sorted(labels, key=lambda c: (-remainders[c], c))[:leftover]:
+            floors[c] += 1
+        for c in labels:
+            quotas[c][split] = floors[c]
+            remaining[c] -= floors[c]
+    for c in labels:
+        quotas[c][len(totals) - 1] = remaining[c]
+    return quotas
+
+
+def make_splits(selected, spec) -> dict:
+    """Split the selected scenes into train / val / test, stratified by class.
+
+    Parameters
+    ----------
+    selected : iterable of (str, str, int)
+        ``(sample_id, object_id, label)``, e.g. from :func:`select_scenes`.
+    spec : SplitSpec
+        ``train``, ``val``, ``test`` scene counts; ``group_by`` ``"image"`` or ``"object"``;
+        ``seed``. Scenes beyond ``train + val + test`` are left out of every split (the paper
+        selects 750 scenes and splits 416 / 104 / 130).
+
+    Returns
+    -------
+    dict[str, list[str]]
+        ``{"train": [...], "val": [...], "test": [...]}``, sample ids sorted.
+
+    Notes
+    -----
+    ``group_by: image`` meets every count exactly. ``group_by: object`` keeps every scene of an
+    object in one split: objects of a class, largest first and then in :func:`hash_order`, go to
+    the split furthest below its quota, so the counts are met as closely as whole objects allow.
+    """
+    selected = sorted(tuple(s) for s in selected)
+    requested = [int(spec.train), int(spec.val), int(spec.test)]
+    if sum(requested) > len(selected):
+        raise BuildError(f"splits: train + val + test = {sum(requested)} exceeds the "
+                         f"{len(selected)} scenes selected")
+    if spec.group_by == "object":
+        _check_objects(selected)
+    totals = requested + [len(selected) - sum(requested)]          # the last column: left out
+    by_label = defaultdict(list)
+    for sample_id, object_id, label in selected:
+        by_label[int(label)].append((sample_id, object_id))
+    quotas = split_quotas({c: len(v) for c, v in by_label.items()}, totals)
+    assign = _by_object if spec.group_by == "object" else _by_image
+    splits = {name: [] for name in SPLIT_NAMES}
+    for label, scenes in by_label.items():
+        for index, sample_ids in enumerate(assign(scenes, quotas[label], spec.seed)):
+            if index < len(SPLIT_NAMES):
+                splits[SPLIT_NAMES[index]].extend(sample_ids)
+    return {name: sorted(ids) for name, ids in splits.items()}
+
+
+def _by_image(scenes, quota, seed) -> list:
+    order = hash_order(seed, [sample_id for sample_id, _ in scenes])
+    bounds = [0]
+    for count in quota:
+        bounds.append(bounds[-1] + count)
+    return [order[bounds[i]:bounds[i + 1]] for i in range(len(quota))]
+
+
+def _by_object(scenes, quota, seed) -> list:
+    members = defaultdict(list)
+    for sample_id, object_id in scenes:
+        members[object_id].append(sample_id)
+    rank = {obj: i for i, obj in enumerate(hash_order(seed, members))}
+    objects = sorted(members, key=lambda obj: (-len(members[obj]), rank[obj]))
+    parts = [[] for _ in quota]
+    for obj in objects:
+        deficits = [quota[i] - len(parts[i]) for i in range(len(quota))]
+        target = max(range(len(quota)), key=lambda i: (deficits[i], -i))
+        parts[target].extend(members[obj])
+    return parts
+
+
+def _check_objects(selected) -> None:
+    labels = defaultdict(set)
+    for _, object_id, label in selected:
+        labels[object_id].add(int(label))
+    for object_id, found in sorted(labels.items()):
+        if len(found) > 1:
+            raise BuildError(f"object '{object_id}' has scenes of {len(found)} categories; "
+                             f"splits.group_by: object needs one category per object")

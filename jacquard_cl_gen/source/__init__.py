@@ -1,0 +1,13 @@
+"""Reading a Jacquard release: scanning the tree, decoding one scene, categories."""
+from .categories import (PAPER_CATEGORIES, CategoryAssignment, CategorySpec, ObjectLabels,
+                         normalize_synset, read_object_labels, resolve_categories,
+                         top_categories)
+from .files import SceneData, load_scene, read_depth, read_grasps, read_mask, read_rgb
+from .scan import KINDS, Scene, scan, scene_paths
+
+__all__ = [
+    "KINDS", "Scene", "scan", "scene_paths",
+    "SceneData", "load_scene", "read_grasps", "read_rgb", "read_depth", "read_mask",
+    "ObjectLabels", "CategorySpec", "CategoryAssignment", "PAPER_CATEGORIES",
+    "normalize_synset", "read_object_labels", "resolve_categories", "top_categories",
+]

@@ -1,0 +1,302 @@
+"""Reading the files of one Jacquard scene.
+
+Every check names the file; grasp errors also name the line. Images are
+decoded with OpenCV (``IMREAD_UNCHANGED``), the fastest decoder at hand: a
+1024² PNG takes about 20 ms, and the source decode dominates a build.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from ..errors import SourceError
+from .scan import Scene
+
+#: Field names of a grasps.txt line, in file order.
+GRASP_FIELDS = ("x", "y", "theta", "opening", "jaw")
+
+
+class SceneData(NamedTuple):
+    """The decoded content of one scene.
+
+    Attributes
+    ----------
+    rgb : numpy.ndarray
+        ``(S, S, 3) uint8``, RGB channel order.
+    depth : numpy.ndarray
+        ``(S, S) float32``, metres (perfect or stereo depth, as asked).
+    mask : numpy.ndarray
+        ``(S, S) uint8``, 0 = background, 255 = object.
+    grasps : numpy.ndarray
+        ``(M, 5) float64`` rows ``x, y, theta_deg, opening, jaw`` in pixels of
+        the ``S × S`` image, Jacquard convention.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    mask: np.ndarray
+    grasps: np.ndarray
+
+
+def _fail_line(path, number: int, what: str):
+    raise SourceError(f"{path}:{number}: {what}")
+
+
+def _check_line(path, number: int, fields: list[str], image_size: int) -> None:
+    """Raise the precise error for one line the fast path rejected."""
+    if len(fields) != 5:
+        _fail_line(path, number, f"expected 5 fields 'x;y;theta;opening;jaw', found {len(fields)}")
+    values = []
+    for name, text in zip(GRASP_FIELDS, fields):
+        text = text.strip()
+        try:
+            value = float(text)
+        except ValueError:
+            _fail_line(path, number, f"{name} is not a number: {text!r}")
+        if "_" in text or not text.isascii() or not math.isfinite(value):
+            _fail_line(path, number, f"{name} is not a finite number: {text!r}")
+        values.append(value)
+    _check_values(path, number, np.array([values]), image_size)
+
+
+def _check_values(path, number: int, row: np.ndarray, image_size: int) -> None:
+    x, y, _, opening, jaw = row[0]
+    if opening <= 0:
+        _fail_line(path, number, f"opening must be > 0 pixels, got {opening:g}")
+    if jaw <= 0:
+        _fail_line(path, number, f"jaw must be > 0 pixels, got {jaw:g}")
+    low, high = -image_size, 2 * image_size
+    if not (low <= x <= high and low <= y <= high):
+        _fail_line(path, number, f"centre ({x:g}, {y:g}) is far outside the "
+                                 f"{image_size}x{image_size} image")
+
+
+def read_grasps(path, image_size: int = 1024) -> np.ndarray:
+    """Read a Jacquard ``grasps.txt``.
+
+    Each non-blank line is ``x;y;theta;opening;jaw``. Whitespace around
+    fields and lines, CRLF endings, blank lines and a missing final newline
+    are accepted.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``grasps.txt`` file.
+    image_size : int
+        Side of the image the grasps belong to, in pixels; a centre outside
+        ``[-image_size, 2 * image_size]`` is rejected.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(M, 5) float64`` rows ``x, y, theta_deg, opening, jaw``: centre in
+        pixels (x right, y down), theta in degrees (Jacquard sign, positive =
+        clockwise as displayed), opening along the grasp axis and jaw across
+        it, in pixels. An empty file gives ``(0, 5)``.
+
+    Raises
+    ------
+    SourceError
+        ``"<path>:<line>: <what>"`` for a wrong field count, a non-number,
+        NaN/inf, an opening or jaw <= 0, or a centre far outside the image;
+        ``"<path>: ..."`` when the file cannot be read.
+    """
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise SourceError(f"{path}: cannot read grasps file: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise SourceError(f"{path}:{line}: not a text line (byte {raw[exc.start]:#04x})") from None
+
+    numbers, lines = [], []
+    for number, line in enumerate(text.splitlines(), start=1):
+        line = line.strip()
+        if line:
+            numbers.append(number)
+            lines.append(line)
+    if not lines:
+        return np.zeros((0, 5), dtype=np.float64)
+
+    # Fast path: numpy's C parser over the whole file. Whatever it refuses is
+    # re-checked line by line, to name the first bad line and the reason.
+    try:
+        rows = np.loadtxt(lines, delimiter=";", dtype=np.float64, comments=None, ndmin=2)
+    except ValueError:
+        rows = None
+    if rows is None or rows.shape[1] != 5:
+        for number, line in zip(numbers, lines):
+            _check_line(path, number, line.split(";"), image_size)
+        rows = np.array([[float(t) for t in line.split(";")] for line in lines])
+
+    low, high = -image_size, 2 * image_size
+    finite = np.isfinite(rows).all(axis=1)
+    valid = (finite & (rows[:, 3] > 0) & (rows[:, 4] > 0)
+             & (rows[:, 0] >= low) & (rows[:, 0] <= high)
+             & (rows[:, 1] >= low) & (rows[:, 1] <= high))
+    if not valid.all():
+        i = int(np.flatnonzero(~valid)[0])
+        if not finite[i]:
+            _check_line(path, numbers[i], lines[i].split(";"), image_size)
+        _check_values(path, numbers[i], rows[i:i + 1], image_size)
+    return rows
+
+
+def _decode(path, what: str) -> np.ndarray:
+    """Decode an image file with OpenCV, keeping depth and channels."""
+    try:
+        buffer = np.fromfile(str(path), dtype=np.uint8)
+    except OSError as exc:
+        raise SourceError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    if buffer.size == 0:
+        raise SourceError(f"{path}: {what} file is empty")
+    image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise SourceError(f"{path}: cannot decode {what} (corrupt, truncated or not an image)")
+    return image
+
+
+def _check_size(path, image: np.ndarray, expected_size) -> None:
+    if expected_size is None:
+        return
+    height, width = image.shape[:2]
+    if (height, width) != (expected_size, expected_size):
+        raise SourceError(f"{path}: image is {width}x{height}, "
+                          f"expected {expected_size}x{expected_size}")
+
+
+def _channels(image: np.ndarray) -> int:
+    return 1 if image.ndim == 2 else image.shape[2]
+
+
+def read_rgb(path, expected_size=1024) -> np.ndarray:
+    """Read a scene's ``RGB.png``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        An 8-bit, 3-channel PNG.
+    expected_size : int or None
+        Required side in pixels; ``None`` skips the check.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(S, S, 3) uint8`` in RGB order (OpenCV decodes BGR; converted here).
+    """
+    image = _decode(path, "RGB image")
+    _check_size(path, image, expected_size)
+    if image.dtype != np.uint8:
+        raise SourceError(f"{path}: RGB image is {image.dtype}, expected 8-bit (uint8)")
+    if _channels(image) != 3:
+        raise SourceError(f"{path}: RGB image has {_channels(image)} channel(s), expected 3")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_depth(path, expected_size=1024) -> np.ndarray:
+    """Read a scene's ``perfect_depth.tiff`` or ``stereo_depth.tiff``.
+
+    Compressed and uncompressed float TIFFs are accepted; values are passed
+    through (stereo depth may hold zeros or other invalid values).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A one-channel floating-point TIFF, metres.
+    expected_size : int or None
+        Required side in pixels; ``None`` skips the check.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(S, S) float32``, metres (float64 files are converted).
+    """
+    image = _decode(path, "depth image")
+    _check_size(path, image, expected_size)
+    if _channels(image) != 1:
+        raise SourceError(f"{path}: depth image has {_channels(image)} channels, expected 1")
+    if image.dtype not in (np.float32, np.float64):
+        raise SourceError(f"{path}: depth image is {image.dtype} integers, "
+                          "expected floating-point metres (float32)")
+    return np.ascontiguousarray(image, dtype=np.float32)
+
+
+def read_mask(path, expected_size=1024) -> np.ndarray:
+    """Read a scene's ``mask.png``.
+
+    A 3-channel mask whose channels are equal is accepted (one is kept).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        An 8-bit PNG, object where the value is above 127.
+    expected_size : int or None
+        Required side in pixels; ``None`` skips the check.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(S, S) uint8``, 0 = background, 255 = object.
+    """
+    image = _decode(path, "mask")
+    _check_size(path, image, expected_size)
+    if image.dtype != np.uint8:
+        raise SourceError(f"{path}: mask is {image.dtype}, expected 8-bit (uint8)")
+    channels = _channels(image)
+    if channels == 3:
+        if not ((image[..., 0] == image[..., 1]).all() and (image[..., 0] == image[..., 2]).all()):
+            raise SourceError(f"{path}: mask has 3 channels that differ, expected one channel")
+        image = image[..., 0]
+    elif channels != 1:
+        raise SourceError(f"{path}: mask has {channels} channels, expected 1")
+    mask = np.where(image > 127, np.uint8(255), np.uint8(0))
+    if not mask.any():
+        raise SourceError(f"{path}: mask is empty (no pixel > 127)")
+    return mask
+
+
+def load_scene(scene: Scene, depth: str = "perfect", expected_size=1024) -> SceneData:
+    """Decode one scene: RGB, the chosen depth, mask and grasps.
+
+    Parameters
+    ----------
+    scene : Scene
+        A scene from :func:`~jacquard_cl_gen.source.scan.scan`.
+    depth : {"perfect", "stereo"}
+        Which depth map to read.
+    expected_size : int or None
+        Required image side in pixels (1024 in the release); ``None`` skips
+        the size checks.
+
+    Returns
+    -------
+    SceneData
+        ``rgb (S,S,3) uint8``, ``depth (S,S) float32`` metres,
+        ``mask (S,S) uint8`` 0/255, ``grasps (M,5) float64``.
+
+    Raises
+    ------
+    SourceError
+        A file is missing, unreadable, corrupt, of the wrong size, channel
+        count or type; the mask is empty; a grasp line is invalid.
+    """
+    if depth not in ("perfect", "stereo"):
+        raise ValueError(f"depth must be 'perfect' or 'stereo', not {depth!r}")
+    rgb = read_rgb(scene.rgb, expected_size)
+    if expected_size is None:
+        # Unchecked size: the other images must still match the RGB image.
+        if rgb.shape[0] != rgb.shape[1]:
+            raise SourceError(f"{scene.rgb}: image is {rgb.shape[1]}x{rgb.shape[0]}, "
+                              "expected a square image")
+        expected_size = rgb.shape[0]
+    depth_map = read_depth(scene.perfect_depth if depth == "perfect" else scene.stereo_depth,
+                           expected_size)
+    mask = read_mask(scene.mask, expected_size)
+    grasps = read_grasps(scene.grasps, image_size=rgb.shape[0])
+    return SceneData(rgb=rgb, depth=depth_map, mask=mask, grasps=grasps)

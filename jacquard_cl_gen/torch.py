@@ -1,0 +1,277 @@
+"""PyTorch datasets over a build: network inputs, the four grasp maps, the continual stream.
+
+Only this module imports torch (``import jacquard_cl_gen`` never does). A
+:class:`GraspDataset` is one task's split; items are dicts::
+
+    input        float32 (C, S, S)  depth, R, G, B (see data.network_input); C = 1 with depth_only
+    maps         float32 (4, S, S)  quality, cos 2phi, sin 2phi, width (opening / width_scale)
+    label        int64   ()         class index
+    grasps       float32 (M, 5)     rows x, y, theta_deg, opening, jaw at size S, after augmentation
+    sample_id    str                "<object_id>/<scene>"
+    index        int                position in the split
+
+The HDF5 file is opened on the first item read in each process (h5py
+handles cannot be pickled or shared across a fork), so ``DataLoader(...,
+num_workers=N)`` works. Augmentation (rotation by k quarter turns, zoom) is
+drawn from ``sha256(seed, epoch, task/split/sample_id)``: the same in every
+worker layout; call :meth:`GraspDataset.set_epoch` before each epoch.
+
+Avalanche (not a dependency): every dataset has ``targets`` (class labels) and
+``targets_task_labels`` (the task's position in the stream), the two fields
+Avalanche reads from plain PyTorch datasets (also through ``Subset`` and
+``ConcatDataset``). See ``docs/loading.md``.
+"""
+from __future__ import annotations
+
+import os
+from typing import NamedTuple, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import ConcatDataset, Dataset
+
+from jacquard_cl_gen import data as _data
+
+
+class GraspDataset(Dataset):
+    """One task's split as a map-style PyTorch dataset.
+
+    Parameters
+    ----------
+    path : str or Path
+        Build folder or ``.h5`` file.
+    task : str
+        Task id (``jacquard_cl_gen.data.tasks(path)``).
+    split : {"train", "val", "test"}
+    augment : bool
+        Apply the paper's augmentation (rotation ``k * 90°`` for ``k`` in ``rotations``,
+        zoom ``z`` uniform in ``zoom_range``) to image, depth, mask and rectangles alike.
+    size : int, optional
+        Train at another resolution than the build's (``INTER_AREA`` resize, grasps scaled);
+        :attr:`width_scale` scales with it (``size / 2`` for a build stored with ``S / 2``).
+    seed : int
+        Augmentation seed.
+    rotations : sequence of int
+        Allowed counter-clockwise quarter turns.
+    zoom_range : (float, float)
+        Zoom factors in ``(0, 1]``.
+    depth_only : bool
+        Input is the depth channel alone, ``(1, S, S)``.
+    task_label : int
+        Task label exposed as ``targets_task_labels`` (position of the task in the stream).
+    """
+
+    def __init__(self, path, task: str, split: str, *, augment: bool = False, size: int | None = None,
+                 seed: int = 0, rotations: Sequence[int] = (0, 1, 2, 3),
+                 zoom_range: tuple[float, float] = (0.6, 1.0), depth_only: bool = False,
+                 task_label: int = 0):
+        with _data.load(path, task, split) as split_data:
+            self.path = split_data.path
+            self.labels = split_data.labels.copy()
+            self.sample_ids = list(split_data.sample_ids)
+            self.classes = list(split_data.classes)
+            source_size = split_data.image_size
+            source_width_scale = split_data.width_scale
+        self.task, self.split = task, split
+        self.augment = bool(augment)
+        self.size = int(size) if size is not None else source_size
+        if self.size <= 0:
+            raise ValueError(f"size must be positive, got {size}")
+        self.source_size = source_size
+        self.width_scale = source_width_scale * self.size / source_size
+        self.seed = int(seed)
+        self.rotations = tuple(int(k) for k in rotations)
+        self.zoom_range = (float(zoom_range[0]), float(zoom_range[1]))
+        _data.augmentation(self.seed, 0, "check", self.rotations, self.zoom_range)  # validates
+        self.depth_only = bool(depth_only)
+        self.task_label = int(task_label)
+        self.epoch = 0
+        self._split: _data.Split | None = None
+        self._pid: int | None = None
+
+    # -- Avalanche-style attributes -------------------------------------------------------------
+    @staticmethod
+    def collate_fn(batch):
+        """:func:`collate` (Avalanche picks up a dataset's ``collate_fn`` field)."""
+        return collate(batch)
+
+    @property
+    def targets(self) -> list[int]:
+        """Class label of every sample (Avalanche's ``targets``)."""
+        return [int(v) for v in self.labels]
+
+    @property
+    def targets_task_labels(self) -> list[int]:
+        """Task label of every sample (Avalanche's ``targets_task_labels``)."""
+        return [self.task_label] * len(self)
+
+    # -- lazy file handle -----------------------------------------------------------------------
+    def _reader(self) -> _data.Split:
+        if self._split is None or self._pid != os.getpid():
+            # a handle inherited through fork is not ours to use (or close): open our own
+            self._split = _data.load(self.path, self.task, self.split)
+            self._pid = os.getpid()
+        return self._split
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_split"] = None
+        state["_pid"] = None
+        return state
+
+    def close(self) -> None:
+        """Close this process's file handle (reopened on the next read)."""
+        if self._split is not None and self._pid == os.getpid():
+            self._split.close()
+        self._split = None
+
+    # -- items ----------------------------------------------------------------------------------
+    def set_epoch(self, epoch: int) -> None:
+        """Draw the augmentation of epoch ``epoch`` (call before iterating; workers are
+        re-created with the dataset at each epoch unless ``persistent_workers=True``)."""
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def augmentation(self, index: int) -> tuple[int, float]:
+        """``(k, zoom)`` applied to item ``index`` this epoch (``(0, 1.0)`` without augmentation)."""
+        if not self.augment:
+            return 0, 1.0
+        key = f"{self.task}/{self.split}/{self.sample_ids[index]}"
+        return _data.augmentation(self.seed, self.epoch, key, self.rotations, self.zoom_range)
+
+    def sample(self, index: int) -> _data.Sample:
+        """The numpy sample of item ``index`` after resizing and augmentation."""
+        index = int(index)
+        if index < 0:
+            index += len(self)
+        raw = self._reader()[index]
+        k, zoom = self.augmentation(index)
+        return _data.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
+
+    def __getitem__(self, index: int) -> dict:
+        from jacquard_cl_gen.grasp.maps import draw_maps
+        index = int(index) + (len(self) if int(index) < 0 else 0)
+        sample = self.sample(index)
+        maps = draw_maps(sample.grasps, self.size, self.width_scale)
+        stacked = np.stack([np.asarray(m, dtype=np.float32) for m in maps], axis=0)
+        return {
+            "input": torch.from_numpy(_data.network_input(sample.image, sample.depth, self.depth_only)),
+            "maps": torch.from_numpy(stacked),
+            "label": torch.tensor(sample.label, dtype=torch.int64),
+            "grasps": torch.from_numpy(sample.grasps),
+            "sample_id": sample.sample_id,
+            "index": index,
+        }
+
+    def __repr__(self) -> str:
+        return (f"GraspDataset({str(self.path)!r}, {self.task!r}, {self.split!r}, n={len(self)}, "
+                f"size={self.size}, augment={self.augment})")
+
+
+def collate(batch: Sequence[dict]) -> dict:
+    """Batch items of :class:`GraspDataset`.
+
+    ``input`` ``(B, C, S, S)``, ``maps`` ``(B, 4, S, S)``, ``label`` ``(B,)`` and ``index``
+    ``(B,)`` are stacked; ``grasps`` (different ``M`` per image) and ``sample_id`` stay lists.
+    Other keys (e.g. Avalanche's ``targets_task_labels``) are stacked when tensors or numbers,
+    else kept as lists.
+    """
+    if not batch:
+        raise ValueError("cannot collate an empty batch")
+    out = {}
+    for key in batch[0]:
+        values = [item[key] for item in batch]
+        if key in ("grasps", "sample_id"):
+            out[key] = values
+        elif isinstance(values[0], torch.Tensor) and all(v.shape == values[0].shape for v in values):
+            out[key] = torch.stack(values)
+        elif isinstance(values[0], (int, np.integer)):
+            out[key] = torch.tensor([int(v) for v in values], dtype=torch.int64)
+        else:
+            out[key] = values
+    return out
+
+
+class TaskData(NamedTuple):
+    """One task of a continual stream: its id, its position in the order, and three datasets."""
+
+    task_id: str
+    position: int
+    train: GraspDataset
+    val: GraspDataset
+    test: GraspDataset
+
+
+def _resolve_order(path, order) -> list[str]:
+    task_ids = _data.tasks(path)
+    if isinstance(order, (int, np.integer)):
+        all_orders = _data.orders(path)
+        if not 0 <= int(order) < len(all_orders):
+            raise _data.LoadError(f"{_data.build_file(path)}: order {order} does not exist; "
+                                  f"valid orders: 0..{len(all_orders) - 1}")
+        return list(all_orders[int(order)])
+    order = [str(t) for t in order]
+    unknown = [t for t in order if t not in task_ids]
+    if unknown:
+        raise _data.LoadError(f"{_data.build_file(path)}: unknown task {unknown[0]!r} in order; "
+                              f"valid tasks: {', '.join(task_ids)}")
+    if len(set(order)) != len(order):
+        raise _data.LoadError(f"{_data.build_file(path)}: order repeats a task: {order}")
+    return order
+
+
+def continual_stream(path, order=0, *, augment: bool = True, **dataset_kwargs) -> list[TaskData]:
+    """The tasks of a build in a training order, each with train / val / test datasets.
+
+    Parameters
+    ----------
+    path : str or Path
+        Build folder or ``.h5`` file.
+    order : int or sequence of str
+        Index into the build's orders (``jacquard_cl_gen.data.orders``) or explicit task ids.
+    augment : bool
+        Augment the training sets (the paper does); validation and test sets never are.
+    **dataset_kwargs
+        Passed to every :class:`GraspDataset` (``size``, ``seed``, ``zoom_range``, ...).
+
+    Returns
+    -------
+    list of TaskData
+        In training order; ``targets_task_labels`` of each dataset is its position.
+    """
+    dataset_kwargs.pop("task_label", None)
+    stream = []
+    for position, task_id in enumerate(_resolve_order(path, order)):
+        def make(split, aug, _task=task_id, _pos=position):
+            return GraspDataset(path, _task, split, augment=aug, task_label=_pos, **dataset_kwargs)
+        stream.append(TaskData(task_id, position, make("train", augment), make("val", False),
+                               make("test", False)))
+    return stream
+
+
+class JointDataset(ConcatDataset):
+    """Every task's split in one dataset (offline / joint training), recipe order."""
+
+    datasets: list[GraspDataset]
+    collate_fn = staticmethod(collate)
+
+    @property
+    def targets(self) -> list[int]:
+        return [t for d in self.datasets for t in d.targets]
+
+    @property
+    def targets_task_labels(self) -> list[int]:
+        return [t for d in self.datasets for t in d.targets_task_labels]
+
+    def set_epoch(self, epoch: int) -> None:
+        for dataset in self.datasets:
+            dataset.set_epoch(epoch)
+
+
+def joint_dataset(path, split: str, **dataset_kwargs) -> JointDataset:
+    """All tasks' ``split`` concatenated; each part's task label is its recipe position."""
+    dataset_kwargs.pop("task_label", None)
+    return JointDataset([GraspDataset(path, task_id, split, task_label=position, **dataset_kwargs)
+                         for position, task_id in enumerate(_data.tasks(path))])

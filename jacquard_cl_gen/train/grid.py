@@ -1,0 +1,47 @@
+"""λ grid search for Online EWC (``ewc_lambda``) and SI (``si_c``).
+
+Each value is trained on a short schedule (``grid_epochs`` epochs per task,
+everything else as the final run), scored by the mean 1-GA of the final model
+over every task's **validation** set, and the best value (first on ties) is
+used for the full run. The short runs are written under ``<out>/grid/`` and
+the grid is recorded in the final result under ``"grid"``.
+"""
+import dataclasses
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .config import TrainConfig, TrainError
+from .loop import train_run
+
+GRID_PARAMETER = {"ewc": "ewc_lambda", "si": "si_c"}
+
+
+def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
+                grid_epochs: int = 2, device: str = "auto", workers: int = 0) -> dict:
+    """Pick ``config``'s regularisation strength from ``values`` by validation; run it fully.
+
+    Returns
+    -------
+    dict
+        The final run's result (with ``grid`` = values, scores, parameter, chosen value).
+    """
+    if config.method not in GRID_PARAMETER:
+        raise TrainError(f"--grid applies to {' and '.join(GRID_PARAMETER)}, "
+                         f"not to method {config.method}")
+    parameter = GRID_PARAMETER[config.method]
+    scores = []
+    for value in values:
+        short = dataclasses.replace(config, **{parameter: float(value)},
+                                    epochs=min(config.epochs, grid_epochs))
+        result = train_run(build, short, Path(out_dir) / "grid", device=device, workers=workers,
+                           name=f"{config.run_name()}-{parameter}-{value:g}")
+        scores.append(float(np.mean(result["final_validation"]["one_grasp"])))
+    chosen = float(values[int(np.argmax(scores))])
+    final = dataclasses.replace(config, **{parameter: chosen})
+    grid = {"parameter": parameter, "values": [float(v) for v in values], "scores": scores,
+            "chosen": chosen, "grid_epochs": min(config.epochs, grid_epochs),
+            "criterion": "mean final validation 1-GA over all tasks"}
+    return train_run(build, final, out_dir, device=device, workers=workers,
+                     extra={"grid": grid})

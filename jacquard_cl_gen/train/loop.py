@@ -1,0 +1,230 @@
+"""The one training loop: tasks in order, method hooks, best-val selection, tests.
+
+:func:`train_run` is what ``jcl-gen train`` calls. Per task (position i):
+
+1. ``before_task``; a fresh Adam (lr ``config.lr``), lr × ``lr_decay`` per epoch;
+2. ``epochs`` epochs over the task's (augmented) training set, each step
+   ``batch_loss`` → backward → ``after_backward`` → step → ``after_step``;
+3. after each epoch, 1-GA on the current task's validation set; the weights of
+   the best epoch (first best on ties) are restored;
+4. ``after_task``; test on every task of the order → row i of the 1-GA,
+   10-GA and Ac matrices; checkpoint.
+"""
+import copy
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from .. import __version__
+from ..progress import echo, progress
+from .checkpoint import checkpoint_path, load_checkpoint, save_checkpoint
+from .config import TrainConfig, TrainError, derive_seed
+from .evaluate import decode_config_for, evaluate
+from .loss import grasp_loss
+from .methods import make_method
+from .methods.base import TaskContext, to_device
+from .model import GraspNet
+from .results import FORMAT, FORMAT_VERSION, METRIC_NAMES, summarize_matrices, write_json
+from .source import BuildSource
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    """``auto`` → CUDA when available, else CPU; a one-line error for an unavailable CUDA."""
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise TrainError(f"--device {device}: CUDA is not available in this torch install")
+    if device not in ("cpu",) and not device.startswith("cuda"):
+        raise TrainError(f"--device {device}: expected auto, cpu or cuda[:N]")
+    return torch.device(device)
+
+
+def _deterministic(device: torch.device) -> None:
+    if device.type == "cuda":
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        torch.backends.cudnn.benchmark = False
+    torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+def _loader(dataset, collate, config: TrainConfig, order, workers: int):
+    return DataLoader(dataset, batch_size=config.batch_size, sampler=list(order),
+                      collate_fn=collate, num_workers=workers, drop_last=False,
+                      persistent_workers=False)
+
+
+def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
+             workers: int, label: str):
+    """Train one task; restore its best-validation weights. Returns (best val scores, epoch log)."""
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    best, best_state, log = None, None, []
+    train = ctx.train
+    for epoch in range(config.epochs):
+        lr = config.lr * config.lr_decay ** epoch
+        for group in optimiser.param_groups:
+            group["lr"] = lr
+        if hasattr(train, "set_epoch"):
+            train.set_epoch(epoch)
+        order = np.random.default_rng(
+            derive_seed(config.seed, "shuffle", ctx.task_id, epoch)).permutation(len(train))
+        model.train()
+        started, losses = time.perf_counter(), []
+        batches = progress(_loader(train, collate, config, order, workers),
+                           desc=f"{label} epoch {epoch + 1}/{config.epochs}", unit="batch",
+                           leave=False)
+        for batch in batches:
+            batch = to_device(batch, ctx.device)
+            ctx.extra = {}
+            outputs = model(batch["input"])
+            loss = grasp_loss(outputs, batch["maps"], batch["label"], config.class_weight)
+            total = method.batch_loss(ctx, batch, outputs, loss)
+            optimiser.zero_grad(set_to_none=True)
+            total.backward()
+            method.after_backward(ctx)
+            optimiser.step()
+            method.after_step(ctx)
+            ctx.step += 1
+            losses.append(float(total.detach()))
+        if ctx.device.type == "cuda":
+            torch.cuda.synchronize(ctx.device)
+        seconds = time.perf_counter() - started
+        scores = evaluate(model, val, collate, ctx.device)
+        entry = {"epoch": epoch, "lr": lr, "loss": float(np.mean(losses)) if losses else None,
+                 "seconds": seconds, "images_per_second": len(train) / max(seconds, 1e-9),
+                 "val": scores}
+        log.append(entry)
+        echo(f"{label} epoch {epoch + 1}/{config.epochs}: loss {entry['loss']:.4f}, "
+             f"val 1-GA {100 * scores['one_grasp']:.1f}%, {seconds:.2f} s/epoch, "
+             f"{entry['images_per_second']:.1f} images/s")
+        if best is None or scores["one_grasp"] > best["one_grasp"]:
+            best = scores
+            best_state = copy.deepcopy(model.state_dict())
+    model.load_state_dict(best_state)
+    return best, log
+
+
+def _stages(source: BuildSource, joint: bool):
+    """(stage id, train dataset, val dataset) per training stage; one joint stage for offline."""
+    if not joint:
+        return [(t, source.dataset(t, "train"), source.dataset(t, "val")) for t in source.task_ids]
+    from ..torch import JointDataset
+    return [("joint", JointDataset([source.dataset(t, "train") for t in source.task_ids]),
+             JointDataset([source.dataset(t, "val") for t in source.task_ids]))]
+
+
+def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", workers: int = 0,
+              name: Optional[str] = None, on_task_end: Optional[Callable[[int], None]] = None,
+              extra: Optional[dict] = None) -> dict:
+    """Train one method on one task order of a build; write ``<out_dir>/<name>.json``.
+
+    Parameters
+    ----------
+    build : str or Path
+        Build folder or ``.h5``.
+    config : TrainConfig
+    out_dir : str or Path
+        Results folder; the checkpoint ``.<name>.ckpt`` lives there until the run ends.
+    device : {"auto", "cpu", "cuda", "cuda:N"}
+    workers : int
+        DataLoader worker processes for training batches.
+    name : str, optional
+        File stem; default ``config.run_name()``.
+    on_task_end : callable(position), optional
+        Called after each task's checkpoint is written (tests use it to interrupt a run).
+    extra : dict, optional
+        Merged into the result JSON (e.g. the λ grid that chose the config).
+
+    Returns
+    -------
+    dict
+        The result, as written.
+    """
+    from ..torch import collate
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    name = name or config.run_name()
+    dev = resolve_device(device)
+    _deterministic(dev)
+    source = BuildSource(build, config)
+    method = make_method(config)
+    stages = _stages(source, method.joint)
+    tests = [source.dataset(t, "test") for t in source.task_ids]
+    train_of = {stage: train for stage, train, _ in stages}
+
+    torch.manual_seed(derive_seed(config.seed, "init"))
+    model = GraspNet(n_classes=source.n_classes, dropout=config.dropout).to(dev)
+    identity = {"config": config.to_dict(), "tasks": source.task_ids,
+                "recipe_sha256": source.info["recipe_sha256"], "build": source.info["build"]}
+    ckpt = checkpoint_path(out_dir, name)
+    partial = {"rows": {m: [] for m in METRIC_NAMES}, "validation": {m: [] for m in METRIC_NAMES},
+               "epochs": [], "task_seconds": []}
+    start = 0
+    state = load_checkpoint(ckpt, identity)
+    if state is not None:
+        model.load_state_dict(state["model"])
+        method.load_state_dict(state["method"])
+        partial, start = state["partial"], state["done"]
+        echo(f"resuming {name} after task {start}/{len(stages)} from {ckpt}")
+
+    run_started = time.perf_counter()
+    for position in range(start, len(stages)):
+        stage, train, val = stages[position]
+        task_started = time.perf_counter()
+        torch.manual_seed(derive_seed(config.seed, "task", position))
+        ctx = TaskContext(model=model, config=config, device=dev, position=position,
+                          task_id=stage, train=train,
+                          rng=np.random.default_rng(derive_seed(config.seed, "memory", stage)),
+                          dataset_of=train_of.__getitem__, collate=collate)
+        method.before_task(ctx)
+        label = f"[{config.method}] task {position + 1}/{len(stages)} ({stage})"
+        best, log = fit_task(model, method, ctx, val, collate, config, workers, label)
+        method.after_task(ctx)
+        row = [evaluate(model, test, collate, dev) for test in progress(
+            tests, desc=f"{label} test", unit="task", leave=False)]
+        for metric in METRIC_NAMES:
+            partial["rows"][metric].append([r[metric] for r in row])
+            partial["validation"][metric].append(best[metric])
+        partial["epochs"].append(log)
+        partial["task_seconds"].append(time.perf_counter() - task_started)
+        save_checkpoint(ckpt, identity=identity, done=position + 1,
+                        model_state=model.state_dict(), method_state=method.state_dict(),
+                        partial=partial)
+        if on_task_end is not None:
+            on_task_end(position)
+
+    final_val = [evaluate(model, source.dataset(t, "val"), collate, dev) for t in source.task_ids]
+    result = {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "name": name,
+        "method": config.method, "order": config.order, "quick": config.quick,
+        "config": config.to_dict(), "decode": _decode_dict(tests[0]),
+        "build": {k: v for k, v in source.info.items() if k != "orders"},
+        "size": source.size, "tasks": source.task_ids,
+        "matrices": partial["rows"], "metrics": summarize_matrices(partial["rows"]),
+        "validation": partial["validation"],
+        "final_validation": {m: [v[m] for v in final_val] for m in METRIC_NAMES},
+        "epochs": partial["epochs"], "task_seconds": partial["task_seconds"],
+        "total_seconds": float(sum(partial["task_seconds"])),
+        "session_seconds": time.perf_counter() - run_started,
+        "device": _device_name(dev), "torch_version": torch.__version__,
+        "tool_version": __version__, "python": platform.python_version(),
+    }
+    result.update(extra or {})
+    write_json(out_dir / f"{name}.json", result)
+    ckpt.unlink(missing_ok=True)
+    return result
+
+
+def _decode_dict(dataset) -> dict:
+    config = decode_config_for(dataset)
+    return config.to_dict() if hasattr(config, "to_dict") else dict(vars(config))
+
+
+def _device_name(dev: torch.device) -> str:
+    if dev.type == "cuda":
+        return f"cuda: {torch.cuda.get_device_name(dev)}"
+    return f"cpu: {platform.processor() or platform.machine()}, {torch.get_num_threads()} threads"

@@ -1,0 +1,58 @@
+"""Training loss and the distillation terms shared by LwF and PodNet.
+
+All losses are means over pixels (maps) or samples (logits): scalar tensors.
+"""
+import torch
+import torch.nn.functional as F
+
+
+def grasp_loss(outputs: dict, maps: torch.Tensor, labels: torch.Tensor,
+               class_weight: float = 1.0) -> torch.Tensor:
+    """Sum of the four per-map smooth-L1 losses + ``class_weight`` × cross-entropy.
+
+    Parameters
+    ----------
+    outputs : dict
+        The network's output: ``maps`` (B, 4, S, S), ``logits`` (B, C).
+    maps : (B, 4, S, S) float32
+        Targets: quality, cos 2φ, sin 2φ, width / W.
+    labels : (B,) int64
+    class_weight : float
+    """
+    per_map = F.smooth_l1_loss(outputs["maps"], maps, reduction="none").mean(dim=(0, 2, 3))
+    return per_map.sum() + class_weight * F.cross_entropy(outputs["logits"], labels)
+
+
+def distill_outputs(new: dict, old: dict, temperature: float = 2.0,
+                    class_weight: float = 1.0) -> torch.Tensor:
+    """LwF distillation: smooth-L1 of the maps to the old maps + KL of tempered logits.
+
+    ``old`` is treated as a constant target. The KL term is multiplied by T²
+    (Hinton et al.) so that its gradient scale does not depend on T.
+    """
+    maps = F.smooth_l1_loss(new["maps"], old["maps"].detach(), reduction="none")
+    maps = maps.mean(dim=(0, 2, 3)).sum()
+    t = temperature
+    kl = F.kl_div(F.log_softmax(new["logits"] / t, dim=1),
+                  F.log_softmax(old["logits"].detach() / t, dim=1),
+                  reduction="batchmean", log_target=True) * t * t
+    return maps + class_weight * kl
+
+
+def _pod_embed(feature: torch.Tensor) -> torch.Tensor:
+    """Width- and height-pooled sums of squares, concatenated and L2-normalised: (B, C·(H+W))."""
+    squared = feature.pow(2)
+    pooled = torch.cat([squared.sum(dim=3).flatten(1), squared.sum(dim=2).flatten(1)], dim=1)
+    return F.normalize(pooled, dim=1)
+
+
+def pod_spatial(new_features, old_features) -> torch.Tensor:
+    """POD-spatial: mean over layers of the batch-mean L2 distance of pooled embeddings."""
+    distances = [(_pod_embed(n) - _pod_embed(o.detach())).norm(dim=1).mean()
+                 for n, o in zip(new_features, old_features)]
+    return torch.stack(distances).mean()
+
+
+def pod_flat(new_embedding: torch.Tensor, old_embedding: torch.Tensor) -> torch.Tensor:
+    """POD-flat: batch mean of 1 − cosine similarity of the pooled (B, 128) embeddings."""
+    return (1 - F.cosine_similarity(new_embedding, old_embedding.detach(), dim=1)).mean()

@@ -1,0 +1,125 @@
+"""The plugin interface: named hooks around the one training loop.
+
+The loop (``train/loop.py``) calls, for each task::
+
+    before_task(ctx)
+    for each step:  loss = batch_loss(ctx, batch, outputs, loss)   # add a term
+                    loss.backward(); after_backward(ctx)           # gradient surgery
+                    optimiser.step(); after_step(ctx)
+    (best-validation checkpoint restored)
+    after_task(ctx)
+
+A method keeps whatever it needs between tasks and returns it from
+``state_dict`` so that a run resumes exactly. Anything derivable from the
+model at the start of a task (LwF's frozen previous model) is rebuilt in
+``before_task`` instead of being stored.
+"""
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+import torch
+
+from ..buffer import ReplayBuffer
+from ..config import TrainConfig
+
+
+@dataclass
+class TaskContext:
+    """What a hook may look at. ``position`` is 0-based; ``seen`` = position + 1 (the paper's t)."""
+
+    model: torch.nn.Module
+    config: TrainConfig
+    device: torch.device
+    position: int
+    task_id: str
+    train: object
+    rng: np.random.Generator
+    dataset_of: object  # task id -> that task's training dataset
+    collate: object
+    step: int = 0
+    extra: Dict[str, float] = field(default_factory=dict)
+
+    @property
+    def seen(self) -> int:
+        return self.position + 1
+
+
+def to_device(batch: dict, device: torch.device) -> dict:
+    """Move the stacked tensors of a collated batch to ``device``."""
+    return {k: (v.to(device, non_blocking=True) if torch.is_tensor(v) else v)
+            for k, v in batch.items()}
+
+
+def trainable(model: torch.nn.Module) -> List[torch.nn.Parameter]:
+    return [p for p in model.parameters() if p.requires_grad]
+
+
+def snapshot(model: torch.nn.Module) -> Dict[str, torch.Tensor]:
+    """Detached copies of the trainable parameters, by name."""
+    return {n: p.detach().clone() for n, p in model.named_parameters() if p.requires_grad}
+
+
+def quadratic_penalty(model: torch.nn.Module, importance: Dict[str, torch.Tensor],
+                      anchor: Dict[str, torch.Tensor]) -> torch.Tensor:
+    """Σ importance · (θ − θ*)² over the parameters named in ``importance`` (EWC, SI)."""
+    total = None
+    for name, p in model.named_parameters():
+        if name in importance:
+            term = (importance[name] * (p - anchor[name]).pow(2)).sum()
+            total = term if total is None else total + term
+    if total is None:
+        return torch.zeros((), device=next(model.parameters()).device)
+    return total
+
+
+class Method:
+    """Fine-tuning: every hook does nothing. Subclasses override the hooks they need."""
+
+    name = "finetune"
+    joint = False        # offline: one joint "task" made of all tasks
+    uses_buffer = False
+
+    def __init__(self, config: TrainConfig):
+        self.config = config
+        self.buffer: Optional[ReplayBuffer] = (
+            ReplayBuffer(config.buffer_per_task, config.seed) if self.uses_buffer else None)
+
+    # hooks --------------------------------------------------------------
+    def before_task(self, ctx: TaskContext) -> None:
+        pass
+
+    def batch_loss(self, ctx: TaskContext, batch: dict, outputs: dict,
+                   loss: torch.Tensor) -> torch.Tensor:
+        return loss
+
+    def after_backward(self, ctx: TaskContext) -> None:
+        pass
+
+    def after_step(self, ctx: TaskContext) -> None:
+        pass
+
+    def after_task(self, ctx: TaskContext) -> None:
+        if self.buffer is not None:
+            self.buffer.add_task(ctx.task_id, len(ctx.train))
+
+    # helpers -------------------------------------------------------------
+    def memory_batch(self, ctx: TaskContext) -> Optional[dict]:
+        """A collated mini-batch from the buffer on ``ctx.device``, or None when it is empty."""
+        if self.buffer is None or len(self.buffer) == 0:
+            return None
+        items = self.buffer.sample(ctx.rng, self.config.batch_size, ctx.dataset_of)
+        return to_device(ctx.collate(items), ctx.device)
+
+    # state ---------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {"buffer": self.buffer.state_dict() if self.buffer is not None else None}
+
+    def load_state_dict(self, state: dict) -> None:
+        if self.buffer is not None and state.get("buffer") is not None:
+            self.buffer.load_state_dict(state["buffer"])
+
+
+def mix(seen: int, current: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
+    """The paper's weighting (van de Ven & Tolias): (1/t)·current + (1 − 1/t)·other."""
+    return current / seen + (1.0 - 1.0 / seen) * other

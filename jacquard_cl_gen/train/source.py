@@ -1,0 +1,93 @@
+"""Where the trainer gets its data: the build's tasks as torch datasets.
+
+A :class:`BuildSource` hands out one dataset per (task, split), applying the
+config's size, augmentation (train only) and seeded subsets. Everything the
+loop needs to rebuild a dataset after a resume is (task id, split).
+"""
+import json
+from typing import List, Optional
+
+import numpy as np
+from torch.utils.data import Dataset
+
+from .config import TrainConfig, TrainError, derive_seed
+
+
+class SubsetDataset(Dataset):
+    """A fixed subset of a dataset that forwards ``set_epoch`` and ``targets``."""
+
+    def __init__(self, dataset, indices):
+        self.dataset = dataset
+        self.indices = [int(i) for i in indices]
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, n):
+        return self.dataset[self.indices[n]]
+
+    def set_epoch(self, epoch: int) -> None:
+        if hasattr(self.dataset, "set_epoch"):
+            self.dataset.set_epoch(epoch)
+
+    @property
+    def targets(self):
+        return [self.dataset.targets[i] for i in self.indices]
+
+
+def subset_indices(n: int, limit: Optional[int], *seed_parts) -> np.ndarray:
+    """Sorted seeded random choice of ``min(n, limit)`` of ``range(n)``; all when limit is None."""
+    if limit is None or limit >= n:
+        return np.arange(n)
+    rng = np.random.default_rng(derive_seed(*seed_parts))
+    return np.sort(rng.choice(n, size=limit, replace=False))
+
+
+class BuildSource:
+    """Datasets of one build for one training config.
+
+    Parameters
+    ----------
+    path : str or Path
+        The build folder (or its ``.h5``).
+    config : TrainConfig
+    """
+
+    def __init__(self, path, config: TrainConfig):
+        from .. import data
+        self.path = path
+        self.config = config
+        all_orders = data.orders(path)
+        if not 0 <= config.order < len(all_orders):
+            raise TrainError(f"--order {config.order}: the build {path} has "
+                             f"{len(all_orders)} task orders (0..{len(all_orders) - 1})")
+        order = list(all_orders[config.order])
+        self.task_ids: List[str] = order[:config.tasks] if config.tasks else order
+        self.classes = list(data.classes(path))
+        with data.open_build(path) as handle:
+            attrs = handle.attrs
+            self.image_size = int(attrs["image_size"])
+            self.info = {
+                "build": str(attrs.get("name", "")),
+                "build_version": str(attrs.get("version", "")),
+                "recipe_sha256": str(attrs.get("recipe_sha256", "")),
+                "image_size": self.image_size,
+                "width_scale": float(attrs["width_scale"]) if "width_scale" in attrs else None,
+                "classes": self.classes,
+                "orders": json.loads(attrs["orders"]) if "orders" in attrs else all_orders,
+            }
+        self.size = config.size or self.image_size
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.classes)
+
+    def dataset(self, task_id: str, split: str):
+        """The dataset of one task's split (train augmented when the config says so)."""
+        from ..torch import GraspDataset
+        augment = self.config.augment and split == "train"
+        full = GraspDataset(self.path, task_id, split, augment=augment, size=self.size,
+                            seed=derive_seed(self.config.seed, "augment", task_id))
+        limit = self.config.max_train if split == "train" else self.config.max_eval
+        indices = subset_indices(len(full), limit, self.config.seed, "subset", task_id, split)
+        return full if len(indices) == len(full) else SubsetDataset(full, indices)

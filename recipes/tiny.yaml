@@ -1,0 +1,78 @@
+# Jacquard-CL, tiny: the ten tasks of default.yaml at 64 px on a handful of scenes, for tests.
+# Made for the tiny synthetic sample (jcl-gen sample DIR --scale tiny: 2 objects x 5 scenes per category).
+# Every key is described in docs/recipes.md.
+name: jacquard-cl-tiny
+version: 1.0.0
+
+source:
+  root: null          # the Jacquard release: --jacquard-root or $JACQUARD_ROOT
+  metadata: null      # ShapeNetSem metadata.csv: --metadata or $SHAPENET_METADATA
+  depth: perfect      # perfect_depth.tiff (the paper) or stereo_depth.tiff
+
+# The paper's five categories, in label order (label 0 = airplane). An object belongs to a
+# category when its ShapeNet synset or one of its category labels matches.
+categories:
+  - {name: airplane,  synsets: ["02691156"],             labels: [Airplane]}
+  - {name: desk lamp, synsets: ["03636649", "04380533"], labels: [DeskLamp]}
+  - {name: bowl,      synsets: ["02880940"],             labels: [Bowl]}
+  - {name: soda can,  synsets: ["04255586"],             labels: [SodaCan]}
+  - {name: pencil,    synsets: ["03908204"],             labels: [Pencil]}
+
+# 8 of the 10 scenes of each category (40 in all).
+select: {per_category: 8, seed: 0}
+
+# All 40 selected scenes are split: 24 / 8 / 8 (every category in every split).
+splits: {train: 24, val: 8, test: 8, group_by: image, seed: 0}
+
+image_size: 64        # small and fast; the operations' parameters are those of default.yaml
+
+# Ten tasks, as Figure 3: the same scenes, the same grasps, a new look. Depth is untouched.
+tasks:
+  - id: T0
+    description: wooden planks background (complex)
+    seed: 0
+    background: {family: wood, rings: 8, turbulence: 0.6, grain: 0.25, planks: 3}
+  - id: T1
+    description: dim warm light
+    seed: 1
+    light: {gain: 0.6, gamma: 1.25, temperature: 3200}
+  - id: T2
+    description: ceramic tiles background
+    seed: 2
+    background: {family: tiles, count: 5, color: [176, 98, 70], grout: [222, 218, 208], grout_width: 0.08, tint: 0.12}
+  - id: T3
+    description: marble background
+    seed: 3
+    background: {family: marble, scale: 1.2, turbulence: 1.0, sharpness: 12}
+  - id: T4
+    description: fractal noise background
+    seed: 4
+    background: {family: noise, cells: 3, octaves: 5, persistence: 0.55}
+  - id: T5
+    description: original Jacquard rendering
+    seed: 5
+  - id: T6
+    description: woven fabric background
+    seed: 6
+    background: {family: fabric, weave: twill, threads: 40, warp: [52, 72, 128], weft: [176, 178, 170]}
+  - id: T7
+    description: strong cool directional light from the top left, soft cast shadow
+    seed: 7
+    light:
+      gain: 1.25
+      temperature: 9500
+      gradient: {direction_deg: 135, strength: 0.45}
+      shadow: {offset: [7, 7], blur: 5, opacity: 0.55}
+  - id: T8
+    description: dark plain background with vignetting (plain)
+    seed: 8
+    background: {family: plain, color: [46, 44, 54], vignette: 0.45}
+  - id: T9
+    description: Gaussian blur of the input
+    seed: 9
+    blur: {sigma: 2.0, depth: false}
+
+# Two orders: the identity and one seeded permutation.
+orders:
+  - [T0, T1, T2, T3, T4, T5, T6, T7, T8, T9]
+  - {seed: 1}

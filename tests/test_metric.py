@@ -1,0 +1,144 @@
+"""The exact rectangle metric against an independent oracle (shapely), and the accuracies."""
+import numpy as np
+import pytest
+
+shapely = pytest.importorskip("shapely")
+
+from jacquard_cl_gen.grasp import (class_accuracy, draw_maps, grasp_iou, grasp_success,  # noqa: E402
+                                   one_grasp_accuracy, ten_grasp_accuracy)
+from jacquard_cl_gen.grasp.metric import angle_difference_deg, score_maps  # noqa: E402
+from jacquard_cl_gen.grasp.polygon import intersection_area  # noqa: E402
+from jacquard_cl_gen.grasp.rectangles import corners  # noqa: E402
+
+
+def shapely_iou(a, b):
+    """IoU of every pair by shapely: (K, M)."""
+    pa, pb = shapely.polygons(corners(a)), shapely.polygons(corners(b))
+    inter = shapely.area(shapely.intersection(pa[:, None], pb[None, :]))
+    union = shapely.area(pa)[:, None] + shapely.area(pb)[None, :] - inter
+    return inter / union
+
+
+def random_rows(rng, n, centre=(0, 60), size=(1, 40)):
+    return np.column_stack([rng.uniform(*centre, n), rng.uniform(*centre, n), rng.uniform(-180, 180, n),
+                            rng.uniform(*size, n), rng.uniform(*size, n)])
+
+
+def test_iou_matches_shapely_on_thousands_of_random_pairs():
+    rng = np.random.default_rng(0)
+    pred, gt = random_rows(rng, 60), random_rows(rng, 80)   # 4800 pairs
+    iou, reference = grasp_iou(pred, gt), shapely_iou(pred, gt)
+    assert iou.shape == (60, 80) and iou.dtype == np.float64
+    assert 0.2 < np.mean(reference > 0) < 0.9   # plenty of overlapping and disjoint pairs
+    np.testing.assert_allclose(iou, reference, rtol=0, atol=1e-9)
+
+
+def test_iou_matches_shapely_for_near_identical_and_nested_pairs():
+    rng = np.random.default_rng(1)
+    gt = random_rows(rng, 300)
+    shifted = gt + rng.normal(0, [1.0, 1.0, 5.0, 2.0, 2.0], gt.shape)
+    shifted[:, 3:] = np.abs(shifted[:, 3:]) + 0.1
+    got = np.array([grasp_iou(a, b)[0, 0] for a, b in zip(shifted, gt)])
+    pa, pb = shapely.polygons(corners(shifted)), shapely.polygons(corners(gt))
+    inter = shapely.area(shapely.intersection(pa, pb))
+    np.testing.assert_allclose(got, inter / (shapely.area(pa) + shapely.area(pb) - inter), atol=1e-9)
+    assert got.min() > 0
+
+
+@pytest.mark.parametrize("pred, gt, expected", [
+    ([10, 10, 17, 20, 8], [10, 10, 17, 20, 8], 1.0),                      # identical
+    ([10, 10, 17, 20, 8], [10, 10, 197, 20, 8], 1.0),                     # half turn: same rectangle
+    ([10, 10, 0, 20, 8], [100, 100, 0, 20, 8], 0.0),                      # disjoint
+    ([10, 10, 30, 4, 2], [10, 10, 30, 40, 20], 8 / 800),                  # one inside the other
+    ([0, 0, 0, 20, 4], [0, 0, 90, 20, 4], 16 / (80 + 80 - 16)),           # crossed at 90°
+    ([0, 0, 0, 2, 2], [2, 0, 0, 2, 2], 0.0),                              # touching edges
+    ([0, 0, 0, 4, 2], [2, 0, 0, 4, 2], 4 / 12),                           # collinear edges, half overlap
+    ([0, 0, 0, 4, 2], [0, 1, 0, 4, 4], 8 / 16),                           # collinear edge, nested
+    ([500.0, 300.0, 12.0, 1e-3, 2e-3], [500.0, 300.0, 12.0, 1e-3, 2e-3], 1.0),   # tiny, far from origin
+    ([0, 0, 45, 1e5, 1e5], [0, 0, 45, 1e5, 5e4], 0.5),                    # huge
+])
+def test_iou_degenerate_cases(pred, gt, expected):
+    iou = grasp_iou(pred, gt)[0, 0]
+    assert iou == pytest.approx(expected, abs=1e-9)
+    assert iou == pytest.approx(shapely_iou(np.array([pred], float), np.array([gt], float))[0, 0], abs=1e-9)
+
+
+def test_zero_area_rectangles_and_empty_inputs():
+    assert grasp_iou([0, 0, 0, 0, 5], [0, 0, 0, 4, 5])[0, 0] == 0.0
+    assert grasp_iou(np.zeros((0, 5)), [[0, 0, 0, 4, 5]]).shape == (0, 1)
+    assert grasp_iou([[0, 0, 0, 4, 5]], np.zeros((0, 5))).shape == (1, 0)
+    assert grasp_success([[0, 0, 0, 4, 5]], np.zeros((0, 5))).tolist() == [False]
+
+
+def test_intersection_area_of_general_convex_polygons():
+    square = np.array([[[0, 0], [2, 0], [2, 2], [0, 2]]], float)
+    diamond = np.array([[[1, -1], [3, 1], [1, 3], [-1, 1]]], float)   # clockwise winding
+    area = intersection_area(square, diamond)[0]
+    assert area == pytest.approx(shapely.Polygon(square[0]).intersection(shapely.Polygon(diamond[0])).area)
+
+
+@pytest.mark.parametrize("theta_pred, theta_gt, diff", [
+    (89.0, -89.0, 2.0), (-90.0, 90.0, 0.0), (10.0, 190.0, 0.0), (0.0, 30.0, 30.0),
+    (170.0, -170.0, 20.0), (45.0, -45.0, 90.0), (-60.0, 50.0, 70.0),
+])
+def test_angle_difference_is_modulo_180(theta_pred, theta_gt, diff):
+    got = angle_difference_deg([[0, 0, theta_pred, 1, 1]], [[0, 0, theta_gt, 1, 1]])[0, 0]
+    assert got == pytest.approx(diff, abs=1e-9)
+
+
+def test_success_needs_angle_within_30_inclusive():
+    gt = [[50, 50, 0, 40, 20]]
+    assert grasp_success([[50, 50, 30, 40, 20]], gt)[0]          # exactly 30° passes (IoU is large)
+    assert not grasp_success([[50, 50, 30.5, 40, 20]], gt)[0]
+    assert grasp_success([[50, 50, 179, 40, 20]], gt)[0]         # 1° modulo 180°
+    assert grasp_success([[50, 50, -89, 40, 20]], [[50, 50, 89, 40, 20]])[0]   # ±90° wrap
+
+
+def test_success_needs_iou_strictly_above_quarter():
+    gt = [[0, 0, 0, 4, 4]]
+    exactly_quarter = [[0, 0, 0, 4, 1]]          # inside: IoU = 4 / 16 = 0.25 exactly
+    assert grasp_iou(exactly_quarter, gt)[0, 0] == 0.25
+    assert not grasp_success(exactly_quarter, gt)[0]
+    assert grasp_success([[0, 0, 0, 4, 1.01]], gt)[0]
+
+
+def test_success_against_any_ground_truth():
+    gt = [[10, 10, 0, 20, 10], [100, 100, 60, 20, 10]]
+    pred = [[100, 100, 70, 20, 10], [10, 10, 45, 20, 10], [200, 200, 0, 20, 10]]
+    assert grasp_success(pred, gt).tolist() == [True, False, False]
+
+
+def test_one_and_ten_grasp_accuracy():
+    gt = [np.array([[10, 10, 0, 20, 10]]), np.array([[30, 30, 0, 20, 10]])]
+    good, bad = [10, 10, 0, 20, 10], [90, 90, 0, 20, 10]
+    # image 0: the first grasp is bad, the second good; image 1: no grasp at all
+    predictions = [np.array([bad, good]), np.zeros((0, 5))]
+    assert one_grasp_accuracy(predictions, gt) == 0.0
+    assert one_grasp_accuracy([np.array([good, bad]), np.zeros((0, 5))], gt) == 0.5
+    assert ten_grasp_accuracy(predictions, gt) == pytest.approx(1 / 20)
+    # predicting only the good grasp cannot beat predicting it among ten
+    assert ten_grasp_accuracy([np.array([good]), np.zeros((0, 5))], gt) == pytest.approx(1 / 20)
+    assert ten_grasp_accuracy([np.array([good] * 12), np.array([[30, 30, 0, 20, 10]] * 10)], gt) == 1.0
+    with pytest.raises(ValueError):
+        one_grasp_accuracy(predictions, gt[:1])
+
+
+def test_class_accuracy_from_logits_and_labels():
+    labels = np.array([0, 1, 2, 1])
+    logits = np.array([[3, 1, 0], [0, 2, 1], [1, 0, 0], [0, 5, 1]], float)
+    assert class_accuracy(logits, labels) == 0.75
+    assert class_accuracy(np.array([0, 1, 2, 2]), labels) == 0.75
+
+
+def test_score_maps_round_trip_and_constant_maps():
+    rng = np.random.default_rng(3)
+    size, truths, maps = 64, [], []
+    for _ in range(6):
+        rows = np.column_stack([rng.uniform(16, 48, 3), rng.uniform(16, 48, 3), rng.uniform(-90, 90, 3),
+                                rng.uniform(14, 24, 3), rng.uniform(5, 8, 3)])
+        truths.append(rows)
+        maps.append(draw_maps(rows, size))
+    batch = [np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")]
+    assert score_maps(*batch, truths)["one_grasp"] == 1.0
+    flat = [np.zeros_like(batch[0]), np.ones_like(batch[0]), np.zeros_like(batch[0]), np.zeros_like(batch[0])]
+    assert score_maps(*flat, truths) == {"one_grasp": 0.0, "ten_grasp": 0.0}

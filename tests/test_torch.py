@@ -1,0 +1,216 @@
+"""PyTorch datasets on a real build: items, augmentation checked against the pixels, workers, stream."""
+import pickle
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from torch.utils.data import ConcatDataset, DataLoader, Subset  # noqa: E402
+
+from jacquard_cl_gen import data  # noqa: E402
+from jacquard_cl_gen.grasp import draw_maps, rectangles, transforms  # noqa: E402
+from jacquard_cl_gen.torch import (GraspDataset, JointDataset, collate, continual_stream,  # noqa: E402
+                                   joint_dataset)
+
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "loading.md"
+
+
+@pytest.fixture(scope="module")
+def h5(tiny_build) -> Path:
+    return Path(tiny_build.h5_path)
+
+
+def _inside_fraction(quality: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+    """Quality-map pixels on the object, and all quality-map pixels."""
+    on = quality > 0.5
+    return float((on & (mask > 127)).sum()), float(on.sum())
+
+
+def test_item_fields_and_normalisation(h5):
+    ds = GraspDataset(h5, "T4", "val")
+    item = ds[1]
+    size = ds.size
+    assert set(item) == {"input", "maps", "label", "grasps", "sample_id", "index"}
+    assert item["input"].shape == (4, size, size) and item["input"].dtype == torch.float32
+    assert item["maps"].shape == (4, size, size) and item["maps"].dtype == torch.float32
+    assert item["label"].dtype == torch.int64 and item["label"].ndim == 0
+    assert item["grasps"].dtype == torch.float32 and item["grasps"].shape[1] == 5
+    assert item["index"] == 1 and item["sample_id"] == ds.sample_ids[1]
+    with data.load(h5, "T4", "val") as s:
+        raw = s[1]
+    np.testing.assert_allclose(item["input"][0].numpy(), np.clip(raw.depth - raw.depth.mean(), -1, 1), atol=1e-6)
+    rgb = raw.image / 255.0
+    np.testing.assert_allclose(item["input"][1:].permute(1, 2, 0).numpy(), rgb - rgb.mean(), atol=1e-6)
+    expected = draw_maps(raw.grasps, size, ds.width_scale)
+    for channel, field in enumerate(expected):
+        np.testing.assert_array_equal(item["maps"][channel].numpy(), field)
+    np.testing.assert_array_equal(item["grasps"].numpy(), raw.grasps)
+    assert item["label"].item() == raw.label and ds.targets == s.labels.tolist()
+    assert GraspDataset(h5, "T4", "val", depth_only=True)[0]["input"].shape == (1, size, size)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_rotation_equals_np_rot90_of_the_originals(h5, k):
+    ds = GraspDataset(h5, "T2", "train", augment=True, rotations=(k,), zoom_range=(1.0, 1.0))
+    plain = GraspDataset(h5, "T2", "train")
+    for index in (0, 5):
+        turned, original = ds.sample(index), plain.sample(index)
+        np.testing.assert_array_equal(turned.image, np.rot90(original.image, k))
+        np.testing.assert_array_equal(turned.mask, np.rot90(original.mask, k))
+        item, base = ds[index], plain[index]
+        np.testing.assert_array_equal(item["input"].numpy(), np.rot90(base["input"].numpy(), k, axes=(1, 2)))
+        # the quality map drawn from the moved rectangles = the original quality map turned
+        q_moved, q_turned = item["maps"][0].numpy(), np.rot90(base["maps"][0].numpy(), k)
+        assert (q_moved != q_turned).sum() <= 0.02 * max(q_turned.sum(), 1)
+
+
+def test_augmented_rectangles_stay_on_the_augmented_pixels(h5):
+    """Rotation + zoom: the quality map drawn from the moved rectangles covers the moved mask as
+    the original map covered the original mask; a wrong rectangle transform does not."""
+    plain = GraspDataset(h5, "T0", "train")
+    fractions = {"before": [0.0, 0.0], "after": [0.0, 0.0], "wrong": [0.0, 0.0]}
+    for epoch in range(2):
+        aug = GraspDataset(h5, "T0", "train", augment=True, rotations=(1, 2, 3), zoom_range=(0.6, 0.8))
+        aug.set_epoch(epoch)
+        for index in range(len(plain)):
+            k, zoom = aug.augmentation(index)
+            original, moved = plain.sample(index), aug.sample(index)
+            for key, (q, m) in {
+                "before": (draw_maps(original.grasps, plain.size).quality, original.mask),
+                "after": (draw_maps(moved.grasps, aug.size).quality, moved.mask),
+                # rectangles turned one quarter more than the pixels
+                "wrong": (draw_maps(data.transform_sample(original, rotation=k + 1, zoom=zoom).grasps,
+                                    aug.size).quality, moved.mask),
+            }.items():
+                on, total = _inside_fraction(q, m)
+                fractions[key][0] += on
+                fractions[key][1] += total
+    before, after, wrong = (fractions[key][0] / fractions[key][1] for key in ("before", "after", "wrong"))
+    assert before > 0.5, "grasps of the build should lie on their objects"
+    assert abs(after - before) < 0.05
+    assert wrong < before - 0.1
+
+
+def test_moved_rectangles_draw_the_moved_quality_map(h5):
+    """The map drawn from the moved rectangles = the original map moved by the pixel operations
+    (up to rasterisation at the boundary; checked at 256 px where regions are a few pixels wide)."""
+    plain = GraspDataset(h5, "T3", "train", size=256)
+    aug = GraspDataset(h5, "T3", "train", size=256, augment=True, rotations=(0, 1, 2, 3), zoom_range=(0.6, 0.8))
+    intersection = union = 0.0
+    shifts = []
+    for index in range(len(plain)):
+        k, zoom = aug.augmentation(index)
+        drawn = draw_maps(aug.sample(index).grasps, aug.size).quality > 0.5
+        original = draw_maps(plain.sample(index).grasps, plain.size).quality
+        moved = transforms.zoom_image(transforms.rot90_image(original, k), zoom) > 0.5
+        intersection += float((drawn & moved).sum())
+        union += float((drawn | moved).sum())
+        rows_d, cols_d = np.nonzero(drawn)
+        rows_m, cols_m = np.nonzero(moved)
+        shifts.append([cols_d.mean() - cols_m.mean(), rows_d.mean() - rows_m.mean()])
+    assert intersection / union > 0.85
+    assert np.all(np.abs(np.mean(shifts, axis=0)) < 0.2)  # no systematic offset (e.g. half a pixel)
+
+
+def test_four_quarter_turns_give_back_the_sample(h5):
+    plain = GraspDataset(h5, "T6", "test")
+    original = plain.sample(3)
+    back = original._replace(grasps=original.grasps.astype(np.float64))  # exact chaining
+    for _ in range(4):
+        back = data.transform_sample(back, rotation=1)
+    back = back._replace(grasps=back.grasps.astype(np.float32))
+    for name in ("image", "depth", "mask"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(original, name))
+    np.testing.assert_array_equal(back.grasps[:, [0, 1, 3, 4]], original.grasps[:, [0, 1, 3, 4]])
+    for channel, (a, b) in enumerate(zip(draw_maps(back.grasps, plain.size), draw_maps(original.grasps, plain.size))):
+        np.testing.assert_allclose(a, b, atol=1e-5, err_msg=f"map {channel}")
+
+
+def test_determinism_by_seed_epoch_index(h5):
+    first = GraspDataset(h5, "T3", "train", augment=True, seed=7)
+    second = GraspDataset(h5, "T3", "train", augment=True, seed=7)
+    for index in (0, 9, 19):
+        a, b = first[index], second[index]
+        assert torch.equal(a["input"], b["input"]) and torch.equal(a["maps"], b["maps"])
+        assert torch.equal(a["grasps"], b["grasps"])
+    params0 = [first.augmentation(i) for i in range(len(first))]
+    first.set_epoch(1)
+    params1 = [first.augmentation(i) for i in range(len(first))]
+    assert params0 != params1
+    changed = [i for i in range(len(first)) if params0[i] != params1[i]][0]
+    second.set_epoch(0)
+    assert not torch.equal(first[changed]["input"], second[changed]["input"])
+    other_seed = GraspDataset(h5, "T3", "train", augment=True, seed=8)
+    assert [other_seed.augmentation(i) for i in range(len(first))] != params0
+
+
+def test_dataloader_workers_yield_the_same_samples(h5):
+    ds = GraspDataset(h5, "T8", "train", augment=True, size=32, seed=3)
+    ds.set_epoch(2)
+    ds[0]  # the parent holds an open handle: workers must open their own
+    ds_bytes = pickle.loads(pickle.dumps(ds))
+    assert ds_bytes._split is None
+    batches = {}
+    for workers in (0, 2):
+        loader = DataLoader(ds, batch_size=4, shuffle=False, num_workers=workers, collate_fn=collate)
+        batches[workers] = list(loader)
+    assert len(batches[0]) == len(batches[2]) == -(-len(ds) // 4)
+    for b0, b2 in zip(batches[0], batches[2]):
+        assert b0["sample_id"] == b2["sample_id"]
+        assert torch.equal(b0["input"], b2["input"]) and torch.equal(b0["maps"], b2["maps"])
+        assert torch.equal(b0["label"], b2["label"]) and torch.equal(b0["index"], b2["index"])
+        assert all(torch.equal(g0, g2) for g0, g2 in zip(b0["grasps"], b2["grasps"]))
+    assert batches[0][0]["input"].shape == (4, 4, 32, 32)
+    assert batches[0][0]["maps"].shape == (4, 4, 32, 32)
+    assert isinstance(batches[0][0]["grasps"], list) and ds.width_scale == pytest.approx(16.0)
+
+
+def test_resized_dataset_scales_grasps(h5):
+    small = GraspDataset(h5, "T9", "val", size=32)
+    with data.load(h5, "T9", "val") as s:
+        factor = 32 / s.image_size
+        np.testing.assert_allclose(small[4]["grasps"].numpy(), rectangles.scale(s.grasps(4), factor), rtol=1e-6)
+        assert small[4]["maps"].shape == (4, 32, 32) and small.width_scale == pytest.approx(s.width_scale * factor)
+
+
+def test_continual_stream_orders_and_task_labels(h5):
+    order = data.orders(h5)[1]
+    stream = continual_stream(h5, 1, size=32)
+    assert [t.task_id for t in stream] == order
+    for position, task in enumerate(stream):
+        assert task.position == position
+        assert task.train.augment and not task.val.augment and not task.test.augment
+        assert task.train.task == task.task_id and task.test.split == "test"
+        assert task.train.targets_task_labels == [position] * len(task.train)
+        assert len(task.train.targets) == len(task.train)
+    explicit = continual_stream(h5, ["T5", "T1"], augment=False)
+    assert [t.task_id for t in explicit] == ["T5", "T1"] and not explicit[0].train.augment
+    with pytest.raises(data.LoadError, match=r"valid orders: 0\.\."):
+        continual_stream(h5, 99)
+    with pytest.raises(data.LoadError, match="unknown task 'T10'"):
+        continual_stream(h5, ["T0", "T10"])
+
+
+def test_joint_dataset_and_avalanche_fields_through_wrappers(h5):
+    joint = joint_dataset(h5, "val", size=32)
+    assert isinstance(joint, JointDataset) and len(joint) == 10 * len(joint.datasets[0])
+    assert joint.targets_task_labels[:len(joint.datasets[0])] == [0] * len(joint.datasets[0])
+    assert joint.targets_task_labels[-1] == 9
+    assert joint[len(joint.datasets[0])]["sample_id"] == joint.datasets[1].sample_ids[0]
+    # what Avalanche reads through Subset / ConcatDataset: the leaves' fields
+    sub = Subset(joint.datasets[2], [1, 3])
+    assert [sub.dataset.targets[i] for i in sub.indices] == [joint.datasets[2].targets[i] for i in (1, 3)]
+    assert isinstance(ConcatDataset(joint.datasets[:2]).datasets[1].targets_task_labels, list)
+
+
+def test_docs_torch_snippets_run(h5):
+    text = DOCS.read_text()
+    snippets = [c for c in re.findall(r"<!-- tested -->\s*```python\n(.*?)```", text, flags=re.S)
+                if "import torch" in c]
+    assert snippets, "docs/loading.md has no tested PyTorch block"
+    for code in snippets:
+        assert 'build = "out/jacquard-cl.h5"' in code
+        exec(compile(code.replace('build = "out/jacquard-cl.h5"', f"build = {str(h5)!r}"), str(DOCS), "exec"), {})
