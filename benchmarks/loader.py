@@ -3,7 +3,8 @@
 The baseline does what the public GG-CNN / GR-ConvNet loaders do for every sample: decode the
 1024² RGB PNG and the depth TIFF, parse grasps.txt, resize to the training size, then apply the
 same augmentation, normalisation and map drawing as ours (so only the storage differs). Both run
-on the same scenes in the same process; the ratio is what counts.
+on the same scenes in the same process; the ratio is what counts. Each pass of ours starts with
+an empty HDF5 chunk cache, so every chunk is decompressed once per pass as in a real epoch.
 
 Usage::
 
@@ -53,8 +54,8 @@ def source_files(sample_root: Path, sample_ids: list[str]) -> list[tuple[Path, P
     return files
 
 
-def baseline_item(files, size: int, width_scale: float, key: str, epoch: int):
-    """One sample the public way: decode, parse, resize, then our augmentation and maps."""
+def baseline_item(files, size: int, width_scale: float, key: str, epoch: int, maps: bool = True):
+    """One sample the public way: decode, parse, resize, then our augmentation (and maps)."""
     rgb_path, depth_path, grasps_path = files
     image = cv2.cvtColor(cv2.imread(str(rgb_path), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     depth = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED).astype(np.float32)
@@ -68,14 +69,15 @@ def baseline_item(files, size: int, width_scale: float, key: str, epoch: int):
     k, zoom = data.augmentation(0, epoch, key)
     moved = data.transform_sample(sample, rotation=k, zoom=zoom)
     x = data.network_input(moved.image, moved.depth)
-    maps = np.stack(draw_maps(moved.grasps, size, width_scale))
-    return x, maps
+    return x, (np.stack(draw_maps(moved.grasps, size, width_scale)) if maps else None)
 
 
-def rate(fn, count: int, repeats: int) -> float:
-    """Best samples/s over ``repeats`` passes of ``fn(i)`` for i < count."""
+def rate(fn, count: int, repeats: int, before_pass=None) -> float:
+    """Best samples/s over ``repeats`` passes of ``fn(i, epoch)`` for i < count."""
     best = np.inf
     for epoch in range(repeats):
+        if before_pass is not None:
+            before_pass()
         start = time.perf_counter()
         for i in range(count):
             fn(i, epoch)
@@ -113,13 +115,32 @@ def main(argv=None) -> None:
         def theirs(i, epoch):
             return baseline_item(files[i], size, dataset.width_scale, keys[i], epoch)
 
-        ours(0, 0), theirs(0, 0)  # warm caches and imports alike
-        ours_rate = rate(ours, count, args.repeats)
-        base_rate = rate(theirs, count, args.repeats)
-        print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, best of {args.repeats} passes")
-        print(f"baseline (decode PNG + TIFF + grasps.txt, resize, augment, maps): {base_rate:8.1f} samples/s")
-        print(f"GraspDataset (HDF5 chunk per sample, augment, maps):              {ours_rate:8.1f} samples/s")
-        print(f"ratio: {ours_rate / base_rate:.1f}x (target >= 20x)")
+        def ours_inputs(i, epoch):  # the same item without the map drawing both sides share
+            dataset.set_epoch(epoch)
+            moved = dataset.sample(i, mask=False)
+            return data.network_input(moved.image, moved.depth)
+
+        def theirs_inputs(i, epoch):
+            return baseline_item(files[i], size, dataset.width_scale, keys[i], epoch, maps=False)
+
+        def cold_chunk_cache():
+            # a fresh handle per pass: HDF5's chunk cache (8 MiB per dataset in HDF5 2.0) would
+            # otherwise hold this whole tiny split, unlike a real 416-scene split; not timed
+            dataset.close()
+            dataset._reader()
+
+        ours(0, 0), theirs(0, 0)  # warm imports alike
+        print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, "
+              f"{np.mean([len(dataset.sample(i).grasps) for i in range(count)]):.0f} grasps per image, "
+              f"best of {args.repeats} passes")
+        for label, fast, slow in (("items (input + maps)", ours, theirs),
+                                  ("inputs only (no maps)", ours_inputs, theirs_inputs)):
+            ours_rate = rate(fast, count, args.repeats, before_pass=cold_chunk_cache)
+            base_rate = rate(slow, count, args.repeats)
+            print(f"{label}:")
+            print(f"  baseline (decode PNG + TIFF + grasps.txt, resize, augment): {base_rate:8.1f} samples/s")
+            print(f"  GraspDataset (one HDF5 chunk per array, augment):           {ours_rate:8.1f} samples/s")
+            print(f"  ratio: {ours_rate / base_rate:.1f}x (target >= 20x)")
         dataset.close()
 
 

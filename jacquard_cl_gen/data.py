@@ -16,9 +16,8 @@ Examples
 --------
 >>> from jacquard_cl_gen import load
 >>> with load("out", "T5", "train") as train:      # doctest: +SKIP
-...     sample = train[0]
-...     sample.image.shape, sample.grasps.shape
-((224, 224, 3), (87, 5))
+...     sample = train[0]                            # image (S, S, 3), grasps (M, 5), ...
+...     first_four = train.rgb[:4]                   # (4, S, S, 3) uint8, read now
 """
 from __future__ import annotations
 
@@ -49,8 +48,8 @@ class Sample(NamedTuple):
         RGB in RGB order, as rendered for the task.
     depth : ndarray, (S, S) float32
         Depth in metres.
-    mask : ndarray, (S, S) uint8
-        Object coverage, 0 (background) .. 255 (object).
+    mask : ndarray, (S, S) uint8, or None
+        Object coverage, 0 (background) .. 255 (object); ``None`` when read with ``mask=False``.
     label : int
         Class index into :attr:`Split.classes`.
     grasps : ndarray, (M, 5) float32
@@ -231,8 +230,12 @@ class Split:
         return np.split(rows, self.grasp_offsets[1:-1])
 
     def __getitem__(self, n) -> Sample:
+        return self.read(n)
+
+    def read(self, n: int, *, mask: bool = True) -> Sample:
+        """Sample ``n``; with ``mask=False`` its mask is not read (``Sample.mask`` is ``None``)."""
         n = self._index(n)
-        return Sample(image=self.rgb[n], depth=self.depth[n], mask=self.mask[n],
+        return Sample(image=self.rgb[n], depth=self.depth[n], mask=self.mask[n] if mask else None,
                       label=int(self.labels[n]), grasps=self.grasps(n), sample_id=self.sample_ids[n])
 
     def __iter__(self) -> Iterator[Sample]:
@@ -318,7 +321,7 @@ def transform_sample(sample: Sample, size: int | None = None, rotation: int = 0,
     Parameters
     ----------
     sample : Sample
-        As read from a :class:`Split` (square images of size ``S``).
+        As read from a :class:`Split` (square images of size ``S``); ``mask`` may be ``None``.
     size : int, optional
         Output size; image, depth and mask are resized with ``cv2.INTER_AREA`` (whole image,
         no crop) and grasps scaled by ``size / S``. ``None`` keeps ``S``.
@@ -335,25 +338,34 @@ def transform_sample(sample: Sample, size: int | None = None, rotation: int = 0,
         the input rows are float64, so that chained transforms lose nothing). Rows whose
         rectangle leaves the image are kept: the transform is exact, the map drawing clips.
     """
-    image, depth, mask = sample.image, sample.depth, sample.mask
+    arrays = {"image": sample.image, "depth": sample.depth, "mask": sample.mask}
+    arrays = {name: a for name, a in arrays.items() if a is not None}  # mask may be left out
     # float32 rows stay float32; float64 rows stay float64 (chained transforms then stay exact)
     out_dtype = np.float64 if np.asarray(sample.grasps).dtype == np.float64 else np.float32
     grasps = rectangles.as_rows(sample.grasps)
-    source = image.shape[0]
-    if size is not None and int(size) != source:
-        size = int(size)
-        image, depth, mask = (cv2.resize(a, (size, size), interpolation=cv2.INTER_AREA)
-                              for a in (image, depth, mask))
-        grasps = rectangles.scale(grasps, size / source)
-    out = image.shape[0]
+    source = sample.image.shape[0]
+    out = source if size is None else int(size)
+    if out != source:
+        arrays = {n: cv2.resize(a, (out, out), interpolation=cv2.INTER_AREA) for n, a in arrays.items()}
+        grasps = rectangles.scale(grasps, out / source)
     if rotation % 4:
-        image, depth, mask = (transforms.rot90_image(a, rotation) for a in (image, depth, mask))
+        arrays = {n: _rot90(a, rotation) for n, a in arrays.items()}
         grasps = rectangles.rot90(grasps, rotation, out)
     if zoom != 1.0:
-        image, depth, mask = (transforms.zoom_image(a, zoom) for a in (image, depth, mask))
+        arrays = {n: transforms.zoom_image(a, zoom) for n, a in arrays.items()}
         grasps = rectangles.zoom(grasps, zoom, out)
-    return sample._replace(image=np.ascontiguousarray(image), depth=np.ascontiguousarray(depth),
-                           mask=np.ascontiguousarray(mask), grasps=grasps.astype(out_dtype))
+    arrays = {n: np.ascontiguousarray(a) for n, a in arrays.items()}
+    return sample._replace(grasps=grasps.astype(out_dtype), **arrays)
+
+
+_CV2_TURNS = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_90_CLOCKWISE}
+
+
+def _rot90(array: np.ndarray, k: int) -> np.ndarray:
+    """``transforms.rot90_image`` (the ``np.rot90`` permutation) in one cv2 pass: numpy's strided
+    copy of a turned ``(S, S, 3)`` uint8 image costs ~25x more. Tests compare it with ``np.rot90``."""
+    k = int(k) % 4
+    return cv2.rotate(array, _CV2_TURNS[k]) if k else array
 
 
 def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False) -> np.ndarray:
@@ -367,9 +379,17 @@ def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False
     ndarray, (4, S, S) float32 (``(1, S, S)`` with ``depth_only``)
     """
     depth = np.asarray(depth, dtype=np.float32)
-    depth_channel = np.clip(depth - depth.mean(dtype=np.float64).astype(np.float32), -1.0, 1.0)
+    out = np.empty((1 if depth_only else 4,) + depth.shape, dtype=np.float32)
+    np.subtract(depth, np.float32(depth.mean(dtype=np.float64)), out=out[0])
+    np.clip(out[0], -1.0, 1.0, out=out[0])
     if depth_only:
-        return depth_channel[None]
-    rgb = np.asarray(image, dtype=np.float32) / np.float32(255.0)
-    rgb -= rgb.mean(dtype=np.float64).astype(np.float32)
-    return np.concatenate([depth_channel[None], np.moveaxis(rgb, -1, 0)], axis=0)
+        return out
+    image = np.asarray(image)
+    if image.dtype == np.uint8:  # cv2: contiguous planes and channel means in one pass each
+        planes, mean = cv2.split(image), float(np.mean(cv2.mean(image)[:3])) / 255.0
+    else:
+        planes, mean = np.moveaxis(image, -1, 0), float(image.mean(dtype=np.float64)) / 255.0
+    for channel, plane in enumerate(planes, start=1):
+        np.divide(plane, np.float32(255.0), out=out[channel], dtype=np.float32)
+        out[channel] -= np.float32(mean)
+    return out

@@ -10,6 +10,7 @@ import hashlib
 import json
 import os
 import platform
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,6 +85,13 @@ class ArrayHasher:
             for key, value in zip(("sha256", "min", "max", "mean"), summary or sample_summary(data)):
                 self._samples[key].append(value)
 
+    def add_unreadable(self) -> None:
+        """Account for a sample that could not be read: the record can no longer match."""
+        self._sha.update(b"\0unreadable\0")
+        if self.per_sample:
+            for key, value in zip(("sha256", "min", "max", "mean"), ("unreadable", None, None, None)):
+                self._samples[key].append(value)
+
     def record(self) -> dict:
         """The manifest record: dtype, shape, sha256 and (per_sample) the per-sample lists."""
         out = {"dtype": self.dtype.str, "shape": list(self.shape), "sha256": self._sha.hexdigest()}
@@ -102,14 +110,33 @@ def hash_dataset(dataset, offsets=None, per_sample=True) -> dict:
     if dataset.ndim == 0 or dataset.shape[0] == 0:
         return hasher.record()
     if offsets is not None:
-        for start, stop in zip(offsets[:-1], offsets[1:]):
-            hasher.add(dataset[int(start):int(stop)])
+        pieces = [slice(int(a), int(b)) for a, b in zip(offsets[:-1], offsets[1:])]
     elif per_sample:
-        for index in range(dataset.shape[0]):
-            hasher.add(dataset[index])
+        pieces = range(dataset.shape[0])
     else:
-        hasher.add(dataset[()])
+        pieces = [()]
+    for piece in pieces:
+        try:
+            sample = dataset[piece]
+        except OSError:  # a damaged chunk that no longer decompresses
+            hasher.add_unreadable()
+            continue
+        hasher.add(sample)
     return hasher.record()
+
+
+# a JSON list or object holding no list/object, spread over lines by indent=1
+_FLAT = re.compile(r"[\[{][^\[\]{}]*[\]}]")
+
+
+def dumps(data) -> str:
+    """Stable JSON text: sorted keys, one key per line, flat lists/records on one line, final LF.
+
+    Raw newlines only occur between tokens (JSON escapes them inside strings), so
+    joining the lines of a flat container never changes a string.
+    """
+    text = json.dumps(data, sort_keys=True, indent=1, ensure_ascii=False)
+    return _FLAT.sub(lambda m: re.sub(r"\n\s*", " ", m.group(0)), text) + "\n"
 
 
 def write_json(path, data) -> None:
@@ -118,8 +145,7 @@ def write_json(path, data) -> None:
     tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
     try:
         with open(tmp, "w", encoding="utf-8", newline="\n") as handle:
-            json.dump(data, handle, sort_keys=True, indent=1, ensure_ascii=False)
-            handle.write("\n")
+            handle.write(dumps(data))
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -193,7 +219,8 @@ def _explain(path, expected, actual, sample_ids) -> str:
     differ = [i for i, (a, b) in enumerate(zip(digests_e, digests_a)) if a != b]
     if not differ:
         return f"{path}: content hash differs (no single sample differs; check grasp_offsets)"
-    names = [sample_ids[i] if i < len(sample_ids) else f"#{i}" for i in differ[:5]]
+    names = [(sample_ids[i] if i < len(sample_ids) else f"#{i}")
+             + (" unreadable" if digests_a[i] == "unreadable" else "") for i in differ[:5]]
     line = f"{path}: {len(differ)} of {len(digests_e)} samples differ ({', '.join(names)}" + \
            (", ..." if len(differ) > 5 else "") + ")"
     bound = 0.0

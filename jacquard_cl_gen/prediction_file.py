@@ -91,9 +91,11 @@ class Predictions:
             raise PredictionError(f"{self.name}: {key}: unexpected array; expected tasks/<task_id>/<name> "
                                   "or after/<i>/tasks/<task_id>/<name>")
         if task_id not in build_tasks:
-            raise PredictionError(f"{self.name}: {key}: unknown task {task_id!r} (build tasks: {', '.join(build_tasks)})")
+            raise PredictionError(f"{self.name}: {key}: unknown task {task_id!r} "
+                                  f"(build tasks: {', '.join(build_tasks)})")
         if name not in ARRAY_NAMES:
-            raise PredictionError(f"{self.name}: {key}: unknown array {name!r} (expected one of {', '.join(ARRAY_NAMES)})")
+            raise PredictionError(f"{self.name}: {key}: unknown array {name!r} "
+                                  f"(expected one of {', '.join(ARRAY_NAMES)})")
         self._sets.setdefault(position, {}).setdefault(task_id, {})[name] = key
 
     def _order(self, value, build_tasks: Sequence[str]) -> list:
@@ -107,7 +109,8 @@ class Predictions:
             raise PredictionError(f"{self.name}: attribute 'order' must be a JSON list of task ids")
         for task_id in order:
             if task_id not in build_tasks:
-                raise PredictionError(f"{self.name}: order: unknown task {task_id!r} (build tasks: {', '.join(build_tasks)})")
+                raise PredictionError(f"{self.name}: order: unknown task {task_id!r} "
+                                      f"(build tasks: {', '.join(build_tasks)})")
         if len(set(order)) != len(order):
             raise PredictionError(f"{self.name}: order: lists a task twice")
         return order
@@ -123,11 +126,23 @@ class Predictions:
 
     def arrays(self, position: Optional[int], task_id: str) -> dict:
         """The arrays of one prediction set, read now: name -> ndarray."""
-        keys = self._sets[position][task_id]
-        return {name: np.asarray(self._handle[key][()]) for name, key in keys.items()}
+        arrays = {}
+        for name, key in self._sets[position][task_id].items():
+            try:
+                arrays[name] = _read(self._handle[key])
+            except (OSError, ValueError) as exc:
+                raise PredictionError(f"{self.name}: {key}: cannot be read ({exc})") from None
+        return arrays
 
     def close(self) -> None:
         self._handle.close()
+
+
+def _read(dataset) -> np.ndarray:
+    """A whole dataset (h5py) or NPZ member as an array; HDF5 strings as ``str``."""
+    if isinstance(dataset, h5py.Dataset) and h5py.check_string_dtype(dataset.dtype) is not None:
+        return np.asarray(dataset.asstr()[()], dtype=str)
+    return np.asarray(dataset[()])
 
 
 def _open(path: Path):
@@ -135,6 +150,8 @@ def _open(path: Path):
     if not path.is_file():
         raise PredictionError(f"{path}: no such predictions file")
     if path.suffix.lower() == ".npz":
+        if not zipfile.is_zipfile(path):
+            raise PredictionError(f"{path.name}: not a readable NPZ file (not a zip archive)")
         try:
             handle = np.load(path, allow_pickle=False)
         except (OSError, ValueError, zipfile.BadZipFile) as exc:
@@ -205,7 +222,8 @@ def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[
         arrays.update({f"tasks/{task_id}/{k}": v for k, v in _set_arrays(task_id, values).items()})
     for position, sets in enumerate(after or []):
         for task_id, values in sorted(sets.items()):
-            arrays.update({f"after/{position}/tasks/{task_id}/{k}": v for k, v in _set_arrays(task_id, values).items()})
+            prefix = f"after/{position}/tasks/{task_id}"
+            arrays.update({f"{prefix}/{k}": v for k, v in _set_arrays(task_id, values).items()})
     attrs = {"format": PREDICTIONS_FORMAT, "format_version": PREDICTIONS_FORMAT_VERSION}
     if order:
         attrs["order"] = json.dumps(list(order))

@@ -50,7 +50,7 @@ def draw_grasps(image_bgr: np.ndarray, grasps: np.ndarray, factor: float) -> np.
     jaws = np.ascontiguousarray(np.concatenate([pts[:, [1, 2]], pts[:, [3, 0]]]))   # (2k, 2, 2)
     sides = np.ascontiguousarray(np.concatenate([pts[:, [0, 1]], pts[:, [2, 3]]]))
     cv2.polylines(image_bgr, list(sides), False, _SIDE_BGR, 1, cv2.LINE_AA, _SUBPIXEL_BITS)
-    cv2.polylines(image_bgr, list(jaws), False, _JAW_BGR, 2, cv2.LINE_AA, _SUBPIXEL_BITS)
+    cv2.polylines(image_bgr, list(jaws), False, _JAW_BGR, 2 if factor >= 2 else 1, cv2.LINE_AA, _SUBPIXEL_BITS)
     return image_bgr
 
 
@@ -63,7 +63,8 @@ def _label(width: int, height: int, text: str, sub: str = "") -> np.ndarray:
     return strip
 
 
-def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_scene: int = 10) -> np.ndarray:
+def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_scene: int = 10,
+                 tile: int = None) -> np.ndarray:
     """The contact sheet as an RGB image.
 
     Parameters
@@ -75,6 +76,9 @@ def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_sce
     split : {"train", "val", "test"}
     grasps_per_scene : int
         Rectangles drawn per scene, spread evenly over its grasp rows.
+    tile : int, optional
+        Tile side in pixels; default the image size enlarged by a whole factor to at
+        least :data:`MIN_TILE` (nearest neighbour, so pixels stay visible).
 
     Returns
     -------
@@ -90,8 +94,10 @@ def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_sce
             raise JclError(f"{target}: split {split!r} holds no scenes")
         picks = spread_indices(n, scenes)
         size = int(handle.attrs["image_size"])
-        factor = max(1, -(-MIN_TILE // size))
-        tile = size * factor
+        if tile is None:
+            tile = size * max(1, -(-MIN_TILE // size))
+        factor = tile / size
+        interpolation = cv2.INTER_NEAREST if tile % size == 0 else cv2.INTER_AREA
         offsets = first[store.GRASP_OFFSETS][()]
         grasps = [first[store.GRASPS][offsets[i]:offsets[i + 1]] for i in picks]
         grasps = [g[spread_indices(len(g), grasps_per_scene)] for g in grasps]
@@ -102,19 +108,20 @@ def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_sce
             row = [_label(LABEL_WIDTH, tile, task_id, str(handle[store.task_group(task_id)].attrs["description"]))]
             for index, rects in zip(picks, grasps):
                 bgr = cv2.cvtColor(group[store.RGB][int(index)], cv2.COLOR_RGB2BGR)
-                bgr = cv2.resize(bgr, (tile, tile), interpolation=cv2.INTER_NEAREST)
+                bgr = cv2.resize(bgr, (tile, tile), interpolation=interpolation)
                 row += [np.full((tile, GAP, 3), 32, np.uint8), draw_grasps(bgr, rects, factor)]
             rows.append(np.concatenate(row, axis=1))
             rows.append(np.full((GAP, width, 3), 32, np.uint8))
     return cv2.cvtColor(np.concatenate(rows[:-1], axis=0), cv2.COLOR_BGR2RGB)
 
 
-def contact_sheet(target, output, *, scenes: int = 6, split: str = "test", grasps_per_scene: int = 10) -> Path:
+def contact_sheet(target, output, *, scenes: int = 6, split: str = "test", grasps_per_scene: int = 10,
+                  tile: int = None) -> Path:
     """Write :func:`render_sheet` as a PNG at ``output`` (temp name + rename); returns the path."""
     output = Path(output)
     if not output.parent.is_dir():
         raise JclError(f"{output}: folder {output.parent} does not exist")
-    sheet = render_sheet(target, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene)
+    sheet = render_sheet(target, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene, tile=tile)
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
     if not ok:
         raise JclError(f"{output}: PNG encoding failed")

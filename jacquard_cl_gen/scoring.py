@@ -47,16 +47,15 @@ class _Truth:
         if task_id not in self._cache:
             with data.load(self.build_file, task_id, self.split) as split:
                 self._cache[task_id] = {
-                    "n": len(split), "split": self.split, "size": split.image_size, "width_scale": split.width_scale,
-                    "classes": len(split.classes), "labels": split.labels,
-                    "sample_ids": split.sample_ids, "grasps": split.all_grasps()}
+                    "n": len(split), "split": self.split, "size": split.image_size,
+                    "width_scale": split.width_scale, "classes": len(split.classes),
+                    "labels": split.labels, "sample_ids": split.sample_ids, "grasps": split.all_grasps()}
         return self._cache[task_id]
 
 
 def _check_finite(source: str, name: str, values: np.ndarray) -> np.ndarray:
     if values.dtype.kind not in "biuf":
         raise PredictionError(f"{source}: {name}: dtype {values.dtype} is not a real number type")
-    values = values.astype(np.float64) if values.dtype.kind == "f" else values
     bad = int(np.count_nonzero(~np.isfinite(values))) if values.dtype.kind == "f" else 0
     if bad:
         raise PredictionError(f"{source}: {name}: {bad} values are NaN or infinite")

@@ -127,7 +127,9 @@ def make_splits(selected, spec) -> dict:
     -----
     ``group_by: image`` meets every count exactly. ``group_by: object`` keeps every scene of an
     object in one split: objects of a class, largest first and then in :func:`hash_order`, go to
-    the split furthest below its quota, so the counts are met as closely as whole objects allow.
+    the split furthest below its quota; what one class's whole objects miss is carried into the
+    next class's quotas (label order), so the split totals come within about one object of the
+    counts and each class stays within about two objects of its share.
     """
     selected = sorted(tuple(s) for s in selected)
     requested = [int(spec.train), int(spec.val), int(spec.test)]
@@ -141,12 +143,18 @@ def make_splits(selected, spec) -> dict:
     for sample_id, object_id, label in selected:
         by_label[int(label)].append((sample_id, object_id))
     quotas = split_quotas({c: len(v) for c, v in by_label.items()}, totals)
-    assign = _by_object if spec.group_by == "object" else _by_image
     splits = {name: [] for name in SPLIT_NAMES}
-    for label, scenes in by_label.items():
-        for index, sample_ids in enumerate(assign(scenes, quotas[label], spec.seed)):
-            if index < len(SPLIT_NAMES):
-                splits[SPLIT_NAMES[index]].extend(sample_ids)
+    carry = [0] * len(totals)             # object mode: what earlier classes got too few (+) or many
+    for label in sorted(by_label):
+        scenes = by_label[label]
+        if spec.group_by == "object":
+            targets = [q + c for q, c in zip(quotas[label], carry)]
+            parts = _by_object(scenes, targets, spec.seed)
+            carry = [t - len(part) for t, part in zip(targets, parts)]
+        else:
+            parts = _by_image(scenes, quotas[label], spec.seed)
+        for name, sample_ids in zip(SPLIT_NAMES, parts):
+            splits[name].extend(sample_ids)
     return {name: sorted(ids) for name, ids in splits.items()}
 
 
@@ -165,9 +173,13 @@ def _by_object(scenes, quota, seed) -> list:
     rank = {obj: i for i, obj in enumerate(hash_order(seed, members))}
     objects = sorted(members, key=lambda obj: (-len(members[obj]), rank[obj]))
     parts = [[] for _ in quota]
+    real = len(quota) - 1                       # the last part is "left out": filled last
     for obj in objects:
+        size = len(members[obj])
         deficits = [quota[i] - len(parts[i]) for i in range(len(quota))]
-        target = max(range(len(quota)), key=lambda i: (deficits[i], -i))
+        target = max(range(real), key=lambda i: (deficits[i], -i))
+        if 2 * deficits[target] < size and deficits[real] > deficits[target]:
+            target = real                       # no split gets closer to its count with it
         parts[target].extend(members[obj])
     return parts
 

@@ -141,19 +141,20 @@ class GraspDataset(Dataset):
         key = f"{self.task}/{self.split}/{self.sample_ids[index]}"
         return _data.augmentation(self.seed, self.epoch, key, self.rotations, self.zoom_range)
 
-    def sample(self, index: int) -> _data.Sample:
-        """The numpy sample of item ``index`` after resizing and augmentation."""
+    def sample(self, index: int, *, mask: bool = True) -> _data.Sample:
+        """The numpy sample of item ``index`` after resizing and augmentation (``mask=False``:
+        the mask, which items do not hold, is neither read nor moved)."""
         index = int(index)
         if index < 0:
             index += len(self)
-        raw = self._reader()[index]
+        raw = self._reader().read(index, mask=mask)
         k, zoom = self.augmentation(index)
         return _data.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
 
     def __getitem__(self, index: int) -> dict:
         from jacquard_cl_gen.grasp.maps import draw_maps
         index = int(index) + (len(self) if int(index) < 0 else 0)
-        sample = self.sample(index)
+        sample = self.sample(index, mask=False)
         maps = draw_maps(sample.grasps, self.size, self.width_scale)
         stacked = np.stack([np.asarray(m, dtype=np.float32) for m in maps], axis=0)
         return {
@@ -212,6 +213,9 @@ def _resolve_order(path, order) -> list[str]:
             raise _data.LoadError(f"{_data.build_file(path)}: order {order} does not exist; "
                                   f"valid orders: 0..{len(all_orders) - 1}")
         return list(all_orders[int(order)])
+    if isinstance(order, str):
+        raise _data.LoadError(f"{_data.build_file(path)}: order must be an order index or a list of "
+                              f"task ids, got the string {order!r}")
     order = [str(t) for t in order]
     unknown = [t for t in order if t not in task_ids]
     if unknown:
@@ -263,11 +267,14 @@ class JointDataset(ConcatDataset):
 
     @property
     def targets_task_labels(self) -> list[int]:
-        return [t for d in self.datasets for t in d.targets_task_labels]
+        """Each part's own task labels (its position in the list for parts without them)."""
+        return [int(t) for position, d in enumerate(self.datasets)
+                for t in getattr(d, "targets_task_labels", [position] * len(d))]
 
     def set_epoch(self, epoch: int) -> None:
         for dataset in self.datasets:
-            dataset.set_epoch(epoch)
+            if hasattr(dataset, "set_epoch"):  # e.g. subsets that forward it
+                dataset.set_epoch(epoch)
 
 
 def joint_dataset(path, split: str, **dataset_kwargs) -> JointDataset:

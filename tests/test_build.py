@@ -11,7 +11,7 @@ import pytest
 from jacquard_cl_gen import store
 from jacquard_cl_gen.build import build
 from jacquard_cl_gen.grasp.rectangles import scale
-from jacquard_cl_gen.manifest import file_record, verify
+from jacquard_cl_gen.manifest import dumps, file_record, verify
 from jacquard_cl_gen.recipe import load_recipe
 from jacquard_cl_gen.render import prepare_scene
 from jacquard_cl_gen.source import load_scene, scan
@@ -125,7 +125,8 @@ def test_same_inputs_same_bytes_any_worker_count(tiny_build, tiny_sample, tmp_pa
 def test_manifest_records_everything(tiny_build, tiny_sample, recipe):
     text = tiny_build.manifest_path.read_text()
     data = json.loads(text)
-    assert text == json.dumps(data, sort_keys=True, indent=1, ensure_ascii=False) + "\n"
+    assert text == dumps(data) and list(data) == sorted(data)
+    assert '"sha256": [ "' in text, "per-sample lists are written on one line"
     assert data["recipe"]["sha256"] == recipe.sha256 and data["recipe"]["text"] == recipe.text
     assert set(data["libraries"]) >= {"numpy", "h5py", "hdf5", "opencv"}
     assert data["outputs"] == {tiny_build.h5_path.name: file_record(tiny_build.h5_path)}

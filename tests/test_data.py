@@ -202,3 +202,14 @@ def test_docs_numpy_snippets_run(h5):
             continue  # run by tests/test_torch.py
         assert 'build = "out/jacquard-cl.h5"' in code
         exec(compile(code.replace('build = "out/jacquard-cl.h5"', f"build = {str(h5)!r}"), str(DOCS), "exec"), {})
+
+
+def test_read_without_mask_and_non_uint8_images(h5):
+    with data.load(h5, "T2", "val") as s:
+        full, light = s[0], s.read(0, mask=False)
+    assert light.mask is None and np.array_equal(light.image, full.image)
+    moved = data.transform_sample(light, rotation=1, zoom=0.8)
+    assert moved.mask is None
+    np.testing.assert_array_equal(moved.image, data.transform_sample(full, rotation=1, zoom=0.8).image)
+    np.testing.assert_allclose(data.network_input(full.image.astype(np.float32), full.depth),
+                               data.network_input(full.image, full.depth), atol=1e-6)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jacquard_cl_gen.grasp import DEFAULT_DECODE, DecodeConfig, decode_grasps, draw_maps
-from jacquard_cl_gen.grasp.decode import decode_batch, gaussian
+from jacquard_cl_gen.grasp.decode import decode_batch, gaussian, gaussian_at
 
 
 def angle_error(a, b):
@@ -59,11 +59,11 @@ def bumps(size, peaks):
 
 def test_peaks_strongest_first_threshold_and_min_distance():
     size = 224
-    quality = bumps(size, [(40, 40, 0.6), (150, 60, 0.9), (154, 64, 0.85), (100, 180, 0.4), (200, 200, 0.15)])
+    quality = bumps(size, [(40, 40, 0.6), (150, 60, 0.9), (150, 68, 0.85), (100, 180, 0.4), (200, 200, 0.15)])
     rest = (np.ones((size, size)), np.zeros((size, size)), np.full((size, size), 0.25))
     rows = decode_grasps(quality, *rest, k=10)
     # (smoothing lowers each bump by 4² / (4² + 2²) = 0.8)
-    # the 0.85 bump lies 4 px from the 0.9 one (< d = 10): one peak; 0.15 is below the threshold
+    # the 0.85 bump lies 8 px from the 0.9 one (< d = 10): one peak; 0.15 is below the threshold
     np.testing.assert_array_equal(rows[:, :2], [[60.5, 150.5], [40.5, 40.5], [180.5, 100.5]])
     assert rows[:, 3] == pytest.approx(0.25 * 112)
     np.testing.assert_array_equal(decode_grasps(quality, *rest, k=2), rows[:2])
@@ -115,3 +115,13 @@ def test_batch_and_determinism():
     for rows, single in zip(decoded, maps):
         np.testing.assert_array_equal(rows, decode_grasps(*single, k=3))
         assert rows.tobytes() == decode_grasps(*single, k=3).tobytes()
+
+
+def test_smoothing_at_peaks_equals_smoothing_the_whole_map():
+    image = np.random.default_rng(4).random((40, 40))
+    rows, cols = np.array([0, 5, 39, 20, 39]), np.array([0, 39, 39, 17, 0])   # corners: edge replication
+    for sigma in (0.0, 0.6, 2.0):
+        np.testing.assert_allclose(gaussian_at(image, sigma, 4.0, rows, cols),
+                                   gaussian(image, sigma, 4.0)[rows, cols], rtol=0, atol=1e-12)
+    # the kernel: radius int(4 sigma + 0.5), normalised, edge replicated (a constant map stays constant)
+    assert gaussian(np.full((9, 9), 0.7), 2.0, 4.0) == pytest.approx(np.full((9, 9), 0.7))

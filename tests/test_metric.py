@@ -6,7 +6,7 @@ shapely = pytest.importorskip("shapely")
 
 from jacquard_cl_gen.grasp import (class_accuracy, draw_maps, grasp_iou, grasp_success,  # noqa: E402
                                    one_grasp_accuracy, ten_grasp_accuracy)
-from jacquard_cl_gen.grasp.metric import angle_difference_deg, score_maps  # noqa: E402
+from jacquard_cl_gen.grasp.metric import angle_difference_deg, image_successes, score_maps  # noqa: E402
 from jacquard_cl_gen.grasp.polygon import intersection_area  # noqa: E402
 from jacquard_cl_gen.grasp.rectangles import corners  # noqa: E402
 
@@ -142,3 +142,16 @@ def test_score_maps_round_trip_and_constant_maps():
     assert score_maps(*batch, truths)["one_grasp"] == 1.0
     flat = [np.zeros_like(batch[0]), np.ones_like(batch[0]), np.zeros_like(batch[0]), np.zeros_like(batch[0])]
     assert score_maps(*flat, truths) == {"one_grasp": 0.0, "ten_grasp": 0.0}
+
+
+def test_batched_successes_equal_per_image_successes():
+    rng = np.random.default_rng(5)
+    gts = [random_rows(rng, int(rng.integers(0, 40)), size=(3, 20)) for _ in range(25)]
+    preds = [random_rows(rng, int(rng.integers(0, 12)), size=(3, 20)) for _ in range(25)]
+    batched = image_successes(preds, gts, k=10)
+    for pred, gt, got in zip(preds, gts, batched):
+        ref_iou = shapely_iou(pred, gt) if len(pred) and len(gt) else np.zeros((len(pred), len(gt)))
+        want = np.any((angle_difference_deg(pred, gt) <= 30) & (ref_iou > 0.25), axis=1)[:10]
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(grasp_success(pred, gt)[:10], want)
+    assert sum(int(s.sum()) for s in batched) > 5

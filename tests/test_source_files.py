@@ -131,7 +131,8 @@ def write_scene(folder: Path, scene=0, size=S, depth_compression=1):
                            [cv2.IMWRITE_TIFF_COMPRESSION, depth_compression])
     assert cv2.imwrite(str(paths["mask"]), mask, [cv2.IMWRITE_PNG_COMPRESSION, 1])
     k = size / S
-    paths["grasps"].write_text(f"{512 * k};{300 * k};45;{80 * k};20\n{400.5 * k};{350.25 * k};-30;60;20")
+    paths["grasps"].write_text(f"{512 * k};{300 * k};45;{80 * k};20\n"
+                               f"{400.5 * k};{350.25 * k};-30;60;20")
     scene_obj = Scene(sample_id=f"{OBJECT_ID}/{scene}", object_id=OBJECT_ID, scene=scene,
                       **paths)
     return scene_obj, rgb, perfect, stereo, mask

@@ -126,7 +126,7 @@ def test_missing_root_and_empty_root(tmp_path):
         scan(tmp_path / "nowhere")
     assert str(tmp_path / "nowhere") in str(info.value)
     (tmp_path / "empty" / "sub").mkdir(parents=True)
-    with pytest.raises(SourceError, match="no Jacquard scene") as info:
+    with pytest.raises(SourceError, match="no Jacquard scenes") as info:
         scan(tmp_path / "empty")
     assert str(tmp_path / "empty") in str(info.value)
     (tmp_path / "file.txt").write_text("x")
@@ -137,7 +137,7 @@ def test_missing_root_and_empty_root(tmp_path):
 def test_only_incomplete_scenes_is_an_error(tmp_path):
     touch_scene(tmp_path / ID_A, ID_A, 0, skip=("mask",))
     with pytest.warns(JacquardWarning):
-        with pytest.raises(SourceError, match="no complete Jacquard scene"):
+        with pytest.raises(SourceError, match="no complete Jacquard scenes"):
             scan(tmp_path)
 
 
@@ -164,8 +164,9 @@ def test_tiny_sample_scans_and_loads(tiny_sample):
     with warnings.catch_warnings():
         warnings.simplefilter("error")          # a generated release is complete
         scenes = scan(tiny_sample)
-    assert scenes == scan(next(tiny_sample.glob("Jacquard_Dataset_*")).parent)
-    assert ids(scenes) == sorted(ids(scenes), key=lambda i: (i.split("/")[0], int(i.split("/")[1])))
+    assert [(s.object_id, s.scene) for s in scenes] == sorted(
+        (s.object_id, s.scene) for s in scenes)
+    assert all(s.sample_id == f"{s.object_id}/{s.scene}" for s in scenes)
     part = sorted(tiny_sample.glob("Jacquard_Dataset_*"))[0]
     assert 0 < len(scan(part)) < len(scenes)
     data = load_scene(scenes[0])

@@ -192,6 +192,8 @@ def test_continual_stream_orders_and_task_labels(h5):
         continual_stream(h5, 99)
     with pytest.raises(data.LoadError, match="unknown task 'T10'"):
         continual_stream(h5, ["T0", "T10"])
+    with pytest.raises(data.LoadError, match="order must be an order index or a list"):
+        continual_stream(h5, "T5")
 
 
 def test_joint_dataset_and_avalanche_fields_through_wrappers(h5):

@@ -11,8 +11,11 @@ import click
 @click.option("--split", type=click.Choice(["train", "val", "test"]), default="test", show_default=True)
 @click.option("--grasps", "grasps_per_scene", type=click.IntRange(min=0), default=10, show_default=True,
               help="Grasp rectangles drawn per scene.")
-def command(target, output, scenes, split, grasps_per_scene):
+@click.option("--tile", type=click.IntRange(min=16), default=None,
+              help="Tile side in pixels (default: the image size, enlarged to at least 160).")
+def command(target, output, scenes, split, grasps_per_scene, tile):
     """A contact sheet of TARGET: one row per task, the same scenes, grasps overlaid."""
     from ..preview import contact_sheet
-    path = contact_sheet(target, output, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene)
+    path = contact_sheet(target, output, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene,
+                         tile=tile)
     click.echo(str(path))

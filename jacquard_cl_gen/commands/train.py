@@ -7,9 +7,12 @@ from ..errors import JclError
 
 
 def _require_torch():
+    """Import the trainer (which imports torch); a one-line error when torch is missing."""
     try:
-        import torch  # noqa: F401
-    except ImportError:
+        from ..train import loop  # noqa: F401  (torch is imported only inside train/)
+    except ImportError as exc:
+        if exc.name != "torch" and "torch" not in str(exc):
+            raise
         raise JclError("jcl-gen train needs PyTorch, which is not installed: "
                        "pip install 'jacquard-cl-gen[train]'") from None
 

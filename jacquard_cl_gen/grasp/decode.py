@@ -88,6 +88,12 @@ class DecodeConfig:
 DEFAULT_DECODE = DecodeConfig()
 
 
+def _kernel(sigma: float, truncate: float) -> np.ndarray:
+    """Normalised 1-D Gaussian kernel ``(2r + 1,)`` float64, ``r = int(truncate * sigma + 0.5)``."""
+    radius = int(truncate * sigma + 0.5)
+    return cv2.getGaussianKernel(2 * radius + 1, sigma, cv2.CV_64F).reshape(-1)
+
+
 def gaussian(image: np.ndarray, sigma: float, truncate: float) -> np.ndarray:
     """Gaussian smoothing with edge replication, ``(H, W)`` float64 in and out.
 
@@ -97,9 +103,28 @@ def gaussian(image: np.ndarray, sigma: float, truncate: float) -> np.ndarray:
     image = np.asarray(image, dtype=np.float64)
     if sigma <= 0:
         return image.copy()
-    radius = int(truncate * sigma + 0.5)
-    kernel = cv2.getGaussianKernel(2 * radius + 1, sigma, cv2.CV_64F)
+    kernel = _kernel(sigma, truncate)
     return cv2.sepFilter2D(image, cv2.CV_64F, kernel, kernel, borderType=cv2.BORDER_REPLICATE)
+
+
+def gaussian_at(image: np.ndarray, sigma: float, truncate: float, rows: np.ndarray,
+                columns: np.ndarray) -> np.ndarray:
+    """:func:`gaussian` evaluated only at the pixels ``(rows, columns)``: ``(P,)`` float64.
+
+    The maps other than quality are needed at the peaks only, so only those
+    few windows are weighted instead of filtering the whole map.
+    """
+    image = np.asarray(image)
+    if sigma <= 0:
+        return image[rows, columns].astype(np.float64)
+    kernel = _kernel(sigma, truncate)
+    offsets = np.arange(len(kernel)) - len(kernel) // 2
+    size_r, size_c = image.shape
+    # clipping the window indices to the image is edge replication
+    window_rows = np.clip(rows[:, None] + offsets[None, :], 0, size_r - 1)
+    window_cols = np.clip(columns[:, None] + offsets[None, :], 0, size_c - 1)
+    windows = image[window_rows[:, :, None], window_cols[:, None, :]].astype(np.float64)
+    return np.einsum("pij,i,j->p", windows, kernel, kernel)
 
 
 def find_peaks(quality: np.ndarray, min_distance: int, threshold: float, k: int) -> np.ndarray:
@@ -129,8 +154,10 @@ def find_peaks(quality: np.ndarray, min_distance: int, threshold: float, k: int)
     """
     if k <= 0:
         return np.zeros((0, 2), dtype=np.int64)
-    window = np.ones((2 * min_distance + 1,) * 2, dtype=np.uint8)
-    local_max = cv2.dilate(quality, window, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+    # the maximum over a square window is separable: a row pass, then a column pass
+    line = np.ones((1, 2 * min_distance + 1), dtype=np.uint8)
+    local_max = cv2.dilate(quality, line, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+    local_max = cv2.dilate(local_max, line.T, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
     candidate = (quality >= local_max) & (quality >= threshold)
     if not candidate.any():
         return np.zeros((0, 2), dtype=np.int64)
@@ -171,20 +198,20 @@ def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = D
         Rows ``x, y, theta_deg, opening, jaw`` in pixels at size ``S``,
         Jacquard convention (theta clockwise, in [-90, 90]); strongest first.
     """
-    maps = [np.asarray(m, dtype=np.float64) for m in (quality, cos, sin, width)]
+    maps = [np.asarray(m) for m in (quality, cos, sin, width)]
     shape = maps[0].shape
     if len(shape) != 2 or shape[0] != shape[1] or any(m.shape != shape for m in maps):
         raise ValueError(f"maps must be four (S, S) arrays, got {[m.shape for m in maps]}")
     size = shape[0]
-    smooth = lambda image, sigma: gaussian(image, config.sigma_at(sigma, size), config.truncate)  # noqa: E731
-    quality_s = smooth(maps[0], config.quality_sigma)
+    quality_s = gaussian(maps[0], config.sigma_at(config.quality_sigma, size), config.truncate)
     peaks = find_peaks(quality_s, config.min_distance_at(size), config.threshold, int(k))
     if len(peaks) == 0:
         return np.zeros((0, 5), dtype=np.float64)
     rows, columns = peaks[:, 0], peaks[:, 1]
-    cos_s = smooth(maps[1], config.angle_sigma)[rows, columns]
-    sin_s = smooth(maps[2], config.angle_sigma)[rows, columns]
-    width_s = smooth(maps[3], config.width_sigma)[rows, columns]
+    angle_sigma = config.sigma_at(config.angle_sigma, size)
+    cos_s = gaussian_at(maps[1], angle_sigma, config.truncate, rows, columns)
+    sin_s = gaussian_at(maps[2], angle_sigma, config.truncate, rows, columns)
+    width_s = gaussian_at(maps[3], config.sigma_at(config.width_sigma, size), config.truncate, rows, columns)
     phi = np.arctan2(sin_s, cos_s) / 2.0
     opening = width_s * config.width_scale_at(size)
     return np.column_stack([columns + 0.5, rows + 0.5, -np.rad2deg(phi), opening,

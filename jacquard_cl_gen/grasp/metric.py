@@ -3,17 +3,18 @@
 A predicted grasp succeeds when some ground-truth rectangle of its image has
 an angle difference of at most 30° (modulo 180°) **and** an IoU strictly above
 0.25. IoU is exact: the rotated rectangles are intersected as convex polygons
-(:mod:`jacquard_cl_gen.grasp.polygon`), for every (prediction, ground truth)
-pair of an image at once. Definitions: ``docs/metrics.md``.
+(:mod:`jacquard_cl_gen.grasp.polygon`), vectorised over every (prediction,
+ground truth) pair — of one image, or of all images at once in
+:func:`image_successes`. Definitions: ``docs/metrics.md``.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
 from .polygon import intersection_area
-from .rectangles import JAW, OPENING, THETA, as_rows, corners
+from .rectangles import JAW, OPENING, THETA, X, Y, as_rows, corners
 
 IOU_THRESHOLD = 0.25
 ANGLE_THRESHOLD_DEG = 30.0
@@ -69,25 +70,21 @@ def grasp_success(pred, gt, iou_threshold: float = IOU_THRESHOLD,
     ndarray, (K,) bool
         True where some ground-truth rectangle matches both criteria.
     """
-    pred, gt = as_rows(pred), as_rows(gt)
-    if len(pred) == 0 or len(gt) == 0:
-        return np.zeros(len(pred), dtype=bool)
-    close_angle = angle_difference_deg(pred, gt) <= angle_threshold_deg
-    # IoU only where the angle already matches: most pairs are decided without clipping
-    iou = np.zeros(close_angle.shape, dtype=np.float64)
-    rows, cols = np.nonzero(close_angle)
-    if len(rows):
-        iou[rows, cols] = _pair_iou(pred[rows], gt[cols])
-    return np.any(close_angle & (iou > iou_threshold), axis=1)
+    return image_successes([pred], [gt], iou_threshold=iou_threshold,
+                           angle_threshold_deg=angle_threshold_deg)[0]
 
 
 def _pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """IoU of rectangle ``a[i]`` with ``b[i]`` for every i, ``(P,)`` float64."""
     area_a, area_b = np.abs(a[:, OPENING] * a[:, JAW]), np.abs(b[:, OPENING] * b[:, JAW])
     nonzero = (area_a > 0) & (area_b > 0)
+    # rectangles whose circumscribed circles are apart cannot meet: exactly 0, no clipping needed
+    reach = (np.hypot(a[:, OPENING], a[:, JAW]) + np.hypot(b[:, OPENING], b[:, JAW])) / 2 * (1 + 1e-9)
+    near = np.hypot(a[:, X] - b[:, X], a[:, Y] - b[:, Y]) <= reach
+    clip = nonzero & near
     inter = np.zeros(len(a), dtype=np.float64)
-    if nonzero.any():
-        inter[nonzero] = intersection_area(corners(a[nonzero]), corners(b[nonzero]))
+    if clip.any():
+        inter[clip] = intersection_area(corners(a[clip]), corners(b[clip]))
     inter = np.minimum(inter, np.minimum(area_a, area_b))
     union = np.where(nonzero, area_a + area_b - inter, 1.0)
     return np.where(nonzero, inter / union, 0.0)
@@ -99,6 +96,45 @@ def _check_lengths(predictions: Sequence, ground_truths: Sequence) -> int:
     if len(predictions) == 0:
         raise ValueError("no images to score")
     return len(predictions)
+
+
+def image_successes(predictions: Sequence, ground_truths: Sequence, k: Optional[int] = None,
+                    iou_threshold: float = IOU_THRESHOLD,
+                    angle_threshold_deg: float = ANGLE_THRESHOLD_DEG) -> list:
+    """:func:`grasp_success` for many images, with one batched IoU over all their pairs.
+
+    Parameters
+    ----------
+    predictions : sequence of array_like, each (K_i, 5)
+        Predicted rows per image, strongest first.
+    ground_truths : sequence of array_like, each (M_i, 5)
+    k : int, optional
+        Only the first ``k`` predictions of each image are scored.
+
+    Returns
+    -------
+    list of ndarray, each (min(K_i, k),) bool
+    """
+    _check_lengths(predictions, ground_truths)
+    preds = [as_rows(p)[:k] for p in predictions]
+    gts = [as_rows(g) for g in ground_truths]
+    pairs = []   # (image, prediction index, gt index) of every angle-matching pair
+    for image, (pred, gt) in enumerate(zip(preds, gts)):
+        if len(pred) and len(gt):
+            rows, cols = np.nonzero(angle_difference_deg(pred, gt) <= angle_threshold_deg)
+            pairs.append((image, rows, cols))
+    results = [np.zeros(len(p), dtype=bool) for p in preds]
+    if not pairs:
+        return results
+    pred_rows = np.concatenate([preds[i][r] for i, r, _ in pairs])
+    gt_rows = np.concatenate([gts[i][c] for i, _, c in pairs])
+    hit = _pair_iou(pred_rows, gt_rows) > iou_threshold
+    start = 0
+    for image, rows, _ in pairs:
+        stop = start + len(rows)
+        results[image][rows[hit[start:stop]]] = True
+        start = stop
+    return results
 
 
 def one_grasp_accuracy(predictions: Sequence, ground_truths: Sequence) -> float:
@@ -117,8 +153,7 @@ def one_grasp_accuracy(predictions: Sequence, ground_truths: Sequence) -> float:
         Successes / number of images, in [0, 1].
     """
     n = _check_lengths(predictions, ground_truths)
-    hits = sum(bool(grasp_success(as_rows(p)[:1], g).any()) for p, g in zip(predictions, ground_truths))
-    return hits / n
+    return sum(int(s.sum()) for s in image_successes(predictions, ground_truths, k=1)) / n
 
 
 def ten_grasp_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K) -> float:
@@ -133,8 +168,7 @@ def ten_grasp_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = 
         In [0, 1].
     """
     n = _check_lengths(predictions, ground_truths)
-    hits = sum(int(grasp_success(as_rows(p)[:k], g).sum()) for p, g in zip(predictions, ground_truths))
-    return hits / (k * n)
+    return sum(int(s.sum()) for s in image_successes(predictions, ground_truths, k=k)) / (k * n)
 
 
 def class_accuracy(logits_or_labels, labels) -> float:
@@ -158,15 +192,17 @@ def class_accuracy(logits_or_labels, labels) -> float:
 
 
 def score_grasps(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K) -> dict:
-    """1-GA and 10-GA of decoded grasps (each image's rows strongest first).
+    """1-GA and 10-GA of decoded grasps (each image's rows strongest first), one IoU pass.
 
     Returns
     -------
     dict
         ``{"one_grasp": float, "ten_grasp": float}``.
     """
-    return {"one_grasp": one_grasp_accuracy(predictions, ground_truths),
-            "ten_grasp": ten_grasp_accuracy(predictions, ground_truths, k=k)}
+    n = _check_lengths(predictions, ground_truths)
+    successes = image_successes(predictions, ground_truths, k=k)
+    return {"one_grasp": sum(bool(s[:1].any()) for s in successes) / n,
+            "ten_grasp": sum(int(s.sum()) for s in successes) / (k * n)}
 
 
 def score_maps(quality, cos, sin, width, ground_truths: Sequence, config=None) -> dict:

@@ -29,50 +29,55 @@ def signed_area(polygons: np.ndarray) -> np.ndarray:
     return 0.5 * np.sum(x * y_next - x_next * y, axis=-1)
 
 
-def _compact(points: np.ndarray, valid: np.ndarray):
+def _compact(x: np.ndarray, y: np.ndarray, valid: np.ndarray):
     """Move the valid vertices of each polygon to the front, keeping their order.
 
-    Unused slots are filled with the polygon's first vertex, so a shoelace sum
-    or a further clip over all slots sees only zero-length edges there.
+    Parameters are ``(P, V)`` arrays; returns ``(x, y, keep)`` with as many
+    slots as the largest polygon. Unused slots repeat the polygon's first
+    vertex, so a shoelace sum or a further clip sees only zero-length edges
+    there.
     """
-    order = np.argsort(~valid, axis=1, kind="stable")
-    points = np.take_along_axis(points, order[..., None], axis=1)
     count = valid.sum(axis=1)
     width = max(int(count.max(initial=0)), 1)
-    points, slot = points[:, :width], np.arange(width)[None, :]
-    keep = slot < count[:, None]
-    points = np.where(keep[..., None], points, points[:, :1])
-    return points, keep
+    rows, cols = np.nonzero(valid)
+    slots = (np.cumsum(valid, axis=1) - 1)[rows, cols]
+    out_x, out_y = np.zeros((len(x), width)), np.zeros((len(x), width))
+    out_x[rows, slots], out_y[rows, slots] = x[rows, cols], y[rows, cols]
+    keep = np.arange(width)[None, :] < count[:, None]
+    out_x = np.where(keep, out_x, out_x[:, :1])
+    out_y = np.where(keep, out_y, out_y[:, :1])
+    return out_x, out_y, keep
 
 
-def _clip_half_plane(points, keep, start, normal_sign, direction):
-    """Clip polygons by the half-plane left of (or right of) the directed line through ``start``.
+def _clip_half_plane(x, y, keep, start, direction, sign):
+    """Clip polygons by one half-plane of each pair (Sutherland–Hodgman step).
 
     Parameters
     ----------
-    points : ndarray, (P, V, 2)
+    x, y : ndarray, (P, V)
         Compacted polygon vertices (unused slots repeat vertex 0).
     keep : ndarray, (P, V) bool
         Which slots are real vertices.
     start, direction : ndarray, (P, 2)
         A point of the clip line and its direction.
-    normal_sign : ndarray, (P,)
-        +1 keeps the left side of ``direction`` (in x, y-up terms), -1 the right side.
+    sign : ndarray, (P,)
+        +1 keeps the left side of ``direction`` (x, y-up terms), -1 the right side.
     """
-    rel = points - start[:, None, :]
-    dist = normal_sign[:, None] * (direction[:, None, 0] * rel[..., 1] - direction[:, None, 1] * rel[..., 0])
-    inside = dist >= 0.0
-    prev_points = np.roll(points, 1, axis=1)
-    prev_dist = np.roll(dist, 1, axis=1)
-    prev_inside = prev_dist >= 0.0
+    dist = (sign * direction[:, 0])[:, None] * (y - start[:, 1:2]) \
+        - (sign * direction[:, 1])[:, None] * (x - start[:, 0:1])
+    previous = np.roll(np.arange(x.shape[1]), 1)
+    prev_x, prev_y, prev_dist = x[:, previous], y[:, previous], dist[:, previous]
+    inside, prev_inside = dist >= 0.0, prev_dist >= 0.0
     crossing = inside != prev_inside
-    denom = np.where(crossing, prev_dist - dist, 1.0)
-    t = np.where(crossing, prev_dist / denom, 0.0)
-    cut = prev_points + t[..., None] * (points - prev_points)
-    # edge (prev -> current) emits: the crossing point, then the current vertex if inside
-    out = np.stack([cut, points], axis=2).reshape(points.shape[0], -1, 2)
-    valid = np.stack([crossing, inside & keep], axis=2).reshape(points.shape[0], -1)
-    return _compact(out, valid)
+    t = np.where(crossing, prev_dist / np.where(crossing, prev_dist - dist, 1.0), 0.0)
+    # edge (previous -> current) emits: the crossing point, then the current vertex if inside
+    pairs, width = x.shape
+    out_x, out_y = np.empty((pairs, width, 2)), np.empty((pairs, width, 2))
+    out_x[..., 0], out_x[..., 1] = prev_x + t * (x - prev_x), x
+    out_y[..., 0], out_y[..., 1] = prev_y + t * (y - prev_y), y
+    valid = np.empty((pairs, width, 2), dtype=bool)
+    valid[..., 0], valid[..., 1] = crossing, inside & keep
+    return _compact(out_x.reshape(pairs, -1), out_y.reshape(pairs, -1), valid.reshape(pairs, -1))
 
 
 def intersection_area(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
@@ -91,18 +96,17 @@ def intersection_area(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
     """
     subject = np.asarray(subject, dtype=np.float64)
     clip = np.asarray(clip, dtype=np.float64)
-    pairs = subject.shape[0]
-    if pairs == 0:
+    if subject.shape[0] == 0:
         return np.zeros(0, dtype=np.float64)
-    # clip coordinates relative to one point per pair: keeps tiny polygons far from the origin exact
+    # coordinates relative to one point per pair: keeps tiny polygons far from the origin exact
     origin = clip[:, :1, :]
     subject, clip = subject - origin, clip - origin
     sign = np.sign(signed_area(clip))
-    points, keep = subject, np.ones(subject.shape[:2], dtype=bool)
+    x, y = subject[..., 0], subject[..., 1]
+    keep = np.ones(x.shape, dtype=bool)
     vertices = clip.shape[1]
     for edge in range(vertices):
         start = clip[:, edge]
-        direction = clip[:, (edge + 1) % vertices] - start
-        points, keep = _clip_half_plane(points, keep, start, sign, direction)
-    area = np.abs(signed_area(points))
+        x, y, keep = _clip_half_plane(x, y, keep, start, clip[:, (edge + 1) % vertices] - start, sign)
+    area = np.abs(signed_area(np.stack([x, y], axis=-1)))
     return np.where(keep.sum(axis=1) >= 3, area, 0.0)

@@ -133,8 +133,9 @@ def user_fields(cls) -> list:
     return [f for f in dataclasses.fields(cls) if f.metadata.get("user", True)]
 
 
-def read_params(ctx: Context, cls, value, path: tuple, extra_keys=(), **given):
+def read_params(ctx: Context, cls, value, path: tuple, extra_keys=(), given=None):
     """Build ``cls`` from a recipe mapping using each field's ``param`` metadata."""
+    given = dict(given or {})
     names = [f.name for f in user_fields(cls)]
     required = [f.name for f in user_fields(cls)
                 if f.default is dataclasses.MISSING and f.name not in given]
@@ -162,6 +163,8 @@ def read_value(ctx: Context, meta, value, path: tuple):
         if not isinstance(value, list) or len(value) != 2:
             raise ctx.error(path, f"must be a pair [x, y], got {value!r}")
         return tuple(ctx.number(v, path + (i,), meta["lo"], meta["hi"]) for i, v in enumerate(value))
+    if kind == "path":
+        return ctx.string(value, path)
     if kind == "choice":
         return ctx.choice(value, path, meta["choices"])
     if kind == "spec":

@@ -16,7 +16,7 @@ from typing import ClassVar
 
 import cv2
 
-from jacquard_cl_gen.recipe.fields import Context, param, read_params, suggestion
+from jacquard_cl_gen.recipe.fields import Context, param, read_params, suggestion, user_fields
 
 
 @dataclass(frozen=True)
@@ -148,7 +148,8 @@ def read_background(ctx: Context, value, path: tuple, base_dir: Path):
     image = ctx.string(value.get("image"), path + ("image",)) if "image" in value else None
     if image is None:
         raise ctx.error(path, "missing required key 'image'")
-    resolved = Path(image) if Path(image).is_absolute() else base_dir / image
+    resolved = Path(image).expanduser()
+    resolved = resolved if resolved.is_absolute() else (base_dir / resolved).absolute()
     if not resolved.is_file():
         raise ctx.error(path + ("image",), f"background image not found: {resolved}")
     if not cv2.haveImageReader(str(resolved)):
@@ -156,11 +157,10 @@ def read_background(ctx: Context, value, path: tuple, base_dir: Path):
     digest = hashlib.sha256(resolved.read_bytes()).hexdigest()
     rest = {k: v for k, v in value.items() if k not in ("image", "family")}
     return read_params(ctx, ImageBackground, rest, path, extra_keys=("family", "image"),
-                       image=image, path=resolved, sha256=digest)
+                       given=dict(image=image, path=resolved, sha256=digest))
 
 
 def _all_background_keys() -> list:
-    from jacquard_cl_gen.recipe.fields import user_fields
     return sorted({f.name for cls in BACKGROUNDS.values() for f in user_fields(cls)})
 
 

@@ -5,7 +5,7 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from jacquard_cl_gen.recipe.fields import Context, to_json
+from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json
 from jacquard_cl_gen.recipe.ops import (BlurSpec, LightSpec, read_background, read_blur,
                                         read_light)
 from jacquard_cl_gen.recipe.yamltree import Tree
@@ -18,7 +18,11 @@ GROUP_BY = ("image", "object")
 
 @dataclass(frozen=True)
 class SourceSpec:
-    """Where the Jacquard release and the category metadata are (paths relative to the recipe)."""
+    """Where the Jacquard release and the category metadata are.
+
+    Paths written relative in the recipe are resolved against the recipe's folder (the current
+    folder for a recipe given as text) and stored absolute.
+    """
     root: Path | None = None
     metadata: Path | None = None
     depth: str = "perfect"
@@ -47,7 +51,7 @@ class TaskSpec:
     id: str
     description: str
     seed: int
-    background: object = None   # one of the *Background specs of recipe.ops, or None
+    background: object = None   # a *Background spec of jacquard_cl_gen.recipe.ops, or None
     light: LightSpec | None = None
     blur: BlurSpec | None = None
 
@@ -140,8 +144,8 @@ def _source(ctx, value, base_dir) -> SourceSpec:
         if raw is None:
             paths[key] = None
         else:
-            text = ctx.string(raw, ("source", key))
-            paths[key] = Path(text) if Path(text).is_absolute() else base_dir / text
+            given = Path(ctx.string(raw, ("source", key))).expanduser()
+            paths[key] = given if given.is_absolute() else (base_dir / given).absolute()
     depth = ctx.choice(value.get("depth", "perfect"), ("source", "depth"), DEPTHS)
     return SourceSpec(root=paths["root"], metadata=paths["metadata"], depth=depth)
 
@@ -236,7 +240,7 @@ def _orders(ctx, value, ids: list, hash_order) -> tuple:
         order = ctx.sequence(item, where)
         for i, task_id in enumerate(order):
             if task_id not in ids:
-                raise ctx.error(where + (i,), f"unknown task {task_id!r}{_near(task_id, ids)}")
+                raise ctx.error(where + (i,), f"unknown task {task_id!r}{suggestion(task_id, ids)}")
         duplicates = sorted({t for t in order if order.count(t) > 1})
         missing = [t for t in ids if t not in order]
         if duplicates or missing:
@@ -246,7 +250,3 @@ def _orders(ctx, value, ids: list, hash_order) -> tuple:
         orders.append(tuple(order))
     return tuple(orders)
 
-
-def _near(word, options) -> str:
-    from jacquard_cl_gen.recipe.fields import suggestion
-    return suggestion(word, options)

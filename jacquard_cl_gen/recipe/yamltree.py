@@ -46,7 +46,9 @@ def parse_yaml(text: str, filename: str) -> Tree:
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         where = f"{filename}:{mark.line + 1}" if mark is not None else filename
-        problem = error.problem or error.context or "invalid YAML"
+        problem = error.problem or "invalid YAML"
+        if error.context:
+            problem += f" ({error.context})"
         raise RecipeError(f"{where}: malformed YAML: {problem}") from None
     except yaml.YAMLError as error:
         raise RecipeError(f"{filename}: malformed YAML: {str(error).splitlines()[0]}") from None

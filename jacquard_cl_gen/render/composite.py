@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from jacquard_cl_gen.render.pixels import times_plane, to_uint8
+from jacquard_cl_gen.render.pixels import times_plane
 
 
 @dataclass(frozen=True)
@@ -39,8 +39,20 @@ def _area(image: np.ndarray, size: int) -> np.ndarray:
     return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
 
 
+def _premultiply(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``rgb · mask / 255`` in uint8: exact (a masked copy) for the usual 0/255 masks, rounded else."""
+    if cv2.countNonZero(cv2.inRange(mask, 1, 254)) == 0:
+        return cv2.bitwise_and(rgb, rgb, mask=mask)
+    return cv2.multiply(rgb, cv2.merge([mask, mask, mask]), scale=1.0 / 255.0)
+
+
 def prepare_scene(rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, size: int) -> PreparedScene:
     """Resize one source scene once (area interpolation) to ``size``.
+
+    The colour image and the premultiplied foreground are resized in 8 bits by the same
+    OpenCV area filter, so wherever the object covers a whole output pixel (``alpha == 1``)
+    ``fg_premul * 255`` equals ``rgb`` exactly and a new background leaves the object's pixels
+    as in the original task.
 
     Parameters
     ----------
@@ -57,17 +69,17 @@ def prepare_scene(rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, size: in
     -------
     PreparedScene
     """
-    colour = rgb.astype(np.float32) * np.float32(1.0 / 255.0)
-    alpha_full = mask.astype(np.float32) * np.float32(1.0 / 255.0)
+    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+    mask = np.ascontiguousarray(mask, dtype=np.uint8)
+    scale = np.float32(1.0 / 255.0)
     # premultiply before resizing so the object's edge does not pick up the old background
-    fg_premul = np.clip(_area(times_plane(colour, alpha_full), size), 0, 1)
-    alpha = np.clip(_area(alpha_full, size), 0, 1)
-    rgb_small = to_uint8(_area(colour, size))
-    depth_small = _area(np.asarray(depth, dtype=np.float32), size)
-    mask_small = cv2.convertScaleAbs(alpha, alpha=255.0)
-    return PreparedScene(rgb=rgb_small, fg_premul=fg_premul.astype(np.float32),
-                         alpha=alpha.astype(np.float32), depth=depth_small.astype(np.float32),
-                         mask=mask_small, size=int(size))
+    fg_premul = _area(_premultiply(rgb, mask), size).astype(np.float32) * scale
+    mask_small = _area(mask, size)
+    alpha = mask_small.astype(np.float32) * scale
+    depth_small = _area(np.ascontiguousarray(depth, dtype=np.float32), size)
+    return PreparedScene(rgb=_area(rgb, size), fg_premul=fg_premul, alpha=alpha,
+                         depth=depth_small.astype(np.float32, copy=False), mask=mask_small,
+                         size=int(size))
 
 
 def composite(fg_premul: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:

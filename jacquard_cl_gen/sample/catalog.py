@@ -162,7 +162,8 @@ def plan_objects(scale: str, seed: int, objects_per_category=None) -> list:
     for category in CATEGORIES:
         count = spec.benchmark if category.benchmark else spec.distractor
         if objects_per_category is not None:
-            count = min(count, int(objects_per_category)) if not category.benchmark else int(objects_per_category)
+            wanted = int(objects_per_category)
+            count = wanted if category.benchmark else min(count, wanted)
         for number in range(count):
             index = len(objects)
             objects.append(ObjectSpec(index=index, category=category, number=number,

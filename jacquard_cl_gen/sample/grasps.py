@@ -23,6 +23,8 @@ MIN_TIP_DROP = 3.0
 JAW_FACTORS = np.array([0.5, 0.75, 1.25, 1.5, 1.75])
 RUN_LENGTHS = np.array([1, 2, 3, 4, 5])
 RUN_WEIGHTS = np.array([0.4, 0.2, 0.2, 0.1, 0.1])
+#: Shapes grasped as a whole convex body: both jaw tips must also be off the object.
+CLEAR_TIPS = frozenset({"soda_can", "pencil", "bottle", "mug"})
 
 
 def _margin(rng, n, lo=8.0, hi=22.0):
@@ -149,7 +151,7 @@ def _lookup(image, x, y):
     return image[r, c]
 
 
-def valid(rows, height, mask):
+def valid(rows, height, mask, clear_tips=False):
     """Which grasps are on the object with both jaw tips on lower ground.
 
     Parameters
@@ -157,6 +159,8 @@ def valid(rows, height, mask):
     rows : (N, 5) float64 Jacquard rows (the jaw is not used).
     height : (S, S) float32 height above the table, pixels.
     mask : (S, S) bool, the object.
+    clear_tips : bool
+        Also require both tips off the object (bodies grasped whole).
 
     Returns
     -------
@@ -171,6 +175,8 @@ def valid(rows, height, mask):
     for tip in tips:
         inside = (tip >= 0).all(axis=1) & (tip < size).all(axis=1)
         ok &= inside & (_lookup(height, tip[:, 0], tip[:, 1]) <= centre_height - MIN_TIP_DROP)
+        if clear_tips:
+            ok &= ~_lookup(mask, tip[:, 0], tip[:, 1])
     return ok
 
 
@@ -190,7 +196,7 @@ def scene_grasps(key, p, centre, pose_deg, height, mask, rng):
     wanted = int(rng.integers(25, 70))
     local = CANDIDATES[key](p, rng, 4 * wanted)
     rows = to_image(local, centre, pose_deg)
-    rows = rows[valid(rows, height, mask)][:wanted]
+    rows = rows[valid(rows, height, mask, key in CLEAR_TIPS)][:wanted]
     if len(rows) == 0:
         raise RuntimeError(f"no valid grasp for a {key} scene (generator bug)")
     default_jaw = rng.uniform(22, 30)

@@ -37,7 +37,7 @@ def _canvas(u):
 
 # --------------------------------------------------------------------------- soda can
 def params_soda_can(obj_rng, scene_rng):
-    radius = obj_rng.uniform(42, 62)
+    radius = obj_rng.uniform(52, 76)
     p = {"radius": radius, "length": radius * obj_rng.uniform(3.4, 3.9)}
     s = scene_rng.uniform(0.85, 1.15)
     p = {k: v * s for k, v in p.items()}

@@ -218,12 +218,11 @@ def scan(root, on_incomplete: str = "warn") -> list[Scene]:
     if incomplete:
         if on_incomplete == "error":
             raise SourceError(
-                f"{root_path}: {len(incomplete)} incomplete scene(s), first {incomplete[0]}: "
-                f"{_describe(incomplete)}")
+                f"{root_path}: {len(incomplete)} incomplete scene(s): {_describe(incomplete)}")
         warnings.warn(
             f"{root_path}: skipped {len(incomplete)} incomplete scene(s): {_describe(incomplete)}",
             JacquardWarning, stacklevel=2)
     if not scenes:
-        what = "no complete Jacquard scene" if found else "no Jacquard scene (*_grasps.txt)"
+        what = "no complete Jacquard scenes" if found else "no Jacquard scenes (*_grasps.txt)"
         raise SourceError(f"{root_path}: {what} found in this folder or below")
     return scenes

@@ -29,13 +29,16 @@ def save_checkpoint(path, *, identity: dict, done: int, model_state: dict,
     os.replace(tmp, path)
 
 
-def load_checkpoint(path, identity: dict) -> Optional[dict]:
-    """The checkpoint at ``path`` if any; :class:`TrainError` when it belongs to another run."""
+def load_checkpoint(path, identity: dict, device=None) -> Optional[dict]:
+    """The checkpoint at ``path`` (tensors on ``device``, default CPU) if any.
+
+    Raises :class:`TrainError` when it belongs to another run.
+    """
     path = Path(path)
     if not path.exists():
         return None
     try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = torch.load(path, map_location=device or "cpu", weights_only=False)
     except Exception as exc:  # a truncated or foreign file
         raise TrainError(f"{path}: unreadable checkpoint ({exc.__class__.__name__}); "
                          f"delete it to start over") from None

@@ -26,7 +26,7 @@ def decode_config_for(dataset):
 
 
 @torch.no_grad()
-def predict(model, dataset, collate, device, batch_size: int = 16):
+def predict(model, dataset, collate, device, batch_size: int = 16, workers: int = 0):
     """Run ``model`` (eval mode) over ``dataset``.
 
     Returns
@@ -39,7 +39,8 @@ def predict(model, dataset, collate, device, batch_size: int = 16):
     was_training = model.training
     model.eval()
     maps, logits, labels, grasps = [], [], [], []
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate)
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate,
+                        num_workers=workers)
     for batch in loader:
         batch = to_device(batch, device)
         out = model(batch["input"])
@@ -51,10 +52,10 @@ def predict(model, dataset, collate, device, batch_size: int = 16):
     return np.concatenate(maps), np.concatenate(logits), np.concatenate(labels), grasps
 
 
-def evaluate(model, dataset, collate, device, batch_size: int = 16) -> dict:
+def evaluate(model, dataset, collate, device, batch_size: int = 16, workers: int = 0) -> dict:
     """Accuracies of ``model`` on ``dataset``: ``{"one_grasp", "ten_grasp", "class"}`` in [0, 1]."""
     from ..grasp.metric import class_accuracy, score_maps
-    maps, logits, labels, grasps = predict(model, dataset, collate, device, batch_size)
+    maps, logits, labels, grasps = predict(model, dataset, collate, device, batch_size, workers)
     scores = score_maps(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], grasps,
                         config=decode_config_for(dataset))
     return {"one_grasp": float(scores["one_grasp"]), "ten_grasp": float(scores["ten_grasp"]),

@@ -93,7 +93,7 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
         if ctx.device.type == "cuda":
             torch.cuda.synchronize(ctx.device)
         seconds = time.perf_counter() - started
-        scores = evaluate(model, val, collate, ctx.device)
+        scores = evaluate(model, val, collate, ctx.device, workers=workers)
         entry = {"epoch": epoch, "lr": lr, "loss": float(np.mean(losses)) if losses else None,
                  "seconds": seconds, "images_per_second": len(train) / max(seconds, 1e-9),
                  "val": scores}
@@ -131,7 +131,8 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
         Results folder; the checkpoint ``.<name>.ckpt`` lives there until the run ends.
     device : {"auto", "cpu", "cuda", "cuda:N"}
     workers : int
-        DataLoader worker processes for training batches.
+        DataLoader worker processes (training batches and evaluation); results do not
+        depend on it.
     name : str, optional
         File stem; default ``config.run_name()``.
     on_task_end : callable(position), optional
@@ -164,7 +165,7 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
     partial = {"rows": {m: [] for m in METRIC_NAMES}, "validation": {m: [] for m in METRIC_NAMES},
                "epochs": [], "task_seconds": []}
     start = 0
-    state = load_checkpoint(ckpt, identity)
+    state = load_checkpoint(ckpt, identity, dev)
     if state is not None:
         model.load_state_dict(state["model"])
         method.load_state_dict(state["method"])
@@ -184,7 +185,7 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
         label = f"[{config.method}] task {position + 1}/{len(stages)} ({stage})"
         best, log = fit_task(model, method, ctx, val, collate, config, workers, label)
         method.after_task(ctx)
-        row = [evaluate(model, test, collate, dev) for test in progress(
+        row = [evaluate(model, test, collate, dev, workers=workers) for test in progress(
             tests, desc=f"{label} test", unit="task", leave=False)]
         for metric in METRIC_NAMES:
             partial["rows"][metric].append([r[metric] for r in row])
@@ -197,7 +198,8 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
         if on_task_end is not None:
             on_task_end(position)
 
-    final_val = [evaluate(model, source.dataset(t, "val"), collate, dev) for t in source.task_ids]
+    final_val = [evaluate(model, source.dataset(t, "val"), collate, dev, workers=workers)
+                 for t in source.task_ids]
     result = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "name": name,
         "method": config.method, "order": config.order, "quick": config.quick,

@@ -8,7 +8,7 @@ after training positions 0..i (one row for ``offline``).
 import json
 import os
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List
 
 import numpy as np
 

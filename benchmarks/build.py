@@ -1,0 +1,117 @@
+"""Benchmark of ``jcl-gen build``: cost over the decode floor, worker speed-up, peak memory.
+
+Run from the repository root::
+
+    python benchmarks/build.py                 # default recipe on the synthetic demo sample
+    python benchmarks/build.py --skip-rss      # timings only
+
+It measures, in one run on the same machine:
+
+* the floor: decoding every selected source scene once with ``load_scene`` (1 process);
+* the full default build with 1 worker and with 2 workers (HDF5 + manifest);
+* the peak RSS of a whole build process (``workers=1``) for 150 and 750 selected scenes, each in a
+  fresh subprocess (``select.per_category`` 30 vs 150), to show memory does not grow with the scenes.
+
+and prints the ratios (build / floor, targeted <= 1.5 with 1 worker) and the speed-up.
+"""
+import argparse
+import json
+import re
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from jacquard_cl_gen.build import build  # noqa: E402
+from jacquard_cl_gen.build.inputs import ensure_sample, find_candidates, select_and_split  # noqa: E402
+from jacquard_cl_gen.progress import set_quiet  # noqa: E402
+from jacquard_cl_gen.recipe import load_recipe  # noqa: E402
+from jacquard_cl_gen.source import load_scene  # noqa: E402
+
+RSS_CHILD = """
+import json, resource, sys
+from jacquard_cl_gen.build import build
+from jacquard_cl_gen.progress import set_quiet
+set_quiet(True)
+r = build(sys.argv[1], sys.argv[2], jacquard_root=sys.argv[3], metadata=sys.argv[4], workers=1)
+print(json.dumps({"scenes": r.n_scenes, "seconds": r.seconds,
+                  "maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def decode_floor(recipe, sources) -> tuple:
+    """Seconds to decode every scene the build renders, once, in this process."""
+    candidates = find_candidates(recipe, sources)
+    plan = select_and_split(recipe, candidates)
+    scenes = [candidates.scenes[sid] for rows in plan.values() for sid, _ in rows]
+    start = time.perf_counter()
+    for scene in scenes:
+        load_scene(scene, depth=recipe.source.depth)
+    return time.perf_counter() - start, len(scenes)
+
+
+def scaled_recipe(recipe_path: Path, per_category: int, folder: Path) -> Path:
+    """The recipe with ``select.per_category`` set and the splits scaled to match."""
+    text = recipe_path.read_text()
+    recipe = load_recipe(recipe_path)
+    factor = per_category / recipe.select.per_category
+    sp = recipe.splits
+    train, val = int(sp.train * factor), int(sp.val * factor)
+    test = int(sp.test * factor)
+    text = re.sub(r"select: \{[^}]*\}", f"select: {{per_category: {per_category}, seed: {recipe.select.seed}}}",
+                  text, count=1)
+    text = re.sub(r"splits: \{[^}]*\}", f"splits: {{train: {train}, val: {val}, test: {test}, "
+                                        f"group_by: {sp.group_by}, seed: {sp.seed}}}", text, count=1)
+    path = folder / f"{recipe_path.stem}-{per_category}.yaml"
+    path.write_text(text)
+    return path
+
+
+def peak_rss(recipe_path, out, sources) -> dict:
+    proc = subprocess.run([sys.executable, "-c", RSS_CHILD, str(recipe_path), str(out), str(sources.root),
+                           str(sources.metadata)], capture_output=True, text=True, cwd=ROOT)
+    if proc.returncode != 0:
+        raise SystemExit(proc.stderr)
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result["children_maxrss_mib"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return result
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--recipe", type=Path, default=ROOT / "recipes" / "default.yaml")
+    parser.add_argument("--skip-rss", action="store_true")
+    args = parser.parse_args()
+    set_quiet(True)
+    sources = ensure_sample()
+    recipe = load_recipe(args.recipe)
+    with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
+        tmp = Path(tmp)
+        floor, n = decode_floor(recipe, sources)
+        print(f"floor   decode {n} scenes once (load_scene): {floor:7.1f} s  ({1000 * floor / n:.1f} ms/scene)")
+        runs = {}
+        for workers in (1, 2):
+            result = build(args.recipe, tmp / f"w{workers}", jacquard_root=sources.root,
+                           metadata=sources.metadata, workers=workers)
+            runs[workers] = result.seconds
+            print(f"build   workers={workers}: {result.seconds:7.1f} s  ratio to floor {result.seconds / floor:.2f}x"
+                  f"  ({result.bytes / 2**20:.0f} MiB, {result.n_scenes} scenes x {result.n_tasks} tasks)")
+        same = (tmp / "w1" / f"{recipe.name}.h5").read_bytes() == (tmp / "w2" / f"{recipe.name}.h5").read_bytes()
+        print(f"speed-up 2 workers vs 1: {runs[1] / runs[2]:.2f}x   byte-identical outputs: {same}")
+        if args.skip_rss:
+            return
+        for per_category in (30, recipe.select.per_category):
+            path = scaled_recipe(args.recipe, per_category, tmp)
+            rss = peak_rss(path, tmp / f"rss{per_category}", sources)
+            print(f"peak RSS  {per_category * len(recipe.categories or ()) or per_category} selected / "
+                  f"{rss['scenes']} rendered scenes (workers=1): {rss['maxrss_mib']:.0f} MiB "
+                  f"({rss['seconds']:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,257 @@
+"""Render operations: determinism, statistics each texture must have, compositing, light, blur."""
+import cv2
+import numpy as np
+import pytest
+
+from jacquard_cl_gen.recipe import parse_recipe
+from jacquard_cl_gen.render import (composite, prepare_scene, render_background, render_task,
+                                    task_rng)
+from jacquard_cl_gen.render.light import temperature_gain
+
+SIZE = 128
+FAMILIES = ("wood", "tiles", "marble", "noise", "fabric", "plain")
+
+
+def task(ops: str = "", seed: int = 0, base_dir=None):
+    """A TaskSpec from a YAML fragment of operations, through the real recipe parser."""
+    text = ("name: t\nversion: '1'\ncategories: {top: 1}\nselect: {per_category: 2}\n"
+            "splits: {train: 1, val: 0, test: 1}\n"
+            f"tasks:\n  - {{id: A, seed: {seed}{', ' + ops if ops else ''}}}\n")
+    path = None if base_dir is None else base_dir / "r.yaml"
+    return parse_recipe(text, path).tasks[0]
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A 512² source: a textured disk object (mask 0/255) on a grey table, depth a tilted plane."""
+    rng = np.random.default_rng(0)
+    size = 512
+    yy, xx = np.mgrid[0:size, 0:size]
+    mask = (((xx - 260) ** 2 + (yy - 250) ** 2) < 110 ** 2).astype(np.uint8) * 255
+    rgb = np.full((size, size, 3), 170, np.uint8)
+    texture = rng.integers(0, 120, (size, size, 3)).astype(np.uint8)
+    rgb[mask > 0] = (texture[mask > 0] + np.array([30, 60, 120])).clip(0, 255).astype(np.uint8)
+    depth = (0.6 + 0.0002 * xx).astype(np.float32)
+    depth[mask > 0] -= 0.05
+    return prepare_scene(rgb, depth, mask, SIZE)
+
+
+def test_prepare_scene_resizes_once_by_area(scene):
+    assert scene.rgb.shape == (SIZE, SIZE, 3) and scene.rgb.dtype == np.uint8
+    assert scene.fg_premul.dtype == scene.alpha.dtype == scene.depth.dtype == np.float32
+    assert scene.mask.dtype == np.uint8 and scene.size == SIZE
+    np.testing.assert_array_equal(scene.mask, np.rint(scene.alpha * 255).astype(np.uint8))
+    assert scene.alpha[64, 65] == 1.0 and scene.alpha[2, 2] == 0.0
+    edge = scene.alpha[(scene.alpha > 0) & (scene.alpha < 1)]
+    assert edge.size > 0                                                  # a soft edge
+    inside = scene.alpha == 1
+    np.testing.assert_array_equal(np.rint(scene.fg_premul[inside] * 255), scene.rgb[inside])
+    assert np.all(scene.fg_premul[scene.alpha == 0] == 0)
+    assert abs(float(scene.depth[0, 0]) - 0.6) < 0.01
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_backgrounds_are_deterministic_per_sample_and_vary_across_samples(family):
+    spec = task(f"background: {{family: {family}}}").background
+    a = render_background(spec, SIZE, task_rng(0, "obj/0"))
+    again = render_background(spec, SIZE, task_rng(0, "obj/0"))
+    other = render_background(spec, SIZE, task_rng(0, "obj/1"))
+    assert a.shape == (SIZE, SIZE, 3) and a.dtype == np.float32
+    assert 0 <= a.min() and a.max() <= 1
+    np.testing.assert_array_equal(a, again)
+    least = 0.001 if family == "plain" else 0.01         # plain differs only by its faint noise
+    assert np.abs(a - other).mean() > least
+    assert np.abs(a - render_background(spec, SIZE, task_rng(1, "obj/0"))).mean() > least
+
+
+def spectrum_peak(profile: np.ndarray) -> int:
+    power = np.abs(np.fft.rfft(profile - profile.mean()))
+    return int(np.argmax(power[1:]) + 1)
+
+
+def test_tiles_repeat_with_the_tile_period():
+    spec = task("background: {family: tiles, count: 4, tint: 0.1}").background
+    image = render_background(spec, SIZE, task_rng(0, "x/0"))
+    assert spectrum_peak(image.mean(axis=(0, 2))) % 4 == 0              # grout every 32 px
+    assert spectrum_peak(image.mean(axis=(1, 2))) % 4 == 0
+    grout = np.array([222, 218, 208]) / 255
+    assert (np.abs(image - grout).max(axis=2) < 0.02).mean() > 0.05     # grout lines are present
+
+
+def test_plain_is_flat_and_vignetted():
+    spec = task("background: {family: plain, color: [80, 90, 100], vignette: 0.5}").background
+    image = render_background(spec, SIZE, task_rng(0, "x/0"))
+    centre = image[48:80, 48:80].mean()
+    corners = np.mean([image[:8, :8].mean(), image[:8, -8:].mean(), image[-8:, :8].mean(),
+                       image[-8:, -8:].mean()])
+    assert corners < 0.75 * centre
+    assert image[48:80, 48:80].std(axis=(0, 1)).max() < 0.03
+    flat = render_background(task("background: {family: plain, vignette: 0}").background, SIZE,
+                             task_rng(0, "x/0"))
+    assert flat.std(axis=(0, 1)).max() < 0.005
+
+
+def test_wood_grain_runs_along_x():
+    image = render_background(task("background: {family: wood}").background, SIZE, task_rng(0, "x/0"))
+    luma = image.mean(axis=2)
+    assert np.abs(np.diff(luma, axis=0)).mean() > 2 * np.abs(np.diff(luma, axis=1)).mean()
+
+
+def test_fabric_weave_repeats_every_four_threads():
+    spec = task("background: {family: fabric, threads: 32, weave: twill}").background
+    image = render_background(spec, SIZE, task_rng(0, "x/0"))                # 4 px per thread
+    repeat = np.abs(image[:, 16:] - image[:, :-16]).mean()                  # same weave phase
+    opposite = np.abs(image[:, 8:] - image[:, :-8]).mean()                  # warp <-> weft
+    assert repeat < 0.5 * opposite
+
+
+def test_marble_is_light_with_few_dark_veins():
+    image = render_background(task("background: {family: marble}").background, SIZE, task_rng(0, "x/0"))
+    luma = image.mean(axis=2)
+    assert np.median(luma) > 0.8
+    dark = (luma < 0.6).mean()
+    assert 0.002 < dark < 0.2
+
+
+def test_noise_spans_its_palette():
+    spec = task("background: {family: noise, colors: [[0, 0, 255], [255, 0, 0]]}").background
+    image = render_background(spec, SIZE, task_rng(0, "x/0"))
+    assert image[..., 1].max() == 0
+    assert image[..., 0].max() > 0.99 and image[..., 2].max() > 0.99
+    assert 0.1 < image[..., 0].mean() < 0.9
+
+
+def test_image_background_cover_and_tile(tmp_path):
+    picture = np.zeros((50, 80, 3), np.uint8)
+    picture[:25] = (0, 0, 255)                      # BGR red top half
+    picture[25:, :40] = (0, 255, 0)
+    cv2.imwrite(str(tmp_path / "bg.png"), picture)
+    cover = task("background: {image: bg.png, fit: cover}", base_dir=tmp_path).background
+    a = render_background(cover, SIZE, task_rng(0, "x/0"))
+    np.testing.assert_array_equal(a, render_background(cover, SIZE, task_rng(0, "x/1")))
+    assert a[5, SIZE // 2, 0] > 0.95 and a[-5, 5, 1] > 0.95                # red top, green bottom-left
+    tile = task("background: {image: bg.png, fit: tile, repeats: 4}", base_dir=tmp_path).background
+    b = render_background(tile, SIZE, task_rng(0, "x/0"))
+    c = render_background(tile, SIZE, task_rng(0, "x/1"))
+    assert b.shape == (SIZE, SIZE, 3) and not np.array_equal(b, c)
+    np.testing.assert_array_equal(b[:, :-51], b[:, 51:])                    # tile 32 x 51 px
+    np.testing.assert_array_equal(b[:-32], b[32:])
+
+
+def test_composite_keeps_the_object_and_replaces_the_background(scene):
+    background = np.zeros((SIZE, SIZE, 3), np.float32)
+    background[..., 1] = 0.8
+    out = composite(scene.fg_premul, scene.alpha, background)
+    inside, outside = scene.alpha == 1, scene.alpha == 0
+    np.testing.assert_array_equal(out[inside], scene.fg_premul[inside])
+    np.testing.assert_allclose(out[outside], background[outside])
+    edge = (scene.alpha > 0.3) & (scene.alpha < 0.7)
+    expected = scene.fg_premul[edge] + (1 - scene.alpha[edge])[:, None] * background[edge]
+    np.testing.assert_allclose(out[edge], expected, atol=1e-6)
+
+
+def test_render_task_with_background(scene):
+    rgb, depth = render_task(task("background: {family: tiles}"), scene, "obj/0")
+    inside, outside = scene.alpha == 1, scene.alpha == 0
+    assert rgb.dtype == np.uint8 and rgb.shape == (SIZE, SIZE, 3)
+    np.testing.assert_array_equal(rgb[inside], scene.rgb[inside])
+    assert np.abs(rgb[outside].astype(int) - scene.rgb[outside]).mean() > 20
+    assert depth is scene.depth
+    again, _ = render_task(task("background: {family: tiles}"), scene, "obj/0")
+    np.testing.assert_array_equal(rgb, again)
+    other, _ = render_task(task("background: {family: tiles}"), scene, "obj/1")
+    assert not np.array_equal(rgb, other)
+
+
+def test_original_task_is_the_resized_source_untouched(scene):
+    rgb, depth = render_task(task(""), scene, "obj/0")
+    assert rgb is scene.rgb and depth is scene.depth
+
+
+def test_task_rng_is_fixed():
+    # computed once from sha256("7:abc/1"); a change in seeding must show up here
+    assert task_rng(7, "abc/1").integers(1 << 30) == 569943581
+    assert task_rng(7, "abc/1").random() == task_rng(7, "abc/1").random()
+
+
+def brightness(scene, ops):
+    return render_task(task(ops), scene, "obj/0")[0].astype(np.float64)
+
+
+def test_light_gain_and_gamma_are_monotone(scene):
+    dim, same, bright = (brightness(scene, f"light: {{gain: {g}}}") for g in (0.5, 1.0, 1.5))
+    assert dim.mean() < same.mean() < bright.mean()
+    assert np.abs(same - scene.rgb).max() <= 1
+    assert np.all(dim <= same) and np.all(same <= bright)
+    low, high = (brightness(scene, f"light: {{gamma: {g}}}") for g in (0.8, 1.6))
+    assert np.all(high <= low) and high.mean() < low.mean() - 10
+    lifted = brightness(scene, "light: {brightness: 0.1}")
+    assert lifted.mean() > same.mean() + 20
+
+
+def test_light_temperature_warms_and_cools(scene):
+    warm = temperature_gain(3000)
+    cool = temperature_gain(10000)
+    assert warm[0] > warm[2] and cool[2] > cool[0]
+    np.testing.assert_allclose(temperature_gain(6500), 1, atol=1e-6)
+    w = brightness(scene, "light: {temperature: 3000}").mean(axis=(0, 1))
+    c = brightness(scene, "light: {temperature: 10000}").mean(axis=(0, 1))
+    assert w[0] / w[2] > c[0] / c[2]
+
+
+def test_gradient_brightens_the_lit_side(scene):
+    lit = brightness(scene, "light: {gradient: {direction_deg: 0, strength: 0.5}}")
+    assert lit[:, -20:].mean() > 1.3 * lit[:, :20].mean()
+    top = brightness(scene, "light: {gradient: {direction_deg: 90, strength: 0.5}}")
+    assert top[:20].mean() > 1.3 * top[-20:].mean()
+
+
+def test_shadow_only_darkens_the_background(scene):
+    plain = brightness(scene, "light: {gain: 1.0}")
+    shaded = brightness(scene, "light: {shadow: {offset: [10, 10], blur: 2, opacity: 0.6}}")
+    assert np.all(shaded <= plain + 1e-9)
+    inside = scene.alpha == 1
+    np.testing.assert_array_equal(shaded[inside], plain[inside])
+    darker = (plain - shaded).max(axis=2) > 20
+    assert darker.sum() > 50
+    ys, xs = np.nonzero(darker)
+    oy, ox = np.nonzero(inside)
+    assert xs.mean() > ox.mean() + 5 and ys.mean() > oy.mean() + 5      # cast down-right
+    assert not darker[:, :36].any() and not darker[:36].any()
+
+
+def test_blur_reduces_high_frequencies_and_leaves_depth_alone(scene):
+    def detail(image):
+        return cv2.Laplacian(image.astype(np.float32).mean(axis=2), cv2.CV_32F).var()
+
+    rgb, depth = render_task(task("blur: {sigma: 1.5}"), scene, "obj/0")
+    assert detail(rgb) < 0.2 * detail(scene.rgb)
+    assert depth is scene.depth
+    rgb2, depth2 = render_task(task("blur: {sigma: 1.5, depth: true}"), scene, "obj/0")
+    np.testing.assert_array_equal(rgb2, rgb)
+    assert depth2.dtype == np.float32 and not np.array_equal(depth2, scene.depth)
+    assert np.abs(np.diff(depth2, axis=0)).max() < np.abs(np.diff(scene.depth, axis=0)).max()
+
+
+def test_operations_compose_in_order(scene):
+    rgb, _ = render_task(task("background: {family: plain}, light: {gain: 0.5}, blur: {sigma: 1}"),
+                         scene, "obj/0")
+    only_background, _ = render_task(task("background: {family: plain}"), scene, "obj/0")
+    assert rgb.mean() < 0.6 * only_background.mean()
+    assert detail_low(rgb) < detail_low(only_background)
+
+
+def detail_low(image):
+    return np.abs(np.diff(image.astype(np.float32), axis=1)).mean()
+
+
+def test_prepare_scene_takes_a_soft_mask_as_partial_coverage():
+    rgb = np.full((256, 256, 3), 200, np.uint8)
+    mask = np.zeros((256, 256), np.uint8)
+    mask[:, :128] = 255
+    mask[:, 128:] = 128
+    prepared = prepare_scene(rgb, np.ones((256, 256), np.float32), mask, 32)
+    np.testing.assert_allclose(prepared.alpha[:, 20:], 128 / 255, atol=1 / 255)
+    np.testing.assert_allclose(prepared.fg_premul[:, 20:], 200 * 128 / 255 / 255, atol=1 / 255)
+    np.testing.assert_allclose(prepared.fg_premul[:, :12], 200 / 255, atol=1e-6)
+    assert prepared.depth.shape == (32, 32) and prepared.depth.dtype == np.float32
