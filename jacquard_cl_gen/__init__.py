@@ -6,9 +6,9 @@ __version__ = "0.1.0"
 # cheap and never pulls in torch.
 _EXPORTS = {
     "scan": "source", "read_grasps": "source", "load_scene": "source", "Scene": "source",
-    "load": "data", "tasks": "data", "orders": "data",
+    "load": "data", "tasks": "data", "orders": "data", "classes": "data",
     "decode_grasps": "grasp", "grasp_iou": "grasp", "grasp_success": "grasp",
-    "draw_maps": "grasp",
+    "draw_maps": "grasp", "score_maps": "grasp", "DecodeConfig": "grasp", "DEFAULT_DECODE": "grasp",
     "one_grasp_accuracy": "grasp", "ten_grasp_accuracy": "grasp", "class_accuracy": "grasp",
     "average_accuracy": "cl_metrics", "backward_transfer": "cl_metrics",
     "lopez_paz_bwt": "cl_metrics", "forgetting": "cl_metrics",

@@ -213,3 +213,16 @@ def test_killed_build_leaves_nothing(tiny_sample, tmp_path, sig):
     assert proc.returncode != 0
     assert "interrupted" in stderr
     assert not any(out.iterdir()), sorted(out.iterdir())
+
+
+def test_scene_without_grasps_is_left_out_with_a_warning(broken, tmp_path):
+    root, scene = broken
+    scene.grasps.write_text("\n\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(main, ["build", str(TINY), "--jacquard-root", str(root), "--metadata",
+                                       str(root / "metadata.csv"), "--out", str(out), "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    assert "1 scenes have no grasp and are left out" in result.output and scene.sample_id in result.output
+    data = json.loads((out / "manifest.json").read_text())
+    assert data["excluded"]["no_grasps"] == [scene.sample_id]
+    assert scene.sample_id not in {s["sample_id"] for s in data["selection"]}

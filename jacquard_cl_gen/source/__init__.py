@@ -1,7 +1,7 @@
 """Reading a Jacquard release: scanning the tree, decoding one scene, categories."""
-from .categories import (PAPER_CATEGORIES, CategoryAssignment, CategorySpec, ObjectLabels,
-                         normalize_synset, read_object_labels, resolve_categories,
+from .categories import (PAPER_CATEGORIES, CategoryAssignment, CategorySpec, resolve_categories,
                          top_categories)
+from .metadata import ObjectLabels, normalize_synset, read_object_labels
 from .files import SceneData, load_scene, read_depth, read_grasps, read_mask, read_rgb
 from .scan import KINDS, Scene, scan, scene_paths
 
