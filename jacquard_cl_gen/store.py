@@ -43,7 +43,7 @@ GRASP_CHUNK_ROWS = 4096
 #: filters per dataset name; measured in ``benchmarks/build.py`` (see docs/benchmark.md).
 FILTERS = {
     RGB: {"compression": "gzip", "compression_opts": 1, "shuffle": False},
-    DEPTH: {"compression": "gzip", "compression_opts": 4, "shuffle": True},
+    DEPTH: {"compression": "gzip", "compression_opts": 1, "shuffle": True},
     MASK: {"compression": "gzip", "compression_opts": 4, "shuffle": False},
     GRASPS: {"compression": "gzip", "compression_opts": 4, "shuffle": True},
 }
@@ -215,6 +215,8 @@ class BuildWriter:
             self._create_split(groups, split, *splits[split])
 
     def _dataset(self, group, name, shape, dtype, chunks=None, data=None):
+        if chunks and shape[0] == 0:
+            chunks = None  # an empty split (e.g. ``val: 0``): HDF5 rejects chunks larger than the data
         options = dict(FILTERS.get(name, {})) if chunks else {}
         return group.create_dataset(name, shape=shape, dtype=dtype, data=data, chunks=chunks,
                                     track_times=False, **options)
@@ -246,7 +248,7 @@ class BuildWriter:
                 elif name == SAMPLE_ID:
                     ds = write_strings(group, SAMPLE_ID, sample_ids)
                 elif name == GRASPS:
-                    rows = max(1, min(m, GRASP_CHUNK_ROWS))
+                    rows = min(m, GRASP_CHUNK_ROWS)
                     ds = self._grasps[split] = self._dataset(group, GRASPS, (m, 5), np.float32, (rows, 5))
                 else:
                     ds = self._dataset(group, GRASP_OFFSETS, None, None, data=offsets)

@@ -1,6 +1,7 @@
 """The build on the tiny sample: layout, contents, determinism, manifest, HDF5 tools."""
 import hashlib
 import json
+import re
 import shutil
 import subprocess
 
@@ -131,7 +132,8 @@ def test_manifest_records_everything(tiny_build, tiny_sample, recipe):
     assert set(data["libraries"]) >= {"numpy", "h5py", "hdf5", "opencv"}
     assert data["outputs"] == {tiny_build.h5_path.name: file_record(tiny_build.h5_path)}
     files = data["sources"]["files"]
-    assert len(files) == 4 * tiny_build.n_scenes
+    # rgb, depth, mask of every rendered scene; grasps.txt of every candidate (read to select)
+    assert len(files) == 3 * tiny_build.n_scenes + 50
     rel, record = sorted(files.items())[0]
     assert record == file_record(tiny_sample / rel)
     assert data["sources"]["metadata"] == {"metadata.csv": file_record(tiny_sample / "metadata.csv")}
@@ -164,3 +166,18 @@ def test_h5dump_reads_the_file(tiny_build):
     with h5py.File(tiny_build.h5_path, "r") as h5:
         expected = ", ".join(str(v) for v in h5["tasks/T9/test/rgb"][0, 10, 10])
     assert f"(0,10,10,0): {expected}" in data.stdout
+
+
+def test_empty_split_keeps_the_layout(tiny_sample, tmp_path):
+    recipe = tmp_path / "no-val.yaml"
+    text = re.sub(r"splits: \{[^}]*\}", "splits: {train: 30, val: 0, test: 10, group_by: image, seed: 0}",
+                  TINY.read_text(), count=1)
+    recipe.write_text(text)
+    result = build(recipe, tmp_path / "out", jacquard_root=tiny_sample, metadata=tiny_sample / "metadata.csv",
+                   workers=1)
+    with h5py.File(result.h5_path, "r") as h5:
+        val = h5["tasks/T4/val"]
+        assert val["rgb"].shape == (0, 64, 64, 3) and val["grasps"].shape == (0, 5)
+        assert val["grasp_offsets"][()].tolist() == [0]
+        assert h5["tasks/T4/test/rgb"].shape[0] == 10
+    assert verify(result.h5_path.parent).ok

@@ -15,6 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 from jacquard_cl_gen.cli import main
+from jacquard_cl_gen.errors import JacquardWarning
 from jacquard_cl_gen.source import scan
 
 from conftest import RECIPES, ROOT
@@ -168,7 +169,7 @@ def test_output_exists_needs_force(tiny_build, tiny_sample, tmp_path):
 
 
 def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
-    from jacquard_cl_gen.build import worker
+    from jacquard_cl_gen import build_worker as worker
     real, calls = worker.render_scene, []
 
     def interrupted(job):
@@ -186,7 +187,7 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
 
 SLOW_BUILD = textwrap.dedent("""
     import sys, time
-    from jacquard_cl_gen.build import worker
+    from jacquard_cl_gen import build_worker as worker
     real = worker.render_scene
     def slow(job):
         time.sleep(0.25)
@@ -219,10 +220,9 @@ def test_scene_without_grasps_is_left_out_with_a_warning(broken, tmp_path):
     root, scene = broken
     scene.grasps.write_text("\n\n")
     out = tmp_path / "out"
-    result = CliRunner().invoke(main, ["build", str(TINY), "--jacquard-root", str(root), "--metadata",
-                                       str(root / "metadata.csv"), "--out", str(out), "--workers", "1"])
+    with pytest.warns(JacquardWarning, match=f"1 scenes have no grasp and are left out: {scene.sample_id}"):
+        result = build_cli(root, out)
     assert result.exit_code == 0, result.output
-    assert "1 scenes have no grasp and are left out" in result.output and scene.sample_id in result.output
     data = json.loads((out / "manifest.json").read_text())
     assert data["excluded"]["no_grasps"] == [scene.sample_id]
     assert scene.sample_id not in {s["sample_id"] for s in data["selection"]}

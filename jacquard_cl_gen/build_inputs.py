@@ -1,0 +1,165 @@
+"""Build inputs: where the sources are, which scenes are candidates, the selection."""
+import os
+import warnings
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import BuildError, JacquardWarning
+from .manifest import file_record
+from .progress import echo, progress
+
+#: environment variables read when neither the command line nor the recipe names the sources
+ROOT_ENV, METADATA_ENV, CACHE_ENV = "JACQUARD_ROOT", "SHAPENET_METADATA", "JCL_CACHE"
+SAMPLE_FOLDER = "sample-demo-seed0"
+
+
+@dataclass(frozen=True)
+class Sources:
+    """Where a build reads from: the Jacquard root and the category metadata file(s)."""
+
+    root: Path
+    metadata: Path
+
+
+def sample_cache() -> Path:
+    """Folder of the cached synthetic demo sample: ``$JCL_CACHE`` or ``~/.cache/jacquard-cl-gen``."""
+    base = os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "jacquard-cl-gen"
+    return Path(base) / SAMPLE_FOLDER
+
+
+def ensure_sample(workers=None) -> Sources:
+    """The synthetic demo sample (scale ``demo``, seed 0), generated into the cache when missing."""
+    folder = sample_cache()
+    if not (folder / "metadata.csv").is_file():
+        from .sample import generate_sample
+        echo(f"generating the synthetic demo sample in {folder} (once)")
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        generate_sample(folder, scale="demo", seed=0, workers=workers)
+    return Sources(folder, folder / "metadata.csv")
+
+
+def _from_recipe(recipe, value):
+    if value is None or value == "":
+        return None
+    path = Path(value).expanduser()
+    return path if path.is_absolute() else Path(recipe.path).parent / path
+
+
+def resolve_sources(recipe, jacquard_root=None, metadata=None, sample=False, workers=None) -> Sources:
+    """Root and metadata by precedence: argument > recipe ``source.*`` > environment.
+
+    Raises
+    ------
+    BuildError
+        Nothing names the root or the metadata, or the named path does not exist.
+    """
+    if sample:
+        if jacquard_root is not None or metadata is not None:
+            raise BuildError("--sample builds from the synthetic sample; drop --jacquard-root/--metadata")
+        return ensure_sample(workers)
+    source = getattr(recipe, "source", None)
+    found = {}
+    for key, given, env, option in (("root", jacquard_root, ROOT_ENV, "--jacquard-root"),
+                                    ("metadata", metadata, METADATA_ENV, "--metadata")):
+        path = Path(given).expanduser() if given is not None else None
+        where = option
+        if path is None and source is not None:
+            path, where = _from_recipe(recipe, getattr(source, key, None)), f"{recipe.path}: source.{key}"
+        if path is None and os.environ.get(env):
+            path, where = Path(os.environ[env]).expanduser(), f"${env}"
+        if path is None:
+            raise BuildError(f"no Jacquard {key} given: use {option}, recipe key source.{key} or ${env}")
+        if not path.exists():
+            raise BuildError(f"{path}: {key} does not exist (from {where})")
+        found[key] = path
+    if not found["root"].is_dir():
+        raise BuildError(f"{found['root']}: Jacquard root is not a folder")
+    return Sources(found["root"], found["metadata"])
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Scenes that may be selected.
+
+    Attributes
+    ----------
+    scenes : dict[str, Scene]
+        sample id -> scene, for every scanned scene.
+    rows : list of (sample_id, object_id, label)
+        Labelled scenes with at least one grasp, sorted by sample id.
+    grasp_counts : dict[str, int]
+        sample id -> number of grasp lines (candidates only).
+    files : dict[str, dict]
+        ``{path relative to the root: {"bytes", "sha256"}}`` of every grasps.txt read.
+    class_names : list of str
+        Category names in label order.
+    excluded : dict
+        ``{"no_grasps": [sample ids], "ambiguous": {object_id: [names]}, "unlabelled": int}``.
+    """
+
+    scenes: dict
+    rows: list
+    grasp_counts: dict
+    files: dict
+    class_names: list
+    excluded: dict
+
+
+def find_candidates(recipe, sources: Sources) -> Candidates:
+    """Scan the root, assign categories, read every candidate's grasps; report what is left out."""
+    from .source import read_grasps, read_object_labels, resolve_categories, scan, top_categories
+    scenes = scan(sources.root)
+    if not scenes:
+        raise BuildError(f"{sources.root}: no Jacquard scenes found (no *_grasps.txt at any depth)")
+    labels = read_object_labels(sources.metadata)
+    object_ids = sorted({s.object_id for s in scenes})
+    specs = recipe.categories
+    if not specs:
+        counts = Counter(s.object_id for s in scenes)
+        specs = top_categories(recipe.top, labels, dict(counts))
+    assignment = resolve_categories(specs, labels, object_ids)
+    if assignment.ambiguous or assignment.unlabelled:
+        echo(f"categories: {len(assignment.ambiguous)} ambiguous objects left out, "
+             f"{len(assignment.unlabelled)} objects without metadata")
+    rows, counts, empty, files = [], {}, [], {}
+    labelled = [s for s in sorted(scenes, key=lambda s: s.sample_id) if s.object_id in assignment.label]
+    for scene in progress(labelled, desc="grasps", unit="scene"):
+        n = len(read_grasps(scene.grasps))
+        files[relative_name(scene.grasps, sources.root)] = file_record(scene.grasps)
+        if n == 0:
+            empty.append(scene.sample_id)
+            continue
+        counts[scene.sample_id] = n
+        rows.append((scene.sample_id, scene.object_id, assignment.label[scene.object_id]))
+    if empty:
+        listed = ", ".join(empty[:10]) + (", ..." if len(empty) > 10 else "")
+        warnings.warn(f"{len(empty)} scenes have no grasp and are left out: {listed}", JacquardWarning,
+                      stacklevel=2)
+    excluded = {"no_grasps": empty,
+                "ambiguous": {k: list(v) for k, v in sorted(assignment.ambiguous.items())},
+                "unlabelled": len(assignment.unlabelled)}
+    return Candidates({s.sample_id: s for s in scenes}, rows, counts, files, [s.name for s in specs], excluded)
+
+
+def select_and_split(recipe, candidates: Candidates) -> dict:
+    """``{split: [(sample_id, label), ...]}`` in sample-id order, every split present."""
+    from . import select
+    from .store import SPLITS
+    chosen = select.select_scenes(candidates.rows, recipe.select.per_category, recipe.select.seed,
+                                  candidates.class_names)
+    splits = select.make_splits(chosen, recipe.splits)
+    label = {row[0]: row[2] for row in candidates.rows}
+    out = {}
+    for split in SPLITS:
+        ids = sorted(str(s if isinstance(s, str) else s[0]) for s in splits.get(split, ()))
+        out[split] = [(sample_id, label[sample_id]) for sample_id in ids]
+    return out
+
+
+def relative_name(path, root) -> str:
+    """``path`` relative to ``root`` in POSIX form, or its bare name when it lies outside the root."""
+    path, root = Path(path), Path(root)
+    if not path.is_relative_to(root):  # only then pay for resolving links and '..'
+        path, root = path.resolve(), root.resolve()
+    return path.relative_to(root).as_posix() if path.is_relative_to(root) else path.name

@@ -1,0 +1,102 @@
+"""Work on one scene, run in the worker processes (or in-process with ``workers=1``).
+
+A scene is decoded once (:func:`~jacquard_cl_gen.source.load_scene`), resized
+once (:func:`~jacquard_cl_gen.render.prepare_scene`), rendered for every task,
+and each array is hashed and compressed here so that the single writer only
+copies bytes. Everything a worker needs arrives through :func:`init`, so the
+module works under the ``spawn`` start method.
+"""
+import signal
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import store
+from .manifest import file_record, sample_summary
+
+SOURCE_SIZE = 1024
+_state = {}
+
+
+@dataclass
+class SceneJob:
+    """One scene to render: where it goes in the file."""
+
+    split: str
+    index: int
+    sample_id: str
+    scene: object      # jacquard_cl_gen.source.Scene
+    root: str          # Jacquard root, for relative source paths
+
+
+@dataclass
+class SceneResult:
+    """A rendered scene.
+
+    Attributes
+    ----------
+    arrays : dict
+        ``{(name, task_id or None): ndarray}``: ``(RGB, task)`` ``(S,S,3) uint8`` per task,
+        ``(DEPTH, None)`` / ``(DEPTH, task)`` ``(S,S) float32`` metres, ``(MASK, None)``
+        ``(S,S) uint8``, ``(GRASPS, None)`` ``(k,5) float32`` pixels at size S.
+    chunks : dict
+        Same keys (grasps excepted): the stored chunk bytes (:func:`store.encode_chunk`).
+    summaries : dict
+        Same keys: :func:`~jacquard_cl_gen.manifest.sample_summary` of each array.
+    files : dict
+        ``{path relative to the root: {"bytes", "sha256"}}`` of the source files read.
+    """
+
+    split: str
+    index: int
+    sample_id: str
+    arrays: dict
+    chunks: dict
+    summaries: dict
+    files: dict
+
+
+def init(tasks, depth_kind, image_size, in_worker=True):
+    """Set the per-process state: the recipe's tasks, the depth kind, the output size."""
+    if in_worker:
+        # Ctrl-C goes to the whole process group; only the main process handles it.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        import cv2
+        cv2.setNumThreads(1)
+    _state.update(tasks=tuple(tasks), depth=depth_kind, size=int(image_size))
+
+
+def _relative(path, root):
+    from .build_inputs import relative_name
+    return relative_name(path, root)
+
+
+def render_scene(job: SceneJob) -> SceneResult:
+    """Decode, render, hash and compress one scene (see :class:`SceneResult`)."""
+    from .grasp.rectangles import scale
+    from .render import prepare_scene, render_task
+    from .source import load_scene
+    tasks, size = _state["tasks"], _state["size"]
+    scene = job.scene
+    data = load_scene(scene, depth=_state["depth"])
+    depth_path = scene.perfect_depth if _state["depth"] == "perfect" else scene.stereo_depth
+    files = {_relative(p, job.root): file_record(p) for p in (scene.rgb, depth_path, scene.mask, scene.grasps)}
+    prepared = prepare_scene(data.rgb, data.depth, data.mask, size)
+    arrays = {(store.DEPTH, None): prepared.depth, (store.MASK, None): prepared.mask}
+    for task in tasks:
+        rgb, depth = render_task(task, prepared, job.sample_id)
+        arrays[store.RGB, task.id] = rgb
+        if task.changes_depth:
+            arrays[store.DEPTH, task.id] = depth
+    if all(task.changes_depth for task in tasks):
+        del arrays[store.DEPTH, None]
+    grasps = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
+    chunks = {key: store.encode_chunk(key[0], value) for key, value in arrays.items()}
+    arrays[store.GRASPS, None] = grasps
+    summaries = {key: sample_summary(value) for key, value in arrays.items()}
+    return SceneResult(job.split, job.index, job.sample_id, arrays, chunks, summaries, files)
+
+
+def render_batch(jobs):
+    """:func:`render_scene` over a list of jobs (one pool task, to amortise the IPC)."""
+    return [render_scene(job) for job in jobs]
