@@ -87,3 +87,56 @@ def test_deterministic():
     grasps = random_grasps(np.random.default_rng(7), 50, 64)
     a, b = draw_maps(grasps, 64), draw_maps(grasps.copy(), 64)
     assert all(x.tobytes() == y.tobytes() for x, y in zip(a, b))
+
+
+def pixel_test_maps(grasps, size, width_scale):
+    """Reference for exact equality: the half-plane tests on every pixel centre, one rectangle at a time."""
+    from jacquard_cl_gen.grasp.rectangles import axes
+    regions = compact(grasps)
+    u, v = axes(regions)
+    rows, cols = np.mgrid[0:size, 0:size]
+    maps = [np.zeros((size, size), np.float32), np.ones((size, size), np.float32),
+            np.zeros((size, size), np.float32), np.zeros((size, size), np.float32)]
+    for grasp, region, a, b in zip(grasps, regions, u, v):
+        dy, dx0 = rows + 0.5 - region[1], 0.5 - region[0]
+        along = np.abs(cols * a[0] + (dx0 * a[0] + dy * a[1]))
+        across = np.abs(cols * b[0] + (dx0 * b[0] + dy * b[1]))
+        inside = (along <= abs(region[3]) / 2) & (across <= abs(region[4]) / 2)
+        angle = 2 * phi(grasp[None])[0]
+        values = (1.0, np.cos(angle), np.sin(angle), np.clip(grasp[3] / width_scale, 0, 1))
+        for target, value in zip(maps, values):
+            target[inside] = np.float32(value)
+    return maps
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_maps_equal_pixel_by_pixel_tests(seed):
+    # random, axis-aligned (0, ±90, 180: cos 90° != 0 in float64) and 45° rectangles, centres on the
+    # pixel grid or half-way (edges through pixel centres), heavy overlaps, cut by the border
+    rng = np.random.default_rng(100 + seed)
+    size = int(rng.integers(16, 80))
+    count = int(rng.integers(1, 150))
+    grasps = random_grasps(rng, count, size)
+    exact = rng.random(count) < 0.5
+    grasps[exact, 2] = rng.choice([0.0, 90.0, -90.0, 180.0, 45.0, -135.0], exact.sum())
+    grasps[exact, :2] = np.round(grasps[exact, :2] * 2) / 2
+    grasps[exact, 3:] = rng.integers(0, 20, (exact.sum(), 2)) * 1.5
+    grasps[rng.random(count) < 0.1, 3:] *= -1
+    maps = draw_maps(grasps, size)
+    for got, want, name in zip(maps, pixel_test_maps(grasps, size, size / 2), GraspMaps._fields):
+        assert got.dtype == np.float32 and got.tobytes() == want.tobytes(), name
+    if seed < 10:   # against the independent oracle where no edge passes through a pixel centre
+        random = ~exact
+        for got, want in zip(draw_maps(grasps[random], size), oracle_maps(grasps[random], size, size / 2)):
+            np.testing.assert_allclose(got, want, atol=1e-6)
+
+
+def test_huge_rectangles_in_batches(monkeypatch):
+    from jacquard_cl_gen.grasp import maps as module
+    grasps = random_grasps(np.random.default_rng(5), 40, 64)
+    grasps[::3, 3:] *= 20                                   # far larger than the image
+    whole = draw_maps(grasps, 64)
+    monkeypatch.setattr(module, "BATCH_PIXELS", 500)
+    batched = draw_maps(grasps, 64)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(whole, batched))
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(whole, pixel_test_maps(grasps, 64, 32)))

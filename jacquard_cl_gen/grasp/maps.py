@@ -11,9 +11,10 @@ image row both half-plane tests of a region are affine in the column and
 evaluated in floating point monotonically, so the pixels inside form one run
 of columns. Each end of the run is solved for, then settled by evaluating the
 per-pixel test itself on the columns next to it: the runs hold exactly the
-pixels the per-pixel test accepts. Rows too close to axis-aligned for that
-(``cos 90° ≠ 0`` in floating point) are tested pixel by pixel. The runs are
-expanded to pixels and each pixel keeps the largest region index covering it.
+pixels the per-pixel test accepts. Regions too close to axis-aligned for that
+(axis-aligned ones included: ``cos 90°`` is not 0 in float64) are tested pixel
+by pixel. The runs are expanded to pixels and each pixel keeps the largest
+region index covering it (the last rectangle wins).
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from .rectangles import JAW, OPENING, X, Y, as_rows, axes, compact, corners, phi
+from .rectangles import JAW, OPENING, X, Y, as_rows, axes, compact, phi
 
 #: Pixel candidates (bounding-box area) drawn per batch of rectangles: bounds the memory for huge ones.
 BATCH_PIXELS = 1 << 22
@@ -73,13 +74,6 @@ def draw_maps(grasps, size: int, width_scale: Optional[float] = None) -> GraspMa
     rows = as_rows(grasps)
     if not np.all(np.isfinite(rows)):
         raise ValueError("grasp rows must be finite")
-    regions = compact(rows)
-    region_corners = corners(regions)
-    # bounding boxes (pixel indices) of the pixel centres that can be inside, one pixel of margin
-    # so that rounding in the corners never hides a pixel from the exact test
-    low = np.ceil(np.clip(region_corners.min(axis=1), -2.0, size + 2.0) - 0.5).astype(np.int64) - 1
-    high = np.floor(np.clip(region_corners.max(axis=1), -2.0, size + 2.0) - 0.5).astype(np.int64) + 2
-    low, high = np.clip(low, 0, size), np.clip(high, 0, size)
     # per-rectangle values, then the values outside every region: one 16-byte record per rectangle
     angle = 2.0 * phi(rows)
     table = np.empty((len(rows) + 1, 4), dtype=np.float32)
@@ -89,7 +83,7 @@ def draw_maps(grasps, size: int, width_scale: Optional[float] = None) -> GraspMa
     maps = [np.empty((size, size), dtype=np.float32) for _ in range(4)]
     for values, outside in zip(maps, table[-1]):
         values.fill(outside)
-    covered = _last_covering(regions, low, high)
+    covered = _last_covering(compact(rows), size)
     if covered is not None:
         (row, column), winner = covered
         window = (slice(row, row + winner.shape[0]), slice(column, column + winner.shape[1]))
@@ -106,47 +100,70 @@ def _expand(counts: np.ndarray):
     return owner, position
 
 
-def _last_covering(regions: np.ndarray, low: np.ndarray, high: np.ndarray):
+def _last_covering(regions: np.ndarray, size: int):
     """Index of the last region covering each pixel centre, -1 where none does.
 
     Parameters
     ----------
     regions : ndarray, (N, 5) float64
         Compact regions (rows).
-    low, high : ndarray, (N, 2) int64
-        Bounding boxes ``[low, high)`` in (column, row) pixel indices, clipped to the image.
+    size : int
+        Image side.
 
     Returns
     -------
     tuple or None
-        ``((row, column), winner)``: the union of the boxes, as its top-left
-        pixel and the int64 region indices over it; None when every box is empty.
+        ``((row, column), winner)``: the union of the regions' bounding boxes,
+        as its top-left pixel, and the int64 region indices over it; None when
+        no box meets the image.
     """
+    u, v = axes(regions)
+    half_opening, half_jaw = np.abs(regions[:, OPENING]) / 2.0, np.abs(regions[:, JAW]) / 2.0
+    # bounding boxes [low, high) in (column, row) pixel indices of the pixel centres that can be
+    # inside, with one pixel of margin so that rounding never hides a pixel from the exact tests
+    centre = regions[:, [X, Y]]
+    reach = half_opening[:, None] * np.abs(u) + half_jaw[:, None] * np.abs(v)
+    low = np.ceil(np.minimum(np.maximum(centre - reach, -2.0), size + 2.0) - 0.5).astype(np.int64) - 1
+    high = np.floor(np.minimum(np.maximum(centre + reach, -2.0), size + 2.0) - 0.5).astype(np.int64) + 2
+    low, high = np.minimum(np.maximum(low, 0), size), np.minimum(np.maximum(high, 0), size)
     extent = np.maximum(high - low, 0)
     area = extent[:, 0] * extent[:, 1]
     used = area > 0
     if not used.any():
         return None
-    first, stop = low[used].min(axis=0), high[used].max(axis=0)
-    winner = np.full((stop - first)[::-1], -1, dtype=np.int64)
-    u, v = axes(regions)
-    # what each line needs of its region, one row per quantity (float64; the pixel indices are exact)
-    columns = np.stack([regions[:, X], regions[:, Y], u[:, 0], u[:, 1], v[:, 0], v[:, 1],
-                        np.abs(regions[:, OPENING]) / 2.0, np.abs(regions[:, JAW]) / 2.0,
+    origin, stop = low[used].min(axis=0), high[used].max(axis=0)
+    winner = np.empty((stop - origin)[::-1], dtype=np.int64)
+    winner.fill(-1)
+    # axes turned so that both tests rise along a row: |c u0 + b| is then |c |u0| + b'| exactly
+    u, v = np.copysign(1.0, u[:, :1]) * u, np.copysign(1.0, v[:, :1]) * v
+    # rows whose run ends can be solved (see _run): slopes not tiny against every magnitude involved
+    solvable = np.minimum(u[:, 0], v[:, 0]) > 1e-12 * (np.abs(regions).sum(axis=1) + 2.0 * size + 5.0)
+    inverse = 1.0 / np.where(solvable, u[:, 0] * v[:, 0], 1.0)
+    # what each line needs of its region, one row per quantity (float64; pixel indices are exact)
+    dx0 = 0.5 - regions[:, X]
+    columns = np.stack([regions[:, Y], dx0 * u[:, 0], u[:, 0], u[:, 1], dx0 * v[:, 0], v[:, 0], v[:, 1],
+                        inverse * v[:, 0], inverse * u[:, 0], half_opening, half_jaw,
                         low[:, 0], low[:, 1], high[:, 0] - 1])
+    if area.sum() <= BATCH_PIXELS and solvable.all():
+        _paint(winner, origin, columns, extent[:, 1], None, True)
+        return (int(origin[1]), int(origin[0])), winner
     # batches of consecutive rectangles with at most BATCH_PIXELS candidates (one if larger)
-    total, start = np.cumsum(area), 0
-    while start < len(regions):
+    index = np.flatnonzero(used)
+    total, start = np.cumsum(area[index]), 0
+    while start < len(index):
         before = total[start - 1] if start else 0
         end = max(int(np.searchsorted(total, before + BATCH_PIXELS, side="right")), start + 1)
-        part = slice(start, end)
-        _paint(winner, first, columns[:, part], extent[part], start)
+        batch = index[start:end]
+        for solve in (True, False):
+            chosen = batch[solvable[batch] == solve]
+            if len(chosen):
+                _paint(winner, origin, columns, extent[chosen, 1], chosen, solve)
         start = end
-    return (int(first[1]), int(first[0])), winner
+    return (int(origin[1]), int(origin[0])), winner
 
 
-def _paint(winner, origin, columns, extent, offset) -> None:
-    """Raise ``winner`` to ``offset + i`` on every pixel whose centre is inside region ``i``.
+def _paint(winner, origin, columns, heights, index, solve: bool) -> None:
+    """Raise ``winner`` to ``i`` on every pixel whose centre is inside region ``i``, for ``i`` in ``index``.
 
     Parameters
     ----------
@@ -154,83 +171,74 @@ def _paint(winner, origin, columns, extent, offset) -> None:
         Region indices over a window of the image, updated in place.
     origin : ndarray, (2,) int64
         Top-left pixel of the window, (column, row).
-    columns : ndarray, (11, n) float64
-        Per region: centre x, y; axes u, v (x, y each); half opening, half jaw;
-        its bounding box's first column, first row and last column.
-    extent : ndarray, (n, 2) int64
-        Bounding box sizes, (columns, rows).
-    offset : int
-        Index of the first of these regions.
+    columns : ndarray, (14, N) float64
+        Per region: centre y; ``(½ - x) u_x``, turned axis u (x, y), the same
+        for v; 1 / u_x, 1 / v_x; half opening, half jaw; its bounding box's
+        first column, first row and last column.
+    heights : ndarray, (n,) int64
+        Bounding box heights of the regions ``index``.
+    index : ndarray or None, (n,) int64
+        The regions to paint; None: all of them.
+    solve : bool
+        Solve the run of each row (:func:`_run`) or test every pixel.
     """
-    # one line per (region, image row) of a bounding box, both tests stacked as (along, across)
-    region, position = _expand(extent[:, 1])
-    x, y, u0, u1, v0, v1, half_opening, half_jaw, first, top, last = columns.take(region, axis=1)
+    # one line per (region, image row) of a bounding box
+    region, position = _expand(heights)
+    owner = region if index is None else index[region]
+    y, along0, u0, u1, across0, v0, v1, inverse_u, inverse_v, half_opening, half_jaw, first, top, last = (
+        columns.take(owner, axis=1))
     row = top + position
     dy = row + 0.5 - y
-    dx0 = 0.5 - x
-    step, half = np.stack([u0, v0]), np.stack([half_opening, half_jaw])
-    base = np.stack([dx0 * u0 + dy * u1, dx0 * v0 + dy * v1])
-    begin, end, fuzzy = _runs(step, base, half, first, last)
-    counts = np.maximum(end - begin + 1.0, 0.0).astype(np.int64)
-    # flat window index of column 0 of each line
-    line_start = ((row - origin[1]) * winner.shape[1] - origin[0]).astype(np.int64)
-    ends = np.cumsum(counts)
-    pixel = np.repeat(line_start + begin.astype(np.int64) - (ends - counts), counts)
-    pixel += np.arange(len(pixel))
-    owner = np.repeat(region, counts)
-    if fuzzy.any():
-        # the per-pixel test itself, on every candidate pixel of those lines
-        slow = np.flatnonzero(fuzzy)
-        line, at = _expand((last[slow] - first[slow]).astype(np.int64) + 1)
-        line = slow[line]
+    along, across = along0 + dy * u1, across0 + dy * v1
+    line_start = (row - origin[1]) * winner.shape[1] - origin[0]   # window index of column 0
+    if solve:
+        begin_along, end_along = _run(along, u0, inverse_u, half_opening)
+        begin_across, end_across = _run(across, v0, inverse_v, half_jaw)
+        begin = np.maximum(np.maximum(begin_along, begin_across), first)
+        counts = np.maximum(np.minimum(np.minimum(end_along, end_across), last) - begin + 1.0, 0.0)
+        counts = counts.astype(np.int64)
+        starts = np.cumsum(counts) - counts
+        pixel = np.repeat((line_start + begin).astype(np.int64) - starts, counts)
+        pixel += np.arange(len(pixel))
+        owners = np.repeat(owner, counts)
+    else:
+        # the per-pixel test on every candidate pixel of the lines
+        line, at = _expand((last - first).astype(np.int64) + 1)
         column = first[line] + at
-        inside = np.all(np.abs(column * step[:, line] + base[:, line]) <= half[:, line], axis=0)
-        pixel = np.concatenate([pixel, line_start[line[inside]] + column[inside].astype(np.int64)])
-        owner = np.concatenate([owner, region[line[inside]]])
-    np.maximum.at(winner.reshape(-1), pixel, owner + offset)
+        inside = ((np.abs(column * u0[line] + along[line]) <= half_opening[line])
+                  & (np.abs(column * v0[line] + across[line]) <= half_jaw[line]))
+        pixel = (line_start[line] + column)[inside].astype(np.int64)
+        owners = owner[line[inside]]
+    np.maximum.at(winner.reshape(-1), pixel, owners)
 
 
-def _runs(step, base, half, first, last):
-    """Columns ``c`` in ``[first, last]`` with ``|c * step + base| <= half`` for both tests of a line.
+def _run(base, slope, inverse, half):
+    """Columns ``c`` of each line with ``|c * slope + base| <= half``: ``[begin, end]`` (float64).
 
-    In float64, ``q(c) = fl(fl(c |step|) + sign(step) base)`` is exactly
-    ``sign(step) fl(fl(c step) + base)`` and non-decreasing in the integer
-    ``c``, so a test holds from ``min {c: q(c) >= -half}`` to
-    ``max {c: q(c) <= half}``. Both ends are solved in real arithmetic, then set
-    by evaluating ``q`` on the columns next to them: where ``|step|`` is not
-    tiny against the magnitudes involved, the solution is within a thousandth
-    of a column of where ``q`` crosses, so within one column of the end.
+    In float64, ``q(c) = fl(fl(c slope) + base)`` with ``slope > 0`` is
+    non-decreasing in the integer ``c``, so the test holds from
+    ``min {c: q(c) >= -half}`` to ``max {c: q(c) <= half}``. Both ends are
+    solved in real arithmetic, then settled by evaluating ``q`` on the columns
+    next to them: as ``slope`` is not tiny against the magnitudes involved, the
+    solution lies within a thousandth of a column of where ``q`` crosses.
 
     Parameters
     ----------
-    step, base, half : ndarray, (2, L) float64
-        Slope, value at column 0 and half-width of each line's two tests.
-    first, last : ndarray, (L,) float64
-        Candidate columns of each line (integers).
+    base : ndarray, (L,) float64
+        ``b``, the test's value at column 0, exactly as the per-pixel test computes it.
+    slope : ndarray, (L,) float64
+        Positive slope per column; ``inverse`` its reciprocal (approximate).
+    half : ndarray, (L,) float64
+        Half-width of the test.
 
     Returns
     -------
     begin, end : ndarray, (L,) float64
-        The run ``[begin, end]`` (integers; empty when ``end < begin``), empty on fuzzy lines.
-    fuzzy : ndarray, (L,) bool
-        Lines whose run was not solved, to test pixel by pixel.
+        Integers; the run is empty when ``end < begin``.
     """
-    slope = np.abs(step)
-    base = np.copysign(1.0, step) * base           # exact: a sign change commutes with rounding
-    magnitude = np.abs(base)
-    flat = slope == 0.0                            # the test is the same for every column
-    solvable = slope > 1e-12 * (magnitude + half + np.maximum(np.abs(first), np.abs(last)) + 3.0)
-    fuzzy = ~(flat | solvable)
-    lowest, highest = first - 1.0, last + 1.0
-    scale = 1.0 / (slope + ~solvable)
-    width = (half + flat * 1e300) * scale          # flat: the whole line, unless it is empty (below)
-    centre = base * scale
-    begin = np.ceil(np.minimum(np.maximum(-width - centre, lowest), highest))
-    end = np.floor(np.minimum(np.maximum(width - centre, lowest), highest))
-    # q is non-decreasing: begin - 1, begin or begin + 1 is the first column with q >= -half
-    begin += ((begin - 1.0) * slope + base < -half) + (begin * slope + base < -half) - 1.0
-    end -= ((end + 1.0) * slope + base > half) + (end * slope + base > half) - 1.0
-    skip = (fuzzy | (flat & (magnitude > half))).any(axis=0)
-    begin = np.maximum(np.maximum(begin[0], begin[1]), first)
-    end = np.minimum(np.minimum(end[0], end[1]), last) - skip * 1e300
-    return begin, end, fuzzy.any(axis=0)
+    centre, width = base * inverse, half * inverse
+    begin, end = np.ceil(-width - centre), np.floor(width - centre)
+    # begin - 1, begin or begin + 1 is the first column with q >= -half (q is non-decreasing)
+    begin = begin - 1.0 + ((begin - 1.0) * slope + base < -half) + (begin * slope + base < -half)
+    end = end + 1.0 - ((end + 1.0) * slope + base > half) - (end * slope + base > half)
+    return begin, end
