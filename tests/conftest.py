@@ -23,3 +23,13 @@ def tiny_build(tiny_sample, tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny-build") / "out"
     return build(RECIPES / "tiny.yaml", out, jacquard_root=tiny_sample,
                  metadata=tiny_sample / "metadata.csv", workers=1)
+
+
+@pytest.fixture(scope="module")
+def torch_one_thread():
+    """Torch on one thread: on 2 shared cores one thread trains the tiny nets ~10x faster."""
+    torch = pytest.importorskip("torch")
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)

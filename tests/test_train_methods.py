@@ -13,7 +13,7 @@ from jacquard_cl_gen.train.config import METHODS, TrainConfig  # noqa: E402
 from jacquard_cl_gen.train.loop import train_run  # noqa: E402
 from jacquard_cl_gen.train.methods import make_method  # noqa: E402
 from jacquard_cl_gen.train.methods.agem import agem_project  # noqa: E402
-from jacquard_cl_gen.train.methods.base import TaskContext, snapshot  # noqa: E402
+from jacquard_cl_gen.train.methods.base import TaskContext  # noqa: E402
 from jacquard_cl_gen.train.methods.lwf import frozen_copy  # noqa: E402
 from jacquard_cl_gen.train.methods.podnet import pod_distillation  # noqa: E402
 from jacquard_cl_gen.train.model import GraspNet  # noqa: E402
@@ -22,13 +22,7 @@ SIZE = 32
 TINY = dict(epochs=1, size=SIZE, tasks=2, max_train=8, max_eval=4, batch_size=4,
             buffer_per_task=3, ewc_fisher_samples=4)
 
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def random_items(n, seed=0):

@@ -11,13 +11,7 @@ from jacquard_cl_gen.train.loss import distill_outputs, grasp_loss, pod_flat, po
 from jacquard_cl_gen.train.model import FEATURE_NAMES, MAP_NAMES, GraspNet, count_parameters  # noqa: E402
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    # 2 shared cores: one intra-op thread is much faster than two under load
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def test_parameter_count_is_grconvnet_sized():

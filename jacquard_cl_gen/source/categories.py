@@ -10,7 +10,7 @@ import re
 from collections import Counter, defaultdict
 from dataclasses import dataclass
 
-from .metadata import ObjectLabels, normalize_synset, read_object_labels  # noqa: F401  (re-exported)
+from .metadata import ObjectLabels, normalize_synset
 
 
 def _label_key(text: str) -> str:

@@ -120,6 +120,16 @@ class Method:
             self.buffer.load_state_dict(state["buffer"])
 
 
+class DistillOnMemory:
+    """Mixin for the *with memory* variants: the old model labels buffer samples (old data)."""
+
+    uses_buffer = True
+
+    def distill_inputs(self, ctx: TaskContext, batch: dict):
+        memory = self.memory_batch(ctx)
+        return None if memory is None else memory["input"]
+
+
 def mix(seen: int, current: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
     """The paper's weighting (van de Ven & Tolias): (1/t)·current + (1 − 1/t)·other."""
     return current / seen + (1.0 - 1.0 / seen) * other

@@ -12,7 +12,7 @@ import copy
 import torch
 
 from ..loss import distill_outputs
-from .base import Method, mix
+from .base import DistillOnMemory, Method, mix
 
 
 def frozen_copy(model: torch.nn.Module) -> torch.nn.Module:
@@ -62,10 +62,5 @@ class LwF(Method):
         return mix(ctx.seen, loss, term)
 
 
-class LwFMemory(LwF):
+class LwFMemory(DistillOnMemory, LwF):
     name = "lwf-mem"
-    uses_buffer = True
-
-    def distill_inputs(self, ctx, batch):
-        memory = self.memory_batch(ctx)
-        return None if memory is None else memory["input"]

@@ -12,7 +12,7 @@ mini-batch (``podnet-mem``).
 import torch
 
 from ..loss import pod_flat, pod_spatial
-from .base import mix
+from .base import DistillOnMemory, mix
 from .lwf import LwF
 
 
@@ -39,10 +39,5 @@ class PodNet(LwF):
         return mix(ctx.seen, loss, term)
 
 
-class PodNetMemory(PodNet):
+class PodNetMemory(DistillOnMemory, PodNet):
     name = "podnet-mem"
-    uses_buffer = True
-
-    def distill_inputs(self, ctx, batch):
-        memory = self.memory_batch(ctx)
-        return None if memory is None else memory["input"]
