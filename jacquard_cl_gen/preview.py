@@ -54,11 +54,25 @@ def draw_grasps(image_bgr: np.ndarray, grasps: np.ndarray, factor: float) -> np.
     return image_bgr
 
 
+def _wrap(text: str, width: int, scale: float) -> list:
+    """Split ``text`` into lines that fit ``width`` pixels in the sheet's small font."""
+    lines, line = [], ""
+    for word in text.split():
+        candidate = f"{line} {word}".strip()
+        if line and cv2.getTextSize(candidate, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] > width:
+            lines.append(line)
+            candidate = word
+        line = candidate
+    return lines + ([line] if line else [])
+
+
 def _label(width: int, height: int, text: str, sub: str = "") -> np.ndarray:
     strip = np.full((height, width, 3), 32, dtype=np.uint8)
-    cv2.putText(strip, text, (8, height // 2), cv2.FONT_HERSHEY_SIMPLEX, 0.7, _TEXT_BGR, 2, cv2.LINE_AA)
-    if sub:
-        cv2.putText(strip, sub[:14], (8, height // 2 + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _TEXT_BGR, 1,
+    top = max(24, height // 2 - 10)
+    cv2.putText(strip, text, (8, top), cv2.FONT_HERSHEY_SIMPLEX, 0.7, _TEXT_BGR, 2, cv2.LINE_AA)
+    # as many wrapped lines of the description as fit under the task id
+    for n, line in enumerate(_wrap(sub, width - 12, 0.38)[:max(0, (height - top - 6) // 14)]):
+        cv2.putText(strip, line, (8, top + 20 + 14 * n), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _TEXT_BGR, 1,
                     cv2.LINE_AA)
     return strip
 
