@@ -22,6 +22,8 @@ from .progress import echo, progress
 
 #: scenes per pool task, and pool tasks in flight per worker: bounds peak memory
 BATCH_SCENES, BATCHES_PER_WORKER = 2, 2
+#: with one worker: scenes rendered ahead of the one being written, encoded in a helper thread
+ENCODE_AHEAD = 1
 DEFAULT_OUT = Path("out")
 
 
@@ -55,12 +57,31 @@ def _root_attrs(recipe, classes) -> dict:
             "orders": json.dumps([list(order) for order in recipe.orders])}
 
 
+def _results_in_process(jobs, tasks, depth_kind, size):
+    """Rendered scenes in job order, from this process.
+
+    This thread decodes and renders (:func:`~.build_worker.render_arrays`); one helper thread
+    compresses and hashes (:func:`~.build_worker.encode_scene`: deflate and hashlib release the
+    GIL), so the encoding of a scene overlaps the decoding of the next. At most
+    ``ENCODE_AHEAD + 1`` scenes are in memory; the results, made by the same functions, are
+    the same as :func:`~.build_worker.render_scene`'s.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+    worker.init(tasks, depth_kind, size, in_worker=False)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-encode") as encoder:
+        pending = deque()
+        for job in jobs:
+            pending.append(encoder.submit(worker.encode_scene, worker.render_arrays(job)))
+            if len(pending) > ENCODE_AHEAD:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
 def _results(jobs, tasks, depth_kind, size, workers):
     """Rendered scenes in job order; at most ``workers * BATCHES_PER_WORKER`` batches in flight."""
     if workers <= 1:
-        worker.init(tasks, depth_kind, size, in_worker=False)
-        for job in jobs:
-            yield worker.render_scene(job)
+        yield from _results_in_process(jobs, tasks, depth_kind, size)
         return
     import multiprocessing
     batches = [jobs[i:i + BATCH_SCENES] for i in range(0, len(jobs), BATCH_SCENES)]

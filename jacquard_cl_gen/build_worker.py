@@ -1,10 +1,13 @@
 """Work on one scene, run in the worker processes (or in-process with ``workers=1``).
 
-A scene is decoded once (:func:`~jacquard_cl_gen.source.load_scene`), resized
-once (:func:`~jacquard_cl_gen.render.prepare_scene`), rendered for every task,
-and each array is hashed and compressed here so that the single writer only
-copies bytes. Everything a worker needs arrives through :func:`init`, so the
-module works under the ``spawn`` start method.
+A scene is read and decoded once (:func:`~jacquard_cl_gen.source.load_scene_with_bytes`),
+resized once (:func:`~jacquard_cl_gen.render.prepare_scene`) and rendered for every task
+(:func:`render_arrays`); then each array is hashed and compressed, and the source files'
+bytes hashed (:func:`encode_scene`), so that the single writer only copies bytes.
+The two stages are separate so that a one-process build can run the second, which
+spends its time in deflate and hashlib (C code that releases the GIL), in a helper thread while
+the next scene is decoded. Everything a worker needs arrives through :func:`init`, so
+the module works under the ``spawn`` start method.
 """
 import signal
 from dataclasses import dataclass
@@ -12,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import store
-from .manifest import file_record, sample_summary
+from .manifest import bytes_record, sample_summary
 
 SOURCE_SIZE = 1024
 _state = {}
@@ -27,6 +30,24 @@ class SceneJob:
     sample_id: str
     scene: object      # jacquard_cl_gen.source.Scene
     root: str          # Jacquard root, for relative source paths
+
+
+@dataclass
+class RenderedScene:
+    """A scene rendered but not yet encoded (:func:`render_arrays`).
+
+    Attributes
+    ----------
+    job : SceneJob
+    arrays : dict
+        As :attr:`SceneResult.arrays`.
+    raw_files : dict
+        ``{path relative to the root: bytes}`` of the source files read.
+    """
+
+    job: SceneJob
+    arrays: dict
+    raw_files: dict
 
 
 @dataclass
@@ -71,16 +92,13 @@ def _relative(path, root):
     return relative_name(path, root)
 
 
-def render_scene(job: SceneJob) -> SceneResult:
-    """Decode, render, hash and compress one scene (see :class:`SceneResult`)."""
+def render_arrays(job: SceneJob) -> RenderedScene:
+    """Decode one scene once and render every task (the first stage of :func:`render_scene`)."""
     from .grasp.rectangles import scale
     from .render import prepare_scene, render_task
-    from .source import load_scene
+    from .source import load_scene_with_bytes
     tasks, size = _state["tasks"], _state["size"]
-    scene = job.scene
-    data = load_scene(scene, depth=_state["depth"])
-    depth_path = scene.perfect_depth if _state["depth"] == "perfect" else scene.stereo_depth
-    files = {_relative(p, job.root): file_record(p) for p in (scene.rgb, depth_path, scene.mask, scene.grasps)}
+    data, raw = load_scene_with_bytes(job.scene, depth=_state["depth"])
     prepared = prepare_scene(data.rgb, data.depth, data.mask, size)
     arrays = {(store.DEPTH, None): prepared.depth, (store.MASK, None): prepared.mask}
     for task in tasks:
@@ -90,11 +108,26 @@ def render_scene(job: SceneJob) -> SceneResult:
             arrays[store.DEPTH, task.id] = depth
     if all(task.changes_depth for task in tasks):
         del arrays[store.DEPTH, None]
-    grasps = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
-    chunks = {key: store.encode_chunk(key[0], value) for key, value in arrays.items()}
-    arrays[store.GRASPS, None] = grasps
+    arrays[store.GRASPS, None] = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
+    return RenderedScene(job, arrays, {_relative(path, job.root): content for path, content in raw.items()})
+
+
+def encode_scene(rendered: RenderedScene) -> SceneResult:
+    """Compress and summarise every array, hash the source bytes (the second stage of :func:`render_scene`).
+
+    Pure CPU work on its argument, mostly in deflate and hashlib: safe to run in another thread.
+    """
+    arrays = rendered.arrays
+    chunks = {key: store.encode_chunk(key[0], value) for key, value in arrays.items() if key[0] != store.GRASPS}
     summaries = {key: sample_summary(value) for key, value in arrays.items()}
+    files = {name: bytes_record(content) for name, content in rendered.raw_files.items()}
+    job = rendered.job
     return SceneResult(job.split, job.index, job.sample_id, arrays, chunks, summaries, files)
+
+
+def render_scene(job: SceneJob) -> SceneResult:
+    """Decode, render, hash and compress one scene (see :class:`SceneResult`)."""
+    return encode_scene(render_arrays(job))
 
 
 def render_batch(jobs):

@@ -30,8 +30,9 @@ def library_versions() -> dict:
     """Versions of the libraries whose behaviour the build bytes depend on."""
     import cv2
     import h5py
+    import isal
     return {"python": platform.python_version(), "numpy": np.__version__, "h5py": h5py.__version__,
-            "hdf5": h5py.version.hdf5_version, "opencv": cv2.__version__}
+            "hdf5": h5py.version.hdf5_version, "opencv": cv2.__version__, "isal": isal.__version__}
 
 
 def file_record(path) -> dict:
@@ -44,15 +45,25 @@ def file_record(path) -> dict:
     return {"bytes": size, "sha256": digest.hexdigest()}
 
 
+def bytes_record(data: bytes) -> dict:
+    """``{"bytes": int, "sha256": hex}`` of a file's content already in memory (as :func:`file_record`)."""
+    return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
 def _stat(value) -> float:
     # 7 significant digits keep manifests short; verify only uses them to bound differences.
     return float(f"{float(value):.7g}")
 
 
+def _buffer(data: np.ndarray):
+    """The C-order bytes of a contiguous array, without a copy (what ``data.tobytes()`` holds)."""
+    return memoryview(data).cast("B") if data.size else b""
+
+
 def sample_summary(sample: np.ndarray) -> tuple:
     """``(digest, min, max, mean)`` of one sample's array (digest = leading hex of sha256)."""
     data = np.ascontiguousarray(sample)
-    digest = hashlib.sha256(data.tobytes()).hexdigest()[:SAMPLE_DIGEST_HEX]
+    digest = hashlib.sha256(_buffer(data)).hexdigest()[:SAMPLE_DIGEST_HEX]
     if data.size == 0 or data.dtype.kind not in "iuf":
         return digest, None, None, None
     return digest, _stat(data.min()), _stat(data.max()), _stat(data.mean(dtype=np.float64))
@@ -80,7 +91,7 @@ class ArrayHasher:
     def add(self, sample: np.ndarray, summary=None) -> None:
         """Append one sample (the next in order); ``summary`` from :func:`sample_summary` if known."""
         data = np.ascontiguousarray(sample, dtype=self.dtype)
-        self._sha.update(data.tobytes())
+        self._sha.update(_buffer(data))
         if self.per_sample:
             for key, value in zip(("sha256", "min", "max", "mean"), summary or sample_summary(data)):
                 self._samples[key].append(value)

@@ -20,7 +20,7 @@ DATA = Path(__file__).parent / "data" / "report"
 EXPECTED_MARKDOWN = """\
 | Methods without memory | orders | A1 (%) | A10 (%) | Ac (%) | BF1 (%) | BF10 (%) | BFc (%) |
 | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
-| Offline (upper bound) | 1 | 80.0 ± 0.0 | 40.0 ± 0.0 | 90.0 ± 0.0 |  |  |  |
+| Offline (upper bound) | 1 | 80.0 | 40.0 | 90.0 |  |  |  |
 | Fine-tuning | 3 | 58.3 ± 2.4 | 29.2 ± 1.2 | 100.0 ± 0.0 | 20.0 ± 8.2 | 10.0 ± 4.1 | 0.0 ± 0.0 |
 
 | Methods with memory | orders | A1 (%) | A10 (%) | Ac (%) | BF1 (%) | BF10 (%) | BFc (%) |

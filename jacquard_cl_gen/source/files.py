@@ -77,7 +77,32 @@ def _check_values(path, number: int, row: np.ndarray, image_size: int) -> None:
                                  f"{image_size}x{image_size} image")
 
 
-def read_grasps(path, image_size: int = 1024) -> np.ndarray:
+def read_file_bytes(path, what: str) -> bytes:
+    """The whole content of one source file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    what : str
+        What it holds, for the message (``"RGB image"``, ``"grasps file"``...).
+
+    Returns
+    -------
+    bytes
+
+    Raises
+    ------
+    SourceError
+        ``"<path>: cannot read <what>: <reason>"``.
+    """
+    try:
+        return Path(path).read_bytes()
+    except OSError as exc:
+        raise SourceError(f"{path}: cannot read {what}: {exc.strerror}") from None
+
+
+def read_grasps(path, image_size: int = 1024, data: bytes | None = None) -> np.ndarray:
     """Read a Jacquard ``grasps.txt``.
 
     Each non-blank line is ``x;y;theta;opening;jaw``. Whitespace around
@@ -91,6 +116,8 @@ def read_grasps(path, image_size: int = 1024) -> np.ndarray:
     image_size : int
         Side of the image the grasps belong to, in pixels; a centre outside
         ``[-image_size, 2 * image_size]`` is rejected.
+    data : bytes, optional
+        The file's content when already read (:func:`read_file_bytes`); read from ``path`` else.
 
     Returns
     -------
@@ -107,10 +134,7 @@ def read_grasps(path, image_size: int = 1024) -> np.ndarray:
         NaN/inf, an opening or jaw <= 0, or a centre far outside the image;
         ``"<path>: ..."`` when the file cannot be read.
     """
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise SourceError(f"{path}: cannot read grasps file: {exc.strerror}") from None
+    raw = read_file_bytes(path, "grasps file") if data is None else data
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -150,12 +174,10 @@ def read_grasps(path, image_size: int = 1024) -> np.ndarray:
     return rows
 
 
-def _decode(path, what: str) -> np.ndarray:
-    """Decode an image file with OpenCV, keeping depth and channels."""
-    try:
-        buffer = np.fromfile(str(path), dtype=np.uint8)
-    except OSError as exc:
-        raise SourceError(f"{path}: cannot read {what}: {exc.strerror}") from None
+def _decode(path, what: str, data: bytes | None = None) -> np.ndarray:
+    """Decode an image file (or its ``data``, already read) with OpenCV, keeping depth and channels."""
+    raw = read_file_bytes(path, what) if data is None else data
+    buffer = np.frombuffer(raw, dtype=np.uint8)
     if buffer.size == 0:
         raise SourceError(f"{path}: {what} file is empty")
     image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
@@ -177,7 +199,7 @@ def _channels(image: np.ndarray) -> int:
     return 1 if image.ndim == 2 else image.shape[2]
 
 
-def read_rgb(path, expected_size=1024) -> np.ndarray:
+def read_rgb(path, expected_size=1024, data: bytes | None = None) -> np.ndarray:
     """Read a scene's ``RGB.png``.
 
     Parameters
@@ -186,13 +208,15 @@ def read_rgb(path, expected_size=1024) -> np.ndarray:
         An 8-bit, 3-channel PNG.
     expected_size : int or None
         Required side in pixels; ``None`` skips the check.
+    data : bytes, optional
+        The file's content when already read (:func:`read_file_bytes`); read from ``path`` else.
 
     Returns
     -------
     numpy.ndarray
         ``(S, S, 3) uint8`` in RGB order (OpenCV decodes BGR; converted here).
     """
-    image = _decode(path, "RGB image")
+    image = _decode(path, "RGB image", data)
     _check_size(path, image, expected_size)
     if image.dtype != np.uint8:
         raise SourceError(f"{path}: RGB image is {image.dtype}, expected 8-bit (uint8)")
@@ -201,7 +225,7 @@ def read_rgb(path, expected_size=1024) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
-def read_depth(path, expected_size=1024) -> np.ndarray:
+def read_depth(path, expected_size=1024, data: bytes | None = None) -> np.ndarray:
     """Read a scene's ``perfect_depth.tiff`` or ``stereo_depth.tiff``.
 
     Compressed and uncompressed float TIFFs are accepted; values are passed
@@ -213,13 +237,15 @@ def read_depth(path, expected_size=1024) -> np.ndarray:
         A one-channel floating-point TIFF, metres.
     expected_size : int or None
         Required side in pixels; ``None`` skips the check.
+    data : bytes, optional
+        The file's content when already read (:func:`read_file_bytes`); read from ``path`` else.
 
     Returns
     -------
     numpy.ndarray
         ``(S, S) float32``, metres (float64 files are converted).
     """
-    image = _decode(path, "depth image")
+    image = _decode(path, "depth image", data)
     _check_size(path, image, expected_size)
     if _channels(image) != 1:
         raise SourceError(f"{path}: depth image has {_channels(image)} channels, expected 1")
@@ -229,7 +255,7 @@ def read_depth(path, expected_size=1024) -> np.ndarray:
     return np.ascontiguousarray(image, dtype=np.float32)
 
 
-def read_mask(path, expected_size=1024) -> np.ndarray:
+def read_mask(path, expected_size=1024, data: bytes | None = None) -> np.ndarray:
     """Read a scene's ``mask.png``.
 
     A 3-channel mask whose channels are equal is accepted (one is kept).
@@ -240,13 +266,15 @@ def read_mask(path, expected_size=1024) -> np.ndarray:
         An 8-bit PNG, object where the value is above 127.
     expected_size : int or None
         Required side in pixels; ``None`` skips the check.
+    data : bytes, optional
+        The file's content when already read (:func:`read_file_bytes`); read from ``path`` else.
 
     Returns
     -------
     numpy.ndarray
         ``(S, S) uint8``, 0 = background, 255 = object.
     """
-    image = _decode(path, "mask")
+    image = _decode(path, "mask", data)
     _check_size(path, image, expected_size)
     if image.dtype != np.uint8:
         raise SourceError(f"{path}: mask is {image.dtype}, expected 8-bit (uint8)")
@@ -267,6 +295,19 @@ def read_mask(path, expected_size=1024) -> np.ndarray:
 def load_scene(scene: Scene, depth: str = "perfect", expected_size=1024) -> SceneData:
     """Decode one scene: RGB, the chosen depth, mask and grasps.
 
+    :func:`load_scene_with_bytes` without the files' bytes; see it for the parameters and errors.
+    """
+    return load_scene_with_bytes(scene, depth, expected_size)[0]
+
+
+def load_scene_with_bytes(scene: Scene, depth: str = "perfect",
+                          expected_size=1024) -> tuple[SceneData, dict[Path, bytes]]:
+    """Decode one scene and keep the bytes of the four files it read (each file is read once).
+
+    The build hashes those bytes for the manifest instead of reading the files a second time.
+    Files are read and checked one after the other (RGB, depth, mask, grasps), so the first
+    bad file is the one named.
+
     Parameters
     ----------
     scene : Scene
@@ -279,9 +320,12 @@ def load_scene(scene: Scene, depth: str = "perfect", expected_size=1024) -> Scen
 
     Returns
     -------
-    SceneData
+    data : SceneData
         ``rgb (S,S,3) uint8``, ``depth (S,S) float32`` metres,
         ``mask (S,S) uint8`` 0/255, ``grasps (M,5) float64``.
+    files : dict
+        ``{path: bytes}`` of the RGB, depth, mask and grasps files, in that order
+        (paths as in ``scene``).
 
     Raises
     ------
@@ -291,15 +335,21 @@ def load_scene(scene: Scene, depth: str = "perfect", expected_size=1024) -> Scen
     """
     if depth not in ("perfect", "stereo"):
         raise ValueError(f"depth must be 'perfect' or 'stereo', not {depth!r}")
-    rgb = read_rgb(scene.rgb, expected_size)
+    files = {}
+
+    def read(path, what):
+        files[path] = read_file_bytes(path, what)
+        return files[path]
+
+    rgb = read_rgb(scene.rgb, expected_size, read(scene.rgb, "RGB image"))
     if expected_size is None:
         # Unchecked size: the other images must still match the RGB image.
         if rgb.shape[0] != rgb.shape[1]:
             raise SourceError(f"{scene.rgb}: image is {rgb.shape[1]}x{rgb.shape[0]}, "
                               "expected a square image")
         expected_size = rgb.shape[0]
-    depth_map = read_depth(scene.perfect_depth if depth == "perfect" else scene.stereo_depth,
-                           expected_size)
-    mask = read_mask(scene.mask, expected_size)
-    grasps = read_grasps(scene.grasps, image_size=rgb.shape[0])
-    return SceneData(rgb=rgb, depth=depth_map, mask=mask, grasps=grasps)
+    depth_path = scene.perfect_depth if depth == "perfect" else scene.stereo_depth
+    depth_map = read_depth(depth_path, expected_size, read(depth_path, "depth image"))
+    mask = read_mask(scene.mask, expected_size, read(scene.mask, "mask"))
+    grasps = read_grasps(scene.grasps, rgb.shape[0], read(scene.grasps, "grasps file"))
+    return SceneData(rgb=rgb, depth=depth_map, mask=mask, grasps=grasps), files

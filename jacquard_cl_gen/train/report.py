@@ -75,13 +75,16 @@ def table_rows(results: List[dict]) -> List[dict]:
     return rows
 
 
-def _cell(pair) -> str:
+def _cell(pair, n_orders: int) -> str:
     mean, std = pair
-    return "" if mean is None else f"{mean:.1f} ± {std:.1f}"
+    if mean is None:
+        return ""
+    # one order has no spread to report (the paper's offline row has none either)
+    return f"{mean:.1f}" if n_orders == 1 else f"{mean:.1f} ± {std:.1f}"
 
 
 def markdown_table(rows: List[dict]) -> str:
-    """Table 1 as markdown: a header per section, values ``mean ± std`` in %."""
+    """Table 1 as markdown: a header per section, values ``mean ± std`` in % (the mean alone for a single order)."""
     lines = []
     for section, _ in SECTIONS:
         part = [r for r in rows if r["section"] == section]
@@ -92,7 +95,7 @@ def markdown_table(rows: List[dict]) -> str:
         lines.append("| --- | ---: | " + " | ".join("---:" for _ in COLUMNS) + " |")
         for r in part:
             lines.append(f"| {r['label']} | {len(r['orders'])} | "
-                         + " | ".join(_cell(r[c]) for c in COLUMNS) + " |")
+                         + " | ".join(_cell(r[c], len(r["orders"])) for c in COLUMNS) + " |")
         lines.append("")
     if any(r["quick"] for r in rows):
         lines.append("Rows from `--quick` runs are smoke tests, not benchmark results.")
