@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import BuildError, JacquardWarning
-from .manifest import file_record
+from .manifest import bytes_record
 from .progress import echo, progress
 
 #: environment variables read when neither the command line nor the recipe names the sources
@@ -108,7 +108,8 @@ class Candidates:
 
 def find_candidates(recipe, sources: Sources) -> Candidates:
     """Scan the root, assign categories, read every candidate's grasps; report what is left out."""
-    from .source import read_grasps, read_object_labels, resolve_categories, scan, top_categories
+    from .source import (read_file_bytes, read_grasps, read_object_labels, resolve_categories, scan,
+                         top_categories)
     scenes = scan(sources.root)
     if not scenes:
         raise BuildError(f"{sources.root}: no Jacquard scenes found (no *_grasps.txt at any depth)")
@@ -125,8 +126,9 @@ def find_candidates(recipe, sources: Sources) -> Candidates:
     rows, counts, empty, files = [], {}, [], {}
     labelled = [s for s in sorted(scenes, key=lambda s: s.sample_id) if s.object_id in assignment.label]
     for scene in progress(labelled, desc="grasps", unit="scene"):
-        n = len(read_grasps(scene.grasps))
-        files[relative_name(scene.grasps, sources.root)] = file_record(scene.grasps)
+        raw = read_file_bytes(scene.grasps, "grasps file")   # read once: parsed and hashed
+        n = len(read_grasps(scene.grasps, data=raw))
+        files[relative_name(scene.grasps, sources.root)] = bytes_record(raw)
         if n == 0:
             empty.append(scene.sample_id)
             continue

@@ -113,12 +113,13 @@ def render_arrays(job: SceneJob) -> RenderedScene:
 
 
 def encode_scene(rendered: RenderedScene) -> SceneResult:
-    """Compress and summarise every array, hash the source bytes (the second stage of :func:`render_scene`).
+    """Compress and summarise every array, hash the source bytes (second stage of :func:`render_scene`).
 
     Pure CPU work on its argument, mostly in deflate and hashlib: safe to run in another thread.
     """
     arrays = rendered.arrays
-    chunks = {key: store.encode_chunk(key[0], value) for key, value in arrays.items() if key[0] != store.GRASPS}
+    chunks = {key: store.encode_chunk(key[0], value)
+              for key, value in arrays.items() if key[0] != store.GRASPS}
     summaries = {key: sample_summary(value) for key, value in arrays.items()}
     files = {name: bytes_record(content) for name, content in rendered.raw_files.items()}
     job = rendered.job

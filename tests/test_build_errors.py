@@ -170,7 +170,7 @@ def test_output_exists_needs_force(tiny_build, tiny_sample, tmp_path):
 
 def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
     from jacquard_cl_gen import build_worker as worker
-    real, calls = worker.render_scene, []
+    real, calls = worker.render_arrays, []
 
     def interrupted(job):
         calls.append(job.sample_id)
@@ -178,7 +178,7 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(job)
 
-    monkeypatch.setattr(worker, "render_scene", interrupted)
+    monkeypatch.setattr(worker, "render_arrays", interrupted)   # decode + render of one scene
     out = tmp_path / "out"
     result = build_cli(tiny_sample, out)
     assert result.exit_code == 130 and len(calls) == 5
@@ -188,11 +188,11 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
 SLOW_BUILD = textwrap.dedent("""
     import sys, time
     from jacquard_cl_gen import build_worker as worker
-    real = worker.render_scene
+    real = worker.render_arrays
     def slow(job):
         time.sleep(0.25)
         return real(job)
-    worker.render_scene = slow
+    worker.render_arrays = slow
     from jacquard_cl_gen.cli import main
     sys.exit(main(sys.argv[1:]))
 """)
