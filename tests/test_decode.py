@@ -90,6 +90,17 @@ def test_width_scale_and_jaw_ratio_are_used():
     assert wrong[0, 3] == pytest.approx(rows[0, 3] * 112 / 150)
 
 
+def test_negative_width_predictions_decode_to_failing_zero_openings():
+    from jacquard_cl_gen.grasp import grasp_success
+    gt = np.array([[112, 112, 0, 48, 16]], dtype=np.float64)
+    quality, cos, sin, width = draw_maps(gt, 224)
+    rows = decode_grasps(quality, cos, sin, -width, k=1)
+    assert rows[0, 3] == 0.0 and rows[0, 4] == 0.0
+    # the mirror-image rectangle would have matched the ground truth exactly
+    assert not grasp_success(rows, gt)[0]
+    assert grasp_success(decode_grasps(quality, cos, sin, width, k=1), gt)[0]
+
+
 def test_config_fields_scaling_and_validation():
     assert DEFAULT_DECODE.to_dict() == {
         "quality_sigma": 2.0, "angle_sigma": 2.0, "width_sigma": 1.0, "truncate": 4.0, "min_distance": 10,

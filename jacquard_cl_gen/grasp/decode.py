@@ -5,7 +5,8 @@ and sin 2φ (σ = 2) and width (σ = 1) with a Gaussian truncated at 4σ; take
 φ = atan2(sin, cos) / 2 **after** smoothing (so the ±90° wrap is not blurred);
 peaks are local maxima of the smoothed quality in a (2d + 1)² window that reach
 the threshold, strongest first; each peak becomes a rectangle centred on the
-peak pixel's centre. Every parameter is a field of :class:`DecodeConfig`.
+peak pixel's centre, its opening = max(width, 0) × W. Every parameter is a
+field of :class:`DecodeConfig`.
 """
 from __future__ import annotations
 
@@ -213,7 +214,8 @@ def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = D
     sin_s = gaussian_at(maps[2], angle_sigma, config.truncate, rows, columns)
     width_s = gaussian_at(maps[3], config.sigma_at(config.width_sigma, size), config.truncate, rows, columns)
     phi = np.arctan2(sin_s, cos_s) / 2.0
-    opening = width_s * config.width_scale_at(size)
+    # a linear width head can go negative; a negative opening is no grasp, not its mirror image
+    opening = np.maximum(width_s, 0.0) * config.width_scale_at(size)
     return np.column_stack([columns + 0.5, rows + 0.5, -np.rad2deg(phi), opening,
                             opening * config.jaw_ratio]).astype(np.float64)
 
