@@ -44,20 +44,22 @@ class LwF(Method):
     def distill_inputs(self, ctx, batch):
         return batch["input"]
 
+    def distillation_term(self, ctx, batch, outputs, inputs) -> torch.Tensor:
+        """The distillation loss on ``inputs``; subclasses change the term, not the loop."""
+        if inputs is batch["input"]:
+            # reuse the forward pass already made on the current batch
+            with torch.no_grad():
+                old = self.old_model(inputs)
+            return distill_outputs(outputs, old, self.config.temperature, self.config.class_weight)
+        return self.distillation(ctx.model, self.old_model, inputs)
+
     def batch_loss(self, ctx, batch, outputs, loss):
         if self.old_model is None:
             return loss
         inputs = self.distill_inputs(ctx, batch)
         if inputs is None:
             return loss
-        if inputs is batch["input"]:
-            # reuse the forward pass already made on the current batch
-            with torch.no_grad():
-                old = self.old_model(inputs)
-            term = distill_outputs(outputs, old, self.config.temperature,
-                                   self.config.class_weight)
-        else:
-            term = self.distillation(ctx.model, self.old_model, inputs)
+        term = self.distillation_term(ctx, batch, outputs, inputs)
         ctx.extra["distill"] = float(term.detach())
         return mix(ctx.seen, loss, term)
 

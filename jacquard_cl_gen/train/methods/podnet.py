@@ -12,7 +12,7 @@ mini-batch (``podnet-mem``).
 import torch
 
 from ..loss import pod_flat, pod_spatial
-from .base import DistillOnMemory, mix
+from .base import DistillOnMemory
 from .lwf import LwF
 
 
@@ -28,15 +28,9 @@ def pod_distillation(model, old_model, inputs) -> torch.Tensor:
 class PodNet(LwF):
     name = "podnet"
 
-    def batch_loss(self, ctx, batch, outputs, loss):
-        if self.old_model is None:
-            return loss
-        inputs = self.distill_inputs(ctx, batch)
-        if inputs is None:
-            return loss
-        term = pod_distillation(ctx.model, self.old_model, inputs)
-        ctx.extra["distill"] = float(term.detach())
-        return mix(ctx.seen, loss, term)
+    def distillation_term(self, ctx, batch, outputs, inputs) -> torch.Tensor:
+        # needs the intermediate features, so it always runs its own forward pass
+        return pod_distillation(ctx.model, self.old_model, inputs)
 
 
 class PodNetMemory(DistillOnMemory, PodNet):
