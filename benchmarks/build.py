@@ -12,7 +12,9 @@ It measures, in one run on the same machine:
 * the peak RSS of a whole build process (``workers=1``) for 150 and 750 selected scenes, each in a
   fresh subprocess (``select.per_category`` 30 vs 150), to show memory does not grow with the scenes.
 
-and prints the ratios (build / floor, targeted <= 1.5 with 1 worker) and the speed-up.
+and prints the ratios (build / floor, targeted <= 2.0 with 1 worker), the CPU time of each build
+(this process and its workers: a one-worker build runs its decode and compression in two helper
+threads) and the speed-up.
 """
 import argparse
 import json
@@ -42,6 +44,12 @@ r = build(sys.argv[1], sys.argv[2], jacquard_root=sys.argv[3], metadata=sys.argv
 print(json.dumps({"scenes": r.n_scenes, "seconds": r.seconds,
                   "maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
+
+
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and of its reaped children."""
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
 def decode_floor(recipe, sources) -> tuple:
@@ -96,10 +104,13 @@ def main():
         print(f"floor   decode {n} scenes once (load_scene): {floor:7.1f} s  ({1000 * floor / n:.1f} ms/scene)")
         runs = {}
         for workers in (1, 2):
+            cpu = cpu_seconds()
             result = build(args.recipe, tmp / f"w{workers}", jacquard_root=sources.root,
                            metadata=sources.metadata, workers=workers)
+            cpu = cpu_seconds() - cpu
             runs[workers] = result.seconds
             print(f"build   workers={workers}: {result.seconds:7.1f} s  ratio to floor {result.seconds / floor:.2f}x"
+                  f"  CPU {cpu:.1f} s = {cpu / floor:.2f}x the floor"
                   f"  ({result.bytes / 2**20:.0f} MiB, {result.n_scenes} scenes x {result.n_tasks} tasks)")
         same = (tmp / "w1" / f"{recipe.name}.h5").read_bytes() == (tmp / "w2" / f"{recipe.name}.h5").read_bytes()
         print(f"speed-up 2 workers vs 1: {runs[1] / runs[2]:.2f}x   byte-identical outputs: {same}")

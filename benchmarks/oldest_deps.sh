@@ -29,10 +29,10 @@ if [ ! -x "$OLD_VENV/bin/python" ]; then
     "$NEW_PY" -m venv "$OLD_VENV"
 fi
 "$OLD_VENV/bin/python" -m pip install -q "numpy==$NUMPY_FLOOR" "opencv-python-headless==$OPENCV_FLOOR" \
-    h5py tqdm click pyyaml pillow
+    h5py tqdm click pyyaml pillow deflate
 OLD_PY="$OLD_VENV/bin/python"
 
-versions='import numpy, cv2, h5py, zlib; print(f"numpy {numpy.__version__}, OpenCV {cv2.__version__}, h5py {h5py.__version__}, zlib {zlib.ZLIB_RUNTIME_VERSION}")'
+versions='import numpy, cv2, h5py, zlib, deflate; print(f"numpy {numpy.__version__}, OpenCV {cv2.__version__}, h5py {h5py.__version__}, deflate {deflate.__version__}, zlib {zlib.ZLIB_RUNTIME_VERSION}")'
 CLI='import sys; from jacquard_cl_gen.cli import main; sys.exit(main())'
 status=0
 for side in new old; do
@@ -61,7 +61,7 @@ names = sorted(arrays[0])
 bad = [n for n in names if arrays[0][n]["sha256"] != arrays[1].get(n, {}).get("sha256")]
 print(f"build: {len(names) - len(bad)} of {len(names)} arrays identical" + (f"; differ: {bad}" if bad else ""))
 h5 = [hashlib.sha256((work / f"build-{s}" / "jacquard-cl-tiny.h5").read_bytes()).hexdigest() for s in ("new", "old")]
-print("build: .h5 file bytes " + ("identical" if h5[0] == h5[1] else "differ (HDF5 / zlib versions; arrays decide)"))
+print("build: .h5 file bytes " + ("identical" if h5[0] == h5[1] else "differ (HDF5 / libdeflate versions; arrays decide)"))
 sys.exit(1 if differ or bad else 0)
 EOF
 exit $status

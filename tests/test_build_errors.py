@@ -171,15 +171,15 @@ def test_output_exists_needs_force(tiny_build, tiny_sample, tmp_path):
 
 def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
     from jacquard_cl_gen.build import worker
-    real, calls = worker.render_arrays, []
+    real, calls = worker.render_prepared, []
 
-    def interrupted(job):
+    def interrupted(job, prepared):
         calls.append(job.sample_id)
         if len(calls) == 5:
             raise KeyboardInterrupt
-        return real(job)
+        return real(job, prepared)
 
-    monkeypatch.setattr(worker, "render_arrays", interrupted)   # decode + render of one scene
+    monkeypatch.setattr(worker, "render_prepared", interrupted)   # the render of one scene (main thread)
     out = tmp_path / "out"
     result = build_cli(tiny_sample, out)
     assert result.exit_code == 130 and len(calls) == 5
@@ -189,11 +189,11 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
 SLOW_BUILD = textwrap.dedent("""
     import sys, time
     from jacquard_cl_gen.build import worker
-    real = worker.render_arrays
-    def slow(job):
+    real = worker.render_prepared
+    def slow(job, prepared):
         time.sleep(0.25)
-        return real(job)
-    worker.render_arrays = slow
+        return real(job, prepared)
+    worker.render_prepared = slow
     from jacquard_cl_gen.cli import main
     sys.exit(main(sys.argv[1:]))
 """)

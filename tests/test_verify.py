@@ -83,7 +83,7 @@ def test_rewritten_file_with_equal_arrays_only_notes(copy, tmp_path):
         (other / name).write_bytes(content)
     report = verify(other)
     assert report.ok, report.mismatches
-    note = next(n for n in report.notes if "same arrays, file bytes differ (HDF5/zlib)" in n)
+    note = next(n for n in report.notes if "same arrays, file bytes differ (HDF5/deflate)" in n)
     assert "bytes, manifest" in note, "sizes differ here, so both are printed"
     result = run("verify", other)
     assert result.exit_code == 0 and "note:" in result.output

@@ -33,9 +33,11 @@ _BLOCK = 1 << 20
 def library_versions() -> dict:
     """Versions of the libraries whose behaviour the build bytes depend on."""
     import cv2
+    import deflate
     import h5py
     return {"python": platform.python_version(), "numpy": np.__version__, "h5py": h5py.__version__,
-            "hdf5": h5py.version.hdf5_version, "opencv": cv2.__version__, "zlib": zlib.ZLIB_RUNTIME_VERSION}
+            "hdf5": h5py.version.hdf5_version, "opencv": cv2.__version__, "deflate": deflate.__version__,
+            "zlib": zlib.ZLIB_RUNTIME_VERSION}
 
 
 def file_record(path) -> dict:

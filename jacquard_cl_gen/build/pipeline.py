@@ -26,8 +26,9 @@ from ..progress import echo, progress
 
 #: scenes per pool task, and pool tasks in flight per worker: bounds peak memory
 BATCH_SCENES, BATCHES_PER_WORKER = 2, 2
-#: with one worker: scenes rendered ahead of the one being written, encoded in a helper thread
-ENCODE_AHEAD = 1
+#: with one worker: scenes decoded and resized ahead of the one being rendered, and scenes rendered
+#: ahead of the one being written (each stage in a helper thread)
+PREPARE_AHEAD, ENCODE_AHEAD = 2, 1
 DEFAULT_OUT = Path("out")
 
 
@@ -64,22 +65,32 @@ def _root_attrs(recipe, classes) -> dict:
 def _results_in_process(jobs, tasks, depth_kind, size):
     """Rendered scenes in job order, from this process.
 
-    This thread decodes and renders (:func:`~.worker.render_arrays`); one helper thread
-    compresses and hashes (:func:`~.worker.encode_scene`: deflate and hashlib release the
-    GIL), so the encoding of a scene overlaps the decoding of the next. At most
-    ``ENCODE_AHEAD + 1`` scenes are in memory; the results, made by the same functions, are
-    the same as :func:`~.worker.render_scene`'s.
+    One helper thread decodes and resizes up to ``PREPARE_AHEAD`` scenes ahead
+    (:func:`~.worker.prepare_job`), this thread renders (:func:`~.worker.render_prepared`), and a
+    second helper thread compresses and hashes (:func:`~.worker.encode_scene`). PNG decode,
+    inflate, deflate and hashlib release the GIL, and so do numpy's loops over whole images, so
+    the three stages overlap on two cores.
+    At most ``PREPARE_AHEAD + ENCODE_AHEAD + 2`` scenes are in memory; the results, made by the
+    same functions in the same order, are the same as :func:`~.worker.render_scene`'s.
     """
     from concurrent.futures import ThreadPoolExecutor
     worker.init(tasks, depth_kind, size, in_worker=False)
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-encode") as encoder:
-        pending = deque()
-        for job in jobs:
-            pending.append(encoder.submit(worker.encode_scene, worker.render_arrays(job)))
-            if len(pending) > ENCODE_AHEAD:
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-prepare") as preparer, \
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-encode") as encoder:
+        ready, encoded = deque(), deque()
+        try:
+            for position, job in enumerate(jobs):
+                while len(ready) <= PREPARE_AHEAD and position + len(ready) < len(jobs):
+                    ready.append(preparer.submit(worker.prepare_job, jobs[position + len(ready)]))
+                rendered = worker.render_prepared(job, ready.popleft().result())
+                encoded.append(encoder.submit(worker.encode_scene, rendered))
+                if len(encoded) > ENCODE_AHEAD:
+                    yield encoded.popleft().result()
+            while encoded:
+                yield encoded.popleft().result()
+        finally:  # an error or a stop: drop the scenes not started, wait only for the running ones
+            for future in list(ready) + list(encoded):
+                future.cancel()
 
 
 def _results(jobs, tasks, depth_kind, size, workers):

@@ -307,7 +307,7 @@ def _verify_outputs(h5_path, data, content_ok, report) -> None:
         size = ("same size" if actual["bytes"] == expected["bytes"]
                 else f"{actual['bytes']} bytes, manifest {expected['bytes']}")
         if path == h5_path and content_ok:
-            report.notes.append(f"{name}: same arrays, file bytes differ (HDF5/zlib): sha256 differs, {size}")
+            report.notes.append(f"{name}: same arrays, file bytes differ (HDF5/deflate): sha256 differs, {size}")
         else:
             report.mismatches.append(f"{name}: file sha256 differs ({size})")
     if h5_record is None and h5_path.is_file():

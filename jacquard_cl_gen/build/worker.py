@@ -1,12 +1,12 @@
 """Work on one scene, run in the worker processes (or in-process with ``workers=1``).
 
-A scene is read and decoded once (:func:`~jacquard_cl_gen.source.load_scene_with_bytes`),
-resized once (:func:`~jacquard_cl_gen.render.prepare_scene`) and rendered for every task
-(:func:`render_arrays`); then each array is hashed and compressed, and the source files'
+A scene is read, decoded and resized once (:func:`prepare_job`, with
+:func:`~jacquard_cl_gen.render.prepare_scene`) and rendered for every task
+(:func:`render_prepared`); then each array is hashed and compressed, and the source files'
 bytes hashed (:func:`encode_scene`), so that the single writer only copies bytes.
-The two stages are separate so that a one-process build can run the second, which
-spends its time in deflate and hashlib (C code that releases the GIL), in a helper thread while
-the next scene is decoded. Everything a worker needs arrives through :func:`init`, so
+The three stages are separate so that a one-process build can run the first and the last,
+which spend their time in PNG decode, inflate, integer sums, deflate and hashlib (C code that
+releases the GIL), in helper threads while the main thread renders. Everything a worker needs arrives through :func:`init`, so
 the module works under the ``spawn`` start method.
 """
 import signal
@@ -92,28 +92,61 @@ def _relative(path, root):
     return relative_name(path, root)
 
 
-def render_arrays(job: SceneJob) -> RenderedScene:
-    """Decode one scene once and render every task (the first stage of :func:`render_scene`)."""
+@dataclass
+class PreparedJob:
+    """A scene decoded and resized, not yet rendered (:func:`prepare_job`).
+
+    Attributes
+    ----------
+    prepared : jacquard_cl_gen.render.PreparedScene
+    grasps : (k, 5) float32 — the source rectangles in pixels at the output size.
+    raw_files : dict — ``{path relative to the root: bytes}`` of the source files read.
+    """
+
+    prepared: object
+    grasps: np.ndarray
+    raw_files: dict
+
+
+def prepare_job(job: SceneJob) -> PreparedJob:
+    """Read and decode one scene's files, and resize it once (the first stage).
+
+    Mostly PNG decode, inflate and integer sums over whole images, which release the GIL: a
+    one-process build runs it in a helper thread, ahead of the scene being rendered.
+    """
     from ..grasp.rectangles import scale
-    from ..render import prepare_scene, render_task
+    from ..render import prepare_scene
     from ..source import load_scene_with_bytes
-    tasks, size = _state["tasks"], _state["size"]
+    size = _state["size"]
     data, raw = load_scene_with_bytes(job.scene, depth=_state["depth"])
     prepared = prepare_scene(data.rgb, data.depth, data.mask, size)
+    grasps = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
+    return PreparedJob(prepared, grasps, {_relative(path, job.root): content for path, content in raw.items()})
+
+
+def render_prepared(job: SceneJob, loaded: PreparedJob) -> RenderedScene:
+    """Render every task of a prepared scene (the second stage)."""
+    from ..render import render_task
+    prepared = loaded.prepared
     arrays = {(store.DEPTH, None): prepared.depth, (store.MASK, None): prepared.mask}
-    for task in tasks:
+    for task in _state["tasks"]:
         rgb, depth = render_task(task, prepared, job.sample_id)
         arrays[store.RGB, task.id] = rgb
         if task.changes_depth:
             arrays[store.DEPTH, task.id] = depth
-    if all(task.changes_depth for task in tasks):
+    if all(task.changes_depth for task in _state["tasks"]):
         del arrays[store.DEPTH, None]
-    arrays[store.GRASPS, None] = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
-    return RenderedScene(job, arrays, {_relative(path, job.root): content for path, content in raw.items()})
+    arrays[store.GRASPS, None] = loaded.grasps
+    return RenderedScene(job, arrays, loaded.raw_files)
+
+
+def render_arrays(job: SceneJob) -> RenderedScene:
+    """Decode, resize and render one scene (the first two stages of :func:`render_scene`)."""
+    return render_prepared(job, prepare_job(job))
 
 
 def encode_scene(rendered: RenderedScene) -> SceneResult:
-    """Compress and summarise every array, hash the source bytes (second stage of :func:`render_scene`).
+    """Compress and summarise every array, hash the source bytes (the last stage of :func:`render_scene`).
 
     Pure CPU work on its argument, mostly in deflate and hashlib: safe to run in another thread.
     """

@@ -11,7 +11,7 @@ import numpy as np
 
 from jacquard_cl_gen.render.backgrounds import render_background
 from jacquard_cl_gen.render.blur import gaussian_blur
-from jacquard_cl_gen.render.composite import PreparedScene, composite, prepare_scene
+from jacquard_cl_gen.render.composite import PreparedScene, composite, composite_prepared, prepare_scene
 from jacquard_cl_gen.render.light import apply_light
 from jacquard_cl_gen.render.pixels import to_uint8
 
@@ -53,7 +53,7 @@ def render_task(task, prepared: PreparedScene, sample_id: str) -> tuple[np.ndarr
     rng = task_rng(task.seed, sample_id)
     if task.background is not None:
         background = render_background(task.background, prepared.size, rng)
-        image = composite(prepared.fg_premul, prepared.alpha, background)
+        image = composite_prepared(prepared, background)
     else:
         image = prepared.rgb.astype(np.float32) * np.float32(1.0 / 255.0)
     if task.light is not None:

@@ -41,8 +41,8 @@ def _horner(x, coefficients):
     """``c0 + c1 x + c2 x^2 + ...`` by Horner's rule, one multiply then one add per step."""
     result = np.full(np.shape(x), coefficients[-1], dtype=np.float64)
     for c in coefficients[-2::-1]:
-        result = result * x
-        result = result + c
+        result *= x
+        result += c
     return result
 
 
@@ -96,8 +96,8 @@ def sin_turns(turns):
     x2 = x * x
     result = np.full(x.shape, _SIN_HALF_32[-1], np.float32)
     for c in _SIN_HALF_32[-2::-1]:
-        result = result * x2
-        result = result + c
+        result *= x2
+        result += c
     return x * result
 
 

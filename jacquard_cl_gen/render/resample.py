@@ -36,10 +36,19 @@ def weighted_sum(x, index, weight, axis):
         Weights; a zero weight still adds its (zero) term, which keeps the order fixed.
     axis : int
     """
+    shape = [1] * x.ndim
+    shape[axis] = -1
     out = None
     for k in range(index.shape[1]):
-        term = np.take(x, index[:, k], axis=axis) * _expand(weight[:, k], axis, x.ndim)
-        out = term if out is None else out + term
+        term = np.take(x, index[:, k], axis=axis)
+        w = weight[:, k].reshape(shape)
+        if out is None:
+            out = term * w
+        elif np.result_type(term, w) == term.dtype:   # in place: the same products and sums
+            term *= w
+            out += term
+        else:
+            out += term * w
     return out
 
 
@@ -193,9 +202,15 @@ def resize(image: np.ndarray, height: int, width: int, taps=cubic_taps) -> np.nd
     """Separable resize (rows, then columns) of a float image with ``taps`` (cubic or linear), float32."""
     data = np.asarray(image, dtype=np.float32)
     for size in (height, width):       # rows, then (on the transpose) columns: whole-row gathers
-        index, weight = taps(data.shape[0], size)
-        data = transpose(weighted_sum(data, index, weight.astype(np.float32), 0))
+        index, weight = _float32_taps(taps, data.shape[0], size)
+        data = transpose(weighted_sum(data, index, weight, 0))
     return data
+
+
+@functools.lru_cache(maxsize=128)
+def _float32_taps(taps, n_in: int, n_out: int):
+    index, weight = taps(n_in, n_out)
+    return index, weight.astype(np.float32)
 
 
 @functools.lru_cache(maxsize=16)
