@@ -402,10 +402,16 @@ def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False
     if depth_only:
         return out
     image = np.asarray(image)
-    if image.dtype == np.uint8:  # cv2: contiguous planes and channel means in one pass each
+    if image.dtype == np.uint8:
+        # cv2: contiguous planes and channel means in one pass each; then each level's value
+        # ``level / 255 - mean`` (the same two float32 roundings) from a 256-entry table
         planes, mean = cv2.split(image), float(np.mean(cv2.mean(image)[:3])) / 255.0
-    else:
-        planes, mean = np.moveaxis(image, -1, 0), float(image.mean(dtype=np.float64)) / 255.0
+        table = np.divide(np.arange(256, dtype=np.uint8), np.float32(255.0), dtype=np.float32)
+        table -= np.float32(mean)
+        for channel, plane in enumerate(planes, start=1):
+            cv2.LUT(plane, table, dst=out[channel])
+        return out
+    planes, mean = np.moveaxis(image, -1, 0), float(image.mean(dtype=np.float64)) / 255.0
     for channel, plane in enumerate(planes, start=1):
         np.divide(plane, np.float32(255.0), out=out[channel], dtype=np.float32)
         out[channel] -= np.float32(mean)

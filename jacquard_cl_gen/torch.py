@@ -190,8 +190,8 @@ class GraspDataset(Dataset):
         from jacquard_cl_gen.grasp.maps import draw_maps
         index = int(index) + (len(self) if int(index) < 0 else 0)
         sample = self.sample(index, mask=False)
-        maps = draw_maps(sample.grasps, self.size, self.width_scale)
-        stacked = np.stack([np.asarray(m, dtype=np.float32) for m in maps], axis=0)
+        stacked = np.empty((4, self.size, self.size), dtype=np.float32)
+        draw_maps(sample.grasps, self.size, self.width_scale, out=stacked)
         return {
             "input": torch.from_numpy(_data.network_input(sample.image, sample.depth, self.depth_only)),
             "maps": torch.from_numpy(stacked),

@@ -140,3 +140,15 @@ def test_huge_rectangles_in_batches(monkeypatch):
     batched = draw_maps(grasps, 64)
     assert all(a.tobytes() == b.tobytes() for a, b in zip(whole, batched))
     assert all(a.tobytes() == b.tobytes() for a, b in zip(whole, pixel_test_maps(grasps, 64, 32)))
+
+
+def test_drawing_into_out_gives_the_same_planes():
+    rng = np.random.default_rng(3)
+    rows = np.column_stack([rng.uniform(0, 64, 30), rng.uniform(0, 64, 30), rng.uniform(-90, 90, 30),
+                            rng.uniform(4, 30, 30), rng.uniform(2, 10, 30)])
+    out = np.full((4, 64, 64), np.nan, np.float32)
+    drawn = draw_maps(rows, 64, out=out)
+    for plane, expected, mine in zip(out, draw_maps(rows, 64), drawn):
+        assert np.array_equal(plane, expected) and np.shares_memory(plane, mine)
+    with pytest.raises(ValueError, match=r"\(4, 64, 64\) float32"):
+        draw_maps(rows, 64, out=np.empty((4, 64, 64), np.float64))

@@ -49,7 +49,7 @@ class GraspMaps(NamedTuple):
     width: np.ndarray
 
 
-def draw_maps(grasps, size: int, width_scale: Optional[float] = None) -> GraspMaps:
+def draw_maps(grasps, size: int, width_scale: Optional[float] = None, out: Optional[np.ndarray] = None) -> GraspMaps:
     """Draw the training maps of one image from its grasp rectangles.
 
     Parameters
@@ -61,6 +61,9 @@ def draw_maps(grasps, size: int, width_scale: Optional[float] = None) -> GraspMa
         Map side ``S`` in pixels.
     width_scale : float, optional
         ``W``: the opening that maps to width 1. Default ``size / 2``.
+    out : ndarray, optional
+        ``(4, size, size)`` float32 array to draw into (the maps are then its planes): saves
+        stacking them for a network target.
 
     Returns
     -------
@@ -80,7 +83,11 @@ def draw_maps(grasps, size: int, width_scale: Optional[float] = None) -> GraspMa
     table[:-1, 0], table[:-1, 1], table[:-1, 2] = 1.0, np.cos(angle), np.sin(angle)
     table[:-1, 3] = np.clip(rows[:, OPENING] / scale, 0.0, 1.0)
     table[-1] = (0.0, 1.0, 0.0, 0.0)
-    maps = [np.empty((size, size), dtype=np.float32) for _ in range(4)]
+    if out is None:
+        out = np.empty((4, size, size), dtype=np.float32)
+    elif out.shape != (4, size, size) or out.dtype != np.float32:
+        raise ValueError(f"out must be a (4, {size}, {size}) float32 array, not {out.dtype} {out.shape}")
+    maps = list(out)
     for values, outside in zip(maps, table[-1]):
         values.fill(outside)
     covered = _last_covering(compact(rows), size)
