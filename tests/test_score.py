@@ -1,5 +1,6 @@
 """Scoring predictions against the real tiny build: round trips, runs, the CLI and every error."""
 import json
+import os
 import re
 import time
 from pathlib import Path
@@ -173,6 +174,10 @@ def test_structural_errors(build, truth, tmp_path):
         score_predictions(build, empty)
     with pytest.raises(PredictionError, match="no such predictions file"):
         score_predictions(build, tmp_path / "missing.h5")
+    fifo = tmp_path / "fifo.h5"
+    os.mkfifo(fifo)                                # opening it would block until a writer came
+    with pytest.raises(PredictionError, match=r"fifo.h5: the predictions file is a FIFO \(named pipe\), not a regular file"):
+        score_predictions(build, fifo)
     noorder = tmp_path / "noorder.npz"
     np.savez(noorder, **{f"after/0/tasks/{task}/{k}": v for k, v in truth[task]["maps"].items()})
     with pytest.raises(PredictionError, match="need the root attribute 'order'"):

@@ -1,5 +1,6 @@
 """``jcl-gen verify``: a clean build passes; each kind of damage is found and explained."""
 import json
+import os
 import shutil
 
 import h5py
@@ -96,10 +97,16 @@ def test_missing_array_and_damaged_source(copy, tiny_sample, tmp_path):
     shutil.copytree(tiny_sample, sources)
     rel = sorted(json.loads((copy.parent / "manifest.json").read_text())["sources"]["files"])[1]
     (sources / rel).write_bytes((sources / rel).read_bytes()[:-1] + b"\0")
+    names = sorted(json.loads((copy.parent / "manifest.json").read_text())["sources"]["files"])
+    (sources / names[2]).unlink()
+    os.mkfifo(sources / names[2])                  # never opened: a FIFO would block a reader
+    (sources / names[3]).unlink()
     result = run("verify", copy, "--sources", sources)
     assert result.exit_code == 1
     assert "/tasks/T7/train/rgb: missing from the build (dataset in the manifest)" in result.output
     assert f"source {rel}: sha256/size differ" in result.output
+    assert f"source {names[2]}: a FIFO (named pipe) under {sources}, not a regular file" in result.output
+    assert f"source {names[3]}: missing under {sources}" in result.output
 
 
 def test_reference_manifest_from_another_build(copy, tmp_path):

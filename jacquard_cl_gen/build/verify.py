@@ -23,6 +23,7 @@ from . import store
 from .manifest import MANIFEST_NAME, MANIFEST_VERSION, file_record, hash_dataset, library_versions, object_records
 from .. import __version__
 from ..errors import VerifyError
+from ..source.regular import not_regular
 
 #: root attributes that say who made the file, not what it holds: a difference is a note
 PROVENANCE_ATTRS = ("tool_version",)
@@ -400,8 +401,11 @@ def _verify_sources(root, recorded, report) -> None:
     for rel, expected in sorted(recorded.get("files", {}).items()):
         path = root / rel
         report.checked_sources += 1
-        if not path.is_file():
+        problem = not_regular(path)
+        if problem == "missing":
             report.mismatches.append(f"source {rel}: missing under {root}")
+        elif problem:
+            report.mismatches.append(f"source {rel}: {problem} under {root}, not a regular file")
         elif file_record(path) != expected:
             report.mismatches.append(f"source {rel}: sha256/size differ from the manifest")
     for name, expected in sorted(recorded.get("metadata", {}).items()):

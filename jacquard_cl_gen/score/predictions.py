@@ -28,6 +28,7 @@ import h5py
 import numpy as np
 
 from ..errors import PredictionError
+from ..source.regular import not_regular
 
 PREDICTIONS_FORMAT = "jacquard-cl-predictions"
 PREDICTIONS_FORMAT_VERSION = 1
@@ -155,8 +156,11 @@ def _read(dataset) -> np.ndarray:
 
 def _open(path: Path):
     """(handle, dataset paths, root attributes) of an HDF5 or NPZ file."""
-    if not path.is_file():
+    problem = not_regular(path)
+    if problem == "missing":
         raise PredictionError(f"{path}: no such predictions file")
+    if problem:
+        raise PredictionError(f"{path}: the predictions file is {problem}, not a regular file")
     if path.suffix.lower() == ".npz":
         if not zipfile.is_zipfile(path):
             raise PredictionError(f"{path.name}: not a readable NPZ file (not a zip archive)")

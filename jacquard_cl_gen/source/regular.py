@@ -43,6 +43,18 @@ def file_kind(mode: int) -> str:
     return "not a regular file"
 
 
+def not_regular(path) -> str | None:
+    """Why ``path`` (links followed) is not a regular file: ``"missing"`` or ``"a folder"``,
+    ``"a FIFO (named pipe)"``...; ``None`` for a regular file."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return "missing"
+    except OSError as exc:
+        return f"unreadable ({exc.strerror or exc})"
+    return None if stat.S_ISREG(mode) else file_kind(mode)
+
+
 def _size_text(n: int) -> str:
     return f"{n / MiB:.1f} MiB" if n >= MiB else f"{n} bytes"
 
