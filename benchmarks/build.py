@@ -4,6 +4,7 @@ Run from the repository root::
 
     python benchmarks/build.py                 # default recipe on the synthetic demo sample
     python benchmarks/build.py --skip-rss      # timings only
+    python benchmarks/build.py --repeats 3     # best of 3 interleaved rounds (noisy machines)
 
 It measures, in one run on the same machine:
 
@@ -94,26 +95,38 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--recipe", type=Path, default=ROOT / "recipes" / "default.yaml")
     parser.add_argument("--skip-rss", action="store_true")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="rounds of floor, 1 worker, 2 workers, interleaved; the best of each is compared")
     args = parser.parse_args()
     set_quiet(True)
     sources = ensure_sample()
     recipe = load_recipe(args.recipe)
     with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
         tmp = Path(tmp)
-        floor, n = decode_floor(recipe, sources)
-        print(f"floor   decode {n} scenes once (load_scene): {floor:7.1f} s  ({1000 * floor / n:.1f} ms/scene)")
-        runs = {}
+        floors, runs, cpus = [], {1: [], 2: []}, {1: [], 2: []}
+        for round_ in range(args.repeats):   # interleaved, so that a change of load hits all three
+            floor, n = decode_floor(recipe, sources)
+            floors.append(floor)
+            print(f"round {round_ + 1}: floor   decode {n} scenes once (load_scene): {floor:7.1f} s "
+                  f" ({1000 * floor / n:.1f} ms/scene)")
+            for workers in (1, 2):
+                cpu = cpu_seconds()
+                result = build(args.recipe, tmp / f"w{workers}", jacquard_root=sources.root,
+                               metadata=sources.metadata, workers=workers, force=True)
+                cpus[workers].append(cpu_seconds() - cpu)
+                runs[workers].append(result.seconds)
+                print(f"round {round_ + 1}: build   workers={workers}: {result.seconds:7.1f} s  ratio to this "
+                      f"round's floor {result.seconds / floor:.2f}x  CPU {cpus[workers][-1]:.1f} s"
+                      f"  ({result.bytes / 2**20:.0f} MiB, {result.n_scenes} scenes x {result.n_tasks} tasks)")
+        floor = min(floors)
+        print(f"best of {args.repeats}: floor {floor:.1f} s", end="")
         for workers in (1, 2):
-            cpu = cpu_seconds()
-            result = build(args.recipe, tmp / f"w{workers}", jacquard_root=sources.root,
-                           metadata=sources.metadata, workers=workers)
-            cpu = cpu_seconds() - cpu
-            runs[workers] = result.seconds
-            print(f"build   workers={workers}: {result.seconds:7.1f} s  ratio to floor {result.seconds / floor:.2f}x"
-                  f"  CPU {cpu:.1f} s = {cpu / floor:.2f}x the floor"
-                  f"  ({result.bytes / 2**20:.0f} MiB, {result.n_scenes} scenes x {result.n_tasks} tasks)")
+            best = min(runs[workers])
+            print(f"; workers={workers} {best:.1f} s = {best / floor:.2f}x (CPU {min(cpus[workers]) / floor:.2f}x)",
+                  end="")
+        print()
         same = (tmp / "w1" / f"{recipe.name}.h5").read_bytes() == (tmp / "w2" / f"{recipe.name}.h5").read_bytes()
-        print(f"speed-up 2 workers vs 1: {runs[1] / runs[2]:.2f}x   byte-identical outputs: {same}")
+        print(f"speed-up 2 workers vs 1: {min(runs[1]) / min(runs[2]):.2f}x   byte-identical outputs: {same}")
         if args.skip_rss:
             return
         for per_category in (30, recipe.select.per_category):

@@ -14,6 +14,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -126,6 +127,11 @@ def gpu_budget(size: int, batch_size: int, samples_per_second: float, tflops: fl
           f"{size} px / {tflops:g} TFLOP/s sustained = {1e3 * step:.1f} ms; the best loader above "
           f"makes a batch in {1e3 * batch:.1f} ms: {'ready before' if batch < step else 'SLOWER than'} "
           f"the step ({step / batch:.1f}x)")
+    # DataLoader workers are processes, each making whole batches: W of them, one core each,
+    # deliver a batch every batch / W seconds (the assumption: one free core per worker)
+    workers = max(1, math.ceil(batch / step))
+    print(f"  with one core per DataLoader worker (assumed), {workers} worker(s) at this rate make a batch "
+          f"every {1e3 * batch / workers:.1f} ms, within the step")
 
 
 def main(argv=None) -> None:
