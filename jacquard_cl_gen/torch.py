@@ -176,15 +176,19 @@ class GraspDataset(Dataset):
         index = int(index)
         if index < 0:
             index += len(self)
-        if mask or not self.cache:
-            raw = self._reader().read(index, mask=mask)
-        else:
+        cached = not mask and self.cache
+        if cached:
             image, depth, grasps = self._raw(index)
-            raw = _data.Sample(image=image.copy(), depth=depth.copy(), mask=None,
-                               label=int(self.labels[index]), grasps=grasps.copy(),
-                               sample_id=self.sample_ids[index])
+            raw = _data.Sample(image=image, depth=depth, mask=None, label=int(self.labels[index]),
+                               grasps=grasps, sample_id=self.sample_ids[index])
+        else:
+            raw = self._reader().read(index, mask=mask)
         k, zoom = self.augmentation(index)
-        return _data.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
+        out = _data.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
+        if cached:   # an array the transform passed through is the cache's own: hand out a copy
+            out = out._replace(**{name: getattr(out, name).copy() for name in ("image", "depth", "grasps")
+                                  if np.shares_memory(getattr(out, name), getattr(raw, name))})
+        return out
 
     def __getitem__(self, index: int) -> dict:
         from jacquard_cl_gen.grasp.maps import draw_maps
