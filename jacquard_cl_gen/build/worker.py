@@ -6,8 +6,8 @@ A scene is read, decoded and resized once (:func:`prepare_job`, with
 bytes hashed (:func:`encode_scene`), so that the single writer only copies bytes.
 The three stages are separate so that a one-process build can run the first and the last,
 which spend their time in PNG decode, inflate, integer sums, deflate and hashlib (C code that
-releases the GIL), in helper threads while the main thread renders. Everything a worker needs arrives through :func:`init`, so
-the module works under the ``spawn`` start method.
+releases the GIL), in helper threads while the main thread renders. Everything a worker needs
+arrives through :func:`init`, so the module works under the ``spawn`` start method.
 """
 import signal
 from dataclasses import dataclass
@@ -124,10 +124,10 @@ def prepare_job(job: SceneJob) -> PreparedJob:
     return PreparedJob(prepared, grasps, {_relative(path, job.root): content for path, content in raw.items()})
 
 
-def render_prepared(job: SceneJob, loaded: PreparedJob) -> RenderedScene:
+def render_prepared(job: SceneJob, ready: PreparedJob) -> RenderedScene:
     """Render every task of a prepared scene (the second stage)."""
     from ..render import render_task
-    prepared = loaded.prepared
+    prepared = ready.prepared
     arrays = {(store.DEPTH, None): prepared.depth, (store.MASK, None): prepared.mask}
     for task in _state["tasks"]:
         rgb, depth = render_task(task, prepared, job.sample_id)
@@ -136,8 +136,8 @@ def render_prepared(job: SceneJob, loaded: PreparedJob) -> RenderedScene:
             arrays[store.DEPTH, task.id] = depth
     if all(task.changes_depth for task in _state["tasks"]):
         del arrays[store.DEPTH, None]
-    arrays[store.GRASPS, None] = loaded.grasps
-    return RenderedScene(job, arrays, loaded.raw_files)
+    arrays[store.GRASPS, None] = ready.grasps
+    return RenderedScene(job, arrays, ready.raw_files)
 
 
 def render_arrays(job: SceneJob) -> RenderedScene:

@@ -49,7 +49,8 @@ class GraspMaps(NamedTuple):
     width: np.ndarray
 
 
-def draw_maps(grasps, size: int, width_scale: Optional[float] = None, out: Optional[np.ndarray] = None) -> GraspMaps:
+def draw_maps(grasps, size: int, width_scale: Optional[float] = None,
+              out: Optional[np.ndarray] = None) -> GraspMaps:
     """Draw the training maps of one image from its grasp rectangles.
 
     Parameters

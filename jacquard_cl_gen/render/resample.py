@@ -36,12 +36,10 @@ def weighted_sum(x, index, weight, axis):
         Weights; a zero weight still adds its (zero) term, which keeps the order fixed.
     axis : int
     """
-    shape = [1] * x.ndim
-    shape[axis] = -1
     out = None
     for k in range(index.shape[1]):
         term = np.take(x, index[:, k], axis=axis)
-        w = weight[:, k].reshape(shape)
+        w = _expand(weight[:, k], axis, x.ndim)
         if out is None:
             out = term * w
         elif np.result_type(term, w) == term.dtype:   # in place: the same products and sums
