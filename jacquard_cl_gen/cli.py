@@ -7,12 +7,36 @@ data commands never import torch.
 """
 import importlib
 import os
+import signal
 import sys
 import traceback
 
 # OpenCV logs decoder warnings (a malformed TIFF) to stderr, around our one-line errors; set before
 # cv2 is imported, and inherited by worker processes. A user's own OPENCV_LOG_LEVEL wins.
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+
+
+def _import_threaded_libraries():
+    """Import numpy and OpenCV with the stop signals blocked.
+
+    Both start worker threads at import (OpenBLAS's, OpenCV's), and a thread keeps the signal
+    mask of the thread that started it. Started with SIGINT, SIGTERM and SIGHUP blocked, they
+    never take one of these, so a stop signal sent to the process always reaches the main
+    thread. ``build/pool.py`` relies on that while it starts the workers: it blocks them in the
+    main thread and ignores them for a moment, and a signal taken by another thread then would
+    be lost (the build would run to its end). A signal sent during the import is delivered
+    when it ends.
+    """
+    from .build.pool import STOP_SIGNALS
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        import cv2  # noqa: F401
+        import numpy  # noqa: F401
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+
+_import_threaded_libraries()
 
 import click  # noqa: E402
 

@@ -182,3 +182,24 @@ def test_a_signal_whose_raise_python_drops_in_a_finaliser_still_stops_the_build(
             assert stop.fired == signal.SIGTERM
             stop.check()
     assert "Traceback" not in capfd.readouterr().err
+
+
+THREAD_MASKS = """
+import os
+import jacquard_cl_gen.cli
+main = str(os.getpid())
+masks = [open(f"/proc/self/task/{t}/status").read().split("SigBlk:")[1].split()[0]
+         for t in os.listdir("/proc/self/task") if t != main]
+print(" ".join(masks))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_library_threads_never_take_a_stop_signal():
+    # a thread that does not block them could swallow a signal while the pool starts its workers
+    out = subprocess.run([sys.executable, "-c", THREAD_MASKS], capture_output=True, text=True, check=True)
+    masks = [int(mask, 16) for mask in out.stdout.split()]
+    assert masks, "numpy and OpenCV started no thread: nothing to check"
+    for mask in masks:
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            assert mask & (1 << (signum - 1)), f"a library thread takes {signum.name} ({mask:#x})"
