@@ -22,7 +22,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from .rectangles import JAW, OPENING, X, Y, as_rows, axes, compact, phi
+from .rectangles import JAW, OPENING, THETA, X, Y, as_rows, compact, phi
 
 #: Pixel candidates (bounding-box area) drawn per batch of rectangles: bounds the memory for huge ones.
 BATCH_PIXELS = 1 << 22
@@ -125,12 +125,17 @@ def _last_covering(regions: np.ndarray, size: int):
         as its top-left pixel, and the int64 region indices over it; None when
         no box meets the image.
     """
-    u, v = axes(regions)
+    # the axes u = (cos, sin) along the grasp and v = (-sin, cos) across it, as rectangles.axes
+    theta = np.deg2rad(regions[:, THETA])
+    cos, sin = np.cos(theta), np.sin(theta)
     half_opening, half_jaw = np.abs(regions[:, OPENING]) / 2.0, np.abs(regions[:, JAW]) / 2.0
     # bounding boxes [low, high) in (column, row) pixel indices of the pixel centres that can be
     # inside, with one pixel of margin so that rounding never hides a pixel from the exact tests
-    centre = regions[:, [X, Y]]
-    reach = half_opening[:, None] * np.abs(u) + half_jaw[:, None] * np.abs(v)
+    abs_cos, abs_sin = np.abs(cos), np.abs(sin)
+    reach = np.empty((len(regions), 2))
+    np.add(half_opening * abs_cos, half_jaw * abs_sin, out=reach[:, 0])
+    np.add(half_opening * abs_sin, half_jaw * abs_cos, out=reach[:, 1])
+    centre = regions[:, :2]
     low = np.ceil(np.minimum(np.maximum(centre - reach, -2.0), size + 2.0) - 0.5).astype(np.int64) - 1
     high = np.floor(np.minimum(np.maximum(centre + reach, -2.0), size + 2.0) - 0.5).astype(np.int64) + 2
     low, high = np.minimum(np.maximum(low, 0), size), np.minimum(np.maximum(high, 0), size)
@@ -139,19 +144,33 @@ def _last_covering(regions: np.ndarray, size: int):
     used = area > 0
     if not used.any():
         return None
-    origin, stop = low[used].min(axis=0), high[used].max(axis=0)
+    if used.all():
+        origin, stop = low.min(axis=0), high.max(axis=0)
+    else:
+        origin, stop = low[used].min(axis=0), high[used].max(axis=0)
     winner = np.empty((stop - origin)[::-1], dtype=np.int64)
     winner.fill(-1)
     # axes turned so that both tests rise along a row: |c u0 + b| is then |c |u0| + b'| exactly
-    u, v = np.copysign(1.0, u[:, :1]) * u, np.copysign(1.0, v[:, :1]) * v
-    # rows whose run ends can be solved (see _run): slopes not tiny against every magnitude involved
-    solvable = np.minimum(u[:, 0], v[:, 0]) > 1e-12 * (np.abs(regions).sum(axis=1) + 2.0 * size + 5.0)
-    inverse = 1.0 / np.where(solvable, u[:, 0] * v[:, 0], 1.0)
+    turn_u, turn_v = np.copysign(1.0, cos), np.copysign(1.0, -sin)
     # what each line needs of its region, one row per quantity (float64; pixel indices are exact)
+    columns = np.empty((14, len(regions)))
+    u0, v0, u1, v1 = columns[3], columns[4], columns[5], columns[6]
+    np.multiply(turn_u, cos, out=u0)
+    np.multiply(turn_v, -sin, out=v0)
+    np.multiply(turn_u, sin, out=u1)
+    np.multiply(turn_v, cos, out=v1)
+    # rows whose run ends can be solved (see _run): slopes not tiny against every magnitude involved
+    solvable = np.minimum(u0, v0) > 1e-12 * (np.abs(regions).sum(axis=1) + 2.0 * size + 5.0)
+    inverse = 1.0 / np.where(solvable, u0 * v0, 1.0)
+    # the along- and across-test quantities in adjacent rows: both tests then run as one
     dx0 = 0.5 - regions[:, X]
-    columns = np.stack([regions[:, Y], dx0 * u[:, 0], u[:, 0], u[:, 1], dx0 * v[:, 0], v[:, 0], v[:, 1],
-                        inverse * v[:, 0], inverse * u[:, 0], half_opening, half_jaw,
-                        low[:, 0], low[:, 1], high[:, 0] - 1])
+    columns[0] = regions[:, Y]
+    np.multiply(dx0, u0, out=columns[1])
+    np.multiply(dx0, v0, out=columns[2])
+    np.multiply(inverse, v0, out=columns[7])
+    np.multiply(inverse, u0, out=columns[8])
+    columns[9], columns[10] = half_opening, half_jaw
+    columns[11], columns[12], columns[13] = low[:, 0], low[:, 1], high[:, 0] - 1
     if area.sum() <= BATCH_PIXELS and solvable.all():
         _paint(winner, origin, columns, extent[:, 1], None, True)
         return (int(origin[1]), int(origin[0])), winner
@@ -180,9 +199,10 @@ def _paint(winner, origin, columns, heights, index, solve: bool) -> None:
     origin : ndarray, (2,) int64
         Top-left pixel of the window, (column, row).
     columns : ndarray, (14, N) float64
-        Per region: centre y; ``(½ - x) u_x``, turned axis u (x, y), the same
-        for v; 1 / u_x, 1 / v_x; half opening, half jaw; its bounding box's
-        first column, first row and last column.
+        Per region: centre y; ``(½ - x) u_x`` and ``(½ - x) v_x``; the turned
+        axes' x (``u_x``, ``v_x``), then their y; 1 / u_x, 1 / v_x; half
+        opening, half jaw; its bounding box's first column, first row and last
+        column. Rows 1-10 are (along, across) pairs.
     heights : ndarray, (n,) int64
         Bounding box heights of the regions ``index``.
     index : ndarray or None, (n,) int64
@@ -193,17 +213,17 @@ def _paint(winner, origin, columns, heights, index, solve: bool) -> None:
     # one line per (region, image row) of a bounding box
     region, position = _expand(heights)
     owner = region if index is None else index[region]
-    y, along0, u0, u1, across0, v0, v1, inverse_u, inverse_v, half_opening, half_jaw, first, top, last = (
-        columns.take(owner, axis=1))
+    lines = columns.take(owner, axis=1)
+    y, first, top, last = lines[0], lines[11], lines[12], lines[13]
+    slope, half = lines[3:5], lines[9:11]
     row = top + position
     dy = row + 0.5 - y
-    along, across = along0 + dy * u1, across0 + dy * v1
+    base = lines[1:3] + dy * lines[5:7]      # the along and across tests' values at column 0
     line_start = (row - origin[1]) * winner.shape[1] - origin[0]   # window index of column 0
     if solve:
-        begin_along, end_along = _run(along, u0, inverse_u, half_opening)
-        begin_across, end_across = _run(across, v0, inverse_v, half_jaw)
-        begin = np.maximum(np.maximum(begin_along, begin_across), first)
-        counts = np.maximum(np.minimum(np.minimum(end_along, end_across), last) - begin + 1.0, 0.0)
+        begin, end = _run(base, slope, lines[7:9], half)
+        begin = np.maximum(np.maximum(begin[0], begin[1]), first)
+        counts = np.maximum(np.minimum(np.minimum(end[0], end[1]), last) - begin + 1.0, 0.0)
         counts = counts.astype(np.int64)
         starts = np.cumsum(counts) - counts
         pixel = np.repeat((line_start + begin).astype(np.int64) - starts, counts)
@@ -213,8 +233,8 @@ def _paint(winner, origin, columns, heights, index, solve: bool) -> None:
         # the per-pixel test on every candidate pixel of the lines
         line, at = _expand((last - first).astype(np.int64) + 1)
         column = first[line] + at
-        inside = ((np.abs(column * u0[line] + along[line]) <= half_opening[line])
-                  & (np.abs(column * v0[line] + across[line]) <= half_jaw[line]))
+        inside = ((np.abs(column * slope[0, line] + base[0, line]) <= half[0, line])
+                  & (np.abs(column * slope[1, line] + base[1, line]) <= half[1, line]))
         pixel = (line_start[line] + column)[inside].astype(np.int64)
         owners = owner[line[inside]]
     np.maximum.at(winner.reshape(-1), pixel, owners)
@@ -232,21 +252,43 @@ def _run(base, slope, inverse, half):
 
     Parameters
     ----------
-    base : ndarray, (L,) float64
-        ``b``, the test's value at column 0, exactly as the per-pixel test computes it.
-    slope : ndarray, (L,) float64
+    base : ndarray, float64
+        ``b``, the test's value at column 0, exactly as the per-pixel test computes it; one
+        element per line (any shape, e.g. ``(2, L)`` for both tests of ``L`` lines).
+    slope : ndarray, float64
         Positive slope per column; ``inverse`` its reciprocal (approximate).
-    half : ndarray, (L,) float64
+    half : ndarray, float64
         Half-width of the test.
 
     Returns
     -------
-    begin, end : ndarray, (L,) float64
-        Integers; the run is empty when ``end < begin``.
+    begin, end : ndarray, float64
+        Integers, shaped as ``base``; the run is empty when ``end < begin``.
     """
     centre, width = base * inverse, half * inverse
-    begin, end = np.ceil(-width - centre), np.floor(width - centre)
+    begin = np.negative(width)
+    begin -= centre
+    end = np.subtract(width, centre, out=width)
+    np.ceil(begin, out=begin)
+    np.floor(end, out=end)
+    low = np.negative(half)
+    value = np.empty_like(base)     # q at a column next to an end, one line after the other
     # begin - 1, begin or begin + 1 is the first column with q >= -half (q is non-decreasing)
-    begin = begin - 1.0 + ((begin - 1.0) * slope + base < -half) + (begin * slope + base < -half)
-    end = end + 1.0 - ((end + 1.0) * slope + base > half) - (end * slope + base > half)
-    return begin, end
+    first = begin - 1.0
+    np.multiply(first, slope, out=value)
+    value += base
+    outside_before = value < low
+    np.multiply(begin, slope, out=value)
+    value += base
+    first += outside_before
+    first += value < low
+    # end - 1, end or end + 1 is the last column with q <= half
+    last = end + 1.0
+    np.multiply(last, slope, out=value)
+    value += base
+    outside_after = value > half
+    np.multiply(end, slope, out=value)
+    value += base
+    last -= outside_after
+    last -= value > half
+    return first, last
