@@ -73,17 +73,23 @@ def baseline_item(files, size: int, width_scale: float, key: str, epoch: int, ma
     return x, (np.stack(draw_maps(moved.grasps, size, width_scale)) if maps else None)
 
 
-def rate(fn, count: int, repeats: int, before_pass=None) -> float:
-    """Best samples/s over ``repeats`` passes of ``fn(i, epoch)`` for i < count."""
-    best = np.inf
+def rates(passes: dict, count: int, repeats: int) -> dict:
+    """Best samples/s of each pass over ``repeats`` rounds.
+
+    ``passes`` maps a label to ``(run, prepare)``: ``run(epoch)`` makes every sample of the split
+    once, ``prepare()`` (or None) runs untimed before it. Each round runs every pass once in
+    turn, so that a slow spell of this shared machine falls on all of them alike, and the ratios
+    between them (what counts) move less than the rates.
+    """
+    best = dict.fromkeys(passes, np.inf)
     for epoch in range(repeats):
-        if before_pass is not None:
-            before_pass()
-        start = time.perf_counter()
-        for i in range(count):
-            fn(i, epoch)
-        best = min(best, time.perf_counter() - start)
-    return count / best
+        for label, (run, prepare) in passes.items():
+            if prepare is not None:
+                prepare()
+            start = time.perf_counter()
+            run(epoch)
+            best[label] = min(best[label], time.perf_counter() - start)
+    return {label: count / seconds for label, seconds in best.items()}
 
 
 def loader_rate(dataset, workers: int, passes: int, batch_size: int, repeats: int = 3) -> float:
@@ -154,7 +160,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     import torch  # the dataset under test
     torch.set_num_threads(args.threads)
-    from jacquard_cl_gen.torch import GraspDataset
+    from jacquard_cl_gen.torch import GraspDataset, collate
 
     with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
         if args.build is None:
@@ -166,6 +172,12 @@ def main(argv=None) -> None:
         files = source_files(args.sample, dataset.sample_ids)
         keys = [f"{args.task}/{args.split}/{sid}" for sid in dataset.sample_ids]
         count, size = len(dataset), dataset.size
+
+        def each(item):   # one pass over the split, item by item
+            def run(epoch):
+                for i in range(count):
+                    item(i, epoch)
+            return run
 
         def ours(i, epoch):
             dataset.set_epoch(epoch)
@@ -188,22 +200,6 @@ def main(argv=None) -> None:
             dataset.close()
             dataset._reader()
 
-        ours(0, 0), theirs(0, 0)  # warm imports alike
-        print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, "
-              f"{np.mean([len(dataset.sample(i).grasps) for i in range(count)]):.0f} grasps per image, "
-              f"best of {args.repeats} passes")
-        for label, fast, slow in (("items (input + maps)", ours, theirs),
-                                  ("inputs only (no maps)", ours_inputs, theirs_inputs)):
-            ours_rate = rate(fast, count, args.repeats, before_pass=cold_chunk_cache)
-            base_rate = rate(slow, count, args.repeats)
-            print(f"{label}:")
-            print(f"  baseline (decode PNG + TIFF + grasps.txt, resize, augment): {base_rate:8.1f} samples/s")
-            print(f"  GraspDataset (one HDF5 chunk per array, augment):           {ours_rate:8.1f} samples/s")
-            print(f"  ratio: {ours_rate / base_rate:.1f}x (target >= 20x)")
-            if fast is ours:
-                items_base = base_rate
-        dataset.close()
-
         # the in-memory cache (GraspDataset(cache=True)): identical items, no inflate after the first
         cached = GraspDataset(args.build, args.task, args.split, augment=True, cache=True)
         started = time.perf_counter()
@@ -215,11 +211,34 @@ def main(argv=None) -> None:
             cached.set_epoch(epoch)
             return cached[i]
 
-        cached_rate = rate(ours_cached, count, args.repeats)
+        def cached_batches(epoch):  # what a DataLoader's fetch does: __getitems__, then collate
+            cached.set_epoch(epoch)
+            for start in range(0, count, args.batch_size):
+                collate(cached.__getitems__(range(start, min(start + args.batch_size, count))))
+
+        ours(0, 0), theirs(0, 0), ours_cached(0, 0)  # warm imports alike
+        print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, "
+              f"{np.mean([len(dataset.sample(i).grasps) for i in range(count)]):.0f} grasps per image, "
+              f"best of {args.repeats} passes, interleaved")
+        measured = rates({"baseline": (each(theirs), None),
+                          "baseline inputs": (each(theirs_inputs), None),
+                          "ours": (each(ours), cold_chunk_cache),
+                          "ours inputs": (each(ours_inputs), cold_chunk_cache),
+                          "cached": (each(ours_cached), None),
+                          "cached batches": (cached_batches, None)}, count, args.repeats)
+        items_base = measured["baseline"]
+        for label, fast, slow in (("items (input + maps)", "ours", "baseline"),
+                                  ("inputs only (no maps)", "ours inputs", "baseline inputs")):
+            print(f"{label}:")
+            print(f"  baseline (decode PNG + TIFF + grasps.txt, resize, augment): {measured[slow]:8.1f} samples/s")
+            print(f"  GraspDataset (one HDF5 chunk per array, augment):           {measured[fast]:8.1f} samples/s")
+            print(f"  ratio: {measured[fast] / measured[slow]:.1f}x (target >= 20x)")
         print(f"cache=True: filled in {fill:.2f} s, {nbytes / count / 1e3:.0f} kB per scene "
               f"({nbytes / count * 416 / 1e6:.0f} MB for a 416-scene split)")
-        print(f"  GraspDataset(cache=True), items:                          {cached_rate:8.1f} samples/s")
-        print(f"  ratio: {cached_rate / items_base:.1f}x the baseline (target >= 20x)")
+        for label, key in (("items", "cached"),
+                           (f"batches of {args.batch_size} (__getitems__ + collate)", "cached batches")):
+            print(f"  GraspDataset(cache=True), {label + ':':42s} {measured[key]:8.1f} samples/s, "
+                  f"{measured[key] / items_base:.1f}x the baseline (target >= 20x)")
         loader_rates = {}
         for workers in args.workers:
             for label, ds in (("uncached", dataset), ("cache=True", cached)):
@@ -230,7 +249,8 @@ def main(argv=None) -> None:
                       f"({loader_rates[label, workers] / items_base:.1f}x the baseline)")
         cached.close()
         dataset.close()
-        gpu_budget(size, args.batch_size, max(loader_rates.values()), args.gpu_tflops)
+        gpu_budget(size, args.batch_size, max([measured["cached batches"], *loader_rates.values()]),
+                   args.gpu_tflops)
 
 
 if __name__ == "__main__":

@@ -385,18 +385,29 @@ def _rot90(array: np.ndarray, k: int) -> np.ndarray:
     return cv2.rotate(array, _CV2_TURNS[k]) if k else array
 
 
-def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False) -> np.ndarray:
+def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False,
+                  out: np.ndarray | None = None) -> np.ndarray:
     """The reference trainer's input: channels depth, R, G, B, each ``(S, S)`` float32.
 
     Depth minus its own mean, clipped to ``[-1, 1]`` (metres); RGB divided by 255 minus its
     global mean (one mean over all pixels and channels), as the GR-ConvNet loaders do.
+
+    Parameters
+    ----------
+    out : ndarray, optional
+        C-contiguous ``(4, S, S)`` (``(1, S, S)`` with ``depth_only``) float32 array to write
+        into, e.g. one image of a batch array; returned.
 
     Returns
     -------
     ndarray, (4, S, S) float32 (``(1, S, S)`` with ``depth_only``)
     """
     depth = np.asarray(depth, dtype=np.float32)
-    out = np.empty((1 if depth_only else 4,) + depth.shape, dtype=np.float32)
+    shape = (1 if depth_only else 4,) + depth.shape
+    if out is None:
+        out = np.empty(shape, dtype=np.float32)
+    elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous {shape} float32 array, not {out.dtype} {out.shape}")
     np.subtract(depth, np.float32(depth.mean(dtype=np.float64)), out=out[0])
     np.clip(out[0], -1.0, 1.0, out=out[0])
     if depth_only:

@@ -23,6 +23,7 @@ Avalanche reads from plain PyTorch datasets (also through ``Subset`` and
 """
 from __future__ import annotations
 
+import bisect
 import os
 from typing import NamedTuple, Sequence
 
@@ -191,14 +192,30 @@ class GraspDataset(Dataset):
         return out
 
     def __getitem__(self, index: int) -> dict:
-        from jacquard_cl_gen.grasp.maps import draw_maps
         index = int(index) + (len(self) if int(index) < 0 else 0)
+        inputs = torch.empty((self._channels, self.size, self.size), dtype=torch.float32)
+        maps = torch.empty((4, self.size, self.size), dtype=torch.float32)
+        return self._item(index, inputs, maps)
+
+    def __getitems__(self, indices: Sequence[int]) -> list[dict]:
+        """The items of ``indices``, as a ``DataLoader`` fetches a batch: equal to
+        ``[self[i] for i in indices]``, but each item's ``input`` and ``maps`` are consecutive
+        views of one batch tensor, which :func:`collate` then hands on without copying."""
+        return _batch_items([(self, int(i) + (len(self) if int(i) < 0 else 0)) for i in indices])
+
+    @property
+    def _channels(self) -> int:
+        return 1 if self.depth_only else 4
+
+    def _item(self, index: int, inputs: torch.Tensor, maps: torch.Tensor) -> dict:
+        """Item ``index``, its input and maps written into ``inputs`` and ``maps``."""
+        from jacquard_cl_gen.grasp.maps import draw_maps
         sample = self.sample(index, mask=False)
-        stacked = np.empty((4, self.size, self.size), dtype=np.float32)
-        draw_maps(sample.grasps, self.size, self.width_scale, out=stacked)
+        draw_maps(sample.grasps, self.size, self.width_scale, out=maps.numpy())
+        _data.network_input(sample.image, sample.depth, self.depth_only, out=inputs.numpy())
         return {
-            "input": torch.from_numpy(_data.network_input(sample.image, sample.depth, self.depth_only)),
-            "maps": torch.from_numpy(stacked),
+            "input": inputs,
+            "maps": maps,
             "label": torch.tensor(sample.label, dtype=torch.int64),
             "grasps": torch.from_numpy(sample.grasps),
             "sample_id": sample.sample_id,
@@ -208,6 +225,19 @@ class GraspDataset(Dataset):
     def __repr__(self) -> str:
         return (f"GraspDataset({str(self.path)!r}, {self.task!r}, {self.split!r}, n={len(self)}, "
                 f"size={self.size}, augment={self.augment})")
+
+
+def _batch_items(parts: Sequence[tuple[GraspDataset, int]]) -> list[dict]:
+    """The items of ``(dataset, index)`` pairs, datasets of one size and input depth: their
+    inputs and maps are written into one ``(B, C, S, S)`` and one ``(B, 4, S, S)`` tensor."""
+    if not parts:
+        return []
+    first, count = parts[0][0], len(parts)
+    side = (first.size, first.size)
+    inputs = torch.from_numpy(np.empty((count, first._channels) + side, dtype=np.float32))
+    maps = torch.from_numpy(np.empty((count, 4) + side, dtype=np.float32))
+    return [dataset._item(index, inputs[position], maps[position])
+            for position, (dataset, index) in enumerate(parts)]
 
 
 def collate(batch: Sequence[dict]) -> dict:
@@ -226,12 +256,29 @@ def collate(batch: Sequence[dict]) -> dict:
         if key in ("grasps", "sample_id"):
             out[key] = values
         elif isinstance(values[0], torch.Tensor) and all(v.shape == values[0].shape for v in values):
-            out[key] = torch.stack(values)
+            whole = _tiled_base(values)
+            out[key] = torch.stack(values) if whole is None else whole
         elif isinstance(values[0], (int, np.integer)):
             out[key] = torch.tensor([int(v) for v in values], dtype=torch.int64)
         else:
             out[key] = values
     return out
+
+
+def _tiled_base(values: Sequence[torch.Tensor]) -> torch.Tensor | None:
+    """The tensor ``torch.stack(values)`` would equal when ``values`` are its consecutive whole
+    slices ``base[0], base[1], ...`` (as :meth:`GraspDataset.__getitems__` makes them), else None.
+    Returning it instead of a stacked copy is exact: the slices are its memory."""
+    base = values[0]._base
+    if (base is None or base.shape[0] != len(values) or base.shape[1:] != values[0].shape
+            or not base.is_contiguous()):
+        return None
+    step = values[0].numel()
+    for position, value in enumerate(values):
+        if (value._base is not base or value.storage_offset() != base.storage_offset() + position * step
+                or not value.is_contiguous()):
+            return None
+    return base
 
 
 class TaskData(NamedTuple):
@@ -314,6 +361,21 @@ class JointDataset(ConcatDataset):
         for dataset in self.datasets:
             if hasattr(dataset, "set_epoch"):  # e.g. subsets that forward it
                 dataset.set_epoch(epoch)
+
+    def __getitems__(self, indices: Sequence[int]) -> list[dict]:
+        """Equal to ``[self[i] for i in indices]``; when every part is a :class:`GraspDataset`
+        of one size and input depth, fetched as :meth:`GraspDataset.__getitems__` fetches."""
+        shapes = {(d.size, d._channels) if isinstance(d, GraspDataset) else None for d in self.datasets}
+        if len(shapes) != 1 or None in shapes:
+            return [self[i] for i in indices]
+        parts = []
+        for index in indices:
+            index = int(index) + (len(self) if int(index) < 0 else 0)
+            if not 0 <= index < len(self):
+                raise IndexError(f"index {index} out of range for {len(self)} samples")
+            part = bisect.bisect_right(self.cumulative_sizes, index)
+            parts.append((self.datasets[part], index - (self.cumulative_sizes[part - 1] if part else 0)))
+        return _batch_items(parts)
 
 
 def joint_dataset(path, split: str, **dataset_kwargs) -> JointDataset:

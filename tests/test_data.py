@@ -163,6 +163,12 @@ def test_network_input_normalisation(h5):
     assert data.network_input(sample.image, sample.depth, depth_only=True).shape == (1, s.image_size, s.image_size)
     far = data.network_input(sample.image, np.where(np.arange(s.image_size) < 3, 100.0, 0.0)[None].repeat(s.image_size, 0))
     assert far[0].max() == 1.0 and far[0].min() >= -1.0
+    # written into a given array (one image of a batch): the same bytes; a wrong one is refused
+    batch = np.full((2, 4, s.image_size, s.image_size), np.nan, np.float32)
+    assert np.shares_memory(data.network_input(sample.image, sample.depth, out=batch[1]), batch[1])
+    assert batch[1].tobytes() == x.tobytes() and np.isnan(batch[0]).all()
+    with pytest.raises(ValueError, match="C-contiguous"):
+        data.network_input(sample.image, sample.depth, out=batch[:, 0])
 
 
 def test_import_does_not_pull_in_torch():

@@ -261,3 +261,52 @@ def test_preloaded_cache_serves_dataloader_workers(h5):
         for x, y in zip(a, b):
             assert torch.equal(x["input"], y["input"]) and torch.equal(x["maps"], y["maps"])
     assert pickle.loads(pickle.dumps(cached))._cache.keys() == cached._cache.keys()
+
+
+@pytest.mark.parametrize("cache, depth_only", [(False, False), (True, False), (False, True)])
+def test_batch_fetch_equals_items_and_collates_without_copy(h5, cache, depth_only):
+    ds = GraspDataset(h5, "T2", "train", augment=True, cache=cache, depth_only=depth_only)
+    ds.set_epoch(1)
+    indices = [3, 0, -1, 3, 5]
+    items = ds.__getitems__(indices)
+    for item, index in zip(items, indices):
+        _assert_items_identical(item, ds[index])
+    batch = collate(items)
+    assert batch["input"].data_ptr() == items[0]["input"].data_ptr()    # the items' own memory
+    assert batch["maps"].data_ptr() == items[0]["maps"].data_ptr()
+    expected = collate([ds[i] for i in indices])                         # stacked copies
+    assert expected["input"].data_ptr() != ds[indices[0]]["input"].data_ptr()
+    for key in ("input", "maps", "label", "index"):
+        assert batch[key].shape == expected[key].shape and torch.equal(batch[key], expected[key]), key
+    # views that do not tile their base in order are stacked as before
+    backwards = collate(items[::-1])
+    assert torch.equal(backwards["maps"], expected["maps"].flip(0))
+    assert torch.equal(collate(items[1:3])["input"], expected["input"][1:3])
+
+
+def test_dataloader_batches_equal_item_by_item_batches(h5):
+    # the DataLoader fetches through __getitems__ (also through Subset); workers 0 and 2
+    ds = GraspDataset(h5, "T4", "train", augment=True, size=48, cache=True).preload()
+    ds.set_epoch(3)
+    subset = Subset(ds, [5, 1, 2, 7, 0])
+    expected = collate([ds[i] for i in subset.indices])
+    for workers in (0, 2):
+        (batch,) = list(DataLoader(subset, batch_size=5, collate_fn=collate, num_workers=workers))
+        for key in ("input", "maps", "label", "index"):
+            assert torch.equal(batch[key], expected[key]), (workers, key)
+        assert batch["sample_id"] == expected["sample_id"]
+
+
+def test_joint_dataset_batches_across_tasks(h5):
+    joint = joint_dataset(h5, "val", size=32)
+    indices = [0, len(joint) - 1, joint.cumulative_sizes[0], 1, -2]
+    items = joint.__getitems__(indices)
+    for item, index in zip(items, indices):
+        _assert_items_identical(item, joint[index])
+    batch = collate(items)
+    assert batch["input"].data_ptr() == items[0]["input"].data_ptr()
+    with pytest.raises(IndexError):
+        joint.__getitems__([len(joint)])
+    # parts of other sizes: item by item, stacked
+    mixed = JointDataset([GraspDataset(h5, "T0", "val", size=32), GraspDataset(h5, "T1", "val", size=16)])
+    assert [i["input"].shape[-1] for i in mixed.__getitems__([0, len(mixed) - 1])] == [32, 16]
