@@ -157,9 +157,14 @@ def main(argv=None) -> None:
                         help="assumed sustained TFLOP/s of the GPU step (see gpu_budget)")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads of this process (collate; DataLoader workers use 1)")
+    parser.add_argument("--cv2-threads", type=int, default=1,
+                        help="OpenCV threads of both sides (default 1: samples/s per core, as a "
+                             "DataLoader worker has one; OpenCV's own default, one per core, lets "
+                             "the baseline's resize take a second core when it happens to be free)")
     args = parser.parse_args(argv)
     import torch  # the dataset under test
     torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.cv2_threads)
     from jacquard_cl_gen.torch import GraspDataset, collate
 
     with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
@@ -219,7 +224,8 @@ def main(argv=None) -> None:
         ours(0, 0), theirs(0, 0), ours_cached(0, 0)  # warm imports alike
         print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, "
               f"{np.mean([len(dataset.sample(i).grasps) for i in range(count)]):.0f} grasps per image, "
-              f"best of {args.repeats} passes, interleaved")
+              f"best of {args.repeats} passes, interleaved; OpenCV threads: {cv2.getNumThreads()}, "
+              f"torch threads: {torch.get_num_threads()}")
         measured = rates({"baseline": (each(theirs), None),
                           "baseline inputs": (each(theirs_inputs), None),
                           "ours": (each(ours), cold_chunk_cache),
