@@ -65,24 +65,26 @@ def _root_attrs(recipe, classes) -> dict:
 def _results_in_process(jobs, tasks, depth_kind, size):
     """Rendered scenes in job order, from this process.
 
-    One helper thread decodes and resizes up to ``PREPARE_AHEAD`` scenes ahead
-    (:func:`~.worker.prepare_job`), this thread renders (:func:`~.worker.render_prepared`), and a
-    second helper thread compresses and hashes (:func:`~.worker.encode_scene`). PNG decode,
-    inflate, deflate and hashlib release the GIL, and so do numpy's loops over whole images, so
-    the three stages overlap on two cores.
+    One helper thread reads and decodes up to ``PREPARE_AHEAD`` scenes ahead
+    (:func:`~.worker.read_job`), this thread resizes and renders them
+    (:func:`~.worker.prepare_loaded`, :func:`~.worker.render_prepared`), and a second helper
+    thread compresses and summarises (:func:`~.worker.encode_scene`). Decode, inflate, deflate
+    and hashlib release the GIL for long stretches; the numpy steps of resize and render hold it
+    between their loops, so they all run in one thread (which the others seldom keep waiting).
     At most ``PREPARE_AHEAD + ENCODE_AHEAD + 2`` scenes are in memory; the results, made by the
     same functions in the same order, are the same as :func:`~.worker.render_scene`'s.
     """
     from concurrent.futures import ThreadPoolExecutor
     worker.init(tasks, depth_kind, size, in_worker=False)
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-prepare") as preparer, \
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-read") as reader, \
             ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-encode") as encoder:
         ready, encoded = deque(), deque()
         try:
             for position, job in enumerate(jobs):
                 while len(ready) <= PREPARE_AHEAD and position + len(ready) < len(jobs):
-                    ready.append(preparer.submit(worker.prepare_job, jobs[position + len(ready)]))
-                rendered = worker.render_prepared(job, ready.popleft().result())
+                    ready.append(reader.submit(worker.read_job, jobs[position + len(ready)]))
+                prepared = worker.prepare_loaded(job, ready.popleft().result())
+                rendered = worker.render_prepared(job, prepared)
                 encoded.append(encoder.submit(worker.encode_scene, rendered))
                 if len(encoded) > ENCODE_AHEAD:
                     yield encoded.popleft().result()

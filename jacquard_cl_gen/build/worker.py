@@ -1,12 +1,13 @@
 """Work on one scene, run in the worker processes (or in-process with ``workers=1``).
 
-A scene is read, decoded and resized once (:func:`prepare_job`, with
+A scene is read and decoded (:func:`read_job`), resized once (:func:`prepare_loaded`, with
 :func:`~jacquard_cl_gen.render.prepare_scene`) and rendered for every task
 (:func:`render_prepared`); then each array is hashed and compressed, and the source files'
 bytes hashed (:func:`encode_scene`), so that the single writer only copies bytes.
-The three stages are separate so that a one-process build can run the first and the last,
-which spend their time in PNG decode, inflate, integer sums, deflate and hashlib (C code that
-releases the GIL), in helper threads while the main thread renders. Everything a worker needs
+The stages are separate so that a one-process build can run the decode and the compression,
+which spend their time in PNG decode, inflate, deflate and hashlib (C code that releases the
+GIL for long stretches), in helper threads while the main thread resizes and renders.
+Everything a worker needs
 arrives through :func:`init`, so the module works under the ``spawn`` start method.
 """
 import signal
@@ -108,20 +109,34 @@ class PreparedJob:
     raw_files: dict
 
 
-def prepare_job(job: SceneJob) -> PreparedJob:
-    """Read and decode one scene's files, and resize it once (the first stage).
+def read_job(job: SceneJob):
+    """Read and decode one scene's files (the first stage): ``(SceneData, {path: bytes})``.
 
-    Mostly PNG decode, inflate and integer sums over whole images, which release the GIL: a
+    Almost all of it is file reads, PNG/TIFF decode and inflate, which release the GIL: a
     one-process build runs it in a helper thread, ahead of the scene being rendered.
+    """
+    from ..source import load_scene_with_bytes
+    return load_scene_with_bytes(job.scene, depth=_state["depth"])
+
+
+def prepare_loaded(job: SceneJob, loaded) -> PreparedJob:
+    """Resize a decoded scene once to the output size (the start of the second stage).
+
+    Many numpy steps that hold the GIL between them: a one-process build runs it in the
+    thread that renders, so that the decoding thread hardly ever waits for the GIL.
     """
     from ..grasp.rectangles import scale
     from ..render import prepare_scene
-    from ..source import load_scene_with_bytes
+    data, raw = loaded
     size = _state["size"]
-    data, raw = load_scene_with_bytes(job.scene, depth=_state["depth"])
     prepared = prepare_scene(data.rgb, data.depth, data.mask, size)
     grasps = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
     return PreparedJob(prepared, grasps, {_relative(path, job.root): content for path, content in raw.items()})
+
+
+def prepare_job(job: SceneJob) -> PreparedJob:
+    """:func:`read_job`, then :func:`prepare_loaded`."""
+    return prepare_loaded(job, read_job(job))
 
 
 def render_prepared(job: SceneJob, ready: PreparedJob) -> RenderedScene:
