@@ -54,14 +54,23 @@ def cpu_seconds() -> float:
 
 
 def decode_floor(recipe, sources) -> tuple:
-    """Seconds to decode every scene the build renders, once, in this process."""
+    """Seconds to decode every scene the build renders, once, in this process, the scene count
+    and the page faults per scene.
+
+    In a fresh process each scene's 8 MB of decoded arrays come from memory the allocator has
+    just given back to the system (about 2,000 page faults per scene); once a build has run in
+    the process its heap stays grown and the same decode takes fewer faults and less time. The
+    rounds after the first therefore show the lower, warm floor (the build itself runs warm).
+    """
     candidates = find_candidates(recipe, sources)
     plan = select_and_split(recipe, candidates)
     scenes = [candidates.scenes[sid] for rows in plan.values() for sid, _ in rows]
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     start = time.perf_counter()
     for scene in scenes:
         load_scene(scene, depth=recipe.source.depth)
-    return time.perf_counter() - start, len(scenes)
+    seconds = time.perf_counter() - start
+    return seconds, len(scenes), (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / len(scenes)
 
 
 def scaled_recipe(recipe_path: Path, per_category: int, folder: Path) -> Path:
@@ -105,10 +114,10 @@ def main():
         tmp = Path(tmp)
         floors, runs, cpus = [], {1: [], 2: []}, {1: [], 2: []}
         for round_ in range(args.repeats):   # interleaved, so that a change of load hits all three
-            floor, n = decode_floor(recipe, sources)
+            floor, n, faults = decode_floor(recipe, sources)
             floors.append(floor)
             print(f"round {round_ + 1}: floor   decode {n} scenes once (load_scene): {floor:7.1f} s "
-                  f" ({1000 * floor / n:.1f} ms/scene)")
+                  f" ({1000 * floor / n:.1f} ms/scene, {faults:.0f} page faults/scene)")
             for workers in (1, 2):
                 cpu = cpu_seconds()
                 result = build(args.recipe, tmp / f"w{workers}", jacquard_root=sources.root,

@@ -193,8 +193,9 @@ class GraspDataset(Dataset):
 
     def __getitem__(self, index: int) -> dict:
         index = int(index) + (len(self) if int(index) < 0 else 0)
-        inputs = torch.empty((self._channels, self.size, self.size), dtype=torch.float32)
-        maps = torch.empty((4, self.size, self.size), dtype=torch.float32)
+        side = (self.size, self.size)
+        inputs = torch.from_numpy(np.empty((self._channels,) + side, dtype=np.float32))
+        maps = torch.from_numpy(np.empty((4,) + side, dtype=np.float32))
         return self._item(index, inputs, maps)
 
     def __getitems__(self, indices: Sequence[int]) -> list[dict]:
