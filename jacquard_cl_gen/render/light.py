@@ -6,12 +6,26 @@ directional gradient and the additive brightness, then the gamma curve.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from jacquard_cl_gen.render import exact, resample
 from jacquard_cl_gen.render.pixels import curve, times_color, times_plane
 
 NEUTRAL_KELVIN = 6500.0
+
+
+def _cached(function):
+    """Memoise a pure function of numbers that returns an array; the array is made read-only,
+    since every caller gets the same one. The light of a task is the same for all its scenes,
+    and evaluating it through :mod:`.exact` costs about 0.2 ms a time."""
+    @functools.lru_cache(maxsize=32)
+    def cached(*args):
+        array = function(*args)
+        array.setflags(write=False)
+        return array
+    return functools.wraps(function)(cached)
 
 
 def kelvin_to_rgb(kelvin: float) -> np.ndarray:
@@ -33,12 +47,14 @@ def kelvin_to_rgb(kelvin: float) -> np.ndarray:
     return np.clip(np.array([red, green, blue], dtype=np.float32), 0, 255) / np.float32(255.0)
 
 
+@_cached
 def temperature_gain(kelvin: float) -> np.ndarray:
     """Per-channel multipliers ``(3,)`` float32 turning neutral (6500 K) light into ``kelvin`` light."""
     gain = kelvin_to_rgb(kelvin) / kelvin_to_rgb(NEUTRAL_KELVIN)
     return (gain / gain.max()).astype(np.float32) if kelvin < NEUTRAL_KELVIN else gain.astype(np.float32)
 
 
+@_cached
 def gradient_field(size: int, direction_deg: float, strength: float) -> np.ndarray:
     """Multiplicative light falloff ``(S, S)`` float32: ``1 + strength`` on the lit side, ``1 - strength``
     opposite. ``direction_deg`` is where the light comes from, counter-clockwise from the image's
@@ -101,6 +117,7 @@ def apply_light(image: np.ndarray, alpha: np.ndarray, spec) -> np.ndarray:
     return np.clip(out, 0, 1)
 
 
+@_cached
 def gamma_table(gamma: float) -> np.ndarray:
     """``(256,)`` float32: level ``i`` → ``(i / 255) ** gamma``."""
     return exact.power(np.arange(256, dtype=np.float64) / 255.0, float(gamma)).astype(np.float32)
