@@ -351,8 +351,9 @@ def test_shift_moves_by_whole_and_fractional_pixels():
 
 
 def test_render_uses_no_opencv_float_kernels(scene, monkeypatch):
-    """Every task renders with OpenCV's float kernels removed: nothing on the pixel path calls them."""
-    for name in ("resize", "GaussianBlur", "warpAffine", "pow", "LUT", "convertScaleAbs", "multiply",
+    """Every task renders with OpenCV's float kernels removed: nothing on the pixel path calls them.
+    (``cv2.LUT`` stays: a lookup copies table entries, see test_lookup_copies_table_entries.)"""
+    for name in ("resize", "GaussianBlur", "warpAffine", "pow", "convertScaleAbs", "multiply",
                  "add", "exp", "log"):
         monkeypatch.delattr(cv2, name)
     for ops in ("background: {family: marble, scale: 1.2, turbulence: 1.0, sharpness: 12}",
@@ -363,6 +364,60 @@ def test_render_uses_no_opencv_float_kernels(scene, monkeypatch):
                 "blur: {sigma: 2.0, depth: true}"):
         rgb, depth = render_task(task(ops), scene, "obj/0")
         assert rgb.dtype == np.uint8 and depth.dtype == np.float32
+
+
+def test_lookup_copies_table_entries():
+    """pixels.lookup and pixels.unit against numpy's gather: the very table entries, bit for bit."""
+    from jacquard_cl_gen.render.pixels import level_image, lookup, unit
+    rng = np.random.default_rng(3)
+    levels = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    levels[0, :, :] = np.arange(53)[:, None]
+    for table in (rng.random((1, 256, 3), dtype=np.float32) - np.float32(0.5),
+                  rng.integers(0, 256, (1, 256, 3), dtype=np.uint8)):
+        table.reshape(-1)[:3] = (-0.0, np.nan, np.inf) if table.dtype == np.float32 else (0, 1, 2)
+        expected = np.stack([table[0, levels[..., c], c] for c in range(3)], axis=-1)
+        got = lookup(levels, table)
+        assert got.dtype == table.dtype and got.tobytes() == expected.tobytes()
+    assert unit(levels).tobytes() == (levels.astype(np.float32) * np.float32(1 / 255)).tobytes()
+    assert np.array_equal(level_image()[0, :, 1], np.arange(256))
+
+
+def test_pointwise_light_is_one_lookup_of_the_level_table(scene):
+    """A light without shadow or gradient is read from its 256-level table: the same bytes as
+    relighting the float image and rounding it, for gains, brightness and gammas either way."""
+    from jacquard_cl_gen.render import light
+    from jacquard_cl_gen.render.pixels import to_uint8, unit
+    for ops in ("light: {gain: 0.6, gamma: 1.25, temperature: 3200}",
+                "light: {gain: 2.5, brightness: -0.3, gamma: 0.4, temperature: 1500}",
+                "light: {gain: 0.3, brightness: 0.2}", "light: {gain: 1.7, temperature: 30000, gamma: 3.0}"):
+        spec = task(ops).light
+        assert light.pointwise(spec)
+        rgb, _ = render_task(task(ops), scene, "obj/0")
+        assert rgb.tobytes() == to_uint8(light.apply_light(unit(scene.rgb), scene.alpha, spec)).tobytes()
+    spec = task("light: {gain: 1.2, shadow: {offset: [3, 3], blur: 2, opacity: 0.5}}").light
+    assert not light.pointwise(spec)
+    with pytest.raises(ValueError, match="position"):
+        light.level_table(spec)
+
+
+def test_zero_border_blur_of_a_small_support_is_the_whole_image_blur():
+    """The zero-border blur computes only the support's window widened by the radius; every
+    pixel, -0.0 and NaN included, is the one the blur of the whole image gives."""
+    from jacquard_cl_gen.render import resample
+    rng = np.random.default_rng(4)
+    for trial in range(40):
+        image = np.zeros((60, 70) if trial % 2 else (60, 70, 3), np.float32)
+        r, c = rng.integers(0, 50, 2)
+        image[r:r + 8, c:c + 9] = rng.random(image[r:r + 8, c:c + 9].shape, dtype=np.float32)
+        image[rng.random(image.shape) < 0.02] = -0.0
+        if trial % 5 == 0:
+            image[r, c] = np.nan
+        sigma = float(rng.choice([0.6, 2.0, 5.0]))
+        windowed = resample.gaussian_blur(image, sigma, border="zero")
+        taps = resample.gaussian_taps(sigma).astype(np.float32)
+        whole = resample._blur(image, taps, len(taps) // 2, "constant")
+        assert windowed.view(np.uint32).tobytes() == whole.view(np.uint32).tobytes()
+    assert not resample.gaussian_blur(np.zeros((5, 5), np.float32), 1.0, border="zero").any()
 
 
 def test_standard_normal_is_box_muller_with_our_own_log_and_sine():

@@ -12,8 +12,9 @@ import numpy as np
 from jacquard_cl_gen.render.backgrounds import render_background
 from jacquard_cl_gen.render.blur import gaussian_blur
 from jacquard_cl_gen.render.composite import PreparedScene, composite, composite_prepared, prepare_scene
+from jacquard_cl_gen.render import light
 from jacquard_cl_gen.render.light import apply_light
-from jacquard_cl_gen.render.pixels import to_uint8
+from jacquard_cl_gen.render.pixels import lookup, to_uint8, unit
 
 __all__ = ["PreparedScene", "prepare_scene", "composite", "render_task", "task_rng",
            "render_background", "apply_light", "gaussian_blur"]
@@ -50,14 +51,18 @@ def render_task(task, prepared: PreparedScene, sample_id: str) -> tuple[np.ndarr
     """
     if task.background is None and task.light is None and task.blur is None:
         return prepared.rgb, prepared.depth
-    rng = task_rng(task.seed, sample_id)
     if task.background is not None:
-        background = render_background(task.background, prepared.size, rng)
+        background = render_background(task.background, prepared.size, task_rng(task.seed, sample_id))
         image = composite_prepared(prepared, background)
+        if task.light is not None:
+            image = apply_light(image, prepared.alpha, task.light)
+    elif task.light is None:
+        image = unit(prepared.rgb)
+    elif task.blur is None and light.pointwise(task.light):
+        # each output level a function of the pixel's level and channel alone: one lookup
+        return lookup(prepared.rgb, light.level_table(task.light)), prepared.depth
     else:
-        image = prepared.rgb.astype(np.float32) * np.float32(1.0 / 255.0)
-    if task.light is not None:
-        image = apply_light(image, prepared.alpha, task.light)
+        image = light.relight_levels(prepared.rgb, prepared.alpha, task.light)
     depth = prepared.depth
     if task.blur is not None:
         image = gaussian_blur(image, task.blur.sigma)

@@ -19,7 +19,7 @@ import numpy as np
 from jacquard_cl_gen.errors import RecipeError
 from jacquard_cl_gen.render.exact import power_unit, sin_turns, sincos_turns, standard_normal
 from jacquard_cl_gen.render.noise import mix, rgb01, unit_grid, value_noise
-from jacquard_cl_gen.render.pixels import channels
+from jacquard_cl_gen.render.pixels import channels, lookup
 from jacquard_cl_gen.render.resample import area_float, cubic_taps, resize
 
 
@@ -100,7 +100,7 @@ def noise(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     t = (position - below)[:, None]
     table = (palette[below] + (palette[below + 1] - palette[below]) * t).astype(np.float32)
     level = np.rint(field * np.float32(255)).astype(np.uint8)
-    return table[level]
+    return lookup(cv2.merge([level, level, level]), table.reshape(1, 256, 3))
 
 
 def fabric(spec, size: int, rng: np.random.Generator) -> np.ndarray:

@@ -113,12 +113,21 @@ def power_table(exponent: float, steps: int = 4096):
 def power_unit(u, exponent: float, steps: int = 4096):
     """``u ** exponent`` for ``u`` in ``[0, 1]`` by linear interpolation in :func:`power_table`
     (exact operations; error below 1e-5 for exponents up to ~30), float32."""
-    table = power_table(float(exponent), steps)
+    table, rise = _power_steps(float(exponent), steps)
     position = np.clip(np.asarray(u, dtype=np.float32), 0, 1) * np.float32(steps)
-    below = np.minimum(position.astype(np.int64), steps - 1)     # truncation = floor (position >= 0)
+    below = np.minimum(position.astype(np.int32), steps - 1)     # truncation = floor (position >= 0)
     t = position - below.astype(np.float32)
-    low = table[below]
-    return low + (table[below + 1] - low) * t
+    return table[below] + rise[below] * t
+
+
+@functools.lru_cache(maxsize=32)
+def _power_steps(exponent: float, steps: int):
+    """:func:`power_table` and its steps ``table[i + 1] - table[i]`` (the float32 difference
+    :func:`power_unit` would take per pixel), both read-only."""
+    table = power_table(exponent, steps)
+    rise = table[1:] - table[:-1]
+    rise.setflags(write=False)
+    return table, rise
 
 
 def sincos_degrees(degrees):

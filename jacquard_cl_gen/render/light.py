@@ -11,7 +11,7 @@ import functools
 import numpy as np
 
 from jacquard_cl_gen.render import exact, resample
-from jacquard_cl_gen.render.pixels import curve, times_color, times_plane
+from jacquard_cl_gen.render.pixels import curve, level_image, lookup, times_color, times_plane, to_uint8, unit
 
 NEUTRAL_KELVIN = 6500.0
 
@@ -99,8 +99,49 @@ def apply_light(image: np.ndarray, alpha: np.ndarray, spec) -> np.ndarray:
     numpy.ndarray
         ``(S, S, 3)`` float32 RGB in ``[0, 1]``.
     """
-    size = image.shape[0]
-    out = times_color(image, np.float32(spec.gain) * temperature_gain(spec.temperature))
+    return _after_colour(times_color(image, colour_gains(spec)), alpha, spec)
+
+
+def relight_levels(rgb: np.ndarray, alpha: np.ndarray, spec) -> np.ndarray:
+    """:func:`apply_light` of ``unit(rgb)`` for 8-bit ``rgb``: the same float32 result, with the
+    per-channel colour step read from a table of the 256 levels (it depends on nothing else)."""
+    return _after_colour(lookup(rgb, colour_table(spec)), alpha, spec)
+
+
+def pointwise(spec) -> bool:
+    """Whether the light changes each pixel by its own values alone (no shadow, no gradient)."""
+    return spec.shadow is None and spec.gradient is None
+
+
+@functools.lru_cache(maxsize=32)
+def level_table(spec) -> np.ndarray:
+    """``(1, 256, 3)`` uint8: ``to_uint8(apply_light(unit(level), spec))`` of every level and
+    channel, for a :func:`pointwise` light. Every step is an elementwise IEEE operation or a
+    lookup, whose result does not depend on the array it is part of, so ``lookup(rgb, table)``
+    is exactly the relit and rounded image."""
+    if not pointwise(spec):
+        raise ValueError("a light with a shadow or a gradient depends on the pixel's position")
+    table = to_uint8(apply_light(unit(level_image()), None, spec))
+    table.setflags(write=False)
+    return table
+
+
+@functools.lru_cache(maxsize=32)
+def colour_table(spec) -> np.ndarray:
+    """``(1, 256, 3)`` float32: the colour step of :func:`apply_light` on ``unit(level)``."""
+    table = times_color(unit(level_image()), colour_gains(spec))
+    table.setflags(write=False)
+    return table
+
+
+def colour_gains(spec) -> np.ndarray:
+    """``(3,)`` float32: gain times the colour temperature's per-channel multipliers."""
+    return np.float32(spec.gain) * temperature_gain(spec.temperature)
+
+
+def _after_colour(out: np.ndarray, alpha: np.ndarray, spec) -> np.ndarray:
+    """The steps of :func:`apply_light` after the colour: shadow and gradient, brightness, gamma."""
+    size = out.shape[0]
     spatial = None
     if spec.shadow is not None:
         spatial = shadow_field(alpha, spec.shadow.offset, spec.shadow.blur, spec.shadow.opacity)

@@ -35,6 +35,30 @@ def to_uint8(image: np.ndarray) -> np.ndarray:
     return unit_to_uint8(np.asarray(image, dtype=np.float32))
 
 
+def lookup(levels: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """``table[levels]`` per channel: ``(S, S, 3)`` uint8 levels through a ``(1, 256, 3)`` table
+    (one column per channel), any dtype OpenCV takes. A lookup copies table entries (no
+    arithmetic), so it is exact; ``cv2.LUT`` does it in one pass, many times faster than numpy's
+    gather."""
+    return cv2.LUT(np.ascontiguousarray(levels, dtype=np.uint8), np.ascontiguousarray(table))
+
+
+def level_image() -> np.ndarray:
+    """``(1, 256, 3)`` uint8: every level in every channel, the input that turns a per-pixel,
+    per-channel operation on 8-bit levels into its :func:`lookup` table."""
+    return np.repeat(np.arange(256, dtype=np.uint8)[None, :, None], 3, axis=2)
+
+
+def unit(levels: np.ndarray) -> np.ndarray:
+    """8-bit levels as float32 in ``[0, 1]``: ``float32(level) * float32(1 / 255)`` (from a
+    table of the 256 products)."""
+    return cv2.LUT(np.ascontiguousarray(levels, dtype=np.uint8), _UNIT)
+
+
+_UNIT = np.arange(256, dtype=np.uint8).astype(np.float32) * np.float32(1.0 / 255.0)
+_UNIT.setflags(write=False)
+
+
 def curve(image: np.ndarray, table: np.ndarray) -> np.ndarray:
     """A tone curve through a 256-entry float32 table, on the image quantised to 8 bits.
 

@@ -17,14 +17,13 @@ import numpy as np
 from jacquard_cl_gen.render.exact import exp2, LOG2_E
 
 
-def _expand(vector, axis, ndim):
-    shape = [1] * ndim
-    shape[axis] = -1
-    return vector.reshape(shape)
-
-
 def weighted_sum(x, index, weight, axis):
     """``out[.., j, ..] = sum_k weight[j, k] * x[.., index[j, k], ..]`` along ``axis``, ``k`` ascending.
+
+    All ``K`` terms are gathered and multiplied in one call each (every product rounded once,
+    in the dtype of ``x * weight``), then added in increasing ``k``: the same products and sums,
+    in the same order, as one multiply and one add per term, with far fewer calls on the small
+    grids of value noise.
 
     Parameters
     ----------
@@ -36,17 +35,18 @@ def weighted_sum(x, index, weight, axis):
         Weights; a zero weight still adds its (zero) term, which keeps the order fixed.
     axis : int
     """
-    out = None
-    for k in range(index.shape[1]):
-        term = np.take(x, index[:, k], axis=axis)
-        w = _expand(weight[:, k], axis, x.ndim)
-        if out is None:
-            out = term * w
-        elif np.result_type(term, w) == term.dtype:   # in place: the same products and sums
-            term *= w
-            out += term
-        else:
-            out += term * w
+    axis = axis % x.ndim
+    terms = np.take(x, index.T, axis=axis)                     # (.., K, n, ..)
+    shape = [1] * terms.ndim
+    shape[axis], shape[axis + 1] = weight.shape[1], weight.shape[0]
+    w = weight.T.reshape(shape)
+    if np.result_type(terms, w) == terms.dtype:
+        products = np.multiply(terms, w, out=terms)
+    else:
+        products = terms * w
+    out = products[(slice(None),) * axis + (0,)]
+    for k in range(1, weight.shape[1]):
+        out += products[(slice(None),) * axis + (k,)]
     return out
 
 
@@ -244,7 +244,38 @@ def gaussian_blur(image: np.ndarray, sigma: float, border: str = "reflect") -> n
     data = np.asarray(image, dtype=np.float32)
     taps = gaussian_taps(sigma).astype(np.float32)
     radius = len(taps) // 2
+    if border == "zero":
+        # a pixel farther than the radius from every non-zero one sums +0.0 terms only, and
+        # inside the support's window widened by the radius every term is the one the whole
+        # image gives (beyond the window the data are +0.0, as the padding is): blur that window
+        window = _nonzero_window(data, radius)
+        if window is None:
+            return np.zeros_like(data)
+        if window != (slice(0, data.shape[0]), slice(0, data.shape[1])):
+            out = np.zeros_like(data)
+            out[window] = _blur(data[window], taps, radius, "constant")
+            return out
     mode = "constant" if border == "zero" or data.shape[0] == 1 or data.shape[1] == 1 else "reflect"
+    return _blur(data, taps, radius, mode)
+
+
+def _nonzero_window(data: np.ndarray, margin: int):
+    """The rows and columns of the bounding box of the elements other than +0.0, widened by
+    ``margin`` (within the image), as two slices; None when every element is +0.0."""
+    # by their bits: -0.0 counts (its terms are -0.0, which an all-zero window would not give)
+    nonzero = data.view(np.uint32) != 0 if data.dtype == np.float32 and data.flags.c_contiguous \
+        else (data != 0) | np.signbit(data)
+    if nonzero.ndim > 2:
+        nonzero = nonzero.any(axis=tuple(range(2, nonzero.ndim)))
+    rows, columns = np.flatnonzero(nonzero.any(axis=1)), np.flatnonzero(nonzero.any(axis=0))
+    if len(rows) == 0:
+        return None
+    return tuple(slice(max(int(found[0]) - margin, 0), min(int(found[-1]) + margin + 1, n))
+                 for found, n in ((rows, data.shape[0]), (columns, data.shape[1])))
+
+
+def _blur(data: np.ndarray, taps: np.ndarray, radius: int, mode: str) -> np.ndarray:
+    """The two passes of :func:`gaussian_blur` with ``np.pad`` mode ``mode``."""
     for _ in range(2):       # rows, then (on the transpose) columns: every view is whole rows
         n = data.shape[0]
         # numpy's "reflect" mirrors without repeating the edge, again and again for wide pads
