@@ -78,6 +78,11 @@ def _mean(data: np.ndarray) -> float:
     """The mean in a fixed order (``ndarray.mean`` blocks its sum by SIMD width and version):
     integers summed exactly, floats accumulated one by one in float64."""
     flat = data.reshape(-1)
+    if data.dtype == np.uint8 and flat.size < 2 ** 31:
+        # cv2.sumElems adds 8-bit levels in integers and returns the exact totals (< 2**53) per
+        # channel: the same integer as numpy's sum, several times faster
+        import cv2
+        return int(sum(cv2.sumElems(flat.reshape(-1, 4) if flat.size % 4 == 0 else flat))) / flat.size
     if data.dtype.kind in "iu":
         return int(flat.sum(dtype=np.int64)) / flat.size
     return float(np.cumsum(flat, dtype=np.float64)[-1]) / flat.size

@@ -62,13 +62,14 @@ def _root_attrs(recipe, classes) -> dict:
             "orders": json.dumps([list(order) for order in recipe.orders], allow_nan=False)}
 
 
-def _results_in_process(jobs, tasks, depth_kind, size):
-    """Rendered scenes in job order, from this process.
+def _results_in_process(jobs, tasks, depth_kind, size, hashes):
+    """Rendered scenes in job order, from this process, each already added to ``hashes``.
 
     One helper thread reads and decodes up to ``PREPARE_AHEAD`` scenes ahead
     (:func:`~.worker.read_job`), this thread resizes and renders them
     (:func:`~.worker.prepare_loaded`, :func:`~.worker.render_prepared`), and a second helper
-    thread compresses and summarises (:func:`~.worker.encode_scene`). Decode, inflate, deflate
+    thread compresses and summarises (:func:`~.worker.encode_scene`) and feeds the streaming
+    array hashes (one thread, scenes in order: the order of the file). Decode, inflate, deflate
     and hashlib release the GIL for long stretches; the numpy steps of resize and render hold it
     between their loops, so they all run in one thread (which the others seldom keep waiting).
     At most ``PREPARE_AHEAD + ENCODE_AHEAD + 2`` scenes are in memory; the results, made by the
@@ -85,7 +86,7 @@ def _results_in_process(jobs, tasks, depth_kind, size):
                     ready.append(reader.submit(worker.read_job, jobs[position + len(ready)]))
                 prepared = worker.prepare_loaded(job, ready.popleft().result())
                 rendered = worker.render_prepared(job, prepared)
-                encoded.append(encoder.submit(worker.encode_scene, rendered))
+                encoded.append(encoder.submit(_encode_and_hash, rendered, hashes))
                 if len(encoded) > ENCODE_AHEAD:
                     yield encoded.popleft().result()
             while encoded:
@@ -95,10 +96,18 @@ def _results_in_process(jobs, tasks, depth_kind, size):
                 future.cancel()
 
 
-def _results(jobs, tasks, depth_kind, size, workers):
-    """Rendered scenes in job order; at most ``workers * BATCHES_PER_WORKER`` batches in flight."""
+def _encode_and_hash(rendered, hashes):
+    """:func:`~.worker.encode_scene`, then the scene's arrays into the streaming hashes."""
+    result = worker.encode_scene(rendered)
+    hashes.add(result)
+    return result
+
+
+def _results(jobs, tasks, depth_kind, size, workers, hashes):
+    """Rendered scenes in job order, each added to ``hashes`` (in that order); at most
+    ``workers * BATCHES_PER_WORKER`` batches in flight."""
     if workers <= 1:
-        yield from _results_in_process(jobs, tasks, depth_kind, size)
+        yield from _results_in_process(jobs, tasks, depth_kind, size, hashes)
         return
     from .pool import WorkerPool
     batches = [jobs[i:i + BATCH_SCENES] for i in range(0, len(jobs), BATCH_SCENES)]
@@ -106,7 +115,9 @@ def _results(jobs, tasks, depth_kind, size, workers):
                       in_flight=BATCHES_PER_WORKER)
     try:
         for done in pool.imap(batches):
-            yield from done
+            for result in done:
+                hashes.add(result)
+                yield result
         pool.close()
     finally:
         pool.kill()  # on an error or a signal: at once, never waiting for a worker
@@ -296,13 +307,13 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
                             for split, rows in plan.items()},
                     image_size=size)
             hashes, files = _Hashes(tasks, plan, size), dict(candidates.files)
-            results = _results(jobs, tasks, recipe.source.depth, size, min(workers, max(1, len(jobs))))
+            results = _results(jobs, tasks, recipe.source.depth, size, min(workers, max(1, len(jobs))),
+                               hashes)
             try:
                 for result in progress(results, desc="build", total=len(jobs), unit="scene"):
                     with _writing(h5_path):
                         writer.write_sample(result.split, result.index, result.chunks,
                                             result.arrays[store.GRASPS, None])
-                    hashes.add(result)
                     files.update(result.files)
                     stop.check()
             finally:
