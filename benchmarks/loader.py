@@ -161,11 +161,16 @@ def main(argv=None) -> None:
                         help="OpenCV threads of both sides (default 1: samples/s per core, as a "
                              "DataLoader worker has one; OpenCV's own default, one per core, lets "
                              "the baseline's resize take a second core when it happens to be free)")
+    parser.add_argument("--no-retain", action="store_true",
+                        help="keep glibc's malloc defaults instead of jacquard_cl_gen.torch."
+                             "retain_freed_memory() (which jcl-gen train calls): every batch then "
+                             "faults in fresh pages")
     args = parser.parse_args(argv)
     import torch  # the dataset under test
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.cv2_threads)
-    from jacquard_cl_gen.torch import GraspDataset, collate
+    from jacquard_cl_gen.torch import GraspDataset, collate, retain_freed_memory
+    retained = False if args.no_retain else retain_freed_memory()
 
     with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
         if args.build is None:
@@ -225,7 +230,8 @@ def main(argv=None) -> None:
         print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, "
               f"{np.mean([len(dataset.sample(i).grasps) for i in range(count)]):.0f} grasps per image, "
               f"best of {args.repeats} passes, interleaved; OpenCV threads: {cv2.getNumThreads()}, "
-              f"torch threads: {torch.get_num_threads()}")
+              f"torch threads: {torch.get_num_threads()}; freed memory retained for the next batch "
+              f"(retain_freed_memory, as jcl-gen train): {'yes' if retained else 'no'}")
         measured = rates({"baseline": (each(theirs), None),
                           "baseline inputs": (each(theirs_inputs), None),
                           "ours": (each(ours), cold_chunk_cache),

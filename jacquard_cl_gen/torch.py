@@ -282,6 +282,40 @@ def _tiled_base(values: Sequence[torch.Tensor]) -> torch.Tensor | None:
     return base
 
 
+def retain_freed_memory(threshold: int = 32 << 20) -> bool:
+    """Let a training process reuse the memory of finished batches instead of faulting in new
+    pages for every one (glibc's ``malloc`` only; opt-in, process-wide).
+
+    Every batch is a fresh ``(B, C, S, S)`` and ``(B, 4, S, S)`` tensor (6.4 MB each at 224 px,
+    batch 8). With glibc's defaults such blocks are mapped from the system and handed back when
+    freed, or trimmed off the heap, so each new batch touches fresh pages: one page fault per
+    4 kB, about a third of the time of a cached batch on the development machine. This sets
+    ``M_MMAP_THRESHOLD`` to ``threshold`` (32 MiB, glibc's largest) and ``M_TRIM_THRESHOLD``
+    to 1 GiB: blocks up to 32 MiB come from the heap and freed ones stay there for the next
+    batch. The values the dataset returns do not change; the process keeps up to 1 GiB of
+    freed heap instead of returning it to the system. ``jcl-gen train`` calls it; forked
+    DataLoader workers inherit it.
+
+    Returns
+    -------
+    bool
+        True when set; False where the C library is not glibc (nothing is changed).
+    """
+    import ctypes
+    try:
+        if not os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc"):
+            return False
+    except (AttributeError, ValueError, OSError):   # not a glibc system
+        return False
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3      # <malloc.h>
+    return bool(libc.mallopt(m_mmap_threshold, int(threshold))) and \
+        bool(libc.mallopt(m_trim_threshold, 1 << 30))
+
+
 class TaskData(NamedTuple):
     """One task of a continual stream: its id, its position in the order, and three datasets."""
 

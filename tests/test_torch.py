@@ -310,3 +310,44 @@ def test_joint_dataset_batches_across_tasks(h5):
     # parts of other sizes: item by item, stacked
     mixed = JointDataset([GraspDataset(h5, "T0", "val", size=32), GraspDataset(h5, "T1", "val", size=16)])
     assert [i["input"].shape[-1] for i in mixed.__getitems__([0, len(mixed) - 1])] == [32, 16]
+
+
+_FAULTS_CHILD = """
+import resource, sys
+import numpy as np
+from jacquard_cl_gen.torch import retain_freed_memory
+if sys.argv[1] == "retain":
+    assert retain_freed_memory()
+def batch():   # what one batch of 8 at 224 px allocates and fills: two 6.4 MB blocks
+    a = np.empty((8, 4, 224, 224), np.float32); b = np.empty((8, 4, 224, 224), np.float32)
+    a.fill(1.0); b.fill(2.0)
+    return a, b
+for _ in range(3):
+    batch()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(20):
+    batch()
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 20)
+"""
+
+
+def test_retain_freed_memory_lets_batches_reuse_their_pages():
+    """With glibc's defaults every batch-sized block faults in fresh pages; after
+    retain_freed_memory() the next batches reuse the freed ones (measured in subprocesses)."""
+    import os
+    import subprocess
+    import sys
+    try:
+        glibc = os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
+    except (AttributeError, ValueError, OSError):
+        glibc = False
+    if not glibc:
+        from jacquard_cl_gen.torch import retain_freed_memory
+        assert retain_freed_memory() is False
+        pytest.skip("glibc only")
+    faults = {mode: float(subprocess.run([sys.executable, "-c", _FAULTS_CHILD, mode], check=True,
+                                         capture_output=True, text=True).stdout)
+              for mode in ("default", "retain")}
+    pages = 2 * 8 * 4 * 224 * 224 * 4 / 4096
+    assert faults["default"] > pages / 10         # fresh pages for much of every batch
+    assert faults["retain"] < pages / 50          # the freed ones reused

@@ -92,6 +92,8 @@ def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task,
     from ..progress import echo
     from ..train.speed import set_threads
     set_threads(threads)
+    from ..torch import retain_freed_memory
+    retain_freed_memory()   # batches reuse freed memory instead of faulting in new pages
     from ..train.config import TrainConfig, grid_values, profile_config, quick_config
     config = profile_config(TrainConfig(method=method, order=order, seed=seed, tasks=tasks), profile)
     if quick:
