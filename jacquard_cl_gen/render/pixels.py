@@ -37,7 +37,7 @@ def to_uint8(image: np.ndarray) -> np.ndarray:
 
 def lookup(levels: np.ndarray, table: np.ndarray) -> np.ndarray:
     """``table[levels]`` per channel: ``(S, S, 3)`` uint8 levels through a ``(1, 256, 3)`` table
-    (one column per channel), any dtype OpenCV takes. A lookup copies table entries (no
+    (one column per channel) or a ``(256,)`` one (every channel), any dtype OpenCV takes. A lookup copies table entries (no
     arithmetic), so it is exact; ``cv2.LUT`` does it in one pass, many times faster than numpy's
     gather."""
     return cv2.LUT(np.ascontiguousarray(levels, dtype=np.uint8), np.ascontiguousarray(table))
@@ -52,7 +52,7 @@ def level_image() -> np.ndarray:
 def unit(levels: np.ndarray) -> np.ndarray:
     """8-bit levels as float32 in ``[0, 1]``: ``float32(level) * float32(1 / 255)`` (from a
     table of the 256 products)."""
-    return cv2.LUT(np.ascontiguousarray(levels, dtype=np.uint8), _UNIT)
+    return lookup(levels, _UNIT)
 
 
 _UNIT = np.arange(256, dtype=np.uint8).astype(np.float32) * np.float32(1.0 / 255.0)
