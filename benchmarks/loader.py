@@ -76,19 +76,21 @@ def baseline_item(files, size: int, width_scale: float, key: str, epoch: int, ma
 def rates(passes: dict, count: int, repeats: int) -> dict:
     """Best samples/s of each pass over ``repeats`` rounds.
 
-    ``passes`` maps a label to ``(run, prepare)``: ``run(epoch)`` makes every sample of the split
-    once, ``prepare()`` (or None) runs untimed before it. Each round runs every pass once in
-    turn, so that a slow spell of this shared machine falls on all of them alike, and the ratios
-    between them (what counts) move less than the rates.
+    ``passes`` maps a label to ``(run, prepare, epochs)``: ``run(epoch)`` makes every sample of
+    the split once, ``prepare()`` (or None) runs untimed before each pass, and a pass runs
+    ``epochs`` epochs in a row (each with its own augmentation). Each round runs every pass once
+    in turn, so that a slow spell of this shared machine falls on all of them alike, and the
+    ratios between them (what counts) move less than the rates.
     """
     best = dict.fromkeys(passes, np.inf)
-    for epoch in range(repeats):
-        for label, (run, prepare) in passes.items():
+    for round_ in range(repeats):
+        for label, (run, prepare, epochs) in passes.items():
             if prepare is not None:
                 prepare()
             start = time.perf_counter()
-            run(epoch)
-            best[label] = min(best[label], time.perf_counter() - start)
+            for epoch in range(round_ * epochs, (round_ + 1) * epochs):
+                run(epoch)
+            best[label] = min(best[label], (time.perf_counter() - start) / epochs)
     return {label: count / seconds for label, seconds in best.items()}
 
 
@@ -148,6 +150,10 @@ def main(argv=None) -> None:
     parser.add_argument("--task", default="T5")
     parser.add_argument("--split", default="train")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--cached-epochs", type=int, default=8,
+                        help="epochs in a row per timed pass of the in-memory cache (1 epoch of the "
+                             "tiny split is 24 samples, ~20 ms: one pass would time little more than "
+                             "the caches the baseline's decoding just emptied; a real split is 416)")
     parser.add_argument("--workers", type=int, nargs="*", default=[0, 2],
                         help="DataLoader num_workers to measure")
     parser.add_argument("--loader-passes", type=int, default=4,
@@ -229,15 +235,18 @@ def main(argv=None) -> None:
         ours(0, 0), theirs(0, 0), ours_cached(0, 0)  # warm imports alike
         print(f"scenes: {count} ({args.task}/{args.split}), size {size} px, "
               f"{np.mean([len(dataset.sample(i).grasps) for i in range(count)]):.0f} grasps per image, "
-              f"best of {args.repeats} passes, interleaved; OpenCV threads: {cv2.getNumThreads()}, "
+              f"best of {args.repeats} passes, interleaved (cached: {args.cached_epochs} epochs per pass); "
+              f"OpenCV threads: {cv2.getNumThreads()}, "
               f"torch threads: {torch.get_num_threads()}; freed memory retained for the next batch "
               f"(retain_freed_memory, as jcl-gen train): {'yes' if retained else 'no'}")
-        measured = rates({"baseline": (each(theirs), None),
-                          "baseline inputs": (each(theirs_inputs), None),
-                          "ours": (each(ours), cold_chunk_cache),
-                          "ours inputs": (each(ours_inputs), cold_chunk_cache),
-                          "cached": (each(ours_cached), None),
-                          "cached batches": (cached_batches, None)}, count, args.repeats)
+        # uncached passes: one epoch each, so that every chunk is inflated once per pass
+        measured = rates({"baseline": (each(theirs), None, 1),
+                          "baseline inputs": (each(theirs_inputs), None, 1),
+                          "ours": (each(ours), cold_chunk_cache, 1),
+                          "ours inputs": (each(ours_inputs), cold_chunk_cache, 1),
+                          "cached": (each(ours_cached), None, args.cached_epochs),
+                          "cached batches": (cached_batches, None, args.cached_epochs)},
+                         count, args.repeats)
         items_base = measured["baseline"]
         for label, fast, slow in (("items (input + maps)", "ours", "baseline"),
                                   ("inputs only (no maps)", "ours inputs", "baseline inputs")):

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import operator
 from pathlib import Path
 from typing import Iterator, NamedTuple
@@ -385,6 +386,26 @@ def _rot90(array: np.ndarray, k: int) -> np.ndarray:
     return cv2.rotate(array, _CV2_TURNS[k]) if k else array
 
 
+def _mean(depth: np.ndarray) -> float:
+    """``depth.mean(dtype=np.float64)``, bit for bit, and faster where the sum is exact.
+
+    numpy adds the float64 values of the pixels in blocks; when every partial sum is exactly
+    representable in float64, any order of additions gives the same exact total, so OpenCV's
+    double-precision ``sumElems`` gives numpy's value. That holds when all values are positive
+    and finite and ``count * max < 2**(29 + E)``, ``E`` the binary exponent of the smallest
+    (``frexp``): each value is then a multiple of ``2**(E - 24)`` and every partial sum below
+    ``2**(53 + E - 24)``. The test asks for half of that bound, a margin for its own rounding
+    (depth in metres passes it by far). Otherwise numpy's mean is used.
+    """
+    if depth.ndim == 2 and depth.flags.c_contiguous and depth.size:
+        low, high = cv2.minMaxLoc(depth)[:2]
+        if 2.0 ** -120 < low <= high < 2.0 ** 120 and depth.size * high < math.ldexp(1.0, 28 + math.frexp(low)[1]):
+            total = cv2.sumElems(depth)[0]
+            if math.isfinite(total):
+                return total / depth.size
+    return float(depth.mean(dtype=np.float64))
+
+
 def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False,
                   out: np.ndarray | None = None) -> np.ndarray:
     """The reference trainer's input: channels depth, R, G, B, each ``(S, S)`` float32.
@@ -408,19 +429,22 @@ def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False
         out = np.empty(shape, dtype=np.float32)
     elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ValueError(f"out must be a C-contiguous {shape} float32 array, not {out.dtype} {out.shape}")
-    np.subtract(depth, np.float32(depth.mean(dtype=np.float64)), out=out[0])
+    np.subtract(depth, np.float32(_mean(depth)), out=out[0])
     np.clip(out[0], -1.0, 1.0, out=out[0])
     if depth_only:
         return out
     image = np.asarray(image)
-    if image.dtype == np.uint8:
-        # cv2: contiguous planes and channel means in one pass each; then each level's value
-        # ``level / 255 - mean`` (the same two float32 roundings) from a 256-entry table
-        planes, mean = cv2.split(image), float(np.mean(cv2.mean(image)[:3])) / 255.0
+    if image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
+        # cv2: the planes and the channel means in one pass each; then each level's value
+        # ``level / 255 - mean`` (the same two float32 roundings) from a 256-entry table, all
+        # three planes in one lookup
+        planes = np.empty((3,) + image.shape[:2], dtype=np.uint8)
+        cv2.split(image, list(planes))
+        mean = float(np.mean(cv2.mean(image)[:3])) / 255.0
         table = np.divide(np.arange(256, dtype=np.uint8), np.float32(255.0), dtype=np.float32)
         table -= np.float32(mean)
-        for channel, plane in enumerate(planes, start=1):
-            cv2.LUT(plane, table, dst=out[channel])
+        side = image.shape[0]
+        cv2.LUT(planes.reshape(3 * side, -1), table, dst=out[1:].reshape(3 * side, -1))
         return out
     planes, mean = np.moveaxis(image, -1, 0), float(image.mean(dtype=np.float64)) / 255.0
     for channel, plane in enumerate(planes, start=1):

@@ -214,10 +214,16 @@ class GraspDataset(Dataset):
         sample = self.sample(index, mask=False)
         draw_maps(sample.grasps, self.size, self.width_scale, out=maps.numpy())
         _data.network_input(sample.image, sample.depth, self.depth_only, out=inputs.numpy())
+        return self._entry(index, sample, inputs, maps)
+
+    def _entry(self, index: int, sample: _data.Sample, inputs: torch.Tensor, maps: torch.Tensor,
+               label: torch.Tensor | None = None) -> dict:
+        """The item dict of ``sample`` (item ``index``), its input and maps already drawn
+        (``label``: its int64 label as a tensor, made here when None)."""
         return {
             "input": inputs,
             "maps": maps,
-            "label": torch.tensor(sample.label, dtype=torch.int64),
+            "label": torch.tensor(sample.label, dtype=torch.int64) if label is None else label,
             "grasps": torch.from_numpy(sample.grasps),
             "sample_id": sample.sample_id,
             "index": index,
@@ -230,15 +236,26 @@ class GraspDataset(Dataset):
 
 def _batch_items(parts: Sequence[tuple[GraspDataset, int]]) -> list[dict]:
     """The items of ``(dataset, index)`` pairs, datasets of one size and input depth: their
-    inputs and maps are written into one ``(B, C, S, S)`` and one ``(B, 4, S, S)`` tensor."""
+    inputs, maps and labels are written into one ``(B, C, S, S)``, one ``(B, 4, S, S)`` and one
+    ``(B,)`` tensor (which :func:`collate` hands on whole), every map drawn in one call."""
     if not parts:
         return []
+    from jacquard_cl_gen.grasp import draw_map_batch
     first, count = parts[0][0], len(parts)
     side = (first.size, first.size)
-    inputs = torch.from_numpy(np.empty((count, first._channels) + side, dtype=np.float32))
-    maps = torch.from_numpy(np.empty((count, 4) + side, dtype=np.float32))
-    return [dataset._item(index, inputs[position], maps[position])
-            for position, (dataset, index) in enumerate(parts)]
+    inputs = np.empty((count, first._channels) + side, dtype=np.float32)
+    maps = np.empty((count, 4) + side, dtype=np.float32)
+    samples = [dataset.sample(index, mask=False) for dataset, index in parts]
+    for position, ((dataset, _), sample) in enumerate(zip(parts, samples)):
+        _data.network_input(sample.image, sample.depth, dataset.depth_only, out=inputs[position])
+    scales = [dataset.width_scale for dataset, _ in parts]
+    # every map of the batch in one drawing: equal to drawing them one by one (tested)
+    draw_map_batch([sample.grasps for sample in samples], first.size,
+                   scales[0] if len(set(scales)) == 1 else scales, out=maps)
+    inputs, maps = torch.from_numpy(inputs), torch.from_numpy(maps)
+    labels = torch.tensor([sample.label for sample in samples], dtype=torch.int64)
+    return [dataset._entry(index, sample, inputs[position], maps[position], labels[position])
+            for position, ((dataset, index), sample) in enumerate(zip(parts, samples))]
 
 
 def collate(batch: Sequence[dict]) -> dict:

@@ -171,6 +171,46 @@ def test_network_input_normalisation(h5):
         data.network_input(sample.image, sample.depth, out=batch[:, 0])
 
 
+def reference_network_input(image, depth):
+    """The input as the loaders compute it, numpy only: float64 means, two float32 roundings."""
+    depth = np.asarray(depth, np.float32)
+    out = np.empty((4,) + depth.shape, np.float32)
+    np.clip(depth - np.float32(depth.mean(dtype=np.float64)), -1.0, 1.0, out=out[0])
+    mean = np.float32(image.mean(dtype=np.float64) / 255.0)
+    for channel in range(3):
+        out[channel + 1] = np.divide(image[..., channel], np.float32(255.0), dtype=np.float32) - mean
+    return out
+
+
+def test_network_input_is_the_reference_bit_for_bit():
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        size = int(rng.integers(1, 90))
+        image = rng.integers(0, 256, (size, size, 3), dtype=np.uint8)
+        depth = rng.uniform(0.2, 1.8, (size, size)).astype(np.float32)
+        if trial % 4 == 1:
+            depth[rng.random(depth.shape) < 0.3] = 0.0              # stereo holes: numpy's mean
+        got = data.network_input(image, depth)
+        assert got.tobytes() == reference_network_input(image, depth).tobytes()
+
+
+def test_depth_mean_is_numpys_bit_for_bit():
+    # the fast exact sum is taken only where every partial sum is exact; other arrays go to numpy
+    rng = np.random.default_rng(12)
+    cases = [rng.uniform(0.3, 2.0, (224, 224)), rng.uniform(-1, 1, (64, 64)),
+             rng.uniform(0.5, 1.0, (50, 50)) * np.where(rng.random((50, 50)) < 0.5, 1, 1e-9),
+             np.full((224, 224), 3e38), np.full((16, 16), 1e-40), rng.lognormal(0, 4, (300, 300)),
+             np.where(np.eye(32) > 0, np.nan, 1.0), np.where(np.eye(32) > 0, np.inf, 1.0),
+             rng.uniform(0.3, 2.0, (224, 224))[::2, ::3]]
+    for depth in cases:
+        depth = depth.astype(np.float32)
+        want, got = depth.mean(dtype=np.float64), data._mean(depth)
+        assert np.float64(got).tobytes() == np.float64(want).tobytes() or (np.isnan(got) and np.isnan(want))
+    for _ in range(200):
+        depth = (rng.uniform(0.1, 3.0, (int(rng.integers(1, 120)),) * 2) ** rng.integers(1, 4)).astype(np.float32)
+        assert data._mean(depth) == float(depth.mean(dtype=np.float64))
+
+
 def test_import_does_not_pull_in_torch():
     code = ("import sys, jacquard_cl_gen, jacquard_cl_gen.data; jacquard_cl_gen.load; "
             "assert 'torch' not in sys.modules, 'torch imported'")

@@ -152,3 +152,62 @@ def test_drawing_into_out_gives_the_same_planes():
         assert np.array_equal(plane, expected) and np.shares_memory(plane, mine)
     with pytest.raises(ValueError, match=r"\(4, 64, 64\) float32"):
         draw_maps(rows, 64, out=np.empty((4, 64, 64), np.float64))
+
+
+def jaw_runs(rng, count, size):
+    """Grasps listed once per jaw size, as in Jacquard: runs of rows equal but for the jaw."""
+    base = random_grasps(rng, count, size)
+    exact = rng.random(count) < 0.4
+    base[exact, 2] = rng.choice([0.0, -0.0, 90.0, -90.0, 45.0], exact.sum())   # -0.0: another angle bit
+    base[exact, :2] = np.round(base[exact, :2] * 2) / 2
+    rows = np.repeat(base, rng.integers(1, 6, count), axis=0)
+    rows[:, 4] = rng.choice([1.5, 3.0, 4.5, -3.0, 6.0, 0.0], len(rows)) * size / 24
+    return rows
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_rows_painted_over_by_a_wider_jaw_change_nothing(seed):
+    from jacquard_cl_gen.grasp import maps as module
+    rng = np.random.default_rng(300 + seed)
+    size = int(rng.integers(16, 72))
+    rows = jaw_runs(rng, int(rng.integers(1, 40)), size)
+    hidden = module._overdrawn(rows, np.array([len(rows)]))
+    if seed == 0:
+        assert hidden is not None and 0 < hidden.sum() < len(rows)        # the shortcut is taken
+    for got, want, name in zip(draw_maps(rows, size), pixel_test_maps(rows, size, size / 2), GraspMaps._fields):
+        assert got.tobytes() == want.tobytes(), name
+
+
+def test_overdrawn_rows_are_those_a_later_wider_jaw_covers():
+    from jacquard_cl_gen.grasp import maps as module
+    rows = np.array([[10, 10, 5, 8, 3], [10, 10, 5, 8, 6], [10, 10, 5, 8, 2],    # 3 under 6; 2 last
+                     [10, 10, -0.0, 8, 1], [10, 10, 0.0, 8, 9],                  # another bit: kept
+                     [4, 4, 0, 8, 5], [4, 4, 0, 8, -5],                           # |jaw| equal: covered
+                     [4, 4, 0, 8, 7]], dtype=np.float64)
+    hidden = module._overdrawn(rows, np.array([5, 3]))
+    assert hidden.tolist() == [True, False, False, False, False, True, True, False]
+    # never across two images: the same rows as two images keep the first image's last row
+    assert module._overdrawn(rows[[1, 1]], np.array([1, 1])) is None
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_batch_equals_images_drawn_one_by_one(seed):
+    from jacquard_cl_gen.grasp import draw_map_batch
+    rng = np.random.default_rng(500 + seed)
+    size = int(rng.integers(12, 70))
+    grasps = [jaw_runs(rng, int(rng.integers(1, 30)), size) for _ in range(int(rng.integers(1, 7)))]
+    grasps.insert(int(rng.integers(0, len(grasps) + 1)), np.zeros((0, 5)))       # an image without grasps
+    grasps.append(np.array([[-50.0, -50.0, 0.0, 10.0, 10.0]]))                  # nothing inside the image
+    scales = rng.uniform(4, 40, len(grasps)).tolist()
+    for width_scale in (None, 9.5, scales):
+        out = np.full((len(grasps), 4, size, size), np.nan, np.float32)
+        batch = draw_map_batch(grasps, size, width_scale, out=out)
+        assert batch is out
+        for index, rows in enumerate(grasps):
+            scale = width_scale[index] if isinstance(width_scale, list) else width_scale
+            assert batch[index].tobytes() == np.stack(draw_maps(rows, size, scale)).tobytes()
+    assert draw_map_batch([], size).shape == (0, 4, size, size)
+    with pytest.raises(ValueError, match="one per image"):
+        draw_map_batch(grasps, size, [1.0, 2.0])
+    with pytest.raises(ValueError, match=r"\(2, 4, 8, 8\) float32"):
+        draw_map_batch(grasps[:2], 8, out=np.empty((2, 4, 8, 8), np.float64))

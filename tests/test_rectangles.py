@@ -101,3 +101,20 @@ def test_as_rows_rejects_bad_shapes():
     with pytest.raises(ValueError):
         R.as_rows(np.zeros((3, 4)))
     assert R.as_rows([]).shape == (0, 5)
+
+
+def test_rot90_and_zoom_are_the_plain_formulas_bit_for_bit():
+    # each coordinate goes through the same float64 operations as written out here, in this order
+    rng = np.random.default_rng(21)
+    for _ in range(200):
+        rows = rng.normal(100, 80, (int(rng.integers(0, 40)), 5)) * rng.choice([1.0, 1e-30, 1e20], (1, 5))
+        size, k, factor = float(rng.choice([224, 223.5, 7])), int(rng.integers(-5, 9)), float(rng.uniform(0.05, 1))
+        turned = rows.copy()
+        for _ in range(k % 4):
+            turned[:, 0], turned[:, 1], turned[:, 2] = turned[:, 1], size - turned[:, 0], turned[:, 2] - 90.0
+        turned[:, 2] = (turned[:, 2] + 180.0) % 360.0 - 180.0
+        assert R.rot90(rows, k, size).tobytes() == turned.tobytes()
+        zoomed = rows.copy()
+        zoomed[:, [0, 1]] = (rows[:, [0, 1]] - size / 2.0) / factor + size / 2.0
+        zoomed[:, [3, 4]] = rows[:, [3, 4]] / factor
+        assert R.zoom(rows, factor, size).tobytes() == zoomed.tobytes()

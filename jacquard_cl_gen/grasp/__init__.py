@@ -6,7 +6,7 @@ grasps), ``polygon`` (convex clipping), ``metric`` (exact rectangle metric and
 accuracies).
 """
 from .decode import DEFAULT_DECODE, PRESETS, DecodeConfig, decode_grasps, decode_preset
-from .maps import GraspMaps, draw_maps
+from .maps import GraspMaps, draw_map_batch, draw_maps
 from .metric import (class_accuracy, grasp_iou, grasp_success, image_successes,
                      one_grasp_accuracy, score_maps, ten_grasp_accuracy, ten_grasp_any_accuracy,
                      valid_rectangles)
@@ -14,7 +14,7 @@ from .rectangles import FIELDS, as_rows, corners, phi, rot90, scale, zoom
 
 __all__ = [
     "FIELDS", "as_rows", "corners", "phi", "rot90", "scale", "zoom",
-    "GraspMaps", "draw_maps", "DecodeConfig", "DEFAULT_DECODE", "PRESETS", "decode_preset",
+    "GraspMaps", "draw_maps", "draw_map_batch", "DecodeConfig", "DEFAULT_DECODE", "PRESETS", "decode_preset",
     "decode_grasps", "grasp_iou", "grasp_success", "image_successes", "valid_rectangles",
     "one_grasp_accuracy", "ten_grasp_accuracy", "ten_grasp_any_accuracy", "class_accuracy",
     "score_maps",

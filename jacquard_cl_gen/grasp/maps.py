@@ -15,10 +15,15 @@ pixels the per-pixel test accepts. Regions too close to axis-aligned for that
 (axis-aligned ones included: ``cos 90°`` is not 0 in float64) are tested pixel
 by pixel. The runs are expanded to pixels and each pixel keeps the largest
 region index covering it (the last rectangle wins).
+
+Two shortcuts leave every map byte as it was: a rectangle that a later one
+of the same centre, angle and opening with a jaw at least as wide paints over
+entirely is not drawn (Jacquard lists each grasp once per jaw size), and
+:func:`draw_map_batch` draws the rectangles of several images in one pass.
 """
 from __future__ import annotations
 
-from typing import NamedTuple, Optional
+from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -72,33 +77,132 @@ def draw_maps(grasps, size: int, width_scale: Optional[float] = None,
         Four ``(size, size)`` float32 maps.
     """
     size = int(size)
-    scale = size / 2.0 if width_scale is None else float(width_scale)
-    if scale <= 0:
-        raise ValueError(f"width_scale must be positive, got {width_scale}")
-    rows = as_rows(grasps)
-    if not np.all(np.isfinite(rows)):
-        raise ValueError("grasp rows must be finite")
-    # per-rectangle values, then the values outside every region: one 16-byte record per rectangle
-    angle = 2.0 * phi(rows)
-    table = np.empty((len(rows) + 1, 4), dtype=np.float32)
-    table[:-1, 0], table[:-1, 1], table[:-1, 2] = 1.0, np.cos(angle), np.sin(angle)
-    table[:-1, 3] = np.clip(rows[:, OPENING] / scale, 0.0, 1.0)
-    table[-1] = (0.0, 1.0, 0.0, 0.0)
     if out is None:
         out = np.empty((4, size, size), dtype=np.float32)
     elif out.shape != (4, size, size) or out.dtype != np.float32:
         raise ValueError(f"out must be a (4, {size}, {size}) float32 array, not {out.dtype} {out.shape}")
-    maps = list(out)
-    for values, outside in zip(maps, table[-1]):
-        values.fill(outside)
-    covered = _last_covering(compact(rows), size)
-    if covered is not None:
-        (row, column), winner = covered
-        window = (slice(row, row + winner.shape[0]), slice(column, column + winner.shape[1]))
-        records = table.view(np.complex128)[:, 0].take(winner).view(np.float32).reshape(*winner.shape, 4)
-        for k, values in enumerate(maps):
-            values[window] = records[..., k]
-    return GraspMaps(*maps)
+    draw_map_batch([grasps], size, width_scale, out=out[None])
+    return GraspMaps(*out)
+
+
+def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
+                   out: Optional[np.ndarray] = None) -> np.ndarray:
+    """The maps of several images at once: ``out[b]`` equals ``np.stack(draw_maps(grasps[b], ...))``.
+
+    Every image's rectangles go through one pass of the drawing, so its fixed cost (a few
+    dozen numpy calls: about a quarter of an image's drawing at 224 px with ~110 rectangles)
+    is paid once per batch rather than once per image. A DataLoader's batch fetch
+    (:meth:`jacquard_cl_gen.torch.GraspDataset.__getitems__`) draws its maps this way.
+
+    Parameters
+    ----------
+    grasps : sequence of array_like
+        The ``(N_b, 5)`` rows of each image, as for :func:`draw_maps`.
+    size : int
+        Map side ``S``, the same for every image.
+    width_scale : float or sequence of float, optional
+        One ``W`` for all images or one per image. Default ``size / 2``.
+    out : ndarray, optional
+        ``(B, 4, size, size)`` float32 array to draw into.
+
+    Returns
+    -------
+    ndarray, (B, 4, S, S) float32
+        Planes quality, cos, sin, width of each image.
+    """
+    size, count = int(size), len(grasps)
+    if width_scale is None or np.ndim(width_scale) == 0:
+        scale = size / 2.0 if width_scale is None else float(width_scale)
+        if not scale > 0:
+            raise ValueError(f"width_scale must be positive, got {width_scale}")
+    else:
+        scale = np.asarray(width_scale, dtype=np.float64)
+        if scale.shape != (count,) or not (scale > 0).all():
+            raise ValueError(f"width_scale must be positive, one per image, got {width_scale}")
+    if out is None:
+        out = np.empty((count, 4, size, size), dtype=np.float32)
+    elif out.shape != (count, 4, size, size) or out.dtype != np.float32:
+        raise ValueError(f"out must be a ({count}, 4, {size}, {size}) float32 array, not {out.dtype} {out.shape}")
+    parts = [as_rows(g) for g in grasps]
+    rows = np.ascontiguousarray(parts[0] if count == 1 else np.concatenate(parts) if count else np.zeros((0, 5)))
+    if not np.all(np.isfinite(rows)):
+        raise ValueError("grasp rows must be finite")
+    # rectangles that a later one paints over entirely are left out: they never show
+    lengths = np.array([len(p) for p in parts], dtype=np.int64)
+    hidden = _overdrawn(rows, lengths)
+    if hidden is not None:
+        kept = np.flatnonzero(~hidden)
+        rows = rows[kept]
+        lengths = np.bincount(np.searchsorted(np.cumsum(lengths), kept, side="right"), minlength=count)
+    spans = np.cumsum(lengths)
+    # per-rectangle values, then the values outside every region: one 16-byte record per rectangle
+    angle = 2.0 * phi(rows)
+    table = np.empty((len(rows) + 1, 4), dtype=np.float32)
+    table[:-1, 0] = 1.0
+    table[:-1, 1], table[:-1, 2] = _per_image(np.cos, angle, spans), _per_image(np.sin, angle, spans)
+    table[:-1, 3] = np.clip(rows[:, OPENING] / (scale if np.ndim(scale) == 0 else np.repeat(scale, lengths)),
+                            0.0, 1.0)
+    table[-1] = outside = (0.0, 1.0, 0.0, 0.0)
+    image = None if count == 1 else np.repeat(np.arange(count, dtype=np.float64), lengths)
+    covered = _last_covering(compact(rows), size, image, count, spans)
+    boxes = {} if covered is None else {box[0]: box[1:] for box in covered[1]}
+    records = table.view(np.complex128)[:, 0]
+    for index in range(count):
+        # each plane filled, then its box written while the plane is still in the cache
+        box = boxes.get(index)
+        if box is not None:
+            top, left, bottom, right, start = box
+            values = records.take(covered[0][start:start + (bottom - top) * (right - left)])
+            values = values.view(np.float32).reshape(bottom - top, right - left, 4)
+        for plane in range(4):
+            out[index, plane].fill(outside[plane])
+            if box is not None:
+                out[index, plane, top:bottom, left:right] = values[..., plane]
+    return out
+
+
+def _per_image(function, values: np.ndarray, spans: np.ndarray) -> np.ndarray:
+    """``function`` (a numpy transcendental) applied to each image's slice of ``values`` on its
+    own, as a one-image call would: a batch then gives every image the values it gets alone,
+    whatever a SIMD loop does with the start or the end of an array."""
+    if len(spans) <= 1:
+        return function(values)
+    result = np.empty_like(values)
+    for start, stop in zip(np.concatenate(([0], spans[:-1])), spans):
+        if stop > start:
+            function(values[start:stop], out=result[start:stop])
+    return result
+
+
+def _overdrawn(rows: np.ndarray, lengths: np.ndarray, reach: int = 8):
+    """Rows painted over entirely by a later row of the same image, or None when there are none.
+
+    A row is marked when one of the next ``reach`` rows, in the same run of consecutive rows
+    equal in x, y, theta and opening (bit for bit), has a jaw at least as wide. Such a pair
+    shares its centre, axes and opening, so every pixel test of the earlier row is the later
+    row's with a smaller or equal half jaw: each pixel the earlier row paints, the later paints
+    too, with the same record (quality, angle and width do not depend on the jaw), and the maps
+    are the same without it. Jacquard lists each grasp once per jaw size, so this leaves out a
+    third to a half of the rows; a row not marked is simply drawn.
+    """
+    if len(rows) < 2:
+        return None
+    bits = rows.view(np.int64)
+    # the four fields equal: four True bytes, read as one 32-bit word
+    link = (bits[1:, :JAW] == bits[:-1, :JAW]).view(np.int32)[:, 0] == 0x01010101
+    if len(lengths) > 1:
+        ends = np.cumsum(lengths)[:-1]
+        link[ends[(ends > 0) & (ends < len(rows))] - 1] = False     # never across two images
+    if not link.any():
+        return None
+    covered = np.zeros(len(rows), dtype=bool)
+    jaw = np.abs(rows[:, JAW])
+    chain, step = link, 1      # chain[i]: rows i and i + step in one run
+    while step <= reach and chain.any():
+        covered[:-step] |= chain & (jaw[step:] >= jaw[:-step])
+        chain = chain[:-1] & link[step:]
+        step += 1
+    return covered if covered.any() else None
 
 
 def _expand(counts: np.ndarray):
@@ -108,26 +212,35 @@ def _expand(counts: np.ndarray):
     return owner, position
 
 
-def _last_covering(regions: np.ndarray, size: int):
+def _last_covering(regions: np.ndarray, size: int, image: Optional[np.ndarray] = None, count: int = 1,
+                   spans: Optional[np.ndarray] = None):
     """Index of the last region covering each pixel centre, -1 where none does.
 
     Parameters
     ----------
     regions : ndarray, (N, 5) float64
-        Compact regions (rows).
+        Compact regions (rows), those of each image consecutive.
     size : int
         Image side.
+    image : ndarray, (N,) float64, optional
+        The image (0 … ``count - 1``) of each region; None: all in image 0.
+    count : int
+        Number of images.
+    spans : ndarray, (count,) int64, optional
+        End of each image's regions in ``regions`` (see :func:`_per_image`).
 
     Returns
     -------
     tuple or None
-        ``((row, column), winner)``: the union of the regions' bounding boxes,
-        as its top-left pixel, and the int64 region indices over it; None when
-        no box meets the image.
+        ``(winner, boxes)``: ``boxes`` lists ``(image, top, left, bottom, right,
+        offset)`` for each image with a box in the image: the union of its
+        regions' bounding boxes, whose int64 region indices are
+        ``winner[offset:offset + (bottom - top) * (right - left)]`` row after
+        row. None when no box meets the image.
     """
     # the axes u = (cos, sin) along the grasp and v = (-sin, cos) across it, as rectangles.axes
     theta = np.deg2rad(regions[:, THETA])
-    cos, sin = np.cos(theta), np.sin(theta)
+    cos, sin = _per_image(np.cos, theta, spans), _per_image(np.sin, theta, spans)
     half_opening, half_jaw = np.abs(regions[:, OPENING]) / 2.0, np.abs(regions[:, JAW]) / 2.0
     # bounding boxes [low, high) in (column, row) pixel indices of the pixel centres that can be
     # inside, with one pixel of margin so that rounding never hides a pixel from the exact tests
@@ -144,16 +257,33 @@ def _last_covering(regions: np.ndarray, size: int):
     used = area > 0
     if not used.any():
         return None
-    if used.all():
-        origin, stop = low.min(axis=0), high.max(axis=0)
+    # each image's own box, the union of its regions' boxes (for the images any box meets);
+    # the boxes lie one after the other in one flat array of region indices
+    if image is None:
+        if used.all():
+            held, first, last = np.zeros(1, np.int64), low.min(axis=0)[None], high.max(axis=0)[None]
+        else:
+            held, first, last = np.zeros(1, np.int64), low[used].min(axis=0)[None], high[used].max(axis=0)[None]
     else:
-        origin, stop = low[used].min(axis=0), high[used].max(axis=0)
-    winner = np.empty((stop - origin)[::-1], dtype=np.int64)
+        held = image[used].astype(np.int64)
+        starts = np.flatnonzero(np.r_[True, held[1:] != held[:-1]])
+        held = held[starts]
+        first, last = np.minimum.reduceat(low[used], starts), np.maximum.reduceat(high[used], starts)
+    width = last[:, 0] - first[:, 0]
+    sizes = width * (last[:, 1] - first[:, 1])
+    offset = np.cumsum(sizes) - sizes
+    boxes = list(zip(held.tolist(), first[:, 1].tolist(), first[:, 0].tolist(), last[:, 1].tolist(),
+                     last[:, 0].tolist(), offset.tolist()))
+    winner = np.empty(int(sizes.sum()), dtype=np.int64)
     winner.fill(-1)
+    # per image: the index in winner of its pixel (0, 0) and its box's width (0 without a box)
+    origin, stride = np.zeros(count), np.zeros(count)
+    origin[held] = offset - first[:, 1] * width - first[:, 0]
+    stride[held] = width
     # axes turned so that both tests rise along a row: |c u0 + b| is then |c |u0| + b'| exactly
     turn_u, turn_v = np.copysign(1.0, cos), np.copysign(1.0, -sin)
     # what each line needs of its region, one row per quantity (float64; pixel indices are exact)
-    columns = np.empty((14, len(regions)))
+    columns = np.empty((16, len(regions)))
     u0, v0, u1, v1 = columns[3], columns[4], columns[5], columns[6]
     np.multiply(turn_u, cos, out=u0)
     np.multiply(turn_v, -sin, out=v0)
@@ -171,9 +301,14 @@ def _last_covering(regions: np.ndarray, size: int):
     np.multiply(inverse, u0, out=columns[8])
     columns[9], columns[10] = half_opening, half_jaw
     columns[11], columns[12], columns[13] = low[:, 0], low[:, 1], high[:, 0] - 1
+    if image is None:
+        columns[14], columns[15] = origin[0], stride[0]
+    else:
+        in_image = image.astype(np.int64)
+        columns[14], columns[15] = origin[in_image], stride[in_image]
     if area.sum() <= BATCH_PIXELS and solvable.all():
-        _paint(winner, origin, columns, extent[:, 1], None, True)
-        return (int(origin[1]), int(origin[0])), winner
+        _paint(winner, columns, extent[:, 1], None, True)
+        return winner, boxes
     # batches of consecutive rectangles with at most BATCH_PIXELS candidates (one if larger)
     index = np.flatnonzero(used)
     total, start = np.cumsum(area[index]), 0
@@ -184,25 +319,24 @@ def _last_covering(regions: np.ndarray, size: int):
         for solve in (True, False):
             chosen = batch[solvable[batch] == solve]
             if len(chosen):
-                _paint(winner, origin, columns, extent[chosen, 1], chosen, solve)
+                _paint(winner, columns, extent[chosen, 1], chosen, solve)
         start = end
-    return (int(origin[1]), int(origin[0])), winner
+    return winner, boxes
 
 
-def _paint(winner, origin, columns, heights, index, solve: bool) -> None:
+def _paint(winner, columns, heights, index, solve: bool) -> None:
     """Raise ``winner`` to ``i`` on every pixel whose centre is inside region ``i``, for ``i`` in ``index``.
 
     Parameters
     ----------
-    winner : ndarray, (h, w) int64
-        Region indices over a window of the image, updated in place.
-    origin : ndarray, (2,) int64
-        Top-left pixel of the window, (column, row).
-    columns : ndarray, (14, N) float64
+    winner : ndarray, (n,) int64
+        Region indices over a window of each image, updated in place.
+    columns : ndarray, (16, N) float64
         Per region: centre y; ``(½ - x) u_x`` and ``(½ - x) v_x``; the turned
         axes' x (``u_x``, ``v_x``), then their y; 1 / u_x, 1 / v_x; half
         opening, half jaw; its bounding box's first column, first row and last
-        column. Rows 1-10 are (along, across) pairs.
+        column; the index in ``winner`` of its image's pixel (0, 0) and the
+        length of a row there. Rows 1-10 are (along, across) pairs.
     heights : ndarray, (n,) int64
         Bounding box heights of the regions ``index``.
     index : ndarray or None, (n,) int64
@@ -210,16 +344,17 @@ def _paint(winner, origin, columns, heights, index, solve: bool) -> None:
     solve : bool
         Solve the run of each row (:func:`_run`) or test every pixel.
     """
-    # one line per (region, image row) of a bounding box
+    # one line per (region, image row) of a bounding box (np.repeat copies columns 2x faster
+    # than gathering them by owner)
     region, position = _expand(heights)
     owner = region if index is None else index[region]
-    lines = columns.take(owner, axis=1)
+    lines = np.repeat(columns if index is None else columns[:, index], heights, axis=1)
     y, first, top, last = lines[0], lines[11], lines[12], lines[13]
     slope, half = lines[3:5], lines[9:11]
     row = top + position
     dy = row + 0.5 - y
     base = lines[1:3] + dy * lines[5:7]      # the along and across tests' values at column 0
-    line_start = (row - origin[1]) * winner.shape[1] - origin[0]   # window index of column 0
+    line_start = lines[14] + row * lines[15]     # index in winner of column 0 (exact integers)
     if solve:
         begin, end = _run(base, slope, lines[7:9], half)
         begin = np.maximum(np.maximum(begin[0], begin[1]), first)
@@ -237,7 +372,7 @@ def _paint(winner, origin, columns, heights, index, solve: bool) -> None:
                   & (np.abs(column * slope[1, line] + base[1, line]) <= half[1, line]))
         pixel = (line_start[line] + column)[inside].astype(np.int64)
         owners = owner[line[inside]]
-    np.maximum.at(winner.reshape(-1), pixel, owners)
+    np.maximum.at(winner, pixel, owners)
 
 
 def _run(base, slope, inverse, half):

@@ -86,8 +86,9 @@ def rot90(grasps, k: int, size: float) -> np.ndarray:
     """Rows after ``np.rot90(image, k)`` of a ``size`` x ``size`` image (k counter-clockwise quarter turns)."""
     rows = as_rows(grasps).copy()
     for _ in range(int(k) % 4):
-        x, y = rows[:, X].copy(), rows[:, Y].copy()
-        rows[:, X], rows[:, Y] = y, size - x
+        x = rows[:, X].copy()
+        rows[:, X] = rows[:, Y]
+        np.subtract(size, x, out=rows[:, Y])
         rows[:, THETA] -= 90.0
     rows[:, THETA] = (rows[:, THETA] + 180.0) % 360.0 - 180.0
     return rows
@@ -97,6 +98,9 @@ def zoom(grasps, factor: float, size: float) -> np.ndarray:
     """Rows after keeping the central ``factor * size`` square and resizing it back to ``size``."""
     rows = as_rows(grasps).copy()
     half = size / 2.0
-    rows[:, [X, Y]] = (rows[:, [X, Y]] - half) / factor + half
-    rows[:, [OPENING, JAW]] /= factor
+    centre, sides = rows[:, X:Y + 1], rows[:, OPENING:JAW + 1]
+    centre -= half
+    centre /= factor
+    centre += half
+    sides /= factor
     return rows
