@@ -113,6 +113,24 @@ def loader_rate(dataset, workers: int, passes: int, batch_size: int, repeats: in
     return best
 
 
+def shared_memory_ms(size: int, batch_size: int, repeats: int = 10) -> float:
+    """Milliseconds a DataLoader worker spends handing one batch to the main process.
+
+    A worker's batch leaves through a queue: torch moves every tensor's storage into a new
+    shared-memory segment (a copy into freshly faulted pages), and the main process maps it.
+    Measured on a batch's ``input`` and ``maps`` (float32, 4 planes each), best of ``repeats``.
+    """
+    import torch
+    best = math.inf
+    for _ in range(repeats):
+        batch = [torch.ones(batch_size, 4, size, size) for _ in range(2)]
+        start = time.perf_counter()
+        for tensor in batch:
+            tensor.share_memory_()
+        best = min(best, time.perf_counter() - start)
+    return best * 1e3
+
+
 def gpu_budget(size: int, batch_size: int, samples_per_second: float, tflops: float) -> None:
     """Compare the loader's time per batch with an assumed GPU training step.
 
@@ -135,11 +153,17 @@ def gpu_budget(size: int, batch_size: int, samples_per_second: float, tflops: fl
           f"{size} px / {tflops:g} TFLOP/s sustained = {1e3 * step:.1f} ms; the best loader above "
           f"makes a batch in {1e3 * batch:.1f} ms: {'ready before' if batch < step else 'SLOWER than'} "
           f"the step ({step / batch:.1f}x)")
-    # DataLoader workers are processes, each making whole batches: W of them, one core each,
-    # deliver a batch every batch / W seconds (the assumption: one free core per worker)
-    workers = max(1, math.ceil(batch / step))
+    # DataLoader workers are processes, each making whole batches and handing each to the main
+    # process through shared memory: W of them, one core each, deliver a batch every
+    # (batch + hand-over) / W seconds (the assumption: one free core per worker)
+    handover = shared_memory_ms(size, batch_size) / 1e3
+    per_worker = batch + handover
+    workers = max(1, math.ceil(per_worker / step))
+    print(f"  a worker hands each batch to the main process through shared memory: "
+          f"{1e3 * handover:.1f} ms measured here ({2 * batch_size * 4 * size * size * 4 / 2**20:.1f} MiB "
+          f"of input and maps)")
     print(f"  with one core per DataLoader worker (assumed), {workers} worker(s) at this rate make a batch "
-          f"every {1e3 * batch / workers:.1f} ms, within the step")
+          f"every {1e3 * per_worker / workers:.1f} ms, within the step")
 
 
 def main(argv=None) -> None:

@@ -386,6 +386,11 @@ def _rot90(array: np.ndarray, k: int) -> np.ndarray:
     return cv2.rotate(array, _CV2_TURNS[k]) if k else array
 
 
+#: ``level / 255`` in float32 for every 8-bit level (the first rounding of the RGB input)
+_LEVELS = np.divide(np.arange(256, dtype=np.uint8), np.float32(255.0), dtype=np.float32)
+_LEVELS.setflags(write=False)
+
+
 def _mean(depth: np.ndarray) -> float:
     """``depth.mean(dtype=np.float64)``, bit for bit, and faster where the sum is exact.
 
@@ -440,9 +445,8 @@ def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False
         # three planes in one lookup
         planes = np.empty((3,) + image.shape[:2], dtype=np.uint8)
         cv2.split(image, list(planes))
-        mean = float(np.mean(cv2.mean(image)[:3])) / 255.0
-        table = np.divide(np.arange(256, dtype=np.uint8), np.float32(255.0), dtype=np.float32)
-        table -= np.float32(mean)
+        red, green, blue = cv2.mean(image)[:3]
+        table = np.subtract(_LEVELS, np.float32((red + green + blue) / 3 / 255.0))
         side = image.shape[0]
         cv2.LUT(planes.reshape(3 * side, -1), table, dst=out[1:].reshape(3 * side, -1))
         return out

@@ -245,9 +245,11 @@ def _batch_items(parts: Sequence[tuple[GraspDataset, int]]) -> list[dict]:
     side = (first.size, first.size)
     inputs = np.empty((count, first._channels) + side, dtype=np.float32)
     maps = np.empty((count, 4) + side, dtype=np.float32)
-    samples = [dataset.sample(index, mask=False) for dataset, index in parts]
-    for position, ((dataset, _), sample) in enumerate(zip(parts, samples)):
+    samples = []
+    for position, (dataset, index) in enumerate(parts):
+        sample = dataset.sample(index, mask=False)   # its input made while its pixels are in the cache
         _data.network_input(sample.image, sample.depth, dataset.depth_only, out=inputs[position])
+        samples.append(sample._replace(image=None, depth=None))
     scales = [dataset.width_scale for dataset, _ in parts]
     # every map of the batch in one drawing: equal to drawing them one by one (tested)
     draw_map_batch([sample.grasps for sample in samples], first.size,

@@ -351,3 +351,15 @@ def test_retain_freed_memory_lets_batches_reuse_their_pages():
     pages = 2 * 8 * 4 * 224 * 224 * 4 / 4096
     assert faults["default"] > pages / 10         # fresh pages for much of every batch
     assert faults["retain"] < pages / 50          # the freed ones reused
+
+
+def test_trainer_subsets_forward_the_batch_fetch(h5):
+    from jacquard_cl_gen.train.source import SubsetDataset
+    ds = GraspDataset(h5, "T4", "train", augment=True, size=48)
+    subset = SubsetDataset(ds, [4, 0, 2])
+    items = subset.__getitems__([2, 0])
+    for item, n in zip(items, [2, 0]):
+        _assert_items_identical(item, ds[subset.indices[n]])
+    assert items[0]["maps"]._base is items[1]["maps"]._base        # one batch tensor, drawn at once
+    plain = SubsetDataset(list(range(10)), [3, 5])                    # a dataset without a batch fetch
+    assert plain.__getitems__([1, 0]) == [5, 3]

@@ -26,6 +26,12 @@ class SubsetDataset(Dataset):
     def __getitem__(self, n):
         return self.dataset[self.indices[n]]
 
+    def __getitems__(self, ns):
+        """A DataLoader's batch fetch, forwarded (``GraspDataset`` then draws the batch at once)."""
+        indices = [self.indices[n] for n in ns]
+        fetch = getattr(self.dataset, "__getitems__", None)
+        return fetch(indices) if fetch is not None else [self.dataset[i] for i in indices]
+
     def set_epoch(self, epoch: int) -> None:
         if hasattr(self.dataset, "set_epoch"):
             self.dataset.set_epoch(epoch)
