@@ -132,7 +132,7 @@ def test_maps_equal_pixel_by_pixel_tests(seed):
 
 
 def test_huge_rectangles_in_batches(monkeypatch):
-    from jacquard_cl_gen.grasp import maps as module
+    from jacquard_cl_gen.grasp import raster as module
     grasps = random_grasps(np.random.default_rng(5), 40, 64)
     grasps[::3, 3:] *= 20                                   # far larger than the image
     whole = draw_maps(grasps, 64)

@@ -1,7 +1,8 @@
 """Grasp geometry, training maps, decoding and the rectangle metric.
 
 Submodules: ``rectangles`` (rows, corners, exact transforms), ``transforms``
-(the matching image operations), ``maps`` (training maps), ``decode`` (maps to
+(the matching image operations), ``maps`` (training maps) and ``raster`` (the
+pixels each rectangle covers, exactly), ``decode`` (maps to
 grasps), ``polygon`` (convex clipping), ``metric`` (exact rectangle metric and
 accuracies).
 """
