@@ -404,7 +404,9 @@ def _mean(depth: np.ndarray) -> float:
     """
     if depth.ndim == 2 and depth.flags.c_contiguous and depth.size:
         low, high = cv2.minMaxLoc(depth)[:2]
-        if 2.0 ** -120 < low <= high < 2.0 ** 120 and depth.size * high < math.ldexp(1.0, 28 + math.frexp(low)[1]):
+        exact = (2.0 ** -120 < low <= high < 2.0 ** 120
+                 and depth.size * high < math.ldexp(1.0, 28 + math.frexp(low)[1]))
+        if exact:
             total = cv2.sumElems(depth)[0]
             if math.isfinite(total):
                 return total / depth.size
