@@ -25,6 +25,7 @@ import hashlib
 import json
 import math
 import operator
+import threading
 from pathlib import Path
 from typing import Iterator, NamedTuple
 
@@ -358,32 +359,66 @@ def transform_sample(sample: Sample, size: int | None = None, rotation: int = 0,
     """
     arrays = {"image": sample.image, "depth": sample.depth, "mask": sample.mask}
     arrays = {name: a for name, a in arrays.items() if a is not None}  # mask may be left out
+    arrays, grasps = _move(arrays, sample.grasps, size, rotation, zoom)
+    return sample._replace(grasps=grasps, **arrays)
+
+
+class Scratch(threading.local):
+    """Buffers one thread reuses from call to call, by name (each thread has its own).
+
+    For a caller that uses moved pixels at once and keeps none of them, e.g. a dataset item
+    made from them: the next call overwrites them. Memory written moments ago is still in the
+    CPU's cache, which fresh arrays are not.
+    """
+
+    def __init__(self):
+        self.buffers = {}
+
+    def get(self, key, shape: tuple, dtype) -> np.ndarray:
+        buffer = self.buffers.get(key)
+        if buffer is None or buffer.shape != shape or buffer.dtype != dtype:
+            buffer = self.buffers[key] = np.empty(shape, dtype)
+        return buffer
+
+
+def _move(arrays: dict, grasps, size: int | None, rotation: int, zoom: float,
+          scratch: Scratch | None = None) -> tuple[dict, np.ndarray]:
+    """The arrays and rows of :func:`transform_sample`: ``({name: array}, grasps)``.
+
+    With ``scratch`` the pixels are written into its buffers (valid until its next use) instead
+    of new arrays; the values are the same. An array no step changes is returned as given.
+    """
+    def target(step, name, shape, dtype):
+        return None if scratch is None else scratch.get((step, name), shape, dtype)
+
     # float32 rows stay float32; float64 rows stay float64 (chained transforms then stay exact)
-    out_dtype = np.float64 if np.asarray(sample.grasps).dtype == np.float64 else np.float32
-    grasps = rectangles.as_rows(sample.grasps)
-    source = sample.image.shape[0]
+    out_dtype = np.float64 if np.asarray(grasps).dtype == np.float64 else np.float32
+    grasps = rectangles.as_rows(grasps)
+    source = arrays["image"].shape[0]
     out = source if size is None else int(size)
     if out != source:
-        arrays = {n: cv2.resize(a, (out, out), interpolation=cv2.INTER_AREA) for n, a in arrays.items()}
+        arrays = {n: cv2.resize(a, (out, out), dst=target("resize", n, (out, out) + a.shape[2:], a.dtype),
+                                interpolation=cv2.INTER_AREA) for n, a in arrays.items()}
         grasps = rectangles.scale(grasps, out / source)
     if rotation % 4:
-        arrays = {n: _rot90(a, rotation) for n, a in arrays.items()}
+        arrays = {n: _rot90(a, rotation, target("turn", n, a.shape, a.dtype)) for n, a in arrays.items()}
         grasps = rectangles.rot90(grasps, rotation, out)
     if zoom != 1.0:
-        arrays = {n: transforms.zoom_image(a, zoom) for n, a in arrays.items()}
+        arrays = {n: transforms.zoom_image(a, zoom, dst=target("zoom", n, a.shape, a.dtype))
+                  for n, a in arrays.items()}
         grasps = rectangles.zoom(grasps, zoom, out)
     arrays = {n: np.ascontiguousarray(a) for n, a in arrays.items()}
-    return sample._replace(grasps=grasps.astype(out_dtype), **arrays)
+    return arrays, grasps.astype(out_dtype)
 
 
 _CV2_TURNS = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_90_CLOCKWISE}
 
 
-def _rot90(array: np.ndarray, k: int) -> np.ndarray:
+def _rot90(array: np.ndarray, k: int, dst: np.ndarray | None = None) -> np.ndarray:
     """``transforms.rot90_image`` (the ``np.rot90`` permutation) in one cv2 pass: numpy's strided
     copy of a turned ``(S, S, 3)`` uint8 image costs ~25x more. Tests compare it with ``np.rot90``."""
     k = int(k) % 4
-    return cv2.rotate(array, _CV2_TURNS[k]) if k else array
+    return cv2.rotate(array, _CV2_TURNS[k], dst=dst) if k else array
 
 
 #: ``level / 255`` in float32 for every 8-bit level (the first rounding of the RGB input)

@@ -34,6 +34,10 @@ from torch.utils.data import ConcatDataset, Dataset
 from jacquard_cl_gen import data as _data
 
 
+#: Per-thread buffers for the moved pixels of the item being made (see GraspDataset._input)
+_SCRATCH = _data.Scratch()
+
+
 class GraspDataset(Dataset):
     """One task's split as a map-style PyTorch dataset.
 
@@ -208,24 +212,40 @@ class GraspDataset(Dataset):
     def _channels(self) -> int:
         return 1 if self.depth_only else 4
 
+    def _input(self, index: int, out: np.ndarray) -> np.ndarray:
+        """Write item ``index``'s network input into ``out``; return its moved grasp rows.
+
+        The pixels of :meth:`sample` (``mask=False``), made in this thread's scratch buffers,
+        which are still in the CPU's cache when the input is made from them (they are not
+        handed out, so the next item may overwrite them); the values are the same.
+        """
+        if self.cache:
+            image, depth, grasps = self._raw(index)
+        else:
+            raw = self._reader().read(index, mask=False)
+            image, depth, grasps = raw.image, raw.depth, raw.grasps
+        k, zoom = self.augmentation(index)
+        moved, grasps = _data._move({"image": image, "depth": depth}, grasps, self.size, k, zoom, _SCRATCH)
+        _data.network_input(moved["image"], moved["depth"], self.depth_only, out=out)
+        return grasps
+
     def _item(self, index: int, inputs: torch.Tensor, maps: torch.Tensor) -> dict:
         """Item ``index``, its input and maps written into ``inputs`` and ``maps``."""
         from jacquard_cl_gen.grasp.maps import draw_maps
-        sample = self.sample(index, mask=False)
-        draw_maps(sample.grasps, self.size, self.width_scale, out=maps.numpy())
-        _data.network_input(sample.image, sample.depth, self.depth_only, out=inputs.numpy())
-        return self._entry(index, sample, inputs, maps)
+        grasps = self._input(index, inputs.numpy())
+        draw_maps(grasps, self.size, self.width_scale, out=maps.numpy())
+        return self._entry(index, grasps, inputs, maps)
 
-    def _entry(self, index: int, sample: _data.Sample, inputs: torch.Tensor, maps: torch.Tensor,
+    def _entry(self, index: int, grasps: np.ndarray, inputs: torch.Tensor, maps: torch.Tensor,
                label: torch.Tensor | None = None) -> dict:
-        """The item dict of ``sample`` (item ``index``), its input and maps already drawn
+        """The item dict of item ``index``, its moved rows, input and maps already made
         (``label``: its int64 label as a tensor, made here when None)."""
         return {
             "input": inputs,
             "maps": maps,
-            "label": torch.tensor(sample.label, dtype=torch.int64) if label is None else label,
-            "grasps": torch.from_numpy(sample.grasps),
-            "sample_id": sample.sample_id,
+            "label": torch.tensor(int(self.labels[index]), dtype=torch.int64) if label is None else label,
+            "grasps": torch.from_numpy(grasps),
+            "sample_id": self.sample_ids[index],
             "index": index,
         }
 
@@ -245,19 +265,14 @@ def _batch_items(parts: Sequence[tuple[GraspDataset, int]]) -> list[dict]:
     side = (first.size, first.size)
     inputs = np.empty((count, first._channels) + side, dtype=np.float32)
     maps = np.empty((count, 4) + side, dtype=np.float32)
-    samples = []
-    for position, (dataset, index) in enumerate(parts):
-        sample = dataset.sample(index, mask=False)   # its input made while its pixels are in the cache
-        _data.network_input(sample.image, sample.depth, dataset.depth_only, out=inputs[position])
-        samples.append(sample._replace(image=None, depth=None))
+    grasps = [dataset._input(index, inputs[position]) for position, (dataset, index) in enumerate(parts)]
     scales = [dataset.width_scale for dataset, _ in parts]
     # every map of the batch in one drawing: equal to drawing them one by one (tested)
-    draw_map_batch([sample.grasps for sample in samples], first.size,
-                   scales[0] if len(set(scales)) == 1 else scales, out=maps)
+    draw_map_batch(grasps, first.size, scales[0] if len(set(scales)) == 1 else scales, out=maps)
     inputs, maps = torch.from_numpy(inputs), torch.from_numpy(maps)
-    labels = torch.tensor([sample.label for sample in samples], dtype=torch.int64)
-    return [dataset._entry(index, sample, inputs[position], maps[position], labels[position])
-            for position, ((dataset, index), sample) in enumerate(zip(parts, samples))]
+    labels = torch.tensor([int(dataset.labels[index]) for dataset, index in parts], dtype=torch.int64)
+    return [dataset._entry(index, rows, inputs[position], maps[position], labels[position])
+            for position, ((dataset, index), rows) in enumerate(zip(parts, grasps))]
 
 
 def collate(batch: Sequence[dict]) -> dict:

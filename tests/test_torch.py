@@ -363,3 +363,31 @@ def test_trainer_subsets_forward_the_batch_fetch(h5):
     assert items[0]["maps"]._base is items[1]["maps"]._base        # one batch tensor, drawn at once
     plain = SubsetDataset(list(range(10)), [3, 5])                    # a dataset without a batch fetch
     assert plain.__getitems__([1, 0]) == [5, 3]
+
+
+@pytest.mark.parametrize("cache, size, augment", [(False, None, True), (True, None, True), (True, 48, True),
+                                                   (False, 40, False)])
+def test_items_are_made_from_the_public_sample(h5, cache, size, augment):
+    # items move the pixels into per-thread scratch buffers; the values are those of sample()
+    ds = GraspDataset(h5, "T3", "train", augment=augment, size=size, cache=cache)
+    for epoch in (0, 1):
+        ds.set_epoch(epoch)
+        for index in range(4):
+            item, sample = ds[index], ds.sample(index, mask=False)
+            expected = data.network_input(sample.image, sample.depth)
+            assert item["input"].numpy().tobytes() == expected.tobytes()
+            assert item["grasps"].numpy().tobytes() == sample.grasps.tobytes()
+            assert item["label"].item() == sample.label and item["sample_id"] == sample.sample_id
+
+
+def test_items_made_in_threads_at_once_equal_items_made_in_turn(h5):
+    from concurrent.futures import ThreadPoolExecutor
+    ds = GraspDataset(h5, "T6", "train", augment=True, cache=True).preload()
+    ds.set_epoch(2)
+    indices = list(range(len(ds))) * 3
+    expected = [ds[i] for i in indices]
+    with ThreadPoolExecutor(2) as pool:
+        got = list(pool.map(ds.__getitem__, indices))
+        batches = list(pool.map(ds.__getitems__, [indices[i:i + 4] for i in range(0, len(indices), 4)]))
+    for item, want in zip(got + [x for batch in batches for x in batch], expected + expected):
+        _assert_items_identical(item, want)

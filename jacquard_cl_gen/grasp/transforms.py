@@ -1,4 +1,6 @@
 """Image operations that move pixels exactly as :mod:`.rectangles` moves grasps."""
+from __future__ import annotations
+
 import cv2
 import numpy as np
 
@@ -8,13 +10,15 @@ def rot90_image(image: np.ndarray, k: int) -> np.ndarray:
     return np.ascontiguousarray(np.rot90(image, int(k) % 4, axes=(0, 1)))
 
 
-def zoom_image(image: np.ndarray, factor: float, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+def zoom_image(image: np.ndarray, factor: float, interpolation: int = cv2.INTER_LINEAR,
+               dst: np.ndarray | None = None) -> np.ndarray:
     """Keep the central ``factor * S`` square of an ``(S, S[, C])`` image and resize it back to ``S``.
 
     Implemented as one exact affine warp in continuous pixel coordinates (pixel
     centres at ``c + 1/2``), so that a point ``p`` of the source lands at
     ``(p - S/2) / factor + S/2``, the formula :func:`.rectangles.zoom` applies
-    to grasps. ``factor`` in ``(0, 1]``; 1 returns a copy.
+    to grasps. ``factor`` in ``(0, 1]``; 1 returns a copy. ``dst``: an array of the image's
+    shape and dtype to write into (the result is then a view of it).
     """
     size = image.shape[0]
     if factor == 1.0:
@@ -23,6 +27,6 @@ def zoom_image(image: np.ndarray, factor: float, interpolation: int = cv2.INTER_
     # s + 1/2 = (d + 1/2 - S/2) * factor + S/2
     offset = 0.5 * factor - 0.5 + size / 2.0 * (1.0 - factor)
     matrix = np.array([[factor, 0.0, offset], [0.0, factor, offset]], dtype=np.float64)
-    warped = cv2.warpAffine(image, matrix, (size, size), flags=interpolation | cv2.WARP_INVERSE_MAP,
+    warped = cv2.warpAffine(image, matrix, (size, size), dst=dst, flags=interpolation | cv2.WARP_INVERSE_MAP,
                             borderMode=cv2.BORDER_REPLICATE)
     return warped.reshape(image.shape)
