@@ -32,10 +32,11 @@ import torch
 from torch.utils.data import ConcatDataset, Dataset
 
 from jacquard_cl_gen import data as _data
+from jacquard_cl_gen import items as _items
 
 
 #: Per-thread buffers for the moved pixels of the item being made (see GraspDataset._input)
-_SCRATCH = _data.Scratch()
+_SCRATCH = _items.Scratch()
 
 
 class GraspDataset(Dataset):
@@ -94,7 +95,7 @@ class GraspDataset(Dataset):
         self.seed = int(seed)
         self.rotations = tuple(int(k) for k in rotations)
         self.zoom_range = (float(zoom_range[0]), float(zoom_range[1]))
-        _data.augmentation(self.seed, 0, "check", self.rotations, self.zoom_range)  # validates
+        _items.augmentation(self.seed, 0, "check", self.rotations, self.zoom_range)  # validates
         self.depth_only = bool(depth_only)
         self.task_label = int(task_label)
         self.epoch = 0
@@ -173,7 +174,7 @@ class GraspDataset(Dataset):
         if not self.augment:
             return 0, 1.0
         key = f"{self.task}/{self.split}/{self.sample_ids[index]}"
-        return _data.augmentation(self.seed, self.epoch, key, self.rotations, self.zoom_range)
+        return _items.augmentation(self.seed, self.epoch, key, self.rotations, self.zoom_range)
 
     def sample(self, index: int, *, mask: bool = True) -> _data.Sample:
         """The numpy sample of item ``index`` after resizing and augmentation (``mask=False``:
@@ -189,7 +190,7 @@ class GraspDataset(Dataset):
         else:
             raw = self._reader().read(index, mask=mask)
         k, zoom = self.augmentation(index)
-        out = _data.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
+        out = _items.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
         if cached:   # an array the transform passed through is the cache's own: hand out a copy
             out = out._replace(**{name: getattr(out, name).copy() for name in ("image", "depth", "grasps")
                                   if np.shares_memory(getattr(out, name), getattr(raw, name))})
@@ -225,8 +226,8 @@ class GraspDataset(Dataset):
             raw = self._reader().read(index, mask=False)
             image, depth, grasps = raw.image, raw.depth, raw.grasps
         k, zoom = self.augmentation(index)
-        moved, grasps = _data._move({"image": image, "depth": depth}, grasps, self.size, k, zoom, _SCRATCH)
-        _data.network_input(moved["image"], moved["depth"], self.depth_only, out=out)
+        moved, grasps = _items._move({"image": image, "depth": depth}, grasps, self.size, k, zoom, _SCRATCH)
+        _items.network_input(moved["image"], moved["depth"], self.depth_only, out=out)
         return grasps
 
     def _item(self, index: int, inputs: torch.Tensor, maps: torch.Tensor) -> dict:

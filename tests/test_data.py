@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from jacquard_cl_gen import data
+from jacquard_cl_gen import data, items
 from jacquard_cl_gen.errors import JclError
 from jacquard_cl_gen.grasp import rectangles
 
@@ -204,11 +204,11 @@ def test_depth_mean_is_numpys_bit_for_bit():
              rng.uniform(0.3, 2.0, (224, 224))[::2, ::3]]
     for depth in cases:
         depth = depth.astype(np.float32)
-        want, got = depth.mean(dtype=np.float64), data._mean(depth)
+        want, got = depth.mean(dtype=np.float64), items._mean(depth)
         assert np.float64(got).tobytes() == np.float64(want).tobytes() or (np.isnan(got) and np.isnan(want))
     for _ in range(200):
         depth = (rng.uniform(0.1, 3.0, (int(rng.integers(1, 120)),) * 2) ** rng.integers(1, 4)).astype(np.float32)
-        assert data._mean(depth) == float(depth.mean(dtype=np.float64))
+        assert items._mean(depth) == float(depth.mean(dtype=np.float64))
 
 
 def test_import_does_not_pull_in_torch():
