@@ -182,19 +182,21 @@ class GraspDataset(Dataset):
         index = int(index)
         if index < 0:
             index += len(self)
-        cached = not mask and self.cache
-        if cached:
-            image, depth, grasps = self._raw(index)
-            raw = _data.Sample(image=image, depth=depth, mask=None, label=int(self.labels[index]),
-                               grasps=grasps, sample_id=self.sample_ids[index])
-        else:
-            raw = self._reader().read(index, mask=mask)
+        raw = self._stored(index, mask)
         k, zoom = self.augmentation(index)
         out = _items.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
-        if cached:   # an array the transform passed through is the cache's own: hand out a copy
+        if not mask and self.cache:   # an array the transform passed through is the cache's own: copy it
             out = out._replace(**{name: getattr(out, name).copy() for name in ("image", "depth", "grasps")
                                   if np.shares_memory(getattr(out, name), getattr(raw, name))})
         return out
+
+    def _stored(self, index: int, mask: bool) -> _data.Sample:
+        """Sample ``index`` as stored (from the cache when on and no mask is asked for)."""
+        if mask or not self.cache:
+            return self._reader().read(index, mask=mask)
+        image, depth, grasps = self._raw(index)
+        return _data.Sample(image=image, depth=depth, mask=None, label=int(self.labels[index]),
+                            grasps=grasps, sample_id=self.sample_ids[index])
 
     def __getitem__(self, index: int) -> dict:
         index = int(index) + (len(self) if int(index) < 0 else 0)
@@ -220,13 +222,10 @@ class GraspDataset(Dataset):
         which are still in the CPU's cache when the input is made from them (they are not
         handed out, so the next item may overwrite them); the values are the same.
         """
-        if self.cache:
-            image, depth, grasps = self._raw(index)
-        else:
-            raw = self._reader().read(index, mask=False)
-            image, depth, grasps = raw.image, raw.depth, raw.grasps
+        raw = self._stored(index, mask=False)
         k, zoom = self.augmentation(index)
-        moved, grasps = _items._move({"image": image, "depth": depth}, grasps, self.size, k, zoom, _SCRATCH)
+        moved, grasps = _items._move({"image": raw.image, "depth": raw.depth}, raw.grasps, self.size, k, zoom,
+                                     _SCRATCH)
         _items.network_input(moved["image"], moved["depth"], self.depth_only, out=out)
         return grasps
 
