@@ -14,8 +14,8 @@ It measures, in one run on the same machine:
   fresh subprocess (``select.per_category`` 30 vs 150), to show memory does not grow with the scenes.
 
 and prints the ratios (build / floor, targeted <= 2.0 with 1 worker), the CPU time of each build
-(this process and its workers: a one-worker build runs its decode and compression in two helper
-threads) and the speed-up.
+(this process and its workers: a one-worker build runs its decode and compression in a helper
+thread) and the speed-up.
 """
 import argparse
 import json

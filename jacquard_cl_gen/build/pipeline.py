@@ -26,8 +26,8 @@ from ..progress import echo, progress
 
 #: scenes per pool task, and pool tasks in flight per worker: bounds peak memory
 BATCH_SCENES, BATCHES_PER_WORKER = 2, 2
-#: with one worker: scenes decoded and resized ahead of the one being rendered, and scenes rendered
-#: ahead of the one being written (each stage in a helper thread)
+#: with one worker: scenes decoded ahead of the one being rendered, and scenes rendered ahead of
+#: the one being written (both stages in one helper thread)
 PREPARE_AHEAD, ENCODE_AHEAD = 2, 1
 DEFAULT_OUT = Path("out")
 
@@ -65,33 +65,38 @@ def _root_attrs(recipe, classes) -> dict:
 def _results_in_process(jobs, tasks, depth_kind, size, hashes):
     """Rendered scenes in job order, from this process, each already added to ``hashes``.
 
-    One helper thread reads and decodes up to ``PREPARE_AHEAD`` scenes ahead
-    (:func:`~.worker.read_job`), this thread resizes and renders them
-    (:func:`~.worker.prepare_loaded`, :func:`~.worker.render_prepared`), and a second helper
-    thread compresses and summarises (:func:`~.worker.encode_scene`) and feeds the streaming
-    array hashes (one thread, scenes in order: the order of the file). Decode, inflate, deflate
-    and hashlib release the GIL for long stretches; the numpy steps of resize and render hold it
-    between their loops, so they all run in one thread (which the others seldom keep waiting).
-    At most ``PREPARE_AHEAD + ENCODE_AHEAD + 2`` scenes are in memory; the results, made by the
-    same functions in the same order, are the same as :func:`~.worker.render_scene`'s.
+    This thread resizes, renders and summarises each scene (:func:`~.worker.prepare_loaded`,
+    :func:`~.worker.render_prepared`, :func:`~.worker.summarise`). One helper thread reads and
+    decodes up to ``PREPARE_AHEAD`` scenes ahead (:func:`~.worker.read_job`), and compresses
+    the rendered scenes and feeds the streaming array hashes (:func:`~.worker.encode_scene`) in
+    the order they were handed to it, the order of the file.
+
+    Decode, inflate, deflate and hashlib release the GIL for long stretches; the numpy steps of
+    resize and render hold it between their loops, so they all run in this thread. One helper
+    for both stages, not one each: each stage keeps a core busy, and three busy threads on two
+    cores would take turns with this one, which the others wait for. The summaries are made
+    here rather than in the helper because that keeps the two threads' work per scene about
+    equal ("Build cost" in docs/benchmark.md has the measurements). At most
+    ``PREPARE_AHEAD + ENCODE_AHEAD + 2`` scenes are in memory; the results, made by the same
+    functions in the same order, are the same as :func:`~.worker.render_scene`'s.
     """
     from concurrent.futures import ThreadPoolExecutor
     worker.init(tasks, depth_kind, size, in_worker=False)
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-read") as reader, \
-            ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-encode") as encoder:
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-helper") as helper:
         ready, encoded = deque(), deque()
         try:
             for position, job in enumerate(jobs):
                 while len(ready) <= PREPARE_AHEAD and position + len(ready) < len(jobs):
-                    ready.append(reader.submit(worker.read_job, jobs[position + len(ready)]))
+                    ready.append(helper.submit(worker.read_job, jobs[position + len(ready)]))
                 prepared = worker.prepare_loaded(job, ready.popleft().result())
                 rendered = worker.render_prepared(job, prepared)
-                encoded.append(encoder.submit(_encode_and_hash, rendered, hashes))
+                rendered.summaries = worker.summarise(rendered.arrays)
+                encoded.append(helper.submit(_encode_and_hash, rendered, hashes))
                 if len(encoded) > ENCODE_AHEAD:
                     yield encoded.popleft().result()
             while encoded:
                 yield encoded.popleft().result()
-        finally:  # an error or a stop: drop the scenes not started, wait only for the running ones
+        finally:  # an error or a stop: drop the scenes not started, wait only for the running one
             for future in list(ready) + list(encoded):
                 future.cancel()
 

@@ -6,7 +6,7 @@ A scene is read and decoded (:func:`read_job`), resized once (:func:`prepare_loa
 bytes hashed (:func:`encode_scene`), so that the single writer only copies bytes.
 The stages are separate so that a one-process build can run the decode and the compression,
 which spend their time in PNG decode, inflate, deflate and hashlib (C code that releases the
-GIL for long stretches), in helper threads while the main thread resizes and renders.
+GIL for long stretches), in a helper thread while the main thread resizes and renders.
 Everything a worker needs
 arrives through :func:`init`, so the module works under the ``spawn`` start method.
 """
@@ -44,11 +44,14 @@ class RenderedScene:
         As :attr:`SceneResult.arrays`.
     raw_files : dict
         ``{path relative to the root: bytes}`` of the source files read.
+    summaries : dict or None
+        As :attr:`SceneResult.summaries` when already made (:func:`summarise`), else None.
     """
 
     job: SceneJob
     arrays: dict
     raw_files: dict
+    summaries: dict | None = None
 
 
 @dataclass
@@ -161,17 +164,24 @@ def render_arrays(job: SceneJob) -> RenderedScene:
 
 
 def encode_scene(rendered: RenderedScene) -> SceneResult:
-    """Compress and summarise every array, hash the source bytes (the last stage of :func:`render_scene`).
+    """Compress and summarise every array (unless already summarised), hash the source bytes
+    (the last stage of :func:`render_scene`).
 
     Pure CPU work on its argument, mostly in deflate and hashlib: safe to run in another thread.
     """
     arrays = rendered.arrays
     chunks = {key: store.encode_chunk(key[0], value)
               for key, value in arrays.items() if key[0] != store.GRASPS}
-    summaries = {key: sample_summary(value) for key, value in arrays.items()}
+    summaries = rendered.summaries if rendered.summaries is not None else summarise(arrays)
     files = {name: bytes_record(content) for name, content in rendered.raw_files.items()}
     job = rendered.job
     return SceneResult(job.split, job.index, job.sample_id, arrays, chunks, summaries, files)
+
+
+def summarise(arrays: dict) -> dict:
+    """:func:`~jacquard_cl_gen.build.manifest.sample_summary` of every array of a scene: its
+    per-sample digest and statistics for the manifest."""
+    return {key: sample_summary(value) for key, value in arrays.items()}
 
 
 def render_scene(job: SceneJob) -> SceneResult:
