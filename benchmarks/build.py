@@ -10,17 +10,26 @@ It measures, in one run on the same machine:
 
 * the floor: decoding every selected source scene once with ``load_scene`` (1 process);
 * the full default build with 1 worker and with 2 workers (HDF5 + manifest);
+* the same floor and the one-worker build each alone in a fresh subprocess, alternately
+  (``--fresh`` pairs), as a user runs them: ``jcl-gen build`` is a new process, and so is a
+  program that only decodes every scene once;
 * the peak RSS of a whole build process (``workers=1``) for 150 and 750 selected scenes, each in a
   fresh subprocess (``select.per_category`` 30 vs 150), to show memory does not grow with the scenes.
 
 and prints the ratios (build / floor, targeted <= 2.0 with 1 worker), the CPU time of each build
 (this process and its workers: a one-worker build runs its decode and compression in a helper
 thread) and the speed-up.
+
+In this process the floor of the first round is a fresh process's (its decode faults in about
+2,000 pages per scene); the later rounds decode into the heap the builds have grown (a handful
+of faults per scene), which is faster than any fresh process decodes: "best of" compares the
+builds with that warm floor. The fresh pairs compare like with like.
 """
 import argparse
 import json
 import re
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -45,6 +54,41 @@ r = build(sys.argv[1], sys.argv[2], jacquard_root=sys.argv[3], metadata=sys.argv
 print(json.dumps({"scenes": r.n_scenes, "seconds": r.seconds,
                   "maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
+
+
+FRESH_CHILD = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from benchmarks.build import fresh_child
+print(json.dumps(fresh_child(*sys.argv[2:])))
+"""
+
+
+def fresh_child(what, recipe_path, out, root, metadata) -> dict:
+    """In a fresh process: the floor (``what == "floor"``) or a one-worker build, timed."""
+    set_quiet(True)
+    sources = ensure_sample()
+    if what == "floor":
+        seconds, n, faults = decode_floor(load_recipe(recipe_path), sources)
+        return {"seconds": seconds, "scenes": n, "faults": faults}
+    result = build(recipe_path, out, jacquard_root=root, metadata=metadata, workers=1, force=True)
+    return {"seconds": result.seconds, "scenes": result.n_scenes}
+
+
+def fresh_pairs(recipe_path, out, sources, pairs: int) -> list:
+    """``pairs`` (floor, build) timings, each in its own fresh subprocess, alternating."""
+    results = []
+    for _ in range(pairs):
+        pair = []
+        for what in ("floor", "build"):
+            proc = subprocess.run([sys.executable, "-c", FRESH_CHILD, str(ROOT), what, str(recipe_path), str(out),
+                                   str(sources.root), str(sources.metadata)], capture_output=True, text=True,
+                                  cwd=ROOT)
+            if proc.returncode != 0:
+                raise SystemExit(proc.stderr)
+            pair.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        results.append(tuple(pair))
+    return results
 
 
 def cpu_seconds() -> float:
@@ -104,6 +148,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--recipe", type=Path, default=ROOT / "recipes" / "default.yaml")
     parser.add_argument("--skip-rss", action="store_true")
+    parser.add_argument("--fresh", type=int, default=3,
+                        help="pairs of (floor, one-worker build), each alone in a fresh process (0: none)")
     parser.add_argument("--repeats", type=int, default=1,
                         help="rounds of floor, 1 worker, 2 workers, interleaved; the best of each is compared")
     args = parser.parse_args()
@@ -136,6 +182,15 @@ def main():
         print()
         same = (tmp / "w1" / f"{recipe.name}.h5").read_bytes() == (tmp / "w2" / f"{recipe.name}.h5").read_bytes()
         print(f"speed-up 2 workers vs 1: {min(runs[1]) / min(runs[2]):.2f}x   byte-identical outputs: {same}")
+        if args.fresh:
+            ratios = []
+            for number, (floor_run, build_run) in enumerate(fresh_pairs(args.recipe, tmp / "fresh", sources,
+                                                                         args.fresh), start=1):
+                ratios.append(build_run["seconds"] / floor_run["seconds"])
+                print(f"fresh pair {number}: floor {floor_run['seconds']:.1f} s ({floor_run['faults']:.0f} page "
+                      f"faults/scene), build workers=1 {build_run['seconds']:.1f} s: {ratios[-1]:.2f}x")
+            print(f"fresh processes, {args.fresh} pairs: build / floor {min(ratios):.2f}x to {max(ratios):.2f}x, "
+                  f"median {statistics.median(ratios):.2f}x")
         if args.skip_rss:
             return
         for per_category in (30, recipe.select.per_category):
