@@ -117,7 +117,7 @@ def power_unit(u, exponent: float, steps: int = 4096):
     position = np.clip(np.asarray(u, dtype=np.float32), 0, 1) * np.float32(steps)
     below = np.minimum(position.astype(np.int32), steps - 1)     # truncation = floor (position >= 0)
     t = position - below.astype(np.float32)
-    return table[below] + rise[below] * t
+    return np.take(table, below) + np.take(rise, below) * t    # take: the gather of table[below], faster
 
 
 @functools.lru_cache(maxsize=32)
