@@ -22,8 +22,9 @@ thread) and the speed-up.
 
 In this process the floor of the first round is a fresh process's (its decode faults in about
 2,000 pages per scene); the later rounds decode into the heap the builds have grown (a handful
-of faults per scene), which is faster than any fresh process decodes: "best of" compares the
-builds with that warm floor. The fresh pairs compare like with like.
+of faults per scene), which is faster than a fresh process decodes with the allocator's default
+settings: "best of" compares the builds with that warm floor. The fresh pairs compare like with
+like.
 """
 import argparse
 import json
