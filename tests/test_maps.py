@@ -142,6 +142,24 @@ def test_huge_rectangles_in_batches(monkeypatch):
     assert all(a.tobytes() == b.tobytes() for a, b in zip(whole, pixel_test_maps(grasps, 64, 32)))
 
 
+@pytest.mark.parametrize("limit", [1024, 8])
+def test_planes_outside_the_regions_with_and_without_kept_constant_planes(monkeypatch, limit):
+    # sizes up to the limit copy kept constant planes, larger ones fill: the same maps either way
+    from jacquard_cl_gen.grasp import maps as module
+    monkeypatch.setattr(module, "CONSTANT_PLANES_UP_TO", limit)
+    monkeypatch.setattr(module, "_CONSTANT_PLANES", {})
+    rng = np.random.default_rng(8)
+    for size in (8, 40, 40, 23):
+        grasps = random_grasps(rng, 12, size)
+        out = np.full((4, size, size), np.nan, np.float32)
+        drawn = draw_maps(grasps, size, out=out)
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(drawn, pixel_test_maps(grasps, size, size / 2)))
+    empty = draw_maps(np.zeros((0, 5)), 40, out=np.full((4, 40, 40), np.nan, np.float32))
+    assert [float(plane.min()) for plane in empty] == [float(plane.max()) for plane in empty] == [0.0, 1.0, 0.0, 0.0]
+    kept = module._CONSTANT_PLANES.get((40, (0.0, 1.0, 0.0, 0.0)))
+    assert (kept is not None) == (limit >= 40) and (kept is None or not kept.flags.writeable)
+
+
 def test_drawing_into_out_gives_the_same_planes():
     rng = np.random.default_rng(3)
     rows = np.column_stack([rng.uniform(0, 64, 30), rng.uniform(0, 64, 30), rng.uniform(-90, 90, 30),

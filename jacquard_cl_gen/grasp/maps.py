@@ -137,18 +137,44 @@ def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
     covered = last_covering(compact(rows), size, image, count, spans)
     boxes = {} if covered is None else {box[0]: box[1:] for box in covered[1]}
     records = table.view(np.complex128)[:, 0]
+    constant = _constant_planes(size, outside)
     for index in range(count):
-        # each plane filled, then its box written while the plane is still in the cache
+        # the planes copied from constant ones (faster than numpy's fill on memory not in the
+        # CPU's cache), then the box written while they are still in the cache
+        if constant is None:
+            for plane, value in zip(out[index], outside):
+                plane.fill(value)
+        else:
+            np.copyto(out[index], constant)
         box = boxes.get(index)
         if box is not None:
             top, left, bottom, right, start = box
             values = records.take(covered[0][start:start + (bottom - top) * (right - left)])
             values = values.view(np.float32).reshape(bottom - top, right - left, 4)
-        for plane in range(4):
-            out[index, plane].fill(outside[plane])
-            if box is not None:
-                out[index, plane, top:bottom, left:right] = values[..., plane]
+            out[index, :, top:bottom, left:right] = values.transpose(2, 0, 1)
     return out
+
+
+#: Largest map side whose constant planes are kept (4 planes of 1024² float32 are 16 MiB).
+CONSTANT_PLANES_UP_TO = 1024
+_CONSTANT_PLANES: dict = {}
+
+
+def _constant_planes(size: int, values: tuple) -> Optional[np.ndarray]:
+    """Read-only ``(len(values), size, size)`` float32 planes of ``values``, made once per size
+    (a few sizes are kept); None above :data:`CONSTANT_PLANES_UP_TO`."""
+    if size > CONSTANT_PLANES_UP_TO:
+        return None
+    planes = _CONSTANT_PLANES.get((size, values))
+    if planes is None:
+        if len(_CONSTANT_PLANES) >= 8:
+            _CONSTANT_PLANES.clear()
+        planes = np.empty((len(values), size, size), dtype=np.float32)
+        for plane, value in zip(planes, values):
+            plane.fill(value)
+        planes.setflags(write=False)
+        _CONSTANT_PLANES[size, values] = planes
+    return planes
 
 
 def _overdrawn(rows: np.ndarray, lengths: np.ndarray, reach: int = 8):
