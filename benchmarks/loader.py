@@ -27,6 +27,7 @@ from jacquard_cl_gen import data
 from jacquard_cl_gen.grasp import draw_maps
 
 ROOT = Path(__file__).resolve().parent.parent
+PAPER_TRAIN_SCENES = 416    # the train split of every task in the paper
 
 
 def make_build(workdir: Path, size: int) -> tuple[Path, Path]:
@@ -180,8 +181,10 @@ def main(argv=None) -> None:
                              "the caches the baseline's decoding just emptied; a real split is 416)")
     parser.add_argument("--workers", type=int, nargs="*", default=[0, 2],
                         help="DataLoader num_workers to measure")
-    parser.add_argument("--loader-passes", type=int, default=4,
-                        help="passes over the split per DataLoader measurement")
+    parser.add_argument("--loader-passes", type=int,
+                        help="passes over the split per DataLoader measurement (default: enough for "
+                             f"one epoch of the paper's {PAPER_TRAIN_SCENES}-scene train split, whose "
+                             "first batches and start-up a measurement then counts once, as training does)")
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--gpu-tflops", type=float, default=100.0,
                         help="assumed sustained TFLOP/s of the GPU step (see gpu_budget)")
@@ -212,6 +215,8 @@ def main(argv=None) -> None:
         files = source_files(args.sample, dataset.sample_ids)
         keys = [f"{args.task}/{args.split}/{sid}" for sid in dataset.sample_ids]
         count, size = len(dataset), dataset.size
+        if args.loader_passes is None:
+            args.loader_passes = math.ceil(PAPER_TRAIN_SCENES / count)
 
         def each(item):   # one pass over the split, item by item
             def run(epoch):
@@ -284,6 +289,8 @@ def main(argv=None) -> None:
                            (f"batches of {args.batch_size} (__getitems__ + collate)", "cached batches")):
             print(f"  GraspDataset(cache=True), {label + ':':42s} {measured[key]:8.1f} samples/s, "
                   f"{measured[key] / items_base:.1f}x the baseline (target >= 20x)")
+        print(f"DataLoader: {args.loader_passes} passes over the split per measured epoch "
+              f"({args.loader_passes * count} samples), best of {args.repeats} epochs:")
         loader_rates = {}
         for workers in args.workers:
             for label, ds in (("uncached", dataset), ("cache=True", cached)):
