@@ -141,11 +141,7 @@ def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
     for index in range(count):
         # the planes copied from constant ones (faster than numpy's fill on memory not in the
         # CPU's cache), then the box written while they are still in the cache
-        if constant is None:
-            for plane, value in zip(out[index], outside):
-                plane.fill(value)
-        else:
-            np.copyto(out[index], constant)
+        np.copyto(out[index], np.reshape(outside, (4, 1, 1)) if constant is None else constant)
         box = boxes.get(index)
         if box is not None:
             top, left, bottom, right, start = box
@@ -170,8 +166,7 @@ def _constant_planes(size: int, values: tuple) -> Optional[np.ndarray]:
         if len(_CONSTANT_PLANES) >= 8:
             _CONSTANT_PLANES.clear()
         planes = np.empty((len(values), size, size), dtype=np.float32)
-        for plane, value in zip(planes, values):
-            plane.fill(value)
+        planes[...] = np.reshape(values, (-1, 1, 1))
         planes.setflags(write=False)
         _CONSTANT_PLANES[size, values] = planes
     return planes
