@@ -116,19 +116,25 @@ def _move(arrays: dict, grasps, size: int | None, rotation: int, zoom: float,
     grasps = rectangles.as_rows(grasps)
     source = arrays["image"].shape[0]
     out = source if size is None else int(size)
+    turns = int(rotation) % 4
+    matrix = transforms.zoom_matrix(out, zoom) if zoom != 1.0 else None   # one for all the arrays
+    # each array through every step before the next array: the pixels a step reads were written
+    # moments ago by the step before, and are still in the CPU's cache
+    moved = {}
+    for n, a in arrays.items():
+        if out != source:
+            a = cv2.resize(a, (out, out), dst=target("resize", n, (out, out) + a.shape[2:], a.dtype),
+                           interpolation=cv2.INTER_AREA)
+        if turns:
+            a = _rot90(a, turns, target("turn", n, a.shape, a.dtype))
+        if matrix is not None:
+            a = transforms.warp_zoom(a, matrix, dst=target("zoom", n, a.shape, a.dtype))
+        moved[n] = a if a.flags.c_contiguous else np.ascontiguousarray(a)
     if out != source:
-        arrays = {n: cv2.resize(a, (out, out), dst=target("resize", n, (out, out) + a.shape[2:], a.dtype),
-                                interpolation=cv2.INTER_AREA) for n, a in arrays.items()}
         grasps = rectangles.scale(grasps, out / source)
-    if rotation % 4:
-        arrays = {n: _rot90(a, rotation, target("turn", n, a.shape, a.dtype)) for n, a in arrays.items()}
-        grasps = rectangles.rot90(grasps, rotation, out)
-    if zoom != 1.0:
-        arrays = {n: transforms.zoom_image(a, zoom, dst=target("zoom", n, a.shape, a.dtype))
-                  for n, a in arrays.items()}
-        grasps = rectangles.zoom(grasps, zoom, out)
-    arrays = {n: np.ascontiguousarray(a) for n, a in arrays.items()}
-    return arrays, grasps.astype(out_dtype)
+    if turns or matrix is not None:
+        grasps = rectangles.rot90_zoom(grasps, turns, zoom, out)   # rot90, then zoom
+    return moved, grasps.astype(out_dtype)
 
 
 _CV2_TURNS = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_90_CLOCKWISE}

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import h5py
 import numpy as np
 import pytest
@@ -137,6 +138,37 @@ def test_rotation_moves_pixels_as_np_rot90_and_four_turns_are_identity(h5):
     np.testing.assert_array_equal(back.grasps[:, [0, 1, 3, 4]], original.grasps[:, [0, 1, 3, 4]])
     turn = (back.grasps[:, 2] - original.grasps[:, 2]) % 360.0
     assert np.all(np.minimum(turn, 360.0 - turn) < 1e-4)
+
+
+def test_transform_sample_is_each_step_in_turn(h5):
+    # resize, quarter turns, zoom: every array as the step functions alone give it, the rows as
+    # rectangles.scale / rot90 / zoom give them (with and without the module's scratch buffers)
+    from jacquard_cl_gen.grasp import transforms
+    with data.load(h5, "T3", "train") as s:
+        original = s[1]
+    scratch = items.Scratch()
+    for size, k, zoom in ((None, 1, 0.7), (None, 2, 1.0), (None, 0, 0.85), (s.image_size // 2, 3, 0.6),
+                          (s.image_size // 2, 0, 1.0)):
+        out = s.image_size if size is None else size
+        expected, rows = {}, rectangles.as_rows(original.grasps)
+        for name in ("image", "depth", "mask"):
+            a = getattr(original, name)
+            if out != s.image_size:
+                a = cv2.resize(a, (out, out), interpolation=cv2.INTER_AREA)
+            a = transforms.rot90_image(a, k)
+            expected[name] = transforms.zoom_image(a, zoom) if zoom != 1.0 else a
+        if out != s.image_size:
+            rows = rectangles.scale(rows, out / s.image_size)
+        if k % 4:
+            rows = rectangles.rot90(rows, k, out)
+        if zoom != 1.0:
+            rows = rectangles.zoom(rows, zoom, out)
+        moved = data.transform_sample(original, size=size, rotation=k, zoom=zoom)
+        arrays, moved_rows = items._move({n: getattr(original, n) for n in expected}, original.grasps, size,
+                                         k, zoom, scratch)
+        for name, want in expected.items():
+            assert getattr(moved, name).tobytes() == want.tobytes() and arrays[name].tobytes() == want.tobytes()
+        assert moved.grasps.tobytes() == moved_rows.tobytes() == rows.astype(np.float32).tobytes()
 
 
 def test_resize_scales_grasps_and_images(h5):

@@ -118,3 +118,23 @@ def test_rot90_and_zoom_are_the_plain_formulas_bit_for_bit():
         zoomed[:, [0, 1]] = (rows[:, [0, 1]] - size / 2.0) / factor + size / 2.0
         zoomed[:, [3, 4]] = rows[:, [3, 4]] / factor
         assert R.zoom(rows, factor, size).tobytes() == zoomed.tobytes()
+
+
+def test_rot90_zoom_is_rot90_then_zoom_bit_for_bit():
+    # the dataset's rows take one call for both steps: it must be the two functions in turn
+    rng = np.random.default_rng(22)
+    for trial in range(600):
+        rows = rng.normal(100, 80, (int(rng.integers(0, 40)), 5)) * rng.choice([1.0, 1e-30, 1e20], (1, 5))
+        if trial % 3 == 0:
+            rows = rows.astype(np.float32)
+        size = float(rng.choice([224, 223.5, 7])) if trial % 2 else int(rng.choice([224, 97]))
+        k, factor = int(rng.integers(-5, 9)), 1.0 if trial % 5 == 0 else float(rng.uniform(0.05, 1))
+        expected = R.as_rows(rows)
+        if k % 4:
+            expected = R.rot90(expected, k, size)
+        if factor != 1.0:
+            expected = R.zoom(expected, factor, size)
+        got = R.rot90_zoom(rows, k, factor, size)
+        assert got.dtype == np.float64 and got.flags.c_contiguous and got.shape == expected.shape
+        assert got.tobytes() == expected.tobytes()
+    assert R.rot90_zoom(np.zeros((0, 5)), 1, 0.5, 10).shape == (0, 5)

@@ -104,3 +104,30 @@ def zoom(grasps, factor: float, size: float) -> np.ndarray:
     centre += half
     sides /= factor
     return rows
+
+
+def rot90_zoom(grasps, k: int, factor: float, size: float) -> np.ndarray:
+    """Rows after the paper's augmentation of a ``size`` x ``size`` image: :func:`rot90` by ``k``
+    when ``k % 4``, then :func:`zoom` by ``factor`` when it is not 1 (each step skipped as the
+    images skip it). Bit for bit those functions in turn (tested): the same operations in the
+    same order, each on a one-dimensional run of a transposed copy (where numpy's calls cost
+    least), in a dozen calls instead of one or more per column and turn."""
+    rows = as_rows(grasps)
+    count = len(rows)
+    columns = np.array(rows.T, order="C")          # (5, N): each field a contiguous run
+    turns = int(k) % 4
+    if turns:
+        x, y, theta = columns[X], columns[Y], columns[THETA]
+        for _ in range(turns):                     # (x, y) -> (y, size - x), theta - 90, per turn
+            x, y = y, np.subtract(size, x)
+            theta = theta - 90.0
+        columns[X], columns[Y] = x, y
+        np.subtract(np.remainder(theta + 180.0, 360.0), 180.0, out=columns[THETA])
+    if factor != 1.0:
+        half, flat = size / 2.0, columns.reshape(-1)
+        centre, sides = flat[X * count:(Y + 1) * count], flat[OPENING * count:(JAW + 1) * count]
+        centre -= half
+        centre /= factor
+        centre += half
+        sides /= factor
+    return np.ascontiguousarray(columns.T)

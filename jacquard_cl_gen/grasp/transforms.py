@@ -20,13 +20,24 @@ def zoom_image(image: np.ndarray, factor: float, interpolation: int = cv2.INTER_
     to grasps. ``factor`` in ``(0, 1]``; 1 returns a copy. ``dst``: an array of the image's
     shape and dtype to write into (the result is then a view of it).
     """
-    size = image.shape[0]
     if factor == 1.0:
         return image.copy()
+    return warp_zoom(image, zoom_matrix(image.shape[0], factor), interpolation, dst)
+
+
+def zoom_matrix(size: int, factor: float) -> np.ndarray:
+    """The inverse map of :func:`zoom_image` for an ``S = size`` image, as ``cv2.warpAffine``
+    takes it with ``WARP_INVERSE_MAP``: made once for the arrays of one sample."""
     # destination pixel index d (centre d + 1/2) samples source index s with
     # s + 1/2 = (d + 1/2 - S/2) * factor + S/2
     offset = 0.5 * factor - 0.5 + size / 2.0 * (1.0 - factor)
-    matrix = np.array([[factor, 0.0, offset], [0.0, factor, offset]], dtype=np.float64)
+    return np.array([[factor, 0.0, offset], [0.0, factor, offset]], dtype=np.float64)
+
+
+def warp_zoom(image: np.ndarray, matrix: np.ndarray, interpolation: int = cv2.INTER_LINEAR,
+              dst: np.ndarray | None = None) -> np.ndarray:
+    """:func:`zoom_image` with its :func:`zoom_matrix` already made."""
+    size = image.shape[0]
     warped = cv2.warpAffine(image, matrix, (size, size), dst=dst, flags=interpolation | cv2.WARP_INVERSE_MAP,
                             borderMode=cv2.BORDER_REPLICATE)
-    return warped.reshape(image.shape)
+    return warped if warped.shape == image.shape else warped.reshape(image.shape)
