@@ -205,13 +205,13 @@ def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False
     if image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
         # cv2: the planes and the channel means in one pass each; then each level's value
         # ``level / 255 - mean`` (the same two float32 roundings) from a 256-entry table, all
-        # three planes in one lookup
+        # three planes in one lookup, over them as one row (OpenCV's lookup of a 2-D array
+        # row by row takes a third longer; a lookup is exact whatever the shape)
         planes = np.empty((3,) + image.shape[:2], dtype=np.uint8)
         cv2.split(image, list(planes))
         red, green, blue = cv2.mean(image)[:3]
         table = np.subtract(_LEVELS, np.float32((red + green + blue) / 3 / 255.0))
-        side = image.shape[0]
-        cv2.LUT(planes.reshape(3 * side, -1), table, dst=out[1:].reshape(3 * side, -1))
+        cv2.LUT(planes.reshape(1, -1), table, dst=out[1:].reshape(1, -1))
         return out
     planes, mean = np.moveaxis(image, -1, 0), float(image.mean(dtype=np.float64)) / 255.0
     for channel, plane in enumerate(planes, start=1):
