@@ -29,7 +29,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 import torch
-from torch.utils.data import ConcatDataset, Dataset
+from torch.utils.data import ConcatDataset, Dataset, get_worker_info
 
 from jacquard_cl_gen import data as _data
 from jacquard_cl_gen import items as _items
@@ -282,10 +282,14 @@ def collate(batch: Sequence[dict]) -> dict:
     ``(B,)`` are stacked; ``grasps`` (different ``M`` per image) and ``sample_id`` stay lists.
     Other keys (e.g. Avalanche's ``targets_task_labels``) are stacked when tensors or numbers,
     else kept as lists.
+
+    In a DataLoader worker the dict is a :class:`WorkerBatch`, which reaches the main process
+    as a plain dict with the same keys, types and bytes, its small tensors sent by value
+    instead of one shared-memory segment each.
     """
     if not batch:
         raise ValueError("cannot collate an empty batch")
-    out = {}
+    out = WorkerBatch() if get_worker_info() is not None else {}
     for key in batch[0]:
         values = [item[key] for item in batch]
         if key in ("grasps", "sample_id"):
@@ -297,6 +301,56 @@ def collate(batch: Sequence[dict]) -> dict:
             out[key] = torch.tensor([int(v) for v in values], dtype=torch.int64)
         else:
             out[key] = values
+    return out
+
+
+#: Largest tensor (bytes) that :class:`WorkerBatch` sends by value: one batch's grasp rows,
+#: labels and indices are a few kB, a shared-memory segment costs ~0.45 ms apiece.
+BY_VALUE_BYTES = 1 << 16
+_NUMPY_DTYPES = {torch.bool, torch.uint8, torch.int8, torch.int16, torch.int32, torch.int64,
+                 torch.float16, torch.float32, torch.float64, torch.complex64, torch.complex128}
+
+
+class WorkerBatch(dict):
+    """A batch as :func:`collate` makes it in a DataLoader worker; unpickled, a plain dict.
+
+    A worker hands each batch to the main process through a queue, where torch moves every
+    tensor's storage into its own shared-memory segment and passes its file descriptor over a
+    socket: about 0.45 ms per tensor here, 3.5–4 ms for a batch of 8 with its 8 grasp-row
+    tensors, label and index (a quarter of a worker's time per batch). This dict pickles its
+    small contiguous CPU tensors (at most :data:`BY_VALUE_BYTES`, alone or in a list) by value,
+    as numpy arrays, and rebuilds them with ``torch.from_numpy``: the main process gets the same
+    keys in the same order, plain lists, and tensors of the same dtype, shape, strides and
+    bytes. ``input`` and ``maps`` still go through shared memory.
+    """
+
+    def __reduce__(self):
+        entries = []
+        for key, value in self.items():
+            if _by_value(value):
+                entries.append((key, "tensor", value.numpy()))
+            elif isinstance(value, list) and value and all(_by_value(v) for v in value):
+                entries.append((key, "tensors", [v.numpy() for v in value]))
+            else:
+                entries.append((key, None, value))
+        return _unpickle_batch, (entries,)
+
+
+def _by_value(value) -> bool:
+    # plain dense tensors numpy can hold, contiguous (numpy pickles a strided view's values, not
+    # its strides); anything else goes the usual way
+    return (isinstance(value, torch.Tensor) and value.device.type == "cpu" and value.layout == torch.strided
+            and value.dtype in _NUMPY_DTYPES and not value.requires_grad and not value.is_conj()
+            and not value.is_neg() and value.is_contiguous()
+            and value.numel() * value.element_size() <= BY_VALUE_BYTES)
+
+
+def _unpickle_batch(entries) -> dict:
+    """The plain dict a :class:`WorkerBatch` was."""
+    out = {}
+    for key, kind, value in entries:
+        out[key] = (torch.from_numpy(value) if kind == "tensor"
+                    else [torch.from_numpy(v) for v in value] if kind == "tensors" else value)
     return out
 
 

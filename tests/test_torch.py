@@ -1,6 +1,7 @@
 """PyTorch datasets on a real build: items, augmentation checked against the pixels, workers, stream."""
 import pickle
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ from torch.utils.data import ConcatDataset, DataLoader, Subset  # noqa: E402
 
 from jacquard_cl_gen import data  # noqa: E402
 from jacquard_cl_gen.grasp import draw_maps, rectangles, transforms  # noqa: E402
-from jacquard_cl_gen.torch import (GraspDataset, JointDataset, collate, continual_stream,  # noqa: E402
+from jacquard_cl_gen.torch import (GraspDataset, JointDataset, WorkerBatch, collate, continual_stream,  # noqa: E402
                                    joint_dataset)
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "loading.md"
@@ -166,6 +167,46 @@ def test_dataloader_workers_yield_the_same_samples(h5):
     assert batches[0][0]["input"].shape == (4, 4, 32, 32)
     assert batches[0][0]["maps"].shape == (4, 4, 32, 32)
     assert isinstance(batches[0][0]["grasps"], list) and ds.width_scale == pytest.approx(16.0)
+
+
+def test_worker_batches_arrive_as_the_main_process_makes_them(h5):
+    # a worker's batch crosses the queue with its small tensors by value (WorkerBatch): the main
+    # process gets a plain dict and lists, tensors of the same dtype, shape and bytes, writable
+    ds = GraspDataset(h5, "T6", "train", augment=True, size=40, cache=True).preload()
+    ds.set_epoch(1)
+    local = list(DataLoader(ds, batch_size=3, collate_fn=collate, num_workers=0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # e.g. torch's warning on a non-writable array
+        remote = list(DataLoader(ds, batch_size=3, collate_fn=collate, num_workers=1))
+    assert len(local) == len(remote) == -(-len(ds) // 3)
+    for a, b in zip(local, remote):
+        assert type(a) is dict and type(b) is dict and list(a) == list(b)
+        assert type(b["grasps"]) is list and b["sample_id"] == a["sample_id"]
+        for key in ("input", "maps", "label", "index"):
+            assert b[key].dtype == a[key].dtype and b[key].shape == a[key].shape
+            assert b[key].numpy().tobytes() == a[key].numpy().tobytes(), key
+        for ga, gb in zip(a["grasps"], b["grasps"]):
+            assert type(gb) is torch.Tensor and gb.dtype == ga.dtype and gb.stride() == ga.stride()
+            assert gb.numpy().tobytes() == ga.numpy().tobytes() and gb.numpy().flags.writeable
+
+
+@pytest.mark.parametrize("protocol", [4, 5])
+def test_worker_batch_sends_small_tensors_by_value(protocol):
+    batch = WorkerBatch(input=torch.zeros(2, 4, 64, 64), label=torch.tensor([3, 1]),
+                        grasps=[torch.ones(5, 5), torch.arange(10.0).reshape(2, 5)],
+                        half=torch.ones(3, dtype=torch.bfloat16), view=torch.arange(10.0).reshape(2, 5)[:, ::2],
+                        sparse=torch.eye(2).to_sparse(), sample_id=["a/1", "b/2"])
+    kinds = {key: kind for key, kind, _ in batch.__reduce__()[1][0]}
+    assert kinds == {"input": None, "label": "tensor", "grasps": "tensors", "half": None, "view": None,
+                     "sparse": None, "sample_id": None}
+    back = pickle.loads(pickle.dumps(batch, protocol=protocol))
+    assert type(back) is dict and list(back) == list(batch) and type(back["grasps"]) is list
+    for key in ("input", "label", "half", "view"):
+        assert back[key].dtype == batch[key].dtype and torch.equal(back[key], batch[key])
+        assert back[key].stride() == batch[key].stride()
+    assert all(torch.equal(x, y) and x.stride() == y.stride() for x, y in zip(back["grasps"], batch["grasps"]))
+    assert back["sample_id"] == ["a/1", "b/2"] and torch.equal(back["sparse"].to_dense(), torch.eye(2))
+    assert type(collate([{"label": 1, "grasps": torch.ones(1, 5)}])) is dict    # outside a worker
 
 
 def test_resized_dataset_scales_grasps(h5):
