@@ -132,11 +132,14 @@ def shared_memory_ms(size: int, batch_size: int, repeats: int = 10) -> float:
     return best * 1e3
 
 
-def gpu_budget(size: int, batch_size: int, samples_per_second: float, tflops: float) -> None:
+def gpu_budget(size: int, batch_size: int, samples_per_second: float, tflops: float,
+               one_worker: float | None = None) -> None:
     """Compare the loader's time per batch with an assumed GPU training step.
 
     Assumption (no GPU here): a step costs the FLOPs torch counts for forward + backward of
-    the network on one batch, run at ``tflops`` TFLOP/s sustained.
+    the network on one batch, run at ``tflops`` TFLOP/s sustained. ``one_worker``: the
+    samples/s measured through a DataLoader with one worker, which makes the batches in its
+    own process and hands each over to the main one (None: not measured).
     """
     import torch
     from torch.utils.flop_counter import FlopCounterMode
@@ -154,17 +157,23 @@ def gpu_budget(size: int, batch_size: int, samples_per_second: float, tflops: fl
           f"{size} px / {tflops:g} TFLOP/s sustained = {1e3 * step:.1f} ms; the best loader above "
           f"makes a batch in {1e3 * batch:.1f} ms: {'ready before' if batch < step else 'SLOWER than'} "
           f"the step ({step / batch:.1f}x)")
-    # DataLoader workers are processes, each making whole batches and handing each to the main
-    # process through shared memory: W of them, one core each, deliver a batch every
-    # (batch + hand-over) / W seconds (the assumption: one free core per worker)
     handover = shared_memory_ms(size, batch_size) / 1e3
-    per_worker = batch + handover
-    workers = max(1, math.ceil(per_worker / step))
     print(f"  a worker hands each batch to the main process through shared memory: "
           f"{1e3 * handover:.1f} ms measured here ({2 * batch_size * 4 * size * size * 4 / 2**20:.1f} MiB "
           f"of input and maps)")
-    print(f"  with one core per DataLoader worker (assumed), {workers} worker(s) at this rate make a batch "
-          f"every {1e3 * per_worker / workers:.1f} ms, within the step")
+    # DataLoader workers are processes, each making whole batches and handing each over: W of
+    # them, one core each, deliver a batch every (one worker's time per batch) / W seconds (the
+    # assumption: one free core per worker, and a main process that keeps up). One worker's time
+    # is measured where it was (its own core here, beside the main process's); otherwise it is
+    # estimated as the batch plus the hand-over, which leaves out the worker's queue and pickling
+    if one_worker:
+        per_worker, source = batch_size / one_worker, "measured with num_workers=1"
+    else:
+        per_worker, source = batch + handover, "estimated: batch + hand-over"
+    workers = max(1, math.ceil(per_worker / step))
+    print(f"  one worker delivers a batch every {1e3 * per_worker:.1f} ms ({source}); with one core per "
+          f"DataLoader worker (assumed), {workers} worker(s) make a batch every "
+          f"{1e3 * per_worker / workers:.1f} ms, within the step")
 
 
 def main(argv=None) -> None:
@@ -179,8 +188,9 @@ def main(argv=None) -> None:
                         help="epochs in a row per timed pass of the in-memory cache (1 epoch of the "
                              "tiny split is 24 samples, ~20 ms: one pass would time little more than "
                              "the caches the baseline's decoding just emptied; a real split is 416)")
-    parser.add_argument("--workers", type=int, nargs="*", default=[0, 2],
-                        help="DataLoader num_workers to measure")
+    parser.add_argument("--workers", type=int, nargs="*", default=[0, 1, 2],
+                        help="DataLoader num_workers to measure (with 1, the GPU budget's workers "
+                             "are counted from that measurement)")
     parser.add_argument("--loader-passes", type=int,
                         help="passes over the split per DataLoader measurement (default: enough for "
                              f"one epoch of the paper's {PAPER_TRAIN_SCENES}-scene train split, whose "
@@ -302,7 +312,7 @@ def main(argv=None) -> None:
         cached.close()
         dataset.close()
         gpu_budget(size, args.batch_size, max([measured["cached batches"], *loader_rates.values()]),
-                   args.gpu_tflops)
+                   args.gpu_tflops, loader_rates.get(("cache=True", 1)))
 
 
 if __name__ == "__main__":
