@@ -1,6 +1,6 @@
-"""Batches of the PyTorch datasets: one batch fetch, ``collate``, a worker's hand-over, memory.
+"""Batches of the PyTorch datasets: ``collate``, a worker's hand-over, the batches' memory.
 
-What a ``DataLoader`` does with :class:`jacquard_cl_gen.torch.GraspDataset` items after they are
+What a ``DataLoader`` does with :class:`jacquard_cl_gen.torch.GraspDataset` items once they are
 made: :func:`collate` (re-exported by :mod:`jacquard_cl_gen.torch`) hands on the batch tensors a
 batch fetch wrote, :class:`WorkerBatch` carries a worker's batch to the main process, and
 :func:`retain_freed_memory` lets each batch reuse the memory of the ones before it. Imports torch.
@@ -8,35 +8,11 @@ batch fetch wrote, :class:`WorkerBatch` carries a worker's batch to the main pro
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 import numpy as np
 import torch
 from torch.utils.data import get_worker_info
-
-if TYPE_CHECKING:
-    from jacquard_cl_gen.torch import GraspDataset
-
-
-def _batch_items(parts: Sequence[tuple[GraspDataset, int]]) -> list[dict]:
-    """The items of ``(dataset, index)`` pairs, datasets of one size and input depth: their
-    inputs, maps and labels are written into one ``(B, C, S, S)``, one ``(B, 4, S, S)`` and one
-    ``(B,)`` tensor (which :func:`collate` hands on whole), every map drawn in one call."""
-    if not parts:
-        return []
-    from jacquard_cl_gen.grasp import draw_map_batch
-    first, count = parts[0][0], len(parts)
-    side = (first.size, first.size)
-    inputs = np.empty((count, first._channels) + side, dtype=np.float32)
-    maps = np.empty((count, 4) + side, dtype=np.float32)
-    grasps = [dataset._input(index, inputs[position]) for position, (dataset, index) in enumerate(parts)]
-    scales = [dataset.width_scale for dataset, _ in parts]
-    # every map of the batch in one drawing: equal to drawing them one by one (tested)
-    draw_map_batch(grasps, first.size, scales[0] if len(set(scales)) == 1 else scales, out=maps)
-    inputs, maps = torch.from_numpy(inputs), torch.from_numpy(maps)
-    labels = torch.tensor([int(dataset.labels[index]) for dataset, index in parts], dtype=torch.int64)
-    return [dataset._entry(index, rows, inputs[position], maps[position], labels[position])
-            for position, ((dataset, index), rows) in enumerate(zip(parts, grasps))]
 
 
 def collate(batch: Sequence[dict]) -> dict:

@@ -1,6 +1,6 @@
 """PyTorch datasets over a build: network inputs, the four grasp maps, the continual stream.
 
-Only this module and :mod:`.batching` (batches: ``collate``, a worker's hand-over)
+Only this module and :mod:`.batching` (``collate``, a worker's hand-over, the batches' memory)
 import torch (``import jacquard_cl_gen`` never does). A
 :class:`GraspDataset` is one task's split; items are dicts::
 
@@ -34,7 +34,7 @@ from torch.utils.data import ConcatDataset, Dataset
 
 from jacquard_cl_gen import data as _data
 from jacquard_cl_gen import items as _items
-from jacquard_cl_gen.batching import WorkerBatch, _batch_items, collate, retain_freed_memory  # noqa: F401
+from jacquard_cl_gen.batching import WorkerBatch, collate, retain_freed_memory  # noqa: F401
 
 
 #: Per-thread buffers for the moved pixels of the item being made (see GraspDataset._input)
@@ -254,6 +254,27 @@ class GraspDataset(Dataset):
     def __repr__(self) -> str:
         return (f"GraspDataset({str(self.path)!r}, {self.task!r}, {self.split!r}, n={len(self)}, "
                 f"size={self.size}, augment={self.augment})")
+
+
+def _batch_items(parts: Sequence[tuple[GraspDataset, int]]) -> list[dict]:
+    """The items of ``(dataset, index)`` pairs, datasets of one size and input depth: their
+    inputs, maps and labels are written into one ``(B, C, S, S)``, one ``(B, 4, S, S)`` and one
+    ``(B,)`` tensor (which :func:`collate` hands on whole), every map drawn in one call."""
+    if not parts:
+        return []
+    from jacquard_cl_gen.grasp import draw_map_batch
+    first, count = parts[0][0], len(parts)
+    side = (first.size, first.size)
+    inputs = np.empty((count, first._channels) + side, dtype=np.float32)
+    maps = np.empty((count, 4) + side, dtype=np.float32)
+    grasps = [dataset._input(index, inputs[position]) for position, (dataset, index) in enumerate(parts)]
+    scales = [dataset.width_scale for dataset, _ in parts]
+    # every map of the batch in one drawing: equal to drawing them one by one (tested)
+    draw_map_batch(grasps, first.size, scales[0] if len(set(scales)) == 1 else scales, out=maps)
+    inputs, maps = torch.from_numpy(inputs), torch.from_numpy(maps)
+    labels = torch.tensor([int(dataset.labels[index]) for dataset, index in parts], dtype=torch.int64)
+    return [dataset._entry(index, rows, inputs[position], maps[position], labels[position])
+            for position, ((dataset, index), rows) in enumerate(zip(parts, grasps))]
 
 
 class TaskData(NamedTuple):
