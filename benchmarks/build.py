@@ -40,15 +40,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from jacquard_cl_gen.build import build  # noqa: E402
-from jacquard_cl_gen.build.inputs import ensure_sample, find_candidates, select_and_split  # noqa: E402
+from jacquard_cl_gen.builder import build  # noqa: E402
+from jacquard_cl_gen.builder.inputs import ensure_sample, find_candidates, select_and_split  # noqa: E402
 from jacquard_cl_gen.progress import set_quiet  # noqa: E402
 from jacquard_cl_gen.recipe import load_recipe  # noqa: E402
 from jacquard_cl_gen.source import load_scene  # noqa: E402
 
 RSS_CHILD = """
 import json, resource, sys
-from jacquard_cl_gen.build import build
+from jacquard_cl_gen.builder import build
 from jacquard_cl_gen.progress import set_quiet
 set_quiet(True)
 r = build(sys.argv[1], sys.argv[2], jacquard_root=sys.argv[3], metadata=sys.argv[4], workers=1)

@@ -32,7 +32,7 @@ PAPER_TRAIN_SCENES = 416    # the train split of every task in the paper
 
 def make_build(workdir: Path, size: int) -> tuple[Path, Path]:
     """Generate the tiny sample and build recipes/tiny.yaml at ``size`` px under ``workdir``."""
-    from jacquard_cl_gen.build import build
+    from jacquard_cl_gen.builder import build
     from jacquard_cl_gen.sample import generate_sample
     sample = Path(generate_sample(workdir / "jacquard", scale="tiny", seed=0))
     recipe = yaml.safe_load((ROOT / "recipes" / "tiny.yaml").read_text())

@@ -22,12 +22,12 @@ def _import_threaded_libraries():
     Both start worker threads at import (OpenBLAS's, OpenCV's), and a thread keeps the signal
     mask of the thread that started it. Started with SIGINT, SIGTERM and SIGHUP blocked, they
     never take one of these, so a stop signal sent to the process always reaches the main
-    thread. ``build/pool.py`` relies on that while it starts the workers: it blocks them in the
+    thread. ``builder/pool.py`` relies on that while it starts the workers: it blocks them in the
     main thread and ignores them for a moment, and a signal taken by another thread then would
     be lost (the build would run to its end). A signal sent during the import is delivered
     when it ends.
     """
-    from .build.pool import STOP_SIGNALS
+    from .builder.pool import STOP_SIGNALS
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         import cv2  # noqa: F401

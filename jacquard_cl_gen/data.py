@@ -1,7 +1,7 @@
 """Reading a build with numpy: one task's split as lazy arrays and samples.
 
 A build is one HDF5 file (``<out>/<name>.h5``, layout in the output contract
-and :mod:`jacquard_cl_gen.build.store`). :func:`load` opens one ``(task, split)``
+and :mod:`jacquard_cl_gen.builder.store`). :func:`load` opens one ``(task, split)``
 group; images stay on disk (h5py datasets, one chunk per sample) and are read
 when indexed, while the small per-sample arrays (labels, ids, grasp offsets)
 are read once. Nothing here imports torch.
@@ -29,7 +29,7 @@ from typing import Iterator, NamedTuple
 import h5py
 import numpy as np
 
-from .build import store
+from .builder import store
 from .errors import JclError
 
 
@@ -80,7 +80,7 @@ def build_file(path) -> Path:
             raise LoadError(f"{path}: build folder holds {what}; pass the .h5 file itself")
         return found[0]
     if not path.is_file():
-        from .build.store import _not_a_file
+        from .builder.store import _not_a_file
         raise LoadError(f"{path}: {_not_a_file(path, 'build file or folder')}")
     return path
 

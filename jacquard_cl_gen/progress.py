@@ -4,7 +4,7 @@ import sys
 from tqdm import tqdm
 
 # No monitor thread: a process-directed signal may be delivered to any thread that does not block
-# it, and while the build starts its workers (build/pool.py) the stop signals are blocked in the
+# it, and while the build starts its workers (builder/pool.py) the stop signals are blocked in the
 # main thread and ignored: one delivered to tqdm's monitor thread then would be lost.
 tqdm.monitor_interval = 0
 

@@ -19,7 +19,7 @@ def tiny_sample(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def tiny_build(tiny_sample, tmp_path_factory):
     """``recipes/tiny.yaml`` built from the tiny sample; returns the BuildResult."""
-    from jacquard_cl_gen.build import build
+    from jacquard_cl_gen.builder import build
     out = tmp_path_factory.mktemp("tiny-build") / "out"
     return build(RECIPES / "tiny.yaml", out, jacquard_root=tiny_sample,
                  metadata=tiny_sample / "metadata.csv", workers=1)

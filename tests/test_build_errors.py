@@ -170,7 +170,7 @@ def test_output_exists_needs_force(tiny_build, tiny_sample, tmp_path):
 
 
 def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
-    from jacquard_cl_gen.build import worker
+    from jacquard_cl_gen.builder import worker
     real, calls = worker.render_prepared, []
 
     def interrupted(job, prepared):
@@ -188,7 +188,7 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
 
 SLOW_BUILD = textwrap.dedent("""
     import sys, time
-    from jacquard_cl_gen.build import worker
+    from jacquard_cl_gen.builder import worker
     real = worker.render_prepared
     def slow(job, prepared):
         time.sleep(0.25)

@@ -11,7 +11,7 @@ import sys
 import h5py
 import pytest
 
-from jacquard_cl_gen.build import croissant, manifest, store
+from jacquard_cl_gen.builder import croissant, manifest, store
 
 mlc = pytest.importorskip("mlcroissant")
 

@@ -7,9 +7,9 @@ import numpy as np
 from click.testing import CliRunner
 
 from jacquard_cl_gen import __version__
-from jacquard_cl_gen.build import preview
+from jacquard_cl_gen.builder import preview
 from jacquard_cl_gen.cli import main
-from jacquard_cl_gen.build.store import read_strings
+from jacquard_cl_gen.builder.store import read_strings
 
 
 def run(*args):

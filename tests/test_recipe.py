@@ -10,7 +10,7 @@ import yaml
 from jacquard_cl_gen.errors import RecipeError
 from jacquard_cl_gen.recipe import (ImageBackground, TaskSpec, WoodBackground, load_recipe,
                                     parse_recipe)
-from jacquard_cl_gen.build.select import hash_order
+from jacquard_cl_gen.builder.select import hash_order
 
 RECIPES = Path(__file__).resolve().parent.parent / "recipes"
 TASK_IDS = tuple(f"T{i}" for i in range(10))

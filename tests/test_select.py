@@ -5,7 +5,7 @@ import pytest
 
 from jacquard_cl_gen.errors import BuildError
 from jacquard_cl_gen.recipe import SplitSpec
-from jacquard_cl_gen.build.select import hash_order, make_splits, select_scenes, split_quotas
+from jacquard_cl_gen.builder.select import hash_order, make_splits, select_scenes, split_quotas
 
 CLASSES = ("airplane", "desk lamp", "bowl", "soda can", "pencil")
 

@@ -167,7 +167,7 @@ def test_a_signal_whose_raise_python_drops_in_a_finaliser_still_stops_the_build(
     signal handled there must neither be lost nor print a traceback: ``check`` raises it again."""
     import gc
 
-    from jacquard_cl_gen.build.pipeline import BuildInterrupted, _StopSignals
+    from jacquard_cl_gen.builder.pipeline import BuildInterrupted, _StopSignals
 
     class SignalledWhileCollected:
         def __del__(self):

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from jacquard_cl_gen.build import croissant, store
-from jacquard_cl_gen.build.manifest import file_record
-from jacquard_cl_gen.build.verify import verify
+from jacquard_cl_gen.builder import croissant, store
+from jacquard_cl_gen.builder.manifest import file_record
+from jacquard_cl_gen.builder.verify import verify
 from jacquard_cl_gen import __version__
 from jacquard_cl_gen.cli import main
 

@@ -1,4 +1,4 @@
-"""``jcl-gen build``: thin wrapper of :func:`jacquard_cl_gen.build.build`."""
+"""``jcl-gen build``: thin wrapper of :func:`jacquard_cl_gen.builder.build`."""
 import click
 
 
@@ -26,7 +26,7 @@ def command(recipe, jacquard_root, metadata, out_dir, workers, sample, force):
     holds the --out folder (a second one stops at once). Ctrl-C, SIGTERM and SIGHUP stop the
     build and remove its partial files.
     """
-    from ..build import build
+    from ..builder import build
     result = build(recipe, out_dir, jacquard_root=jacquard_root, metadata=metadata, workers=workers,
                    force=force, sample=sample)
     click.echo(str(result.h5_path))

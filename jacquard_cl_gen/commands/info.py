@@ -1,4 +1,4 @@
-"""``jcl-gen info``: thin wrapper of :func:`jacquard_cl_gen.build.reader.describe`."""
+"""``jcl-gen info``: thin wrapper of :func:`jacquard_cl_gen.builder.reader.describe`."""
 import click
 
 
@@ -6,5 +6,5 @@ import click
 @click.argument("target", type=click.Path(path_type=str))
 def command(target):
     """Describe the build in TARGET (folder or .h5): tasks, splits, classes, orders, versions."""
-    from ..build.reader import describe, format_description
+    from ..builder.reader import describe, format_description
     click.echo(format_description(describe(target)))

@@ -1,4 +1,4 @@
-"""``jcl-gen preview``: thin wrapper of :func:`jacquard_cl_gen.build.preview.contact_sheet`."""
+"""``jcl-gen preview``: thin wrapper of :func:`jacquard_cl_gen.builder.preview.contact_sheet`."""
 import click
 
 
@@ -15,7 +15,7 @@ import click
               help="Tile side in pixels (default: the image size, enlarged to at least 160).")
 def command(target, output, scenes, split, grasps_per_scene, tile):
     """A contact sheet of TARGET: one row per task, the same scenes, grasps overlaid."""
-    from ..build.preview import contact_sheet
+    from ..builder.preview import contact_sheet
     path = contact_sheet(target, output, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene,
                          tile=tile)
     click.echo(str(path))

@@ -1,4 +1,4 @@
-"""``jcl-gen verify``: thin wrapper of :func:`jacquard_cl_gen.build.verify.verify`."""
+"""``jcl-gen verify``: thin wrapper of :func:`jacquard_cl_gen.builder.verify.verify`."""
 import sys
 
 import click
@@ -16,7 +16,7 @@ def command(target, manifest, sources):
     Compares every group, dataset and attribute of the file, every array's content, the
     output files and (with --sources) the source files; see docs/benchmark.md.
     """
-    from ..build.verify import verify
+    from ..builder.verify import verify
     report = verify(target, manifest=manifest, sources=sources)
     for line in report.notes:
         click.echo(f"note: {line}")

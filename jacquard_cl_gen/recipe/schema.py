@@ -113,7 +113,7 @@ def default_task_seed(task_id: str) -> int:
 
 def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Recipe:
     """Validate the YAML tree and build the :class:`Recipe` (every error a RecipeError)."""
-    from jacquard_cl_gen.build.select import hash_order
+    from jacquard_cl_gen.builder.select import hash_order
 
     ctx = Context(filename, tree)
     base_dir = path.parent if path is not None else Path.cwd()

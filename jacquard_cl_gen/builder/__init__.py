@@ -14,4 +14,4 @@ def __getattr__(name):
     if name in __all__:
         from . import pipeline
         return getattr(pipeline, name)
-    raise AttributeError(f"module 'jacquard_cl_gen.build' has no attribute {name!r}")
+    raise AttributeError(f"module 'jacquard_cl_gen.builder' has no attribute {name!r}")

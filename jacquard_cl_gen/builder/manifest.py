@@ -265,7 +265,7 @@ def make_manifest(*, recipe, build_info, sources, selection, excluded, arrays, o
 
 
 def verify(target, manifest=None, sources=None):
-    """Re-hash a build against a manifest: see :func:`jacquard_cl_gen.build.verify.verify`."""
+    """Re-hash a build against a manifest: see :func:`jacquard_cl_gen.builder.verify.verify`."""
     from .verify import verify as run
     return run(target, manifest=manifest, sources=sources)
 

@@ -67,7 +67,7 @@ class SceneResult:
     chunks : dict
         Same keys (grasps excepted): the stored chunk bytes (:func:`store.encode_chunk`).
     summaries : dict
-        Same keys: :func:`~jacquard_cl_gen.build.manifest.sample_summary` of each array.
+        Same keys: :func:`~jacquard_cl_gen.builder.manifest.sample_summary` of each array.
     files : dict
         ``{path relative to the root: {"bytes", "sha256"}}`` of the source files read.
     """
@@ -179,7 +179,7 @@ def encode_scene(rendered: RenderedScene) -> SceneResult:
 
 
 def summarise(arrays: dict) -> dict:
-    """:func:`~jacquard_cl_gen.build.manifest.sample_summary` of every array of a scene: its
+    """:func:`~jacquard_cl_gen.builder.manifest.sample_summary` of every array of a scene: its
     per-sample digest and statistics for the manifest."""
     return {key: sample_summary(value) for key, value in arrays.items()}
 
