@@ -6,9 +6,10 @@ shapely = pytest.importorskip("shapely")
 
 from jacquard_cl_gen.grasp import (class_accuracy, draw_maps, grasp_iou, grasp_success,  # noqa: E402
                                    one_grasp_accuracy, ten_grasp_accuracy)
-from jacquard_cl_gen.grasp.metric import (MAX_EXTENT_PX, angle_difference_deg, image_successes,  # noqa: E402
-                                          score_grasps, score_maps, ten_grasp_any_accuracy,
-                                          valid_rectangles)
+from jacquard_cl_gen.grasp.decode import DEFAULT_DECODE, decode_batch  # noqa: E402
+from jacquard_cl_gen.grasp.metric import (MAX_EXTENT_PX, angle_difference_deg, different_grasps,  # noqa: E402
+                                          grasp_separation, image_successes, score_grasps, score_maps,
+                                          ten_grasp_any_accuracy, valid_rectangles)
 from jacquard_cl_gen.grasp.polygon import intersection_area  # noqa: E402
 from jacquard_cl_gen.grasp.rectangles import corners  # noqa: E402
 
@@ -120,7 +121,8 @@ def test_one_and_ten_grasp_accuracy():
     assert ten_grasp_accuracy(predictions, gt) == pytest.approx(1 / 20)
     # predicting only the good grasp cannot beat predicting it among ten
     assert ten_grasp_accuracy([np.array([good]), np.zeros((0, 5))], gt) == pytest.approx(1 / 20)
-    assert ten_grasp_accuracy([np.array([good] * 12), np.array([[30, 30, 0, 20, 10]] * 10)], gt) == 1.0
+    # ten copies of one good grasp are one grasp (issue 25: they scored 100 %)
+    assert ten_grasp_accuracy([np.array([good] * 12), np.array([[30, 30, 0, 20, 10]] * 10)], gt) == 0.1
     with pytest.raises(ValueError):
         one_grasp_accuracy(predictions, gt[:1])
 
@@ -194,3 +196,163 @@ def test_rectangles_without_positive_size_or_beyond_the_extent_fail_without_warn
         assert grasp_success(np.abs(rows[1:4]), gt).all()
     # just inside the extent the rule changes nothing: a needle that long cannot overlap enough
     assert grasp_iou([[30, 30, 10, MAX_EXTENT_PX, 10]], gt)[0, 0] < 1e-3
+
+
+# --- 10-GA counts ten *different* grasps (issue 25) -------------------------------------------------
+
+def dense_truth(rng, n, size=224):
+    """Jacquard-like ground truth: ``n`` grasp positions, each annotated with 3 jaw sizes."""
+    centres = np.column_stack([rng.uniform(30, size - 30, n), rng.uniform(30, size - 30, n)])
+    theta, opening = rng.uniform(-90, 90, n), rng.uniform(20, 50, n)
+    return np.concatenate([np.column_stack([centres, theta, opening, np.full(n, jaw)]) for jaw in (8, 12, 16)])
+
+
+def reference_different(rows, separation):
+    """The rule one row at a time, as the decoder thins peaks: near an accepted centre -> dropped."""
+    kept = []
+    for j, (x, y) in enumerate(np.asarray(rows, float).reshape(-1, 5)[:, :2]):
+        if not any(max(abs(x - kx), abs(y - ky)) < separation for kx, ky in kept):
+            kept.append((x, y))
+            yield True
+        else:
+            yield False
+
+
+def test_repeated_rows_of_a_correct_rectangle_are_one_grasp():
+    rng = np.random.default_rng(11)
+    gts = [dense_truth(rng, 12) for _ in range(4)]
+    repeated = [np.repeat(gt[:1], 10, axis=0) for gt in gts]
+    assert image_successes(repeated, gts, k=10)[0].all()       # every copy is a hit by itself
+    scores = score_grasps(repeated, gts, image_size=224)
+    assert scores == {"one_grasp": 1.0, "ten_grasp": 0.1, "ten_grasp_any": 1.0}
+    assert ten_grasp_accuracy(repeated, gts) == 0.1 and ten_grasp_any_accuracy(repeated, gts) == 1.0
+    # the same rectangle annotated with several jaw sizes (as Jacquard does) is still one position
+    jaws = [gt[[0, 12, 24] * 3 + [0]] for gt in gts]
+    assert ten_grasp_accuracy(jaws, gts) == 0.1
+
+
+def test_near_identical_rows_are_repeats_and_the_boundary_is_exact():
+    separation = grasp_separation(224)
+    assert separation == 10.0 == DEFAULT_DECODE.min_distance_at(224) / 2
+    base = np.array([100.0, 100.0, 0.0, 40.0, 20.0])
+    shifts = [(0, 0), (separation - 1e-9, 0), (0, -(separation - 1e-9)), (9.9, 9.9), (separation, 0),
+              (-separation, separation), (3, 60)]
+    rows = np.array([base + [dx, dy, 0, 0, 0] for dx, dy in shifts])
+    got = different_grasps([rows], image_size=224)[0]
+    # Chebyshev: (9.9, 9.9) is near; exactly the separation away is different; the last two are far
+    # from the first but (-10, 10) is exactly 10 from (10, 0) too and (3, 60) far from both
+    assert got.tolist() == [True, False, False, False, True, True, True]
+    assert got.tolist() == list(reference_different(rows, separation))
+    gt = [base[None]]
+    # near-identical copies around a hit score like one grasp, honest far rows do not help either
+    assert ten_grasp_accuracy([rows[:4]], gt) == 0.1
+
+
+def test_repeats_are_judged_against_kept_rows_only_as_the_decoder_does():
+    # B is 6 px from A (dropped); C is 12 from A and 6 from B: C is kept, since B was never a grasp
+    rows = np.array([[50, 50, 0, 30, 10], [56, 50, 0, 30, 10], [62, 50, 0, 30, 10]], float)
+    assert different_grasps([rows])[0].tolist() == [True, False, True]
+
+
+def test_vectorised_rule_equals_the_row_by_row_rule_on_random_clusters():
+    rng = np.random.default_rng(12)
+    for size in (64, 224, 448):
+        separation = grasp_separation(size)
+        preds = []
+        for _ in range(40):
+            k = int(rng.integers(0, 14))
+            centre = rng.uniform(0, size, 2)
+            xy = centre + rng.normal(0, 1.2 * separation, (k, 2))   # clusters: many near pairs
+            xy[rng.random(k) < 0.1] = np.nan                        # a few rows with no centre
+            preds.append(np.column_stack([xy, rng.uniform(-90, 90, (k, 1)), np.full((k, 2), 10.0)]))
+        got = different_grasps(preds, image_size=size, k=10)
+        for pred, flags in zip(preds, got):
+            want = list(reference_different(pred[:10], separation))
+            assert flags.tolist() == want
+        assert 0.2 < np.mean(np.concatenate(got)) < 0.9       # both kinds of row present
+
+
+def test_rows_without_a_finite_centre_block_nothing():
+    rows = np.array([[np.nan, 50, 0, 30, 10], [50, 50, 0, 30, 10], [np.inf, np.inf, 0, 30, 10],
+                     [50, 50, 0, 30, 10]])
+    assert different_grasps([rows])[0].tolist() == [True, True, True, False]
+
+
+def test_genuinely_different_rows_score_exactly_as_before():
+    rng = np.random.default_rng(13)
+    gts = [dense_truth(rng, 40) for _ in range(30)]
+    preds = []
+    for gt in gts:
+        # ten rows on a 12-px grid around the image: Chebyshev >= 12 > 10 apart, some hits, some misses
+        grid = np.stack(np.meshgrid(np.arange(5) * 12 + 60, np.arange(2) * 12 + 60), -1).reshape(-1, 2)
+        rows = gt[rng.choice(len(gt), 10)].copy()
+        rows[:, :2] = np.where(rng.random((10, 1)) < 0.5, rows[:, :2], grid + rng.uniform(0, 1, (10, 2)))
+        preds.append(rows[np.argsort(rows[:, 0])])
+    plain = image_successes(preds, gts, k=10)
+    distinct = different_grasps(preds, 224, k=10)
+    before = sum(int(s.sum()) for s, d in zip(plain, distinct) if d.all()) / (10 * sum(d.all() for d in distinct))
+    kept = [p for p, d in zip(preds, distinct) if d.all()]
+    kept_gts = [g for g, d in zip(gts, distinct) if d.all()]
+    assert len(kept) >= 10
+    assert ten_grasp_accuracy(kept, kept_gts) == before
+    assert ten_grasp_accuracy(kept, kept_gts) == sum(int(s.sum()) for s in image_successes(kept, kept_gts, k=10)) / (10 * len(kept))
+    assert 0 < before < 1
+
+
+def test_decoded_peaks_are_always_different_so_the_maps_path_is_unchanged():
+    rng = np.random.default_rng(14)
+    for size in (64, 224):
+        gts = [dense_truth(rng, 15, size) for _ in range(6)]
+        maps = [draw_maps(gt, size) for gt in gts]
+        batch = [np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")]
+        noisy = [batch[0] + rng.uniform(0, 0.5, batch[0].shape).astype(np.float32)] + batch[1:]
+        for config in (DEFAULT_DECODE, DEFAULT_DECODE.__class__(angle_smoothing="angle", exclude_border=True,
+                                                                 plateau="skimage")):
+            for quality in (batch[0], noisy[0]):
+                decoded = decode_batch(quality, *batch[1:], k=10, config=config)
+                assert all(d.all() for d in different_grasps(decoded, size, k=10))
+                plain = image_successes(decoded, gts, k=10)
+                scores = score_maps(quality, *batch[1:], gts, config)
+                assert scores["ten_grasp"] == sum(int(s.sum()) for s in plain) / (10 * len(gts))
+                assert scores["ten_grasp_any"] == sum(bool(s.any()) for s in plain) / len(gts)
+        # noisy maps give ten peaks an image; each is a different grasp whatever it hits
+        assert all(len(d) == 10 for d in decode_batch(noisy[0], *batch[1:], k=10))
+
+
+def test_a_decoder_closer_than_the_separation_is_held_to_it_on_the_maps_path():
+    rng = np.random.default_rng(15)
+    size = 224
+    gts = [dense_truth(rng, 30, size) for _ in range(4)]
+    maps = [draw_maps(gt, size) for gt in gts]
+    batch = [np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")]
+    batch[0] = batch[0] + rng.uniform(0, 0.3, batch[0].shape).astype(np.float32)
+    close = DEFAULT_DECODE.__class__(min_distance=4)        # peaks 4 px apart: repeats by the rule
+    decoded = decode_batch(*batch, k=10, config=close)
+    flags = [s & d for s, d in zip(image_successes(decoded, gts, k=10), different_grasps(decoded, size, k=10))]
+    assert not all(d.all() for d in different_grasps(decoded, size, k=10))
+    assert score_maps(*batch, gts, close)["ten_grasp"] == sum(int(f.sum()) for f in flags) / 40
+
+
+def test_grasps_decoded_at_any_network_size_and_scaled_to_the_build_stay_different():
+    # jcl-gen predict decodes at the network size S and scales rows by B / S: the decoder's rounded d
+    # at S lands at least half the build's d apart, for every image size and network size accepted
+    for build in range(8, 1025):
+        for size in range(4, 1025, 4):
+            closest = DEFAULT_DECODE.min_distance_at(size) * (build / size)
+            assert closest >= grasp_separation(build), (build, size)
+    # and on real decoded rows: noisy maps at 32 and 128 px, scaled to 64 and 224 px builds
+    rng = np.random.default_rng(16)
+    for size, build in ((32, 64), (128, 224), (48, 64)):
+        quality = rng.uniform(0, 1, (5, size, size)).astype(np.float32)
+        ones, zeros = np.ones_like(quality), np.zeros_like(quality)
+        rows = decode_batch(quality, ones, zeros, ones * 0.2, k=10)
+        scaled = [r * [build / size, build / size, 1, build / size, build / size] for r in rows]
+        assert all(d.all() for d in different_grasps(scaled, build, k=10))
+
+
+def test_separation_follows_the_image_size():
+    assert [grasp_separation(s) for s in (8, 64, 224, 448)] == [0.5, 3.0, 10.0, 20.0]
+    rows = np.array([[100, 100, 0, 40, 20], [115, 100, 0, 40, 20]], float)
+    assert different_grasps([rows], image_size=224)[0].tolist() == [True, True]
+    assert different_grasps([rows], image_size=448)[0].tolist() == [True, False]
+    assert different_grasps([], image_size=224) == [] and different_grasps([np.zeros((0, 5))])[0].shape == (0,)

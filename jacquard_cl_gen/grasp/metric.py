@@ -8,7 +8,10 @@ ground truth) pair — of one image, or of all images at once in
 :func:`image_successes`. A rectangle with an opening or jaw that is not
 positive, or any value beyond :data:`MAX_EXTENT_PX`, is a failing grasp
 (:func:`valid_rectangles`), whether it was decoded from maps or read from a
-predictions file. Definitions: ``docs/metrics.md``.
+predictions file. 10-GA counts ten *different* grasps: a row whose centre is
+closer than :func:`grasp_separation` to an earlier different row of its image
+repeats it and counts as an attempted, failed grasp (:func:`different_grasps`),
+on both paths. Definitions: ``docs/metrics.md``.
 """
 from __future__ import annotations
 
@@ -27,6 +30,13 @@ TEN_GRASP_K = 10
 #: strip of width w has area <= w * D, so an opening (or jaw) over 1e6 px gives IoU <= D / 1e6 < 0.25
 #: against any ground truth of diameter D < 2.5e5 px; a centre beyond 1e6 px is far from the image.
 MAX_EXTENT_PX = 1e6
+#: Two grasps of one image are different when their centres are at least this fraction of the
+#: canonical decoder's peak distance ``d`` apart (Chebyshev). The decoder never yields two peaks
+#: closer than ``d`` at the size it decodes at; its ``d`` is rounded to whole pixels, so grasps
+#: decoded at another network size and scaled to the build's pixels (as ``jcl-gen predict`` writes
+#: them) can land closer than the build's ``d`` (at 128 px, d = 11: 19.25 px apart at 224, whose d
+#: is 20), never closer than half of it for any image size 8..1024 and network size 4..1024.
+SEPARATION_FRACTION = 0.5
 
 
 def valid_rectangles(rows) -> np.ndarray:
@@ -37,6 +47,11 @@ def valid_rectangles(rows) -> np.ndarray:
     Any other row has IoU 0 with everything: a failing grasp. A negative opening
     would otherwise describe the same rectangle as its absolute value and count
     as a hit; the decoder clips negative widths to 0 for the same reason.
+
+    Examples
+    --------
+    >>> valid_rectangles([[10, 10, 0, 20, 10], [10, 10, 0, -20, 10], [np.nan, 10, 0, 20, 10]])
+    array([ True, False, False])
     """
     rows = as_rows(rows)
     with np.errstate(invalid="ignore"):
@@ -59,6 +74,16 @@ def grasp_iou(pred, gt) -> np.ndarray:
     -------
     ndarray, (K, M) float64
         IoU in [0, 1]; 0 where either rectangle is not :func:`valid_rectangles`.
+
+    Examples
+    --------
+    A rectangle against itself, against itself shifted by half its opening, and turned 90°:
+
+    >>> gt = [[50, 50, 0, 40, 20]]
+    >>> grasp_iou([[50, 50, 0, 40, 20], [70, 50, 0, 40, 20], [50, 50, 90, 40, 20]], gt).round(4)
+    array([[1.    ],
+           [0.3333],
+           [0.3333]])
     """
     pred, gt = as_rows(pred), as_rows(gt)
     k, m = len(pred), len(gt)
@@ -68,7 +93,16 @@ def grasp_iou(pred, gt) -> np.ndarray:
 
 
 def angle_difference_deg(pred, gt) -> np.ndarray:
-    """Angle difference modulo 180° of every pair, ``(K, M)`` float64 in [0, 90] degrees."""
+    """Angle difference modulo 180° of every pair, ``(K, M)`` float64 in [0, 90] degrees.
+
+    Examples
+    --------
+    A grasp and its 180° turn are the same grasp:
+
+    >>> angle_difference_deg([[0, 0, 170, 1, 1], [0, 0, 45, 1, 1]], [[0, 0, -10, 1, 1]])
+    array([[ 0.],
+           [55.]])
+    """
     pred, gt = as_rows(pred), as_rows(gt)
     diff = pred[:, None, THETA] - gt[None, :, THETA]
     return np.abs((diff + 90.0) % 180.0 - 90.0)
@@ -93,6 +127,14 @@ def grasp_success(pred, gt, iou_threshold: float = IOU_THRESHOLD,
     -------
     ndarray, (K,) bool
         True where some ground-truth rectangle matches both criteria.
+
+    Examples
+    --------
+    IoU 1/3 > 0.25 at 0°, then the same rectangle at 40° (angle fails), then one far away:
+
+    >>> gt = [[50, 50, 0, 40, 20]]
+    >>> grasp_success([[70, 50, 0, 40, 20], [50, 50, 40, 40, 20], [150, 50, 0, 40, 20]], gt)
+    array([ True, False, False])
     """
     return image_successes([pred], [gt], iou_threshold=iou_threshold,
                            angle_threshold_deg=angle_threshold_deg)[0]
@@ -114,6 +156,78 @@ def _pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     inter = np.minimum(inter, np.minimum(area_a, area_b))
     union = np.where(nonzero, area_a + area_b - inter, 1.0)
     return np.where(nonzero, inter / union, 0.0)
+
+
+def grasp_separation(image_size: int) -> float:
+    """Distance (pixels, Chebyshev) two grasp centres of one image need to be different grasps.
+
+    :data:`SEPARATION_FRACTION` of the canonical decoder's peak distance at ``image_size``
+    (:meth:`~jacquard_cl_gen.grasp.decode.DecodeConfig.min_distance_at` of
+    :data:`~jacquard_cl_gen.grasp.decode.DEFAULT_DECODE`): 10 px at 224, 3 px at 64.
+
+    Examples
+    --------
+    >>> grasp_separation(224), grasp_separation(64), grasp_separation(1024)
+    (10.0, 3.0, 45.5)
+    """
+    from .decode import DEFAULT_DECODE
+
+    return SEPARATION_FRACTION * DEFAULT_DECODE.min_distance_at(int(image_size))
+
+
+def different_grasps(predictions: Sequence, image_size: int = 224, k: Optional[int] = None) -> list:
+    """Which predicted rows are different grasps, as the decoder separates its peaks.
+
+    Rows are taken in order (strongest first); a row is different when its centre is
+    at least :func:`grasp_separation` (Chebyshev: ``max(|dx|, |dy|)``) from the centre
+    of every earlier *different* row of its image, the rule by which the decoder drops
+    a peak near an accepted one. The first row of an image always is. A repeated or
+    near-identical row is not: 10-GA counts it as an attempted, failed grasp. Rows with
+    a non-finite centre are near nothing (they fail as :func:`valid_rectangles` anyway).
+    Every row the canonical (or ``grconvnet``) decoder yields is different.
+
+    Parameters
+    ----------
+    predictions : sequence of array_like, each (K_i, 5)
+        Rows ``x, y, theta_deg, opening, jaw`` per image (pixels at ``image_size``).
+    image_size : int
+        ``S`` of the ``S x S`` images the rows are in (the build's ``image_size``).
+    k : int, optional
+        Only the first ``k`` rows of each image.
+
+    Returns
+    -------
+    list of ndarray, each (min(K_i, k),) bool
+
+    Examples
+    --------
+    At 224 px (separation 10 px): a repeat, a row 4 px away, and one 12 px away:
+
+    >>> rows = [[50, 50, 0, 40, 20], [50, 50, 0, 40, 20], [54, 50, 0, 40, 20], [50, 62, 0, 40, 20]]
+    >>> different_grasps([rows], image_size=224)
+    [array([ True, False, False,  True])]
+    """
+    preds = [as_rows(p)[:k] for p in predictions]
+    lengths = np.array([len(p) for p in preds], dtype=np.int64)
+    width = int(lengths.max()) if len(preds) else 0
+    # images padded to one (N, width, 2) array of centres; padding is NaN, near nothing
+    centres = np.full((len(preds), width, 2), np.nan)
+    centres[np.arange(width)[None, :] < lengths[:, None]] = (
+        np.concatenate([p[:, [X, Y]] for p in preds]) if width else np.zeros((0, 2)))
+    separation = grasp_separation(image_size)
+    different = np.zeros((len(preds), width), dtype=bool)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for j in range(width):   # the rows of an image one after the other, all images at once
+            gap = np.abs(centres[:, :j] - centres[:, j:j + 1]).max(axis=2)
+            repeat = (different[:, :j] & (gap < separation)).any(axis=1)
+            different[:, j] = (j < lengths) & ~repeat
+    return [different[n, :length] for n, length in enumerate(lengths)]
+
+
+def _ten_grasp_flags(predictions: Sequence, ground_truths: Sequence, k: int, image_size: int) -> list:
+    """Per image, which of the first ``k`` rows are different *and* successful grasps."""
+    successes = image_successes(predictions, ground_truths, k=k)
+    return [s & d for s, d in zip(successes, different_grasps(predictions, image_size, k=k))]
 
 
 def _check_lengths(predictions: Sequence, ground_truths: Sequence) -> int:
@@ -140,6 +254,15 @@ def image_successes(predictions: Sequence, ground_truths: Sequence, k: Optional[
     Returns
     -------
     list of ndarray, each (min(K_i, k),) bool
+        Success of each row under the rectangle metric alone (a row repeating an
+        earlier one succeeds when that one does; :func:`different_grasps` says
+        which rows 10-GA counts).
+
+    Examples
+    --------
+    >>> good, bad = [50, 50, 0, 40, 20], [150, 50, 0, 40, 20]
+    >>> image_successes([[good, bad], [bad]], [[good], [good]])
+    [array([ True, False]), array([False])]
     """
     _check_lengths(predictions, ground_truths)
     preds = [as_rows(p)[:k] for p in predictions]
@@ -177,24 +300,54 @@ def one_grasp_accuracy(predictions: Sequence, ground_truths: Sequence) -> float:
     -------
     float
         Successes / number of images, in [0, 1].
+
+    Examples
+    --------
+    >>> good, bad = [50, 50, 0, 40, 20], [150, 50, 0, 40, 20]
+    >>> one_grasp_accuracy([[good, bad], [bad, good], []], [[good]] * 3)
+    0.3333333333333333
     """
     n = _check_lengths(predictions, ground_truths)
     return sum(int(s.sum()) for s in image_successes(predictions, ground_truths, k=1)) / n
 
 
-def ten_grasp_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K) -> float:
-    """10-GA: successful grasps among the first ``k`` per image over ``k`` x number of images.
+def ten_grasp_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *,
+                       image_size: int = 224) -> float:
+    """10-GA: different successful grasps among the first ``k`` per image over ``k`` x number of images.
 
     A grasp that was not produced (fewer than ``k`` rows) counts as an attempted, failed grasp,
-    so predicting fewer peaks can never raise the score.
+    so predicting fewer peaks can never raise the score; so does a row that repeats an earlier
+    one of its image (:func:`different_grasps`), so ten copies of one good rectangle score 1/10.
+
+    Parameters
+    ----------
+    predictions : sequence of array_like, each (K_i, 5)
+        Predicted rows per image, strongest first.
+    ground_truths : sequence of array_like, each (M_i, 5)
+        Ground-truth rows per image.
+    k : int
+        Grasps attempted per image (10).
+    image_size : int
+        ``S`` of the images (the build's ``image_size``), which sets :func:`grasp_separation`.
 
     Returns
     -------
     float
         In [0, 1].
+
+    Examples
+    --------
+    Ten copies of one correct rectangle are one grasp; ten rectangles 12 px apart are ten:
+
+    >>> gt = [[x, 50, 0, 40, 20] for x in range(40, 160, 12)]
+    >>> ten_grasp_accuracy([[gt[0]] * 10], [gt])
+    0.1
+    >>> ten_grasp_accuracy([gt], [gt])
+    1.0
     """
     n = _check_lengths(predictions, ground_truths)
-    return sum(int(s.sum()) for s in image_successes(predictions, ground_truths, k=k)) / (k * n)
+    flags = _ten_grasp_flags(predictions, ground_truths, k, image_size)
+    return sum(int(s.sum()) for s in flags) / (k * n)
 
 
 def class_accuracy(logits_or_labels, labels) -> float:
@@ -206,6 +359,16 @@ def class_accuracy(logits_or_labels, labels) -> float:
         Class scores (argmax taken; ties go to the lowest class) or predicted labels.
     labels : array_like, (N,) int
         True labels.
+
+    Returns
+    -------
+    float
+        In [0, 1].
+
+    Examples
+    --------
+    >>> class_accuracy([[0.1, 2.0], [3.0, 0.5], [1.0, 1.0]], [1, 1, 0])
+    0.6666666666666666
     """
     scores = np.asarray(logits_or_labels)
     labels = np.asarray(labels).reshape(-1)
@@ -217,32 +380,64 @@ def class_accuracy(logits_or_labels, labels) -> float:
     return float(np.mean(predicted.astype(np.int64) == labels.astype(np.int64)))
 
 
-def ten_grasp_any_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K) -> float:
+def ten_grasp_any_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *,
+                           image_size: int = 224) -> float:
     """GR-ConvNet's reading of 10-GA: fraction of images where **any** of the first ``k`` grasps succeeds.
 
     This is what the public code's ``calculate_iou_match(..., no_grasps=10)`` counts. It is not the
     benchmark's 10-GA (:func:`ten_grasp_accuracy`, successes over ``k`` x images, the paper's); it is
-    never below it and is at least 1-GA.
+    never below it and is at least 1-GA. Only different grasps count (:func:`different_grasps`),
+    as for 10-GA: a row near an earlier one of its image is not a second attempt.
+
+    Parameters
+    ----------
+    predictions, ground_truths, k, image_size
+        As :func:`ten_grasp_accuracy`.
+
+    Returns
+    -------
+    float
+        Images with a different successful grasp among their first ``k`` rows / images, in [0, 1].
+
+    Examples
+    --------
+    The second image's good row sits 4 px from its first, failing row: a repeat, not a grasp.
+
+    >>> good, bad = [50, 50, 0, 40, 20], [150, 50, 0, 40, 20]
+    >>> ten_grasp_any_accuracy([[bad, good], [[54, 50, 60, 40, 20], good]], [[good]] * 2)
+    0.5
     """
     n = _check_lengths(predictions, ground_truths)
-    return sum(bool(s.any()) for s in image_successes(predictions, ground_truths, k=k)) / n
+    return sum(bool(s.any()) for s in _ten_grasp_flags(predictions, ground_truths, k, image_size)) / n
 
 
-def score_grasps(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K) -> dict:
+def score_grasps(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *,
+                 image_size: int = 224) -> dict:
     """1-GA and both readings of 10-GA of decoded grasps (each image's rows strongest first), one IoU pass.
+
+    Parameters
+    ----------
+    predictions, ground_truths, k, image_size
+        As :func:`ten_grasp_accuracy`.
 
     Returns
     -------
     dict
         ``{"one_grasp": float, "ten_grasp": float, "ten_grasp_any": float}``: ``ten_grasp`` is
-        the paper's (and the benchmark's) successes / (k x images), ``ten_grasp_any`` GR-ConvNet's
-        images with any success among k / images.
+        the paper's (and the benchmark's) different successes / (k x images), ``ten_grasp_any``
+        GR-ConvNet's images with any (different) success among k / images.
+
+    Examples
+    --------
+    >>> gt = [[x, 50, 0, 40, 20] for x in range(40, 160, 12)]
+    >>> score_grasps([gt[:5], [gt[0]] * 10], [gt, gt])
+    {'one_grasp': 1.0, 'ten_grasp': 0.3, 'ten_grasp_any': 1.0}
     """
     n = _check_lengths(predictions, ground_truths)
-    successes = image_successes(predictions, ground_truths, k=k)
-    return {"one_grasp": sum(bool(s[:1].any()) for s in successes) / n,
-            "ten_grasp": sum(int(s.sum()) for s in successes) / (k * n),
-            "ten_grasp_any": sum(bool(s.any()) for s in successes) / n}
+    flags = _ten_grasp_flags(predictions, ground_truths, k, image_size)
+    return {"one_grasp": sum(bool(s[:1].any()) for s in flags) / n,
+            "ten_grasp": sum(int(s.sum()) for s in flags) / (k * n),
+            "ten_grasp_any": sum(bool(s.any()) for s in flags) / n}
 
 
 def score_maps(quality, cos, sin, width, ground_truths: Sequence, config=None, *,
@@ -269,7 +464,20 @@ def score_maps(quality, cos, sin, width, ground_truths: Sequence, config=None, *
     dict
         ``{"one_grasp", "ten_grasp", "ten_grasp_any"}`` floats (see :func:`score_grasps`) and
         ``"decode"``, the config used as :meth:`DecodeConfig.to_dict`. 1-GA uses the strongest
-        of the ten decoded grasps, which is exactly the k = 1 decoding.
+        of the ten decoded grasps, which is exactly the k = 1 decoding. Decoded peaks are
+        :func:`different_grasps` under both presets; a custom config whose ``min_distance`` is
+        under half the canonical one can yield repeats, and they fail as on the rows path.
+
+    Examples
+    --------
+    The training maps of one rectangle, decoded: one grasp, so 10-GA is 1/10.
+
+    >>> from jacquard_cl_gen.grasp.maps import draw_maps
+    >>> gt = np.array([[32, 32, 0, 24, 12]], dtype=np.float64)
+    >>> maps = draw_maps(gt, 64)
+    >>> scores = score_maps(*(m[None] for m in maps), [gt])
+    >>> scores["one_grasp"], scores["ten_grasp"], scores["decode"]["preset"]
+    (1.0, 0.1, 'canonical')
     """
     from .decode import DEFAULT_DECODE, decode_batch, decode_preset
 
@@ -278,5 +486,6 @@ def score_maps(quality, cos, sin, width, ground_truths: Sequence, config=None, *
     config = decode_preset(decode) if decode is not None else (DEFAULT_DECODE if config is None else config)
     if width_scale is not None:
         config = config.with_width_scale(width_scale)
+    quality = np.asarray(quality)
     decoded = decode_batch(quality, cos, sin, width, k=TEN_GRASP_K, config=config)
-    return {**score_grasps(decoded, ground_truths), "decode": config.to_dict()}
+    return {**score_grasps(decoded, ground_truths, image_size=quality.shape[-1]), "decode": config.to_dict()}
