@@ -46,3 +46,59 @@ def corrupt_first_chunk(h5_path, dataset):
     with open(h5_path, "r+b") as raw:
         raw.seek(info.byte_offset + 16)
         raw.write(b"\xff" * 48)
+
+
+# --- hostile predictions files (issue 25: scoring reads what a file declares only after checking it) --
+
+def npy_header(shape, dtype) -> bytes:
+    """The bytes of a ``.npy`` header (format 1.0) declaring ``shape`` and ``dtype``."""
+    import io
+
+    import numpy as np
+    stream = io.BytesIO()
+    np.lib.format.write_array_header_1_0(stream, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)),
+                                                  "fortran_order": False, "shape": tuple(shape)})
+    return stream.getvalue()
+
+
+def deflate_bomb(prefix: bytes, zero_mib: int) -> tuple:
+    """(raw deflate stream, inflated size) of ``prefix`` followed by ``zero_mib`` MiB of zeros, built
+    in milliseconds: after a full flush the compressor starts afresh, so one compressed MiB of zeros
+    repeats (a 2 GiB member is ~2 MiB)."""
+    import zlib
+    compressor = zlib.compressobj(9, zlib.DEFLATED, -15)
+    head = compressor.compress(prefix) + compressor.flush(zlib.Z_FULL_FLUSH)
+    block = compressor.compress(bytes(1 << 20)) + compressor.flush(zlib.Z_FULL_FLUSH)
+    return head + block * zero_mib + compressor.flush(zlib.Z_FINISH), len(prefix) + (zero_mib << 20)
+
+
+def write_raw_zip(path, members) -> None:
+    """A zip archive of ``members``: (name, raw deflate bytes, inflated size, crc32) each, written
+    byte by byte so that a member may inflate to gigabytes (zipfile would compress them itself)."""
+    import struct
+    local, central = bytearray(), bytearray()
+    for name, raw, size, crc in members:
+        encoded = name.encode()
+        offset = len(local)
+        fields = (20, 0, 8, 0, 33, crc, len(raw), size, len(encoded), 0)   # deflate, 1980-01-01
+        local += struct.pack("<IHHHHHIIIHH", 0x04034B50, *fields) + encoded + raw
+        central += struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, *fields, 0, 0, 0, 0, offset) + encoded
+    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(members), len(members), len(central), len(local), 0)
+    with open(path, "wb") as stream:
+        stream.write(bytes(local) + bytes(central) + end)
+
+
+def flipped_copies(path, out_dir, count: int, seed: int = 0) -> list:
+    """``count`` copies of the file at ``path`` in ``out_dir``, each with one byte inverted at an
+    offset spread over the whole file (headers, b-trees, chunks, zip directory); returns their paths."""
+    import random
+    from pathlib import Path
+    data = Path(path).read_bytes()
+    rng = random.Random(seed)
+    offsets = sorted({rng.randrange(len(data)) for _ in range(count)} | {len(data) - 5, 3, 40})
+    copies = []
+    for offset in offsets:
+        copy = Path(out_dir) / f"flip{offset}{Path(path).suffix}"
+        copy.write_bytes(data[:offset] + bytes([data[offset] ^ 0xFF]) + data[offset + 1:])
+        copies.append(copy)
+    return copies

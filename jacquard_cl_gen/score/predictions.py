@@ -15,12 +15,19 @@ One file, HDF5 (``.h5`` / ``.hdf5``) or NPZ (``.npz``), with the same paths
 
 ``N`` samples of the scored split in the build's sample order, ``S`` the
 build's ``image_size``. Reference: ``docs/metrics.md``.
+
+The file is hostile input: NPZ members are opened with ``allow_pickle=False`` and
+their ``.npy`` headers read before any data is inflated; HDF5 datasets with
+external or virtual storage are refused; :meth:`Predictions.declared` gives each
+array's shape and dtype without reading it, so the scorer checks them against
+the build before anything the file declares is allocated.
 """
 from __future__ import annotations
 
 import json
 import os
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
@@ -36,11 +43,32 @@ MAP_NAMES = ("quality", "cos", "sin", "width")
 ARRAY_NAMES = MAP_NAMES + ("grasps", "grasp_offsets", "class_logits", "sample_id")
 ATTR_NAMES = ("format", "format_version", "order", "width_scale")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+#: Root attributes (``format``, ``order``, ...) larger than this (bytes) are refused unread.
+MAX_ATTRIBUTE_BYTES = 1 << 20
+#: What reading a damaged file raises in h5py, numpy's .npy reader, zipfile and zlib.
+_READ_ERRORS = (OSError, ValueError, KeyError, RuntimeError, TypeError, EOFError,
+                zipfile.BadZipFile, zlib.error)
 
 
 def _text(value) -> str:
     value = value.item() if isinstance(value, np.ndarray) else value
-    return value.decode() if isinstance(value, bytes) else str(value)
+    return value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)
+
+
+def text_ids(values, where: str) -> np.ndarray:
+    """Sample ids as a ``(N,)`` str array: bytes (as h5py and ``S`` arrays give them) are UTF-8.
+
+    Raises ``ValueError`` naming ``where`` for ids that are not UTF-8.
+    """
+    ids = []
+    for value in np.asarray(values, dtype=object).reshape(-1):
+        if isinstance(value, bytes):
+            try:
+                value = value.decode("utf-8")
+            except UnicodeDecodeError:
+                raise ValueError(f"{where}: sample id {value[:40]!r} is not UTF-8") from None
+        ids.append(str(value))
+    return np.asarray(ids, dtype=str)
 
 
 class Predictions:
@@ -133,25 +161,103 @@ class Predictions:
         """Path of one prediction set: ``tasks/T0`` or ``after/3/tasks/T0``."""
         return f"tasks/{task_id}" if position is None else f"after/{position}/tasks/{task_id}"
 
+    def declared(self, position: Optional[int], task_id: str) -> dict:
+        """Shape and dtype of each array of one prediction set, nothing read: name -> (shape, dtype).
+
+        HDF5: the dataset's header; NPZ: the member's ``.npy`` header (a few hundred bytes
+        inflated). Object arrays (which would need pickle), external and virtual HDF5 storage
+        are refused here.
+        """
+        return {name: self._declared(key) for name, key in self._sets[position][task_id].items()}
+
+    def _declared(self, key: str) -> tuple:
+        try:
+            if isinstance(self._handle, np.lib.npyio.NpzFile):
+                shape, dtype = _npz_header(self._handle, key)
+            else:
+                dataset = self._handle[key]
+                if dataset.is_virtual or dataset.external:
+                    raise PredictionError(f"{self.name}: {key}: stored outside the file (virtual or external "
+                                          "dataset); predictions must hold their own data")
+                shape, dtype = tuple(dataset.shape or ()), dataset.dtype
+        except _READ_ERRORS as exc:
+            raise PredictionError(f"{self.name}: {key}: cannot be read ({_first_line(exc)})") from None
+        if dtype.hasobject and h5py.check_string_dtype(dtype) is None:
+            why = ("it would need pickle" if isinstance(self._handle, np.lib.npyio.NpzFile)
+                   else "references or variable-length data")
+            raise PredictionError(f"{self.name}: {key}: an object array ({why}); store numbers or strings")
+        return shape, dtype
+
     def arrays(self, position: Optional[int], task_id: str) -> dict:
-        """The arrays of one prediction set, read now: name -> ndarray."""
+        """The arrays of one prediction set, read now: name -> ndarray (``sample_id`` as str).
+
+        Check :meth:`declared` first: this allocates whatever shapes the file declares.
+        """
         arrays = {}
         for name, key in self._sets[position][task_id].items():
+            self._declared(key)
             try:
-                arrays[name] = _read(self._handle[key])
-            except (OSError, ValueError) as exc:
-                raise PredictionError(f"{self.name}: {key}: cannot be read ({exc})") from None
+                arrays[name] = _read(self._handle, key)
+                if name == "sample_id":
+                    arrays[name] = text_ids(arrays[name], f"{self.name}: {key}")
+            except _READ_ERRORS as exc:
+                raise PredictionError(f"{self.name}: {key}: cannot be read ({_first_line(exc)})") from None
         return arrays
 
     def close(self) -> None:
         self._handle.close()
 
 
-def _read(dataset) -> np.ndarray:
-    """A whole dataset (h5py) or NPZ member as an array; HDF5 strings as ``str``."""
-    if isinstance(dataset, h5py.Dataset) and h5py.check_string_dtype(dataset.dtype) is not None:
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return (text[0] if text else type(exc).__name__)[:200]
+
+
+def _npz_header(handle, key: str) -> tuple:
+    """(shape, dtype) from the ``.npy`` header of NPZ member ``key``, its data left compressed."""
+    with handle.zip.open(f"{key}.npy") as stream:
+        version = np.lib.format.read_magic(stream)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(stream)
+        elif version == (2, 0):
+            shape, _, dtype = np.lib.format.read_array_header_2_0(stream)
+        else:
+            raise ValueError(f".npy format version {version[0]}.{version[1]} is not 1.0 or 2.0")
+    return tuple(shape), dtype
+
+
+def _read(handle, key: str) -> np.ndarray:
+    """A whole dataset (h5py) or NPZ member as an array; HDF5 strings as ``str``.
+
+    NPZ members go through numpy's ``.npy`` reader with ``allow_pickle=False``; zipfile
+    never inflates more than the member's recorded size.
+    """
+    if isinstance(handle, np.lib.npyio.NpzFile):
+        with handle.zip.open(f"{key}.npy") as stream:
+            return np.lib.format.read_array(stream, allow_pickle=False)
+    dataset = handle[key]
+    if h5py.check_string_dtype(dataset.dtype) is not None:
         return np.asarray(dataset.asstr()[()], dtype=str)
     return np.asarray(dataset[()])
+
+
+def _attribute(handle, path: Path, key: str):
+    """A root attribute (HDF5) or 0-d NPZ member, refused when it is large or an object array."""
+    try:
+        if isinstance(handle, np.lib.npyio.NpzFile):
+            shape, dtype = _npz_header(handle, key)
+            if dtype.hasobject:
+                raise PredictionError(f"{path.name}: {key}: an object array (it would need pickle); "
+                                      "store numbers or strings")
+            if int(np.prod(shape, dtype=np.float64)) * dtype.itemsize > MAX_ATTRIBUTE_BYTES:
+                raise PredictionError(f"{path.name}: {key}: {shape} {dtype} is too large for an attribute")
+            return _read(handle, key)
+        attribute = handle.attrs.get_id(key)
+        if attribute.get_storage_size() > MAX_ATTRIBUTE_BYTES:
+            raise PredictionError(f"{path.name}: attribute {key} is too large")
+        return handle.attrs[key]
+    except _READ_ERRORS as exc:
+        raise PredictionError(f"{path.name}: attribute {key}: cannot be read ({_first_line(exc)})") from None
 
 
 def _open(path: Path):
@@ -162,21 +268,34 @@ def _open(path: Path):
     if problem:
         raise PredictionError(f"{path}: the predictions file is {problem}, not a regular file")
     if path.suffix.lower() == ".npz":
-        if not zipfile.is_zipfile(path):
-            raise PredictionError(f"{path.name}: not a readable NPZ file (not a zip archive)")
         try:
+            if not zipfile.is_zipfile(path):
+                raise PredictionError(f"{path.name}: not a readable NPZ file (not a zip archive)")
             handle = np.load(path, allow_pickle=False)
-        except (OSError, ValueError, zipfile.BadZipFile) as exc:
-            raise PredictionError(f"{path.name}: not a readable NPZ file ({exc})") from None
-        keys = sorted(handle.files)
-        return handle, keys, {k: handle[k] for k in ATTR_NAMES if k in keys}
+        except _READ_ERRORS as exc:
+            raise PredictionError(f"{path.name}: not a readable NPZ file ({_first_line(exc)})") from None
+        try:
+            keys = sorted(handle.files)
+            return handle, keys, {k: _attribute(handle, path, k) for k in ATTR_NAMES if k in keys}
+        except BaseException:
+            handle.close()
+            raise
     try:
         handle = h5py.File(path, "r")
-    except OSError:
+    except _READ_ERRORS:
         raise PredictionError(f"{path.name}: not a readable HDF5 or NPZ predictions file") from None
-    keys = []
-    handle.visititems(lambda name, obj: keys.append(name) if isinstance(obj, h5py.Dataset) else None)
-    return handle, sorted(keys), dict(handle.attrs)
+    try:
+        keys = []
+        handle.visititems(lambda name, obj: keys.append(name) if isinstance(obj, h5py.Dataset) else None)
+        names = [k for k in ATTR_NAMES if k in handle.attrs]
+    except _READ_ERRORS as exc:
+        handle.close()
+        raise PredictionError(f"{path.name}: damaged HDF5 predictions file ({_first_line(exc)})") from None
+    try:
+        return handle, sorted(keys), {k: _attribute(handle, path, k) for k in names}
+    except BaseException:
+        handle.close()
+        raise
 
 
 def open_predictions(path, build_tasks: Sequence[str]) -> Predictions:
@@ -196,7 +315,7 @@ def _set_arrays(task_id: str, arrays: Mapping) -> dict:
             out["grasps"] = np.concatenate(rows) if rows else np.zeros((0, 5))
             out["grasp_offsets"] = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
         elif name == "sample_id":
-            out[name] = np.asarray([str(s) for s in values], dtype=str)
+            out[name] = text_ids(values, f"task {task_id}: sample_id")
         elif name == "grasp_offsets":
             out.setdefault(name, np.asarray(values, dtype=np.int64))
         else:
@@ -216,7 +335,8 @@ def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[
         One evaluation (e.g. the final model). Each value maps array names to arrays:
         ``quality``, ``cos``, ``sin``, ``width`` ``(N, S, S)``; or ``grasps`` as a list of
         ``(K_n, 5)`` rows per sample (offsets computed) or an ``(M, 5)`` array with
-        ``grasp_offsets`` ``(N + 1,)``; optional ``class_logits`` ``(N, C)`` and ``sample_id``.
+        ``grasp_offsets`` ``(N + 1,)``; optional ``class_logits`` ``(N, C)`` and ``sample_id``
+        (str, or UTF-8 bytes as h5py reads HDF5 strings: stored as the same str ids).
     after : sequence of such mappings, optional
         ``after[i]``: predictions for every task of ``order`` after training ``order[0..i]``.
     order : sequence of str, optional

@@ -19,6 +19,7 @@ import os
 from pathlib import Path
 from typing import Mapping, Optional, Union
 
+import h5py
 import numpy as np
 
 from .. import data
@@ -72,9 +73,52 @@ def _check_finite(source: str, name: str, values: np.ndarray) -> np.ndarray:
     return values
 
 
-def _check_shape(source: str, name: str, values: np.ndarray, expected: tuple, what: str) -> None:
-    if values.shape != expected:
-        raise PredictionError(f"{source}: {name}: shape {values.shape}, expected {expected} ({what})")
+def _check_shape(source: str, name: str, values, expected: tuple, what: str) -> None:
+    """``values`` (an array, or its declared shape tuple) must have shape ``expected``."""
+    shape = tuple(values) if isinstance(values, tuple) else values.shape
+    if shape != expected:
+        raise PredictionError(f"{source}: {name}: shape {shape}, expected {expected} ({what})")
+
+
+#: Longest sample id (characters) a predictions file may declare; the builds' ids are far shorter.
+MAX_SAMPLE_ID_CHARS = 1024
+
+
+def _check_declared(source: str, prefix: str, declared: Mapping, truth: dict) -> None:
+    """Shapes and dtypes of one prediction set against the build, before any array is read.
+
+    Each array must be what the build needs — maps ``(N, S, S)``, logits ``(N, C)``, offsets
+    and ids ``(N + 1,)`` / ``(N,)`` — and ``grasps`` ``(M, 5)`` with ``M <= N * S * S`` (one
+    row per pixel: more than the four maps would take, never more than 2.5 times as much), so
+    a file cannot make the scorer allocate more than the build's own test arrays would.
+    """
+    n, size = truth["n"], truth["size"]
+    samples = f"{n} {truth['split']} samples"
+    expected = {**{m: ((n, size, size), f"{samples} at image_size {size}") for m in MAP_NAMES},
+                "class_logits": ((n, truth["classes"]), f"{n} samples x {truth['classes']} classes"),
+                "grasp_offsets": ((n + 1,), f"{samples} + 1"), "sample_id": ((n,), f"{samples}")}
+    for name, (shape, dtype) in declared.items():
+        where = f"{prefix}/{name}"
+        if name == "sample_id":
+            kind = "U" if dtype.kind == "U" else ("S" if h5py.check_string_dtype(dtype) is not None else None)
+            if kind is None:
+                raise PredictionError(f"{source}: {where}: dtype {dtype}, expected strings")
+            chars = dtype.itemsize // (4 if dtype.kind == "U" else 1)
+            if chars > MAX_SAMPLE_ID_CHARS:
+                raise PredictionError(f"{source}: {where}: {chars}-character ids, at most {MAX_SAMPLE_ID_CHARS}")
+        elif name == "grasp_offsets":
+            if dtype.kind not in "iu":
+                raise PredictionError(f"{source}: {where}: dtype {dtype}, expected integers")
+        elif dtype.kind not in "biuf" or dtype.itemsize > 8:
+            raise PredictionError(f"{source}: {where}: dtype {dtype} is not a real number type")
+        if name == "grasps":
+            if len(shape) != 2 or shape[1] != 5:
+                raise PredictionError(f"{source}: {where}: shape {shape}, expected (M, 5)")
+            if shape[0] > n * size * size:
+                raise PredictionError(f"{source}: {where}: {shape[0]} rows for {samples} of {size}x{size} px; "
+                                      f"at most {n * size * size} (one per pixel)")
+        else:
+            _check_shape(source, where, shape, *expected[name])
 
 
 def _decoded_rows(source: str, prefix: str, arrays: Mapping, truth: dict, config: DecodeConfig) -> tuple:
@@ -121,7 +165,8 @@ def _score_set(source: str, prefix: str, arrays: Mapping, truth: dict, config: D
             if got != want:
                 raise PredictionError(f"{source}: {prefix}/sample_id: sample {n} is {got!r}, the build's is {want!r}")
     rows, kind = _decoded_rows(source, prefix, arrays, truth, config)
-    result = {"n": truth["n"], "predicted": kind, **score_grasps(rows, truth["grasps"]),
+    result = {"n": truth["n"], "predicted": kind,
+              **score_grasps(rows, truth["grasps"], image_size=truth["size"]),
               "class_accuracy": None}
     if "class_logits" in arrays:
         logits = _check_finite(source, f"{prefix}/class_logits", arrays["class_logits"])
@@ -248,6 +293,7 @@ def score_predictions(build_path, predictions_path, *, split: str = "test",
         results = {}
         for position, task_id in progress(jobs, desc="scoring", unit="set"):
             prefix = predictions.prefix(position, task_id)
+            _check_declared(source, prefix, predictions.declared(position, task_id), truth.task(task_id))
             results[position, task_id] = _score_set(source, prefix, predictions.arrays(position, task_id),
                                                     truth.task(task_id), config)
     finally:

@@ -14,6 +14,7 @@ loadable with ``torch.load(weights_only=True)``::
 
 ``jcl-gen predict BUILD WEIGHTS`` runs such a file on any build with the same classes.
 """
+import math
 from pathlib import Path
 from typing import Optional, Tuple
 
@@ -21,7 +22,7 @@ import torch
 
 from .. import __version__
 from .checkpoint import read_hashed, write_hashed
-from .config import TrainConfig, TrainError
+from .config import MAX_SIZE, TrainConfig, TrainError
 
 WEIGHTS_FORMAT = "jacquard-cl-weights"
 WEIGHTS_FORMAT_VERSION = 1
@@ -65,6 +66,7 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
     if content.get("format_version") != WEIGHTS_FORMAT_VERSION:
         raise TrainError(f"{path}: weights format_version {content.get('format_version')} "
                          f"is not {WEIGHTS_FORMAT_VERSION}")
+    _check_content(path, content)
     config = TrainConfig.from_dict(content["config"])
     model = GraspNet(n_classes=content["n_classes"], in_channels=content["in_channels"],
                      dropout=config.dropout)
@@ -76,3 +78,37 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
     SpeedSettings(precision=config.precision, channels_last=config.channels_last).prepare_model(model)
     model.to(device or "cpu").eval()
     return model, {**content, "config": config}
+
+
+def _check_content(path, content: dict) -> None:
+    """What the network is built from, checked before anything is allocated (one line each).
+
+    ``n_classes`` must be the row count of the stored class head and ``in_channels`` 4, so a
+    file cannot ask for a network larger than the tensors it holds; ``size`` is a network input
+    size the trainer accepts (a multiple of 4, at most ``MAX_SIZE``); ``width_scale`` a positive
+    number of pixels.
+    """
+    missing = [k for k in ("config", "model", "n_classes", "in_channels", "size", "width_scale")
+               if k not in content]
+    if missing:
+        raise TrainError(f"{path}: weights file lacks {', '.join(missing)}")
+    if not isinstance(content["config"], dict) or not isinstance(content["model"], dict):
+        raise TrainError(f"{path}: weights 'config' and 'model' must be dicts")
+    for key in ("n_classes", "in_channels", "size"):
+        value = content[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TrainError(f"{path}: weights {key} must be an integer, got {type(value).__name__}")
+    head = content["model"].get("classifier.weight")
+    rows = head.shape[0] if isinstance(head, torch.Tensor) and head.ndim == 2 else None
+    if content["n_classes"] < 1 or content["n_classes"] != rows:
+        raise TrainError(f"{path}: weights n_classes {content['n_classes']} does not match the stored "
+                         f"class head ({rows} rows)")
+    if content["in_channels"] != 4:
+        raise TrainError(f"{path}: weights in_channels {content['in_channels']}, expected 4 (depth, R, G, B)")
+    size = content["size"]
+    if not (4 <= size <= MAX_SIZE and size % 4 == 0):
+        raise TrainError(f"{path}: weights size {size}: the network input size must be a multiple of 4 "
+                         f"in 4..{MAX_SIZE}")
+    scale = content["width_scale"]
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and scale > 0):
+        raise TrainError(f"{path}: weights width_scale must be a positive number of pixels, got {scale!r}")
