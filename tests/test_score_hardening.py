@@ -189,6 +189,14 @@ def test_virtual_and_external_hdf5_datasets_are_refused(build, truth, tmp_path):
                 handle.create_dataset(f"tasks/{task}/{name}", data=np.zeros((n, size, size), "f4"))
         with pytest.raises(PredictionError, match=f"{task}/quality: stored outside the file"):
             score_predictions(build, path)
+    for kind in ("soft", "external link"):
+        path = tmp_path / f"{kind}.h5"
+        with h5py.File(path, "w") as handle:
+            handle.create_dataset(f"tasks/{task}/grasps", data=np.zeros((n, 5)))
+            link = h5py.SoftLink(f"/tasks/{task}/grasps") if kind == "soft" else h5py.ExternalLink(str(other), "q")
+            handle[f"tasks/{task}/grasp_offsets"] = link
+        with pytest.raises(PredictionError, match=f"{task}/grasp_offsets: a soft or external link"):
+            score_predictions(build, path)
 
 
 # --- damaged files: one line, never a traceback ----------------------------------------------------

@@ -18,7 +18,7 @@ build's ``image_size``. Reference: ``docs/metrics.md``.
 
 The file is hostile input: NPZ members are opened with ``allow_pickle=False`` and
 their ``.npy`` headers read before any data is inflated; HDF5 datasets with
-external or virtual storage are refused; :meth:`Predictions.declared` gives each
+external or virtual storage and soft or external links are refused; :meth:`Predictions.declared` gives each
 array's shape and dtype without reading it, so the scorer checks them against
 the build before anything the file declares is allocated.
 """
@@ -285,12 +285,19 @@ def _open(path: Path):
     except _READ_ERRORS:
         raise PredictionError(f"{path.name}: not a readable HDF5 or NPZ predictions file") from None
     try:
+        links = []
+        handle.visititems_links(lambda name, link: None if isinstance(link, h5py.HardLink) else links.append(name))
         keys = []
         handle.visititems(lambda name, obj: keys.append(name) if isinstance(obj, h5py.Dataset) else None)
         names = [k for k in ATTR_NAMES if k in handle.attrs]
     except _READ_ERRORS as exc:
         handle.close()
         raise PredictionError(f"{path.name}: damaged HDF5 predictions file ({_first_line(exc)})") from None
+    if links:
+        handle.close()
+        # a soft or external link is invisible to the walk above and may point into another file
+        raise PredictionError(f"{path.name}: {links[0]}: a soft or external link; predictions must hold "
+                              "their own datasets")
     try:
         return handle, sorted(keys), {k: _attribute(handle, path, k) for k in names}
     except BaseException:
