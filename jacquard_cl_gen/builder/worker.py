@@ -10,6 +10,8 @@ GIL for long stretches), in a helper thread while the main thread resizes and re
 Everything a worker needs
 arrives through :func:`init`, so the module works under the ``spawn`` start method.
 """
+from __future__ import annotations
+
 import signal
 from dataclasses import dataclass
 
