@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import operator
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import Iterator
 
 import h5py
 import numpy as np
@@ -35,33 +35,6 @@ from .errors import JclError
 
 class LoadError(JclError):
     """A build file cannot be read as a Jacquard-CL build (or the task/split does not exist)."""
-
-
-class Sample(NamedTuple):
-    """One scene of one task's split, at the build's image size ``S``.
-
-    Attributes
-    ----------
-    image : ndarray, (S, S, 3) uint8
-        RGB in RGB order, as rendered for the task.
-    depth : ndarray, (S, S) float32
-        Depth in metres.
-    mask : ndarray, (S, S) uint8, or None
-        Object coverage, 0 (background) .. 255 (object); ``None`` when read with ``mask=False``.
-    label : int
-        Class index into :attr:`Split.classes`.
-    grasps : ndarray, (M, 5) float32
-        Rows ``x, y, theta_deg, opening, jaw`` in pixels at size ``S``, Jacquard convention.
-    sample_id : str
-        ``"<object_id>/<scene>"``.
-    """
-
-    image: np.ndarray
-    depth: np.ndarray
-    mask: np.ndarray
-    label: int
-    grasps: np.ndarray
-    sample_id: str
 
 
 def build_file(path) -> Path:
@@ -296,4 +269,4 @@ def load(path, task: str, split: str) -> Split:
 
 
 # the per-sample pipeline, for every framework (items imports nothing from here at run time)
-from .items import augmentation, network_input, transform_sample  # noqa: E402,F401
+from .items import Sample, augmentation, network_input, transform_sample  # noqa: E402,F401

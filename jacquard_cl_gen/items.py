@@ -4,22 +4,51 @@ pixels and rectangles, and the reference trainer's network input.
 :func:`augmentation` draws the paper's random rotation and zoom from sha256,
 :func:`transform_sample` resizes, rotates and zooms pixels and rectangles alike, and
 :func:`network_input` normalises depth and RGB as the GR-ConvNet loaders do. All three are also
-importable from :mod:`jacquard_cl_gen.data`. Nothing here imports torch.
+importable from :mod:`jacquard_cl_gen.data`, and so is :class:`Sample`, defined here. Nothing here
+imports torch.
 """
 from __future__ import annotations
 
 import hashlib
 import math
 import threading
-from typing import TYPE_CHECKING
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from .grasp import rectangles, transforms
 
-if TYPE_CHECKING:
-    from .data import Sample
+
+class Sample(NamedTuple):
+    """One scene of one task's split, at the build's image size ``S``.
+
+    What :class:`jacquard_cl_gen.data.Split` returns (and re-exports as ``data.Sample``); it is
+    defined here, with the pipeline that moves it, so that this module needs nothing from
+    :mod:`jacquard_cl_gen.data`.
+
+    Attributes
+    ----------
+    image : ndarray, (S, S, 3) uint8
+        RGB in RGB order, as rendered for the task.
+    depth : ndarray, (S, S) float32
+        Depth in metres.
+    mask : ndarray, (S, S) uint8, or None
+        Object coverage, 0 (background) .. 255 (object); ``None`` when read with ``mask=False``.
+    label : int
+        Class index into :attr:`jacquard_cl_gen.data.Split.classes`.
+    grasps : ndarray, (M, 5) float32
+        Rows ``x, y, theta_deg, opening, jaw`` in pixels at size ``S``, Jacquard convention.
+    sample_id : str
+        ``"<object_id>/<scene>"``.
+    """
+
+    image: np.ndarray
+    depth: np.ndarray
+    mask: np.ndarray
+    label: int
+    grasps: np.ndarray
+    sample_id: str
 
 
 def augmentation(seed: int, epoch: int, key: str, rotations=(0, 1, 2, 3),

@@ -12,7 +12,8 @@ import pytest
 from jacquard_cl_gen.builder import store
 from jacquard_cl_gen.builder import build
 from jacquard_cl_gen.grasp.rectangles import scale
-from jacquard_cl_gen.builder.manifest import dumps, file_record, verify
+from jacquard_cl_gen.builder.manifest import dumps, file_record
+from jacquard_cl_gen.builder.verify import verify
 from jacquard_cl_gen.recipe import load_recipe
 from jacquard_cl_gen.render import prepare_scene
 from jacquard_cl_gen.source import load_scene, scan

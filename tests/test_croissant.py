@@ -12,6 +12,7 @@ import h5py
 import pytest
 
 from jacquard_cl_gen.builder import croissant, manifest, store
+from jacquard_cl_gen.builder.verify import verify
 
 mlc = pytest.importorskip("mlcroissant")
 
@@ -133,10 +134,10 @@ def test_verify_catches_damaged_derived_files(out, tmp_path, damage):
     else:
         path = copy / croissant.CROISSANT_NAME
         path.unlink()
-    report = manifest.verify(copy)
+    report = verify(copy)
     assert not report.ok
     assert [m for m in report.mismatches if path.name in m], report.mismatches
-    assert manifest.verify(out).ok
+    assert verify(out).ok
 
 
 def test_describe_ops_in_words():

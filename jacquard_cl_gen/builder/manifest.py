@@ -262,11 +262,3 @@ def make_manifest(*, recipe, build_info, sources, selection, excluded, arrays, o
         "build": build_info, "sources": sources, "selection": selection, "excluded": excluded,
         "arrays": arrays, "outputs": outputs, "objects": objects,
     }
-
-
-def verify(target, manifest=None, sources=None):
-    """Re-hash a build against a manifest: see :func:`jacquard_cl_gen.builder.verify.verify`."""
-    from .verify import verify as run
-    return run(target, manifest=manifest, sources=sources)
-
-

@@ -7,17 +7,9 @@ import math
 import re
 
 from jacquard_cl_gen.errors import RecipeError
-from jacquard_cl_gen.recipe.yamltree import Tree
+from jacquard_cl_gen.recipe.yamltree import Tree, format_path
 
 _HEX_COLOR = re.compile(r"^#([0-9a-fA-F]{6})$")
-
-
-def format_path(path: tuple) -> str:
-    """``("tasks", 3, "background", "family")`` → ``"tasks[3].background.family"``."""
-    text = ""
-    for part in path:
-        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
-    return text or "(top level)"
 
 
 def suggestion(word: str, options) -> str:

@@ -83,6 +83,14 @@ def parse_yaml(text: str, filename: str) -> Tree:
     return Tree(value, builder.lines, builder.raw)
 
 
+def format_path(path: tuple) -> str:
+    """``("tasks", 3, "background", "family")`` → ``"tasks[3].background.family"``."""
+    text = ""
+    for part in path:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text or "(top level)"
+
+
 class _DepthLimitedLoader(yaml.SafeLoader):
     """PyYAML's safe loader whose (recursive) composer stops at :data:`MAX_DEPTH` levels.
 
@@ -127,7 +135,6 @@ class _Builder:
         self.active = set()   # ids of the mapping/sequence nodes being constructed (cycle check)
 
     def fail(self, node, path, message):
-        from jacquard_cl_gen.recipe.fields import format_path   # fields imports this module
         return RecipeError(f"{self.filename}:{node.start_mark.line + 1}: {format_path(path)}: "
                            f"{message}")
 
