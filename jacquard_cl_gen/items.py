@@ -9,7 +9,6 @@ imports torch.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import threading
 from typing import NamedTuple
@@ -18,6 +17,7 @@ import cv2
 import numpy as np
 
 from .grasp import rectangles, transforms
+from .seeds import augmentation_words
 
 
 class Sample(NamedTuple):
@@ -76,9 +76,9 @@ def augmentation(seed: int, epoch: int, key: str, rotations=(0, 1, 2, 3),
         raise ValueError(f"zoom_range must satisfy 0 < lo <= hi <= 1, got {tuple(zoom_range)}")
     if len(rotations) == 0:
         raise ValueError("rotations must hold at least one quarter-turn count")
-    digest = hashlib.sha256(f"{seed}:{epoch}:{key}".encode()).digest()
-    k = int(rotations[int.from_bytes(digest[:8], "big") % len(rotations)]) % 4
-    z = lo + (hi - lo) * (int.from_bytes(digest[8:16], "big") / 2.0 ** 64)
+    turn_word, zoom_word = augmentation_words(seed, epoch, key)
+    k = int(rotations[turn_word % len(rotations)]) % 4
+    z = lo + (hi - lo) * (zoom_word / 2.0 ** 64)
     return k, float(z)
 
 

@@ -6,18 +6,12 @@ found in.
 """
 from __future__ import annotations
 
-import hashlib
 from collections import defaultdict
 
 from jacquard_cl_gen.errors import BuildError
+from jacquard_cl_gen.seeds import hash_order
 
 SPLIT_NAMES = ("train", "val", "test")
-
-
-def hash_order(seed, keys) -> list:
-    """``keys`` sorted by ``sha256(f"{seed}:{key}")`` (ties, which need equal keys, by the key)."""
-    return sorted(keys, key=lambda key: (hashlib.sha256(f"{seed}:{key}".encode("utf-8")).digest(),
-                                         str(key)))
 
 
 def select_scenes(candidates, per_category: int, seed: int, class_names) -> list:

@@ -9,6 +9,7 @@ from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json
 from jacquard_cl_gen.recipe.ops import (BlurSpec, LightSpec, read_background, read_blur,
                                         read_light)
 from jacquard_cl_gen.recipe.yamltree import Tree
+from jacquard_cl_gen.seeds import hash_order, task_seed
 from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset
 
 NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
@@ -107,14 +108,12 @@ TOP_KEYS = ("name", "version", "source", "categories", "select", "splits", "imag
 
 
 def default_task_seed(task_id: str) -> int:
-    """The seed of a task that names none: the first 4 bytes of ``sha256(f"task:{id}")``."""
-    return int.from_bytes(hashlib.sha256(f"task:{task_id}".encode()).digest()[:4], "little")
+    """The seed of a task that names none: :func:`jacquard_cl_gen.seeds.task_seed`."""
+    return task_seed(task_id)
 
 
 def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Recipe:
     """Validate the YAML tree and build the :class:`Recipe` (every error a RecipeError)."""
-    from jacquard_cl_gen.builder.select import hash_order
-
     ctx = Context(filename, tree)
     base_dir = path.parent if path is not None else Path.cwd()
     doc = ctx.mapping(tree.value if tree.value is not None else {}, (), TOP_KEYS,

@@ -5,8 +5,6 @@ live in :mod:`.backgrounds`, :mod:`.light`, :mod:`.blur` and :mod:`.composite`.
 """
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 
 from jacquard_cl_gen.render.backgrounds import render_background
@@ -15,18 +13,10 @@ from jacquard_cl_gen.render.composite import PreparedScene, composite, composite
 from jacquard_cl_gen.render import light
 from jacquard_cl_gen.render.light import apply_light
 from jacquard_cl_gen.render.pixels import lookup, to_uint8, unit
+from jacquard_cl_gen.seeds import task_rng
 
 __all__ = ["PreparedScene", "prepare_scene", "composite", "render_task", "task_rng",
            "render_background", "apply_light", "gaussian_blur"]
-
-
-def task_rng(task_seed: int, sample_id: str) -> np.random.Generator:
-    """The generator of one (task, scene): PCG64 seeded by ``sha256(f"{task_seed}:{sample_id}")``.
-
-    Independent of worker count and scene order, identical on every machine.
-    """
-    digest = hashlib.sha256(f"{task_seed}:{sample_id}".encode("utf-8")).digest()
-    return np.random.Generator(np.random.PCG64(int.from_bytes(digest[:16], "little")))
 
 
 def render_task(task, prepared: PreparedScene, sample_id: str) -> tuple[np.ndarray, np.ndarray]:

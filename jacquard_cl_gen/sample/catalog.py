@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from jacquard_cl_gen.seeds import sample_seed
+
 #: Pixels per metre of the synthetic camera (1024 px cover about 41 cm of table).
 METRES_PER_PIXEL = 0.0004
 IMAGE_SIZE = 1024
@@ -117,9 +119,8 @@ class ObjectSpec:
 
 
 def derived_seed(*parts) -> int:
-    """A 64-bit seed from sha256 of ``":".join(parts)``."""
-    text = ":".join(str(p) for p in parts)
-    return int.from_bytes(hashlib.sha256(text.encode("utf-8")).digest()[:8], "little")
+    """A 64-bit seed from sha256 of ``":".join(parts)``: :func:`jacquard_cl_gen.seeds.sample_seed`."""
+    return sample_seed(*parts)
 
 
 def rng_for(*parts) -> np.random.Generator:

@@ -4,12 +4,12 @@ Torch-free, so that the CLI can validate options and ``report`` can read
 configs without torch installed.
 """
 import dataclasses
-import hashlib
 import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
 from ..errors import JclError
+from ..seeds import train_seed
 
 
 class TrainError(JclError):
@@ -216,9 +216,8 @@ def quick_config(config: TrainConfig) -> TrainConfig:
 
 
 def derive_seed(*parts) -> int:
-    """A 63-bit seed from ``sha256(":".join(parts))``, independent of any global RNG state."""
-    digest = hashlib.sha256(":".join(str(p) for p in parts).encode()).digest()
-    return int.from_bytes(digest[:8], "little") >> 1
+    """A 63-bit seed from ``sha256(":".join(parts))``: :func:`jacquard_cl_gen.seeds.train_seed`."""
+    return train_seed(*parts)
 
 
 def grid_values(text: str, option: str = "--grid") -> Tuple[float, ...]:
