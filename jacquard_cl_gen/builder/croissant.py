@@ -18,6 +18,7 @@ import io
 import json
 
 from . import store
+from ..recipe.ops import describe_ops   # the tasks' operations in words, from the table
 
 CROISSANT_NAME, SELECTION_NAME = "croissant.json", "selection.csv"
 DERIVED_NAMES = (SELECTION_NAME, CROISSANT_NAME)
@@ -58,8 +59,6 @@ CITATION = (
     "  title = {Jacquard: A Large Scale Dataset for Robotic Grasp Detection},\n"
     "  journal = {CoRR}, volume = {abs/1803.11469}, year = {2018}\n}\n")
 _SPLIT_URLS = {"train": "cr:TrainSplit", "val": "cr:ValidationSplit", "test": "cr:TestSplit"}
-#: units of recipe operation parameters, for the wording of :func:`describe_ops`
-_UNITS = {"temperature": "K", "sigma": "px", "direction_deg": "deg", "offset": "px", "blur": "px"}
 
 
 def selection_csv(selection) -> bytes:
@@ -71,33 +70,6 @@ def selection_csv(selection) -> bytes:
         object_id, scene = row["sample_id"].rsplit("/", 1)
         writer.writerow([row["sample_id"], object_id, scene, row["class"], row["label"], row["split"]])
     return text.getvalue().encode("utf-8")
-
-
-def _value(key, value) -> str:
-    if isinstance(value, dict):
-        return "(" + ", ".join(f"{k} {_value(k, v)}" for k, v in sorted(value.items())) + ")"
-    if isinstance(value, (list, tuple)):
-        if len(value) == 3 and all(isinstance(v, int) for v in value) and key not in _UNITS:
-            return "RGB (" + ", ".join(str(v) for v in value) + ")"
-        return "[" + ", ".join(_value(key, v) for v in value) + "]"
-    unit = _UNITS.get(key)
-    return f"{value} {unit}" if unit and value is not None else str(value)
-
-
-def describe_ops(ops: dict) -> str:
-    """The resolved operations of a task in words, e.g. ``"blur: depth False, sigma 2.0 px"``."""
-    steps = []
-    for name, params in sorted(ops.items()):
-        if name == "seed":
-            continue
-        if isinstance(params, dict):
-            family = params.get("family")
-            rest = ", ".join(f"{k} {_value(k, v)}" for k, v in sorted(params.items())
-                             if k != "family" and v is not None)
-            steps.append(f"{name}{' ' + family if family else ''}: {rest}" if rest else name)
-        else:
-            steps.append(f"{name}: {_value(name, params)}")
-    return "; ".join(steps) if steps else "none (the source rendering, resized)"
 
 
 def _field(record_set, name, data_type, description, **extra) -> dict:

@@ -14,6 +14,7 @@ from . import store
 from .store import (GRASP_OFFSETS, GRASPS, LABEL, MASK, DEPTH, RGB, SAMPLE_ID, TASK_IDS_ATTR,
                     find_build, open_build, read_root_attrs, read_task_ids, split_group, task_group)
 from ..errors import VerifyError
+from ..recipe.ops import summarize_ops
 
 
 def damaged(handle, what: str) -> VerifyError:
@@ -136,19 +137,6 @@ def describe(target) -> dict:
             "counts": counts, "libraries": libraries}
 
 
-def _ops_summary(ops) -> str:
-    if not ops:
-        return "original rendering"
-    parts = []
-    for key, value in ops.items():
-        if isinstance(value, dict):
-            kind = value.get("kind") or value.get("type") or value.get("family") or ""
-            parts.append(f"{key}={kind}" if kind else key)
-        elif value is not None:
-            parts.append(f"{key}={value}")
-    return ", ".join(parts) or "original rendering"
-
-
 def format_description(info: dict) -> str:
     """The text ``jcl-gen info`` prints for :func:`describe`'s result."""
     a = info["attrs"]
@@ -163,7 +151,7 @@ def format_description(info: dict) -> str:
                                       for s, c in info["counts"].items()),
              f"tasks      {len(info['tasks'])}"]
     for task in info["tasks"]:
-        lines.append(f"  {task['id']:<6} {task['description']}  [{_ops_summary(task['ops'])}]")
+        lines.append(f"  {task['id']:<6} {task['description']}  [{summarize_ops(task['ops'])}]")
     lines.append("orders")
     for i, order in enumerate(a.get("orders", [])):
         lines.append(f"  {i}: " + " ".join(order))

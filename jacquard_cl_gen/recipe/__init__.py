@@ -8,10 +8,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from jacquard_cl_gen.errors import RecipeError
-from jacquard_cl_gen.recipe.ops import (BACKGROUNDS, BlurSpec, FabricBackground, GradientSpec,
-                                        ImageBackground, LightSpec, MarbleBackground,
-                                        NoiseBackground, PlainBackground, ShadowSpec,
-                                        TilesBackground, WoodBackground)
+from jacquard_cl_gen.recipe.ops import (BACKGROUNDS, OPERATIONS, BlurSpec, FabricBackground,
+                                        GradientSpec, ImageBackground, LightSpec,
+                                        MarbleBackground, NoiseBackground, Operation,
+                                        PlainBackground, ShadowSpec, TilesBackground,
+                                        WoodBackground)
 from jacquard_cl_gen.recipe.schema import (Recipe, SelectSpec, SourceSpec, SplitSpec, TaskSpec,
                                            build_recipe, default_task_seed)
 from jacquard_cl_gen.recipe.yamltree import parse_yaml
@@ -20,7 +21,8 @@ from jacquard_cl_gen.source.categories import CategorySpec
 __all__ = ["Recipe", "SourceSpec", "SelectSpec", "SplitSpec", "TaskSpec", "CategorySpec",
            "LightSpec", "GradientSpec", "ShadowSpec", "BlurSpec", "BACKGROUNDS", "WoodBackground",
            "TilesBackground", "MarbleBackground", "NoiseBackground", "FabricBackground",
-           "PlainBackground", "ImageBackground", "load_recipe", "parse_recipe", "default_task_seed"]
+           "PlainBackground", "ImageBackground", "OPERATIONS", "Operation", "load_recipe",
+           "parse_recipe", "default_task_seed"]
 
 
 def parse_recipe(text: str, path: str | Path | None = None) -> Recipe:

@@ -110,15 +110,16 @@ class Context:
 
 # -- frozen dataclasses described by field metadata --------------------------------------------
 def param(default=dataclasses.MISSING, kind: str = "float", lo=None, hi=None, *, lo_open=False,
-          choices=None, spec=None, user: bool = True, record: bool = False):
+          choices=None, spec=None, user: bool = True, record: bool = False, unit: str = ""):
     """A dataclass field whose metadata says how to read it from a recipe.
 
     ``user=False`` fields are filled by the parser (resolved paths, file hashes), not read from
-    the recipe; ``record=True`` keeps such a field in :func:`to_json` anyway.
+    the recipe; ``record=True`` keeps such a field in :func:`to_json` anyway. ``unit`` (``"px"``,
+    ``"K"``, ...) is written after the value where the operations are described in words.
     """
     return dataclasses.field(default=default, metadata=dict(
         kind=kind, lo=lo, hi=hi, lo_open=lo_open, choices=choices, spec=spec, user=user,
-        record=record))
+        record=record, unit=unit))
 
 
 def user_fields(cls) -> list:

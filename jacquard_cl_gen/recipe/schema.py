@@ -6,8 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json
-from jacquard_cl_gen.recipe.ops import (BlurSpec, LightSpec, read_background, read_blur,
-                                        read_light)
+from jacquard_cl_gen.recipe import ops as table   # read at call time: the table is the one place
 from jacquard_cl_gen.recipe.yamltree import Tree
 from jacquard_cl_gen.seeds import hash_order, task_seed
 from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset
@@ -48,13 +47,23 @@ class SplitSpec:
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """One task: an id, a description, a seed and its (optional) operations."""
+    """One task: an id, a description, a seed and its (optional) operations.
+
+    ``operations`` holds ``(key, spec)`` pairs in the order of
+    :data:`~jacquard_cl_gen.recipe.ops.OPERATIONS`; each operation is also an attribute named by
+    its key (``task.background``, ``task.light``, ``task.blur``), ``None`` when the task does not
+    have it.
+    """
     id: str
     description: str
     seed: int
-    background: object = None   # a *Background spec of jacquard_cl_gen.recipe.ops, or None
-    light: LightSpec | None = None
-    blur: BlurSpec | None = None
+    operations: tuple = ()
+
+    def __getattr__(self, name):
+        # only reached for names that are not fields: the operations of the table
+        if name in table.OPERATION:
+            return dict(self.__dict__.get("operations", ())).get(name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def ops(self) -> dict:
         """The resolved operations with every parameter (defaults filled), JSON-ready.
@@ -63,16 +72,19 @@ class TaskSpec:
         operations the task has; ``{"seed": ...}`` alone for the original task.
         """
         data = {"seed": self.seed}
-        for name in ("background", "light", "blur"):
-            spec = getattr(self, name)
-            if spec is not None:
-                data[name] = to_json(spec)
+        for key, spec in self.operations:
+            data[key] = to_json(spec)
         return data
+
+    def steps(self) -> tuple:
+        """``((step, spec), ...)``: the render step of each operation the task has, in order."""
+        return tuple((table.OPERATION[key].step, spec) for key, spec in self.operations)
 
     @property
     def changes_depth(self) -> bool:
         """Whether the task alters depth (only a blur with ``depth: true`` does)."""
-        return self.blur is not None and bool(self.blur.depth)
+        rows = ((table.OPERATION[key], spec) for key, spec in self.operations)
+        return any(row.changes_depth is not None and row.changes_depth(spec) for row, spec in rows)
 
 
 @dataclass(frozen=True)
@@ -202,8 +214,7 @@ def _tasks(ctx, value, base_dir) -> list:
     tasks, seen = [], {}
     for index, item in enumerate(items):
         where = ("tasks", index)
-        item = ctx.mapping(item, where, ("id", "description", "seed", "background", "light", "blur"),
-                           required=("id",))
+        item = ctx.mapping(item, where, ("id", "description", "seed", *table.OPERATION), required=("id",))
         task_id = ctx.string(item["id"], where + ("id",), NAME_PATTERN,
                              "a valid task id (letters, digits, _ . -)")
         if task_id in seen:
@@ -214,13 +225,9 @@ def _tasks(ctx, value, base_dir) -> list:
             raise ctx.error(where + ("description",), "must be a string")
         seed = (ctx.number(item["seed"], where + ("seed",), 0, integer=True) if "seed" in item
                 else default_task_seed(task_id))
-        ops = {}
-        for key, reader in (("background", lambda v, p: read_background(ctx, v, p, base_dir)),
-                            ("light", lambda v, p: read_light(ctx, v, p)),
-                            ("blur", lambda v, p: read_blur(ctx, v, p))):
-            if item.get(key) is not None:
-                ops[key] = reader(item[key], where + (key,))
-        tasks.append(TaskSpec(id=task_id, description=description, seed=seed, **ops))
+        operations = tuple((row.key, row.read_spec(ctx, item[row.key], where + (row.key,), base_dir))
+                           for row in table.OPERATIONS if item.get(row.key) is not None)
+        tasks.append(TaskSpec(id=task_id, description=description, seed=seed, operations=operations))
     return tasks
 
 

@@ -12,11 +12,14 @@ from :mod:`.resample`, so every pixel is the same on every machine.
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
 
 import cv2
 import numpy as np
 
 from jacquard_cl_gen.errors import RecipeError
+from jacquard_cl_gen.render.composite import composite_prepared
 from jacquard_cl_gen.render.exact import power_unit, sin_turns, sincos_turns, standard_normal
 from jacquard_cl_gen.render.noise import mix, rgb01, unit_grid, value_noise
 from jacquard_cl_gen.render.pixels import channels, lookup
@@ -147,9 +150,7 @@ def _load_image(path: str, sha256: str, size: int, fit: str, repeats: int):
     Returns ``(picture, tile_height, tile_width)``. ``cover``: ``(S, S, 3)``; ``tile``: the tile
     repeated to cover ``tile + S`` on each side, so a window at any offset is a plain slice.
     """
-    from jacquard_cl_gen.recipe.ops import read_background_image   # regular file, size limit
-    import hashlib
-    content = read_background_image(path)
+    content = read_background_image(path)   # a regular file within its size limit
     if hashlib.sha256(content).hexdigest() != sha256:   # ops() recorded that hash: same bytes or none
         raise RecipeError(f"{path}: background image changed since the recipe was read")
     bgr = cv2.imdecode(np.frombuffer(content, np.uint8), cv2.IMREAD_COLOR)
@@ -186,10 +187,29 @@ def image(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     return picture[top:top + size, left:left + size].copy()
 
 
-FAMILIES = {"wood": wood, "tiles": tiles, "marble": marble, "noise": noise,
-            "fabric": fabric, "plain": plain, "image": image}
-
-
 def render_background(spec, size: int, rng: np.random.Generator) -> np.ndarray:
-    """The background of ``spec.family`` at ``size``: ``(S, S, 3)`` float32 RGB in ``[0, 1]``."""
-    return FAMILIES[spec.family](spec, size, rng)
+    """The background ``spec`` describes at ``size``: ``(S, S, 3)`` float32 RGB in ``[0, 1]``.
+
+    Each family is registered once, in :data:`jacquard_cl_gen.recipe.ops.BACKGROUNDS`: its spec
+    class names the function of this module that draws it (``draw``).
+    """
+    return type(spec).draw(spec, size, rng)
+
+
+def step(frame, spec) -> None:
+    """The ``background`` operation on a :class:`~jacquard_cl_gen.render.frame.Frame`: the scene
+    composited over the background ``spec`` draws with the frame's (task, scene) generator."""
+    frame.image = composite_prepared(frame.prepared, render_background(spec, frame.size, frame.rng()))
+
+
+def read_background_image(path) -> bytes:
+    """The bytes of a background image file: a regular file within its size limit.
+
+    Used by the recipe (to hash it) and here (to decode the same bytes). Raises a one-line
+    :class:`RecipeError`: ``"<path>: background image not found"``, ``"... is a folder, not a
+    regular file"``, ``"... is 300.0 MiB, over ..."``.
+    """
+    from jacquard_cl_gen.source.regular import read_regular_file
+    if not os.path.lexists(path):
+        raise RecipeError(f"background image not found: {path}")
+    return read_regular_file(path, "background image", RecipeError)

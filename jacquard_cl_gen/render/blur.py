@@ -26,3 +26,11 @@ def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
         Same shape, float32.
     """
     return resample.gaussian_blur(np.asarray(image, dtype=np.float32), float(sigma), border="reflect")
+
+
+def step(frame, spec) -> None:
+    """The ``blur`` operation on a :class:`~jacquard_cl_gen.render.frame.Frame`: the image with
+    ``spec.sigma`` (output pixels), and the depth too when ``spec.depth``."""
+    frame.image = gaussian_blur(frame.float_image(), spec.sigma)
+    if spec.depth:
+        frame.depth = gaussian_blur(frame.depth, spec.sigma)

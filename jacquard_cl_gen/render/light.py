@@ -162,3 +162,19 @@ def _after_colour(out: np.ndarray, alpha: np.ndarray, spec) -> np.ndarray:
 def gamma_table(gamma: float) -> np.ndarray:
     """``(256,)`` float32: level ``i`` → ``(i / 255) ** gamma``."""
     return exact.power(np.arange(256, dtype=np.float64) / 255.0, float(gamma)).astype(np.float32)
+
+
+def step(frame, spec) -> None:
+    """The ``light`` operation on a :class:`~jacquard_cl_gen.render.frame.Frame`.
+
+    Over a new background (float image) :func:`apply_light`; on the scene's own levels
+    :func:`relight_levels`, or, as the task's last step with a pointwise light, one lookup of
+    :func:`level_table` that gives the final uint8 levels directly.
+    """
+    if frame.image is not None:
+        frame.image = apply_light(frame.image, frame.prepared.alpha, spec)
+    elif frame.last and pointwise(spec):
+        # each output level a function of the pixel's level and channel alone: one lookup
+        frame.levels = lookup(frame.levels, level_table(spec))
+    else:
+        frame.image = relight_levels(frame.levels, frame.prepared.alpha, spec)
