@@ -19,7 +19,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, ClassVar, Optional
+from typing import Callable, Optional
 
 import cv2
 
@@ -31,11 +31,20 @@ from jacquard_cl_gen.render.blur import step as blur_step
 from jacquard_cl_gen.render.light import step as light_step
 
 
+def background(draw: Callable):
+    """Class decorator of a background family's spec: the family is named by the function of
+    :mod:`jacquard_cl_gen.render.backgrounds` that draws it (``family``, ``draw``), so each family
+    is registered once, here, and :data:`BACKGROUNDS` lists the specs."""
+    def register(cls):
+        cls.family, cls.draw = draw.__name__, draw
+        return cls
+    return register
+
+
+@background(backgrounds.wood)
 @dataclass(frozen=True)
 class WoodBackground:
     """Wooden planks: growth rings bent by noise, fine grain, dark seams between planks."""
-    family: ClassVar[str] = "wood"
-    draw: ClassVar[Callable] = backgrounds.wood
     light: tuple = param((201, 152, 100), "color")
     dark: tuple = param((122, 76, 40), "color")
     rings: float = param(8.0, "float", 0.5, 100)            # rings across one plank's width, roughly
@@ -44,11 +53,10 @@ class WoodBackground:
     planks: int = param(3, "int", 1, 32)                    # planks across the image (1 = one board)
 
 
+@background(backgrounds.tiles)
 @dataclass(frozen=True)
 class TilesBackground:
     """Square tiles in a grid with grout lines and a random tint per tile."""
-    family: ClassVar[str] = "tiles"
-    draw: ClassVar[Callable] = backgrounds.tiles
     count: int = param(5, "int", 1, 64)                     # tiles across the image
     color: tuple = param((176, 98, 70), "color")
     grout: tuple = param((222, 218, 208), "color")
@@ -57,11 +65,10 @@ class TilesBackground:
     noise: float = param(0.06, "float", 0, 1)               # glaze mottling inside a tile
 
 
+@background(backgrounds.marble)
 @dataclass(frozen=True)
 class MarbleBackground:
     """Marble: a light cloudy base crossed by thin dark veins of turbulent noise."""
-    family: ClassVar[str] = "marble"
-    draw: ClassVar[Callable] = backgrounds.marble
     base: tuple = param((232, 229, 222), "color")
     vein: tuple = param((92, 94, 106), "color")
     scale: float = param(1.2, "float", 0.1, 50)             # vein bands across the image
@@ -69,22 +76,20 @@ class MarbleBackground:
     sharpness: float = param(12.0, "float", 1, 100)         # higher = thinner veins
 
 
+@background(backgrounds.noise)
 @dataclass(frozen=True)
 class NoiseBackground:
     """Fractal value noise mapped through a colour palette (blotchy, camouflage-like)."""
-    family: ClassVar[str] = "noise"
-    draw: ClassVar[Callable] = backgrounds.noise
     colors: tuple = param(((38, 62, 44), (112, 146, 74), (204, 190, 128)), "colors")
     cells: int = param(3, "int", 1, 256)                    # noise cells across the image, first octave
     octaves: int = param(5, "int", 1, 8)
     persistence: float = param(0.55, "float", 0, 1, lo_open=True)
 
 
+@background(backgrounds.fabric)
 @dataclass(frozen=True)
 class FabricBackground:
     """A plain-weave fabric: warp and weft threads alternating over and under."""
-    family: ClassVar[str] = "fabric"
-    draw: ClassVar[Callable] = backgrounds.fabric
     warp: tuple = param((52, 72, 128), "color")
     weft: tuple = param((176, 178, 170), "color")
     threads: int = param(40, "int", 2, 512)                 # threads across the image
@@ -93,21 +98,19 @@ class FabricBackground:
     jitter: float = param(0.08, "float", 0, 1)              # brightness spread between threads
 
 
+@background(backgrounds.plain)
 @dataclass(frozen=True)
 class PlainBackground:
     """One colour with vignetting (darker corners) and faint noise."""
-    family: ClassVar[str] = "plain"
-    draw: ClassVar[Callable] = backgrounds.plain
     color: tuple = param((46, 44, 54), "color")
     vignette: float = param(0.45, "float", 0, 1)            # fraction of light lost at the corners
     noise: float = param(0.01, "float", 0, 0.5)             # per-pixel noise, relative
 
 
+@background(backgrounds.image)
 @dataclass(frozen=True)
 class ImageBackground:
     """A user's image file (read with OpenCV): ``cover`` crops it to fill, ``tile`` repeats it."""
-    family: ClassVar[str] = "image"
-    draw: ClassVar[Callable] = backgrounds.image
     image: str = param(kind="path")                         # as written in the recipe
     fit: str = param("cover", "choice", choices=("cover", "tile"))
     repeats: int = param(2, "int", 1, 64)                   # tile: copies across the image
