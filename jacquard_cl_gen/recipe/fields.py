@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import decimal
 import difflib
 import math
 import re
@@ -10,6 +11,12 @@ from jacquard_cl_gen.errors import RecipeError
 from jacquard_cl_gen.recipe.yamltree import Tree, format_path
 
 _HEX_COLOR = re.compile(r"^#([0-9a-fA-F]{6})$")
+#: A number in exponent notation as YAML 1.2 reads it. PyYAML follows YAML 1.1, which needs a dot
+#: and a signed exponent (``1.0e+9``), so ``1e9`` or ``2.5e3`` written in a recipe arrive as strings.
+_EXPONENT_NUMBER = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)[eE][-+]?[0-9]+")
+_NUMBER = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?")
+#: How YAML 1.2 (and docs/recipes.md) write a boolean; YAML 1.1 also reads yes/no/on/off/y/n.
+_BOOLEAN_WORDS = ("true", "false", "True", "False", "TRUE", "FALSE")
 
 
 def suggestion(word: str, options) -> str:
@@ -57,12 +64,15 @@ class Context:
         return value
 
     # -- scalars ------------------------------------------------------------------------------
-    def string(self, value, path: tuple, pattern: str | None = None, what: str = "") -> str:
+    def string(self, value, path: tuple, pattern: str | None = None, what: str = "",
+               max_length: int | None = None) -> str:
         if not isinstance(value, str):
             hint = " (quote it)" if isinstance(value, (int, float)) and not isinstance(value, bool) else ""
             raise self.error(path, f"must be a string, got {type_name(value)}{hint}")
         if not value.strip():
             raise self.error(path, "must not be empty")
+        if max_length is not None and len(value) > max_length:
+            raise self.error(path, f"is {len(value)} characters long, at most {max_length} allowed")
         if pattern is not None and re.fullmatch(pattern, value) is None:
             raise self.error(path, f"'{value}' is not {what or 'valid'}")
         return value
@@ -77,15 +87,27 @@ class Context:
     def boolean(self, value, path: tuple) -> bool:
         if not isinstance(value, bool):
             raise self.error(path, f"must be true or false, got {type_name(value)}")
+        written = self.tree.raw.get(path)
+        if written is not None and written not in _BOOLEAN_WORDS:
+            raise self.error(path, f"write true or false, not {written!r}")
         return value
 
     def number(self, value, path: tuple, lo=None, hi=None, *, integer: bool = False,
                lo_open: bool = False):
-        """An int (``integer``) or a finite number within ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``)."""
+        """An int (``integer``) or a finite number within ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``).
+
+        An unquoted ``1e9`` or ``2.5e-3`` (a string to YAML 1.1) is read as the number it writes;
+        for an integer it must be a whole number (``1e3`` is 1000).
+        """
+        if isinstance(value, str) and path in self.tree.plain and _EXPONENT_NUMBER.fullmatch(value):
+            exact = decimal.Decimal(value)
+            value = int(exact) if integer and exact == exact.to_integral_value() else float(exact)
         ok = isinstance(value, int) if integer else isinstance(value, (int, float))
         if isinstance(value, bool) or not ok:
+            quoted = isinstance(value, str) and _NUMBER.fullmatch(value.strip()) is not None
             raise self.error(path, f"must be {'an integer' if integer else 'a number'}, "
-                                   f"got {type_name(value)} {value!r}")
+                                   f"got {type_name(value)} {value!r}"
+                                   f"{' (a number in quotes is a string: remove the quotes)' if quoted else ''}")
         if not integer and not math.isfinite(value):
             raise self.error(path, f"must be finite, got {value!r}")
         low_bad = lo is not None and (value <= lo if lo_open else value < lo)

@@ -17,10 +17,11 @@ from jacquard_cl_gen.errors import RecipeError
 class Tree:
     """Values of a YAML document with the source line and raw text of every path."""
 
-    def __init__(self, value, lines: dict, raw: dict):
+    def __init__(self, value, lines: dict, raw: dict, plain=frozenset()):
         self.value = value
         self.lines = lines   # path tuple -> 1-based line
         self.raw = raw       # path tuple -> scalar text as written
+        self.plain = plain   # paths of the scalars written without quotes
 
     def line(self, path: tuple):
         """Line of ``path``, or of its nearest ancestor that has one (``None`` for the document)."""
@@ -80,7 +81,7 @@ def parse_yaml(text: str, filename: str) -> Tree:
         raise RecipeError(f"{filename}: malformed YAML: {str(error).splitlines()[0]}") from None
     finally:
         loader.dispose()
-    return Tree(value, builder.lines, builder.raw)
+    return Tree(value, builder.lines, builder.raw, frozenset(builder.plain))
 
 
 def format_path(path: tuple) -> str:
@@ -130,7 +131,7 @@ class _Builder:
 
     def __init__(self, loader, filename: str):
         self.loader, self.filename = loader, filename
-        self.lines, self.raw = {}, {}
+        self.lines, self.raw, self.plain = {}, {}, set()
         self.count = 0
         self.active = set()   # ids of the mapping/sequence nodes being constructed (cycle check)
 
@@ -151,6 +152,8 @@ class _Builder:
         self.lines.setdefault(path, node.start_mark.line + 1)
         if isinstance(node, yaml.ScalarNode):
             self.raw[path] = node.value
+            if node.style is None:
+                self.plain.add(path)
             value = self.scalar(node, path)
             problem = _bad_text(value) if isinstance(value, str) else None
             if problem:
