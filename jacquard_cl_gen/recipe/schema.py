@@ -12,6 +12,11 @@ from jacquard_cl_gen.seeds import hash_order, task_seed
 from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset
 
 NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
+#: Longest recipe ``name``: it names the output file (``<name>.h5``, and its temporary
+#: ``<name>.h5.tmp-<pid>``), and a file system holds a file name to 255 bytes.
+MAX_NAME_LENGTH = 128
+#: Longest task id (an HDF5 group name, and part of file names of results and predictions).
+MAX_TASK_ID_LENGTH = 64
 DEPTHS = ("perfect", "stereo")
 GROUP_BY = ("image", "object")
 
@@ -130,7 +135,8 @@ def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Rec
     base_dir = path.parent if path is not None else Path.cwd()
     doc = ctx.mapping(tree.value if tree.value is not None else {}, (), TOP_KEYS,
                       required=("name", "version", "categories", "splits", "tasks"))
-    name = ctx.string(doc["name"], ("name",), NAME_PATTERN, "a file-safe name (letters, digits, _ . -)")
+    name = ctx.string(doc["name"], ("name",), NAME_PATTERN, "a file-safe name (letters, digits, _ . -)",
+                      max_length=MAX_NAME_LENGTH)
     version = ctx.string(doc["version"], ("version",))
     source = _source(ctx, doc.get("source"), base_dir)
     categories, top = _categories(ctx, doc["categories"])
@@ -216,7 +222,7 @@ def _tasks(ctx, value, base_dir) -> list:
         where = ("tasks", index)
         item = ctx.mapping(item, where, ("id", "description", "seed", *table.OPERATION), required=("id",))
         task_id = ctx.string(item["id"], where + ("id",), NAME_PATTERN,
-                             "a valid task id (letters, digits, _ . -)")
+                             "a valid task id (letters, digits, _ . -)", max_length=MAX_TASK_ID_LENGTH)
         if task_id in seen:
             raise ctx.error(where + ("id",), f"duplicate task id '{task_id}' (also tasks[{seen[task_id]}])")
         seen[task_id] = index
