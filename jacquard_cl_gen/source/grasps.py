@@ -60,7 +60,7 @@ def _valid_rows(rows: np.ndarray, image_size: int) -> np.ndarray:
 def _check_values(path, number: int, row: np.ndarray, image_size: int) -> None:
     x, y, theta, opening, jaw = row[0]
     if not abs(theta) <= MAX_ABS_THETA:
-        _fail_line(path, number, f"theta must be within +-{MAX_ABS_THETA:g} degrees, got {theta:g}")
+        _fail_line(path, number, f"theta must be within +-{MAX_ABS_THETA:g} degrees, got {float(theta)!r}")
     for name, value in (("opening", opening), ("jaw", jaw)):
         if value <= 0:
             _fail_line(path, number, f"{name} must be > 0 pixels, got {value:g}")
