@@ -143,7 +143,15 @@ PRESETS = {
 
 
 def decode_preset(name: str) -> DecodeConfig:
-    """The :data:`PRESETS` entry called ``name`` (``ValueError`` naming the choices otherwise)."""
+    """The :data:`PRESETS` entry called ``name`` (``ValueError`` naming the choices otherwise).
+
+    Examples
+    --------
+    >>> decode_preset('grconvnet').angle_smoothing
+    'angle'
+    >>> decode_preset('canonical') is DEFAULT_DECODE
+    True
+    """
     if name not in PRESETS:
         raise ValueError(f"unknown decode preset {name!r} (choose from {', '.join(PRESETS)})")
     return PRESETS[name]
@@ -160,6 +168,15 @@ def gaussian(image: np.ndarray, sigma: float, truncate: float) -> np.ndarray:
 
     The kernel radius is ``int(truncate * sigma + 0.5)`` (as scipy / skimage);
     ``sigma == 0`` returns a copy.
+
+    Examples
+    --------
+    >>> image = np.zeros((5, 5)); image[2, 2] = 1.0
+    >>> smooth = gaussian(image, 1.0, 4.0)
+    >>> round(float(smooth.sum()), 6), round(float(smooth[2, 2]), 4)
+    (0.981821, 0.1592)
+    >>> np.array_equal(gaussian(image, 0, 4.0), image)
+    True
     """
     image = np.asarray(image, dtype=np.float64)
     if sigma <= 0:
@@ -174,6 +191,13 @@ def gaussian_at(image: np.ndarray, sigma: float, truncate: float, rows: np.ndarr
 
     The maps other than quality are needed at the peaks only, so only those
     few windows are weighted instead of filtering the whole map.
+
+    Examples
+    --------
+    >>> image = np.arange(49.0).reshape(7, 7)
+    >>> at = gaussian_at(image, 1.0, 4.0, np.array([3, 0]), np.array([3, 6]))
+    >>> np.allclose(at, gaussian(image, 1.0, 4.0)[[3, 0], [3, 6]])
+    True
     """
     image = np.asarray(image)
     if sigma <= 0:
@@ -220,6 +244,14 @@ def find_peaks(quality: np.ndarray, min_distance: int, threshold: float, k: int,
     -------
     ndarray, (P, 2) int64
         ``(row, column)`` of at most ``k`` peaks.
+
+    Examples
+    --------
+    >>> quality = np.zeros((9, 9)); quality[2, 2] = 0.9; quality[6, 5] = 0.5; quality[6, 6] = 0.5
+    >>> find_peaks(quality, 2, 0.1, 5).tolist()
+    [[2, 2], [6, 5]]
+    >>> find_peaks(quality, 2, 0.6, 5).tolist()
+    [[2, 2]]
     """
     none = np.zeros((0, 2), dtype=np.int64)
     if k <= 0:
@@ -279,6 +311,13 @@ def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = D
     ndarray, (P, 5) float64, P <= k
         Rows ``x, y, theta_deg, opening, jaw`` in pixels at size ``S``,
         Jacquard convention (theta clockwise, in [-90, 90]); strongest first.
+
+    Examples
+    --------
+    >>> from jacquard_cl_gen.grasp.maps import draw_maps
+    >>> maps = draw_maps([[16.5, 16.5, 30, 12, 6]], 32)
+    >>> decode_grasps(*maps, k=1).round(2).tolist()
+    [[16.5, 16.5, 30.0, 12.0, 6.0]]
     """
     maps = [np.asarray(m) for m in (quality, cos, sin, width)]
     shape = maps[0].shape
@@ -308,7 +347,15 @@ def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = D
 
 
 def decode_batch(quality, cos, sin, width, k: int = 1, config: DecodeConfig = DEFAULT_DECODE) -> list:
-    """:func:`decode_grasps` for every image of ``(N, S, S)`` map batches: list of ``(P_n, 5)`` arrays."""
+    """:func:`decode_grasps` for every image of ``(N, S, S)`` map batches: list of ``(P_n, 5)`` arrays.
+
+    Examples
+    --------
+    >>> from jacquard_cl_gen.grasp.maps import draw_map_batch
+    >>> batch = draw_map_batch([[[16.5, 16.5, 30, 12, 6]], np.zeros((0, 5))], 32)
+    >>> [rows.shape for rows in decode_batch(*batch.transpose(1, 0, 2, 3), k=1)]
+    [(1, 5), (0, 5)]
+    """
     quality, cos, sin, width = (np.asarray(m) for m in (quality, cos, sin, width))
     if quality.ndim != 3:
         raise ValueError(f"map batches must be (N, S, S), got {quality.shape}")

@@ -65,6 +65,16 @@ def draw_maps(grasps, size: int, width_scale: Optional[float] = None,
     -------
     GraspMaps
         Four ``(size, size)`` float32 maps.
+
+    Examples
+    --------
+    >>> maps = draw_maps([[16, 16, 0, 12, 6]], 32)
+    >>> maps.quality.shape, maps.quality.dtype.name
+    ((32, 32), 'float32')
+    >>> int(maps.quality.sum()), float(maps.quality[16, 16]), float(maps.quality[0, 0])
+    (24, 1.0, 0.0)
+    >>> float(maps.cos[16, 16]), float(maps.sin[16, 16]), float(maps.width[16, 16])
+    (1.0, 0.0, 0.75)
     """
     size = int(size)
     if out is None:
@@ -99,6 +109,15 @@ def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
     -------
     ndarray, (B, 4, S, S) float32
         Planes quality, cos, sin, width of each image.
+
+    Examples
+    --------
+    >>> rows = [[[16, 16, 0, 12, 6]], [[8, 20, 45, 9, 4]]]
+    >>> batch = draw_map_batch(rows, 32)
+    >>> batch.shape
+    (2, 4, 32, 32)
+    >>> np.array_equal(batch[1], np.stack(draw_maps(rows[1], 32)))
+    True
     """
     size, count = int(size), len(grasps)
     if width_scale is None or np.ndim(width_scale) == 0:

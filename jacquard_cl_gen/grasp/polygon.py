@@ -23,6 +23,12 @@ def signed_area(polygons: np.ndarray) -> np.ndarray:
     ndarray, (...,) float64
         Positive for counter-clockwise order in (x, y) with y up (= clockwise as
         displayed with y down), negative for the other winding.
+
+    Examples
+    --------
+    >>> square = np.array([[0, 0], [2, 0], [2, 2], [0, 2]], dtype=float)
+    >>> float(signed_area(square)), float(signed_area(square[::-1]))
+    (4.0, -4.0)
     """
     x, y = polygons[..., 0], polygons[..., 1]
     x_next, y_next = np.roll(x, -1, axis=-1), np.roll(y, -1, axis=-1)
@@ -93,6 +99,16 @@ def intersection_area(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
     -------
     ndarray, (P,) float64
         Intersection areas, in the squared units of the coordinates.
+
+    Examples
+    --------
+    >>> a = np.array([[[0, 0], [2, 0], [2, 2], [0, 2]]], dtype=float)
+    >>> b = a + 1.0
+    >>> intersection_area(a, b).tolist()
+    [1.0]
+    >>> diamond = np.array([[[1, -1], [3, 1], [1, 3], [-1, 1]]], dtype=float)
+    >>> intersection_area(a, diamond).tolist()
+    [4.0]
     """
     subject = np.asarray(subject, dtype=np.float64)
     clip = np.asarray(clip, dtype=np.float64)

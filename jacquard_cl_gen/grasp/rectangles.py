@@ -16,7 +16,15 @@ X, Y, THETA, OPENING, JAW = range(5)
 
 
 def as_rows(grasps) -> np.ndarray:
-    """``grasps`` as a float64 ``(N, 5)`` array (a single row becomes ``(1, 5)``)."""
+    """``grasps`` as a float64 ``(N, 5)`` array (a single row becomes ``(1, 5)``).
+
+    Examples
+    --------
+    >>> as_rows([10, 20, 30, 40, 8]).shape
+    (1, 5)
+    >>> as_rows([]).shape
+    (0, 5)
+    """
     rows = np.asarray(grasps, dtype=np.float64)
     if rows.ndim == 1 and rows.size == 5:
         rows = rows[None, :]
@@ -28,23 +36,48 @@ def as_rows(grasps) -> np.ndarray:
 
 
 def wrap_half_turn(angle_rad):
-    """Wrap angles (radians) to ``[-pi/2, pi/2)``: a grasp and its 180° turn are one grasp."""
+    """Wrap angles (radians) to ``[-pi/2, pi/2)``: a grasp and its 180° turn are one grasp.
+
+    Examples
+    --------
+    >>> round(float(wrap_half_turn(3 * np.pi / 4)), 6)
+    -0.785398
+    """
     return (np.asarray(angle_rad, dtype=np.float64) + np.pi / 2) % np.pi - np.pi / 2
 
 
 def phi(grasps) -> np.ndarray:
-    """Counter-clockwise grasp angle in radians, ``-theta`` wrapped to ``[-pi/2, pi/2)``. Shape ``(N,)``."""
+    """Counter-clockwise grasp angle in radians, ``-theta`` wrapped to ``[-pi/2, pi/2)``. Shape ``(N,)``.
+
+    Examples
+    --------
+    >>> phi([10, 10, 30, 20, 5]).round(6).tolist()
+    [-0.523599]
+    """
     rows = as_rows(grasps)
     return wrap_half_turn(-np.deg2rad(rows[:, THETA]))
 
 
 def theta_from_phi(phi_rad) -> np.ndarray:
-    """Jacquard ``theta_deg`` (clockwise positive) from a counter-clockwise angle in radians."""
+    """Jacquard ``theta_deg`` (clockwise positive) from a counter-clockwise angle in radians.
+
+    Examples
+    --------
+    >>> float(theta_from_phi(-np.pi / 6).round(6))
+    30.0
+    """
     return -np.rad2deg(np.asarray(phi_rad, dtype=np.float64))
 
 
 def axes(grasps):
-    """Unit vectors ``u`` (along the grasp axis) and ``v`` (across), each ``(N, 2)`` in (x, y-down)."""
+    """Unit vectors ``u`` (along the grasp axis) and ``v`` (across), each ``(N, 2)`` in (x, y-down).
+
+    Examples
+    --------
+    >>> u, v = axes([0, 0, 90, 10, 5])
+    >>> u.round(6).tolist(), v.round(6).tolist()
+    ([[0.0, 1.0]], [[-1.0, 0.0]])
+    """
     theta = np.deg2rad(as_rows(grasps)[:, THETA])
     u = np.stack([np.cos(theta), np.sin(theta)], axis=1)
     v = np.stack([-np.sin(theta), np.cos(theta)], axis=1)
@@ -52,7 +85,13 @@ def axes(grasps):
 
 
 def corners(grasps) -> np.ndarray:
-    """Rectangle corners, ``(N, 4, 2)`` float64 (x, y), in a consistent winding order."""
+    """Rectangle corners, ``(N, 4, 2)`` float64 (x, y), in a consistent winding order.
+
+    Examples
+    --------
+    >>> corners([50, 40, 0, 20, 10]).tolist()
+    [[[60.0, 45.0], [40.0, 45.0], [40.0, 35.0], [60.0, 35.0]]]
+    """
     rows = as_rows(grasps)
     u, v = axes(rows)
     centre = rows[:, None, [X, Y]]
@@ -63,27 +102,51 @@ def corners(grasps) -> np.ndarray:
 
 
 def area(grasps) -> np.ndarray:
-    """Rectangle areas in square pixels, ``(N,)``."""
+    """Rectangle areas in square pixels, ``(N,)``.
+
+    Examples
+    --------
+    >>> area([[0, 0, 0, 20, 10], [0, 0, 45, 6, 4]]).tolist()
+    [200.0, 24.0]
+    """
     rows = as_rows(grasps)
     return rows[:, OPENING] * rows[:, JAW]
 
 
 def compact(grasps) -> np.ndarray:
-    """The compact (middle-third) region used for the training maps: ``opening / 3``, full jaw."""
+    """The compact (middle-third) region used for the training maps: ``opening / 3``, full jaw.
+
+    Examples
+    --------
+    >>> compact([50, 40, 0, 30, 10]).tolist()
+    [[50.0, 40.0, 0.0, 10.0, 10.0]]
+    """
     rows = as_rows(grasps).copy()
     rows[:, OPENING] /= 3.0
     return rows
 
 
 def scale(grasps, factor: float) -> np.ndarray:
-    """Rows of an image resized by ``factor`` (whole image, no crop): x, y, opening, jaw scaled."""
+    """Rows of an image resized by ``factor`` (whole image, no crop): x, y, opening, jaw scaled.
+
+    Examples
+    --------
+    >>> scale([50, 40, 15, 30, 10], 0.5).tolist()
+    [[25.0, 20.0, 15.0, 15.0, 5.0]]
+    """
     rows = as_rows(grasps).copy()
     rows[:, [X, Y, OPENING, JAW]] *= factor
     return rows
 
 
 def rot90(grasps, k: int, size: float) -> np.ndarray:
-    """Rows after ``np.rot90(image, k)`` of a ``size`` x ``size`` image (k counter-clockwise quarter turns)."""
+    """Rows after ``np.rot90(image, k)`` of a ``size`` x ``size`` image (k counter-clockwise quarter turns).
+
+    Examples
+    --------
+    >>> rot90([10, 20, 0, 30, 10], 1, 100).tolist()
+    [[20.0, 90.0, -90.0, 30.0, 10.0]]
+    """
     rows = as_rows(grasps).copy()
     for _ in range(int(k) % 4):
         x = rows[:, X].copy()
@@ -95,7 +158,13 @@ def rot90(grasps, k: int, size: float) -> np.ndarray:
 
 
 def zoom(grasps, factor: float, size: float) -> np.ndarray:
-    """Rows after keeping the central ``factor * size`` square and resizing it back to ``size``."""
+    """Rows after keeping the central ``factor * size`` square and resizing it back to ``size``.
+
+    Examples
+    --------
+    >>> zoom([60, 50, 0, 20, 10], 0.5, 100).tolist()
+    [[70.0, 50.0, 0.0, 40.0, 20.0]]
+    """
     rows = as_rows(grasps).copy()
     half = size / 2.0
     centre, sides = rows[:, X:Y + 1], rows[:, OPENING:JAW + 1]
@@ -111,7 +180,16 @@ def rot90_zoom(grasps, k: int, factor: float, size: float) -> np.ndarray:
     when ``k % 4``, then :func:`zoom` by ``factor`` when it is not 1 (each step skipped as the
     images skip it). Bit for bit those functions in turn (tested): the same operations in the
     same order, each on a one-dimensional run of a transposed copy (where numpy's calls cost
-    least), in a dozen calls instead of one or more per column and turn."""
+    least), in a dozen calls instead of one or more per column and turn.
+
+    Examples
+    --------
+    >>> rows = [[10, 20, 0, 30, 10], [70, 40, 45, 12, 6]]
+    >>> rot90_zoom(rows, 1, 0.5, 100).tolist()
+    [[-10.0, 130.0, -90.0, 60.0, 20.0], [30.0, 10.0, -45.0, 24.0, 12.0]]
+    >>> np.array_equal(rot90_zoom(rows, 3, 0.8, 100), zoom(rot90(rows, 3, 100), 0.8, 100))
+    True
+    """
     rows = as_rows(grasps)
     count = len(rows)
     columns = np.array(rows.T, order="C")          # (5, N): each field a contiguous run

@@ -38,6 +38,12 @@ def average_accuracy(a) -> np.ndarray:
     Returns
     -------
     ndarray, (R,) float64
+
+    Examples
+    --------
+    >>> a = [[0.9, 0.1, 0.0], [0.6, 0.8, 0.2], [0.5, 0.7, 0.9]]
+    >>> average_accuracy(a).round(4).tolist()
+    [0.3333, 0.5333, 0.7]
     """
     return _matrix(a).mean(axis=1)
 
@@ -56,6 +62,12 @@ def backward_transfer(a) -> np.ndarray:
     ndarray, (R,) float64
         ``BF_i`` at index ``i``; index 0 is NaN (nothing learnt before the
         first task), so indices match training positions.
+
+    Examples
+    --------
+    >>> a = [[0.9, 0.1, 0.0], [0.6, 0.8, 0.2], [0.5, 0.7, 0.9]]
+    >>> backward_transfer(a).round(4).tolist()
+    [nan, 0.3, 0.25]
     """
     a = _matrix(a)
     rows = a.shape[0]
@@ -70,6 +82,12 @@ def lopez_paz_bwt(a) -> float:
     """Lopez-Paz & Ranzato (2017) backward transfer, negative = forgetting.
 
     ``BWT = (1/(T−1)) Σ_{j<T−1} (a[T−1][j] − a[j][j])``; needs ``(T, T)``, T >= 2.
+
+    Examples
+    --------
+    >>> a = [[0.9, 0.1, 0.0], [0.6, 0.8, 0.2], [0.5, 0.7, 0.9]]
+    >>> round(lopez_paz_bwt(a), 4)
+    -0.25
     """
     a = _matrix(a, square=True)
     t = a.shape[0]
@@ -84,6 +102,12 @@ def forgetting(a) -> float:
     ``F = (1/(T−1)) Σ_{j<T−1} max_{l<T−1} (a[l][j] − a[T−1][j])``; needs ``(T, T)``, T >= 2.
     The maximum runs over all earlier rows ``l < T−1`` as written in the
     benchmark specification (rows before task ``j`` was trained count too).
+
+    Examples
+    --------
+    >>> a = [[0.9, 0.1, 0.0], [0.6, 0.8, 0.2], [0.5, 0.7, 0.9]]
+    >>> round(forgetting(a), 4)
+    0.25
     """
     a = _matrix(a, square=True)
     t = a.shape[0]
@@ -101,6 +125,14 @@ def summarize(a) -> dict:
     dict
         ``average_accuracy`` and ``backward_transfer`` (lists, one per row),
         ``lopez_paz_bwt`` and ``forgetting`` (floats, None unless the run is complete).
+
+    Examples
+    --------
+    >>> scores = summarize([[0.9, 0.1], [0.6, 0.8]])
+    >>> scores['backward_transfer'], round(scores['forgetting'], 4)
+    ([None, 0.30000000000000004], 0.3)
+    >>> summarize([[0.9, 0.1]])['lopez_paz_bwt'] is None
+    True
     """
     a = _matrix(a)
     complete = a.shape[0] == a.shape[1] and a.shape[0] >= 2
