@@ -10,6 +10,7 @@ package (``from .. import __version__``) is not an edge: Python runs the parent 
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -42,6 +43,7 @@ def _modules() -> dict:
     return found
 
 
+@functools.lru_cache(maxsize=1)
 def import_graph() -> dict:
     """``{module: {imported module, ...}}`` over the package, from the source (ast; nothing runs)."""
     modules = _modules()
