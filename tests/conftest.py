@@ -33,3 +33,19 @@ def torch_one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(old)
+
+
+#: Test files that run end to end: the CLI in subprocesses under limits, builds of their own,
+#: signals, training. They carry the ``e2e`` marker (registered in pyproject.toml), so that
+#: ``python -m pytest -q -m "not e2e"`` is the fast unit loop; the full suite runs them all.
+E2E_FILES = frozenset({
+    "test_determinism.py", "test_hostile_input.py", "test_signals.py", "test_train_cli.py",
+    "test_train_hardening.py", "test_learning.py", "test_build_errors.py", "test_croissant.py",
+    "test_train_methods.py", "test_train_weights.py", "test_report.py", "test_build_outputs.py",
+})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in E2E_FILES:
+            item.add_marker(pytest.mark.e2e)

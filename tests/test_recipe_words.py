@@ -82,6 +82,7 @@ def _build_args(root, out, path):
             "--out", out, "--workers", "1"]
 
 
+@pytest.mark.e2e
 def test_long_name_is_one_line_not_enametoolong(tiny_sample, tmp_path):
     path = tmp_path / "long.yaml"
     path.write_text(TINY.read_text().replace("name: jacquard-cl-tiny", "name: " + "x" * 300, 1))
@@ -91,6 +92,7 @@ def test_long_name_is_one_line_not_enametoolong(tiny_sample, tmp_path):
     assert not out.exists() or not any(out.iterdir())
 
 
+@pytest.mark.e2e
 def test_yes_for_a_boolean_is_one_line(tiny_sample, tmp_path):
     path = tmp_path / "yes.yaml"
     path.write_text(TINY.read_text().replace("depth: false}", "depth: yes}", 1))
@@ -99,6 +101,7 @@ def test_yes_for_a_boolean_is_one_line(tiny_sample, tmp_path):
                     "blur.depth: write true or false, not 'yes'")
 
 
+@pytest.mark.e2e
 def test_theta_just_over_a_full_turn_prints_its_digits(tiny_sample, tiny_build, tmp_path):
     """360.0000001 was reported as 'got 360', which reads as if 360 were refused."""
     root = tmp_path / "jacquard"
