@@ -6,12 +6,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json
-from jacquard_cl_gen.recipe.ops import (BlurSpec, LightSpec, read_background, read_blur,
-                                        read_light)
+from jacquard_cl_gen.recipe import ops as table   # read at call time: the table is the one place
 from jacquard_cl_gen.recipe.yamltree import Tree
+from jacquard_cl_gen.seeds import hash_order, task_seed
 from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset
 
 NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
+#: Longest recipe ``name``: it names the output file (``<name>.h5``, and its temporary
+#: ``<name>.h5.tmp-<pid>``), and a file system holds a file name to 255 bytes.
+MAX_NAME_LENGTH = 128
+#: Longest task id (an HDF5 group name, and part of file names of results and predictions).
+MAX_TASK_ID_LENGTH = 64
 DEPTHS = ("perfect", "stereo")
 GROUP_BY = ("image", "object")
 
@@ -47,13 +52,23 @@ class SplitSpec:
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """One task: an id, a description, a seed and its (optional) operations."""
+    """One task: an id, a description, a seed and its (optional) operations.
+
+    ``operations`` holds ``(key, spec)`` pairs in the order of
+    :data:`~jacquard_cl_gen.recipe.ops.OPERATIONS`; each operation is also an attribute named by
+    its key (``task.background``, ``task.light``, ``task.blur``), ``None`` when the task does not
+    have it.
+    """
     id: str
     description: str
     seed: int
-    background: object = None   # a *Background spec of jacquard_cl_gen.recipe.ops, or None
-    light: LightSpec | None = None
-    blur: BlurSpec | None = None
+    operations: tuple = ()
+
+    def __getattr__(self, name):
+        # only reached for names that are not fields: the operations of the table
+        if name in table.OPERATION:
+            return dict(self.__dict__.get("operations", ())).get(name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def ops(self) -> dict:
         """The resolved operations with every parameter (defaults filled), JSON-ready.
@@ -62,16 +77,19 @@ class TaskSpec:
         operations the task has; ``{"seed": ...}`` alone for the original task.
         """
         data = {"seed": self.seed}
-        for name in ("background", "light", "blur"):
-            spec = getattr(self, name)
-            if spec is not None:
-                data[name] = to_json(spec)
+        for key, spec in self.operations:
+            data[key] = to_json(spec)
         return data
+
+    def steps(self) -> tuple:
+        """``((step, spec), ...)``: the render step of each operation the task has, in order."""
+        return tuple((table.OPERATION[key].step, spec) for key, spec in self.operations)
 
     @property
     def changes_depth(self) -> bool:
         """Whether the task alters depth (only a blur with ``depth: true`` does)."""
-        return self.blur is not None and bool(self.blur.depth)
+        rows = ((table.OPERATION[key], spec) for key, spec in self.operations)
+        return any(row.changes_depth is not None and row.changes_depth(spec) for row, spec in rows)
 
 
 @dataclass(frozen=True)
@@ -107,19 +125,18 @@ TOP_KEYS = ("name", "version", "source", "categories", "select", "splits", "imag
 
 
 def default_task_seed(task_id: str) -> int:
-    """The seed of a task that names none: the first 4 bytes of ``sha256(f"task:{id}")``."""
-    return int.from_bytes(hashlib.sha256(f"task:{task_id}".encode()).digest()[:4], "little")
+    """The seed of a task that names none: :func:`jacquard_cl_gen.seeds.task_seed`."""
+    return task_seed(task_id)
 
 
 def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Recipe:
     """Validate the YAML tree and build the :class:`Recipe` (every error a RecipeError)."""
-    from jacquard_cl_gen.builder.select import hash_order
-
     ctx = Context(filename, tree)
     base_dir = path.parent if path is not None else Path.cwd()
     doc = ctx.mapping(tree.value if tree.value is not None else {}, (), TOP_KEYS,
                       required=("name", "version", "categories", "splits", "tasks"))
-    name = ctx.string(doc["name"], ("name",), NAME_PATTERN, "a file-safe name (letters, digits, _ . -)")
+    name = ctx.string(doc["name"], ("name",), NAME_PATTERN, "a file-safe name (letters, digits, _ . -)",
+                      max_length=MAX_NAME_LENGTH)
     version = ctx.string(doc["version"], ("version",))
     source = _source(ctx, doc.get("source"), base_dir)
     categories, top = _categories(ctx, doc["categories"])
@@ -203,10 +220,9 @@ def _tasks(ctx, value, base_dir) -> list:
     tasks, seen = [], {}
     for index, item in enumerate(items):
         where = ("tasks", index)
-        item = ctx.mapping(item, where, ("id", "description", "seed", "background", "light", "blur"),
-                           required=("id",))
+        item = ctx.mapping(item, where, ("id", "description", "seed", *table.OPERATION), required=("id",))
         task_id = ctx.string(item["id"], where + ("id",), NAME_PATTERN,
-                             "a valid task id (letters, digits, _ . -)")
+                             "a valid task id (letters, digits, _ . -)", max_length=MAX_TASK_ID_LENGTH)
         if task_id in seen:
             raise ctx.error(where + ("id",), f"duplicate task id '{task_id}' (also tasks[{seen[task_id]}])")
         seen[task_id] = index
@@ -215,13 +231,9 @@ def _tasks(ctx, value, base_dir) -> list:
             raise ctx.error(where + ("description",), "must be a string")
         seed = (ctx.number(item["seed"], where + ("seed",), 0, integer=True) if "seed" in item
                 else default_task_seed(task_id))
-        ops = {}
-        for key, reader in (("background", lambda v, p: read_background(ctx, v, p, base_dir)),
-                            ("light", lambda v, p: read_light(ctx, v, p)),
-                            ("blur", lambda v, p: read_blur(ctx, v, p))):
-            if item.get(key) is not None:
-                ops[key] = reader(item[key], where + (key,))
-        tasks.append(TaskSpec(id=task_id, description=description, seed=seed, **ops))
+        operations = tuple((row.key, row.read_spec(ctx, item[row.key], where + (row.key,), base_dir))
+                           for row in table.OPERATIONS if item.get(row.key) is not None)
+        tasks.append(TaskSpec(id=task_id, description=description, seed=seed, operations=operations))
     return tasks
 
 
