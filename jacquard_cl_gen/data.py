@@ -1,7 +1,7 @@
 """Reading a build with numpy: one task's split as lazy arrays and samples.
 
 A build is one HDF5 file (``<out>/<name>.h5``, layout in the output contract
-and :mod:`jacquard_cl_gen.builder.store`). :func:`load` opens one ``(task, split)``
+and :mod:`jacquard_cl_gen.buildfile`, which opens it and checks its layout). :func:`load` opens one ``(task, split)``
 group; images stay on disk (h5py datasets, one chunk per sample) and are read
 when indexed, while the small per-sample arrays (labels, ids, grasp offsets)
 are read once. Nothing here imports torch.
@@ -21,20 +21,14 @@ Examples
 """
 from __future__ import annotations
 
-import json
 import operator
 from pathlib import Path
 from typing import Iterator, NamedTuple
 
-import h5py
 import numpy as np
 
-from .builder import store
-from .errors import JclError
-
-
-class LoadError(JclError):
-    """A build file cannot be read as a Jacquard-CL build (or the task/split does not exist)."""
+from . import buildfile
+from .buildfile import LoadError  # noqa: F401  (public here: ``jacquard_cl_gen.data.LoadError``)
 
 
 class Sample(NamedTuple):
@@ -72,88 +66,33 @@ def build_file(path) -> Path:
     LoadError
         When the path does not exist, or a folder holds no or several ``.h5`` files.
     """
-    path = Path(path)
-    if path.is_dir():
-        found = sorted(path.glob("*.h5"))
-        if len(found) != 1:
-            what = "no .h5 file" if not found else f"{len(found)} .h5 files ({', '.join(p.name for p in found)})"
-            raise LoadError(f"{path}: build folder holds {what}; pass the .h5 file itself")
-        return found[0]
-    if not path.is_file():
-        from .builder.store import _not_a_file
-        raise LoadError(f"{path}: {_not_a_file(path, 'build file or folder')}")
-    return path
+    return buildfile.find(path, LoadError)
 
 
-def open_build(path) -> h5py.File:
-    """Open a build read-only after checking that it is a Jacquard-CL file."""
-    file_path = build_file(path)
-    try:
-        handle = h5py.File(file_path, "r")
-    except OSError as exc:
-        raise LoadError(f"{file_path}: not a readable HDF5 file ({exc})") from None
-    fmt = handle.attrs.get("format")
-    if isinstance(fmt, bytes):
-        fmt = fmt.decode()
-    if fmt != store.FORMAT:
-        handle.close()
-        raise LoadError(f"{file_path}: root attribute format is {fmt!r}, expected {store.FORMAT!r}")
-    return handle
+def info(path) -> buildfile.BuildInfo:
+    """The build's root attributes, checked: :class:`~jacquard_cl_gen.buildfile.BuildInfo`.
 
-
-def _attr_json(handle: h5py.File, name: str):
-    if name not in handle.attrs:
-        raise LoadError(f"{handle.filename}: root attribute {name!r} missing")
-    value = handle.attrs[name]
-    if isinstance(value, bytes):
-        value = value.decode()
-    try:
-        return json.loads(value)
-    except (TypeError, ValueError):
-        raise LoadError(f"{handle.filename}: root attribute {name!r} is not JSON") from None
-
-
-def _task_ids(handle: h5py.File) -> list[str]:
-    group = handle.get("tasks")
-    if group is None:
-        raise LoadError(f"{handle.filename}: group /tasks missing")
-    if "task_ids" in group.attrs:
-        value = group.attrs["task_ids"]
-        return [str(t) for t in json.loads(value.decode() if isinstance(value, bytes) else value)]
-    return list(group.keys())
-
-
-def _classes(handle: h5py.File) -> list[str]:
-    if "classes" in handle:
-        return [str(c) for c in handle["classes"].asstr()[()]]
-    return [str(c) for c in _attr_json(handle, "classes")]
-
-
-def _orders(handle: h5py.File) -> list[list[str]]:
-    task_ids = _task_ids(handle)
-    result = []
-    for order in _attr_json(handle, "orders"):
-        # an order is a list of task ids; tolerate positions into the recipe order
-        result.append([task_ids[t] if isinstance(t, int) else str(t) for t in order])
-    return result
+    Raises
+    ------
+    LoadError
+        Not a build file, or one whose layout is damaged (one line naming the object).
+    """
+    return buildfile.read_info(path, LoadError)
 
 
 def tasks(path) -> list[str]:
     """Task ids of a build in recipe order (e.g. ``["T0", ..., "T9"]``)."""
-    with open_build(path) as handle:
-        return _task_ids(handle)
+    return info(path).task_ids
 
 
 def orders(path) -> list[list[str]]:
     """The build's task orders for evaluation: one list of task ids per order."""
-    with open_build(path) as handle:
-        return _orders(handle)
+    return [list(order) for order in info(path).orders]
 
 
 def classes(path) -> list[str]:
     """Class names in label order (label ``i`` is ``classes(path)[i]``)."""
-    with open_build(path) as handle:
-        return _classes(handle)
+    return list(info(path).classes)
 
 
 class Split:
@@ -167,47 +106,22 @@ class Split:
     """
 
     def __init__(self, path, task: str, split: str):
-        self._file = open_build(path)
+        self._file, self.info = buildfile.open_build(path, LoadError)
         try:
-            self._init(task, split)
+            arrays = buildfile.read_split(self._file, self.info, task, split, LoadError)
         except BaseException:
             self._file.close()
             raise
-
-    def _init(self, task: str, split: str) -> None:
-        handle = self._file
-        task_ids = _task_ids(handle)
-        if task not in task_ids:
-            raise LoadError(f"{handle.filename}: unknown task {task!r}; valid tasks: {', '.join(task_ids)}")
-        if split not in store.SPLITS:
-            raise LoadError(f"{handle.filename}: unknown split {split!r}; valid splits: {', '.join(store.SPLITS)}")
-        name = store.split_group(task, split)
-        if name not in handle:
-            raise LoadError(f"{handle.filename}: group {name} missing")
-        group = handle[name]
-        missing = [a for a in store.ARRAYS if a not in group]
-        if missing:
-            raise LoadError(f"{handle.filename}: {name} lacks {', '.join(missing)}")
-        self.path = Path(handle.filename)
+        self.path = self.info.path
         self.task = task
         self.split = split
-        try:
-            self.image_size = int(handle.attrs["image_size"])
-        except (KeyError, TypeError, ValueError):
-            raise LoadError(f"{handle.filename}: root attribute 'image_size' missing or not an "
-                            "integer (damaged build?)") from None
-        self.width_scale = float(handle.attrs.get("width_scale", self.image_size / 2))
-        self.classes = _classes(handle)
-        self.rgb = group[store.RGB]
-        self.depth = group[store.DEPTH]
-        self.mask = group[store.MASK]
-        self._grasps = group[store.GRASPS]
-        self.labels = np.asarray(group[store.LABEL][()], dtype=np.int64)
-        self.sample_ids = [str(s) for s in group[store.SAMPLE_ID].asstr()[()]]
-        self.grasp_offsets = np.asarray(group[store.GRASP_OFFSETS][()], dtype=np.int64)
-        n = len(self.labels)
-        if len(self.sample_ids) != n or len(self.grasp_offsets) != n + 1 or self.rgb.shape[0] != n:
-            raise LoadError(f"{handle.filename}: {name} arrays disagree on the number of samples")
+        self.image_size = self.info.image_size
+        self.width_scale = self.info.width_scale
+        self.classes = list(self.info.classes)
+        self.rgb, self.depth, self.mask, self._grasps = arrays.rgb, arrays.depth, arrays.mask, arrays.grasps
+        self.labels = arrays.labels
+        self.sample_ids = arrays.sample_ids
+        self.grasp_offsets = arrays.grasp_offsets
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -227,9 +141,9 @@ class Split:
         """``dataset[index]``; a read failure (a corrupt chunk) as a one-line :class:`LoadError`."""
         try:
             return dataset[index]
-        except OSError as exc:
-            raise LoadError(f"{self.path}: cannot read {dataset.name}[{index}] ({exc}); the file is "
-                            "damaged: `jcl-gen verify` checks every array") from None
+        except buildfile.H5_ERRORS as exc:
+            raise LoadError(f"{self.path}: cannot read {dataset.name}[{index}] ({buildfile.one_line(exc)}); "
+                            "the file is damaged: `jcl-gen verify` checks every array") from None
 
     def grasps(self, n: int) -> np.ndarray:
         """Grasp rows of sample ``n``, ``(M, 5)`` float32, pixels at the build's image size."""
@@ -239,7 +153,7 @@ class Split:
 
     def all_grasps(self) -> list[np.ndarray]:
         """Grasp rows of every sample (one read of the whole array): list of ``(M_n, 5)`` float32."""
-        rows = np.asarray(self._grasps[()], dtype=np.float32).reshape(-1, 5)
+        rows = np.asarray(self._read(self._grasps, ()), dtype=np.float32).reshape(-1, 5)
         return np.split(rows, self.grasp_offsets[1:-1])
 
     def __getitem__(self, n) -> Sample:

@@ -11,7 +11,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import reader, store
+from . import reader
+from .. import buildfile
+from ..errors import VerifyError
 from ..errors import JclError
 from ..grasp.rectangles import corners
 
@@ -104,16 +106,17 @@ def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_sce
     -------
     ndarray, (H, W, 3) uint8, RGB
     """
-    if split not in store.SPLITS:
-        raise JclError(f"--split {split!r}: expected one of {', '.join(store.SPLITS)}")
-    with store.open_build(store.find_build(target)) as handle:
-        task_ids = reader.check_layout(handle)
-        first = handle[store.split_group(task_ids[0], split)]
-        n = first[store.LABEL].shape[0]
+    if split not in buildfile.SPLITS:
+        raise JclError(f"--split {split!r}: expected one of {', '.join(buildfile.SPLITS)}")
+    handle, build = reader.open_build(target)
+    with handle:
+        task_ids = build.task_ids
+        first = handle[buildfile.split_group(task_ids[0], split)]
+        n = first[buildfile.LABEL].shape[0]
         if n == 0:
             raise JclError(f"{target}: split {split!r} holds no scenes")
         picks = spread_indices(n, scenes)
-        size = int(handle.attrs["image_size"])
+        size = build.image_size
         if tile is None:
             tile = size * max(1, -(-MIN_TILE // size))
         width = LABEL_WIDTH + len(picks) * (tile + GAP)
@@ -124,15 +127,15 @@ def render_sheet(target, *, scenes: int = 6, split: str = "test", grasps_per_sce
                            "limit: use a smaller --tile or fewer --scenes")
         factor = tile / size
         interpolation = cv2.INTER_NEAREST if tile % size == 0 else cv2.INTER_AREA
-        offsets = reader.read_array(first[store.GRASP_OFFSETS])
-        grasps = [reader.read_array(first[store.GRASPS], np.s_[offsets[i]:offsets[i + 1]]) for i in picks]
+        offsets = buildfile.read_split(handle, build, task_ids[0], split, VerifyError).grasp_offsets
+        grasps = [reader.read_array(first[buildfile.GRASPS], np.s_[offsets[i]:offsets[i + 1]]) for i in picks]
         grasps = [g[spread_indices(len(g), grasps_per_scene)] for g in grasps]
         rows = []
         for task_id in task_ids:
-            group = handle[store.split_group(task_id, split)]
-            row = [_label(LABEL_WIDTH, tile, task_id, str(handle[store.task_group(task_id)].attrs["description"]))]
+            group = handle[buildfile.split_group(task_id, split)]
+            row = [_label(LABEL_WIDTH, tile, task_id, build.tasks[task_ids.index(task_id)].description)]
             for index, rects in zip(picks, grasps):
-                bgr = cv2.cvtColor(reader.read_array(group[store.RGB], int(index)), cv2.COLOR_RGB2BGR)
+                bgr = cv2.cvtColor(reader.read_array(group[buildfile.RGB], int(index)), cv2.COLOR_RGB2BGR)
                 bgr = cv2.resize(bgr, (tile, tile), interpolation=interpolation)
                 row += [np.full((tile, GAP, 3), 32, np.uint8), draw_grasps(bgr, rects, factor)]
             rows.append(np.concatenate(row, axis=1))

@@ -1,33 +1,20 @@
-"""The HDF5 layout of a build: names written and read in one place.
+"""The writer of a build file (its layout and readers: :mod:`jacquard_cl_gen.buildfile`).
 
 See ``docs/benchmark.md`` and the output contract. ``/tasks/<task_id>/<split>/``
-holds the arrays below; arrays that do not change between tasks are stored
-once and hard-linked into every task group.
+holds the arrays of :data:`~jacquard_cl_gen.buildfile.ARRAYS`; arrays that do not
+change between tasks are stored once and hard-linked into every task group. The
+names written come from :mod:`jacquard_cl_gen.buildfile`, which every reader uses.
 """
 import json
-import os
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from ..errors import BuildError, VerifyError
-
-FORMAT = "jacquard-cl"
-FORMAT_VERSION = 1
-SPLITS = ("train", "val", "test")
-# per-split datasets
-RGB, DEPTH, MASK, LABEL, SAMPLE_ID, GRASPS, GRASP_OFFSETS = (
-    "rgb", "depth", "mask", "label", "sample_id", "grasps", "grasp_offsets")
-ARRAYS = (RGB, DEPTH, MASK, LABEL, SAMPLE_ID, GRASPS, GRASP_OFFSETS)
-# root attributes
-ROOT_ATTRS = ("format", "format_version", "name", "version", "tool_version", "recipe",
-              "recipe_sha256", "image_size", "source_size", "width_scale", "classes", "orders")
-
-
-def split_group(task_id: str, split: str) -> str:
-    """HDF5 path of one task's split group."""
-    return f"/tasks/{task_id}/{split}"
+from ..buildfile import (ARRAYS, CLASSES, DEPTH, DESCRIPTION_ATTR, FORMAT, FORMAT_VERSION,  # noqa: F401
+                         GRASP_OFFSETS, GRASPS, LABEL, MASK, OPS_ATTR, RGB, ROOT_ATTRS, SAMPLE_ID, SPLITS,
+                         TASK_IDS_ATTR, TASKS, read_strings, split_group, task_group)
+from ..errors import BuildError
 
 
 # ---------------------------------------------------------------------------
@@ -47,15 +34,6 @@ FILTERS = {
     MASK: {"compression": "gzip", "compression_opts": 4, "shuffle": False},
     GRASPS: {"compression": "gzip", "compression_opts": 4, "shuffle": True},
 }
-#: extension of the contract: ``/tasks`` attribute listing task ids in recipe order.
-TASK_IDS_ATTR = "task_ids"
-
-
-def task_group(task_id: str) -> str:
-    """HDF5 path of one task's group."""
-    return f"/tasks/{task_id}"
-
-
 def encode_strings(strings) -> np.ndarray:
     """Strings as a fixed-length, NUL-padded UTF-8 array (``|S<L>``, L = longest, at least 1).
 
@@ -81,59 +59,6 @@ def write_strings(group, name, strings):
     return dataset
 
 
-def read_strings(dataset) -> list:
-    """A string dataset (fixed or variable length) as a list of ``str``."""
-    return [v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in dataset[()]]
-
-
-def _not_a_file(path, what="build file") -> str:
-    """Why ``path`` is no build file: ``"no such build file"`` or ``"is a FIFO (named pipe), ..."``."""
-    from ..source.regular import file_kind
-    try:
-        mode = os.stat(path).st_mode
-    except OSError:
-        return f"no such {what}"
-    return f"is {file_kind(mode)}, not a {what}"
-
-
-def open_build(path):
-    """Open a build file read-only; raise ``VerifyError`` unless it is a jacquard-cl file."""
-    path = Path(path)
-    if not path.is_file():
-        raise VerifyError(f"{path}: {_not_a_file(path)}")
-    try:
-        handle = h5py.File(path, "r")
-    except OSError as exc:
-        raise VerifyError(f"{path}: not an HDF5 file ({exc})") from None
-    if handle.attrs.get("format") != FORMAT:
-        handle.close()
-        raise VerifyError(f"{path}: not a {FORMAT} build (root attribute 'format' missing or different)")
-    return handle
-
-
-def read_root_attrs(handle) -> dict:
-    """Root attributes with ``classes`` and ``orders`` decoded from JSON and numbers as Python types."""
-    attrs = {}
-    for key in ROOT_ATTRS:
-        if key not in handle.attrs:
-            continue
-        value = handle.attrs[key]
-        if isinstance(value, bytes):
-            value = value.decode("utf-8")
-        if isinstance(value, np.generic):
-            value = value.item()
-        attrs[key] = json.loads(value) if key in ("classes", "orders") else value
-    return attrs
-
-
-def read_task_ids(handle) -> list:
-    """Task ids in recipe order (the ``task_ids`` attribute of ``/tasks``, else sorted names)."""
-    tasks = handle["tasks"]
-    if TASK_IDS_ATTR in tasks.attrs:
-        return list(json.loads(tasks.attrs[TASK_IDS_ATTR]))
-    return sorted(tasks)
-
-
 def array_links(handle) -> dict:
     """Every per-split array, grouped by the HDF5 object that stores it.
 
@@ -146,7 +71,7 @@ def array_links(handle) -> dict:
         to the same object.
     """
     groups = {}
-    for task_id in read_task_ids(handle):
+    for task_id in json.loads(handle[TASKS].attrs[TASK_IDS_ATTR]):
         for split in SPLITS:
             group = handle.get(split_group(task_id, split))
             if group is None:
@@ -219,14 +144,14 @@ class BuildWriter:
         f = self._file
         for key in ROOT_ATTRS:
             f.attrs[key] = attrs[key]
-        write_strings(f, "classes", classes)
-        root = f.create_group("tasks")
+        write_strings(f, CLASSES, classes)
+        root = f.create_group(TASKS)
         root.attrs[TASK_IDS_ATTR] = json.dumps([t[0] for t in tasks], allow_nan=False)
         groups = {}
         for task_id, description, ops_json, _ in tasks:
             group = root.create_group(task_id)
-            group.attrs["description"] = description
-            group.attrs["ops"] = ops_json
+            group.attrs[DESCRIPTION_ATTR] = description
+            group.attrs[OPS_ATTR] = ops_json
             groups[task_id] = group
         for split in SPLITS:
             self._create_split(groups, split, *splits[split])
@@ -332,16 +257,3 @@ class BuildWriter:
             self._file.close()
         except Exception:  # closing a half-written file must not hide the original error
             pass
-
-
-def find_build(target) -> Path:
-    """The ``.h5`` of a build: ``target`` itself, or the one ``.h5`` in the folder ``target``."""
-    target = Path(target)
-    if target.is_file():
-        return target
-    if not target.is_dir():
-        raise VerifyError(f"{target}: {_not_a_file(target, 'build folder or file')}")
-    found = sorted(target.glob("*.h5"))
-    if len(found) != 1:
-        raise VerifyError(f"{target}: expected one .h5 build file, found {len(found)}")
-    return found[0]

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import store
+from .. import buildfile
 from .manifest import MANIFEST_NAME, MANIFEST_VERSION, file_record, hash_dataset, library_versions, object_records
 from .. import __version__
 from ..errors import VerifyError
@@ -226,7 +226,7 @@ def _explain(path, expected, actual, sample_ids) -> str:
         return f"{path}: {len(digests_a)} samples, manifest has {len(digests_e)}"
     differ = [i for i, (a, b) in enumerate(zip(digests_e, digests_a)) if a != b]
     if not differ:
-        hint = "check grasp_offsets" if path.endswith(f"/{store.GRASPS}") else "the whole-array hash differs"
+        hint = "check grasp_offsets" if path.endswith(f"/{buildfile.GRASPS}") else "the whole-array hash differs"
         return f"{path}: content hash differs although no single sample does ({hint})"
     names = [(sample_ids[i] if i < len(sample_ids) else f"#{i}")
              + (" unreadable" if digests_a[i] == "unreadable" else "") for i in differ[:5]]
@@ -258,9 +258,9 @@ def _verify_arrays(handle, data, actual_objects, report) -> bool:
         first = available[0]
         dataset = handle[first]
         split_path = first.rsplit("/", 1)[0]
-        offsets_path = f"{split_path}/{store.GRASP_OFFSETS}"
+        offsets_path = f"{split_path}/{buildfile.GRASP_OFFSETS}"
         offsets = None
-        if first.endswith(f"/{store.GRASPS}") and offsets_path in handle:
+        if first.endswith(f"/{buildfile.GRASPS}") and offsets_path in handle:
             offsets = handle[offsets_path][()]
         try:
             actual = hash_dataset(dataset, offsets, per_sample="samples" in expected)
@@ -280,8 +280,8 @@ def _verify_arrays(handle, data, actual_objects, report) -> bool:
                         f"{expected['dtype']} {expected['shape']}", names)
             ok = False
         elif actual["sha256"] != expected["sha256"]:
-            ids_path = f"{split_path}/{store.SAMPLE_ID}"
-            ids = store.read_strings(handle[ids_path]) if ids_path in handle else []
+            ids_path = f"{split_path}/{buildfile.SAMPLE_ID}"
+            ids = buildfile.read_strings(handle[ids_path], VerifyError) if ids_path in handle else []
             report.fail(_explain(first, expected, actual, ids), names)
             ok = False
     return ok
@@ -373,7 +373,7 @@ def verify(target, manifest=None, sources=None) -> VerifyReport:
     """
     h5_path, manifest_path, data = _locate(target, manifest)
     report = VerifyReport(h5_path, manifest_path)
-    with store.open_build(h5_path) as handle:
+    with buildfile.open_file(h5_path, VerifyError) as handle:
         actual_objects = object_records(handle)
         texts = {}
         recipe_text = (data.get("recipe") or {}).get("text")

@@ -44,14 +44,13 @@ class _Truth:
     """The ground truth of one split of every task, read once per task from the build."""
 
     def __init__(self, build_path, split: str):
-        self.build_file = data.build_file(build_path)
+        build = data.info(build_path)   # checked root attributes (LoadError if damaged)
+        self.build_file = build.path
         self.split = split
-        self.task_ids = data.tasks(self.build_file)
+        self.task_ids = build.task_ids
         self._cache = {}
-        with data.open_build(self.build_file) as handle:
-            attrs = {k: handle.attrs[k] for k in ("name", "version", "recipe_sha256") if k in handle.attrs}
-        self.build_info = {"file": self.build_file.name,
-                           **{k: v.decode() if isinstance(v, bytes) else str(v) for k, v in attrs.items()}}
+        self.build_info = {"file": build.path.name, "name": build.name, "version": build.version,
+                           "recipe_sha256": build.recipe_sha256}
 
     def task(self, task_id: str) -> dict:
         if task_id not in self._cache:

@@ -4,7 +4,6 @@ A :class:`BuildSource` hands out one dataset per (task, split), applying the
 config's size, augmentation (train only) and seeded subsets. Everything the
 loop needs to rebuild a dataset after a resume is (task id, split).
 """
-import json
 from typing import List, Optional
 
 import numpy as np
@@ -74,25 +73,24 @@ class BuildSource:
         from .. import data
         self.path = path
         self.config = config
-        all_orders = data.orders(path)
+        build = data.info(path)   # the root attributes, checked once (LoadError if damaged)
+        all_orders = [list(order) for order in build.orders]
         if not 0 <= config.order < len(all_orders):
             raise TrainError(f"--order {config.order}: the build {path} has "
                              f"{len(all_orders)} task orders (0..{len(all_orders) - 1})")
         order = list(all_orders[config.order])
         self.task_ids: List[str] = order[:config.tasks] if config.tasks else order
-        self.classes = list(data.classes(path))
-        with data.open_build(path) as handle:
-            attrs = handle.attrs
-            self.image_size = int(attrs["image_size"])
-            self.info = {
-                "build": str(attrs.get("name", "")),
-                "build_version": str(attrs.get("version", "")),
-                "recipe_sha256": str(attrs.get("recipe_sha256", "")),
-                "image_size": self.image_size,
-                "width_scale": float(attrs["width_scale"]) if "width_scale" in attrs else None,
-                "classes": self.classes,
-                "orders": json.loads(attrs["orders"]) if "orders" in attrs else all_orders,
-            }
+        self.classes = list(build.classes)
+        self.image_size = build.image_size
+        self.info = {
+            "build": build.name,
+            "build_version": build.version,
+            "recipe_sha256": build.recipe_sha256,
+            "image_size": self.image_size,
+            "width_scale": build.width_scale,
+            "classes": self.classes,
+            "orders": all_orders,
+        }
         self.size = config.size or self.image_size
 
     @property

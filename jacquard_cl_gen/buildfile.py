@@ -1,0 +1,395 @@
+"""The build file: its layout, and opening and reading it, in one place.
+
+A build is one HDF5 file (``<out>/<name>.h5``). Its root attributes (:class:`BuildInfo`) say what
+it holds; ``/classes`` lists the class names; ``/tasks/<task_id>/<split>/`` holds the arrays of
+:data:`ARRAYS`, the ones that do not change between tasks stored once and hard-linked into every
+task. The writer (:mod:`jacquard_cl_gen.builder.store`) takes its names from here, and every reader
+(``load``, ``GraspDataset``, ``score``, the trainer, ``verify``, ``info``, ``preview``) opens the
+file with :func:`open_build`, which checks the layout before anything is read.
+
+A missing or malformed object is refused with one line naming it, as the caller's error class
+(:class:`LoadError` for the loaders, ``VerifyError`` for ``verify``, ``info`` and ``preview``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .errors import JclError
+
+FORMAT = "jacquard-cl"
+FORMAT_VERSION = 1
+SPLITS = ("train", "val", "test")
+#: per-split datasets, in the writer's creation order
+RGB, DEPTH, MASK, LABEL, SAMPLE_ID, GRASPS, GRASP_OFFSETS = (
+    "rgb", "depth", "mask", "label", "sample_id", "grasps", "grasp_offsets")
+ARRAYS = (RGB, DEPTH, MASK, LABEL, SAMPLE_ID, GRASPS, GRASP_OFFSETS)
+#: root attributes, in the writer's order
+ROOT_ATTRS = ("format", "format_version", "name", "version", "tool_version", "recipe",
+              "recipe_sha256", "image_size", "source_size", "width_scale", "classes", "orders")
+#: the root dataset of class names in label order, and the group of the tasks
+CLASSES, TASKS = "classes", "tasks"
+#: attribute of ``/tasks`` listing the task ids in recipe order (JSON)
+TASK_IDS_ATTR = "task_ids"
+#: attributes of ``/tasks/<task_id>``
+DESCRIPTION_ATTR, OPS_ATTR = "description", "ops"
+#: stored dtype of each numeric per-split array (``sample_id``: fixed-length UTF-8 strings)
+DTYPES = {RGB: np.dtype("u1"), DEPTH: np.dtype("<f4"), MASK: np.dtype("u1"), LABEL: np.dtype("<i8"),
+          GRASPS: np.dtype("<f4"), GRASP_OFFSETS: np.dtype("<i8")}
+#: shape after the first axis of each per-split array, for image side S
+TRAILING_SHAPES = {RGB: lambda s: (s, s, 3), DEPTH: lambda s: (s, s), MASK: lambda s: (s, s),
+                   LABEL: lambda s: (), SAMPLE_ID: lambda s: (), GRASPS: lambda s: (5,),
+                   GRASP_OFFSETS: lambda s: ()}
+MAX_IMAGE_SIZE = 1 << 16
+_TEXT_ATTRS = ("format", "name", "version", "tool_version", "recipe", "recipe_sha256", "classes", "orders")
+_INT_ATTRS = ("format_version", "image_size", "source_size")
+#: what h5py raises for a damaged file's metadata (a flipped byte in an object header or a B-tree)
+H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
+
+
+class LoadError(JclError):
+    """A build file cannot be read as a Jacquard-CL build (or the task/split does not exist)."""
+
+
+def split_group(task_id: str, split: str) -> str:
+    """HDF5 path of one task's split group."""
+    return f"/{TASKS}/{task_id}/{split}"
+
+
+def task_group(task_id: str) -> str:
+    """HDF5 path of one task's group."""
+    return f"/{TASKS}/{task_id}"
+
+
+def one_line(exc) -> str:
+    """An exception's message on one line (h5py's can hold newlines)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def damaged(path, what: str, error=LoadError) -> JclError:
+    """The one-line error for a build file that lacks or cannot read ``what``."""
+    return error(f"{path}: {what} (damaged or incomplete build; `jcl-gen verify` lists every difference)")
+
+
+@dataclass(frozen=True)
+class TaskInfo:
+    """One task as the file records it: ``id``, ``description`` (words), ``ops`` (JSON text)."""
+
+    id: str
+    description: str
+    ops: str
+
+
+@dataclass(frozen=True)
+class BuildInfo:
+    """The root attributes of a build, checked and typed (read once by :func:`check_layout`).
+
+    Attributes
+    ----------
+    path : Path
+        The ``.h5`` file.
+    format, format_version : str, int
+        :data:`FORMAT`, :data:`FORMAT_VERSION`.
+    name, version, tool_version, recipe, recipe_sha256 : str
+        Benchmark name and version, the jacquard-cl-gen version that built it, the recipe's
+        text and its sha256.
+    image_size, source_size : int
+        Side ``S`` of the stored images and of the source images, in pixels.
+    width_scale : float
+        Pixels at size ``S`` that a width map value of 1 stands for.
+    classes : tuple of str
+        Class names in label order.
+    orders : tuple of tuple of str
+        The task orders for evaluation, as task ids.
+    tasks : tuple of TaskInfo
+        In recipe order.
+    """
+
+    path: Path
+    format: str
+    format_version: int
+    name: str
+    version: str
+    tool_version: str
+    recipe: str
+    recipe_sha256: str
+    image_size: int
+    source_size: int
+    width_scale: float
+    classes: tuple
+    orders: tuple
+    tasks: tuple
+
+    @property
+    def task_ids(self) -> list:
+        """Task ids in recipe order."""
+        return [t.id for t in self.tasks]
+
+    def root_attrs(self) -> dict:
+        """The root attributes as plain Python values (``classes`` and ``orders`` as lists)."""
+        out = {key: getattr(self, key) for key in ROOT_ATTRS}
+        out["classes"] = list(self.classes)
+        out["orders"] = [list(order) for order in self.orders]
+        return out
+
+
+def not_a_file(path, what="build file") -> str:
+    """Why ``path`` is no build file: ``"no such build file"`` or ``"is a FIFO (named pipe), ..."``."""
+    from .source.regular import file_kind
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return f"no such {what}"
+    return f"is {file_kind(mode)}, not a {what}"
+
+
+def find(target, error=LoadError) -> Path:
+    """The ``.h5`` file of a build given the build folder (holding exactly one) or the file itself."""
+    path = Path(target)
+    if path.is_dir():
+        found = sorted(path.glob("*.h5"))
+        if len(found) != 1:
+            what = "no .h5 file" if not found else f"{len(found)} .h5 files ({', '.join(p.name for p in found)})"
+            raise error(f"{path}: build folder holds {what}; pass the .h5 file itself")
+        path = found[0]
+    if not path.is_file():
+        raise error(f"{path}: {not_a_file(path, 'build file or folder')}")
+    return path
+
+
+def open_file(target, error=LoadError) -> h5py.File:
+    """Open a build read-only after checking its ``format`` attribute; no layout check (see
+    :func:`open_build`). ``verify`` uses it to compare even a damaged file with its manifest."""
+    path = find(target, error)
+    try:
+        handle = h5py.File(path, "r")
+    except OSError as exc:
+        raise error(f"{path}: not a readable HDF5 file ({one_line(exc)})") from None
+    try:
+        fmt = handle.attrs.get("format")
+    except H5_ERRORS as exc:
+        handle.close()
+        raise damaged(path, f"root attributes unreadable ({one_line(exc)})", error) from None
+    if not isinstance(fmt, str) or fmt != FORMAT:
+        handle.close()
+        raise error(f"{path}: not a {FORMAT} build (root attribute 'format' is {fmt!r}, expected {FORMAT!r})")
+    return handle
+
+
+def open_build(target, error=LoadError) -> tuple:
+    """Open a build read-only and check its layout (:func:`check_layout`).
+
+    Returns
+    -------
+    (h5py.File, BuildInfo)
+        The open file (close it, or use it in ``with``) and its checked root attributes.
+
+    Raises
+    ------
+    error
+        One line naming the file and the object that is missing, of the wrong kind or refused.
+    """
+    handle = open_file(target, error)
+    try:
+        return handle, check_layout(handle, error)
+    except BaseException:
+        handle.close()
+        raise
+
+
+def read_info(target, error=LoadError) -> BuildInfo:
+    """:class:`BuildInfo` of a build (opened, checked and closed)."""
+    handle, info = open_build(target, error)
+    handle.close()
+    return info
+
+
+# -- the layout check ---------------------------------------------------------------------------
+
+def check_layout(handle, error=LoadError) -> BuildInfo:
+    """Check what a reader relies on, from metadata only (no array is read but ``/classes``).
+
+    Root attributes of the right types, ``classes``, ``orders`` and ``task_ids`` as JSON lists,
+    every task's group with its ``description`` and ``ops`` and every split with every array of
+    :data:`ARRAYS` in its shape, the arrays of a split agreeing on the number of samples.
+
+    Raises
+    ------
+    error
+        ``"<file>: /tasks/T3 missing (damaged or incomplete build; ...)"``: the first problem found.
+    """
+    path = Path(handle.filename)
+    try:
+        return _check_layout(handle, path, error)
+    except JclError:
+        raise
+    except H5_ERRORS as exc:   # a damaged object header or B-tree below what the checks look at
+        raise damaged(path, f"cannot read its structure ({one_line(exc)})", error) from None
+
+
+def _text_attr(obj, name, path, where, error) -> str:
+    """A variable-length UTF-8 string attribute (what the writer stores), as ``str``."""
+    if name not in obj.attrs:
+        raise damaged(path, f"{where} attribute {name!r} missing", error)
+    value = obj.attrs[name]
+    if isinstance(value, bytes):
+        value = value.decode("utf-8")
+    if not isinstance(value, str):
+        raise damaged(path, f"{where} attribute {name!r} is not a text", error)
+    return value
+
+
+def _json_list(text, path, where, name, error) -> list:
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        value = None
+    if not isinstance(value, list):
+        raise damaged(path, f"{where} attribute {name!r} is not a JSON list", error)
+    return value
+
+
+def _strings(values, path, what, error, *, known=None) -> tuple:
+    if not values or not all(isinstance(v, str) and v for v in values) or len(set(values)) != len(values):
+        raise damaged(path, f"{what} must be distinct non-empty strings", error)
+    unknown = [v for v in values if known is not None and v not in known]
+    if unknown:
+        raise damaged(path, f"{what} names unknown task {unknown[0]!r}", error)
+    return tuple(values)
+
+
+def _check_layout(handle, path, error) -> BuildInfo:
+    attrs = handle.attrs
+    values = {name: _text_attr(handle, name, path, "root", error) for name in _TEXT_ATTRS}
+    for name in _INT_ATTRS:
+        value = attrs.get(name)
+        if not (isinstance(value, np.integer) and value.ndim == 0):
+            raise damaged(path, f"root attribute {name!r} is {value!r}, not an integer", error)
+        values[name] = int(value)
+    if values["format_version"] != FORMAT_VERSION:
+        raise error(f"{path}: format_version {values['format_version']}; this jcl-gen reads {FORMAT_VERSION}")
+    for name in ("image_size", "source_size"):
+        if not 1 <= values[name] <= MAX_IMAGE_SIZE:
+            raise damaged(path, f"root attribute {name!r} is {values[name]}, not an image side in pixels", error)
+    width_scale = attrs.get("width_scale")
+    if not (isinstance(width_scale, np.floating) and math.isfinite(width_scale) and width_scale > 0):
+        raise damaged(path, f"root attribute 'width_scale' is {width_scale!r}, not a positive float", error)
+    classes = _strings(_json_list(values["classes"], path, "root", "classes", error), path,
+                       "root attribute 'classes'", error)
+    stored = handle.get(CLASSES)
+    if not isinstance(stored, h5py.Dataset):
+        raise damaged(path, f"/{CLASSES} missing", error)
+    if tuple(read_strings(stored, error)) != classes:
+        raise damaged(path, f"/{CLASSES} differs from the root attribute 'classes'", error)
+    tasks_group = handle.get(TASKS)
+    if not isinstance(tasks_group, h5py.Group):
+        raise damaged(path, f"group /{TASKS} missing", error)
+    task_ids = _strings(_json_list(_text_attr(tasks_group, TASK_IDS_ATTR, path, f"/{TASKS}", error),
+                                   path, f"/{TASKS}", TASK_IDS_ATTR, error), path, f"/{TASKS} task_ids", error)
+    orders = _json_list(values["orders"], path, "root", "orders", error)
+    if not orders or not all(isinstance(o, list) for o in orders):
+        raise damaged(path, "root attribute 'orders' must be a list of task id lists", error)
+    orders = tuple(_strings(o, path, f"order {i}", error, known=task_ids) for i, o in enumerate(orders))
+    size = values["image_size"]
+    tasks = []
+    for task_id in task_ids:
+        group = handle.get(task_group(task_id))
+        if not isinstance(group, h5py.Group):
+            raise damaged(path, f"{task_group(task_id)} missing", error)
+        if DESCRIPTION_ATTR not in group.attrs or OPS_ATTR not in group.attrs:
+            raise damaged(path, f"{task_group(task_id)} lacks its description or ops attribute", error)
+        tasks.append(TaskInfo(task_id, _text_attr(group, DESCRIPTION_ATTR, path, task_group(task_id), error),
+                              _text_attr(group, OPS_ATTR, path, task_group(task_id), error)))
+        for split in SPLITS:
+            _check_split(handle, split_group(task_id, split), size, path, error)
+    plain = {k: v for k, v in values.items() if k not in ("classes", "orders")}
+    return BuildInfo(path=path, **plain, width_scale=float(width_scale), classes=classes, orders=orders,
+                     tasks=tuple(tasks))
+
+
+def _check_split(handle, where, size, path, error) -> None:
+    node = handle.get(where)
+    if not isinstance(node, h5py.Group):
+        raise damaged(path, f"{where} missing", error)
+    counts = {}
+    for name in ARRAYS:
+        dataset = node.get(name)
+        if not isinstance(dataset, h5py.Dataset):
+            raise damaged(path, f"{where}/{name} missing", error)
+        tail = TRAILING_SHAPES[name](size)
+        shape = dataset.shape or ()
+        if len(shape) != 1 + len(tail) or tuple(shape[1:]) != tail:
+            raise damaged(path, f"{where}/{name} has shape {shape}, expected "
+                                f"(n, {', '.join(map(str, tail))})".replace(", )", ")"), error)
+        if name != GRASPS:   # (M, 5): M grasps, not samples
+            counts[name] = shape[0] - (name == GRASP_OFFSETS)
+    if len(set(counts.values())) != 1:
+        shown = ", ".join(f"{k} {v}" for k, v in counts.items())
+        raise damaged(path, f"{where}: arrays disagree on the number of samples ({shown})", error)
+
+
+# -- reading ----------------------------------------------------------------------------------
+
+def read_array(dataset, index=(), error=LoadError):
+    """``dataset[index]``; a read failure (a corrupt chunk) as one line naming dataset and index."""
+    try:
+        return dataset[index]
+    except H5_ERRORS as exc:
+        where = "" if index == () else f" at {index!r}"
+        raise error(f"{dataset.file.filename}: cannot read {dataset.name}{where}: {one_line(exc)} "
+                    "(corrupt chunk? `jcl-gen verify` checks every array)") from None
+
+
+def read_strings(dataset, error=LoadError) -> list:
+    """A fixed-length UTF-8 string dataset as a list of ``str`` (one-line ``error`` if not UTF-8)."""
+    return [bytes(v).decode("utf-8") for v in read_array(dataset, (), error).reshape(-1)]
+
+
+@dataclass(frozen=True)
+class SplitArrays:
+    """One task's split, checked: the small arrays read, the image arrays as h5py datasets.
+
+    Attributes
+    ----------
+    rgb, depth, mask, grasps : h5py.Dataset
+        ``(N, S, S, 3) uint8``, ``(N, S, S) float32``, ``(N, S, S) uint8``, ``(M, 5) float32``.
+    labels : ndarray, (N,) int64
+    sample_ids : list of str
+    grasp_offsets : ndarray, (N + 1,) int64
+        Rows of sample ``n`` are ``grasps[offsets[n]:offsets[n + 1]]``.
+    """
+
+    rgb: h5py.Dataset
+    depth: h5py.Dataset
+    mask: h5py.Dataset
+    grasps: h5py.Dataset
+    labels: np.ndarray
+    sample_ids: list
+    grasp_offsets: np.ndarray
+
+
+def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) -> SplitArrays:
+    """The checked arrays of one split of a build opened with :func:`open_build`.
+
+    Raises
+    ------
+    error
+        Unknown task or split (listing the valid ones).
+    """
+    path = info.path
+    if task not in info.task_ids:
+        raise error(f"{path}: unknown task {task!r}; valid tasks: {', '.join(info.task_ids)}")
+    if split not in SPLITS:
+        raise error(f"{path}: unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
+    group = handle[split_group(task, split)]
+    where = split_group(task, split)
+    labels = np.asarray(read_array(group[LABEL], (), error), dtype=np.int64)
+    offsets = np.asarray(read_array(group[GRASP_OFFSETS], (), error), dtype=np.int64)
+    return SplitArrays(rgb=group[RGB], depth=group[DEPTH], mask=group[MASK], grasps=group[GRASPS],
+                       labels=labels, sample_ids=read_strings(group[SAMPLE_ID], error), grasp_offsets=offsets)
