@@ -7,7 +7,21 @@ task. The writer (:mod:`jacquard_cl_gen.builder.store`) takes its names from her
 (``load``, ``GraspDataset``, ``score``, the trainer, ``verify``, ``info``, ``preview``) opens the
 file with :func:`open_build`, which checks the layout before anything is read.
 
-A missing or malformed object is refused with one line naming it, as the caller's error class
+What a valid build may contain (``docs/benchmark.md``, "What a valid build may contain"):
+
+- hard links only: no soft or external links anywhere in the file;
+- datasets whose bytes are inside the file: no external raw storage, no virtual datasets, and
+  every chunk of a per-sample array allocated (an unallocated chunk reads as zeros);
+- the dtypes the writer stores (``rgb`` ``uint8``, ``depth`` ``float32``, ``mask`` ``uint8``,
+  ``label`` / ``grasp_offsets`` ``int64``, ``grasps`` ``float32``), with shapes that agree with
+  ``image_size`` and with each other;
+- strings of fixed types: ``sample_id`` and ``/classes`` fixed-length UTF-8 datasets, text
+  attributes variable-length UTF-8, numbers as numbers;
+- ``classes``, ``orders`` and ``task_ids`` as JSON lists, orders naming known tasks;
+- when a split is read: ``grasp_offsets`` rising from 0 to the number of grasp rows, labels
+  within the classes, sample ids that decode as UTF-8; depth and grasp rows finite when read.
+
+Anything else is refused with one line naming the object, as the caller's error class
 (:class:`LoadError` for the loaders, ``VerifyError`` for ``verify``, ``info`` and ``preview``).
 """
 from __future__ import annotations
@@ -182,8 +196,8 @@ def open_file(target, error=LoadError) -> h5py.File:
     return handle
 
 
-def open_build(target, error=LoadError) -> tuple:
-    """Open a build read-only and check its layout (:func:`check_layout`).
+def open_build(target, error=LoadError, splits=None) -> tuple:
+    """Open a build read-only and check its layout (:func:`check_layout`, ``splits`` passed on).
 
     Returns
     -------
@@ -197,51 +211,133 @@ def open_build(target, error=LoadError) -> tuple:
     """
     handle = open_file(target, error)
     try:
-        return handle, check_layout(handle, error)
+        return handle, check_layout(handle, error, splits)
     except BaseException:
         handle.close()
         raise
 
 
 def read_info(target, error=LoadError) -> BuildInfo:
-    """:class:`BuildInfo` of a build (opened, checked and closed)."""
-    handle, info = open_build(target, error)
+    """:class:`BuildInfo` of a build (opened, its root and storage checked, closed)."""
+    handle, info = open_build(target, error, splits=())
     handle.close()
     return info
 
 
 # -- the layout check ---------------------------------------------------------------------------
 
-def check_layout(handle, error=LoadError) -> BuildInfo:
+def check_layout(handle, error=LoadError, splits=None) -> BuildInfo:
     """Check what a reader relies on, from metadata only (no array is read but ``/classes``).
 
-    Root attributes of the right types, ``classes``, ``orders`` and ``task_ids`` as JSON lists,
-    every task's group with its ``description`` and ``ops`` and every split with every array of
-    :data:`ARRAYS` in its shape, the arrays of a split agreeing on the number of samples.
+    See the module docstring for the rules. Costs HDF5's walk over the file's links and objects
+    and one low-level open per array (a few milliseconds on a 10-task build).
+
+    ``splits``: the ``(task_id, split)`` groups whose arrays to check (default every one; a
+    loader checks the one it reads, and each reader opens what it reads through this).
 
     Raises
     ------
     error
-        ``"<file>: /tasks/T3 missing (damaged or incomplete build; ...)"``: the first problem found.
+        ``"<file>: /tasks/T3 missing (damaged or incomplete build; ...)"`` or
+        ``"<file>: /tasks/T5/test/rgb is a virtual dataset; ..."``: the first problem found.
     """
     path = Path(handle.filename)
     try:
-        return _check_layout(handle, path, error)
+        check_storage(handle, error)
+        return _check_layout(handle, path, error, splits)
     except JclError:
         raise
     except H5_ERRORS as exc:   # a damaged object header or B-tree below what the checks look at
         raise damaged(path, f"cannot read its structure ({one_line(exc)})", error) from None
 
 
+#: files (path, device, inode, size, mtime) whose storage passed :func:`check_storage`
+_STORAGE_CHECKED: set = set()
+
+
+def _name(raw) -> str:
+    return "/" + (raw.decode("utf-8", "backslashreplace") if isinstance(raw, bytes) else str(raw))
+
+
+def check_storage(handle, error=LoadError) -> None:
+    """Refuse links and storage that make the file read bytes from elsewhere (or none at all).
+
+    Visits every link and every object of the file (HDF5's own walk, each object once): a soft
+    or external link, a virtual dataset, a dataset with external raw storage, or a dataset whose
+    chunks are not all allocated is refused.
+    """
+    path, links = Path(handle.filename), handle.id.links
+
+    def link(raw, info):
+        if info.type == h5py.h5l.TYPE_HARD:
+            return None
+        where = _name(raw)
+        if info.type == h5py.h5l.TYPE_SOFT:
+            target = links.get_val(raw).decode("utf-8", "backslashreplace")
+            return f"{path}: {where} is a soft link to {target}; a build holds hard links only"
+        if info.type == h5py.h5l.TYPE_EXTERNAL:
+            file_name, target = (v.decode("utf-8", "backslashreplace") for v in links.get_val(raw))
+            return (f"{path}: {where} is an external link to {file_name}:{target}; "
+                    "a build holds no links to other files")
+        return f"{path}: {where} is a user-defined link; a build holds hard links only"
+
+    def dataset(raw, info):
+        if info.type == h5py.h5o.TYPE_DATASET:
+            return _storage_problem(h5py.h5o.open(handle.id, raw), _name(raw), path)
+        return None
+
+    try:   # the walk is most of the open cost: skipped for a file seen unchanged in this process
+        stat = os.stat(path)
+        key = (str(path.resolve()), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns)
+    except OSError:
+        key = None
+    if key is not None and key in _STORAGE_CHECKED:
+        return
+    # a callback's return value other than None stops the walk and is returned
+    problem = links.visit(link, info=True) or h5py.h5o.visit(handle.id, dataset, info=True)
+    if problem:
+        raise error(problem)
+    if key is not None:
+        _STORAGE_CHECKED.add(key)
+
+
+def _storage_problem(dsid, where, path):
+    """Why a dataset's bytes are not (all) in the file, or ``None``."""
+    plist = dsid.get_create_plist()
+    layout = plist.get_layout()
+    if layout == h5py.h5d.VIRTUAL:
+        return f"{path}: {where} is a virtual dataset (its bytes are in other files); a build stores every array in itself"
+    if plist.get_external_count():
+        name = plist.get_external(0)[0].decode("utf-8", "backslashreplace")
+        return f"{path}: {where} has external raw storage ({name}); a build stores every array in itself"
+    shape = dsid.shape or ()
+    size = math.prod(shape)
+    if size == 0:
+        return None
+    if layout == h5py.h5d.CHUNKED:
+        expected = math.prod(-(-int(n) // int(c)) for n, c in zip(shape, plist.get_chunk()))
+        stored = dsid.get_num_chunks()
+        if stored != expected:
+            return (f"{path}: {where} has {stored} of its {expected} chunks stored (unwritten samples "
+                    "read as zeros) (damaged or incomplete build; `jcl-gen verify` lists every difference)")
+    elif layout == h5py.h5d.CONTIGUOUS and dsid.get_storage_size() < dsid.get_type().get_size() * size:
+        return (f"{path}: {where} has no storage allocated (it would read as zeros) (damaged or "
+                "incomplete build; `jcl-gen verify` lists every difference)")
+    return None
+
+
 def _text_attr(obj, name, path, where, error) -> str:
     """A variable-length UTF-8 string attribute (what the writer stores), as ``str``."""
     if name not in obj.attrs:
         raise damaged(path, f"{where} attribute {name!r} missing", error)
-    value = obj.attrs[name]
-    if isinstance(value, bytes):
-        value = value.decode("utf-8")
-    if not isinstance(value, str):
-        raise damaged(path, f"{where} attribute {name!r} is not a text", error)
+    kind = obj.attrs.get_id(name).get_type()
+    value = obj.attrs[name] if isinstance(kind, h5py.h5t.TypeStringID) else None
+    if not (isinstance(value, str) and kind.is_variable_str() and kind.get_cset() == h5py.h5t.CSET_UTF8):
+        raise damaged(path, f"{where} attribute {name!r} is not a variable-length UTF-8 string", error)
+    try:
+        value.encode("utf-8")   # h5py keeps undecodable bytes as surrogates
+    except UnicodeEncodeError:
+        raise damaged(path, f"{where} attribute {name!r} is not valid UTF-8", error) from None
     return value
 
 
@@ -264,7 +360,7 @@ def _strings(values, path, what, error, *, known=None) -> tuple:
     return tuple(values)
 
 
-def _check_layout(handle, path, error) -> BuildInfo:
+def _check_layout(handle, path, error, splits) -> BuildInfo:
     attrs = handle.attrs
     values = {name: _text_attr(handle, name, path, "root", error) for name in _TEXT_ATTRS}
     for name in _INT_ATTRS:
@@ -307,31 +403,51 @@ def _check_layout(handle, path, error) -> BuildInfo:
         tasks.append(TaskInfo(task_id, _text_attr(group, DESCRIPTION_ATTR, path, task_group(task_id), error),
                               _text_attr(group, OPS_ATTR, path, task_group(task_id), error)))
         for split in SPLITS:
-            _check_split(handle, split_group(task_id, split), size, path, error)
+            if splits is None or (task_id, split) in splits:
+                _check_split(handle, split_group(task_id, split), size, path, error)
     plain = {k: v for k, v in values.items() if k not in ("classes", "orders")}
     return BuildInfo(path=path, **plain, width_scale=float(width_scale), classes=classes, orders=orders,
                      tasks=tuple(tasks))
 
 
+def _open(parent_id, name: str):
+    """The low-level object at ``name`` (much cheaper than h5py's high-level objects), or ``None``."""
+    try:
+        return h5py.h5o.open(parent_id, name.encode("utf-8"))
+    except KeyError:
+        return None
+
+
 def _check_split(handle, where, size, path, error) -> None:
-    node = handle.get(where)
-    if not isinstance(node, h5py.Group):
+    group = _open(handle.id, where)
+    if not isinstance(group, h5py.h5g.GroupID):
         raise damaged(path, f"{where} missing", error)
     counts = {}
     for name in ARRAYS:
-        dataset = node.get(name)
-        if not isinstance(dataset, h5py.Dataset):
+        dataset = _open(group, name)
+        if not isinstance(dataset, h5py.h5d.DatasetID):
             raise damaged(path, f"{where}/{name} missing", error)
         tail = TRAILING_SHAPES[name](size)
         shape = dataset.shape or ()
         if len(shape) != 1 + len(tail) or tuple(shape[1:]) != tail:
             raise damaged(path, f"{where}/{name} has shape {shape}, expected "
                                 f"(n, {', '.join(map(str, tail))})".replace(", )", ")"), error)
+        if name == SAMPLE_ID:
+            _check_string_type(dataset, f"{where}/{name}", path, error)
+        elif dataset.dtype != DTYPES[name]:
+            raise damaged(path, f"{where}/{name} is {dataset.dtype}, expected {DTYPES[name]}", error)
         if name != GRASPS:   # (M, 5): M grasps, not samples
             counts[name] = shape[0] - (name == GRASP_OFFSETS)
     if len(set(counts.values())) != 1:
         shown = ", ".join(f"{k} {v}" for k, v in counts.items())
         raise damaged(path, f"{where}: arrays disagree on the number of samples ({shown})", error)
+
+
+def _check_string_type(dataset, where, path, error) -> None:
+    kind = (dataset.id if isinstance(dataset, h5py.Dataset) else dataset).get_type()
+    if not (isinstance(kind, h5py.h5t.TypeStringID) and not kind.is_variable_str()
+            and kind.get_cset() == h5py.h5t.CSET_UTF8):
+        raise damaged(path, f"{where} is not a fixed-length UTF-8 string dataset", error)
 
 
 # -- reading ----------------------------------------------------------------------------------
@@ -348,7 +464,12 @@ def read_array(dataset, index=(), error=LoadError):
 
 def read_strings(dataset, error=LoadError) -> list:
     """A fixed-length UTF-8 string dataset as a list of ``str`` (one-line ``error`` if not UTF-8)."""
-    return [bytes(v).decode("utf-8") for v in read_array(dataset, (), error).reshape(-1)]
+    _check_string_type(dataset, dataset.name, dataset.file.filename, error)
+    try:
+        return [bytes(v).decode("utf-8") for v in read_array(dataset, (), error).reshape(-1)]
+    except UnicodeDecodeError as exc:
+        raise damaged(dataset.file.filename, f"{dataset.name} is not UTF-8 ({exc.reason} at byte "
+                                             f"{exc.start})", error) from None
 
 
 @dataclass(frozen=True)
@@ -360,9 +481,10 @@ class SplitArrays:
     rgb, depth, mask, grasps : h5py.Dataset
         ``(N, S, S, 3) uint8``, ``(N, S, S) float32``, ``(N, S, S) uint8``, ``(M, 5) float32``.
     labels : ndarray, (N,) int64
+        Within ``range(len(classes))``.
     sample_ids : list of str
     grasp_offsets : ndarray, (N + 1,) int64
-        Rows of sample ``n`` are ``grasps[offsets[n]:offsets[n + 1]]``.
+        Rising from 0 to M: rows of sample ``n`` are ``grasps[offsets[n]:offsets[n + 1]]``.
     """
 
     rgb: h5py.Dataset
@@ -380,7 +502,8 @@ def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) 
     Raises
     ------
     error
-        Unknown task or split (listing the valid ones).
+        Unknown task or split (listing the valid ones); labels outside the classes, offsets that
+        do not rise from 0 to the number of grasp rows, sample ids that are not UTF-8.
     """
     path = info.path
     if task not in info.task_ids:
@@ -390,6 +513,22 @@ def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) 
     group = handle[split_group(task, split)]
     where = split_group(task, split)
     labels = np.asarray(read_array(group[LABEL], (), error), dtype=np.int64)
+    bad = np.flatnonzero((labels < 0) | (labels >= len(info.classes)))
+    if bad.size:
+        raise damaged(path, f"{where}/{LABEL}[{bad[0]}] is {labels[bad[0]]}, not a class index "
+                            f"0..{len(info.classes) - 1}", error)
     offsets = np.asarray(read_array(group[GRASP_OFFSETS], (), error), dtype=np.int64)
+    rows = group[GRASPS].shape[0]
+    if offsets[0] != 0 or offsets[-1] != rows or np.any(np.diff(offsets) < 0):
+        raise damaged(path, f"{where}/{GRASP_OFFSETS} must rise from 0 to {rows} (the rows of "
+                            f"{GRASPS}); it holds {offsets[0]}..{offsets[-1]}"
+                            + (", decreasing" if np.any(np.diff(offsets) < 0) else ""), error)
     return SplitArrays(rgb=group[RGB], depth=group[DEPTH], mask=group[MASK], grasps=group[GRASPS],
                        labels=labels, sample_ids=read_strings(group[SAMPLE_ID], error), grasp_offsets=offsets)
+
+
+def check_finite(values: np.ndarray, dataset, index, error=LoadError) -> np.ndarray:
+    """``values`` (read from ``dataset[index]``) unless it holds NaN or infinity."""
+    if not np.isfinite(values).all():
+        raise damaged(dataset.file.filename, f"{dataset.name}[{index}] holds NaN or infinite values", error)
+    return values

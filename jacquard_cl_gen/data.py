@@ -106,7 +106,7 @@ class Split:
     """
 
     def __init__(self, path, task: str, split: str):
-        self._file, self.info = buildfile.open_build(path, LoadError)
+        self._file, self.info = buildfile.open_build(path, LoadError, splits=[(task, split)])
         try:
             arrays = buildfile.read_split(self._file, self.info, task, split, LoadError)
         except BaseException:
@@ -149,12 +149,13 @@ class Split:
         """Grasp rows of sample ``n``, ``(M, 5)`` float32, pixels at the build's image size."""
         n = self._index(n)
         start, stop = self.grasp_offsets[n], self.grasp_offsets[n + 1]
-        return np.asarray(self._read(self._grasps, np.s_[start:stop]), dtype=np.float32).reshape(-1, 5)
+        rows = np.asarray(self._read(self._grasps, np.s_[start:stop]), dtype=np.float32).reshape(-1, 5)
+        return buildfile.check_finite(rows, self._grasps, f"{start}:{stop}")
 
     def all_grasps(self) -> list[np.ndarray]:
         """Grasp rows of every sample (one read of the whole array): list of ``(M_n, 5)`` float32."""
         rows = np.asarray(self._read(self._grasps, ()), dtype=np.float32).reshape(-1, 5)
-        return np.split(rows, self.grasp_offsets[1:-1])
+        return np.split(buildfile.check_finite(rows, self._grasps, ":"), self.grasp_offsets[1:-1])
 
     def __getitem__(self, n) -> Sample:
         return self.read(n)
@@ -162,7 +163,9 @@ class Split:
     def read(self, n: int, *, mask: bool = True) -> Sample:
         """Sample ``n``; with ``mask=False`` its mask is not read (``Sample.mask`` is ``None``)."""
         n = self._index(n)
-        return Sample(image=self._read(self.rgb, n), depth=self._read(self.depth, n),
+        # NaN depth would reach a network as NaN inputs: refused here, per sample read (~20 us at 224 px)
+        depth = buildfile.check_finite(self._read(self.depth, n), self.depth, n)
+        return Sample(image=self._read(self.rgb, n), depth=depth,
                       mask=self._read(self.mask, n) if mask else None,
                       label=int(self.labels[n]), grasps=self.grasps(n), sample_id=self.sample_ids[n])
 

@@ -162,8 +162,6 @@ DAMAGE = {
                       "/tasks/T0/train/weights: in the build but not in the manifest (dataset)"),
     "extra task": (lambda h5: h5.copy(h5["tasks/T0"], "tasks/T10"),
                    "/tasks/T10: in the build but not in the manifest (group, with 24 objects under it)"),
-    "soft link": (lambda h5: h5.__setitem__("tasks/T1/test/extra", h5py.SoftLink("/tasks/T0/test/rgb")),
-                  "/tasks/T1/test/extra: in the build but not in the manifest (softlink to /tasks/T0/test/rgb)"),
     "classes dataset": (lambda h5: h5["classes"].__setitem__(0, b"bowl"),
                         "classes: content differs from the manifest's"),
 }
@@ -178,6 +176,15 @@ def test_every_attribute_and_object_is_compared(copy, case):
     assert result.exit_code == 1, result.output
     assert f"MISMATCH {expected}" in result.output
     assert "same arrays" not in result.output
+
+
+def test_soft_link_is_refused_before_anything_is_read(copy):
+    """A link is a storage trick (docs/benchmark.md, "What a valid build may contain"): one line, exit 2."""
+    with h5py.File(copy, "r+") as h5:
+        h5["tasks/T1/test/extra"] = h5py.SoftLink("/tasks/T0/test/rgb")
+    result = run("verify", copy.parent)
+    assert result.exit_code == 2 and result.output.count("\n") == 1, result.output
+    assert "/tasks/T1/test/extra is a soft link to /tasks/T0/test/rgb; a build holds hard links only" in result.output
 
 
 def test_tool_version_is_provenance_a_note(copy):

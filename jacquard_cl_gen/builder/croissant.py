@@ -259,28 +259,47 @@ def add_derived(data: dict, h5_name: str) -> dict:
     return files
 
 
-def check_derived(h5_path, data: dict, h5_record: dict) -> list:
+def check_derived(h5_path, data: dict, h5_record: dict, notes=None) -> list:
     """Mismatch lines for the derived files beside ``h5_path`` against a manifest.
 
-    Each is made again from the manifest, with the record of the ``.h5`` actually present
-    (so a file re-encoded by another HDF5 version still checks), and compared byte for byte.
-    Files a manifest does not list (an older build's) are not checked.
+    Each is made again from the manifest and compared byte for byte. ``croissant.json`` records
+    the sha256 of the ``.h5``; it passes when made with the record of the ``.h5`` present (a
+    build whose writer laid out the same arrays differently, and wrote its Croissant file then)
+    or with the record the manifest holds (the file as built, the ``.h5`` repacked since: a
+    line in ``notes`` says so, and the ``.h5`` itself is checked by its arrays). Files a
+    manifest does not list (an older build's) are not checked.
     """
     from pathlib import Path
     from .manifest import bytes_record
+    from .. import __version__
     folder, h5_name = Path(h5_path).parent, Path(h5_path).name
     if not all(name in data.get("outputs", {}) for name in DERIVED_NAMES):
         return []
     csv_bytes = selection_csv(data["selection"])
     present = dict(data, outputs={**data["outputs"], h5_name: h5_record,
                                   SELECTION_NAME: bytes_record(csv_bytes)})
-    expected = {SELECTION_NAME: csv_bytes, CROISSANT_NAME: croissant_bytes(present, h5_name)}
+    as_built = dict(present, outputs={**present["outputs"], h5_name: data["outputs"][h5_name]})
+    expected = {SELECTION_NAME: [csv_bytes],
+                CROISSANT_NAME: [croissant_bytes(present, h5_name), croissant_bytes(as_built, h5_name)]}
+    tool = data.get("tool", {}).get("version", "?") if isinstance(data.get("tool"), dict) else "?"
     problems = []
-    for name, content in expected.items():
+    for name, contents in expected.items():
         path = folder / name
         if not path.is_file():
             problems.append(f"{path}: missing (the manifest lists it)")
-        elif path.read_bytes() != content:
-            problems.append(f"{path}: does not match the manifest (edited, or written by another "
-                            "tool version): rebuild with --force")
+            continue
+        with open(path, "rb") as handle:   # bounded: never more than the file it should be, + 1
+            found = handle.read(max(len(c) for c in contents) + 1)
+        if found == contents[0]:
+            continue
+        if found in contents[1:]:
+            if notes is not None and h5_record != data["outputs"][h5_name]:
+                notes.append(f"{name}: names {h5_name} by its sha256 as built; the file was rewritten "
+                             "since (its arrays decide, above)")
+            continue
+        made_by = (f"the build was made by jacquard-cl-gen {tool}, this is {__version__}: verify with "
+                   f"{tool}, or rebuild with --force" if tool != __version__ else
+                   "the same jacquard-cl-gen version makes it from the manifest: it was edited after the "
+                   "build (or the manifest was); rebuild with --force")
+        problems.append(f"{path}: does not match the manifest ({made_by})")
     return problems

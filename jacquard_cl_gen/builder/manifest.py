@@ -50,6 +50,21 @@ def file_record(path) -> dict:
     return {"bytes": size, "sha256": digest.hexdigest()}
 
 
+def bounded_record(path, limit: int) -> dict:
+    """:func:`file_record` reading at most ``limit + 1`` bytes: a file larger than the manifest
+    records (a 200 GB sparse file named by a hand-edited manifest) is never read to its end,
+    and its record differs from the manifest's in ``bytes``."""
+    digest, size = hashlib.sha256(), 0
+    with open(path, "rb") as handle:
+        while size <= limit:
+            block = handle.read(min(_BLOCK, limit + 1 - size))
+            if not block:
+                break
+            digest.update(block)
+            size += len(block)
+    return {"bytes": size, "sha256": digest.hexdigest()}
+
+
 def bytes_record(data: bytes) -> dict:
     """``{"bytes": int, "sha256": hex}`` of a file's content already in memory (as :func:`file_record`)."""
     return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
@@ -268,5 +283,3 @@ def verify(target, manifest=None, sources=None):
     """Re-hash a build against a manifest: see :func:`jacquard_cl_gen.builder.verify.verify`."""
     from .verify import verify as run
     return run(target, manifest=manifest, sources=sources)
-
-

@@ -14,19 +14,25 @@ What is compared (``docs/benchmark.md``, "What verify covers"):
 - with ``--sources``: every source file the build read.
 """
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .. import buildfile
-from .manifest import MANIFEST_NAME, MANIFEST_VERSION, file_record, hash_dataset, library_versions, object_records
-from .. import __version__
+from .. import __version__, buildfile
 from ..errors import VerifyError
-from ..source.regular import not_regular
+from .manifest import MANIFEST_NAME, hash_dataset, library_versions, object_records
+from .manifest_file import load_manifest  # noqa: F401  (verify.load_manifest: used by tests and callers)
+from .verify_files import verify_outputs, verify_sources
 
 #: root attributes that say who made the file, not what it holds: a difference is a note
 PROVENANCE_ATTRS = ("tool_version",)
+
+
+def printable(line: str) -> str:
+    """``line`` with undecodable bytes of the file (h5py's surrogates) as ``\\x..`` escapes."""
+    return line.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 @dataclass
@@ -60,52 +66,26 @@ class VerifyReport:
 
     def fail(self, line, paths=(), what=None):
         """Record a mismatch and which tasks (from the ``tasks/<id>/...`` paths) it touches."""
-        self.mismatches.append(line)
+        self.mismatches.append(printable(line))
         for path in paths:
             parts = path.strip("/").split("/")
             task = parts[1] if parts[0] == "tasks" and len(parts) > 1 else "/"
             self.differing.setdefault(task, set()).add(what or parts[-1] or "/")
 
 
-def load_manifest(path) -> dict:
-    """Read a manifest; one-line VerifyError unless it is a manifest this version reads."""
-    path = Path(path)
-    if not path.is_file():
-        raise VerifyError(f"{path}: no manifest (give one with --manifest)")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise VerifyError(f"{path}: not a JSON manifest ({exc})") from None
-    if not isinstance(data, dict) or "arrays" not in data or "outputs" not in data:
-        raise VerifyError(f"{path}: not a jacquard-cl manifest (no 'arrays' / 'outputs')")
-    version = data.get("manifest_version")
-    if version != MANIFEST_VERSION:
-        tool = (data.get("tool") or {}).get("version", "?") if isinstance(data.get("tool"), dict) else "?"
-        if isinstance(version, int) and version < MANIFEST_VERSION:
-            raise VerifyError(
-                f"{path}: manifest_version {version} (written by jacquard-cl-gen {tool}) does not record the "
-                f"file's attributes; this jcl-gen reads version {MANIFEST_VERSION}: rebuild with "
-                f"'jcl-gen build --force' or verify with jacquard-cl-gen {tool}")
-        raise VerifyError(f"{path}: manifest_version {version!r} is not one this jcl-gen ({__version__}) reads "
-                          f"(it reads {MANIFEST_VERSION}); use the jacquard-cl-gen version that wrote it ({tool})")
-    if not isinstance(data.get("objects"), dict):
-        raise VerifyError(f"{path}: manifest_version {version} without 'objects' (damaged manifest)")
-    return data
-
-
 def _locate(target, manifest):
+    """The ``.h5`` that ``load`` reads for ``target`` (the one in the folder), its manifest path and data."""
     target = Path(target)
-    if target.is_dir():
-        manifest_path = Path(manifest) if manifest else target / MANIFEST_NAME
-        data = load_manifest(manifest_path)
-        names = sorted(n for n in data["outputs"] if n.endswith(".h5"))
-        if not names:
-            raise VerifyError(f"{manifest_path}: lists no .h5 output")
-        return target / names[0], manifest_path, data
     if not target.exists():
         raise VerifyError(f"{target}: no such build folder or file")
-    manifest_path = Path(manifest) if manifest else target.with_name(MANIFEST_NAME)
-    return target, manifest_path, load_manifest(manifest_path)
+    h5_path = buildfile.find(target, VerifyError)
+    manifest_path = Path(manifest) if manifest else h5_path.with_name(MANIFEST_NAME)
+    data = load_manifest(manifest_path)
+    if h5_path.name not in data["outputs"]:
+        listed = ", ".join(n for n in sorted(data["outputs"]) if n.endswith(".h5")) or "no .h5"
+        raise VerifyError(f"{manifest_path}: lists {listed} as the build, but {h5_path} is the build "
+                          "file `load` reads: not this build's manifest")
+    return h5_path, manifest_path, data
 
 
 # -- structure and attributes ---------------------------------------------------------------
@@ -122,12 +102,13 @@ def _show(record) -> str:
         if "value" in record:
             text = json.dumps(record["value"], ensure_ascii=False)
             return text if len(text) <= 60 else text[:57] + '..."'
-        return f"a text of {record['chars']} characters (sha256 {record['sha256'][:12]})"
+        return f"a text of {record.get('chars')} characters (sha256 {str(record.get('sha256'))[:12]})"
     if "value" in record:
-        return f"{record['value']} ({_type_name(record['type'])})"
+        return f"{record['value']} ({_type_name(record.get('type'))})"
     if "shape" in record:
-        return f"a {_type_name(record['type'])} array of shape {tuple(record['shape'])} (sha256 {record['sha256'][:12]})"
-    return record.get("type", "?")
+        return (f"a {_type_name(record.get('type'))} array of shape {record['shape']} "
+                f"(sha256 {str(record.get('sha256'))[:12]})")
+    return str(record.get("type", "?"))
 
 
 def _difference(actual, expected) -> str:
@@ -204,7 +185,7 @@ def _verify_objects(actual, expected, report, texts=None) -> bool:
                 line = f"{where} " + (_text_difference(*known) if known and "value" not in attrs_e[key]
                                       else _difference(attrs_a[key], attrs_e[key]))
                 if path == "/" and key in PROVENANCE_ATTRS:
-                    report.notes.append(line + " (who built it, not what it holds)")
+                    report.notes.append(printable(line + " (who built it, not what it holds)"))
                 else:
                     report.fail(line, [path], f"attribute {key}")
                     ok = False
@@ -265,10 +246,14 @@ def _verify_arrays(handle, data, actual_objects, report) -> bool:
         try:
             actual = hash_dataset(dataset, offsets, per_sample="samples" in expected)
         except (OSError, TypeError, ValueError) as exc:
-            report.fail(f"{first}: cannot be read ({exc})", names, path.rsplit("/", 1)[-1])
+            report.fail(f"{first}: cannot be read ({buildfile.one_line(exc)})", names, path.rsplit("/", 1)[-1])
             ok = False
             continue
         report.checked_arrays += 1
+        stats = actual.get("samples", {})
+        if any(v is not None and not math.isfinite(v) for key in ("min", "max") for v in stats.get(key, [])):
+            report.fail(f"{first}: holds NaN or infinite values (the loaders refuse them)", names)
+            ok = False
         for name in available[1:]:
             if handle[name].id != dataset.id:
                 copy = hash_dataset(handle[name], offsets, per_sample=False)
@@ -281,40 +266,25 @@ def _verify_arrays(handle, data, actual_objects, report) -> bool:
             ok = False
         elif actual["sha256"] != expected["sha256"]:
             ids_path = f"{split_path}/{buildfile.SAMPLE_ID}"
-            ids = buildfile.read_strings(handle[ids_path], VerifyError) if ids_path in handle else []
+            try:
+                ids = buildfile.read_strings(handle[ids_path], VerifyError) if ids_path in handle else []
+            except VerifyError:
+                ids = []
             report.fail(_explain(first, expected, actual, ids), names)
             ok = False
     return ok
 
 
-# -- output files ---------------------------------------------------------------------------------
-
-def _verify_outputs(h5_path, data, content_ok, report) -> None:
-    from . import croissant
-    derived = {croissant.SELECTION_NAME, croissant.CROISSANT_NAME}
-    h5_record = None
-    for name, expected in sorted(data["outputs"].items()):
-        path = h5_path.parent / name
-        if name in derived:
-            continue  # made again from the manifest below
-        if not path.is_file():
-            report.fail(f"{path}: output file missing", [], "files")
-            continue
-        actual = file_record(path)
-        if path == h5_path:
-            h5_record = actual
-        if actual == expected:
-            continue
-        size = ("same size" if actual["bytes"] == expected["bytes"]
-                else f"{actual['bytes']} bytes, manifest {expected['bytes']}")
-        if path == h5_path and content_ok:
-            report.notes.append(f"{name}: same arrays, file bytes differ (HDF5/deflate): sha256 differs, {size}")
-        else:
-            report.mismatches.append(f"{name}: file sha256 differs ({size})")
-    if h5_record is None and h5_path.is_file():
-        h5_record = file_record(h5_path)
-    for line in croissant.check_derived(h5_path, data, h5_record):
-        report.mismatches.append(line)
+def _check_readers(handle, report) -> None:
+    """What the loaders refuse (``buildfile``), for a file whose manifest agrees with it: a manifest
+    regenerated after an edit records the edit, so the layout rules are checked on their own."""
+    try:
+        handle_info = buildfile.check_layout(handle, VerifyError)
+        for task_id in handle_info.task_ids:
+            for split in buildfile.SPLITS:
+                buildfile.read_split(handle, handle_info, task_id, split, VerifyError)
+    except VerifyError as exc:
+        report.fail(f"not a valid build: {exc}")
 
 
 # -- against a published manifest: what differs and what the versions suggest -------------------
@@ -373,17 +343,26 @@ def verify(target, manifest=None, sources=None) -> VerifyReport:
     """
     h5_path, manifest_path, data = _locate(target, manifest)
     report = VerifyReport(h5_path, manifest_path)
-    with buildfile.open_file(h5_path, VerifyError) as handle:
-        actual_objects = object_records(handle)
-        texts = {}
-        recipe_text = (data.get("recipe") or {}).get("text")
-        if isinstance(recipe_text, str) and isinstance(handle.attrs.get("recipe"), str):
-            texts["/", "recipe"] = (handle.attrs["recipe"], recipe_text)
-        objects_ok = _verify_objects(actual_objects, data["objects"], report, texts)
-        arrays_ok = _verify_arrays(handle, data, actual_objects, report)
-    _verify_outputs(h5_path, data, objects_ok and arrays_ok, report)
+    handle = buildfile.open_file(h5_path, VerifyError)
+    try:
+        with handle:
+            # links and storage that read bytes from elsewhere: refused before any array is read
+            buildfile.check_storage(handle, VerifyError)
+            actual_objects = object_records(handle)
+            texts = {}
+            recipe_text = (data.get("recipe") or {}).get("text")
+            if isinstance(recipe_text, str) and isinstance(handle.attrs.get("recipe"), str):
+                texts["/", "recipe"] = (handle.attrs["recipe"], recipe_text)
+            objects_ok = _verify_objects(actual_objects, data["objects"], report, texts)
+            arrays_ok = _verify_arrays(handle, data, actual_objects, report)
+            if report.ok:
+                _check_readers(handle, report)
+    except buildfile.H5_ERRORS as exc:   # a flipped byte in an object header: h5py's KeyError, OSError
+        raise VerifyError(f"{h5_path}: damaged HDF5 file, its structure cannot be read "
+                          f"({type(exc).__name__}: {buildfile.one_line(exc)})") from None
+    verify_outputs(h5_path, data, objects_ok and arrays_ok, report)
     if sources is not None:
-        _verify_sources(Path(sources), data.get("sources", {}), report)
+        verify_sources(Path(sources), data.get("sources", {}), report)
     own_path = h5_path.parent / MANIFEST_NAME
     reference = not own_path.exists() or own_path.resolve() != Path(manifest_path).resolve()
     if reference and not report.ok:
@@ -392,27 +371,6 @@ def verify(target, manifest=None, sources=None) -> VerifyReport:
         except VerifyError:
             own = None
         _diagnose(report, data, own)
+    for lines in (report.mismatches, report.notes, report.diagnosis):   # names from the file or manifest
+        lines[:] = [printable(line) for line in lines]
     return report
-
-
-def _verify_sources(root, recorded, report) -> None:
-    if not root.is_dir():
-        raise VerifyError(f"{root}: --sources is not a folder")
-    for rel, expected in sorted(recorded.get("files", {}).items()):
-        path = root / rel
-        report.checked_sources += 1
-        problem = not_regular(path)
-        if problem == "missing":
-            report.mismatches.append(f"source {rel}: missing under {root}")
-        elif problem:
-            report.mismatches.append(f"source {rel}: {problem} under {root}, not a regular file")
-        elif file_record(path) != expected:
-            report.mismatches.append(f"source {rel}: sha256/size differ from the manifest")
-    for name, expected in sorted(recorded.get("metadata", {}).items()):
-        path = root / name
-        if path.is_file():
-            report.checked_sources += 1
-            if file_record(path) != expected:
-                report.mismatches.append(f"metadata {name}: sha256/size differ from the manifest")
-        else:
-            report.notes.append(f"metadata {name}: not under {root}, not checked")
