@@ -7,6 +7,7 @@ naming the dataset, never IndexError / KeyError / UnicodeDecodeError or wrong da
 """
 import json
 import os
+import re
 
 import h5py
 import numpy as np
@@ -176,9 +177,8 @@ def test_every_reader_raises_load_error(tiny_build, tmp_path, name):
     assert needle in str(caught.value)
     with pytest.raises(LoadError, match="damaged or incomplete build|external raw storage"):
         GraspDataset(h5, "T0", "test")[0]
-    if name in ("image-size-disagrees", "external-storage"):   # found at open: the trainer's first read
-        with pytest.raises(LoadError, match=needle.split(" (")[0]):
-            BuildSource(h5, TrainConfig(method="finetune"))
+    with pytest.raises(LoadError, match=re.escape(needle.split(" (")[0])):   # the trainer: build, then a task
+        BuildSource(h5, TrainConfig(method="finetune")).dataset("T0", "test")
 
 
 def test_nan_depth_is_refused_when_read(tiny_build, tmp_path):
