@@ -128,8 +128,8 @@ def circles(graph: dict) -> list:
 def test_the_graph_sees_every_kind_of_import():
     graph = import_graph()
     assert "jacquard_cl_gen.seeds" in graph["jacquard_cl_gen.builder.select"]          # absolute
-    assert "jacquard_cl_gen.builder.store" in graph["jacquard_cl_gen.builder.verify"]   # from . import
-    assert "jacquard_cl_gen.builder.croissant" in graph["jacquard_cl_gen.builder.verify"]  # in a function
+    assert "jacquard_cl_gen.builder.store" in graph["jacquard_cl_gen.builder.worker"]   # from . import
+    assert "jacquard_cl_gen.builder.select" in graph["jacquard_cl_gen.builder.inputs"]  # in a function
     assert "jacquard_cl_gen.grasp.rectangles" in graph["jacquard_cl_gen.items"]         # from .x import
     assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
