@@ -1,0 +1,578 @@
+"""Record a continual-learning run of any training loop as a jcl-gen result file.
+
+A :class:`Recorder` stands beside a training loop written in any framework (plain
+PyTorch, TensorFlow, JAX, ...). After each task of the order the loop calls
+:meth:`Recorder.after_task` with a *predict callable*; the recorder feeds it the
+network inputs of every task's test split (and of the current task's validation
+split), decodes the maps it returns with the canonical decoder
+(:mod:`jacquard_cl_gen.grasp.decode`, preset selectable) and scores the grasps with
+the functions ``jcl-gen score`` uses (:func:`~jacquard_cl_gen.grasp.metric.score_grasps`,
+:func:`~jacquard_cl_gen.grasp.metric.class_accuracy`). :meth:`Recorder.write` then
+writes the result file ``jcl-gen train`` writes (``docs/training.md``): every
+matrix, the validation curves and the provenance, so that ``jcl-gen report`` puts
+the run beside the built-in baselines.
+
+The predict callable
+--------------------
+``predict(inputs)`` receives a batch of network inputs, ``(B, C, S, S)`` float32
+numpy (channels depth, R, G, B as :func:`jacquard_cl_gen.items.network_input`
+makes them, ``C = 1`` with ``depth_only``; ``S`` the recorder's ``size``), exactly
+what the trainer's model sees at test time. It returns one of:
+
+- an array ``(B, 4, S, S)``: the maps quality, cos 2φ, sin 2φ, width (width =
+  opening / ``width_scale``, as the training maps of :class:`~jacquard_cl_gen.torch.GraspDataset`);
+- a tuple ``(maps, class_logits)`` with ``class_logits`` ``(B, C)``;
+- a dict with ``"maps"`` ``(B, 4, S, S)`` or ``"quality"``, ``"cos"``, ``"sin"``,
+  ``"width"`` ``(B, S, S)`` each, or ``"grasps"`` (a sequence of ``B`` arrays
+  ``(K_b, 5)`` of rows x, y, theta_deg, opening, jaw in pixels at size ``S``,
+  strongest first), and optionally ``"class_logits"`` ``(B, C)``.
+
+Anything ``numpy.asarray`` converts works (CPU tensors; a torch tensor that needs
+grad or lives on a GPU is detached and copied). Without class logits the
+``class_accuracy`` matrix is ``null`` and Table 1 leaves Ac empty.
+
+Predictions files (any framework, no callable): :func:`record_predictions` turns
+``jcl-gen score``-able files into the same result file (CLI: ``jcl-gen record``).
+"""
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from .. import __version__, data
+from ..errors import JclError
+from ..grasp.decode import DecodeConfig, decode_batch, decode_preset
+from ..grasp.metric import TEN_GRASP_K, class_accuracy, score_grasps
+from ..items import network_input, transform_sample
+
+__all__ = ["Recorder", "RecorderError", "record_predictions", "METRICS", "PRODUCERS"]
+
+#: The result file's accuracy matrices, named as the score file names them.
+METRICS = ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy")
+#: What wrote a result file (its ``producer`` field).
+PRODUCERS = ("jcl-gen train", "recorder", "jcl-gen record", "avalanche")
+
+PredictFn = Callable[[np.ndarray], Any]
+
+
+class RecorderError(JclError):
+    """A recorder used out of turn, a predict callable's output of the wrong shape, a bad option."""
+
+
+def _numpy(value) -> np.ndarray:
+    """``value`` as a numpy array; torch tensors (grad, GPU) are detached and copied to the CPU."""
+    if hasattr(value, "detach"):
+        value = value.detach()
+    if hasattr(value, "cpu") and not isinstance(value, np.ndarray):
+        value = value.cpu()
+    if hasattr(value, "numpy") and not isinstance(value, np.ndarray):
+        value = value.numpy()
+    return np.asarray(value)
+
+
+class Recorder:
+    """Evaluate a model after each task of an order and write the benchmark's result file.
+
+    Parameters
+    ----------
+    build : str or Path
+        Build folder or its ``.h5``.
+    method : str
+        The method's name as Table 1 groups runs (``"my-method"``); one run per
+        (method, order) in a report.
+    label : str, optional
+        How Table 1 and Figure 6 name the method (default: ``method``).
+    order : int or sequence of str
+        Index of one of the build's task orders (``jcl-gen info``), or the task ids.
+    tasks : int, optional
+        Only the first ``tasks`` tasks of the order (as ``jcl-gen train --tasks``).
+    size : int, optional
+        Network input size ``S`` in pixels (default the build's ``image_size``); images
+        are resized as the trainer resizes them and grasps are scored at ``S``.
+    decode : str
+        Preset of :data:`~jacquard_cl_gen.grasp.decode.PRESETS` that turns maps into
+        grasps: ``"canonical"`` (the benchmark's) or ``"grconvnet"``.
+    width_scale : float, optional
+        ``W`` (pixels at size ``S``) the width maps were trained with; default the
+        build's, scaled to ``S`` (what the training maps of ``GraspDataset`` use).
+    batch_size : int
+        Images per call of the predict callable.
+    depth_only : bool
+        Inputs are the depth channel alone, ``(B, 1, S, S)``.
+    joint : bool
+        One joint training stage over all tasks (an upper bound like ``offline``): the
+        result has a single matrix row, recorded by one :meth:`after_task`.
+    memory : bool, optional
+        Whether the method keeps a memory of past samples (Table 1's section); None puts
+        it under "other methods".
+    config : mapping, optional
+        The run's hyper-parameters (JSON-ready), stored as ``config``.
+    profile : str
+        Name of the training protocol (stamped on Table 1 and Figure 6).
+    epochs : int, optional
+        Epochs per task (stamped on Table 1 and Figure 6).
+    quick : bool
+        A smoke test, not a benchmark result (flagged in Table 1 and Figure 6).
+    name : str, optional
+        Run name stored in the file (default ``"<method>-order<k>"``).
+
+    Examples
+    --------
+    >>> recorder = Recorder("out/", method="my-method", order=0, size=32)  # doctest: +SKIP
+    >>> for task_id in recorder.task_ids:                                    # doctest: +SKIP
+    ...     train_one_task(model, task_id)
+    ...     recorder.after_task(lambda x: model(x))
+    >>> recorder.write("results/my-method-order0.json")                      # doctest: +SKIP
+    """
+
+    def __init__(self, build, *, method: str, label: Optional[str] = None,
+                 order: Union[int, Sequence[str]] = 0, tasks: Optional[int] = None,
+                 size: Optional[int] = None, decode: str = "canonical",
+                 width_scale: Optional[float] = None, batch_size: int = 16,
+                 depth_only: bool = False, joint: bool = False, memory: Optional[bool] = None,
+                 config: Optional[Mapping] = None, profile: str = "custom",
+                 epochs: Optional[int] = None, quick: bool = False, name: Optional[str] = None):
+        if not isinstance(method, str) or not method.strip():
+            raise RecorderError("Recorder: method must be a non-empty name")
+        if batch_size < 1:
+            raise RecorderError(f"Recorder: batch_size must be >= 1, got {batch_size}")
+        self.build_file = data.build_file(build)
+        self.method, self.label = method, label or method
+        self.order_index, self.task_ids = _resolve_order(self.build_file, order, tasks)
+        self.info = build_info(self.build_file)
+        self.image_size = int(self.info["image_size"])
+        self.size = int(size) if size is not None else self.image_size
+        if self.size <= 0:
+            raise RecorderError(f"Recorder: size must be positive, got {size}")
+        self.width_scale = (float(width_scale) if width_scale is not None
+                            else float(self.info["width_scale"]) * self.size / self.image_size)
+        try:
+            self.decode_config: DecodeConfig = decode_preset(decode).with_width_scale(self.width_scale)
+        except ValueError as exc:
+            raise RecorderError(f"Recorder: decode: {exc}") from None
+        self.batch_size, self.depth_only = int(batch_size), bool(depth_only)
+        self.joint, self.memory = bool(joint), memory
+        self.config = dict(config or {})
+        self.profile, self.epochs, self.quick = str(profile), epochs, bool(quick)
+        self.name = name or f"{method}-order{self.order_index if self.order_index is not None else 'x'}"
+        self.producer = "recorder"
+        self._truth: Dict[tuple, dict] = {}
+        self.rows: Dict[str, List[list]] = {m: [] for m in METRICS}
+        self.validation: Dict[str, list] = {m: [] for m in METRICS}
+        self.task_seconds: List[Optional[float]] = []
+        self._started = time.perf_counter()
+        self._last = self._started
+
+    # -- what the loop can ask -----------------------------------------------------------------
+    @property
+    def positions(self) -> int:
+        """Number of matrix rows the run will have (1 for a joint run, else one per task)."""
+        return 1 if self.joint else len(self.task_ids)
+
+    @property
+    def done(self) -> int:
+        """Rows recorded so far."""
+        return len(self.rows["one_grasp"])
+
+    @property
+    def current_task(self) -> Optional[str]:
+        """The task the next :meth:`after_task` records (None for a joint run or when done)."""
+        if self.joint or self.done >= len(self.task_ids):
+            return None
+        return self.task_ids[self.done]
+
+    def batches(self, task_id: str, split: str = "test") -> Iterator[dict]:
+        """The network inputs of one split in sample order, as the predict callable gets them.
+
+        Yields
+        ------
+        dict
+            ``input`` ``(B, C, S, S)`` float32, ``label`` ``(B,)`` int64, ``grasps`` (list of
+            ``B`` ``(M_b, 5)`` float32, pixels at ``S``), ``sample_id`` (list of ``B`` str).
+        """
+        truth = self._split_truth(task_id, split)
+        channels = 1 if self.depth_only else 4
+        with data.load(self.build_file, task_id, split) as reader:
+            for start in range(0, truth["n"], self.batch_size):
+                stop = min(start + self.batch_size, truth["n"])
+                inputs = np.empty((stop - start, channels, self.size, self.size), dtype=np.float32)
+                for b, n in enumerate(range(start, stop)):
+                    sample = transform_sample(reader.read(n, mask=False), size=self.size)
+                    network_input(sample.image, sample.depth, self.depth_only, out=inputs[b])
+                yield {"input": inputs, "label": truth["labels"][start:stop],
+                       "grasps": truth["grasps"][start:stop],
+                       "sample_id": truth["sample_ids"][start:stop]}
+
+    def evaluate(self, predict: PredictFn, task_id: str, split: str = "test") -> dict:
+        """Scores of ``predict`` on one task's split.
+
+        Returns
+        -------
+        dict
+            ``n``, ``one_grasp``, ``ten_grasp`` (the paper's), ``ten_grasp_any`` (GR-ConvNet's),
+            ``class_accuracy`` (None without class logits): fractions in [0, 1].
+        """
+        truth = self._split_truth(task_id, split)
+        rows, logits = [], []
+        for batch in self.batches(task_id, split):
+            got_rows, got_logits = self._outputs(predict, batch["input"], task_id, split)
+            rows.extend(got_rows)
+            logits.append(got_logits)
+        return _scores(rows, logits, truth)
+
+    def validate(self, predict: PredictFn) -> dict:
+        """Scores on the current task's validation split (all tasks' for a joint run): what the
+        loop may select its best epoch by. Same keys as :meth:`evaluate`."""
+        if self.joint:
+            return self._joint_scores(predict, "val")
+        task_id = self.current_task
+        if task_id is None:
+            raise RecorderError(f"Recorder: all {len(self.task_ids)} tasks are recorded already")
+        return self.evaluate(predict, task_id, "val")
+
+    def after_task(self, predict: PredictFn, *, validation: Optional[Mapping] = None,
+                   seconds: Optional[float] = None) -> Dict[str, dict]:
+        """Record the row of the task just trained: test scores on every task of the order.
+
+        Parameters
+        ----------
+        predict : callable
+            The model after training ``task_ids[0..position]`` (see the module doc).
+        validation : mapping, optional
+            The current task's validation scores of the selected checkpoint (a
+            :meth:`validate` result); measured here when None (Figure 6's curve).
+        seconds : float, optional
+            Training time of the task; default the time since the previous row.
+
+        Returns
+        -------
+        dict
+            task id -> :meth:`evaluate` scores (the row just recorded).
+        """
+        if self.done >= self.positions:
+            raise RecorderError(f"Recorder: {self.positions} row(s) already recorded; "
+                                f"after_task was called once too often")
+        now = time.perf_counter()
+        if validation is None:
+            validation = self.validate(predict)
+        row = {t: self.evaluate(predict, t, "test") for t in self.task_ids}
+        self.add_row(row, validation, seconds=now - self._last if seconds is None else seconds)
+        self._last = time.perf_counter()
+        return row
+
+    def add_row(self, row: Mapping[str, Mapping], validation: Optional[Mapping] = None, *,
+                seconds: Optional[float] = None) -> None:
+        """Record a row of scores measured elsewhere (e.g. by ``score_predictions``).
+
+        Parameters
+        ----------
+        row : mapping task id -> mapping
+            Scores with the keys of :data:`METRICS` for every task of the order.
+        validation : mapping, optional
+            The current task's validation scores; None leaves the curve's point empty.
+        """
+        if self.done >= self.positions:
+            raise RecorderError(f"Recorder: {self.positions} row(s) already recorded")
+        lacking = [t for t in self.task_ids if t not in row]
+        if lacking:
+            raise RecorderError(f"Recorder: the row lacks task(s) {', '.join(lacking)} of the order")
+        for metric in METRICS:
+            self.rows[metric].append([_fraction(row[t].get(metric)) for t in self.task_ids])
+            self.validation[metric].append(None if validation is None
+                                           else _fraction(validation.get(metric)))
+        self.task_seconds.append(None if seconds is None else float(seconds))
+
+    # -- the result file -----------------------------------------------------------------------
+    def result(self) -> dict:
+        """The result dict (format ``jacquard-cl-train-result``, ``docs/training.md``).
+
+        Raises
+        ------
+        RecorderError
+            Fewer rows recorded than the run has positions.
+        """
+        from ..train.results import FORMAT, FORMAT_VERSION, summarize_matrices
+        if self.done != self.positions:
+            raise RecorderError(f"Recorder: {self.done} of {self.positions} row(s) recorded; call "
+                                f"after_task once per task before writing the result")
+        matrices = {m: (None if m == "class_accuracy" and _any_none(self.rows[m]) else self.rows[m])
+                    for m in METRICS}
+        seconds = [s for s in self.task_seconds if s is not None]
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "producer": self.producer,
+            "name": self.name, "method": self.method, "label": self.label,
+            "order": self.order_index, "tasks": list(self.task_ids), "joint": self.joint,
+            "memory": self.memory, "quick": self.quick, "profile": self.profile,
+            "epochs_per_task": self.epochs, "protocol": self._protocol(), "config": self.config,
+            "decode": self.decode_config.to_dict(), "build": dict(self.info), "size": self.size,
+            "matrices": matrices, "metrics": summarize_matrices(matrices),
+            "validation": self.validation, "task_seconds": self.task_seconds,
+            "total_seconds": float(sum(seconds)), "tool_version": __version__,
+            "python": platform.python_version(),
+        }
+
+    def write(self, path) -> Path:
+        """Write :meth:`result` as JSON to ``path`` (a temporary name, then renamed).
+
+        Returns
+        -------
+        Path
+            The file written; ``jcl-gen report`` reads it like a trainer's.
+        """
+        from ..train.results import write_json
+        return write_json(path, self.result())
+
+    # -- internals -----------------------------------------------------------------------------
+    def _protocol(self) -> str:
+        epochs = "" if self.epochs is None else f", {self.epochs} epochs/task"
+        quick = " (quick smoke test: not a benchmark result)" if self.quick else ""
+        return f"profile {self.profile}{quick}: size {self.size}{epochs}, recorded by jcl-gen {__version__}"
+
+    def _split_truth(self, task_id: str, split: str) -> dict:
+        """Labels, sample ids and ground-truth rows at size ``S`` of one split (read once)."""
+        key = (task_id, split)
+        if key not in self._truth:
+            if task_id not in self.task_ids:
+                raise RecorderError(f"Recorder: task {task_id!r} is not in the order "
+                                    f"({', '.join(self.task_ids)})")
+            with data.load(self.build_file, task_id, split) as reader:
+                grasps = reader.all_grasps()
+                if self.size != self.image_size:
+                    grasps = [_scaled(g, self.size / self.image_size) for g in grasps]
+                self._truth[key] = {"n": len(reader), "labels": reader.labels,
+                                    "sample_ids": list(reader.sample_ids), "grasps": grasps,
+                                    "classes": len(reader.classes), "split": split}
+        return self._truth[key]
+
+    def _outputs(self, predict: PredictFn, inputs: np.ndarray, task_id: str, split: str):
+        """(decoded rows per image, class logits or None) of one call of ``predict``."""
+        where = f"predict on {task_id}/{split}"
+        out = predict(inputs)
+        logits = None
+        if isinstance(out, tuple):
+            if len(out) != 2:
+                raise RecorderError(f"{where}: a tuple output must be (maps, class_logits)")
+            out, logits = out
+        if isinstance(out, Mapping):
+            logits = out.get("class_logits", logits)
+            if "grasps" in out:
+                return _grasp_rows(out["grasps"], len(inputs), where), _logits(logits, len(inputs), where)
+            if "maps" in out:
+                maps = _numpy(out["maps"])
+            else:
+                missing = [k for k in ("quality", "cos", "sin", "width") if k not in out]
+                if missing:
+                    raise RecorderError(f"{where}: the output dict has neither 'maps', 'grasps' nor "
+                                        f"{', '.join(missing)}")
+                maps = np.stack([_numpy(out[k]) for k in ("quality", "cos", "sin", "width")], axis=1)
+        else:
+            maps = _numpy(out)
+        expected = (len(inputs), 4, self.size, self.size)
+        if maps.shape != expected:
+            raise RecorderError(f"{where}: maps of shape {maps.shape}, expected {expected} "
+                                f"(quality, cos, sin, width at size {self.size})")
+        if maps.dtype.kind != "f" or not np.all(np.isfinite(maps)):
+            raise RecorderError(f"{where}: maps must be finite floats")
+        rows = decode_batch(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K,
+                            config=self.decode_config)
+        return rows, _logits(logits, len(inputs), where)
+
+    def _joint_scores(self, predict: PredictFn, split: str) -> dict:
+        rows, logits, truth = [], [], {"n": 0, "labels": [], "grasps": []}
+        for task_id in self.task_ids:
+            part = self._split_truth(task_id, split)
+            for batch in self.batches(task_id, split):
+                got_rows, got_logits = self._outputs(predict, batch["input"], task_id, split)
+                rows.extend(got_rows)
+                logits.append(got_logits)
+            truth["n"] += part["n"]
+            truth["labels"].append(part["labels"])
+            truth["grasps"].extend(part["grasps"])
+        truth["labels"] = np.concatenate(truth["labels"])
+        return _scores(rows, logits, truth)
+
+
+def _scaled(rows: np.ndarray, factor: float) -> np.ndarray:
+    """Rows at the build's size -> at size S, exactly as ``transform_sample`` scales them."""
+    from ..grasp import rectangles
+    return rectangles.scale(rectangles.as_rows(rows), factor).astype(np.float32)
+
+
+def _grasp_rows(grasps, n: int, where: str) -> list:
+    if len(grasps) != n:
+        raise RecorderError(f"{where}: {len(grasps)} grasp row sets for {n} images")
+    rows = []
+    for b, g in enumerate(grasps):
+        g = _numpy(g).astype(np.float64).reshape(-1, 5) if np.size(g) else np.zeros((0, 5))
+        if not np.all(np.isfinite(g)):
+            raise RecorderError(f"{where}: grasps of image {b} are not finite")
+        rows.append(g)
+    return rows
+
+
+def _logits(logits, n: int, where: str) -> Optional[np.ndarray]:
+    if logits is None:
+        return None
+    logits = _numpy(logits)
+    if logits.ndim != 2 or len(logits) != n:
+        raise RecorderError(f"{where}: class_logits of shape {logits.shape}, expected ({n}, C)")
+    return logits
+
+
+def _scores(rows: list, logits: list, truth: dict) -> dict:
+    """1-GA, both 10-GA and Ac of one evaluation, by the functions ``jcl-gen score`` uses."""
+    scores = {"n": truth["n"], **score_grasps(rows, truth["grasps"]), "class_accuracy": None}
+    if logits and all(part is not None for part in logits):
+        scores["class_accuracy"] = class_accuracy(np.concatenate(logits), truth["labels"])
+    return scores
+
+
+def _fraction(value) -> Optional[float]:
+    return None if value is None else float(value)
+
+
+def _any_none(matrix) -> bool:
+    return any(v is None for row in matrix for v in row)
+
+
+def build_info(build_file) -> dict:
+    """The provenance of a build a result file records: ``build`` (name), ``build_version``,
+    ``recipe_sha256``, ``image_size``, ``width_scale``, ``classes``."""
+    with data.open_build(build_file) as handle:
+        attrs = handle.attrs
+
+        def text(key):
+            value = attrs.get(key, "")
+            return value.decode() if isinstance(value, bytes) else str(value)
+        image_size = int(attrs["image_size"])
+        return {"build": text("name"), "build_version": text("version"),
+                "recipe_sha256": text("recipe_sha256"), "image_size": image_size,
+                "width_scale": float(attrs["width_scale"]) if "width_scale" in attrs
+                else image_size / 2, "classes": list(data.classes(build_file))}
+
+
+def _resolve_order(build_file, order, tasks: Optional[int]):
+    """(order index or None, task ids) of ``order`` (an index or a list of ids) cut to ``tasks``."""
+    orders = data.orders(build_file)
+    if isinstance(order, (int, np.integer)) and not isinstance(order, bool):
+        if not 0 <= int(order) < len(orders):
+            raise RecorderError(f"{build_file}: order {order}: the build has {len(orders)} task "
+                                f"orders (0..{len(orders) - 1})")
+        index, ids = int(order), list(orders[int(order)])
+    else:
+        ids = [str(t) for t in order]
+        known = data.tasks(build_file)
+        unknown = [t for t in ids if t not in known]
+        if unknown or not ids or len(set(ids)) != len(ids):
+            raise RecorderError(f"{build_file}: order {ids}: needs distinct task ids of the build "
+                                f"({', '.join(known)})")
+        index = next((k for k, o in enumerate(orders) if list(o[:len(ids)]) == ids), None)
+    if tasks is not None:
+        if not 1 <= tasks <= len(ids):
+            raise RecorderError(f"Recorder: tasks {tasks}: the order has {len(ids)} tasks")
+        ids = ids[:tasks]
+    return index, ids
+
+
+def record_predictions(build, predictions: Sequence, output, *, method: str,
+                       validation: Optional[Sequence] = None, label: Optional[str] = None,
+                       order: Union[int, Sequence[str], None] = None, joint: bool = False,
+                       decode: str = "canonical", width_scale=None, **provenance) -> dict:
+    """Predictions files of a run -> the result file (what ``jcl-gen record`` calls).
+
+    Parameters
+    ----------
+    build : str or Path
+    predictions : sequence of path
+        Either one file with ``after/<i>`` rows and its ``order`` attribute, or one file
+        per training position, file ``i`` holding ``tasks/<task_id>`` for every task of
+        the order after training ``order[0..i]`` (``docs/metrics.md``).
+    output : str or Path
+        The result JSON to write.
+    method, label, joint, decode, width_scale
+        As :class:`Recorder` and :func:`~jacquard_cl_gen.score.score_predictions`.
+    validation : sequence of path, optional
+        Validation-split predictions, one file per position holding at least the
+        current task (Figure 6's curve); without them the curve stays empty.
+    order : int or sequence of str, optional
+        The run's order; default the predictions file's ``order`` (one file with
+        ``after/`` rows) or the build's order 0.
+    **provenance
+        ``config``, ``profile``, ``epochs``, ``quick``, ``name``, ``memory``, ``size``.
+
+    Returns
+    -------
+    dict
+        The result, as written.
+    """
+    from .scoring import score_predictions
+    files = [Path(p) for p in predictions]
+    if not files:
+        raise RecorderError("record: no predictions files given")
+    score = lambda path, split="test": score_predictions(build, path, split=split, decode=decode,
+                                                          width_scale=width_scale)
+    first = score(files[0])
+    if "run" in first:
+        if len(files) > 1:
+            raise RecorderError(f"{files[0]}: holds after/ rows; give it alone, not with "
+                                f"{len(files) - 1} more file(s)")
+        if order is None:
+            order = first["run"]["order"]
+        rows = [{t: {m: first["run"]["matrices"].get(m, [[None] * len(first["run"]["order"])])[i][j]
+                     for m in METRICS} for j, t in enumerate(first["run"]["order"])}
+                for i in range(first["run"]["rows"])]
+    else:
+        rows = [first["tasks"]] + [score(p)["tasks"] for p in files[1:]]
+    # per-position files without an order: the build's order 0, cut to the rows given
+    tasks = len(rows) if order is None and not joint else None
+    recorder = Recorder(build, method=method, label=label, order=0 if order is None else order,
+                        tasks=tasks, joint=joint, decode=decode, width_scale=None, **provenance)
+    if len(rows) != recorder.positions:
+        raise RecorderError(f"{files[0]}: {len(rows)} row(s) of predictions for "
+                            f"{recorder.positions} training position(s) of order "
+                            f"{', '.join(recorder.task_ids)}")
+    vals = [Path(p) for p in (validation or [])]
+    if vals and len(vals) != len(rows):
+        raise RecorderError(f"record: {len(vals)} validation file(s) for {len(rows)} row(s)")
+    recorder.producer = "jcl-gen record"
+    for i, row in enumerate(rows):
+        val = None
+        if vals:
+            tasks = score(vals[i], "val")["tasks"]
+            current = recorder.task_ids if joint else [recorder.task_ids[i]]
+            lacking = [t for t in current if t not in tasks]
+            if lacking:
+                raise RecorderError(f"{vals[i]}: lacks tasks/{lacking[0]} (validation of the "
+                                    f"task trained at position {i})")
+            val = _pooled([tasks[t] for t in current])
+        recorder.add_row(row, val)
+    result = recorder.result()
+    result["decode"] = first["decode"]   # what score_predictions decoded with (its width scale)
+    result["predictions"] = [p.name for p in files]
+    from ..train.results import write_json
+    write_json(output, result)
+    return result
+
+
+def _pooled(parts: List[Mapping]) -> dict:
+    """Scores of several splits pooled by their sample counts (a joint run's validation)."""
+    total = sum(p["n"] for p in parts)
+    out = {"n": total}
+    for metric in METRICS:
+        values = [p.get(metric) for p in parts]
+        out[metric] = None if any(v is None for v in values) else \
+            sum(v * p["n"] for v, p in zip(values, parts)) / total
+    return out
+
+
+def describe(result: Mapping) -> str:
+    """One line about a result: method, label, rows x tasks, final 1-GA (for the CLI)."""
+    matrix = result["matrices"]["one_grasp"]
+    return (f"{result['method']} ({result.get('label', result['method'])}): {len(matrix)}x"
+            f"{len(matrix[0])} matrices, final 1-GA {100 * np.mean(matrix[-1]):.1f} %, "
+            f"order {json.dumps(result['tasks'])}")
