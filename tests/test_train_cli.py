@@ -31,7 +31,7 @@ def test_quick_two_tasks_writes_the_result(build_dir, tmp_path):
     assert data["quick"] is True and data["config"]["quick"] is True
     assert data["config"]["size"] == 32 and data["config"]["epochs"] == 1
     assert data["size"] == 32 and len(data["tasks"]) == 2
-    for metric in ("one_grasp", "ten_grasp", "class"):
+    for metric in ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"):
         assert len(data["matrices"][metric]) == 2 and len(data["matrices"][metric][1]) == 2
     assert data["decode"]["width_scale"] == pytest.approx(16.0)  # S / 2 at 32 px
     assert len(data["build"]["recipe_sha256"]) == 64

@@ -80,7 +80,7 @@ def _write(path, data):
 
 @pytest.mark.parametrize("break_it, needle", [
     (lambda d: d["matrices"].update({"class": [r + [1.0] for r in d["matrices"]["class"]]}),
-     "matrices.class is 2x3 but matrices.one_grasp is 2x2"),
+     "matrices.class_accuracy is 2x3 but matrices.one_grasp is 2x2"),
     (lambda d: d["matrices"].update({m: v[:1] for m, v in d["matrices"].items()}),
      "method finetune must have 2 matrix row(s) for 2 tasks, has 1"),
     (lambda d: d["validation"]["one_grasp"].pop(), "validation.one_grasp must list 2 value(s)"),

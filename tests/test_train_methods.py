@@ -188,7 +188,7 @@ def test_every_method_runs_a_two_task_stream(runs, method):
     assert (out / f"{method}-order0.json").exists()
     assert not (out / f".{method}-order0.ckpt").exists()
     rows = 1 if method == "offline" else 2
-    for metric in ("one_grasp", "ten_grasp", "class"):
+    for metric in ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"):
         a = np.asarray(result["matrices"][metric])
         assert a.shape == (rows, 2)
         assert ((a >= 0) & (a <= 1)).all()

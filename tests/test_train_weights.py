@@ -50,7 +50,8 @@ def assert_same_as_last_row(result, scores):
         got = scores["tasks"][task_id]
         assert got["one_grasp"] == result["matrices"]["one_grasp"][-1][j]
         assert got["ten_grasp"] == result["matrices"]["ten_grasp"][-1][j]
-        assert got["class_accuracy"] == result["matrices"]["class"][-1][j]
+        assert got["class_accuracy"] == result["matrices"]["class_accuracy"][-1][j]
+        assert got["ten_grasp_any"] == result["matrices"]["ten_grasp_any"][-1][j]
 
 
 def test_weights_are_saved_with_their_config(run32):

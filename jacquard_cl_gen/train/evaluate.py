@@ -55,10 +55,12 @@ def predict(model, dataset, collate, device, batch_size: int = 16, workers: int 
 
 
 def evaluate(model, dataset, collate, device, batch_size: int = 16, workers: int = 0) -> dict:
-    """Accuracies of ``model`` on ``dataset``: ``{"one_grasp", "ten_grasp", "class"}`` in [0, 1]."""
+    """Accuracies of ``model`` on ``dataset`` in [0, 1], named as the score file names them:
+    ``{"one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"}``."""
     from ..grasp.metric import class_accuracy, score_maps
     maps, logits, labels, grasps = predict(model, dataset, collate, device, batch_size, workers)
     scores = score_maps(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], grasps,
                         config=decode_config_for(dataset))
     return {"one_grasp": float(scores["one_grasp"]), "ten_grasp": float(scores["ten_grasp"]),
-            "class": float(class_accuracy(logits, labels))}
+            "ten_grasp_any": float(scores["ten_grasp_any"]),
+            "class_accuracy": float(class_accuracy(logits, labels))}

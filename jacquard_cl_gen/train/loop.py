@@ -195,6 +195,9 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
                "epochs": [], "task_seconds": []}
     start = 0
     state = load_checkpoint(ckpt, identity, dev)
+    if state is not None and set(state["partial"]["rows"]) != set(METRIC_NAMES):
+        echo(f"{ckpt}: written by an older jcl-gen (other metric names); starting {name} afresh")
+        state = None
     if state is not None:
         model.load_state_dict(state["model"])
         method.load_state_dict(state["method"])
@@ -235,9 +238,10 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
     final_val = [evaluate(model, source.dataset(t, "val"), collate, dev, workers=workers)
                  for t in source.task_ids]
     result = {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "name": name,
-        "method": config.method, "order": config.order, "quick": config.quick,
-        "profile": config.profile, "protocol": describe_profile(config),
+        "format": FORMAT, "format_version": FORMAT_VERSION, "producer": "jcl-gen train",
+        "name": name, "method": config.method, "order": config.order, "quick": config.quick,
+        "joint": method.joint, "profile": config.profile, "epochs_per_task": config.epochs,
+        "protocol": describe_profile(config),
         "config": config.to_dict(), "decode": _decode_dict(tests[0]),
         "build": {k: v for k, v in source.info.items() if k != "orders"},
         "size": source.size, "tasks": source.task_ids,

@@ -1,9 +1,12 @@
 """Result JSON of one training run: writing, reading, CL metrics. Torch-free.
 
-Schema (``format = "jacquard-cl-train-result"``, ``format_version = 1``) is
+Schema (``format = "jacquard-cl-train-result"``, ``format_version = 2``) is
 documented in ``docs/training.md``. Accuracies are fractions in [0, 1];
 ``matrices[m][i][j]`` = accuracy on the test set of the task at position j
-after training positions 0..i (one row for ``offline``).
+after training positions 0..i (one row for ``offline`` and joint runs). The
+matrices are named as the score file names them (:data:`METRIC_NAMES`);
+version 1 files (``class`` for ``class_accuracy``, no ``ten_grasp_any``) are
+read and upgraded in memory, so older results still report.
 """
 import json
 import os
@@ -15,8 +18,12 @@ import numpy as np
 from .config import TrainError
 
 FORMAT = "jacquard-cl-train-result"
-FORMAT_VERSION = 1
-METRIC_NAMES = ("one_grasp", "ten_grasp", "class")
+FORMAT_VERSION = 2
+#: Accuracy matrices of a result, the score file's names (``jcl-gen score -o``).
+METRIC_NAMES = ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy")
+#: Matrices a result may leave ``null``: a method without a class head, a version 1 file.
+OPTIONAL_METRICS = ("ten_grasp_any", "class_accuracy")
+READ_VERSIONS = (1, 2)
 
 
 def _clean(value):
@@ -103,8 +110,21 @@ def _clean_tree(value):
     return _clean(value)
 
 
+def _upgrade_v1(data: dict) -> dict:
+    """A version 1 result in the version 2 vocabulary: ``class`` -> ``class_accuracy``,
+    ``ten_grasp_any`` null (v1 did not measure it)."""
+    for key in ("matrices", "validation", "final_validation", "metrics"):
+        part = data.get(key)
+        if isinstance(part, dict) and "class" in part:
+            part["class_accuracy"] = part.pop("class")
+            part.setdefault("ten_grasp_any", None)
+    data["format_version"] = FORMAT_VERSION
+    data["upgraded_from"] = 1
+    return data
+
+
 def read_result(path) -> dict:
-    """Load one result JSON; one-line error naming the file when it is not one."""
+    """Load one result JSON (version 1 or 2); one-line error naming the file when it is not one."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -112,15 +132,27 @@ def read_result(path) -> dict:
         raise TrainError(f"{path}: not a readable result JSON ({exc.__class__.__name__})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise TrainError(f"{path}: not a jcl-gen training result (format != {FORMAT!r})")
-    if data.get("format_version") != FORMAT_VERSION:
+    if data.get("format_version") not in READ_VERSIONS:
         raise TrainError(f"{path}: result format_version {data.get('format_version')} "
-                         f"is not {FORMAT_VERSION}")
+                         f"is not one of {', '.join(map(str, READ_VERSIONS))}")
+    if data["format_version"] == 1:
+        data = _upgrade_v1(data)
     for key in ("method", "order", "matrices", "validation"):
         if key not in data:
             raise TrainError(f"{path}: result lacks the key {key!r}")
+    if not isinstance(data["method"], str) or not data["method"]:
+        raise TrainError(f"{path}: method must be a non-empty string")
+    if data["order"] is not None and (not isinstance(data["order"], int)
+                                      or isinstance(data["order"], bool)):
+        raise TrainError(f"{path}: order must be an order index or null")
+    if not isinstance(data["matrices"], dict):
+        raise TrainError(f"{path}: matrices must map metric names to matrices")
     shapes = {}
     for metric in METRIC_NAMES:
-        matrix = data["matrices"].get(metric) if isinstance(data["matrices"], dict) else None
+        matrix = data["matrices"].get(metric)
+        if matrix is None and metric in OPTIONAL_METRICS:
+            data["matrices"][metric] = None
+            continue
         try:
             a = np.asarray(matrix, dtype=np.float64)
         except (TypeError, ValueError):
@@ -134,15 +166,16 @@ def read_result(path) -> dict:
 
 
 def _check_shapes(path, data: dict, shapes: Dict[str, tuple]) -> None:
-    """The three matrices, the task list and the validation curves describe one run."""
+    """The matrices, the task list and the validation curves describe one run."""
     first = METRIC_NAMES[0]
     rows, tasks = shapes[first]
-    for metric in METRIC_NAMES[1:]:
+    for metric in shapes:
         if shapes[metric] != shapes[first]:
             raise TrainError(f"{path}: matrices.{metric} is {shapes[metric][0]}x{shapes[metric][1]} "
                              f"but matrices.{first} is {rows}x{tasks}; the matrices of one run "
                              f"must agree")
-    expected_rows = 1 if data["method"] == "offline" else tasks
+    joint = data["method"] == "offline" or data.get("joint") is True
+    expected_rows = 1 if joint else tasks
     if rows != expected_rows:
         raise TrainError(f"{path}: method {data['method']} must have {expected_rows} matrix "
                          f"row(s) for {tasks} tasks, has {rows}")
@@ -151,9 +184,13 @@ def _check_shapes(path, data: dict, shapes: Dict[str, tuple]) -> None:
     validation = data["validation"] if isinstance(data["validation"], dict) else {}
     for metric in METRIC_NAMES:
         curve = validation.get(metric)
-        if not isinstance(curve, list) or len(curve) != rows:
-            raise TrainError(f"{path}: validation.{metric} must list {rows} value(s), one per "
-                             f"matrix row")
+        if curve is None and metric in OPTIONAL_METRICS:
+            validation[metric] = [None] * rows
+            continue
+        if not isinstance(curve, list) or len(curve) != rows or not all(
+                v is None or (isinstance(v, (int, float)) and 0 <= v <= 1) for v in curve):
+            raise TrainError(f"{path}: validation.{metric} must list {rows} value(s) "
+                             f"(accuracies in [0, 1] or null), one per matrix row")
 
 
 def collect_results(paths) -> List[dict]:
@@ -182,5 +219,6 @@ def collect_results(paths) -> List[dict]:
 
 
 def summarize_matrices(matrices: Dict[str, list]) -> dict:
-    """:func:`cl_summary` for each accuracy matrix, keyed like ``matrices``."""
-    return {name: cl_summary(matrices[name]) for name in METRIC_NAMES}
+    """:func:`cl_summary` for each accuracy matrix, keyed like ``matrices`` (None for a null one)."""
+    return {name: None if matrices.get(name) is None else cl_summary(matrices[name])
+            for name in METRIC_NAMES}
