@@ -55,6 +55,7 @@ COMMANDS = {
     "train": ("train", "Train the reference GR-ConvNet with a continual-learning method."),
     "report": ("report", "Turn training results into Table 1 and Figure 6."),
     "predict": ("predict", "Run trained weights on a build: the predictions file score reads."),
+    "record": ("record", "Turn predictions files of your own run into a result file for report."),
 }
 
 

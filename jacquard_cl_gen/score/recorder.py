@@ -514,24 +514,36 @@ def record_predictions(build, predictions: Sequence, output, *, method: str,
     files = [Path(p) for p in predictions]
     if not files:
         raise RecorderError("record: no predictions files given")
-    score = lambda path, split="test": score_predictions(build, path, split=split, decode=decode,
-                                                          width_scale=width_scale)
+
+    def score(path, split="test"):
+        return score_predictions(build, path, split=split, decode=decode, width_scale=width_scale)
+
     first = score(files[0])
-    if "run" in first:
+    if "run" in first:  # one file with after/<i> rows: its order is the run's
         if len(files) > 1:
             raise RecorderError(f"{files[0]}: holds after/ rows; give it alone, not with "
                                 f"{len(files) - 1} more file(s)")
-        if order is None:
-            order = first["run"]["order"]
-        rows = [{t: {m: first["run"]["matrices"].get(m, [[None] * len(first["run"]["order"])])[i][j]
-                     for m in METRICS} for j, t in enumerate(first["run"]["order"])}
-                for i in range(first["run"]["rows"])]
-    else:
+        run = first["run"]
+        order_ids = list(run["order"])
+        if order is not None and not isinstance(order, (list, tuple)):
+            stated = _resolve_order(data.build_file(build), order, None)[1]
+            if stated[:len(order_ids)] != order_ids:
+                raise RecorderError(f"{files[0]}: its order {', '.join(order_ids)} is not order "
+                                    f"{order} of the build ({', '.join(stated)})")
+        none = [[None] * len(order_ids) for _ in range(run["rows"])]
+        rows = [{t: {m: run["matrices"].get(m, none)[i][j] for m in METRICS}
+                 for j, t in enumerate(order_ids)} for i in range(run["rows"])]
+        order, tasks = order_ids, None
+    else:  # one file per training position (or one for a joint run)
         rows = [first["tasks"]] + [score(p)["tasks"] for p in files[1:]]
-    # per-position files without an order: the build's order 0, cut to the rows given
-    tasks = len(rows) if order is None and not joint else None
-    recorder = Recorder(build, method=method, label=label, order=0 if order is None else order,
-                        tasks=tasks, joint=joint, decode=decode, width_scale=None, **provenance)
+        order = 0 if order is None else order
+        ids = _resolve_order(data.build_file(build), order, None)[1]
+        if joint:   # the order's tasks the file holds
+            order, tasks = [t for t in ids if t in rows[0]], None
+        else:
+            tasks = min(len(rows), len(ids))
+    recorder = Recorder(build, method=method, label=label, order=order, tasks=tasks,
+                        joint=joint, decode=decode, **provenance)
     if len(rows) != recorder.positions:
         raise RecorderError(f"{files[0]}: {len(rows)} row(s) of predictions for "
                             f"{recorder.positions} training position(s) of order "
@@ -550,6 +562,11 @@ def record_predictions(build, predictions: Sequence, output, *, method: str,
                 raise RecorderError(f"{vals[i]}: lacks tasks/{lacking[0]} (validation of the "
                                     f"task trained at position {i})")
             val = _pooled([tasks[t] for t in current])
+        lacking = [t for t in recorder.task_ids if t not in row]
+        if lacking:
+            where = files[0] if len(files) == 1 else files[i]
+            raise RecorderError(f"{where}: lacks tasks/{lacking[0]} (every task of the order "
+                                f"{', '.join(recorder.task_ids)} after position {i})")
         recorder.add_row(row, val)
     result = recorder.result()
     result["decode"] = first["decode"]   # what score_predictions decoded with (its width scale)

@@ -52,10 +52,6 @@ def predict_build(build, weights, output, *, split: str = "test", device: str = 
         (``"maps"`` or ``"grasps"``), ``class_logits`` (bool).
     """
     from .. import data
-    from ..grasp.decode import decode_batch
-    from ..grasp.metric import TEN_GRASP_K
-    from ..torch import GraspDataset, collate
-    from .evaluate import decode_config_for, predict
     from .loop import resolve_device
     from .weights import load_weights
 
@@ -78,6 +74,19 @@ def predict_build(build, weights, output, *, split: str = "test", device: str = 
     elif classes != list(meta.get("classes", classes)):
         echo(f"{weights}: class names differ from the build's ({', '.join(meta['classes'])} vs "
              f"{', '.join(classes)}); logits are written by label index")
+    sets, kind = _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers,
+                               with_logits)
+    path = _write(output, sets)
+    return {"path": path, "tasks": chosen, "size": int(meta["size"]), "predicted": kind,
+            "class_logits": with_logits}
+
+
+def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, with_logits):
+    """Prediction sets (task id -> arrays for ``write_predictions``) of one model, and their kind."""
+    from ..grasp.decode import decode_batch
+    from ..grasp.metric import TEN_GRASP_K
+    from ..torch import GraspDataset, collate
+    from .evaluate import decode_config_for, predict
     size = int(meta["size"])
     sets, kind = {}, None
     for task_id in progress(chosen, desc="predicting", unit="task"):
@@ -102,19 +111,83 @@ def predict_build(build, weights, output, *, split: str = "test", device: str = 
             arrays["class_logits"] = logits
         dataset.close()
         sets[task_id] = arrays
-    path = _write(output, sets)
-    return {"path": path, "tasks": chosen, "size": size, "predicted": kind,
-            "class_logits": with_logits}
+    return sets, kind
 
 
-def _write(output, sets) -> Path:
+def predict_run(build, weights: Sequence, output, *, split: str = "test", device: str = "auto",
+                batch_size: int = 16, workers: int = 0) -> dict:
+    """Predictions of a run's per-task weights on every task of its order: one file with
+    ``after/<i>`` rows, whose ``jcl-gen score`` is the run's whole accuracy matrix.
+
+    Parameters
+    ----------
+    build : str or Path
+    weights : sequence of path
+        ``<run>.after0.weights.pt``, ``<run>.after1.weights.pt``, ... (``jcl-gen train
+        --weights tasks``), one per training position, in any order: each file says its
+        position and the tasks it was trained on.
+    output : str or Path
+        ``.h5`` / ``.hdf5`` or ``.npz``.
+    split, device, batch_size, workers
+        As :func:`predict_build`.
+
+    Returns
+    -------
+    dict
+        ``path``, ``order`` (task ids), ``rows``, ``size``, ``predicted``, ``class_logits``.
+
+    Raises
+    ------
+    TrainError
+        Files of different runs, a position missing or twice, a task not in the build.
+    """
+    from .. import data
+    from .loop import resolve_device
+    from .weights import load_weights
+
+    if split not in ("test", "val", "train"):
+        raise TrainError(f"--split {split}: choose test, val or train")
+    dev = resolve_device(device)
+    loaded = []
+    for path in weights:
+        model, meta = load_weights(path, dev)
+        loaded.append((int(meta["after"]), str(path), model, meta))
+    loaded.sort(key=lambda item: item[0])
+    order = list(loaded[-1][3]["tasks"])
+    for expected, (after, path, _, meta) in enumerate(loaded):
+        if after != expected:
+            raise TrainError(f"{path}: weights after position {after}, expected after{expected} "
+                             f"(give one weights file per position 0..{len(loaded) - 1})")
+        if list(meta["tasks"]) != order[:after + 1] and list(meta["tasks"]) != order:
+            raise TrainError(f"{path}: trained on {', '.join(meta['tasks'])}, not the first "
+                             f"{after + 1} task(s) of {', '.join(order)}: weights of another run")
+        if meta["build"] != loaded[0][3]["build"] or meta["config"] != loaded[0][3]["config"]:
+            raise TrainError(f"{path}: weights of another run than {loaded[0][1]} "
+                             f"(build or config differ)")
+    build_tasks = data.tasks(build)
+    unknown = [t for t in order if t not in build_tasks]
+    if unknown:
+        raise TrainError(f"{build}: no task {unknown[0]!r} of the run's order "
+                         f"(tasks: {', '.join(build_tasks)})")
+    with_logits = len(data.classes(build)) == loaded[0][3]["n_classes"]
+    after, kind = [], None
+    for position, path, model, meta in progress(loaded, desc="predicting", unit="weights"):
+        sets, kind = _predict_sets(model, meta, build, order, split, dev, batch_size, workers,
+                                   with_logits)
+        after.append(sets)
+    path = _write(output, None, after=after, order=order)
+    return {"path": path, "order": order, "rows": len(after), "size": int(loaded[0][3]["size"]),
+            "predicted": kind, "class_logits": with_logits}
+
+
+def _write(output, sets, **run) -> Path:
     """``write_predictions`` with a failed write (full disk, read-only folder) as one line."""
     from ..score.predictions import write_predictions
     output = Path(output)
     if output.suffix.lower() not in (".h5", ".hdf5", ".npz"):
         raise TrainError(f"-o {output}: the predictions file must end in .h5, .hdf5 or .npz")
     try:
-        return write_predictions(output, sets)
+        return write_predictions(output, sets, **run)
     except OSError as exc:
         raise TrainError(f"{output}: cannot write the predictions "
                          f"({exc.strerror or str(exc).splitlines()[0]}); nothing was written "
