@@ -6,11 +6,20 @@ import click
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("-o", "--out", "out_dir", default="report", show_default=True,
               type=click.Path(file_okay=False), help="Folder for table1.md/.csv, figure6.png/.csv.")
-def command(results, out_dir):
-    """Make the paper's Table 1 and Figure 6 from RESULTS (result files or folders)."""
+@click.option("--mix-builds", is_flag=True,
+              help="Put results of different builds (name, recipe sha256, image size, task list) "
+                   "into one table; refused by default, naming what differs.")
+def command(results, out_dir, mix_builds):
+    """Make the paper's Table 1 and Figure 6 from RESULTS (result files or folders).
+
+    Any result file enters: `jcl-gen train`'s, the recorder's of your own training loop
+    (jacquard_cl_gen.score.recorder), `jcl-gen record`'s (predictions files). Your method is
+    named by its file's label. Outputs are stamped with build, recipe sha256, tool version,
+    profile, size and epochs.
+    """
     from ..progress import echo
     from ..train.report import make_report
-    report = make_report(results, out_dir)
+    report = make_report(results, out_dir, mix_builds=mix_builds)
     click.echo((report["files"][0]).read_text(), nl=False)
     if report["note"]:
         echo(report["note"])

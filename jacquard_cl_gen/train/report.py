@@ -3,6 +3,13 @@
 Pure functions: :func:`table_rows` (numbers), :func:`markdown_table` and
 :func:`csv_table` (text), :func:`validation_curves` (Figure 6 data),
 :func:`plot_curves` (PNG); :func:`make_report` writes all of them.
+
+Any result file enters: the trainer's, the recorder's (``jacquard_cl_gen.score.recorder``),
+``jcl-gen record``'s, Avalanche's. A method that is not one of the paper's is named by
+the file's ``label`` and placed by its ``memory`` flag (``other methods`` when unknown).
+Results of different builds are refused (:func:`provenance.check_same_build`) unless
+mixing is asked for; every output is stamped with the build, recipe sha256, tool
+version, profile, size and epochs it comes from.
 """
 import csv
 import io
@@ -12,6 +19,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .config import METHODS_WITH_MEMORY, METHODS_WITHOUT_MEMORY, TrainError
+from .provenance import check_same_build, provenance, stamp_line
 from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results
 
 LABELS = {
@@ -19,11 +27,44 @@ LABELS = {
     "si": "SI", "lwf": "LwF without memory", "podnet": "PodNet without memory",
     "replay": "Memory Replay", "agem": "A-GEM", "lwf-mem": "LwF", "podnet-mem": "PodNet",
 }
-SECTIONS = (("without memory", METHODS_WITHOUT_MEMORY), ("with memory", METHODS_WITH_MEMORY))
+SECTIONS = (("without memory", METHODS_WITHOUT_MEMORY), ("with memory", METHODS_WITH_MEMORY),
+            ("other", ()))
+SECTION_TITLES = {"without memory": "Methods without memory", "with memory": "Methods with memory",
+                  "other": "Other methods"}
 # column -> (metric in the result JSON, summary key)
 COLUMNS = {"A1": ("one_grasp", "final_A"), "A10": ("ten_grasp", "final_A"),
-           "Ac": ("class", "final_A"), "BF1": ("one_grasp", "final_BF"),
-           "BF10": ("ten_grasp", "final_BF"), "BFc": ("class", "final_BF")}
+           "Ac": ("class_accuracy", "final_A"), "BF1": ("one_grasp", "final_BF"),
+           "BF10": ("ten_grasp", "final_BF"), "BFc": ("class_accuracy", "final_BF")}
+
+
+def method_label(method: str, results: Sequence[dict] = ()) -> str:
+    """The paper's name of a built-in method, else the results' own ``label`` (else the name)."""
+    if method in LABELS:
+        return LABELS[method]
+    labels = [r.get("label") for r in results if isinstance(r.get("label"), str) and r.get("label")]
+    return labels[0] if labels else method
+
+
+def _section(method: str, runs: Sequence[dict]) -> str:
+    for section, methods in SECTIONS:
+        if method in methods:
+            return section
+    memory = {r.get("memory") for r in runs}
+    if memory == {True}:
+        return "with memory"
+    if memory == {False}:
+        return "without memory"
+    return "other"
+
+
+def _methods_in_order(groups: Dict[str, List[dict]]):
+    """(section, method) in the paper's order; other methods after the paper's, by name."""
+    placed = []
+    for section, methods in SECTIONS:
+        placed += [(section, m) for m in methods if m in groups]
+        placed += [(section, m) for m in sorted(groups) if m not in LABELS
+                   and _section(m, groups[m]) == section]
+    return placed
 
 
 def _mean_std(values: Sequence[Optional[float]]):
@@ -38,7 +79,7 @@ def _by_method(results: List[dict]) -> Dict[str, List[dict]]:
     groups: Dict[str, List[dict]] = {}
     seen = set()
     for r in results:
-        key = (r["method"], r["order"])
+        key = (r["method"], r["order"], tuple(r.get("tasks") or ()))
         if key in seen:
             raise TrainError(f"{r.get('_path', r['method'])}: a second result for method "
                              f"{r['method']} order {r['order']}; report one run per order")
@@ -59,19 +100,23 @@ def table_rows(results: List[dict]) -> List[dict]:
     """
     groups = _by_method(results)
     rows = []
-    for section, methods in SECTIONS:
-        for method in methods:
-            runs = sorted(groups.get(method, []), key=lambda r: r["order"])
-            if not runs:
-                continue
-            row = {"section": section, "method": method, "label": LABELS[method],
-                   "orders": [r["order"] for r in runs], "quick": any(r.get("quick") for r in runs)}
-            # recomputed from the matrices: the table never trusts stored summaries
-            summaries = [{m: cl_summary(r["matrices"][m]) for m in METRIC_NAMES} for r in runs]
-            for column, (metric, key) in COLUMNS.items():
-                row[column] = _mean_std([s[metric][key] for s in summaries])
-            rows.append(row)
+    for section, method in _methods_in_order(groups):
+        runs = sorted(groups[method], key=_order_key)
+        row = {"section": section, "method": method, "label": method_label(method, runs),
+               "orders": [r["order"] for r in runs], "quick": any(r.get("quick") for r in runs),
+               "provenance": provenance(runs)}
+        # recomputed from the matrices: the table never trusts stored summaries
+        summaries = [{m: None if r["matrices"].get(m) is None else cl_summary(r["matrices"][m])
+                      for m in METRIC_NAMES} for r in runs]
+        for column, (metric, key) in COLUMNS.items():
+            row[column] = _mean_std([None if s[metric] is None else s[metric][key]
+                                     for s in summaries])
+        rows.append(row)
     return rows
+
+
+def _order_key(result: dict):
+    return (-1 if result["order"] is None else result["order"], result.get("_path", ""))
 
 
 def _cell(pair, n_orders: int) -> str:
@@ -82,14 +127,15 @@ def _cell(pair, n_orders: int) -> str:
     return f"{mean:.1f}" if n_orders == 1 else f"{mean:.1f} ± {std:.1f}"
 
 
-def markdown_table(rows: List[dict]) -> str:
-    """Table 1 as markdown: a header per section, values ``mean ± std`` in % (the mean alone for a single order)."""
-    lines = []
+def markdown_table(rows: List[dict], stamp: Optional[str] = None) -> str:
+    """Table 1 as markdown: a header per section, values ``mean ± std`` in % (the mean alone
+    for a single order); ``stamp`` (:func:`~.provenance.stamp_line`) first, in italics."""
+    lines = [f"_{stamp}_", ""] if stamp else []
     for section, _ in SECTIONS:
         part = [r for r in rows if r["section"] == section]
         if not part:
             continue
-        title = f"Methods {section}"
+        title = SECTION_TITLES[section]
         lines.append(f"| {title} | orders | " + " | ".join(f"{c} (%)" for c in COLUMNS) + " |")
         lines.append("| --- | ---: | " + " | ".join("---:" for _ in COLUMNS) + " |")
         for r in part:
@@ -103,50 +149,79 @@ def markdown_table(rows: List[dict]) -> str:
 
 
 def csv_table(rows: List[dict]) -> str:
-    """Table 1 as CSV: one row per method, mean and std columns in % (empty = undefined)."""
+    """Table 1 as CSV: one row per method, mean and std columns in % (empty = undefined), then
+    the row's provenance (:data:`~.provenance.STAMP_FIELDS`; several values joined by ``;``)."""
+    from .provenance import STAMP_FIELDS
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     header = ["section", "method", "label", "orders", "quick"]
     for c in COLUMNS:
         header += [f"{c}_mean", f"{c}_std"]
-    writer.writerow(header)
+    writer.writerow(header + list(STAMP_FIELDS))
     for r in rows:
         line = [r["section"], r["method"], r["label"], len(r["orders"]), int(r["quick"])]
         for c in COLUMNS:
             line += ["" if v is None else f"{v:.4f}" for v in r[c]]
+        stamp = r.get("provenance", {})
+        line += [";".join(map(str, stamp.get(f, []))) for f in STAMP_FIELDS]
         writer.writerow(line)
     return buffer.getvalue()
 
 
 def validation_curves(results: List[dict], metric: str = "one_grasp") -> Dict[str, dict]:
     """Figure 6 data: per method, the selected checkpoint's current-task validation accuracy
-    after each task, in %, averaged over orders.
+    after each task, in %, averaged over orders (NaN where a run recorded none).
 
     Returns
     -------
     dict
-        method → ``{"mean": [...], "std": [...], "orders": n}``; lists have one
-        entry per task position (a single entry for offline).
+        method → ``{"mean": [...], "std": [...], "orders": n, "quick", "label", "memory"}``;
+        lists have one entry per task position (a single entry for offline / joint runs).
     """
     curves = {}
     groups = _by_method(results)
-    for _, methods in SECTIONS:
-        for method in methods:
-            runs = groups.get(method)
-            if not runs:
-                continue
-            lengths = {len(r["validation"][metric]) for r in runs}
-            if len(lengths) != 1:
-                raise TrainError(f"method {method}: runs have different numbers of tasks "
-                                 f"({sorted(lengths)}); report comparable runs only")
-            a = 100.0 * np.asarray([r["validation"][metric] for r in runs], dtype=np.float64)
-            curves[method] = {"mean": a.mean(axis=0).tolist(), "std": a.std(axis=0).tolist(),
-                              "orders": len(runs), "quick": any(r.get("quick") for r in runs)}
+    for section, method in _methods_in_order(groups):
+        runs = groups[method]
+        lengths = {len(r["validation"][metric]) for r in runs}
+        if len(lengths) != 1:
+            raise TrainError(f"method {method}: runs have different numbers of tasks "
+                             f"({sorted(lengths)}); report comparable runs only")
+        a = 100.0 * np.asarray([[np.nan if v is None else v for v in r["validation"][metric]]
+                                for r in runs], dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            mean, std = a.mean(axis=0), a.std(axis=0)
+        curves[method] = {"mean": mean.tolist(), "std": std.tolist(), "orders": len(runs),
+                          "quick": any(r.get("quick") for r in runs),
+                          "label": method_label(method, runs), "memory": section == "with memory"}
     return curves
 
 
-def plot_curves(curves: Dict[str, dict], path) -> Optional[Path]:
-    """Draw Figure 6 to ``path`` (PNG); None when matplotlib is not installed."""
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h")
+
+
+def _y_range(curves: Dict[str, dict]) -> tuple:
+    """A y-range that shows every point, at least 10 points of % tall, within [0, 100]."""
+    values = np.asarray([v for c in curves.values() for v in c["mean"]], dtype=np.float64)
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return 0.0, 100.0
+    low, high = float(values.min()), float(values.max())
+    pad = max(2.0, 0.08 * (high - low))
+    low, high = max(0.0, low - pad), min(100.0, high + pad)
+    if high - low < 10.0:   # flat or all-zero curves: a readable band, not ±0.04 %
+        middle = min(max((low + high) / 2, 5.0), 95.0)
+        low, high = middle - 5.0, middle + 5.0
+    return low, high
+
+
+def plot_curves(curves: Dict[str, dict], path, stamp: Optional[str] = None) -> Optional[Path]:
+    """Draw Figure 6 to ``path`` (PNG); None when matplotlib is not installed.
+
+    Overlapping curves stay apart: each method has its own marker and a small sideways
+    offset. The title says "mean ± std over N orders" (and a band shows the std) only
+    when some method has N > 1 orders; a ``--quick`` run adds a red SMOKE TEST line above
+    it; ``stamp`` (the provenance) is written under the axes.
+    """
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -154,26 +229,42 @@ def plot_curves(curves: Dict[str, dict], path) -> Optional[Path]:
     except ImportError:
         return None
     path = Path(path)
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
+    fig, ax = plt.subplots(figsize=(7.5, 5), dpi=120, layout="constrained")
     n_tasks = max((len(c["mean"]) for c in curves.values()), default=1)
-    for method, curve in curves.items():
-        style = "--" if method in METHODS_WITH_MEMORY else "-"
+    drawn = [m for m, c in curves.items() if len(c["mean"]) > 1]
+    many = max((c["orders"] for c in curves.values()), default=1) > 1
+    for k, (method, curve) in enumerate(curves.items()):
+        label = _label(method, curve)
         if len(curve["mean"]) == 1:  # offline: one joint stage, drawn as a reference line
-            ax.axhline(curve["mean"][0], color="black", linestyle=":", label=_label(method, curve))
+            ax.axhline(curve["mean"][0], color="black", linestyle=":", label=label)
             continue
-        x = np.arange(1, len(curve["mean"]) + 1)
-        ax.plot(x, curve["mean"], style, marker="o", markersize=3, label=_label(method, curve))
+        rank = drawn.index(method)
+        x = np.arange(1, len(curve["mean"]) + 1) + 0.05 * (rank - (len(drawn) - 1) / 2)
+        line, = ax.plot(x, curve["mean"], "--" if curve.get("memory") else "-",
+                        marker=_MARKERS[rank % len(_MARKERS)], markersize=5, linewidth=1.4,
+                        alpha=0.85, label=label)
+        if curve["orders"] > 1:
+            mean, std = np.asarray(curve["mean"]), np.asarray(curve["std"])
+            ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.12)
+    low, high = _y_range(curves)
+    margin = 0.03 * (high - low)   # points at 0 % or 100 % stay off the axes' frame
+    ax.set_ylim(low - margin, high + margin)
     ax.set_xlabel("task (position in the training order)")
     ax.set_ylabel("validation 1-GA of the current task (%)")
     ax.set_xticks(np.arange(1, n_tasks + 1))
-    ax.set_title("Validation accuracy after each task (mean over orders)")
+    orders = sorted({c["orders"] for c in curves.values()})
+    spread = (f"mean ± std over {orders[0]} orders" if len(orders) == 1 else
+              f"mean ± std over {orders[0]}-{orders[-1]} orders") if many else "one order"
+    ax.set_title(f"Validation accuracy after each task ({spread})", fontsize=11)
     if any(c.get("quick") for c in curves.values()):
         # a --quick curve must not pass for a result when the PNG travels without its table
-        ax.set_title("SMOKE TEST (--quick runs): not benchmark results", color="red",
-                     fontsize=9, loc="left", pad=18)
+        fig.suptitle("SMOKE TEST (--quick runs): not benchmark results", color="red",
+                     fontsize=10, fontweight="bold")
+    if stamp:
+        fig.supxlabel(stamp, fontsize=6.5, color="0.3")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
+    if curves:
+        ax.legend(fontsize=7, ncol=2)
     try:
         atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}),
                      "figure")
@@ -183,23 +274,37 @@ def plot_curves(curves: Dict[str, dict], path) -> Optional[Path]:
 
 
 def _label(method: str, curve: dict) -> str:
-    return LABELS[method] + (" (--quick)" if curve.get("quick") else "")
+    name = curve.get("label") or method_label(method)
+    orders = f" ({curve['orders']} orders)" if curve["orders"] > 1 else ""
+    return name + orders + (" (--quick)" if curve.get("quick") else "")
 
 
 def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_text(text), "report")
 
 
-def make_report(paths, out_dir) -> dict:
+def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
     """Write ``table1.md``, ``table1.csv``, ``figure6.csv`` and ``figure6.png`` (if matplotlib).
+
+    Parameters
+    ----------
+    paths : sequence of path
+        Result files or folders of them (any producer: trainer, recorder, record, Avalanche).
+    out_dir : path
+    mix_builds : bool
+        Put results of different builds (name, recipe sha256, image size, task list,
+        matrix shape) into one table; refused otherwise, naming what differs.
 
     Returns
     -------
     dict
         ``rows``, ``curves``, ``files`` (list of written paths), ``note`` (why
-        no PNG, or None).
+        no PNG, or None), ``stamp`` (the provenance line).
     """
     results = collect_results(paths)
+    if not mix_builds:
+        check_same_build(results)
+    stamp = stamp_line(provenance(results))
     rows = table_rows(results)
     curves = validation_curves(results)
     out = Path(out_dir)
@@ -207,22 +312,24 @@ def make_report(paths, out_dir) -> dict:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise TrainError(f"{out}: cannot create the report folder ({exc.strerror or exc})") from None
-    files = [_write_text(out / "table1.md", markdown_table(rows)),
+    files = [_write_text(out / "table1.md", markdown_table(rows, stamp)),
              _write_text(out / "table1.csv", csv_table(rows)),
              _write_text(out / "figure6.csv", curves_csv(curves))]
-    png = plot_curves(curves, out / "figure6.png")
+    png = plot_curves(curves, out / "figure6.png", stamp)
     note = None if png else "matplotlib is not installed: figure6.png skipped (data in figure6.csv)"
     if png:
         files.append(png)
-    return {"rows": rows, "curves": curves, "files": files, "note": note}
+    return {"rows": rows, "curves": curves, "files": files, "note": note, "stamp": stamp}
 
 
 def curves_csv(curves: Dict[str, dict]) -> str:
     """Figure 6 data as CSV: method, task position (1-based), mean and std in %, orders."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["method", "task", "mean", "std", "orders"])
+    writer.writerow(["method", "label", "task", "mean", "std", "orders"])
     for method, c in curves.items():
         for i, (m, s) in enumerate(zip(c["mean"], c["std"])):
-            writer.writerow([method, i + 1, f"{m:.4f}", f"{s:.4f}", c["orders"]])
+            writer.writerow([method, c.get("label", method), i + 1,
+                             "" if not np.isfinite(m) else f"{m:.4f}",
+                             "" if not np.isfinite(s) else f"{s:.4f}", c["orders"]])
     return buffer.getvalue()
