@@ -215,7 +215,9 @@ def collect_results(paths) -> List[dict]:
         (n1, f1), (n2, f2) = sorted(widths.items())[:2]
         raise TrainError(f"{f2}: {n2} tasks, but {f1} has {n1}; report runs over the same "
                          f"tasks only")
-    return sorted(results, key=lambda r: (r["method"], r["order"], r["_path"]))
+    # an order given as a task list that is none of the build's has order null: first
+    return sorted(results, key=lambda r: (r["method"], -1 if r["order"] is None else r["order"],
+                                          r["_path"]))
 
 
 def summarize_matrices(matrices: Dict[str, list]) -> dict:
