@@ -148,10 +148,18 @@ class Predictions:
 
 
 def _read(dataset) -> np.ndarray:
-    """A whole dataset (h5py) or NPZ member as an array; HDF5 strings as ``str``."""
+    """A whole dataset (h5py) or NPZ member as an array; strings (HDF5's, NPZ bytes) as ``str``."""
     if isinstance(dataset, h5py.Dataset) and h5py.check_string_dtype(dataset.dtype) is not None:
         return np.asarray(dataset.asstr()[()], dtype=str)
-    return np.asarray(dataset[()])
+    values = np.asarray(dataset[()])
+    return np.char.decode(values, "utf-8") if values.dtype.kind == "S" else values
+
+
+def text_ids(values) -> list:
+    """Sample ids as ``str``: bytes (raw h5py reads, ``np.bytes_``) are UTF-8 decoded, not
+    written as ``"b'...'"``; anything else goes through ``str``."""
+    return [v.decode("utf-8") if isinstance(v, (bytes, np.bytes_)) else str(v)
+            for v in np.asarray(values, dtype=object).reshape(-1)]
 
 
 def _open(path: Path):
@@ -196,7 +204,7 @@ def _set_arrays(task_id: str, arrays: Mapping) -> dict:
             out["grasps"] = np.concatenate(rows) if rows else np.zeros((0, 5))
             out["grasp_offsets"] = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
         elif name == "sample_id":
-            out[name] = np.asarray([str(s) for s in values], dtype=str)
+            out[name] = np.asarray(text_ids(values), dtype=str)
         elif name == "grasp_offsets":
             out.setdefault(name, np.asarray(values, dtype=np.int64))
         else:
@@ -216,7 +224,8 @@ def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[
         One evaluation (e.g. the final model). Each value maps array names to arrays:
         ``quality``, ``cos``, ``sin``, ``width`` ``(N, S, S)``; or ``grasps`` as a list of
         ``(K_n, 5)`` rows per sample (offsets computed) or an ``(M, 5)`` array with
-        ``grasp_offsets`` ``(N + 1,)``; optional ``class_logits`` ``(N, C)`` and ``sample_id``.
+        ``grasp_offsets`` ``(N + 1,)``; optional ``class_logits`` ``(N, C)`` and ``sample_id``
+        (``str``, or ``bytes`` as raw h5py reads give them: the same ids, stored as text).
     after : sequence of such mappings, optional
         ``after[i]``: predictions for every task of ``order`` after training ``order[0..i]``.
     order : sequence of str, optional

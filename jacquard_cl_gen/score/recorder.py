@@ -36,7 +36,6 @@ Predictions files (any framework, no callable): :func:`record_predictions` turns
 """
 from __future__ import annotations
 
-import json
 import platform
 import time
 from pathlib import Path
@@ -45,12 +44,12 @@ from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Seque
 import numpy as np
 
 from .. import __version__, data
-from ..errors import JclError
-from ..grasp.decode import DecodeConfig, decode_batch, decode_preset
-from ..grasp.metric import TEN_GRASP_K, class_accuracy, score_grasps
+from ..grasp.decode import DecodeConfig, decode_preset
+from ..grasp.metric import class_accuracy, score_grasps
 from ..items import network_input, transform_sample
+from .outputs import RecorderError, decoded_output
 
-__all__ = ["Recorder", "RecorderError", "record_predictions", "METRICS", "PRODUCERS"]
+__all__ = ["Recorder", "RecorderError", "record_predictions", "describe", "METRICS", "PRODUCERS"]
 
 #: The result file's accuracy matrices, named as the score file names them.
 METRICS = ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy")
@@ -58,21 +57,6 @@ METRICS = ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy")
 PRODUCERS = ("jcl-gen train", "recorder", "jcl-gen record", "avalanche")
 
 PredictFn = Callable[[np.ndarray], Any]
-
-
-class RecorderError(JclError):
-    """A recorder used out of turn, a predict callable's output of the wrong shape, a bad option."""
-
-
-def _numpy(value) -> np.ndarray:
-    """``value`` as a numpy array; torch tensors (grad, GPU) are detached and copied to the CPU."""
-    if hasattr(value, "detach"):
-        value = value.detach()
-    if hasattr(value, "cpu") and not isinstance(value, np.ndarray):
-        value = value.cpu()
-    if hasattr(value, "numpy") and not isinstance(value, np.ndarray):
-        value = value.numpy()
-    return np.asarray(value)
 
 
 class Recorder:
@@ -120,6 +104,9 @@ class Recorder:
         A smoke test, not a benchmark result (flagged in Table 1 and Figure 6).
     name : str, optional
         Run name stored in the file (default ``"<method>-order<k>"``).
+    producer : str
+        What wrote the file, one of :data:`PRODUCERS` (an adapter such as the Avalanche
+        plugin names itself).
 
     Examples
     --------
@@ -136,7 +123,8 @@ class Recorder:
                  width_scale: Optional[float] = None, batch_size: int = 16,
                  depth_only: bool = False, joint: bool = False, memory: Optional[bool] = None,
                  config: Optional[Mapping] = None, profile: str = "custom",
-                 epochs: Optional[int] = None, quick: bool = False, name: Optional[str] = None):
+                 epochs: Optional[int] = None, quick: bool = False, name: Optional[str] = None,
+                 producer: str = "recorder"):
         if not isinstance(method, str) or not method.strip():
             raise RecorderError("Recorder: method must be a non-empty name")
         if batch_size < 1:
@@ -160,7 +148,9 @@ class Recorder:
         self.config = dict(config or {})
         self.profile, self.epochs, self.quick = str(profile), epochs, bool(quick)
         self.name = name or f"{method}-order{self.order_index if self.order_index is not None else 'x'}"
-        self.producer = "recorder"
+        if producer not in PRODUCERS:
+            raise RecorderError(f"Recorder: producer {producer!r} is not one of {', '.join(PRODUCERS)}")
+        self.producer = producer
         self._truth: Dict[tuple, dict] = {}
         self.rows: Dict[str, List[list]] = {m: [] for m in METRICS}
         self.validation: Dict[str, list] = {m: [] for m in METRICS}
@@ -351,36 +341,8 @@ class Recorder:
 
     def _outputs(self, predict: PredictFn, inputs: np.ndarray, task_id: str, split: str):
         """(decoded rows per image, class logits or None) of one call of ``predict``."""
-        where = f"predict on {task_id}/{split}"
-        out = predict(inputs)
-        logits = None
-        if isinstance(out, tuple):
-            if len(out) != 2:
-                raise RecorderError(f"{where}: a tuple output must be (maps, class_logits)")
-            out, logits = out
-        if isinstance(out, Mapping):
-            logits = out.get("class_logits", logits)
-            if "grasps" in out:
-                return _grasp_rows(out["grasps"], len(inputs), where), _logits(logits, len(inputs), where)
-            if "maps" in out:
-                maps = _numpy(out["maps"])
-            else:
-                missing = [k for k in ("quality", "cos", "sin", "width") if k not in out]
-                if missing:
-                    raise RecorderError(f"{where}: the output dict has neither 'maps', 'grasps' nor "
-                                        f"{', '.join(missing)}")
-                maps = np.stack([_numpy(out[k]) for k in ("quality", "cos", "sin", "width")], axis=1)
-        else:
-            maps = _numpy(out)
-        expected = (len(inputs), 4, self.size, self.size)
-        if maps.shape != expected:
-            raise RecorderError(f"{where}: maps of shape {maps.shape}, expected {expected} "
-                                f"(quality, cos, sin, width at size {self.size})")
-        if maps.dtype.kind != "f" or not np.all(np.isfinite(maps)):
-            raise RecorderError(f"{where}: maps must be finite floats")
-        rows = decode_batch(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K,
-                            config=self.decode_config)
-        return rows, _logits(logits, len(inputs), where)
+        return decoded_output(predict(inputs), len(inputs), self.size, self.decode_config,
+                              f"predict on {task_id}/{split}")
 
     def _joint_scores(self, predict: PredictFn, split: str) -> dict:
         rows, logits, truth = [], [], {"n": 0, "labels": [], "grasps": []}
@@ -401,27 +363,6 @@ def _scaled(rows: np.ndarray, factor: float) -> np.ndarray:
     """Rows at the build's size -> at size S, exactly as ``transform_sample`` scales them."""
     from ..grasp import rectangles
     return rectangles.scale(rectangles.as_rows(rows), factor).astype(np.float32)
-
-
-def _grasp_rows(grasps, n: int, where: str) -> list:
-    if len(grasps) != n:
-        raise RecorderError(f"{where}: {len(grasps)} grasp row sets for {n} images")
-    rows = []
-    for b, g in enumerate(grasps):
-        g = _numpy(g).astype(np.float64).reshape(-1, 5) if np.size(g) else np.zeros((0, 5))
-        if not np.all(np.isfinite(g)):
-            raise RecorderError(f"{where}: grasps of image {b} are not finite")
-        rows.append(g)
-    return rows
-
-
-def _logits(logits, n: int, where: str) -> Optional[np.ndarray]:
-    if logits is None:
-        return None
-    logits = _numpy(logits)
-    if logits.ndim != 2 or len(logits) != n:
-        raise RecorderError(f"{where}: class_logits of shape {logits.shape}, expected ({n}, C)")
-    return logits
 
 
 def _scores(rows: list, logits: list, truth: dict) -> dict:
@@ -479,117 +420,5 @@ def _resolve_order(build_file, order, tasks: Optional[int]):
     return index, ids
 
 
-def record_predictions(build, predictions: Sequence, output, *, method: str,
-                       validation: Optional[Sequence] = None, label: Optional[str] = None,
-                       order: Union[int, Sequence[str], None] = None, joint: bool = False,
-                       decode: str = "canonical", width_scale=None, **provenance) -> dict:
-    """Predictions files of a run -> the result file (what ``jcl-gen record`` calls).
-
-    Parameters
-    ----------
-    build : str or Path
-    predictions : sequence of path
-        Either one file with ``after/<i>`` rows and its ``order`` attribute, or one file
-        per training position, file ``i`` holding ``tasks/<task_id>`` for every task of
-        the order after training ``order[0..i]`` (``docs/metrics.md``).
-    output : str or Path
-        The result JSON to write.
-    method, label, joint, decode, width_scale
-        As :class:`Recorder` and :func:`~jacquard_cl_gen.score.score_predictions`.
-    validation : sequence of path, optional
-        Validation-split predictions, one file per position holding at least the
-        current task (Figure 6's curve); without them the curve stays empty.
-    order : int or sequence of str, optional
-        The run's order; default the predictions file's ``order`` (one file with
-        ``after/`` rows) or the build's order 0.
-    **provenance
-        ``config``, ``profile``, ``epochs``, ``quick``, ``name``, ``memory``, ``size``.
-
-    Returns
-    -------
-    dict
-        The result, as written.
-    """
-    from .scoring import score_predictions
-    files = [Path(p) for p in predictions]
-    if not files:
-        raise RecorderError("record: no predictions files given")
-
-    def score(path, split="test"):
-        return score_predictions(build, path, split=split, decode=decode, width_scale=width_scale)
-
-    first = score(files[0])
-    if "run" in first:  # one file with after/<i> rows: its order is the run's
-        if len(files) > 1:
-            raise RecorderError(f"{files[0]}: holds after/ rows; give it alone, not with "
-                                f"{len(files) - 1} more file(s)")
-        run = first["run"]
-        order_ids = list(run["order"])
-        if order is not None and not isinstance(order, (list, tuple)):
-            stated = _resolve_order(data.build_file(build), order, None)[1]
-            if stated[:len(order_ids)] != order_ids:
-                raise RecorderError(f"{files[0]}: its order {', '.join(order_ids)} is not order "
-                                    f"{order} of the build ({', '.join(stated)})")
-        none = [[None] * len(order_ids) for _ in range(run["rows"])]
-        rows = [{t: {m: run["matrices"].get(m, none)[i][j] for m in METRICS}
-                 for j, t in enumerate(order_ids)} for i in range(run["rows"])]
-        order, tasks = order_ids, None
-    else:  # one file per training position (or one for a joint run)
-        rows = [first["tasks"]] + [score(p)["tasks"] for p in files[1:]]
-        order = 0 if order is None else order
-        ids = _resolve_order(data.build_file(build), order, None)[1]
-        if joint:   # the order's tasks the file holds
-            order, tasks = [t for t in ids if t in rows[0]], None
-        else:
-            tasks = min(len(rows), len(ids))
-    recorder = Recorder(build, method=method, label=label, order=order, tasks=tasks,
-                        joint=joint, decode=decode, **provenance)
-    if len(rows) != recorder.positions:
-        raise RecorderError(f"{files[0]}: {len(rows)} row(s) of predictions for "
-                            f"{recorder.positions} training position(s) of order "
-                            f"{', '.join(recorder.task_ids)}")
-    vals = [Path(p) for p in (validation or [])]
-    if vals and len(vals) != len(rows):
-        raise RecorderError(f"record: {len(vals)} validation file(s) for {len(rows)} row(s)")
-    recorder.producer = "jcl-gen record"
-    for i, row in enumerate(rows):
-        val = None
-        if vals:
-            tasks = score(vals[i], "val")["tasks"]
-            current = recorder.task_ids if joint else [recorder.task_ids[i]]
-            lacking = [t for t in current if t not in tasks]
-            if lacking:
-                raise RecorderError(f"{vals[i]}: lacks tasks/{lacking[0]} (validation of the "
-                                    f"task trained at position {i})")
-            val = _pooled([tasks[t] for t in current])
-        lacking = [t for t in recorder.task_ids if t not in row]
-        if lacking:
-            where = files[0] if len(files) == 1 else files[i]
-            raise RecorderError(f"{where}: lacks tasks/{lacking[0]} (every task of the order "
-                                f"{', '.join(recorder.task_ids)} after position {i})")
-        recorder.add_row(row, val)
-    result = recorder.result()
-    result["decode"] = first["decode"]   # what score_predictions decoded with (its width scale)
-    result["predictions"] = [p.name for p in files]
-    from ..train.results import write_json
-    write_json(output, result)
-    return result
-
-
-def _pooled(parts: List[Mapping]) -> dict:
-    """Scores of several splits pooled by their sample counts (a joint run's validation)."""
-    total = sum(p["n"] for p in parts)
-    out = {"n": total}
-    for metric in METRICS:
-        values = [p.get(metric) for p in parts]
-        out[metric] = None if any(v is None for v in values) else \
-            sum(v * p["n"] for v, p in zip(values, parts)) / total
-    return out
-
-
-def describe(result: Mapping) -> str:
-    """One line about a result: method, label, rows x tasks, final 1-GA (for the CLI)."""
-    matrix = result["matrices"]["one_grasp"]
-    return (f"{result['method']} ({result.get('label', result['method'])}): {len(matrix)}x"
-            f"{len(matrix[0])} matrices, final 1-GA {100 * np.mean(matrix[-1]):.1f} %, "
-            f"order {json.dumps(result['tasks'])}")
+# the predictions-files path lives in .record; importable from here as the API says
+from .record import describe, record_predictions  # noqa: E402
