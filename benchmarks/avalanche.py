@@ -1,0 +1,168 @@
+"""The Avalanche benchmark's cost over the plain PyTorch path, in one process.
+
+1. **Training stream, samples/s**: a task's training experience read as Avalanche reads it
+   (its plain ``DataLoader`` without task labels, default collate, shuffled; and its
+   ``TaskBalancedDataLoader`` with task labels) against ``DataLoader(GraspDataset,
+   collate_fn=collate)`` on the same augmented split, same batch size and epochs.
+2. **Evaluation**: what :class:`~jacquard_cl_gen.avalanche.GraspMetrics` adds to a stock
+   strategy's ``eval`` of the test stream (the eval with the metric minus the eval without it;
+   the network is replaced by a stand-in that returns the ground-truth maps, so that the
+   decoder sees real peaks), against ``score_predictions`` of a predictions file holding the
+   same maps (what ``jcl-gen score`` does, file reading included).
+
+The issue allows 10 % overhead: the ratios printed are Avalanche / baseline (samples/s:
+higher is better; time: lower is better).
+
+    python benchmarks/avalanche.py                       # tiny recipe built at 224 px
+    python benchmarks/avalanche.py --build out/ --task T5
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from jacquard_cl_gen import data
+from jacquard_cl_gen.torch import GraspDataset, collate
+
+
+def _loader_module():
+    spec = importlib.util.spec_from_file_location("loader_benchmark", Path(__file__).with_name("loader.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def samples_per_second(make_loader, set_epoch, epochs: int, repeats: int) -> float:
+    """Best of ``repeats`` rates over ``epochs`` passes (each pass a new augmentation)."""
+    best = 0.0
+    for _ in range(repeats):
+        count, started = 0, time.perf_counter()
+        for epoch in range(epochs):
+            set_epoch(epoch)
+            for batch in make_loader():
+                count += len(batch[0] if isinstance(batch, (list, tuple)) else batch["input"])
+        best = max(best, count / (time.perf_counter() - started))
+    return best
+
+
+def stream_rates(build, task: str, batch_size: int, epochs: int, repeats: int) -> dict:
+    from avalanche.benchmarks.utils.data_loader import TaskBalancedDataLoader
+    from jacquard_cl_gen.avalanche import grasp_benchmark
+    order = [task] + [t for t in data.tasks(build) if t != task]
+    plain = GraspDataset(build, task, "train", augment=True)
+    rates = {"GraspDataset + collate": samples_per_second(
+        lambda: DataLoader(plain, batch_size=batch_size, shuffle=True, collate_fn=collate),
+        plain.set_epoch, epochs, repeats)}
+    for task_labels, name in ((False, "Avalanche plain DataLoader (no task labels)"),
+                              (True, "Avalanche TaskBalancedDataLoader (task labels)")):
+        benchmark = grasp_benchmark(build, order, task_labels=task_labels)
+        dataset = benchmark.train_stream[0].dataset.train()
+        clock = benchmark._grasp_clock
+
+        def set_epoch(epoch, clock=clock):
+            clock.epoch = epoch
+        make = ((lambda d=dataset: TaskBalancedDataLoader(d, batch_size=batch_size, shuffle=True))
+                if task_labels else (lambda d=dataset: DataLoader(d, batch_size=batch_size, shuffle=True)))
+        rates[name] = samples_per_second(make, set_epoch, epochs, repeats)
+    return rates
+
+
+class _Oracle(torch.nn.Module):
+    """Returns the packed ground-truth maps (and one-hot logits) of the test stream, batch by batch."""
+
+    def __init__(self, outputs):
+        super().__init__()
+        self.outputs, self.next = outputs, 0
+        self.weight = torch.nn.Parameter(torch.zeros(1))     # an optimizer needs a parameter
+
+    def forward(self, x):
+        out = self.outputs[self.next % len(self.outputs)]
+        self.next += 1
+        return out
+
+
+def evaluation_times(build, batch_size: int, repeats: int, tmp: Path) -> dict:
+    from avalanche.training import Naive
+    from avalanche.training.plugins import EvaluationPlugin
+    from jacquard_cl_gen.avalanche import GraspCriterion, grasp_benchmark, grasp_evaluator
+    from jacquard_cl_gen.score import score_predictions, write_predictions
+    benchmark = grasp_benchmark(build, 0)
+    info = benchmark.grasp_info
+    outputs, sets = [], {}
+    for task_id in info.order:
+        maps = []
+        dataset = GraspDataset(build, task_id, "test")
+        for batch in DataLoader(dataset, batch_size=batch_size, collate_fn=collate):
+            logits = torch.nn.functional.one_hot(batch["label"], info.n_classes).float()
+            outputs.append(torch.cat([logits, batch["maps"].flatten(1)], 1))
+            maps.append(batch["maps"].numpy())
+        maps = np.concatenate(maps)
+        sets[task_id] = {"quality": maps[:, 0], "cos": maps[:, 1], "sin": maps[:, 2], "width": maps[:, 3],
+                         "sample_id": dataset.sample_ids,
+                         "class_logits": np.eye(info.n_classes, dtype=np.float32)[dataset.labels]}
+    predictions = write_predictions(tmp / "oracle.h5", sets)
+
+    def eval_seconds(evaluator) -> float:
+        model = _Oracle(outputs)
+        strategy = Naive(model, torch.optim.SGD(model.parameters(), lr=0.1), GraspCriterion(),
+                         eval_mb_size=batch_size, device="cpu", evaluator=evaluator)
+        started = time.perf_counter()
+        strategy.eval(benchmark.test_stream)
+        return time.perf_counter() - started
+
+    times = {"with": [], "without": [], "score": []}
+    check = None
+    for _ in range(repeats):
+        times["without"].append(eval_seconds(EvaluationPlugin(loggers=[])))
+        evaluator = grasp_evaluator(benchmark, loggers=[])
+        times["with"].append(eval_seconds(evaluator))
+        started = time.perf_counter()
+        scores = score_predictions(build, predictions)
+        times["score"].append(time.perf_counter() - started)
+        ours = {r["task"]: r["one_grasp"] for r in evaluator.grasp_metrics.records}
+        check = ours == {t: v["one_grasp"] for t, v in scores["tasks"].items()}
+    best = {k: min(v) for k, v in times.items()}
+    return {**best, "plugin": max(best["with"] - best["without"], 0.0), "same_scores": check,
+            "images": sum(len(GraspDataset(build, t, "test")) for t in info.order)}
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--build", type=Path, help="build folder or .h5 (default: the tiny recipe at --size)")
+    parser.add_argument("--size", type=int, default=224, help="image size of the default build")
+    parser.add_argument("--task", default="T5")
+    parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--epochs", type=int, default=3, help="passes over the training split per rate")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        build = args.build or _loader_module().make_build(tmp, args.size)[1]
+        build = data.build_file(build)
+        with data.load(build, args.task, "train") as split:
+            print(f"build {build.name}: {split.image_size} px, task {args.task}: {len(split)} training scenes, "
+                  f"batch {args.batch_size}, {args.epochs} epochs, best of {args.repeats}")
+        rates = stream_rates(build, args.task, args.batch_size, args.epochs, args.repeats)
+        base = rates["GraspDataset + collate"]
+        for name, rate in rates.items():
+            print(f"  {name:<48} {rate:8.1f} samples/s   ratio {rate / base:.3f}")
+        times = evaluation_times(build, 16, args.repeats, tmp)
+        print(f"evaluation of the test stream ({times['images']} images, 10 tasks), best of {args.repeats}:")
+        print(f"  stock eval without grasp metrics               {times['without']:8.3f} s")
+        print(f"  stock eval with GraspMetrics                   {times['with']:8.3f} s")
+        print(f"  GraspMetrics' share (with - without)           {times['plugin']:8.3f} s")
+        print(f"  score_predictions of the same maps             {times['score']:8.3f} s")
+        print(f"  ratio GraspMetrics / score_predictions         {times['plugin'] / times['score']:8.3f}"
+              f"   (same 1-GA per task: {times['same_scores']})")
+
+
+if __name__ == "__main__":
+    main()

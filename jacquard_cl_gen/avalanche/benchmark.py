@@ -1,0 +1,229 @@
+"""An Avalanche benchmark of a build: train / valid / test streams in a training order.
+
+Each experience is one task of the order; its dataset is an :class:`GraspAvalancheDataset`
+over a :class:`jacquard_cl_gen.torch.GraspDataset` (the same items, augmentation and maps as
+``jcl-gen train``), whose items are the tuples every stock Avalanche strategy unpacks::
+
+    input        float32 (C, S, S)      depth, R, G, B (data.network_input)
+    target       float32 (1 + 4·S·S,)   class label, then the four maps flattened
+                                        (quality, cos 2φ, sin 2φ, width / W), see split_target
+    index        int64   ()             position of the sample in its task's split
+    task label   int64   ()             appended by Avalanche: the position in the order with
+                                        task_labels=True, 0 without
+
+Why one flat target: Avalanche 0.6 moves every element of a mini-batch with ``.to(device)``
+(a dict fails) and hands ``batch[1]`` alone to the criterion (the strategy's, and EWC's and
+AGEM's own passes), so the maps and the class label travel as one tensor. All elements have
+fixed shapes, so Avalanche's plain ``DataLoader`` (no task labels, no ``collate_fn``) batches
+them with PyTorch's default collate as well as its own loaders do with ours.
+"""
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import torch
+from torch.utils.data import Dataset
+
+from avalanche.benchmarks.scenarios.dataset_scenario import benchmark_from_datasets
+from avalanche.benchmarks.scenarios.task_aware import with_task_labels
+from avalanche.benchmarks.utils import AvalancheDataset
+from avalanche.benchmarks.utils.data_attribute import DataAttribute
+from avalanche.benchmarks.utils.flat_data import FlatData
+
+from .. import data as _data
+from ..torch import GraspDataset, continual_stream
+
+#: Avalanche stream names (``benchmark.train_stream``, ``.valid_stream``, ``.test_stream``) by split
+STREAMS = {"train": "train", "valid": "val", "test": "test"}
+
+
+@dataclass(frozen=True)
+class GraspBenchmarkInfo:
+    """What the plugins need to know of a benchmark (``benchmark.grasp_info``).
+
+    Attributes
+    ----------
+    build : Path
+        The build's ``.h5`` file.
+    order : tuple of str
+        Task ids in training order (experience ``i`` of every stream is ``order[i]``).
+    task_labels : bool
+        Whether experiences carry task labels (``exp.task_labels``) and items their position.
+    size : int
+        Network input size ``S`` (pixels).
+    source_size : int
+        The build's ``image_size``.
+    width_scale : float
+        ``W`` at ``S``: width map value 1 = an opening of ``W`` pixels.
+    classes : tuple of str
+        Class names; ``n_classes`` of the model's class head is their number.
+    augment, seed : bool, int
+        The training streams' augmentation and its seed.
+    """
+
+    build: Path
+    order: tuple
+    task_labels: bool
+    size: int
+    source_size: int
+    width_scale: float
+    classes: tuple
+    augment: bool
+    seed: int
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.classes)
+
+
+class _EpochClock:
+    """The epoch whose augmentation the training items draw (set by ``GraspPlugin``)."""
+
+    def __init__(self):
+        self.epoch = 0
+
+
+class GraspItems(Dataset):
+    """A :class:`GraspDataset` whose items are ``(input, target, index)`` tuples.
+
+    The maps are drawn straight into the target tensor (no copy); ``dataset``'s
+    epoch follows ``clock`` so that the augmentation is the one of the strategy's epoch.
+    """
+
+    def __init__(self, dataset: GraspDataset, clock: _EpochClock):
+        self.dataset = dataset
+        self.clock = clock
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, index: int) -> tuple:
+        return self.items([index])[0]
+
+    def items(self, indices: Sequence[int]) -> list:
+        """The tuples of ``indices``; more than one are fetched as ``GraspDataset.__getitems__``
+        fetches a batch (maps of the batch drawn in one call)."""
+        dataset = self.dataset
+        dataset.epoch = self.clock.epoch
+        if len(indices) == 1:
+            side = dataset.size
+            inputs = torch.empty((dataset._channels, side, side), dtype=torch.float32)
+            target = torch.empty(1 + 4 * side * side, dtype=torch.float32)
+            entry = dataset._item(int(indices[0]), inputs, target[1:].view(4, side, side))
+            target[0] = float(entry["label"])
+            return [(inputs, target, entry["index"])]
+        return [_as_tuple(entry) for entry in dataset.__getitems__(indices)]
+
+
+def _as_tuple(entry: dict) -> tuple:
+    target = torch.empty(1 + entry["maps"].numel(), dtype=torch.float32)
+    target[0] = float(entry["label"])
+    target[1:] = entry["maps"].reshape(-1)
+    return entry["input"], target, entry["index"]
+
+
+def split_target(target: torch.Tensor, size: int) -> tuple:
+    """``(maps (B, 4, S, S) float32, labels (B,) int64)`` of a batch of targets ``(B, 1 + 4·S·S)``."""
+    return target[:, 1:].reshape(-1, 4, size, size), target[:, 0].round().long()
+
+
+class GraspAvalancheDataset(AvalancheDataset):
+    """An ``AvalancheDataset`` that fetches a batch of :class:`GraspItems` at once.
+
+    ``DataLoader`` calls ``__getitems__`` for a batch: the indices are resolved through the
+    concatenations and subsets Avalanche made (replay buffers, ``concat``, ``subset``; the
+    class survives them) to the :class:`GraspItems` below, whose maps are then drawn per
+    batch. The items are those of ``[self[i] for i in indices]`` (tested), which is what any
+    other case (transform groups, foreign datasets) falls back to.
+    """
+
+    def __getitems__(self, indices: Sequence[int]) -> list:
+        indices = [int(i) for i in indices]
+        leaves = [_leaf(self._flat_data, i) for i in indices]
+        if any(leaf is None for leaf in leaves):
+            return [self[i] for i in indices]
+        by_leaf: dict = {}
+        for position, (items, local) in enumerate(leaves):
+            by_leaf.setdefault(id(items), (items, []))[1].append((position, local))
+        out: list = [None] * len(indices)
+        for items, entries in by_leaf.values():
+            for (position, _), item in zip(entries, items.items([local for _, local in entries])):
+                out[position] = item
+        extras = [da for da in self._data_attributes.values() if da.use_in_getitem]
+        return [tuple(item) + tuple(da[i] for da in extras) if extras else item
+                for item, i in zip(out, indices)]
+
+
+def _leaf(flat, index: int):
+    """``(GraspItems, its index)`` behind item ``index`` of a FlatData tree, or None where a
+    transform would apply or the leaf is another dataset."""
+    while True:
+        groups = [getattr(flat, name, None) for name in ("_transform_groups", "_frozen_transform_groups")]
+        if any(g is not None and any(t is not None for t in g.transform_groups.values()) for g in groups):
+            return None
+        if not isinstance(flat, FlatData):
+            return (flat, index) if isinstance(flat, GraspItems) else None
+        if index >= len(flat):
+            raise IndexError(f"index {index} out of range for {len(flat)} samples")
+        if flat._indices is not None:
+            index = flat._indices[index]
+        part = 0 if len(flat._datasets) == 1 else bisect.bisect_right(flat._cumulative_sizes, index)
+        if part:
+            index -= flat._cumulative_sizes[part - 1]
+        flat, index = flat._datasets[part], int(index)
+
+
+def _experience_dataset(dataset: GraspDataset, clock: _EpochClock, task_label: int) -> GraspAvalancheDataset:
+    return GraspAvalancheDataset([GraspItems(dataset, clock)], data_attributes=[
+        DataAttribute(dataset.targets, "targets"),
+        DataAttribute([task_label] * len(dataset), "targets_task_labels", use_in_getitem=True)])
+
+
+def grasp_benchmark(build, order=0, *, task_labels: bool = False, size: int | None = None,
+                    augment: bool = True, seed: int = 0, **dataset_kwargs):
+    """An Avalanche benchmark of a build, one experience per task of a training order.
+
+    Parameters
+    ----------
+    build : str or Path
+        Build folder or ``.h5`` file.
+    order : int or sequence of str
+        Index into the build's stored orders (``jacquard_cl_gen.data.orders``; 0 = the
+        recipe's first) or explicit task ids.
+    task_labels : bool
+        True: experience ``i`` has ``task_label = i`` and ``task_labels = [i]`` (Avalanche then
+        trains with its task-balanced loader and task-aware forward) and items carry ``i``;
+        False: items carry 0 and experiences have no ``task_labels`` (domain-incremental,
+        the paper's setting: every task has the same classes).
+    size : int, optional
+        Network input size (default the build's ``image_size``).
+    augment : bool
+        The paper's augmentation on the training stream (validation and test never are).
+    seed : int
+        Augmentation seed (the same draws as ``GraspDataset(seed=...)``).
+    **dataset_kwargs
+        Passed to every ``GraspDataset`` (``rotations``, ``zoom_range``, ``depth_only``, ``cache``).
+
+    Returns
+    -------
+    avalanche.benchmarks.CLScenario
+        With ``train_stream``, ``valid_stream`` and ``test_stream`` (experience ``i`` = task
+        ``order[i]`` in each) and ``grasp_info`` (:class:`GraspBenchmarkInfo`).
+    """
+    stream = continual_stream(build, order, augment=augment, size=size, seed=seed, **dataset_kwargs)
+    clock = _EpochClock()
+    streams = {name: [_experience_dataset(getattr(t, split), clock, t.position if task_labels else 0)
+                      for t in stream] for name, split in STREAMS.items()}
+    benchmark = benchmark_from_datasets(**streams)
+    if task_labels:
+        benchmark = with_task_labels(benchmark)
+    first = stream[0].train
+    benchmark.grasp_info = GraspBenchmarkInfo(
+        build=_data.build_file(build), order=tuple(t.task_id for t in stream), task_labels=bool(task_labels),
+        size=first.size, source_size=first.source_size, width_scale=first.width_scale,
+        classes=tuple(first.classes), augment=bool(augment), seed=int(seed))
+    benchmark._grasp_clock = clock
+    return benchmark

@@ -1,0 +1,199 @@
+"""Avalanche evaluation metrics of a grasp benchmark: 1-GA, both 10-GA readings, class accuracy.
+
+The predicted maps of an evaluation experience are decoded and scored by the functions
+``jcl-gen score`` uses (:func:`~jacquard_cl_gen.grasp.decode.decode_batch`,
+:func:`~jacquard_cl_gen.grasp.metric.score_grasps`, :func:`~jacquard_cl_gen.grasp.metric.class_accuracy`)
+against the build's own ground truth, exactly as ``jcl-gen score`` scores the predictions file
+``jcl-gen predict`` writes for the same model: maps at the build's size are decoded with the
+preset and the W they were trained with; at another size ``S`` they are decoded at ``S`` and
+the grasp rows scaled to the build's pixels (tested to give the same numbers).
+"""
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+from avalanche.evaluation import PluginMetric
+from avalanche.evaluation.metric_results import MetricValue
+from avalanche.evaluation.metric_utils import get_metric_name
+
+from .. import data as _data
+from ..grasp.decode import decode_batch, decode_preset
+from ..grasp.metric import TEN_GRASP_K, class_accuracy, score_grasps
+from .benchmark import STREAMS, GraspBenchmarkInfo
+from .training import split_output
+
+#: metric key -> name in Avalanche's logs (``1-GA_Exp/eval_phase/test_stream/Exp001``)
+METRICS = {"one_grasp": "1-GA", "ten_grasp": "10-GA", "ten_grasp_any": "10-GA-any", "class": "Ac"}
+
+
+def score_task(info: GraspBenchmarkInfo, task_id: str, split: str, maps: np.ndarray,
+               logits: Optional[np.ndarray], decode: str = "canonical", truth: Optional[tuple] = None) -> dict:
+    """1-GA, 10-GA (both readings) and Ac of one task's predicted maps, as ``jcl-gen score`` gives them.
+
+    Parameters
+    ----------
+    info : GraspBenchmarkInfo
+    task_id, split : str
+        The task and split (``"val"`` or ``"test"``) predicted, in its stored sample order.
+    maps : (N, 4, S, S) float32
+        Predicted quality, cos 2φ, sin 2φ and width / W at the network size ``S = info.size``.
+    logits : (N, C) float32 or None
+    decode : {"canonical", "grconvnet"}
+        Decoding preset; W is the one the maps were trained with (``info.width_scale``).
+    truth : (grasps, labels), optional
+        The split's ground truth (``Split.all_grasps()``, ``Split.labels``), read when None.
+
+    Returns
+    -------
+    dict
+        ``one_grasp``, ``ten_grasp``, ``ten_grasp_any``, ``class`` (None without logits) in [0, 1].
+    """
+    if truth is None:
+        truth = read_truth(info, task_id, split)
+    grasps, labels = truth
+    if len(maps) != len(labels):
+        raise ValueError(f"{task_id}/{split}: {len(maps)} predictions for {len(labels)} samples")
+    config = decode_preset(decode).with_width_scale(info.width_scale)
+    rows = decode_batch(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K, config=config)
+    if info.size != info.source_size:
+        # as jcl-gen predict writes them: decoded at S, x, y, opening and jaw in the build's pixels
+        factor = info.source_size / info.size
+        scaled = []
+        for r in rows:
+            r = np.array(r, dtype=np.float64).reshape(-1, 5)
+            r[:, [0, 1, 3, 4]] *= factor
+            scaled.append(r)
+        rows = scaled
+    scores = score_grasps(rows, grasps)
+    scores["class"] = None if logits is None else class_accuracy(logits, labels)
+    return scores
+
+
+def read_truth(info: GraspBenchmarkInfo, task_id: str, split: str) -> tuple:
+    """``(grasps per sample, labels)`` of a task's split, as stored in the build."""
+    with _data.load(info.build, task_id, split) as stored:
+        return stored.all_grasps(), stored.labels.copy()
+
+
+class GraspMetrics(PluginMetric):
+    """1-GA, 10-GA, 10-GA-any and Ac of every evaluated experience of the valid and test streams.
+
+    ``records`` holds one dict per scored experience: ``stream``, ``trained`` (training
+    experiences begun before it: 0 before any training), ``position``, ``task`` and the scores.
+    Emits one value per metric and experience, named ``<metric>_Exp/eval_phase/<stream>_stream/
+    Task<t>/Exp<e>`` (``Task<t>/`` with task labels only; ``1-GA``, ``10-GA`` (the paper's: successes / 10 × images),
+    ``10-GA-any`` (GR-ConvNet's: images with a success among 10), ``Ac``), and keeps every
+    score in :attr:`records` for :meth:`matrix`. Training-stream experiences (augmented, so
+    without stored ground truth) are not scored.
+
+    Parameters
+    ----------
+    benchmark
+        A :func:`~jacquard_cl_gen.avalanche.grasp_benchmark`.
+    metrics : sequence of str
+        Keys of :data:`METRICS` to emit (all are computed and recorded).
+    decode : {"canonical", "grconvnet"}
+        Decoding preset (``jcl-gen score --decode``).
+    """
+
+    def __init__(self, benchmark, metrics: Sequence[str] = tuple(METRICS), decode: str = "canonical"):
+        super().__init__()
+        unknown = [m for m in metrics if m not in METRICS]
+        if unknown:
+            raise ValueError(f"unknown grasp metric {unknown[0]!r} (choose from {', '.join(METRICS)})")
+        decode_preset(decode)  # an unknown preset fails here, not after the first experience
+        self.info: GraspBenchmarkInfo = benchmark.grasp_info
+        self.metrics, self.decode = tuple(metrics), decode
+        self.records: list = []
+        self._truth: dict = {}
+        self._begun = 0          # training experiences begun: the matrix row of what is evaluated now
+        self.reset()
+
+    def reset(self) -> None:
+        self._maps = self._logits = self._seen = None
+
+    def result(self) -> Optional[dict]:
+        return self.records[-1] if self.records else None
+
+    def before_training_exp(self, strategy) -> None:
+        # an evaluation after (or at the end of) training experience i is row i, whether made by
+        # strategy.eval after strategy.train returned or from a plugin's after_training_exp, where
+        # Avalanche's clock has not counted the experience yet
+        self._begun += 1
+
+    def before_eval_exp(self, strategy) -> None:
+        self.reset()
+        count = len(strategy.experience.dataset)
+        size = self.info.size
+        self._maps = np.zeros((count, 4, size, size), dtype=np.float32)
+        self._logits = np.zeros((count, self.info.n_classes), dtype=np.float32)
+        self._seen = np.zeros(count, dtype=bool)
+
+    def after_eval_iteration(self, strategy) -> None:
+        super().after_eval_iteration(strategy)
+        out = split_output(strategy.mb_output.detach(), self.info.size)
+        index = strategy.mbatch[2].cpu().numpy()
+        self._maps[index] = out["maps"].float().cpu().numpy()
+        self._logits[index] = out["logits"].float().cpu().numpy()
+        self._seen[index] = True
+
+    def after_eval_exp(self, strategy) -> Optional[list]:
+        experience = strategy.experience
+        stream = experience.origin_stream.name
+        split = STREAMS.get(stream)
+        if split not in ("val", "test"):
+            return None
+        if not self._seen.all():
+            raise RuntimeError(f"{stream} experience {experience.current_experience}: "
+                               f"{int((~self._seen).sum())} samples were not evaluated")
+        position = experience.current_experience
+        task_id = self.info.order[position]
+        key = (task_id, split)
+        if key not in self._truth:
+            self._truth[key] = read_truth(self.info, task_id, split)
+        scores = score_task(self.info, task_id, split, self._maps, self._logits, self.decode, self._truth[key])
+        self.records.append({"stream": stream, "trained": self._begun, "position": position,
+                             "task": task_id, **scores})
+        step = strategy.clock.train_iterations
+        return [MetricValue(self, get_metric_name(METRICS[m] + "_Exp", strategy, add_experience=True),
+                            scores[m], step) for m in self.metrics]
+
+    def matrix(self, metric: str = "one_grasp", stream: str = "test") -> list:
+        """Accuracy matrix of the run: row ``i`` after training experience ``i``, column ``j`` the
+        task ``order[j]`` (the latest evaluation of each cell; rows without every column are left
+        out, as are evaluations before any training)."""
+        cells = {}
+        for record in self.records:
+            if record["stream"] == stream and record["trained"] > 0:
+                cells[record["trained"] - 1, record["position"]] = record[metric]
+        tasks = len(self.info.order)
+        rows = sorted({i for i, _ in cells})
+        return [[cells[i, j] for j in range(tasks)] for i in rows if all((i, j) in cells for j in range(tasks))]
+
+    def __str__(self) -> str:
+        return "GraspMetrics"
+
+
+def grasp_metrics(benchmark, metrics: Sequence[str] = tuple(METRICS), decode: str = "canonical") -> list:
+    """``[GraspMetrics(...)]``, to pass to ``EvaluationPlugin`` beside Avalanche's own metrics."""
+    return [GraspMetrics(benchmark, metrics, decode)]
+
+
+def grasp_evaluator(benchmark, *, decode: str = "canonical", metrics: Sequence[str] = tuple(METRICS),
+                    loggers=None):
+    """An ``EvaluationPlugin`` with :class:`GraspMetrics` and Avalanche's loss metrics.
+
+    ``evaluator.grasp_metrics`` is the :class:`GraspMetrics` (its :meth:`~GraspMetrics.matrix`).
+    Pass it as ``evaluator=`` to a strategy: the default evaluator's accuracy is a classifier's
+    (an argmax of the output against the target) and means nothing on grasp outputs.
+    ``loggers`` default to Avalanche's (``InteractiveLogger``); ``[]`` for none.
+    """
+    from avalanche.evaluation.metrics import loss_metrics
+    from avalanche.training.plugins import EvaluationPlugin
+    kwargs = {} if loggers is None else {"loggers": loggers}
+    metric = GraspMetrics(benchmark, metrics, decode)
+    evaluator = EvaluationPlugin(metric, loss_metrics(epoch=True, experience=True), **kwargs)
+    evaluator.grasp_metrics = metric    # its records and matrix(), e.g. for the result file
+    return evaluator
