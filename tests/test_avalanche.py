@@ -86,7 +86,8 @@ def test_stock_strategy_trains_and_its_matrices_equal_jcl_gen_score(name, h5, tm
     from jacquard_cl_gen.score.predictions import write_predictions
     torch.manual_seed(0)
     size = 32 if name == "Replay" else None     # one strategy at another size: rows, not maps, are scored
-    benchmark = grasp_benchmark(h5, ORDER, size=size)
+    task_labels = name in ("LwF", "AGEM")       # Avalanche's task-balanced loaders and task-aware forward
+    benchmark = grasp_benchmark(h5, ORDER, size=size, task_labels=task_labels)
     info = benchmark.grasp_info
     net = GraspNet(n_classes=info.n_classes)
     evaluator = grasp_evaluator(benchmark, loggers=[])
@@ -111,6 +112,10 @@ def test_stock_strategy_trains_and_its_matrices_equal_jcl_gen_score(name, h5, tm
     valid = [r for r in metric.records if r["stream"] == "valid"]
     assert [(r["task"], r["trained"]) for r in valid] == [(ORDER[0], 1), (ORDER[1], 2)]
     assert result["validation"]["one_grasp"] == [r["one_grasp"] for r in valid]
+    if name == "Naive":    # report reads it as it reads the trainer's
+        report = CliRunner().invoke(main, ["-q", "report", str(recording.written), "-o", str(tmp_path / "report")])
+        assert report.exit_code == 0, report.output
+        assert "avalanche-naive" in (tmp_path / "report" / "table1.md").read_text()
 
 
 def test_streams_follow_the_order_with_and_without_task_labels(h5):

@@ -29,7 +29,7 @@ from torch.utils.data import Dataset
 
 from avalanche.benchmarks.scenarios.dataset_scenario import benchmark_from_datasets
 from avalanche.benchmarks.scenarios.task_aware import with_task_labels
-from avalanche.benchmarks.utils import AvalancheDataset
+from avalanche.benchmarks.utils.classification_dataset import TaskAwareSupervisedClassificationDataset
 from avalanche.benchmarks.utils.data_attribute import DataAttribute
 from avalanche.benchmarks.utils.flat_data import FlatData
 
@@ -130,8 +130,10 @@ def split_target(target: torch.Tensor, size: int) -> tuple:
     return target[:, 1:].reshape(-1, 4, size, size), target[:, 0].round().long()
 
 
-class GraspAvalancheDataset(AvalancheDataset):
-    """An ``AvalancheDataset`` that fetches a batch of :class:`GraspItems` at once.
+class GraspAvalancheDataset(TaskAwareSupervisedClassificationDataset):
+    """An Avalanche dataset (with ``targets``, ``targets_task_labels`` and ``task_set``, as the
+    classification benchmarks' datasets that stock strategies expect: LwF reads ``task_set``)
+    that fetches a batch of :class:`GraspItems` at once.
 
     ``DataLoader`` calls ``__getitems__`` for a batch: the indices are resolved through the
     concatenations and subsets Avalanche made (replay buffers, ``concat``, ``subset``; the

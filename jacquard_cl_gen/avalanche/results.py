@@ -122,8 +122,8 @@ class ResultPlugin(SupervisedPlugin):
         recorder = Recorder(self.info.build, method=self.method or f"avalanche-{name.lower()}", label=self.label,
                             order=list(self.info.order), size=self.info.size, decode=self.decode,
                             width_scale=self.info.width_scale, memory=self.memory, config=config,
-                            profile=self.profile, epochs=int(strategy.train_epochs), quick=self.quick)
-        recorder.producer = "avalanche"
+                            profile=self.profile, epochs=int(strategy.train_epochs), quick=self.quick,
+                            producer="avalanche")
         return recorder
 
 
