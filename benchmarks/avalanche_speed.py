@@ -1,5 +1,7 @@
 """The Avalanche benchmark's cost over the plain PyTorch path, in one process.
 
+(Not named ``avalanche.py``: run as a script, that name would shadow the avalanche package.)
+
 1. **Training stream, samples/s**: a task's training experience read as Avalanche reads it
    (its plain ``DataLoader`` without task labels, default collate, shuffled; and its
    ``TaskBalancedDataLoader`` with task labels) against ``DataLoader(GraspDataset,
@@ -13,8 +15,8 @@
 The issue allows 10 % overhead: the ratios printed are Avalanche / baseline (samples/s:
 higher is better; time: lower is better).
 
-    python benchmarks/avalanche.py                       # tiny recipe built at 224 px
-    python benchmarks/avalanche.py --build out/ --task T5
+    python benchmarks/avalanche_speed.py                       # tiny recipe built at 224 px
+    python benchmarks/avalanche_speed.py --build out/ --task T5
 """
 from __future__ import annotations
 
