@@ -85,7 +85,8 @@ def test_stock_strategy_trains_and_its_matrices_equal_jcl_gen_score(name, h5, tm
     from jacquard_cl_gen.avalanche import ResultPlugin
     from jacquard_cl_gen.score.predictions import write_predictions
     torch.manual_seed(0)
-    size = 32 if name == "Replay" else None     # one strategy at another size: rows, not maps, are scored
+    # Naive at the build's size (maps are scored); the others at 32 px (rows in the build's pixels), 4x cheaper
+    size = None if name == "Naive" else 32
     task_labels = name in ("LwF", "AGEM")       # Avalanche's task-balanced loaders and task-aware forward
     benchmark = grasp_benchmark(h5, ORDER, size=size, task_labels=task_labels)
     info = benchmark.grasp_info
