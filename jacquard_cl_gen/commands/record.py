@@ -36,7 +36,7 @@ def command(build, predictions, output, method, label, order, validation, joint,
     i + 1 tasks. Then: jcl-gen report results/ puts your method beside the baselines.
     """
     from ..progress import echo
-    from ..score.recorder import describe, record_predictions
+    from ..score.record import describe, record_predictions
     result = record_predictions(build, predictions, output, method=method, label=label,
                                 order=order, validation=validation or None, joint=joint,
                                 decode=decode, width_scale=width_scale, memory=memory,

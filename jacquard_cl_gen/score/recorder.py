@@ -31,7 +31,7 @@ Anything ``numpy.asarray`` converts works (CPU tensors; a torch tensor that need
 grad or lives on a GPU is detached and copied). Without class logits the
 ``class_accuracy`` matrix is ``null`` and Table 1 leaves Ac empty.
 
-Predictions files (any framework, no callable): :func:`record_predictions` turns
+Predictions files (any framework, no callable): :func:`.record.record_predictions` turns
 ``jcl-gen score``-able files into the same result file (CLI: ``jcl-gen record``).
 """
 from __future__ import annotations
@@ -49,7 +49,7 @@ from ..grasp.metric import class_accuracy, score_grasps
 from ..items import network_input, transform_sample
 from .outputs import RecorderError, decoded_output
 
-__all__ = ["Recorder", "RecorderError", "record_predictions", "describe", "METRICS", "PRODUCERS"]
+__all__ = ["Recorder", "RecorderError", "METRICS", "PRODUCERS"]
 
 #: The result file's accuracy matrices, named as the score file names them.
 METRICS = ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy")
@@ -418,7 +418,3 @@ def _resolve_order(build_file, order, tasks: Optional[int]):
             raise RecorderError(f"Recorder: tasks {tasks}: the order has {len(ids)} tasks")
         ids = ids[:tasks]
     return index, ids
-
-
-# the predictions-files path lives in .record; importable from here as the API says
-from .record import describe, record_predictions  # noqa: E402
