@@ -130,3 +130,32 @@ def test_missing_torch_names_the_readme_command(build_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert_one_line(proc, "needs PyTorch", "pip install torch==2.13.0")
     assert "[train]" not in proc.stderr
+
+
+EVIL = '''
+import hashlib, io, os, sys, torch
+class Evil:
+    def __reduce__(self):
+        return (os.system, ("touch " + sys.argv[2],))
+buffer = io.BytesIO()
+torch.save({"identity": Evil(), "done": 0}, buffer)
+payload = buffer.getvalue()
+open(sys.argv[1], "wb").write(b"jacquard-cl-torch checkpoint 1\\n"
+                              + hashlib.sha256(payload).hexdigest().encode() + b"\\n" + payload)
+'''
+
+
+def test_a_checkpoint_that_would_run_code_is_refused(build_dir, tmp_path):
+    """Issue 25, class 1: resuming reads with weights_only=True; a pickled os.system call (with a
+    valid header and sha256, which anyone can compute) is refused before anything is called."""
+    out = tmp_path / "RES"
+    out.mkdir()
+    marker = tmp_path / "PWNED"
+    ckpt = out / ".finetune-order0.ckpt"
+    subprocess.run([sys.executable, "-c", EVIL, str(ckpt), str(marker)], check=True)
+    line = assert_one_line(jcl("train", build_dir, *QUICK, "-o", out),
+                           str(ckpt), "refused", "posix.system", "could run code")
+    assert "Traceback" not in line
+    assert not marker.exists()
+    assert sorted(p.name for p in out.iterdir()) == [ckpt.name]   # nothing trained over it
+
