@@ -159,3 +159,44 @@ def test_a_checkpoint_that_would_run_code_is_refused(build_dir, tmp_path):
     assert not marker.exists()
     assert sorted(p.name for p in out.iterdir()) == [ckpt.name]   # nothing trained over it
 
+
+def _resave(ckpt, change):
+    """Rewrite a checkpoint's content through ``change(content)`` with a valid hash."""
+    import hashlib
+    import io
+    import torch
+    blob = ckpt.read_bytes()
+    payload = blob.split(b"\n", 2)[2]
+    content = torch.load(io.BytesIO(payload), weights_only=True)
+    change(content)
+    buffer = io.BytesIO()
+    torch.save(content, buffer)
+    payload = buffer.getvalue()
+    ckpt.write_bytes(b"jacquard-cl-torch checkpoint 1\n"
+                     + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+
+
+@pytest.mark.parametrize("change, needle", [
+    (lambda c: c.update(done="0"), "entry 'done' missing or of another type"),
+    (lambda c: c.pop("partial"), "entry 'partial' missing"),
+    (lambda c: c["model"].update({"conv1.0.weight": c["model"]["conv1.0.weight"][:1]}),
+     "conv1.0.weight: expected (32, 4, 9, 9), found (1, 4, 9, 9)"),
+    (lambda c: c["task"].update(rng="x"), "entry task.'rng' missing or of another type"),
+])
+def test_a_checkpoint_of_another_layout_is_one_line(build_dir, tmp_path, change, needle):
+    from jacquard_cl_gen.train.config import TrainConfig, quick_config
+    from jacquard_cl_gen.train.loop import train_run
+
+    class Stop(Exception):
+        pass
+
+    def stop(position, epoch):
+        raise Stop
+
+    out = tmp_path / "r"
+    config = quick_config(TrainConfig(method="finetune", tasks=1))
+    with pytest.raises(Stop):
+        train_run(build_dir, config, out, device="cpu", on_epoch_end=stop)
+    ckpt = out / ".finetune-order0.ckpt"
+    _resave(ckpt, change)
+    assert_one_line(jcl("train", build_dir, *QUICK, "-o", out), str(ckpt), needle)

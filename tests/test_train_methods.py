@@ -1,5 +1,6 @@
 """The ten methods: mechanism checks on random tensors, and real two-task runs on tiny_build."""
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -196,7 +197,10 @@ def test_every_method_runs_a_two_task_stream(runs, method):
         assert summary["final_A"] == pytest.approx(a[-1].mean())
         assert (summary["final_BF"] is None) == (method == "offline")
         assert len(result["validation"][metric]) == rows
-    assert len(result["epochs"]) == rows and result["epochs"][0][0]["images_per_second"] > 0
+    assert len(result["epochs"]) == rows and "seconds" not in result["epochs"][0][0]
+    timing = json.loads((out / result["timing"]).read_text())   # wall times: beside the result
+    assert len(timing["epochs"]) == rows and timing["epochs"][0][0]["images_per_second"] > 0
+    assert timing["total_seconds"] == pytest.approx(sum(timing["task_seconds"]))
     from jacquard_cl_gen.data import orders
     assert result["config"]["method"] == method
     assert result["tasks"] == orders(result_build(runs))[0][:2]

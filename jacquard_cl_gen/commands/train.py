@@ -76,15 +76,21 @@ def _require_torch():
 @click.option("--weights", type=click.Choice(["final", "tasks", "none"]), default="final",
               show_default=True, help="Save the final weights as <out>/<run>.weights.pt; "
               "tasks: also after each task (<run>.after<i>.weights.pt).")
+@click.option("--init", "init", type=click.Path(dir_okay=False),
+              help="Start from this state dict instead of the seeded initialisation: a "
+              "GR-ConvNet state_dict() (its tensor names map 1:1 onto ours), a GraspNet state "
+              "dict or a jcl-gen .weights.pt; read with weights_only=True.")
 @click.option("-o", "--out", "out_dir", default="results", show_default=True,
               type=click.Path(file_okay=False), help="Results folder.")
 def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task, ewc_lambda,
             si_c, grid, grid_epochs, device, seed, profile, class_weight, positive_weight, quick,
-            tasks, workers, precision, channels_last, compile_model, threads, cache, weights, out_dir):
+            tasks, workers, precision, channels_last, compile_model, threads, cache, weights, init,
+            out_dir):
     """Train the reference GR-ConvNet on BUILD with a continual-learning METHOD.
 
-    Resumes from <out>/.<method>-order<N>.ckpt when a run with the same
-    options was interrupted between tasks.
+    Resumes from <out>/.<method>-order<N>.ckpt (written after every epoch)
+    when a run with the same options was interrupted; the result file equals
+    an uninterrupted run's. Wall times go to <out>/timing/<method>-order<N>.json.
     """
     if workers < 0:
         raise JclError(f"--workers must be >= 0, got {workers}")
@@ -108,11 +114,13 @@ def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task,
             from ..train.grid import grid_search
             result = grid_search(build, config, grid_values(grid), out_dir,
                                  grid_epochs=grid_epochs, device=device, workers=workers,
-                                 compile=compile_model, weights=weights, cache=cache)
+                                 compile=compile_model, weights=weights, cache=cache,
+                                 init=init)
         else:
             from ..train.loop import train_run
             result = train_run(build, config, out_dir, device=device, workers=workers,
-                               compile=compile_model, weights=weights, cache=cache)
+                               compile=compile_model, weights=weights, cache=cache,
+                               init=init)
     except JclError as exc:
         raise one_line(exc) from None
     one = result["metrics"]["one_grasp"]

@@ -20,10 +20,11 @@ GRID_PARAMETER = {"ewc": "ewc_lambda", "si": "si_c"}
 
 def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
                 grid_epochs: int = 2, device: str = "auto", workers: int = 0,
-                compile: bool = False, weights: str = "final", cache: bool = False) -> dict:
+                compile: bool = False, weights: str = "final", cache: bool = False,
+                init=None) -> dict:
     """Pick ``config``'s regularisation strength from ``values`` by validation; run it fully.
 
-    ``compile``, ``weights`` and ``cache`` are passed to :func:`~.loop.train_run` (the short grid
+    ``compile``, ``weights``, ``cache`` and ``init`` are passed to :func:`~.loop.train_run` (the short grid
     runs keep no weights).
 
     Returns
@@ -41,7 +42,7 @@ def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
                                     epochs=min(config.epochs, grid_epochs))
         result = train_run(build, short, Path(out_dir) / "grid", device=device, workers=workers,
                            name=f"{config.run_name()}-{parameter}-{value:g}", compile=compile,
-                           weights="none", cache=cache)
+                           weights="none", cache=cache, init=init)
         scores.append(float(np.mean(result["final_validation"]["one_grasp"])))
     chosen = float(values[int(np.argmax(scores))])
     final = dataclasses.replace(config, **{parameter: chosen})
@@ -50,4 +51,4 @@ def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
             "criterion": "mean final validation 1-GA over all tasks"}
     return train_run(build, final, out_dir, device=device, workers=workers,
                      extra={"grid": grid}, compile=compile, weights=weights,
-                     cache=cache)
+                     cache=cache, init=init)

@@ -9,6 +9,13 @@
    the best epoch (first best on ties) are restored;
 4. ``after_task``; test on every task of the order → row i of the 1-GA,
    10-GA and Ac matrices; checkpoint.
+
+A checkpoint is also written after every epoch (``train/checkpoint.py``), with
+everything the rest of the task depends on, so that a run killed or preempted
+anywhere loses at most the epoch it was in, and a resumed run writes the same
+result file, byte for byte, as an uninterrupted one. Wall-clock measurements,
+which differ between any two runs, are kept out of the result file: they go to
+``<out>/timing/<name>.json``.
 """
 import copy
 import os
@@ -23,7 +30,7 @@ from torch.utils.data import DataLoader
 
 from .. import __version__
 from ..progress import echo, progress
-from .checkpoint import checkpoint_path, load_checkpoint, save_checkpoint
+from .checkpoint import check_state_dict, checkpoint_path, load_checkpoint, save_checkpoint
 from .config import TrainConfig, TrainError, derive_seed, describe_profile
 from .evaluate import decode_config_for, evaluate
 from .loss import config_loss
@@ -33,7 +40,7 @@ from .model import GraspNet
 from .results import FORMAT, FORMAT_VERSION, METRIC_NAMES, summarize_matrices, write_json
 from .source import BuildSource
 from .speed import SpeedSettings, check_precision
-from .weights import save_weights, weights_path
+from .weights import init_identity, load_init, save_weights, weights_path
 
 WEIGHTS_CHOICES = ("none", "final", "tasks")
 
@@ -71,13 +78,47 @@ def _loader(dataset, collate, config: TrainConfig, order, workers: int):
                       persistent_workers=False)
 
 
+def rng_state(ctx: TaskContext) -> dict:
+    """Every random state the rest of a task draws from (torch CPU / CUDA, the memory sampler)."""
+    state = {"torch": torch.get_rng_state(), "memory": ctx.rng.bit_generator.state,
+             "step": ctx.step}
+    if ctx.device.type == "cuda":
+        state["cuda"] = torch.cuda.get_rng_state(ctx.device)
+    return state
+
+
+def set_rng_state(ctx: TaskContext, state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    if ctx.device.type == "cuda" and "cuda" in state:
+        torch.cuda.set_rng_state(state["cuda"], ctx.device)
+    ctx.rng.bit_generator.state = state["memory"]
+    ctx.step = int(state["step"])
+
+
 def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
-             workers: int, label: str):
-    """Train one task; restore its best-validation weights. Returns (best val scores, epoch log)."""
+             workers: int, label: str, *, resume: Optional[dict] = None,
+             save: Optional[Callable[[dict], None]] = None):
+    """Train one task; restore its best-validation weights.
+
+    ``resume`` is the ``task`` entry of a checkpoint (continue after its last epoch);
+    ``save(task_state)`` is called after each epoch with that entry.
+
+    Returns
+    -------
+    (best val scores, epoch log, epoch timings)
+    """
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
-    best, best_state, log = None, None, []
+    best, best_state, log, times, first = None, None, [], [], 0
+    if resume is not None:
+        try:
+            optimiser.load_state_dict(resume["optimiser"])
+        except (RuntimeError, KeyError, TypeError, ValueError, IndexError) as exc:
+            raise TrainError(f"checkpoint optimiser state does not fit this run "
+                             f"({type(exc).__name__}); delete the checkpoint to start over") from None
+        best, best_state = resume["best"], resume["best_model"]
+        log, times, first = list(resume["log"]), list(resume["times"]), int(resume["epoch"])
     train = ctx.train
-    for epoch in range(config.epochs):
+    for epoch in range(first, config.epochs):
         lr = config.lr * config.lr_decay ** epoch
         for group in optimiser.param_groups:
             group["lr"] = lr
@@ -108,17 +149,22 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
         seconds = time.perf_counter() - started
         scores = evaluate(model, val, collate, ctx.device, workers=workers)
         entry = {"epoch": epoch, "lr": lr, "loss": float(np.mean(losses)) if losses else None,
-                 "seconds": seconds, "images_per_second": len(train) / max(seconds, 1e-9),
                  "val": scores}
         log.append(entry)
+        times.append({"epoch": epoch, "seconds": seconds,
+                      "images_per_second": len(train) / max(seconds, 1e-9)})
         echo(f"{label} epoch {epoch + 1}/{config.epochs}: loss {entry['loss']:.4f}, "
              f"val 1-GA {100 * scores['one_grasp']:.1f}%, {seconds:.2f} s/epoch, "
-             f"{entry['images_per_second']:.1f} images/s")
+             f"{times[-1]['images_per_second']:.1f} images/s")
         if best is None or scores["one_grasp"] > best["one_grasp"]:
             best = scores
             best_state = copy.deepcopy(model.state_dict())
+        if save is not None:
+            save({"epoch": epoch + 1, "optimiser": optimiser.state_dict(), "best": best,
+                  "best_model": best_state, "log": log, "times": times, "rng": rng_state(ctx),
+                  "method": method.task_state_dict()})
     model.load_state_dict(best_state)
-    return best, log
+    return best, log, times
 
 
 def _stages(source: BuildSource, joint: bool):
@@ -133,7 +179,8 @@ def _stages(source: BuildSource, joint: bool):
 def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", workers: int = 0,
               name: Optional[str] = None, on_task_end: Optional[Callable[[int], None]] = None,
               extra: Optional[dict] = None, compile: bool = False,
-              weights: str = "final", cache: bool = False) -> dict:
+              weights: str = "final", cache: bool = False, init=None,
+              on_epoch_end: Optional[Callable[[int, int], None]] = None) -> dict:
     """Train one method on one task order of a build; write ``<out_dir>/<name>.json``.
 
     Parameters
@@ -151,6 +198,8 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
         File stem; default ``config.run_name()``.
     on_task_end : callable(position), optional
         Called after each task's checkpoint is written (tests use it to interrupt a run).
+    on_epoch_end : callable(position, epoch), optional
+        Called after each epoch's checkpoint is written.
     extra : dict, optional
         Merged into the result JSON (e.g. the λ grid that chose the config).
     compile : bool
@@ -162,11 +211,14 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
     cache : bool
         Keep each dataset's decoded arrays in memory once read (``GraspDataset(cache=True)``;
         filled before DataLoader workers fork); the result does not depend on it.
+    init : str or Path, optional
+        A GR-ConvNet state dict to start from (``train/weights.py``, :func:`~.weights.load_init`);
+        its sha256 is part of the run's identity and recorded under ``init``.
 
     Returns
     -------
     dict
-        The result, as written.
+        The result, as written, plus ``total_seconds`` (from the timing file).
     """
     from ..torch import collate
     out_dir = Path(out_dir)
@@ -190,30 +242,74 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
     width_scale = decode_config_for(tests[0]).width_scale
     identity = {"config": config.to_dict(), "tasks": source.task_ids,
                 "recipe_sha256": source.info["recipe_sha256"], "build": source.info["build"]}
+    if init is not None:
+        identity["init"] = init_identity(init)
     ckpt = checkpoint_path(out_dir, name)
     partial = {"rows": {m: [] for m in METRIC_NAMES}, "validation": {m: [] for m in METRIC_NAMES},
-               "epochs": [], "task_seconds": []}
-    start = 0
+               "epochs": []}
+    timing = {"epochs": [], "task_seconds": [], "sessions": []}
+    start, task_resume = 0, None
     state = load_checkpoint(ckpt, identity, dev)
     if state is not None:
-        model.load_state_dict(state["model"])
-        method.load_state_dict(state["method"])
-        partial, start = state["partial"], state["done"]
-        echo(f"resuming {name} after task {start}/{len(stages)} from {ckpt}")
+        reference = model.state_dict()
+        check_state_dict(ckpt, "model", state["model"], reference)
+        if state["task"] is not None:
+            check_state_dict(ckpt, "best model", state["task"]["best_model"], reference)
+            check_state_dict(ckpt, "task start model", state["task"]["start_model"], reference)
+        try:
+            model.load_state_dict(state["model"])
+            method.load_state_dict(state["method"])
+        except (RuntimeError, KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise TrainError(f"{ckpt}: checkpoint content does not fit this run "
+                             f"({type(exc).__name__}); delete it to start over") from None
+        partial, start, task_resume = state["partial"], state["done"], state["task"]
+        timing.update({k: v for k, v in state["timing"].items()
+                       if k in timing and isinstance(v, list)})
+        where = (f"epoch {task_resume['epoch']} of task {start + 1}" if task_resume
+                 else f"task {start}")
+        echo(f"resuming {name} after {where}/{len(stages)} from {ckpt}")
+    elif init is not None:
+        load_init(model, init)
 
     echo(f"{name}: {describe_profile(config)}")
     run_started = time.perf_counter()
     for position in range(start, len(stages)):
         stage, train, val = stages[position]
         task_started = time.perf_counter()
+        resume = task_resume if position == start else None
         torch.manual_seed(derive_seed(config.seed, "task", position))
         ctx = TaskContext(model=model, config=config, device=dev, position=position,
                           task_id=stage, train=train,
                           rng=np.random.default_rng(derive_seed(config.seed, "memory", stage)),
                           dataset_of=train_of.__getitem__, collate=collate)
-        method.before_task(ctx)
+        try:
+            if resume is not None:  # before_task sees the model the task started from
+                current = {k: v.clone() for k, v in model.state_dict().items()}
+                model.load_state_dict(resume["start_model"])
+            start_model = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            method.before_task(ctx)
+            if resume is not None:
+                model.load_state_dict(current)
+                method.load_task_state_dict(resume["method"])
+                set_rng_state(ctx, resume["rng"])
+        except (RuntimeError, KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise TrainError(f"{ckpt}: checkpoint content does not fit this run "
+                             f"({type(exc).__name__}); delete it to start over") from None
+        spent = float(resume.get("seconds", 0.0)) if resume else 0.0
+
+        def save_epoch(task_state, position=position, start_model=start_model, spent=spent,
+                       task_started=task_started):
+            task_state.update(start_model=start_model,
+                              seconds=spent + time.perf_counter() - task_started)
+            save_checkpoint(ckpt, identity=identity, done=position,
+                            model_state=model.state_dict(), method_state=method.state_dict(),
+                            partial=partial, task=task_state, timing=timing)
+            if on_epoch_end is not None:
+                on_epoch_end(position, task_state["epoch"] - 1)
+
         label = f"[{config.method}] task {position + 1}/{len(stages)} ({stage})"
-        best, log = fit_task(model, method, ctx, val, collate, config, workers, label)
+        best, log, times = fit_task(model, method, ctx, val, collate, config, workers, label,
+                                    resume=resume, save=save_epoch)
         method.after_task(ctx)
         row = [evaluate(model, test, collate, dev, workers=workers) for test in progress(
             tests, desc=f"{label} test", unit="task", leave=False)]
@@ -221,10 +317,11 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
             partial["rows"][metric].append([r[metric] for r in row])
             partial["validation"][metric].append(best[metric])
         partial["epochs"].append(log)
-        partial["task_seconds"].append(time.perf_counter() - task_started)
+        timing["epochs"].append(times)
+        timing["task_seconds"].append(spent + time.perf_counter() - task_started)
         save_checkpoint(ckpt, identity=identity, done=position + 1,
                         model_state=model.state_dict(), method_state=method.state_dict(),
-                        partial=partial)
+                        partial=partial, timing=timing)
         if weights == "tasks":
             save_weights(weights_path(out_dir, name, position), model, config, source=source,
                          tasks=source.task_ids[:position + 1] if not method.joint
@@ -244,20 +341,30 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
         "matrices": partial["rows"], "metrics": summarize_matrices(partial["rows"]),
         "validation": partial["validation"],
         "final_validation": {m: [v[m] for v in final_val] for m in METRIC_NAMES},
-        "epochs": partial["epochs"], "task_seconds": partial["task_seconds"],
-        "total_seconds": float(sum(partial["task_seconds"])),
-        "session_seconds": time.perf_counter() - run_started,
+        "epochs": partial["epochs"], "timing": f"timing/{name}.json",
         "device": _device_name(dev), "torch_version": torch.__version__,
         "tool_version": __version__, "python": platform.python_version(),
     }
+    if init is not None:
+        result["init"] = identity["init"]
     if weights != "none":
         saved = save_weights(weights_path(out_dir, name), model, config, source=source,
                              tasks=source.task_ids, after=len(stages) - 1, width_scale=width_scale)
         result["weights"] = saved.name
     result.update(extra or {})
+    timing["sessions"].append(time.perf_counter() - run_started)
+    timing.update(name=name, device=_device_name(dev),
+                  total_seconds=float(sum(timing["task_seconds"])))
+    write_json(timing_path(out_dir, name), timing, "timing JSON")
     write_json(out_dir / f"{name}.json", result)
     ckpt.unlink(missing_ok=True)
-    return result
+    return {**result, "total_seconds": timing["total_seconds"]}
+
+
+def timing_path(out_dir, name: str) -> Path:
+    """``<out>/timing/<name>.json``: wall times per epoch, task and session (not in the result,
+    so that the result file of a resumed run equals an uninterrupted run's)."""
+    return Path(out_dir) / "timing" / f"{name}.json"
 
 
 def _decode_dict(dataset) -> dict:

@@ -13,14 +13,21 @@ loadable with ``torch.load(weights_only=True)``::
     tool_version, torch_version
 
 ``jcl-gen predict BUILD WEIGHTS`` runs such a file on any build with the same classes.
+
+``jcl-gen train --init FILE`` starts a run from a state dict instead of the seeded
+initialisation: a GR-ConvNet ``state_dict()`` (its tensor names are mapped 1:1 onto ours by
+:data:`GRCONVNET_NAMES`), a GraspNet state dict or such a weights file (:func:`load_init`).
 """
+import hashlib
+import pickle
+import re
 from pathlib import Path
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 import torch
 
 from .. import __version__
-from .checkpoint import read_hashed, write_hashed
+from .checkpoint import MAGIC, read_hashed, write_hashed
 from .config import TrainConfig, TrainError
 
 WEIGHTS_FORMAT = "jacquard-cl-weights"
@@ -76,3 +83,109 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
     SpeedSettings(precision=config.precision, channels_last=config.channels_last).prepare_model(model)
     model.to(device or "cpu").eval()
     return model, {**content, "config": config}
+
+
+# GR-ConvNet (skumra/robotic-grasping, inference/models/grconvnet3.py) module names → ours; the
+# tensors under them have the same shapes (our Sequential(conv, bn, relu) = their conv + bn).
+GRCONVNET_NAMES = {
+    "conv1": "conv1.0", "bn1": "conv1.1", "conv2": "conv2.0", "bn2": "conv2.1",
+    "conv3": "conv3.0", "bn3": "conv3.1",
+    **{f"res{k}": f"res.{k - 1}" for k in range(1, 6)},
+    "conv4": "deconv1.0", "bn4": "deconv1.1", "conv5": "deconv2.0", "bn5": "deconv2.1",
+    "conv6": "deconv3", "pos_output": "heads.quality", "cos_output": "heads.cos",
+    "sin_output": "heads.sin", "width_output": "heads.width",
+}
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def init_identity(path) -> dict:
+    """What a run started from ``--init`` records: the file's name and sha256."""
+    path = Path(path)
+    if not path.is_file():
+        raise TrainError(f"--init {path}: no such file")
+    try:
+        return {"file": path.name, "sha256": _file_sha256(path)}
+    except OSError as exc:
+        raise TrainError(f"--init {path}: cannot read it ({exc.strerror or exc})") from None
+
+
+def read_init(path) -> Tuple[Dict[str, torch.Tensor], str]:
+    """The state dict in an ``--init`` file, in our names, and the layout it was in.
+
+    Accepted: a GR-ConvNet ``state_dict()`` saved with ``torch.save`` (its names, or with a
+    ``module.`` prefix from DataParallel), a :class:`~.model.GraspNet` state dict, either one
+    under a ``state_dict`` or ``model`` key, or a jcl-gen weights file. Read with
+    ``torch.load(weights_only=True)``: a whole pickled model (GR-ConvNet's published
+    ``torch.save(net)`` files) is refused; convert it where you trust it, see docs/training.md.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as stream:
+            head = stream.read(len(MAGIC))
+    except OSError as exc:
+        raise TrainError(f"--init {path}: cannot read it ({exc.strerror or exc})") from None
+    if head == MAGIC:
+        content = read_hashed(path, "weights")
+    else:
+        try:
+            content = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError as exc:
+            found = re.search(r"unsupported(?: global:)? GLOBAL ([\w.]+)", str(exc), re.I)
+            what = f"an object of {found.group(1)}" if found else "objects that are not tensors"
+            raise TrainError(f"--init {path}: refused: holds {what}, not a state dict of "
+                             f"tensors (a whole pickled model? save its state_dict() where you "
+                             f"trust it)") from None
+        except Exception as exc:
+            raise TrainError(f"--init {path}: not a torch state dict file "
+                             f"({type(exc).__name__})") from None
+    for key in ("state_dict", "model"):
+        if isinstance(content, dict) and isinstance(content.get(key), dict):
+            content = content[key]
+    if not isinstance(content, dict) or not content or \
+            not all(isinstance(k, str) and torch.is_tensor(v) for k, v in content.items()):
+        raise TrainError(f"--init {path}: not a state dict (a dict of named tensors)")
+    names = {k[len("module."):] if k.startswith("module.") else k: v for k, v in content.items()}
+    if any(k.split(".")[0] in ("pos_output", "bn1", "res1") for k in names):
+        mapped = {}
+        for key, tensor in names.items():
+            module, _, rest = key.partition(".")
+            mapped[f"{GRCONVNET_NAMES.get(module, module)}.{rest}"] = tensor
+        return mapped, "GR-ConvNet"
+    return names, "jcl-gen"
+
+
+def load_init(model: torch.nn.Module, path) -> str:
+    """Load an ``--init`` state dict into ``model`` (in place); returns its layout name.
+
+    Every tensor of the file must exist in the network with the same shape, and every
+    network tensor must be in the file, except the class head (``classifier.*``), which
+    GR-ConvNet does not have and which then keeps its initialisation.
+
+    Raises
+    ------
+    TrainError
+        One line: the first tensor that does not fit (name, expected shape, found shape),
+        a missing or an unknown tensor.
+    """
+    state, layout = read_init(path)
+    expected = model.state_dict()
+    for name, tensor in sorted(state.items()):
+        if name not in expected:
+            raise TrainError(f"--init {path}: tensor {name} ({layout} layout) has no "
+                             f"counterpart in the network")
+        if tuple(tensor.shape) != tuple(expected[name].shape):
+            raise TrainError(f"--init {path}: tensor {name}: expected shape "
+                             f"{tuple(expected[name].shape)}, found {tuple(tensor.shape)}")
+    missing = sorted(k for k in expected if k not in state and not k.startswith("classifier."))
+    if missing:
+        raise TrainError(f"--init {path}: tensor {missing[0]} of the network is not in the "
+                         f"file ({layout} layout)")
+    model.load_state_dict({**expected, **{k: v.to(expected[k].dtype) for k, v in state.items()}})
+    return layout

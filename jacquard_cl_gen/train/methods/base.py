@@ -10,9 +10,14 @@ The loop (``train/loop.py``) calls, for each task::
     after_task(ctx)
 
 A method keeps whatever it needs between tasks and returns it from
-``state_dict`` so that a run resumes exactly. Anything derivable from the
-model at the start of a task (LwF's frozen previous model) is rebuilt in
-``before_task`` instead of being stored.
+``state_dict`` so that a run resumes exactly; what it accumulates inside a
+task (SI's path integral) it returns from ``task_state_dict``, which the
+loop stores in each epoch's checkpoint. Anything derivable from the model at
+the start of a task (LwF's frozen previous model, SI's start weights) is
+rebuilt in ``before_task`` instead of being stored: a run resumed inside a
+task calls ``before_task`` on the task's start weights, then
+``load_task_state_dict``. States hold tensors, containers, numbers and
+strings only (checkpoints are read with ``weights_only=True``).
 """
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
@@ -118,6 +123,13 @@ class Method:
     def load_state_dict(self, state: dict) -> None:
         if self.buffer is not None and state.get("buffer") is not None:
             self.buffer.load_state_dict(state["buffer"])
+
+    def task_state_dict(self) -> dict:
+        """What the method accumulated since ``before_task`` (nothing by default)."""
+        return {}
+
+    def load_task_state_dict(self, state: dict) -> None:
+        """Restore :meth:`task_state_dict` after ``before_task`` on a resumed task."""
 
 
 class DistillOnMemory:

@@ -71,3 +71,11 @@ class SI(Method):
         super().load_state_dict(state)
         self.omega = dict(state["omega"])
         self.anchor = dict(state["anchor"])
+
+    def task_state_dict(self):
+        return {"path": self._path}
+
+    def load_task_state_dict(self, state):
+        if set(state["path"]) != set(self._path):
+            raise KeyError("path")
+        self._path = dict(state["path"])
