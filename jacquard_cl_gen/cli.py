@@ -53,6 +53,7 @@ COMMANDS = {
     "preview": ("preview", "Draw a contact sheet: one row per task, grasps overlaid."),
     "score": ("score", "Score predictions from any framework against a build."),
     "train": ("train", "Train the reference GR-ConvNet with a continual-learning method."),
+    "sweep": ("sweep", "Run every training run of Table 1 locally or on Slurm (submitit)."),
     "report": ("report", "Turn training results into Table 1 and Figure 6."),
     "predict": ("predict", "Run trained weights on a build: the predictions file score reads."),
 }

@@ -102,13 +102,17 @@ def read_hashed(path, kind: str, device=None) -> dict:
     try:
         return torch.load(io.BytesIO(payload), map_location=device or "cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        found = re.search(r"unsupported(?: global:)? GLOBAL ([\w.]+)", str(exc), re.I)
-        what = f"an object of {found.group(1)}" if found else "an object that is not plain data"
-        raise TrainError(f"{path}: refused: the {kind} holds {what}, not only tensors, "
-                         f"containers, numbers and strings (loading it could run code); "
+        raise TrainError(f"{path}: refused: the {kind} holds {unsafe_global(exc)}, not only "
+                         f"tensors, containers, numbers and strings (loading it could run code); "
                          f"{hint}") from None
     except Exception as exc:  # an intact hash over content torch cannot read: a foreign writer
         raise TrainError(f"{path}: unreadable {kind} ({exc.__class__.__name__}); {hint}") from None
+
+
+def unsafe_global(exc: Exception) -> str:
+    """What a ``weights_only`` load refused, from its message: ``an object of posix.system``."""
+    found = re.search(r"unsupported(?: global:)? GLOBAL ([\w.]+)", str(exc), re.I)
+    return f"an object of {found.group(1)}" if found else "an object that is not plain data"
 
 
 def plain(value, where: str = "state"):

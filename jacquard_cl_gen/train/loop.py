@@ -114,7 +114,8 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
             optimiser.load_state_dict(resume["optimiser"])
         except (RuntimeError, KeyError, TypeError, ValueError, IndexError) as exc:
             raise TrainError(f"checkpoint optimiser state does not fit this run "
-                             f"({type(exc).__name__}); delete the checkpoint to start over") from None
+                             f"({type(exc).__name__}); delete the checkpoint to start "
+                             f"over") from None
         best, best_state = resume["best"], resume["best_model"]
         log, times, first = list(resume["log"]), list(resume["times"]), int(resume["epoch"])
     train = ctx.train

@@ -20,14 +20,13 @@ initialisation: a GR-ConvNet ``state_dict()`` (its tensor names are mapped 1:1 o
 """
 import hashlib
 import pickle
-import re
 from pathlib import Path
 from typing import Dict, Optional, Tuple
 
 import torch
 
 from .. import __version__
-from .checkpoint import MAGIC, read_hashed, write_hashed
+from .checkpoint import MAGIC, read_hashed, unsafe_global, write_hashed
 from .config import TrainConfig, TrainError
 
 WEIGHTS_FORMAT = "jacquard-cl-weights"
@@ -137,10 +136,8 @@ def read_init(path) -> Tuple[Dict[str, torch.Tensor], str]:
         try:
             content = torch.load(path, map_location="cpu", weights_only=True)
         except pickle.UnpicklingError as exc:
-            found = re.search(r"unsupported(?: global:)? GLOBAL ([\w.]+)", str(exc), re.I)
-            what = f"an object of {found.group(1)}" if found else "objects that are not tensors"
-            raise TrainError(f"--init {path}: refused: holds {what}, not a state dict of "
-                             f"tensors (a whole pickled model? save its state_dict() where you "
+            raise TrainError(f"--init {path}: refused: holds {unsafe_global(exc)}, not a state "
+                             f"dict of tensors (a whole pickled model? save its state_dict() where you "
                              f"trust it)") from None
         except Exception as exc:
             raise TrainError(f"--init {path}: not a torch state dict file "

@@ -1,0 +1,136 @@
+"""``jcl-gen sweep --dry-run``: the plan with an estimated cost per run from measured step times.
+
+A training step (forward, backward, Adam) and an evaluation batch (forward only) of the
+run's batch size and input size are timed on the device the runs would use (after one
+warm-up step, best of three). A run's cost is then counted, not guessed: its steps and
+evaluation batches from the build's split sizes and the config (epochs, tasks, subsets,
+the λ grid's short runs), times a per-method factor for the extra passes a method makes
+per step (memory batch: x2; distillation forward: x1.3; EWC's Fisher: one single-image
+backward per training image per task). Data loading and checkpoints are not counted,
+so a data-bound run takes longer than estimated.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Dict, List, Tuple
+
+from ..config import TrainConfig
+from .plan import Run
+
+# extra passes per training step, relative to fine-tuning
+METHOD_FACTOR = {"replay": 2.0, "agem": 2.0, "lwf-mem": 2.0, "podnet-mem": 2.0,
+                 "lwf": 1.3, "podnet": 1.3}
+
+
+def measure(config: TrainConfig, n_classes: int, size: int, device) -> Tuple[float, float]:
+    """(seconds per training step, seconds per evaluation batch) for ``config`` at ``size``."""
+    import torch
+    from ..loss import config_loss
+    from ..model import GraspNet
+    from ..speed import SpeedSettings
+    model = GraspNet(n_classes=n_classes, dropout=config.dropout).to(device)
+    SpeedSettings(precision=config.precision,
+                  channels_last=config.channels_last).prepare_model(model)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    generator = torch.Generator().manual_seed(0)
+    b = config.batch_size
+    x = torch.rand(b, 4, size, size, generator=generator).to(device)
+    maps = torch.rand(b, 4, size, size, generator=generator).to(device)
+    labels = torch.zeros(b, dtype=torch.long, device=device)
+
+    def sync():
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+
+    def step():
+        loss = config_loss(model(x), maps, labels, config)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+
+    def forward():
+        with torch.no_grad():
+            model(x)
+
+    times = []
+    for fn in (step, forward):
+        fn()
+        sync()
+        best = math.inf
+        for _ in range(3):
+            started = time.perf_counter()
+            fn()
+            sync()
+            best = min(best, time.perf_counter() - started)
+        times.append(best)
+    return times[0], times[1]
+
+
+def split_sizes(build, config: TrainConfig) -> Dict[str, Dict[str, int]]:
+    """Images per task and split that ``config`` trains / evaluates on."""
+    from ... import data
+    from ..source import subset_indices
+    order = data.orders(build)[config.order]
+    tasks = order[:config.tasks] if config.tasks else order
+    sizes = {}
+    with data.open_build(build) as handle:
+        for task in tasks:
+            sizes[task] = {}
+            for split in ("train", "val", "test"):
+                n = int(handle[f"tasks/{task}/{split}/rgb"].shape[0])
+                limit = config.max_train if split == "train" else config.max_eval
+                sizes[task][split] = len(subset_indices(n, limit, config.seed, "subset",
+                                                        task, split))
+    return sizes
+
+
+def run_seconds(config: TrainConfig, sizes: Dict[str, Dict[str, int]], step: float,
+                forward: float) -> float:
+    """Estimated seconds of one training run (no grid) from step / forward times."""
+    b = config.batch_size
+    batches = {t: {s: math.ceil(n / b) for s, n in v.items()} for t, v in sizes.items()}
+    joint = config.method == "offline"
+    stages = [list(sizes)] if joint else [[t] for t in sizes]
+    total = 0.0
+    factor = METHOD_FACTOR.get(config.method, 1.0)
+    for stage in stages:
+        train = sum(batches[t]["train"] for t in stage)
+        val = sum(batches[t]["val"] for t in stage)
+        total += config.epochs * (train * step * factor + val * forward)
+        total += sum(batches[t]["test"] for t in sizes) * forward
+        if config.method == "ewc":
+            n = sum(sizes[t]["train"] for t in stage)
+            total += min(n, config.ewc_fisher_samples or n) * step / b
+    total += sum(batches[t]["val"] for t in sizes) * forward
+    return total
+
+
+def estimate(build, runs: List[Run], device: str = "auto") -> List[dict]:
+    """Per run: ``steps`` and ``seconds`` (grid runs included) and the measured step times."""
+    import dataclasses
+    from ... import data
+    from ..loop import resolve_device
+    dev = resolve_device(device)
+    n_classes = len(data.classes(build))
+    with data.open_build(build) as handle:
+        image_size = int(handle.attrs["image_size"])
+    measured: Dict[tuple, Tuple[float, float]] = {}
+    rows = []
+    for run in runs:
+        config = run.config
+        size = config.size or image_size
+        key = (size, config.batch_size, config.precision, config.channels_last)
+        if key not in measured:
+            measured[key] = measure(config, n_classes, size, dev)
+        step, forward = measured[key]
+        sizes = split_sizes(build, config)
+        seconds = run_seconds(config, sizes, step, forward)
+        if run.grid is not None:
+            short = dataclasses.replace(config, epochs=min(config.epochs, run.grid_epochs))
+            seconds += len(run.grid) * run_seconds(short, sizes, step, forward)
+        steps = sum(math.ceil(v["train"] / config.batch_size) for v in sizes.values()) \
+            * config.epochs
+        rows.append({"run": run.id, "steps": steps, "seconds": seconds, "step_seconds": step,
+                     "forward_seconds": forward, "device": str(dev)})
+    return rows

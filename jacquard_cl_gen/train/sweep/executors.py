@@ -1,0 +1,174 @@
+"""submitit executors for a sweep: Slurm job arrays, or N local jobs on one machine.
+
+Slurm: one array task per run (``map_array``), with ``--signal=USR2@<delay>`` so that
+submitit checkpoints and requeues a job before its time limit or on preemption.
+
+Local (one machine, ``parallel`` = N): N submitit local jobs (real subprocesses, the same
+pickled :class:`~.job.SweepJob` and entry point as on Slurm); job k runs the runs
+k, k + N, k + 2N, ... one after another, sees the GPU ``devices[k % len(devices)]`` alone
+(``CUDA_VISIBLE_DEVICES``, set by submitit) and uses ``cores // N`` torch threads.
+"""
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Optional, Tuple
+
+from ..config import TrainError
+
+SLURM_KEYS = ("partition", "gpus", "cpus", "time", "array_parallelism", "mem", "account",
+              "qos", "constraint", "signal_delay", "setup", "max_requeues")
+
+
+@dataclass(frozen=True)
+class SlurmSettings:
+    """Resources of each Slurm array task (options, or a YAML file with these keys).
+
+    Attributes
+    ----------
+    partition : str or None
+    gpus : int
+        GPUs per task (1: a run uses one GPU).
+    cpus : int
+        CPUs per task (DataLoader workers + 1 is enough).
+    time : int
+        Time limit per task in minutes (requeued after it; see ``max_requeues``).
+    array_parallelism : int
+        Array tasks running at once.
+    mem : str or None
+        e.g. ``32G``.
+    account, qos, constraint : str or None
+    signal_delay : int
+        Seconds before the limit at which Slurm sends USR2 (the job checkpoints, requeues).
+    setup : tuple of str
+        Shell lines run before the job (``module load ...``, ``source .venv/bin/activate``).
+    max_requeues : int
+        Timeouts after which a job is not requeued again (preemptions do not count).
+    """
+
+    partition: Optional[str] = None
+    gpus: int = 1
+    cpus: int = 4
+    time: int = 240
+    array_parallelism: int = 32
+    mem: Optional[str] = None
+    account: Optional[str] = None
+    qos: Optional[str] = None
+    constraint: Optional[str] = None
+    signal_delay: int = 120
+    setup: Tuple[str, ...] = field(default_factory=tuple)
+    max_requeues: int = 10
+
+    def __post_init__(self):
+        for name in ("cpus", "time", "array_parallelism", "signal_delay"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise TrainError(f"slurm {name} must be an integer >= 1, got "
+                                 f"{getattr(self, name)!r}")
+        if not isinstance(self.gpus, int) or self.gpus < 0:
+            raise TrainError(f"slurm gpus must be an integer >= 0, got {self.gpus!r}")
+        if self.signal_delay >= self.time * 60:
+            raise TrainError(f"slurm signal_delay {self.signal_delay} s is not below the time "
+                             f"limit ({self.time} min)")
+
+    def parameters(self) -> dict:
+        """``SlurmExecutor.update_parameters`` keywords."""
+        params = dict(time=self.time, gpus_per_node=self.gpus, cpus_per_task=self.cpus,
+                      ntasks_per_node=1, nodes=1, array_parallelism=self.array_parallelism,
+                      signal_delay_s=self.signal_delay, job_name="jcl-gen-sweep")
+        for name in ("partition", "mem", "account", "qos", "constraint"):
+            if getattr(self, name) is not None:
+                params[name] = getattr(self, name)
+        if self.setup:
+            params["setup"] = list(self.setup)
+        return params
+
+
+def parse_time(value) -> int:
+    """Minutes from ``240``, ``"240"``, ``"4:00:00"`` or ``"1-00:00:00"`` (Slurm's forms)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    text = str(value).strip()
+    match = re.fullmatch(r"(?:(\d+)-)?(\d+)(?::(\d+))?(?::(\d+))?", text)
+    if not match:
+        raise TrainError(f"slurm time {value!r}: expected minutes or [D-]HH:MM[:SS]")
+    days, a, b, c = match.groups()
+    if b is None:
+        minutes = int(a)
+    else:
+        hours, mins, secs = int(a), int(b), int(c or 0)
+        minutes = hours * 60 + mins + (1 if secs else 0)
+    return minutes + 1440 * int(days or 0)
+
+
+def load_slurm_settings(path=None, **options) -> SlurmSettings:
+    """Settings from a YAML file (keys :data:`SLURM_KEYS`), then options that are not None."""
+    data = {}
+    if path is not None:
+        import yaml
+        try:
+            data = yaml.safe_load(Path(path).read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise TrainError(f"{path}: not a readable YAML file "
+                             f"({str(exc).splitlines()[0]})") from None
+        if not isinstance(data, dict):
+            raise TrainError(f"{path}: expected a mapping of slurm settings")
+        unknown = sorted(set(map(str, data)) - set(SLURM_KEYS))
+        if unknown:
+            raise TrainError(f"{path}: unknown key {unknown[0]!r}; expected "
+                             f"{', '.join(SLURM_KEYS)}")
+    data.update({k: v for k, v in options.items() if v is not None})
+    if "time" in data:
+        data["time"] = parse_time(data["time"])
+    if "setup" in data:
+        setup = data["setup"]
+        data["setup"] = (setup,) if isinstance(setup, str) else tuple(map(str, setup))
+    names = {f.name for f in fields(SlurmSettings)}
+    try:
+        return SlurmSettings(**{k: v for k, v in data.items() if k in names})
+    except TypeError as exc:
+        raise TrainError(f"slurm settings: {exc}") from None
+
+
+def _submitit():
+    try:
+        import submitit
+    except ImportError:
+        raise TrainError("jcl-gen sweep needs submitit: pip install 'jacquard-cl-gen[cluster]' "
+                         "(or pip install submitit)") from None
+    return submitit
+
+
+def slurm_executor(folder, settings: SlurmSettings):
+    submitit = _submitit()
+    try:
+        executor = submitit.SlurmExecutor(folder=str(folder), max_num_timeout=settings.max_requeues)
+    except RuntimeError as exc:  # no srun on PATH
+        raise TrainError(f"--executor slurm: {exc}") from None
+    executor.update_parameters(**settings.parameters())
+    return executor
+
+
+def local_executor(folder, *, gpu: Optional[int], timeout_min: int):
+    submitit = _submitit()
+    executor = submitit.LocalExecutor(folder=str(folder), max_num_timeout=10 ** 6)
+    params = dict(timeout_min=timeout_min, signal_delay_s=60)
+    if gpu is not None:
+        params.update(gpus_per_node=1, visible_gpus=(gpu,))
+    executor.update_parameters(**params)
+    return executor
+
+
+def local_split(parallel: int, devices: Optional[Tuple[int, ...]] = None,
+                cores: Optional[int] = None):
+    """(GPU id or None, torch threads) for each of ``parallel`` local jobs."""
+    if parallel < 1:
+        raise TrainError(f"--parallel must be >= 1, got {parallel}")
+    if cores is None:
+        cores = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                 else os.cpu_count() or 1)
+    threads = max(1, cores // parallel)
+    if not devices:
+        return [(None, threads) for _ in range(parallel)]
+    return [(devices[k % len(devices)], threads) for k in range(parallel)]

@@ -1,0 +1,162 @@
+"""What one sweep job runs, in its own process (a submitit job: Slurm array task or local).
+
+:class:`SweepJob` is a ``submitit.helpers.Checkpointable``: when Slurm signals a job
+before its time limit or a preemption (USR2), submitit calls :meth:`SweepJob.checkpoint`,
+which asks for the same job again; the requeued job finds every finished result and
+resumes the unfinished run from its last epoch checkpoint (``train/checkpoint.py``). A
+job that is killed outright resumes the same way the next time the sweep is started.
+
+Each run logs to ``<out>/.sweep/logs/<run id>.log`` and keeps its state in
+``<out>/.sweep/runs/<run id>.json`` (``queued``, ``running``, ``failed``; ``done`` is the
+result file itself), which ``jcl-gen sweep --status`` reads.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import socket
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import List, Optional, Sequence
+
+from ...errors import JclError
+from .plan import STATE_DIR, Run
+
+try:  # submitit is the optional [cluster] extra; without it a job is a plain callable
+    from submitit.helpers import Checkpointable, DelayedSubmission
+except ImportError:  # pragma: no cover - exercised where submitit is absent
+    Checkpointable, DelayedSubmission = object, None
+
+
+def state_dir(sweep_out) -> Path:
+    return Path(sweep_out) / STATE_DIR
+
+
+def status_path(sweep_out, run: Run) -> Path:
+    return state_dir(sweep_out) / "runs" / f"{run.id}.json"
+
+
+def log_path(sweep_out, run: Run) -> Path:
+    return state_dir(sweep_out) / "logs" / f"{run.id}.log"
+
+
+def write_status(sweep_out, run: Run, **fields) -> None:
+    """Replace the run's status file (temporary name + rename; a reader never sees half)."""
+    from ..results import write_json
+    write_json(status_path(sweep_out, run), {"run": run.id, "updated": time.time(), **fields},
+               "sweep status")
+
+
+def job_identity() -> dict:
+    """Where this process runs: host, pid, and the Slurm job id when there is one."""
+    slurm = os.environ.get("SLURM_ARRAY_JOB_ID")
+    job = (f"{slurm}_{os.environ.get('SLURM_ARRAY_TASK_ID')}" if slurm
+           else os.environ.get("SLURM_JOB_ID") or os.environ.get("SUBMITIT_LOCAL_JOB_ID"))
+    executor = "slurm" if os.environ.get("SLURM_JOB_ID") else "local"
+    return {"host": socket.gethostname(), "pid": os.getpid(), "job_id": job, "executor": executor}
+
+
+def run_one(build, run: Run, *, device: str = "auto", workers: int = 0, cache: bool = False,
+            on_epoch_end=None) -> dict:
+    """Exactly what ``jcl-gen train`` does for the run's options: ``grid_search`` with a grid,
+    else ``train_run``; returns the result."""
+    if run.grid is not None:
+        from ..grid import grid_search
+        return grid_search(build, run.config, run.grid, run.out,
+                           grid_epochs=run.grid_epochs, device=device, workers=workers,
+                           weights=run.weights, cache=cache, init=run.init)
+    from ..loop import train_run
+    return train_run(build, run.config, run.out, device=device, workers=workers,
+                     weights=run.weights, cache=cache, init=run.init, on_epoch_end=on_epoch_end)
+
+
+class SweepJob(Checkpointable):
+    """Run ``runs`` one after another in this process, skipping finished ones.
+
+    Parameters
+    ----------
+    runs : list of Run
+    sweep_out : str
+        The sweep's results folder (its ``.sweep/`` holds logs and states).
+    build : str
+    device : str
+        ``auto`` (Slurm: the allocated GPU), ``cpu`` or ``cuda`` (local: the one
+        ``CUDA_VISIBLE_DEVICES`` shows this job).
+    threads : int or None
+        ``torch.set_num_threads`` for this job (local: cores // parallel runs).
+    workers : int
+        DataLoader workers per run.
+    """
+
+    def __init__(self, runs: Sequence[Run], sweep_out: str, build: str, *, device: str = "auto",
+                 threads: Optional[int] = None, workers: int = 0, cache: bool = False):
+        self.runs = list(runs)
+        self.sweep_out = str(sweep_out)
+        self.build = str(build)
+        self.device = device
+        self.threads = threads
+        self.workers = workers
+        self.cache = cache
+
+    def __call__(self) -> List[str]:
+        from ..speed import set_threads
+        set_threads(self.threads)
+        failed = []
+        for run in self.runs:
+            if run.result_path.exists():
+                continue
+            if not self._run(run):
+                failed.append(run.id)
+        if failed:
+            raise JclError(f"{len(failed)} run(s) failed: {', '.join(failed)} "
+                           f"(jcl-gen sweep --status shows why)")
+        return [str(run.result_path) for run in self.runs]
+
+    def _run(self, run: Run) -> bool:
+        from ...progress import echo
+        log = log_path(self.sweep_out, run)
+        log.parent.mkdir(parents=True, exist_ok=True)
+        where = job_identity()
+        write_status(self.sweep_out, run, state="running", log=str(log), **where)
+
+        def heartbeat(position, epoch):
+            write_status(self.sweep_out, run, state="running", log=str(log),
+                         task=position + 1, epoch=epoch + 1, **where)
+
+        with open(log, "a", buffering=1) as stream, contextlib.redirect_stderr(stream), \
+                contextlib.redirect_stdout(stream):
+            echo(f"== {run.id} on {where['host']} (pid {where['pid']}, job {where['job_id']}), "
+                 f"{time.strftime('%Y-%m-%d %H:%M:%S')}")
+            try:
+                result = run_one(self.build, run, device=self.device, workers=self.workers,
+                                 cache=self.cache, on_epoch_end=heartbeat)
+            except JclError as exc:
+                message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
+                print(f"jcl-gen: error: {message}", file=sys.stderr)
+                write_status(self.sweep_out, run, state="failed", log=str(log), error=message,
+                             **where)
+                return False
+            except Exception as exc:  # a bug: keep the traceback in the log, the line in the state
+                traceback.print_exc()
+                write_status(self.sweep_out, run, state="failed", log=str(log),
+                             error=f"{type(exc).__name__}: {exc}".splitlines()[0], **where)
+                return False
+            echo(f"== {run.id} done: {run.result_path}")
+        status_path(self.sweep_out, run).unlink(missing_ok=True)
+        return bool(result)
+
+    def checkpoint(self, *args, **kwargs):
+        """Requeue the same job: finished runs are skipped, the current one resumes from its
+        last epoch checkpoint (nothing to save here: the loop saved it)."""
+        return DelayedSubmission(self, *args, **kwargs)
+
+
+def read_status(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}

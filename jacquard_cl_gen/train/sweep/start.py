@@ -1,0 +1,242 @@
+"""Start (or continue) a sweep, and report where each of its runs stands.
+
+Starting is idempotent: finished runs are skipped, runs with a checkpoint resume from it,
+runs that are running now are left alone, and a results folder holding a sweep or results
+of another config or build is refused with one line naming what differs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import List, Optional, Tuple
+
+from ..config import TrainError
+from ..results import read_result, write_json
+from .executors import local_executor, local_split, slurm_executor
+from .job import SweepJob, log_path, read_status, status_path, write_status
+from .plan import Run, SweepPlan, check_result, expand, first_difference
+
+STATES = ("pending", "running", "done", "failed")
+# plan fields every run of a results folder shares
+SAME_IN_A_SWEEP = ("profile", "quick", "tasks", "epochs", "init", "grids", "grid_epochs",
+                   "weights", "build_info")
+
+
+def _source(plan: SweepPlan):
+    from ... import data
+    from ..config import TrainConfig
+    from ..source import BuildSource
+    n_orders = len(data.orders(plan.build))
+    return BuildSource(plan.build, TrainConfig()), n_orders
+
+
+def prepare(plan: SweepPlan) -> Tuple[List[Run], dict]:
+    """The runs of ``plan`` after checking the results folder (refusals in one line);
+    returns (runs, build info). Records the plan in ``<out>/.sweep/plan.json``."""
+    runs, info, now = _check(plan)
+    write_json(plan.state_dir / "plan.json", now, "sweep plan")
+    return runs, info
+
+
+def check_folder(plan: SweepPlan) -> Tuple[List[Run], dict]:
+    """:func:`prepare` without recording the plan (``--dry-run``)."""
+    runs, info, _ = _check(plan)
+    return runs, info
+
+
+def _check(plan: SweepPlan):
+    source, n_orders = _source(plan)
+    runs = expand(plan, n_orders)
+    recorded = plan.state_dir / "plan.json"
+    now = json.loads(json.dumps({**plan.to_dict(), "build_info": {
+        k: source.info[k] for k in ("build", "recipe_sha256")}}))
+    if recorded.exists():
+        try:
+            there = json.loads(recorded.read_text())
+        except (OSError, ValueError):
+            raise TrainError(f"{recorded}: unreadable sweep plan; delete it to start "
+                             f"over") from None
+        if not isinstance(there, dict):
+            raise TrainError(f"{recorded}: not a sweep plan; delete it to start over")
+        # methods, orders and seeds select runs (a sweep may grow); these change every run
+        diff = first_difference({k: there.get(k) for k in SAME_IN_A_SWEEP},
+                                {k: now.get(k) for k in SAME_IN_A_SWEEP})
+        if diff is not None:
+            raise TrainError(f"{plan.out}: holds a sweep with other options ({diff}); "
+                             f"use another --out, or the same options")
+    for run in runs:
+        if run.result_path.exists():
+            check_result(run, read_result(run.result_path), source.info)
+    return runs, source.info, now
+
+
+@dataclass(frozen=True)
+class LocalSettings:
+    """One machine: ``parallel`` runs at once over ``devices`` (GPU ids; empty = CPU)."""
+
+    parallel: int = 1
+    devices: Tuple[int, ...] = ()
+    cores: Optional[int] = None
+    timeout_min: int = 7 * 24 * 60
+
+
+def start_sweep(plan: SweepPlan, *, executor: str = "local", local: LocalSettings = LocalSettings(),
+                slurm=None, workers: int = 0, cache: bool = False, wait: Optional[bool] = None):
+    """Submit the unfinished runs of ``plan``.
+
+    Returns
+    -------
+    dict
+        ``jobs`` (submitit jobs), ``submitted`` / ``skipped`` (run ids with why), and,
+        when waited for, ``failed`` (run ids).
+    """
+    runs, _ = prepare(plan)
+    todo, skipped = [], []
+    for run in runs:
+        state = run_state(plan, run)
+        if state["state"] == "done":
+            skipped.append((run.id, "done"))
+        elif state.get("where"):   # running, or queued in a job that is still there
+            skipped.append((run.id, f"{state['state']} ({state['where']})"))
+        else:
+            todo.append(run)
+    folder = plan.state_dir / "jobs"
+    # submitit's pickled jobs, unpickled by the jobs themselves: nobody else may write there
+    folder.mkdir(parents=True, exist_ok=True)
+    folder.chmod(0o700)
+    jobs = []
+    if todo and executor == "slurm":
+        ex = slurm_executor(folder, slurm)
+        device = "auto"
+        with ex.batch():
+            for run in todo:
+                jobs.append(ex.submit(SweepJob([run], plan.out, plan.build, device=device,
+                                               threads=slurm.cpus, workers=workers,
+                                               cache=cache)))
+    elif todo:
+        if executor != "local":
+            raise TrainError(f"--executor {executor}: choose local or slurm")
+        split = local_split(min(local.parallel, len(todo)), local.devices, local.cores)
+        for k, (gpu, threads) in enumerate(split):
+            share = todo[k::len(split)]
+            ex = local_executor(folder, gpu=gpu, timeout_min=local.timeout_min)
+            jobs.append(ex.submit(SweepJob(share, plan.out, plan.build,
+                                           device="cpu" if gpu is None else "cuda",
+                                           threads=threads, workers=workers, cache=cache)))
+    for job, run_ids in zip(jobs, _job_runs(todo, executor, len(jobs))):
+        for run in run_ids:
+            write_status(plan.out, run, state="queued", job_id=str(job.job_id),
+                         host=socket.gethostname(), executor=executor,
+                         log=str(log_path(plan.out, run)))
+    outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped,
+               "runs": runs}
+    if wait if wait is not None else executor == "local":
+        outcome["failed"] = wait_for(jobs)
+    return outcome
+
+
+def _job_runs(todo: List[Run], executor: str, n_jobs: int):
+    if executor == "slurm":
+        return [[run] for run in todo]
+    return [todo[k::n_jobs] for k in range(n_jobs)]
+
+
+def wait_for(jobs) -> List[str]:
+    """Wait for every job; the one-line errors of those that failed."""
+    failed = []
+    try:
+        for job in jobs:
+            try:
+                job.result()
+            except Exception as exc:  # submitit re-raises the job's error with its traceback
+                lines = [line for line in str(exc).splitlines() if line.strip()]
+                failed.append(lines[-1] if lines else type(exc).__name__)
+    except KeyboardInterrupt:  # stopping the sweep stops its local jobs (they resume later)
+        for job in jobs:
+            job.cancel(check=False)
+        raise
+    return failed
+
+
+def _alive(status: dict) -> Optional[str]:
+    """Where the run is running now, or None when its process / job is gone."""
+    if status.get("host") == socket.gethostname() and status.get("executor") != "slurm":
+        pid = status.get("pid")
+        if isinstance(pid, int) and _pid_alive(pid):
+            return f"pid {pid} on {status['host']}"
+        return None
+    job = status.get("job_id")
+    if job and status.get("executor", "slurm") == "slurm":
+        try:
+            out = subprocess.run(["squeue", "-h", "-j", str(job), "-o", "%T"], capture_output=True,
+                                 text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            return f"slurm job {job} (squeue unavailable)"
+        return f"slurm job {job}, {out.stdout.split()[0].lower()}" if out.stdout.strip() else None
+    return None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def run_state(plan: SweepPlan, run: Run) -> dict:
+    """``state`` (one of :data:`STATES`) of a run, with ``detail``, ``log``, ``where``."""
+    log = log_path(plan.out, run)
+    if run.result_path.exists():
+        return {"state": "done", "detail": str(run.result_path), "log": str(log)}
+    status = read_status(status_path(plan.out, run))
+    kind = status.get("state")
+    if kind == "failed":
+        return {"state": "failed", "detail": last_line(log) or status.get("error", ""),
+                "log": str(log)}
+    if kind in ("running", "queued"):
+        where = _alive(status) if kind == "running" or status.get("executor") == "slurm" else None
+        if kind == "queued" and status.get("executor") != "slurm":
+            where = _alive({**status, "pid": _local_job_pid(status)})
+        if where:
+            detail = where
+            if status.get("task"):
+                detail += f", task {status['task']} epoch {status.get('epoch')} done"
+            return {"state": "running" if kind == "running" else "pending", "detail": detail,
+                    "log": str(log), "where": where}
+    detail = "not started"
+    if run.checkpoint_path.exists():
+        detail = f"interrupted; resumes from {run.checkpoint_path}"
+    return {"state": "pending", "detail": detail, "log": str(log)}
+
+
+def _local_job_pid(status: dict):
+    try:
+        return int(status.get("job_id"))
+    except (TypeError, ValueError):
+        return None
+
+
+def last_line(path: Path) -> str:
+    """The last non-empty line of a log (progress bars split on carriage returns)."""
+    try:
+        with open(path, "rb") as stream:
+            stream.seek(max(0, os.path.getsize(path) - 8192))
+            text = stream.read().decode("utf-8", "replace")
+    except OSError:
+        return ""
+    lines = [seg.strip() for line in text.split("\n") for seg in line.split("\r") if seg.strip()]
+    return lines[-1] if lines else ""
+
+
+def sweep_status(plan: SweepPlan) -> List[Tuple[Run, dict]]:
+    """Every run of ``plan`` with its :func:`run_state` (no checks, nothing written)."""
+    _, n_orders = _source(plan)
+    return [(run, run_state(plan, run)) for run in expand(plan, n_orders)]
