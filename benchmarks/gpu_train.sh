@@ -38,11 +38,13 @@ for run in fp32 fast; do
     --device "$DEVICE" --workers "${WORKERS:-4}" --weights none $extra -o "$RESULTS/$run" >/dev/null
 done
 "$PYTHON" - "$RESULTS/fp32/$METHOD-order0.json" "$RESULTS/fast/$METHOD-order0.json" "$SWITCHES" <<'PY'
-import json, sys
+import json, os, sys
 steady = {}
 for label, path in (("fp32", sys.argv[1]), (sys.argv[3], sys.argv[2])):
     r = json.load(open(path))
-    epochs = r["epochs"][0]
+    # wall times live in the timing file beside the result (timing/<name>.json)
+    timing = json.load(open(os.path.join(os.path.dirname(path), r["timing"])))
+    epochs = [{**e, **t} for e, t in zip(r["epochs"][0], timing["epochs"][0])]
     print(f"[{label}] device: {r['device']}  torch {r['torch_version']}  method {r['method']}  "
           f"size {r['size']}  batch {r['config']['batch_size']}  precision {r['config'].get('precision', 'fp32')}")
     for e in epochs:
@@ -52,7 +54,7 @@ for label, path in (("fp32", sys.argv[1]), (sys.argv[3], sys.argv[2])):
     steady[label] = sum(e["seconds"] for e in rest) / len(rest)
     print(f"  steady state: {steady[label]:.2f} s/epoch, "
           f"{sum(e['images_per_second'] for e in rest) / len(rest):.1f} images/s; "
-          f"task wall time incl. validation and test {r['task_seconds'][0]:.1f} s")
+          f"task wall time incl. validation and test {timing['task_seconds'][0]:.1f} s")
 fast = [k for k in steady if k != "fp32"][0]
 print(f"speed-up of '{fast}' over fp32: {steady['fp32'] / steady[fast]:.2f}x per epoch")
 PY

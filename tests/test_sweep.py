@@ -130,9 +130,11 @@ def test_an_interrupted_and_killed_job_ends_with_the_same_result_file(build_dir,
     ckpt = Path(cut.out) / ".si-order0.ckpt"
     outcome = start_sweep(cut, local=local, wait=False)
     (job,), (run,) = outcome["jobs"], outcome["runs"]
-    _wait_for(ckpt.exists, "the first epoch checkpoint")
-    job._interrupt()          # USR2, what Slurm sends before the limit or on preemption
     status = status_path(cut.out, run)
+    _wait_for(lambda: ckpt.exists() and "pid" in read_status(status), "the first checkpoint")
+    # USR2 to the job's process, as Slurm signals it before the time limit or on preemption;
+    # submitit's handler requeues it (the local controller starts it again)
+    os.kill(read_status(status)["pid"], signal.SIGUSR2)
     _wait_for(lambda: read_status(status).get("task") == 2, "the requeued job's task 2")
     os.kill(read_status(status)["pid"], signal.SIGKILL)
     with pytest.raises(Exception):
@@ -185,6 +187,27 @@ def test_slurm_gets_one_array_task_per_run_with_a_requeue_signal(build_dir, tmp_
                  env=env)
     assert [line.split()[1] for line in status.stdout.splitlines()] == ["pending"] * 4
     assert "slurm job 4242_0" in status.stdout
+
+
+def test_an_array_task_run_as_slurm_would_writes_its_result(build_dir, tmp_path):
+    """The submitted pickle of array task 1, started the way the sbatch script's srun starts
+    it (submitit's entry point, Slurm's environment), trains its run."""
+    env = _fake_slurm(tmp_path)
+    out = tmp_path / "results"
+    proc = jcl("sweep", build_dir, "-o", out, "--executor", "slurm", "--methods", "finetune",
+               *QUICK, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    slurm = {"SLURM_JOB_ID": "4244", "SLURM_ARRAY_JOB_ID": "4242", "SLURM_ARRAY_TASK_ID": "1",
+             "SLURM_NTASKS": "1", "SLURM_JOB_NUM_NODES": "1", "SLURM_NODEID": "0",
+             "SLURM_PROCID": "0", "SLURM_LOCALID": "0", "SLURM_JOB_NODELIST": "node1",
+             "SUBMITIT_EXECUTOR": "slurm"}
+    task = subprocess.run([sys.executable, "-u", "-m", "submitit.core._submit",
+                           str(out / ".sweep" / "jobs")], env={**env, **slurm},
+                          capture_output=True, text=True, timeout=TIMEOUT)
+    assert task.returncode == 0, task.stderr[-3000:]
+    assert (out / "finetune-order1.json").exists() and not (out / "finetune-order0.json").exists()
+    log = (out / ".sweep" / "logs" / "finetune-order1.log").read_text()
+    assert "job 4242_1" in log and "== finetune-order1 done" in log
 
 
 def test_slurm_settings_are_checked_in_one_line(build_dir, tmp_path):
@@ -273,3 +296,23 @@ def test_train_init_records_the_file_and_refuses_tensors_that_do_not_fit(build_d
     assert_one_line(jcl("train", build_dir, "--method", "finetune", "--quick", "--tasks", "1",
                         "--init", whole, "-o", tmp_path / "r3"),
                     str(whole), "refused", "state_dict()")
+
+
+def test_a_resumed_grid_reuses_its_finished_short_runs(build_dir, tmp_path, monkeypatch):
+    """A job requeued after the λ grid does not train the grid again; same final result."""
+    from jacquard_cl_gen.train import grid as grid_module
+    from jacquard_cl_gen.train.config import TrainConfig, quick_config
+    config = quick_config(TrainConfig(method="ewc", tasks=1))
+    first = grid_module.grid_search(build_dir, config, (1.0, 100.0), tmp_path, device="cpu",
+                                    weights="none")
+    final = tmp_path / "ewc-order0.json"
+    expected = final.read_bytes()
+    final.unlink()                         # as if the job had died in the final run
+    trained = []
+    real = grid_module.train_run
+    monkeypatch.setattr(grid_module, "train_run",
+                        lambda *a, **k: trained.append(k.get("name")) or real(*a, **k))
+    again = grid_module.grid_search(build_dir, config, (1.0, 100.0), tmp_path, device="cpu",
+                                    weights="none")
+    assert trained == [None] and again["grid"] == first["grid"]
+    assert final.read_bytes() == expected

@@ -90,32 +90,20 @@ def command(build, out_dir, methods, orders, seeds, grid_ewc, grid_si, grid_epoc
         grid_epochs=grid_epochs, profile=profile, quick=quick, tasks=tasks, epochs=epochs,
         init=str(Path(init).resolve()) if init else None, weights=weights)
     if show_status:
-        from ..train.sweep.start import STATES, sweep_status
-        rows = sweep_status(plan)
-        width = max(len(run.id) for run, _ in rows)
-        for run, state in rows:
-            line = f"{run.id:<{width}}  {state['state']:<8} {state['detail']}"
-            if state["state"] == "failed":
-                line += f"  (log: {state['log']})"
-            click.echo(line)
-        counts = {s: sum(st["state"] == s for _, st in rows) for s in STATES}
-        echo(", ".join(f"{n} {s}" for s, n in counts.items()))
+        from ..train.sweep.start import status_lines, sweep_status
+        lines, summary = status_lines(sweep_status(plan))
+        click.echo("\n".join(lines))
+        echo(summary)
         return
     from .train import _require_torch
     _require_torch()
     if dry_run:
-        from ..train.sweep.estimate import estimate
-        runs, _ = prepare_dry(plan)
-        rows = estimate(plan.build, runs, device)
-        width = max(len(r.id) for r in runs)
-        for run, row in zip(runs, rows):
-            grid = f", grid {','.join(f'{v:g}' for v in run.grid)}" if run.grid else ""
-            click.echo(f"{run.id:<{width}}  {row['steps']:>7} steps  ~{_hours(row['seconds'])}"
-                       f"  {run.result_path}{grid}")
-        total = sum(r["seconds"] for r in rows)
-        step = rows[0]["step_seconds"] if rows else 0.0
-        echo(f"{len(runs)} runs, ~{_hours(total)} in all on {rows[0]['device'] if rows else device}"
-             f" (measured {1000 * step:.1f} ms per training step); nothing submitted")
+        from ..train.sweep.estimate import estimate, plan_lines
+        from ..train.sweep.start import check_folder
+        runs, _ = check_folder(plan)
+        lines, summary = plan_lines(runs, estimate(plan.build, runs, device))
+        click.echo("\n".join(lines))
+        echo(summary)
         return
     from ..train.sweep.executors import load_slurm_settings
     from ..train.sweep.start import LocalSettings, start_sweep
@@ -139,17 +127,3 @@ def command(build, out_dir, methods, orders, seeds, grid_ewc, grid_si, grid_epoc
     for run in outcome["runs"]:
         if run.result_path.exists():
             click.echo(run.result_path)
-
-
-def prepare_dry(plan):
-    """The runs of ``plan`` after the same checks as a real start, without writing the plan."""
-    from ..train.sweep.start import check_folder
-    return check_folder(plan)
-
-
-def _hours(seconds: float) -> str:
-    if seconds < 90:
-        return f"{seconds:.0f} s"
-    if seconds < 5400:
-        return f"{seconds / 60:.0f} min"
-    return f"{seconds / 3600:.1f} h"

@@ -4,7 +4,9 @@ Each value is trained on a short schedule (``grid_epochs`` epochs per task,
 everything else as the final run), scored by the mean 1-GA of the final model
 over every task's **validation** set, and the best value (first on ties) is
 used for the full run. The short runs are written under ``<out>/grid/`` and
-the grid is recorded in the final result under ``"grid"``.
+the grid is recorded in the final result under ``"grid"``. A short run whose result is
+already there with the same config is not trained again (a requeued sweep job resumes the
+grid where it stopped).
 """
 import dataclasses
 from pathlib import Path
@@ -40,9 +42,12 @@ def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
     for value in values:
         short = dataclasses.replace(config, **{parameter: float(value)},
                                     epochs=min(config.epochs, grid_epochs))
-        result = train_run(build, short, Path(out_dir) / "grid", device=device, workers=workers,
-                           name=f"{config.run_name()}-{parameter}-{value:g}", compile=compile,
-                           weights="none", cache=cache, init=init)
+        name = f"{config.run_name()}-{parameter}-{value:g}"
+        result = _finished(Path(out_dir) / "grid" / f"{name}.json", short, init)
+        if result is None:
+            result = train_run(build, short, Path(out_dir) / "grid", device=device,
+                               workers=workers, name=name, compile=compile, weights="none",
+                               cache=cache, init=init)
         scores.append(float(np.mean(result["final_validation"]["one_grasp"])))
     chosen = float(values[int(np.argmax(scores))])
     final = dataclasses.replace(config, **{parameter: chosen})
@@ -52,3 +57,19 @@ def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
     return train_run(build, final, out_dir, device=device, workers=workers,
                      extra={"grid": grid}, compile=compile, weights=weights,
                      cache=cache, init=init)
+
+
+def _finished(path: Path, config: TrainConfig, init):
+    """The result at ``path`` when it is one of ``config`` (and ``init``), else None (then it is
+    retrained)."""
+    from .results import read_result
+    from .weights import init_identity
+    if not path.is_file():
+        return None
+    try:
+        result = read_result(path)
+    except TrainError:
+        return None
+    same_init = (result.get("init") or {}).get("sha256") == \
+        (init_identity(init)["sha256"] if init is not None else None)
+    return result if result.get("config") == config.to_dict() and same_init else None

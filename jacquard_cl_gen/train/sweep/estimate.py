@@ -134,3 +134,26 @@ def estimate(build, runs: List[Run], device: str = "auto") -> List[dict]:
         rows.append({"run": run.id, "steps": steps, "seconds": seconds, "step_seconds": step,
                      "forward_seconds": forward, "device": str(dev)})
     return rows
+
+
+def plan_lines(runs: List[Run], rows: List[dict]) -> Tuple[List[str], str]:
+    """``--dry-run``: one line per run (id, steps, estimated time, result file, grid) and a
+    summary with the total and the measured step time."""
+    width = max(len(r.id) for r in runs)
+    lines = []
+    for run, row in zip(runs, rows):
+        grid = f", grid {','.join(f'{v:g}' for v in run.grid)}" if run.grid else ""
+        lines.append(f"{run.id:<{width}}  {row['steps']:>7} steps  ~{duration(row['seconds'])}"
+                     f"  {run.result_path}{grid}")
+    total = sum(r["seconds"] for r in rows)
+    step = rows[0]["step_seconds"]
+    return lines, (f"{len(runs)} runs, ~{duration(total)} in all on {rows[0]['device']} "
+                   f"(measured {1000 * step:.1f} ms per training step); nothing submitted")
+
+
+def duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"

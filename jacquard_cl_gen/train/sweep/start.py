@@ -109,13 +109,15 @@ def start_sweep(plan: SweepPlan, *, executor: str = "local", local: LocalSetting
     # submitit's pickled jobs, unpickled by the jobs themselves: nobody else may write there
     folder.mkdir(parents=True, exist_ok=True)
     folder.chmod(0o700)
+    for run in todo:  # before submitting: a job that starts at once then writes "running"
+        write_status(plan.out, run, state="queued", host=socket.gethostname(), executor=executor,
+                     log=str(log_path(plan.out, run)))
     jobs = []
     if todo and executor == "slurm":
         ex = slurm_executor(folder, slurm)
-        device = "auto"
         with ex.batch():
             for run in todo:
-                jobs.append(ex.submit(SweepJob([run], plan.out, plan.build, device=device,
+                jobs.append(ex.submit(SweepJob([run], plan.out, plan.build, device="auto",
                                                threads=slurm.cpus, workers=workers,
                                                cache=cache)))
     elif todo:
@@ -128,11 +130,12 @@ def start_sweep(plan: SweepPlan, *, executor: str = "local", local: LocalSetting
             jobs.append(ex.submit(SweepJob(share, plan.out, plan.build,
                                            device="cpu" if gpu is None else "cuda",
                                            threads=threads, workers=workers, cache=cache)))
-    for job, run_ids in zip(jobs, _job_runs(todo, executor, len(jobs))):
-        for run in run_ids:
-            write_status(plan.out, run, state="queued", job_id=str(job.job_id),
-                         host=socket.gethostname(), executor=executor,
-                         log=str(log_path(plan.out, run)))
+    for job, share in zip(jobs, _job_runs(todo, executor, len(jobs))):
+        for run in share:
+            if read_status(status_path(plan.out, run)).get("state") == "queued":
+                write_status(plan.out, run, state="queued", job_id=str(job.job_id),
+                             host=socket.gethostname(), executor=executor,
+                             log=str(log_path(plan.out, run)))
     outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped,
                "runs": runs}
     if wait if wait is not None else executor == "local":
@@ -240,3 +243,16 @@ def sweep_status(plan: SweepPlan) -> List[Tuple[Run, dict]]:
     """Every run of ``plan`` with its :func:`run_state` (no checks, nothing written)."""
     _, n_orders = _source(plan)
     return [(run, run_state(plan, run)) for run in expand(plan, n_orders)]
+
+
+def status_lines(rows: List[Tuple[Run, dict]]) -> Tuple[List[str], str]:
+    """``--status``: one line per run (id, state, detail; a failed run's log) and a summary."""
+    width = max(len(run.id) for run, _ in rows)
+    lines = []
+    for run, state in rows:
+        line = f"{run.id:<{width}}  {state['state']:<8} {state['detail']}"
+        if state["state"] == "failed":
+            line += f"  (log: {state['log']})"
+        lines.append(line)
+    counts = {s: sum(st["state"] == s for _, st in rows) for s in STATES}
+    return lines, ", ".join(f"{n} {s}" for s, n in counts.items())
