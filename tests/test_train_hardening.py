@@ -130,3 +130,73 @@ def test_missing_torch_names_the_readme_command(build_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert_one_line(proc, "needs PyTorch", "pip install torch==2.13.0")
     assert "[train]" not in proc.stderr
+
+
+EVIL = '''
+import hashlib, io, os, sys, torch
+class Evil:
+    def __reduce__(self):
+        return (os.system, ("touch " + sys.argv[2],))
+buffer = io.BytesIO()
+torch.save({"identity": Evil(), "done": 0}, buffer)
+payload = buffer.getvalue()
+open(sys.argv[1], "wb").write(b"jacquard-cl-torch checkpoint 1\\n"
+                              + hashlib.sha256(payload).hexdigest().encode() + b"\\n" + payload)
+'''
+
+
+def test_a_checkpoint_that_would_run_code_is_refused(build_dir, tmp_path):
+    """Issue 25, class 1: resuming reads with weights_only=True; a pickled os.system call (with a
+    valid header and sha256, which anyone can compute) is refused before anything is called."""
+    out = tmp_path / "RES"
+    out.mkdir()
+    marker = tmp_path / "PWNED"
+    ckpt = out / ".finetune-order0.ckpt"
+    subprocess.run([sys.executable, "-c", EVIL, str(ckpt), str(marker)], check=True)
+    line = assert_one_line(jcl("train", build_dir, *QUICK, "-o", out),
+                           str(ckpt), "refused", "posix.system", "could run code")
+    assert "Traceback" not in line
+    assert not marker.exists()
+    assert sorted(p.name for p in out.iterdir()) == [ckpt.name]   # nothing trained over it
+
+
+def _resave(ckpt, change):
+    """Rewrite a checkpoint's content through ``change(content)`` with a valid hash."""
+    import hashlib
+    import io
+    import torch
+    blob = ckpt.read_bytes()
+    payload = blob.split(b"\n", 2)[2]
+    content = torch.load(io.BytesIO(payload), weights_only=True)
+    change(content)
+    buffer = io.BytesIO()
+    torch.save(content, buffer)
+    payload = buffer.getvalue()
+    ckpt.write_bytes(b"jacquard-cl-torch checkpoint 1\n"
+                     + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+
+
+@pytest.mark.parametrize("change, needle", [
+    (lambda c: c.update(done="0"), "entry 'done' missing or of another type"),
+    (lambda c: c.pop("partial"), "entry 'partial' missing"),
+    (lambda c: c["model"].update({"conv1.0.weight": c["model"]["conv1.0.weight"][:1]}),
+     "conv1.0.weight: expected (32, 4, 9, 9), found (1, 4, 9, 9)"),
+    (lambda c: c["task"].update(rng="x"), "entry task.'rng' missing or of another type"),
+])
+def test_a_checkpoint_of_another_layout_is_one_line(build_dir, tmp_path, change, needle):
+    from jacquard_cl_gen.train.config import TrainConfig, quick_config
+    from jacquard_cl_gen.train.loop import train_run
+
+    class Stop(Exception):
+        pass
+
+    def stop(position, epoch):
+        raise Stop
+
+    out = tmp_path / "r"
+    config = quick_config(TrainConfig(method="finetune", tasks=1))
+    with pytest.raises(Stop):
+        train_run(build_dir, config, out, device="cpu", on_epoch_end=stop)
+    ckpt = out / ".finetune-order0.ckpt"
+    _resave(ckpt, change)
+    assert_one_line(jcl("train", build_dir, *QUICK, "-o", out), str(ckpt), needle)
