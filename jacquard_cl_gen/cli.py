@@ -42,10 +42,11 @@ import click  # noqa: E402
 
 from . import __version__
 from .errors import JclError
-from .progress import set_quiet
+from .progress import is_quiet, set_quiet
 
 # verb -> (module, one-line help shown by `jcl-gen --help`)
 COMMANDS = {
+    "recipes": ("recipes", "List the shipped recipes and manifests; copy one out to edit."),
     "sample": ("sample", "Write a synthetic dataset in the exact Jacquard layout."),
     "build": ("build", "Build the benchmark from a recipe: HDF5 + manifest."),
     "verify": ("verify", "Check a build (and its sources) against a manifest."),
@@ -77,6 +78,7 @@ class LazyGroup(click.Group):
         return command
 
     def invoke(self, ctx):
+        quiet_before = is_quiet()   # the library's own setting comes back after the command
         try:
             return super().invoke(ctx)
         except JclError as exc:
@@ -89,6 +91,8 @@ class LazyGroup(click.Group):
             signum = getattr(exc, "signum", 2)
             click.echo("jcl-gen: interrupted" + (f" ({exc})" if signum != 2 else ""), err=True)
             sys.exit(128 + signum)
+        finally:
+            set_quiet(quiet_before)
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -99,15 +103,15 @@ class LazyGroup(click.Group):
 def main(ctx, quiet, debug):
     """Build, load and score the Jacquard-CL continual grasp detection benchmark.
 
-    Typical session:
+    Typical session (recipes and manifests shipped with jcl-gen go by name: jcl-gen recipes):
 
     \b
-      jcl-gen build recipes/default.yaml --sample   # synthetic sample, whole pipeline
-      jcl-gen verify out/                            # re-hash against the manifest
+      jcl-gen build default --sample                 # synthetic demo sample, whole pipeline
+      jcl-gen verify out/ --manifest jacquard-cl-sample   # same bytes as the published build
       jcl-gen preview out/ -o sheet.png              # look at the ten tasks
       jcl-gen train out/ --method replay --quick -o results/
       jcl-gen report results/ -o report/
     """
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug
-    set_quiet(quiet)
+    set_quiet(quiet)   # the CLI shows progress; library calls are quiet unless asked

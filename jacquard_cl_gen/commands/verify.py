@@ -6,8 +6,10 @@ import click
 
 @click.command("verify")
 @click.argument("target", type=click.Path(path_type=str))
-@click.option("--manifest", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Reference manifest (default: the build's own manifest.json).")
+@click.option("--manifest", default=None, metavar="NAME|PATH",
+              help="Reference manifest: a shipped one by name (jacquard-cl-sample, tiny-sample; "
+                   "`jcl-gen recipes` lists them) or a path (with a '/' or ending in .json). "
+                   "Default: the build's own manifest.json.")
 @click.option("--sources", type=click.Path(file_okay=False, path_type=str), default=None,
               help="Jacquard root: also re-hash every source file the manifest lists.")
 def command(target, manifest, sources):
@@ -15,9 +17,15 @@ def command(target, manifest, sources):
 
     Compares every group, dataset and attribute of the file, every array's content, the
     output files and (with --sources) the source files; see docs/benchmark.md.
+
+    
+      jcl-gen verify out/ --manifest jacquard-cl-sample   # a build of: jcl-gen build default --sample
+      jcl-gen verify out/ --sources DIR                   # also re-hash the Jacquard files
     """
     from ..builder.verify import verify
-    report = verify(target, manifest=manifest, sources=sources)
+    from ..resources import resolve
+    report = verify(target, manifest=None if manifest is None else resolve(manifest, "manifest"),
+                    sources=sources)
     for line in report.notes:
         click.echo(f"note: {line}")
     for line in report.mismatches:
