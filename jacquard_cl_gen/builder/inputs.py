@@ -1,4 +1,6 @@
 """Build inputs: where the sources are, which scenes are candidates, the selection."""
+from __future__ import annotations
+
 import os
 import warnings
 from collections import Counter
@@ -11,34 +13,52 @@ from ..progress import echo, progress
 
 #: environment variables read when neither the command line nor the recipe names the sources
 ROOT_ENV, METADATA_ENV, CACHE_ENV = "JACQUARD_ROOT", "SHAPENET_METADATA", "JCL_CACHE"
-#: The cached demo sample. The suffix is the generator's output version: bumped whenever
-#: ``jcl-gen sample`` writes other bytes (v2: exact pixels, TIFFs without predictor), so a cache
-#: left by an older jacquard-cl-gen is never mistaken for today's sample.
-SAMPLE_FOLDER = "sample-demo-seed0-v2"
+#: The cached synthetic samples (``{scale}``: demo or tiny). The suffix is the generator's output
+#: version: bumped whenever ``jcl-gen sample`` writes other bytes (v2: exact pixels, TIFFs without
+#: predictor), so a cache left by an older jacquard-cl-gen is never mistaken for today's sample.
+SAMPLE_FOLDER = "sample-{scale}-seed0-v2"
+#: what ``build(sample=True)`` / a bare ``--sample`` means
+DEFAULT_SAMPLE_SCALE = "demo"
 
 
 @dataclass(frozen=True)
 class Sources:
-    """Where a build reads from: the Jacquard root and the category metadata file(s)."""
+    """Where a build reads from: the Jacquard root and the category metadata file(s).
+
+    ``metadata`` is None when the recipe names every category by its object ids alone and no
+    metadata was given (see :func:`needs_metadata`).
+    """
 
     root: Path
-    metadata: Path
+    metadata: Path | None
 
 
-def sample_cache() -> Path:
-    """Folder of the cached synthetic demo sample: ``$JCL_CACHE`` or ``~/.cache/jacquard-cl-gen``."""
+def sample_cache(scale: str = DEFAULT_SAMPLE_SCALE) -> Path:
+    """Folder of a cached synthetic sample: under ``$JCL_CACHE`` or ``~/.cache/jacquard-cl-gen``."""
     base = os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "jacquard-cl-gen"
-    return Path(base) / SAMPLE_FOLDER
+    return Path(base) / SAMPLE_FOLDER.format(scale=scale)
 
 
-def ensure_sample(workers=None) -> Sources:
-    """The synthetic demo sample (scale ``demo``, seed 0), generated into the cache when missing."""
-    folder = sample_cache()
+def sample_scale(sample) -> str | None:
+    """The sample scale a ``sample`` argument asks for: None (no sample), "demo" or "tiny"."""
+    if sample is None or sample is False:
+        return None
+    if sample is True:
+        return DEFAULT_SAMPLE_SCALE
+    from ..sample.catalog import SCALES
+    if sample not in SCALES:
+        raise BuildError(f"--sample {sample}: expected one of {', '.join(SCALES)}")
+    return str(sample)
+
+
+def ensure_sample(workers=None, scale: str = DEFAULT_SAMPLE_SCALE) -> Sources:
+    """A synthetic sample (seed 0; ``demo`` or ``tiny``), generated into the cache when missing."""
+    folder = sample_cache(scale)
     if not (folder / "metadata.csv").is_file():
         from ..sample import generate_sample
-        echo(f"generating the synthetic demo sample in {folder} (once)")
+        echo(f"generating the synthetic {scale} sample in {folder} (once)")
         folder.parent.mkdir(parents=True, exist_ok=True)
-        generate_sample(folder, scale="demo", seed=0, workers=workers)
+        generate_sample(folder, scale=scale, seed=0, workers=workers)
     return Sources(folder, folder / "metadata.csv")
 
 
@@ -49,18 +69,31 @@ def _from_recipe(recipe, value):
     return path if path.is_absolute() else Path(recipe.path).parent / path
 
 
+def needs_metadata(recipe) -> bool:
+    """Whether a build of ``recipe`` needs category metadata.
+
+    It does not when every category lists its ``objects`` and no synsets or labels: the
+    object ids then say everything (the Jacquard sample archive has no ShapeNet labels).
+    """
+    specs = getattr(recipe, "categories", None)
+    return not specs or any(spec.needs_metadata for spec in specs)
+
+
 def resolve_sources(recipe, jacquard_root=None, metadata=None, sample=False, workers=None) -> Sources:
     """Root and metadata by precedence: argument > recipe ``source.*`` > environment.
+
+    The metadata may be missing when :func:`needs_metadata` says so.
 
     Raises
     ------
     BuildError
         Nothing names the root or the metadata, or the named path does not exist.
     """
-    if sample:
+    scale = sample_scale(sample)
+    if scale is not None:
         if jacquard_root is not None or metadata is not None:
             raise BuildError("--sample builds from the synthetic sample; drop --jacquard-root/--metadata")
-        return ensure_sample(workers)
+        return ensure_sample(workers, scale)
     source = getattr(recipe, "source", None)
     found = {}
     for key, given, env, option in (("root", jacquard_root, ROOT_ENV, "--jacquard-root"),
@@ -71,6 +104,9 @@ def resolve_sources(recipe, jacquard_root=None, metadata=None, sample=False, wor
             path, where = _from_recipe(recipe, getattr(source, key, None)), f"{recipe.path}: source.{key}"
         if path is None and os.environ.get(env):
             path, where = Path(os.environ[env]).expanduser(), f"${env}"
+        if path is None and key == "metadata" and not needs_metadata(recipe):
+            found[key] = None
+            continue
         if path is None:
             raise BuildError(f"no Jacquard {key} given: use {option}, recipe key source.{key} or ${env}")
         if not path.exists():
@@ -116,13 +152,16 @@ def find_candidates(recipe, sources: Sources) -> Candidates:
     scenes = scan(sources.root)
     if not scenes:
         raise BuildError(f"{sources.root}: no Jacquard scenes found (no *_grasps.txt at any depth)")
-    labels = read_object_labels(sources.metadata)
+    labels = read_object_labels(sources.metadata) if sources.metadata is not None else {}
     object_ids = sorted({s.object_id for s in scenes})
     specs = recipe.categories
     if not specs:
         counts = Counter(s.object_id for s in scenes)
         specs = top_categories(recipe.top, labels, dict(counts))
     assignment = resolve_categories(specs, labels, object_ids)
+    if not assignment.label and sources.metadata is None:
+        raise BuildError(f"{sources.root}: {len(object_ids)} objects found, none of them listed in the "
+                         f"recipe's categories (objects: ...); wrong --jacquard-root for this recipe?")
     if not assignment.label:   # say which file is wrong, not only "found 0 scenes" per category
         known = sum(1 for o in object_ids if o in labels)
         what = ("lists none of them (wrong metadata file for this root?)" if not known else

@@ -264,8 +264,8 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
         this process. The output does not depend on it.
     force : bool
         Replace existing outputs (only once the new ones are complete).
-    sample : bool
-        Build from the synthetic demo sample in the cache (generated when missing).
+    sample : bool or {"demo", "tiny"}
+        Build from a synthetic sample in the cache (generated when missing); True is "demo".
 
     Returns
     -------
@@ -335,8 +335,8 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
         data = manifest.make_manifest(
             recipe=recipe, build_info=_build_info(recipe, candidates, plan, tasks),
             sources={"depth": recipe.source.depth, "files": dict(sorted(files.items())),
-                     "metadata": {relative_name(sources.metadata, sources.root):
-                                  manifest.file_record(sources.metadata)}},
+                     "metadata": {} if sources.metadata is None else {
+                         relative_name(sources.metadata, sources.root): manifest.file_record(sources.metadata)}},
             selection=[{"sample_id": sid, "label": label, "class": candidates.class_names[label],
                         "split": split} for split in store.SPLITS for sid, label in plan[split]],
             excluded=candidates.excluded, arrays=arrays,

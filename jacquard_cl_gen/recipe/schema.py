@@ -5,13 +5,14 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json
+from jacquard_cl_gen.recipe.fields import Context, format_path, suggestion, to_json
 from jacquard_cl_gen.recipe.ops import (BlurSpec, LightSpec, read_background, read_blur,
                                         read_light)
 from jacquard_cl_gen.recipe.yamltree import Tree
-from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset
+from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset, object_key
 
 NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
+OBJECT_PATTERN = NAME_PATTERN   # a folder name of the release: no separator, no ".."
 DEPTHS = ("perfect", "stereo")
 GROUP_BY = ("image", "object")
 
@@ -155,10 +156,10 @@ def _categories(ctx, value, path=("categories",)):
         ctx.mapping(value, path, ("top",), required=("top",))
         return None, ctx.number(value["top"], path + ("top",), 1, 1000, integer=True)
     items = ctx.sequence(value, path, min_length=1)
-    specs, seen = [], {}
+    specs, seen, owner = [], {}, {}
     for index, item in enumerate(items):
         where = path + (index,)
-        item = ctx.mapping(item, where, ("name", "synsets", "labels"), required=("name",))
+        item = ctx.mapping(item, where, ("name", "synsets", "labels", "objects"), required=("name",))
         name = ctx.string(item["name"], where + ("name",))
         if name in seen:
             raise ctx.error(where + ("name",), f"category '{name}' already given at {path[0]}[{seen[name]}]")
@@ -172,8 +173,26 @@ def _categories(ctx, value, path=("categories",)):
                 raise ctx.error(where + ("synsets", i), f"not a WordNet synset offset: {raw!r}") from None
         labels = tuple(ctx.string(label, where + ("labels", i))
                        for i, label in enumerate(ctx.sequence(item.get("labels", []), where + ("labels",))))
-        specs.append(CategorySpec(name=name, synsets=tuple(synsets), labels=labels))
+        objects = _category_objects(ctx, item.get("objects", []), where + ("objects",), owner)
+        specs.append(CategorySpec(name=name, synsets=tuple(synsets), labels=labels, objects=objects))
     return tuple(specs), None
+
+
+def _category_objects(ctx, value, where, owner: dict) -> tuple:
+    """Object ids as written (``0123`` stays text); an id in two categories is an error."""
+    objects = []
+    for i, raw_value in enumerate(ctx.sequence(value, where)):
+        raw = ctx.tree.raw.get(where + (i,), raw_value)
+        if isinstance(raw_value, (bool, list, dict)) or raw_value is None:
+            raise ctx.error(where + (i,), f"must be an object id (a folder name of the release), "
+                                          f"got {type(raw_value).__name__}")
+        object_id = ctx.string(str(raw), where + (i,), OBJECT_PATTERN, "an object id (letters, digits, _.-)")
+        key = object_key(object_id)
+        if key in owner:
+            raise ctx.error(where + (i,), f"object '{object_id}' is already in {format_path(owner[key])}")
+        owner[key] = where + (i,)
+        objects.append(object_id)
+    return tuple(objects)
 
 
 def _select(ctx, value) -> SelectSpec:

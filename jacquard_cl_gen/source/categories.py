@@ -2,7 +2,8 @@
 
 Jacquard has no class labels; :mod:`.metadata` reads them from ShapeNet
 metadata or a plain CSV. A category of the benchmark is a WordNet synset (the
-paper regroups Jacquard "by WordNet synset") or a label.
+paper regroups Jacquard "by WordNet synset"), a label, or a list of object ids
+(for objects without metadata, such as those of the Jacquard sample archive).
 """
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ def _label_key(text: str) -> str:
     return re.sub(r"[\s_\-]+", "", text).lower()
 
 
-def _id_key(object_id: str) -> str:
-    """Object ids compare without leading zeros (Jacquard drops one at times)."""
+def object_key(object_id: str) -> str:
+    """Object ids compare without case or leading zeros (Jacquard drops one at times)."""
     return object_id.strip().lower().lstrip("0")
 
 
@@ -36,17 +37,27 @@ class CategorySpec:
         WordNet offsets; normalised to 8 digits on construction.
     labels : tuple[str, ...]
         Extra labels to match (``"DeskLamp"``), case-insensitive.
+    objects : tuple[str, ...]
+        Object ids (folder names of the release) that belong to this category whatever
+        their metadata says, and also when they have none.
     """
 
     name: str
     synsets: tuple[str, ...] = ()
     labels: tuple[str, ...] = ()
+    objects: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not str(self.name).strip():
             raise ValueError("a category needs a non-empty name")
         object.__setattr__(self, "synsets", tuple(normalize_synset(s) for s in self.synsets))
         object.__setattr__(self, "labels", tuple(str(label) for label in self.labels))
+        object.__setattr__(self, "objects", tuple(str(o) for o in self.objects))
+
+    @property
+    def needs_metadata(self) -> bool:
+        """False when the category is its object list alone (no synsets, no labels)."""
+        return not (self.objects and not self.synsets and not self.labels)
 
     def matches(self, labels: ObjectLabels) -> bool:
         """Whether an object belongs to this category (by synset or by label)."""
@@ -89,14 +100,14 @@ def _id_index(object_labels: dict) -> dict:
     """``{id without leading zeros: labels}``; the first id in sorted order wins."""
     index = {}
     for key in sorted(object_labels):
-        index.setdefault(_id_key(key), object_labels[key])
+        index.setdefault(object_key(key), object_labels[key])
     return index
 
 
 def _lookup(object_labels: dict, index: dict, object_id: str):
     """The metadata of ``object_id``, tolerating a dropped leading zero; or None."""
     found = object_labels.get(object_id)
-    return found if found is not None else index.get(_id_key(object_id))
+    return found if found is not None else index.get(object_key(object_id))
 
 
 def resolve_categories(specs, object_labels: dict, object_ids) -> CategoryAssignment:
@@ -114,17 +125,26 @@ def resolve_categories(specs, object_labels: dict, object_ids) -> CategoryAssign
     Returns
     -------
     CategoryAssignment
-        An object matching exactly one spec gets its index; one matching
-        several is ambiguous; one without metadata is unlabelled; the rest
-        (metadata, no match) appear nowhere.
+        An object named in a spec's ``objects`` gets that spec's index. Any
+        other object matching exactly one spec by metadata gets its index; one
+        matching several is ambiguous; one without metadata is unlabelled; the
+        rest (metadata, no match) appear nowhere.
     """
     specs = tuple(specs)
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise ValueError(f"category names repeat: {names}")
     index = _id_index(object_labels)
+    listed = {}
+    for i, spec in enumerate(specs):
+        for object_id in spec.objects:
+            if listed.setdefault(object_key(object_id), i) != i:
+                raise ValueError(f"object {object_id} is listed in two categories")
     label, ambiguous, unlabelled = {}, {}, []
     for object_id in sorted(set(object_ids)):
+        if object_key(object_id) in listed:   # named by id: the recipe's word beats metadata
+            label[object_id] = listed[object_key(object_id)]
+            continue
         labels = _lookup(object_labels, index, object_id)
         if labels is None:
             unlabelled.append(object_id)
