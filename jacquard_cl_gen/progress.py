@@ -1,4 +1,10 @@
-"""Progress bars on stderr, silenced globally by ``jcl-gen -q``."""
+"""Progress bars and status lines on stderr: shown by the ``jcl-gen`` CLI, off in library calls.
+
+A library stays quiet unless asked: ``build``, ``score_predictions``, ``train_run`` and the
+rest print nothing by default. The CLI turns the output on for the command it runs (``jcl-gen
+-q`` keeps it off); from Python, ``with show_progress():`` (or ``set_quiet(False)``) turns it on.
+"""
+import contextlib
 import sys
 
 from tqdm import tqdm
@@ -8,16 +14,28 @@ from tqdm import tqdm
 # main thread and ignored: one delivered to tqdm's monitor thread then would be lost.
 tqdm.monitor_interval = 0
 
-_quiet = False
+_quiet = True
 
 
 def set_quiet(quiet: bool) -> None:
+    """Turn progress bars and status lines off (True) or on (False) for this process."""
     global _quiet
     _quiet = bool(quiet)
 
 
 def is_quiet() -> bool:
     return _quiet
+
+
+@contextlib.contextmanager
+def show_progress(enabled: bool = True):
+    """Within the block, progress bars and status lines are shown (``enabled``) or not."""
+    before = _quiet
+    set_quiet(not enabled)
+    try:
+        yield
+    finally:
+        set_quiet(before)
 
 
 def progress(iterable=None, *, desc: str, total=None, unit: str = "it", leave: bool = True):
