@@ -44,6 +44,35 @@ def collate(batch: Sequence[dict]) -> dict:
     return out
 
 
+class GraspItem(dict):
+    """One item of a :class:`~jacquard_cl_gen.torch.GraspDataset`: a plain dict (the same keys,
+    tensors and bytes) that torch's ``default_collate`` batches with :func:`collate`.
+
+    ``DataLoader(dataset, batch_size=8)`` without ``collate_fn`` therefore gives the batches
+    of ``collate_fn=collate``: torch's own stacking fails on ``grasps``, whose row count
+    differs from image to image.
+    """
+
+    __slots__ = ()
+
+
+def _collate_items(batch, *, collate_fn_map=None) -> dict:
+    return collate(batch)
+
+
+def _register_default_collate() -> None:
+    """Teach ``torch.utils.data.default_collate`` the :class:`GraspItem` type (torch >= 2.0
+    dispatches on the item's exact type through this table; other types are untouched)."""
+    try:
+        from torch.utils.data._utils.collate import default_collate_fn_map
+    except ImportError:   # a torch without the table: collate_fn=collate is still needed
+        return
+    default_collate_fn_map.setdefault(GraspItem, _collate_items)
+
+
+_register_default_collate()
+
+
 #: Largest tensor (bytes) that :class:`WorkerBatch` sends by value: one batch's grasp rows,
 #: labels and indices are a few kB, a shared-memory segment costs ~0.45 ms apiece.
 BY_VALUE_BYTES = 1 << 16

@@ -34,7 +34,7 @@ from torch.utils.data import ConcatDataset, Dataset
 
 from jacquard_cl_gen import data as _data
 from jacquard_cl_gen import items as _items
-from jacquard_cl_gen.batching import WorkerBatch, collate, retain_freed_memory  # noqa: F401
+from jacquard_cl_gen.batching import GraspItem, WorkerBatch, collate, retain_freed_memory  # noqa: F401
 
 
 #: Per-thread buffers for the moved pixels of the item being made (see GraspDataset._input)
@@ -241,15 +241,16 @@ class GraspDataset(Dataset):
     def _entry(self, index: int, grasps: np.ndarray, inputs: torch.Tensor, maps: torch.Tensor,
                label: torch.Tensor | None = None) -> dict:
         """The item dict of item ``index``, its moved rows, input and maps already made
-        (``label``: its int64 label as a tensor, made here when None)."""
-        return {
+        (``label``: its int64 label as a tensor, made here when None). A :class:`GraspItem`, so
+        that a ``DataLoader`` without ``collate_fn`` batches it with :func:`collate`."""
+        return GraspItem({
             "input": inputs,
             "maps": maps,
             "label": torch.tensor(int(self.labels[index]), dtype=torch.int64) if label is None else label,
             "grasps": torch.from_numpy(grasps),
             "sample_id": self.sample_ids[index],
             "index": index,
-        }
+        })
 
     def __repr__(self) -> str:
         return (f"GraspDataset({str(self.path)!r}, {self.task!r}, {self.split!r}, n={len(self)}, "

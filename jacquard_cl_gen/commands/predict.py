@@ -16,7 +16,9 @@ from .train import _require_torch, one_line
 @click.option("--device", default="auto", show_default=True, help="auto, cpu or cuda[:N].")
 @click.option("--batch-size", default=16, show_default=True, help="Images per forward pass.")
 @click.option("--workers", default=0, show_default=True, help="DataLoader workers.")
-def command(build, weights, output, split, tasks, device, batch_size, workers):
+@click.option("--threads", type=int, help="torch threads [as jcl-gen train: the CPUs free for "
+              "this process, at least 1, at most one per core].")
+def command(build, weights, output, split, tasks, device, batch_size, workers, threads):
     """Run the model in WEIGHTS (from `jcl-gen train`) on every task of BUILD.
 
     Any build with the training build's classes works (your own recipe too).
@@ -25,6 +27,8 @@ def command(build, weights, output, split, tasks, device, batch_size, workers):
     _require_torch()
     from ..progress import echo
     from ..train.predict import predict_build
+    from ..train.speed import set_threads
+    echo(set_threads(threads))
     try:
         info = predict_build(build, weights, output, split=split, device=device,
                              batch_size=batch_size, workers=workers, tasks=tasks or None)

@@ -70,7 +70,9 @@ def _require_torch():
               help="NHWC memory format for the network (a speed switch) [off].")
 @click.option("--compile", "compile_model", is_flag=True, help="torch.compile the network "
               "(slow first steps while it compiles; needs a C++ compiler on CPU).")
-@click.option("--threads", type=int, help="torch threads [torch's default: one per core].")
+@click.option("--threads", type=int, help="torch threads [the CPUs free for this process: "
+              "CPUs less the 1-minute load average, at least 1, at most one per core; printed "
+              "and recorded in the result]. Give it to compare runs bit for bit.")
 @click.option("--cache", is_flag=True, help="Keep decoded images in memory after the first "
               "epoch (~7 bytes per pixel per scene; same results, less inflate per epoch).")
 @click.option("--weights", type=click.Choice(["final", "tasks", "none"]), default="final",
@@ -91,7 +93,7 @@ def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task,
     _require_torch()
     from ..progress import echo
     from ..train.speed import set_threads
-    set_threads(threads)
+    echo(set_threads(threads))
     from ..torch import retain_freed_memory
     retain_freed_memory()   # batches reuse freed memory instead of faulting in new pages
     from ..train.config import TrainConfig, grid_values, profile_config, quick_config

@@ -71,9 +71,36 @@ def _loader(dataset, collate, config: TrainConfig, order, workers: int):
                       persistent_workers=False)
 
 
+class RunClock:
+    """The whole run's remaining time, from the mean wall time of the epochs done so far.
+
+    An epoch's time includes its validation; tasks of a run have the same size, so the mean
+    of the epochs so far times the epochs left is the estimate (shown after the first epoch).
+    """
+
+    def __init__(self, epochs_left: int):
+        self.started, self.done, self.left = time.perf_counter(), 0, int(epochs_left)
+
+    def tick(self) -> None:
+        self.done, self.left = self.done + 1, max(0, self.left - 1)
+
+    def eta(self) -> str:
+        """``"run ~1 h 02 min left"``, or "" before the first epoch ends."""
+        if not self.done:
+            return ""
+        seconds = (time.perf_counter() - self.started) / self.done * self.left
+        minutes = int(seconds // 60 + 0.5)
+        text = f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else (
+            f"{minutes} min" if minutes else f"{int(seconds + 0.5)} s")
+        return f"run ~{text} left"
+
+
 def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
-             workers: int, label: str):
-    """Train one task; restore its best-validation weights. Returns (best val scores, epoch log)."""
+             workers: int, label: str, clock: "RunClock | None" = None):
+    """Train one task; restore its best-validation weights. Returns (best val scores, epoch log).
+
+    ``clock``: the run's :class:`RunClock`; its estimate of the whole run's remaining time is
+    shown in the progress bar and the epoch lines."""
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     best, best_state, log = None, None, []
     train = ctx.train
@@ -87,9 +114,10 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
             derive_seed(config.seed, "shuffle", ctx.task_id, epoch)).permutation(len(train))
         model.train()
         started, losses = time.perf_counter(), []
+        eta = clock.eta() if clock is not None else ""
         batches = progress(_loader(train, collate, config, order, workers),
-                           desc=f"{label} epoch {epoch + 1}/{config.epochs}", unit="batch",
-                           leave=False)
+                           desc=f"{label} epoch {epoch + 1}/{config.epochs}" + (f" ({eta})" if eta else ""),
+                           unit="batch", leave=False)
         for batch in batches:
             batch = to_device(batch, ctx.device)
             ctx.extra = {}
@@ -111,9 +139,12 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
                  "seconds": seconds, "images_per_second": len(train) / max(seconds, 1e-9),
                  "val": scores}
         log.append(entry)
+        if clock is not None:
+            clock.tick()
+        eta = clock.eta() if clock is not None else ""
         echo(f"{label} epoch {epoch + 1}/{config.epochs}: loss {entry['loss']:.4f}, "
              f"val 1-GA {100 * scores['one_grasp']:.1f}%, {seconds:.2f} s/epoch, "
-             f"{entry['images_per_second']:.1f} images/s")
+             f"{entry['images_per_second']:.1f} images/s" + (f", {eta}" if eta else ""))
         if best is None or scores["one_grasp"] > best["one_grasp"]:
             best = scores
             best_state = copy.deepcopy(model.state_dict())
@@ -203,6 +234,7 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
 
     echo(f"{name}: {describe_profile(config)}")
     run_started = time.perf_counter()
+    clock = RunClock((len(stages) - start) * config.epochs)
     for position in range(start, len(stages)):
         stage, train, val = stages[position]
         task_started = time.perf_counter()
@@ -213,7 +245,7 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
                           dataset_of=train_of.__getitem__, collate=collate)
         method.before_task(ctx)
         label = f"[{config.method}] task {position + 1}/{len(stages)} ({stage})"
-        best, log = fit_task(model, method, ctx, val, collate, config, workers, label)
+        best, log = fit_task(model, method, ctx, val, collate, config, workers, label, clock)
         method.after_task(ctx)
         row = [evaluate(model, test, collate, dev, workers=workers) for test in progress(
             tests, desc=f"{label} test", unit="task", leave=False)]

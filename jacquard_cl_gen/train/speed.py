@@ -7,6 +7,9 @@ float32 outputs. ``precision`` and ``channels_last`` are part of the training co
 ``compile`` and the thread count are run options. ``benchmarks/train_step.py``
 measures each; ``docs/training.md`` ("Speed switches") has the numbers.
 """
+from __future__ import annotations
+
+import os
 from dataclasses import dataclass
 
 import torch
@@ -69,10 +72,32 @@ def check_precision(precision: str, device: torch.device) -> None:
                          f"use --precision fp32")
 
 
-def set_threads(threads) -> None:
-    """``torch.set_num_threads``; None keeps torch's default (one per core)."""
+def default_threads() -> tuple[int, str]:
+    """The thread count a run uses when none is given, and why (one line).
+
+    torch's own default is one thread per physical core, also when other jobs keep those
+    cores busy; OpenMP threads then mostly wait for each other (``jcl-gen train --quick``
+    took 13 min at 2 threads on 2 busy cores, 58 s at 1; docs/training.md). The rule: the
+    CPUs this process may run on (``os.sched_getaffinity``), less the 1-minute load average
+    (rounded), at least 1 and at most torch's default. An idle laptop gets torch's default;
+    a shared, busy machine gets what is free.
+    """
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):   # not on this platform
+        load = 0.0
+    threads = max(1, min(torch.get_num_threads(), cpus - int(load + 0.5)))
+    return threads, f"{cpus} CPUs, load average {load:.1f}"
+
+
+def set_threads(threads) -> str:
+    """``torch.set_num_threads``; None applies :func:`default_threads`. Returns a status line."""
     if threads is None:
-        return
+        threads, why = default_threads()
+        torch.set_num_threads(threads)
+        return f"torch threads: {threads} ({why}; --threads N to choose)"
     if threads < 1:
         raise TrainError(f"--threads must be >= 1, got {threads}")
     torch.set_num_threads(int(threads))
+    return f"torch threads: {int(threads)}"
