@@ -44,6 +44,8 @@ SUBSTITUTIONS = [
      "tiny.yaml is the same ten tasks on 8, at 64 px"),
     ('scale="demo"', 'scale="tiny"', "the demo sample takes minutes and 700 MB"),
     ("manifests/jacquard-cl-sample.json", "manifests/tiny-sample.json", "the reference manifest of the tiny build"),
+    ("jcl-gen build default", "jcl-gen build tiny", "the shipped recipe by name: as recipes/default.yaml above"),
+    ("--manifest jacquard-cl-sample", "--manifest tiny-sample", "the shipped tiny manifest by name"),
     ("jacquard-cl.h5", "jacquard-cl-tiny.h5", "the tiny recipe's name"),
     ('-c "1,224,224,3"', '-c "1,64,64,3"', "one image at the tiny recipe's 64 px"),
     ("--method replay --quick", "--method replay --quick --tasks 2", "the smoke test on two tasks, not ten "
