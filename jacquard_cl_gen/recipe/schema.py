@@ -5,7 +5,7 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from jacquard_cl_gen.recipe.fields import Context, format_path, suggestion, to_json
+from jacquard_cl_gen.recipe.fields import Context, format_path, suggestion, to_json, type_name
 from jacquard_cl_gen.recipe.ops import (BlurSpec, LightSpec, read_background, read_blur,
                                         read_light)
 from jacquard_cl_gen.recipe.yamltree import Tree
@@ -185,7 +185,7 @@ def _category_objects(ctx, value, where, owner: dict) -> tuple:
         raw = ctx.tree.raw.get(where + (i,), raw_value)
         if isinstance(raw_value, (bool, list, dict)) or raw_value is None:
             raise ctx.error(where + (i,), f"must be an object id (a folder name of the release), "
-                                          f"got {type(raw_value).__name__}")
+                                          f"got {type_name(raw_value)}")
         object_id = ctx.string(str(raw), where + (i,), OBJECT_PATTERN, "an object id (letters, digits, _.-)")
         key = object_key(object_id)
         if key in owner:
