@@ -19,7 +19,7 @@ import click
               default=None, metavar="[demo|tiny]",
               help="Build from a synthetic sample, generated once in $JCL_CACHE or "
                    "~/.cache/jacquard-cl-gen: demo (the default; ~700 MB, for recipe default) "
-                   "or tiny (~5 MB, for recipe tiny).")
+                   "or tiny (~50 MB, for recipe tiny).")
 @click.option("--force", is_flag=True,
               help="Replace existing outputs (only once the new build is complete).")
 def command(recipe, jacquard_root, metadata, out_dir, workers, sample, force):
