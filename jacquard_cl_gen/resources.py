@@ -62,7 +62,7 @@ def shipped_folder(kind: str) -> Path:
     ``PYTHONPATH``): the repository's own ``recipes/`` or ``manifests/`` folder.
     """
     folder, _ = KINDS[kind]
-    packaged = resources.files("jacquard_cl_gen").joinpath(_SHIPPED, folder)
+    packaged = resources.files("jacquard_cl_gen").joinpath(_SHIPPED).joinpath(folder)   # 3.9: one part each
     if packaged.is_dir():
         return Path(os.fspath(packaged))
     return Path(__file__).resolve().parent.parent / folder
