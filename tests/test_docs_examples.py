@@ -40,11 +40,9 @@ SKIP_MARK = re.compile(r"<!--\s*docs-test:\s*skip\s+(.+?)\s*-->")
 #: (text in a block, replacement, why): the same commands on the tiny sample
 SUBSTITUTIONS = [
     ("pip install . && ", "", "the tests run inside the installed package (.ci/run installs it)"),
-    ("recipes/default.yaml", "recipes/tiny.yaml", "the paper's recipe needs 150 scenes per category; "
-     "tiny.yaml is the same ten tasks on 8, at 64 px"),
     ('scale="demo"', 'scale="tiny"', "the demo sample takes minutes and 700 MB"),
-    ("manifests/jacquard-cl-sample.json", "manifests/tiny-sample.json", "the reference manifest of the tiny build"),
-    ("jcl-gen build default", "jcl-gen build tiny", "the shipped recipe by name: as recipes/default.yaml above"),
+    ("jcl-gen build default", "jcl-gen build tiny", "the paper's recipe needs 150 scenes per category; "
+     "the shipped recipe tiny is the same ten tasks on 8, at 64 px"),
     ("--manifest jacquard-cl-sample", "--manifest tiny-sample", "the shipped tiny manifest by name"),
     ("jacquard-cl.h5", "jacquard-cl-tiny.h5", "the tiny recipe's name"),
     ('-c "1,224,224,3"', '-c "1,64,64,3"', "one image at the tiny recipe's 64 px"),
