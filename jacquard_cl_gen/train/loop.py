@@ -78,6 +78,30 @@ def _loader(dataset, collate, config: TrainConfig, order, workers: int):
                       persistent_workers=False)
 
 
+class RunClock:
+    """The whole run's remaining time, from the mean wall time of the epochs done so far.
+
+    An epoch's time includes its validation; tasks of a run have the same size, so the mean
+    of the epochs so far times the epochs left is the estimate (shown after the first epoch).
+    """
+
+    def __init__(self, epochs_left: int):
+        self.started, self.done, self.left = time.perf_counter(), 0, int(epochs_left)
+
+    def tick(self) -> None:
+        self.done, self.left = self.done + 1, max(0, self.left - 1)
+
+    def eta(self) -> str:
+        """``"run ~1 h 02 min left"``, or "" before the first epoch ends."""
+        if not self.done:
+            return ""
+        seconds = (time.perf_counter() - self.started) / self.done * self.left
+        minutes = int(seconds // 60 + 0.5)
+        text = f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else (
+            f"{minutes} min" if minutes else f"{int(seconds + 0.5)} s")
+        return f"run ~{text} left"
+
+
 def rng_state(ctx: TaskContext) -> dict:
     """Every random state the rest of a task draws from (torch CPU / CUDA, the memory sampler)."""
     state = {"torch": torch.get_rng_state(), "memory": ctx.rng.bit_generator.state,
@@ -97,11 +121,12 @@ def set_rng_state(ctx: TaskContext, state: dict) -> None:
 
 def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
              workers: int, label: str, *, resume: Optional[dict] = None,
-             save: Optional[Callable[[dict], None]] = None):
+             save: Optional[Callable[[dict], None]] = None, clock: "RunClock | None" = None):
     """Train one task; restore its best-validation weights.
 
     ``resume`` is the ``task`` entry of a checkpoint (continue after its last epoch);
-    ``save(task_state)`` is called after each epoch with that entry.
+    ``save(task_state)`` is called after each epoch with that entry; ``clock``, the run's
+    :class:`RunClock`, shows its estimate of the whole run's remaining time in the epoch lines.
 
     Returns
     -------
@@ -129,9 +154,10 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
             derive_seed(config.seed, "shuffle", ctx.task_id, epoch)).permutation(len(train))
         model.train()
         started, losses = time.perf_counter(), []
+        eta = clock.eta() if clock is not None else ""
         batches = progress(_loader(train, collate, config, order, workers),
-                           desc=f"{label} epoch {epoch + 1}/{config.epochs}", unit="batch",
-                           leave=False)
+                           desc=f"{label} epoch {epoch + 1}/{config.epochs}" + (f" ({eta})" if eta else ""),
+                           unit="batch", leave=False)
         for batch in batches:
             batch = to_device(batch, ctx.device)
             ctx.extra = {}
@@ -154,9 +180,12 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
         log.append(entry)
         times.append({"epoch": epoch, "seconds": seconds,
                       "images_per_second": len(train) / max(seconds, 1e-9)})
+        if clock is not None:
+            clock.tick()
+        eta = clock.eta() if clock is not None else ""
         echo(f"{label} epoch {epoch + 1}/{config.epochs}: loss {entry['loss']:.4f}, "
              f"val 1-GA {100 * scores['one_grasp']:.1f}%, {seconds:.2f} s/epoch, "
-             f"{times[-1]['images_per_second']:.1f} images/s")
+             f"{times[-1]['images_per_second']:.1f} images/s" + (f", {eta}" if eta else ""))
         if best is None or scores["one_grasp"] > best["one_grasp"]:
             best = scores
             best_state = copy.deepcopy(model.state_dict())
@@ -277,6 +306,7 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
 
     echo(f"{name}: {describe_profile(config)}")
     run_started = time.perf_counter()
+    clock = RunClock((len(stages) - start) * config.epochs)
     for position in range(start, len(stages)):
         stage, train, val = stages[position]
         task_started = time.perf_counter()
@@ -313,7 +343,7 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
 
         label = f"[{config.method}] task {position + 1}/{len(stages)} ({stage})"
         best, log, times = fit_task(model, method, ctx, val, collate, config, workers, label,
-                                    resume=resume, save=save_epoch)
+                                    resume=resume, save=save_epoch, clock=clock)
         method.after_task(ctx)
         row = [evaluate(model, test, collate, dev, workers=workers) for test in progress(
             tests, desc=f"{label} test", unit="task", leave=False)]
