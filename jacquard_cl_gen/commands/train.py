@@ -5,6 +5,8 @@ from pathlib import Path
 import click
 
 from ..errors import JclError
+from ..train.catalogue import CATALOGUE, grid_parameters, hyperparameters
+from ..train.config import TrainConfig
 
 
 def one_line(exc: JclError) -> JclError:
@@ -35,19 +37,32 @@ def _require_torch():
                        "any torch 2.x works)") from None
 
 
+def _method_help() -> str:
+    return "; ".join(f"{e.name}: {e.summary}" for e in CATALOGUE) + "."
+
+
+def _hyperparameter_options(command):
+    """One option per method hyperparameter of the catalogue, default shown from TrainConfig."""
+    defaults = TrainConfig()
+    for spec in reversed(hyperparameters()):
+        default = getattr(defaults, spec.field)
+        shown = "unset" if default is None else f"{default:g}"
+        command = click.option(spec.option, spec.field, type=float if spec.kind == "float" else int,
+                               help=f"{spec.help} [{shown}]")(command)
+    return command
+
+
 @click.command("train")
 @click.argument("build", type=click.Path(exists=True))
-@click.option("--method", "-m", required=True, help="offline, finetune, ewc, si, lwf, podnet, "
-              "replay, agem, lwf-mem or podnet-mem.")
+@click.option("--method", "-m", required=True, help=_method_help())
 @click.option("--order", default=0, show_default=True, help="Task order index of the build.")
 @click.option("--epochs", type=int, help="Epochs per task [20; --quick: 1].")
 @click.option("--size", type=int, help="Network input size in pixels [build size; --quick: 32].")
 @click.option("--batch-size", type=int, help="Images per step [8].")
 @click.option("--lr", type=float, help="Initial Adam learning rate [5e-5].")
-@click.option("--buffer", "buffer_per_task", type=int, help="Memory images per task [20].")
-@click.option("--ewc-lambda", type=float, help="Online EWC λ [1e4].")
-@click.option("--si-c", type=float, help="SI strength c [1.0].")
-@click.option("--grid", help="EWC/SI: comma-separated λ values, chosen by validation.")
+@_hyperparameter_options
+@click.option("--grid", help=f"{'/'.join(m.upper() for m in grid_parameters())}: "
+              "comma-separated values of its strength, chosen by validation.")
 @click.option("--grid-epochs", default=2, show_default=True, help="Epochs per task in the grid.")
 @click.option("--device", default="auto", show_default=True, help="auto, cpu or cuda[:N].")
 @click.option("--seed", default=0, show_default=True)
@@ -78,9 +93,9 @@ def _require_torch():
               "tasks: also after each task (<run>.after<i>.weights.pt).")
 @click.option("-o", "--out", "out_dir", default="results", show_default=True,
               type=click.Path(file_okay=False), help="Results folder.")
-def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task, ewc_lambda,
-            si_c, grid, grid_epochs, device, seed, profile, class_weight, positive_weight, quick,
-            tasks, workers, precision, channels_last, compile_model, threads, cache, weights, out_dir):
+def command(build, method, order, epochs, size, batch_size, lr, grid, grid_epochs, device, seed,
+            profile, class_weight, positive_weight, quick, tasks, workers, precision, channels_last,
+            compile_model, threads, cache, weights, out_dir, **method_options):
     """Train the reference GR-ConvNet on BUILD with a continual-learning METHOD.
 
     Resumes from <out>/.<method>-order<N>.ckpt when a run with the same
@@ -99,9 +114,8 @@ def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task,
     if quick:
         config = quick_config(config)
     given = dict(epochs=epochs, size=size, batch_size=batch_size, lr=lr,
-                 buffer_per_task=buffer_per_task, ewc_lambda=ewc_lambda, si_c=si_c,
                  class_weight=class_weight, positive_weight=positive_weight,
-                 precision=precision, channels_last=channels_last)
+                 precision=precision, channels_last=channels_last, **method_options)
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     try:
         if grid:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Optional, Tuple
 
 from ..errors import JclError
+from . import catalogue
 
 
 class TrainError(JclError):
@@ -19,10 +20,10 @@ class TrainError(JclError):
 # Largest network input size accepted (pixels).
 MAX_SIZE = 1024
 
-# Table 1 order: without memory, then with memory.
-METHODS_WITHOUT_MEMORY = ("offline", "finetune", "ewc", "si", "lwf", "podnet")
-METHODS_WITH_MEMORY = ("replay", "agem", "lwf-mem", "podnet-mem")
-METHODS = METHODS_WITHOUT_MEMORY + METHODS_WITH_MEMORY
+# Table 1 order: without memory, then with memory (both from the catalogue).
+METHODS_WITHOUT_MEMORY = catalogue.table_order(memory=False)
+METHODS_WITH_MEMORY = catalogue.table_order(memory=True)
+METHODS = catalogue.METHODS
 
 
 @dataclass(frozen=True)
@@ -118,11 +119,11 @@ class TrainConfig:
     def __post_init__(self):
         if self.method not in METHODS:
             raise TrainError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
-        positive = ("epochs", "batch_size", "buffer_per_task")
+        positive = ("epochs", "batch_size")
         for name in positive:
             if getattr(self, name) < 1:
                 raise TrainError(f"option {name} must be >= 1, got {getattr(self, name)}")
-        for name in ("tasks", "max_train", "max_eval", "ewc_fisher_samples", "size"):
+        for name in ("tasks", "max_train", "max_eval", "size"):
             value = getattr(self, name)
             if value is not None and value < 1:
                 raise TrainError(f"option {name} must be >= 1, got {value}")
@@ -147,11 +148,11 @@ class TrainConfig:
             value = getattr(self, field.name)
             if isinstance(value, float) and not math.isfinite(value):
                 raise TrainError(f"option {field.name} must be a finite number, got {value}")
-        for name in ("ewc_lambda", "ewc_gamma", "si_c", "si_xi"):
-            if not getattr(self, name) >= 0:
-                raise TrainError(f"option {name} must be >= 0, got {getattr(self, name)}")
-        if not self.temperature > 0:
-            raise TrainError(f"option temperature must be > 0, got {self.temperature}")
+        # every method's hyperparameters are checked, whichever method runs: all are recorded
+        for spec in catalogue.hyperparameters():
+            reason = spec.check(getattr(self, spec.field))
+            if reason:
+                raise TrainError(f"option {spec.field} {reason}")
         if not 0.0 <= self.dropout < 1.0:
             raise TrainError(f"option dropout must be in [0, 1), got {self.dropout}")
 
@@ -168,7 +169,7 @@ class TrainConfig:
 
     @property
     def uses_memory(self) -> bool:
-        return self.method in METHODS_WITH_MEMORY
+        return catalogue.method_entry(self.method).memory
 
     def run_name(self) -> str:
         """File stem of this run's result: ``<method>-order<N>``."""

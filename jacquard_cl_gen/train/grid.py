@@ -12,10 +12,12 @@ from typing import Sequence
 
 import numpy as np
 
+from .catalogue import grid_parameters
 from .config import TrainConfig, TrainError
 from .loop import train_run
 
-GRID_PARAMETER = {"ewc": "ewc_lambda", "si": "si_c"}
+# method -> the hyperparameter its grid searches (the catalogue's ``grid`` entries)
+GRID_PARAMETER = grid_parameters()
 
 
 def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,

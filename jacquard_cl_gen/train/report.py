@@ -11,14 +11,12 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from .catalogue import CATALOGUE
 from .config import METHODS_WITH_MEMORY, METHODS_WITHOUT_MEMORY, TrainError
 from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results
 
-LABELS = {
-    "offline": "Offline (upper bound)", "finetune": "Fine-tuning", "ewc": "Online EWC",
-    "si": "SI", "lwf": "LwF without memory", "podnet": "PodNet without memory",
-    "replay": "Memory Replay", "agem": "A-GEM", "lwf-mem": "LwF", "podnet-mem": "PodNet",
-}
+# Table 1's labels and sections, from the method catalogue
+LABELS = {entry.name: entry.label for entry in CATALOGUE}
 SECTIONS = (("without memory", METHODS_WITHOUT_MEMORY), ("with memory", METHODS_WITH_MEMORY))
 # column -> (metric in the result JSON, summary key)
 COLUMNS = {"A1": ("one_grasp", "final_A"), "A10": ("ten_grasp", "final_A"),

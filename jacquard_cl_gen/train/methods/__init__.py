@@ -1,25 +1,34 @@
-"""The paper's ten methods as plugins over one loop, registered by name."""
-from ..config import METHODS, TrainConfig, TrainError
-from .agem import AGEM
-from .base import Method, TaskContext
-from .ewc import EWC
-from .finetune import Finetune, Offline
-from .lwf import LwF, LwFMemory
-from .podnet import PodNet, PodNetMemory
-from .replay import Replay
-from .si import SI
+"""The continual-learning methods as plugins over one loop, one file each.
 
-REGISTRY = {cls.name: cls for cls in (Offline, Finetune, EWC, SI, LwF, PodNet,
-                                      Replay, AGEM, LwFMemory, PodNetMemory)}
-assert tuple(REGISTRY) == METHODS
+Which methods exist, and which class is each one's plugin, is the catalogue's
+(:data:`jacquard_cl_gen.train.catalogue.CATALOGUE`); this package only holds the plugins.
+"""
+import importlib
+
+from ..catalogue import CATALOGUE, method_entry
+from ..config import TrainConfig, TrainError
+from .base import Method, TaskContext
+
+
+def plugin_class(name: str) -> type:
+    """The :class:`Method` subclass of catalogue method ``name``."""
+    entry = method_entry(name)
+    if entry is None:
+        raise TrainError(f"unknown method {name!r}")
+    module, _, cls = entry.plugin.partition(":")
+    plugin = getattr(importlib.import_module(f"{__name__}.{module}"), cls)
+    if plugin.name != entry.name:
+        raise TrainError(f"catalogue entry {entry.name!r} names plugin {entry.plugin}, "
+                         f"whose name is {plugin.name!r}")
+    return plugin
 
 
 def make_method(config: TrainConfig) -> Method:
     """The plugin for ``config.method``."""
-    try:
-        return REGISTRY[config.method](config)
-    except KeyError:
-        raise TrainError(f"unknown method {config.method!r}") from None
+    return plugin_class(config.method)(config)
 
 
-__all__ = ["REGISTRY", "make_method", "Method", "TaskContext"]
+# every plugin imported once, so that a catalogue entry naming a missing class fails at import
+REGISTRY = {entry.name: plugin_class(entry.name) for entry in CATALOGUE}
+
+__all__ = ["REGISTRY", "make_method", "plugin_class", "Method", "TaskContext"]
