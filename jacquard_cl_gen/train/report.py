@@ -18,15 +18,14 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from .catalogue import CATALOGUE
 from .config import METHODS_WITH_MEMORY, METHODS_WITHOUT_MEMORY, TrainError
 from .provenance import check_same_build, provenance, stamp_line
 from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results
 
-LABELS = {
-    "offline": "Offline (upper bound)", "finetune": "Fine-tuning", "ewc": "Online EWC",
-    "si": "SI", "lwf": "LwF without memory", "podnet": "PodNet without memory",
-    "replay": "Memory Replay", "agem": "A-GEM", "lwf-mem": "LwF", "podnet-mem": "PodNet",
-}
+# Table 1's labels and sections, from the method catalogue; methods outside it (a user's own,
+# recorded by the recorder or Avalanche) are labelled and placed from their result files
+LABELS = {entry.name: entry.label for entry in CATALOGUE}
 SECTIONS = (("without memory", METHODS_WITHOUT_MEMORY), ("with memory", METHODS_WITH_MEMORY),
             ("other", ()))
 SECTION_TITLES = {"without memory": "Methods without memory", "with memory": "Methods with memory",
