@@ -6,6 +6,7 @@ from pathlib import Path
 import click
 
 from ..errors import JclError
+from ..train.catalogue import method_entry, table1_grids
 
 
 def _ints(text, option):
@@ -22,6 +23,24 @@ def _grid(text, option):
     return None if text.strip().lower() == "none" else grid_values(text, option)
 
 
+def _grid_options(command):
+    """``--grid-<method>`` for each method of the catalogue with a λ grid, its Table 1 values
+    as the default."""
+    for method, values in reversed(list(table1_grids().items())):
+        entry = method_entry(method)
+        command = click.option(f"--grid-{method}", f"grid_{method.replace('-', '_')}",
+                               default=",".join(_number(v) for v in values), show_default=True,
+                               help=f"{entry.label} {entry.grid} values chosen by validation "
+                               f"('none': the config's {entry.grid}).")(command)
+    return command
+
+
+def _number(value: float) -> str:
+    """``1e4`` rather than ``10000`` for a power of ten; ``%g`` otherwise."""
+    text = f"{value:.0e}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+    return text if float(text) == value else f"{value:g}"
+
+
 @click.command("sweep")
 @click.argument("build", type=click.Path(exists=True))
 @click.option("-o", "--out", "out_dir", default="results", show_default=True,
@@ -30,10 +49,7 @@ def _grid(text, option):
 @click.option("--orders", help="Comma-separated task orders [every order of the build].")
 @click.option("--seeds", default="0", show_default=True, help="Comma-separated seeds; with "
               "several, results go to <out>/seed<S>/.")
-@click.option("--grid-ewc", default="1e0,1e2,1e4,1e6", show_default=True,
-              help="EWC λ grid chosen by validation ('none': the config's λ).")
-@click.option("--grid-si", default="1e0,1e2,1e4,1e6", show_default=True,
-              help="SI c grid chosen by validation ('none': the config's c).")
+@_grid_options
 @click.option("--grid-epochs", default=2, show_default=True, help="Epochs per task in the grid.")
 @click.option("--profile", type=click.Choice(["paper", "cpu"]), default="paper",
               show_default=True, help="Training profile of every run (see jcl-gen train).")
@@ -68,10 +84,10 @@ def _grid(text, option):
               "(from a measured step time); submit nothing.")
 @click.option("--status", "show_status", is_flag=True, help="Print each run's state: pending, "
               "running, done, failed (with the last line of its log and the log's path).")
-def command(build, out_dir, methods, orders, seeds, grid_ewc, grid_si, grid_epochs, profile,
+def command(build, out_dir, methods, orders, seeds, grid_epochs, profile,
             quick, tasks, epochs, init, weights, executor, parallel, devices, cores, slurm_config,
             partition, gpus, cpus, time_limit, array_parallelism, workers, cache, device,
-            dry_run, show_status):
+            dry_run, show_status, **grid_options):
     """Train every run of Table 1 on BUILD: each run is what jcl-gen train does for the
     same options, written to OUT where jcl-gen report reads it.
 
@@ -80,8 +96,9 @@ def command(build, out_dir, methods, orders, seeds, grid_ewc, grid_si, grid_epoc
     """
     from ..progress import echo
     from ..train.sweep.plan import SweepPlan
-    grids = tuple((m, v) for m, v in (("ewc", _grid(grid_ewc, "--grid-ewc")),
-                                      ("si", _grid(grid_si, "--grid-si"))) if v is not None)
+    grids = tuple((m, v) for m, v in ((m, _grid(grid_options[f"grid_{m.replace('-', '_')}"],
+                                                 f"--grid-{m}")) for m in table1_grids())
+                  if v is not None)
     plan = SweepPlan(
         build=str(Path(build).resolve()), out=str(Path(out_dir).resolve()),
         **({"methods": tuple(m.strip() for m in methods.split(",") if m.strip())}

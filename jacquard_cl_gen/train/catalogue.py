@@ -81,6 +81,11 @@ class MethodEntry:
         The config fields the method reads beyond the common ones.
     grid : str or None
         The hyperparameter that ``--grid`` searches (by validation), if any.
+    table1_grid : tuple of float
+        The values of ``grid`` that ``jcl-gen sweep`` searches for Table 1 by default.
+    step_cost : float
+        A training step's cost relative to fine-tuning's (extra forward and backward passes),
+        for ``jcl-gen sweep --dry-run``'s estimate.
     """
 
     name: str
@@ -90,6 +95,8 @@ class MethodEntry:
     summary: str
     hyperparameters: Tuple[Hyperparameter, ...] = ()
     grid: Optional[str] = None
+    table1_grid: Tuple[float, ...] = ()
+    step_cost: float = 1.0
 
 
 _BUFFER = Hyperparameter("buffer_per_task", "--buffer", "int",
@@ -105,6 +112,10 @@ _EWC = (Hyperparameter("ewc_lambda", "--ewc-lambda", "float", "Online EWC streng
 _SI = (Hyperparameter("si_c", "--si-c", "float", "SI strength c."),
        Hyperparameter("si_xi", "--si-xi", "float", "SI damping ξ."))
 
+# The λ values searched by validation for Table 1 (the paper: "grid search"; our losses are
+# per-pixel means, so the useful range is wide)
+_TABLE1_GRID = (1e0, 1e2, 1e4, 1e6)
+
 # Table 1's order: the methods without memory, then those with memory.
 CATALOGUE: Tuple[MethodEntry, ...] = (
     MethodEntry("offline", "Offline (upper bound)", False, "finetune:Offline",
@@ -112,21 +123,25 @@ CATALOGUE: Tuple[MethodEntry, ...] = (
     MethodEntry("finetune", "Fine-tuning", False, "finetune:Finetune",
                 "the tasks in turn, nothing kept (the lower bound)"),
     MethodEntry("ewc", "Online EWC", False, "ewc:EWC",
-                "a Fisher-weighted pull towards earlier weights", _EWC, grid="ewc_lambda"),
+                "a Fisher-weighted pull towards earlier weights", _EWC, grid="ewc_lambda",
+                table1_grid=_TABLE1_GRID),
     MethodEntry("si", "SI", False, "si:SI",
-                "a path-integral-weighted pull towards earlier weights", _SI, grid="si_c"),
+                "a path-integral-weighted pull towards earlier weights", _SI, grid="si_c",
+                table1_grid=_TABLE1_GRID),
     MethodEntry("lwf", "LwF without memory", False, "lwf:LwF",
-                "the previous model distils into the current batch", (_TEMPERATURE,)),
+                "the previous model distils into the current batch", (_TEMPERATURE,),
+                step_cost=1.3),
     MethodEntry("podnet", "PodNet without memory", False, "podnet:PodNet",
-                "pooled-feature distillation of the previous model on the current batch"),
+                "pooled-feature distillation of the previous model on the current batch",
+                step_cost=1.3),
     MethodEntry("replay", "Memory Replay", True, "replay:Replay",
-                "a memory batch beside every current batch", (_BUFFER,)),
+                "a memory batch beside every current batch", (_BUFFER,), step_cost=2.0),
     MethodEntry("agem", "A-GEM", True, "agem:AGEM",
-                "gradients projected so the memory's loss does not rise", (_BUFFER,)),
+                "gradients projected so the memory's loss does not rise", (_BUFFER,), step_cost=2.0),
     MethodEntry("lwf-mem", "LwF", True, "lwf:LwFMemory",
-                "LwF distilled on memory batches", (_BUFFER, _TEMPERATURE)),
+                "LwF distilled on memory batches", (_BUFFER, _TEMPERATURE), step_cost=2.0),
     MethodEntry("podnet-mem", "PodNet", True, "podnet:PodNetMemory",
-                "PodNet distilled on memory batches", (_BUFFER,)),
+                "PodNet distilled on memory batches", (_BUFFER,), step_cost=2.0),
 )
 
 _BY_NAME = {entry.name: entry for entry in CATALOGUE}
@@ -157,3 +172,8 @@ def hyperparameters() -> Tuple[Hyperparameter, ...]:
 def grid_parameters() -> dict:
     """Method name → the hyperparameter its ``--grid`` searches, for the methods that have one."""
     return {entry.name: entry.grid for entry in CATALOGUE if entry.grid}
+
+
+def table1_grids() -> dict:
+    """Method name → the values ``jcl-gen sweep`` searches by default, for the grid methods."""
+    return {entry.name: entry.table1_grid for entry in CATALOGUE if entry.grid}

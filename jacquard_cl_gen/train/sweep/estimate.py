@@ -19,8 +19,11 @@ from ..config import TrainConfig
 from .plan import Run
 
 # extra passes per training step, relative to fine-tuning
-METHOD_FACTOR = {"replay": 2.0, "agem": 2.0, "lwf-mem": 2.0, "podnet-mem": 2.0,
-                 "lwf": 1.3, "podnet": 1.3}
+def _step_cost(method: str) -> float:
+    """A training step's cost relative to fine-tuning's (the catalogue's ``step_cost``)."""
+    from ..catalogue import method_entry
+    entry = method_entry(method)
+    return entry.step_cost if entry is not None else 1.0
 
 
 def measure(config: TrainConfig, n_classes: int, size: int, device) -> Tuple[float, float]:
@@ -93,7 +96,7 @@ def run_seconds(config: TrainConfig, sizes: Dict[str, Dict[str, int]], step: flo
     joint = config.method == "offline"
     stages = [list(sizes)] if joint else [[t] for t in sizes]
     total = 0.0
-    factor = METHOD_FACTOR.get(config.method, 1.0)
+    factor = _step_cost(config.method)
     for stage in stages:
         train = sum(batches[t]["train"] for t in stage)
         val = sum(batches[t]["val"] for t in stage)

@@ -14,10 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional, Tuple
 
+from ..catalogue import table1_grids
 from ..config import METHODS, TrainConfig, TrainError, profile_config, quick_config
 
 # The paper's λ grids (§4.2 "grid search"; docs/training.md, Reproducing Table 1).
-TABLE1_GRIDS = {"ewc": (1e0, 1e2, 1e4, 1e6), "si": (1e0, 1e2, 1e4, 1e6)}
+TABLE1_GRIDS = table1_grids()   # method -> λ values searched by default (the catalogue's)
 STATE_DIR = ".sweep"
 
 
