@@ -15,34 +15,11 @@ import re
 from pathlib import Path
 
 from ..errors import BuildError
+from ..fileio import os_reason, pid_alive
 
 LOCK_NAME = ".jcl-build.lock"
 #: ``<name>.tmp-<pid>``: the temporary of an output ``<name>`` written by process ``pid``
 TMP_PATTERN = re.compile(r"^(?P<name>.+)\.tmp-(?P<pid>[0-9]+)$")
-
-
-def os_reason(exc: OSError) -> str:
-    """The system's words for an OSError, also from h5py's messages (``errno = 28, error message = ...``)."""
-    text = str(exc)
-    found = re.search(r"error message = '([^']+)'", text)
-    if found:
-        return found.group(1)
-    if exc.errno is not None and exc.strerror:
-        return exc.strerror
-    return text.splitlines()[0] if text else type(exc).__name__
-
-
-def pid_alive(pid: int) -> bool:
-    """Whether a process with this id exists (on this machine, in this PID namespace)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, owned by someone else
-        return True
-    return True
 
 
 class OutputFolder:

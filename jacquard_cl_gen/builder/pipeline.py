@@ -19,7 +19,8 @@ from pathlib import Path
 from .. import __version__
 from . import croissant, manifest, store
 from . import worker
-from .outdir import OutputFolder, os_reason
+from ..fileio import os_reason
+from .outdir import OutputFolder
 from .inputs import find_candidates, relative_name, resolve_sources, select_and_split
 from ..errors import BuildError
 from ..progress import echo, progress

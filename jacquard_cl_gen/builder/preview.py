@@ -5,7 +5,6 @@ Grasp rectangles are drawn from the stored rows with
 two sides in green, so a reader sees at once that the rectangles follow the
 pixels of every task.
 """
-import os
 from pathlib import Path
 
 import cv2
@@ -13,6 +12,7 @@ import numpy as np
 
 from . import reader, store
 from ..errors import JclError
+from ..fileio import atomic_write
 from ..grasp.rectangles import corners
 
 #: tiles are enlarged by a whole factor until at least this many pixels wide
@@ -161,13 +161,4 @@ def contact_sheet(target, output, *, scenes: int = 6, split: str = "test", grasp
     ok, encoded = cv2.imencode(suffix, cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR), SHEET_FORMATS[suffix])
     if not ok:
         raise JclError(f"{output}: {suffix} encoding failed")
-    tmp = output.with_name(f".{output.name}.tmp-{os.getpid()}")
-    try:
-        tmp.write_bytes(encoded.tobytes())
-        os.replace(tmp, output)
-    except OSError as exc:
-        raise JclError(f"{output}: cannot write the sheet: {exc.strerror or exc}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return output
+    return atomic_write(output, lambda tmp: tmp.write_bytes(encoded.tobytes()), "sheet", JclError)

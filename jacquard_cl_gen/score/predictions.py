@@ -19,7 +19,6 @@ build's ``image_size``. Reference: ``docs/metrics.md``.
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from pathlib import Path
 from typing import Mapping, Optional, Sequence
@@ -28,7 +27,7 @@ import h5py
 import numpy as np
 
 from ..errors import PredictionError
-from ..source.regular import not_regular
+from ..fileio import atomic_write, not_regular
 
 PREDICTIONS_FORMAT = "jacquard-cl-predictions"
 PREDICTIONS_FORMAT_VERSION = 1
@@ -245,17 +244,8 @@ def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[
         attrs["order"] = json.dumps(list(order), allow_nan=False)
     if width_scale is not None:
         attrs["width_scale"] = float(width_scale)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        if path.suffix.lower() == ".npz":
-            _write_npz(tmp, arrays, attrs)
-        else:
-            _write_hdf5(tmp, arrays, attrs)
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    write = _write_npz if path.suffix.lower() == ".npz" else _write_hdf5
+    return atomic_write(path, lambda tmp: write(tmp, arrays, attrs), "predictions file", PredictionError)
 
 
 def _write_npz(path: Path, arrays: dict, attrs: dict) -> None:

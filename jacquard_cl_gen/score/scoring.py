@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 from typing import Mapping, Optional, Union
 
 import numpy as np
 
 from .. import data
+from ..fileio import write_text
 from . import cl_metrics
 from ..errors import JclError, PredictionError
 from ..grasp.decode import DecodeConfig, decode_batch, decode_preset
@@ -314,22 +314,5 @@ def write_scores(scores: dict, path) -> Path:
         The file cannot be written (full disk, read-only folder, ...); nothing is left
         behind, neither the temporary file nor a partial ``path``.
     """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     text = json.dumps(scores, indent=2, allow_nan=False) + "\n"
-    try:
-        with open(tmp, "w", encoding="utf-8") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise ScoresWriteError(f"{path}: cannot write the scores ({exc.strerror or exc})") from None
-    finally:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
-        except OSError:
-            pass
-    return path
+    return write_text(path, text, "scores", ScoresWriteError)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ..errors import SourceError
-from .regular import read_regular_file
+from ..fileio import read_regular_file
 
 #: Field names of a grasps.txt line, in file order.
 GRASP_FIELDS = ("x", "y", "theta", "opening", "jaw")

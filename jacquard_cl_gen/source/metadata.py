@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import SourceError
-from .regular import read_regular_text
+from ..fileio import read_regular_text
 
 _SYNSET_RE = re.compile(r"^n?0*(\d{1,8})$")
 

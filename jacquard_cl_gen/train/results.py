@@ -6,12 +6,12 @@ documented in ``docs/training.md``. Accuracies are fractions in [0, 1];
 after training positions 0..i (one row for ``offline``).
 """
 import json
-import os
 from pathlib import Path
 from typing import Callable, Dict, List
 
 import numpy as np
 
+from .. import fileio
 from .config import TrainError
 
 FORMAT = "jacquard-cl-train-result"
@@ -62,30 +62,9 @@ def cl_summary(matrix) -> dict:
 
 
 def atomic_write(path, write: Callable[[Path], None], what: str = "file") -> Path:
-    """Call ``write(tmp)`` for a temporary name beside ``path``, fsync it, rename it to ``path``.
-
-    A failed write (full disk, quota, file size limit, read-only folder, a folder in
-    the way) raises :class:`TrainError` in one line and leaves neither the temporary
-    file nor a partial ``path``; an existing ``path`` stays as it was.
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write(tmp)
-        with open(tmp, "rb+") as stream:
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        reason = exc.strerror or (str(exc).splitlines() or [type(exc).__name__])[0]
-        raise TrainError(f"{path}: cannot write the {what} ({reason}); nothing was written "
-                         f"there") from None
-    finally:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-    return path
+    """:func:`jacquard_cl_gen.fileio.atomic_write` raising :class:`TrainError`: ``write(tmp)``
+    for a temporary name beside ``path``, fsync, rename; a failed write leaves nothing behind."""
+    return fileio.atomic_write(path, write, what, TrainError)
 
 
 def write_json(path, data: dict, what: str = "result JSON") -> Path:
