@@ -27,7 +27,7 @@ def _import_threaded_libraries():
     be lost (the build would run to its end). A signal sent during the import is delivered
     when it ends.
     """
-    from .builder.pool import STOP_SIGNALS
+    from .signals import STOP_SIGNALS
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         import cv2  # noqa: F401

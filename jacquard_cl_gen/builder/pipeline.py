@@ -8,9 +8,6 @@ and this module (the worker pool, the single writer, the manifest, atomic output
 import contextlib
 import json
 import os
-import signal
-import sys
-import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -20,6 +17,7 @@ from .. import __version__
 from . import croissant, manifest, store
 from . import worker
 from ..fileio import os_reason
+from ..signals import Interrupted, StopSignals
 from .outdir import OutputFolder
 from .inputs import find_candidates, relative_name, resolve_sources, select_and_split
 from ..errors import BuildError
@@ -172,69 +170,13 @@ def _array_records(handle, hashes):
     return records
 
 
-class BuildInterrupted(KeyboardInterrupt):
+class BuildInterrupted(Interrupted):
     """A build stopped by SIGINT, SIGTERM or SIGHUP (after its cleanup); ``signum`` says which."""
 
-    def __init__(self, signum):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
 
-
-class _StopSignals:
-    """SIGTERM and SIGHUP stop the build as Ctrl-C does, so that its cleanup runs.
-
-    The first signal raises :class:`BuildInterrupted` in the main thread; later ones are
-    ignored, so that they cannot cut the cleanup short. Inside :meth:`deferred` (the final
-    renames) a signal only takes effect once the renames are done. A handler that runs inside a
-    finaliser or weakref callback has its exception printed and dropped by Python, so the build
-    also calls :meth:`check` between scenes and before the renames.
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-    def __enter__(self):
-        self.old, self.fired, self.pending, self.defer = {}, False, None, False
-        if threading.current_thread() is threading.main_thread():
-            for signum in self.SIGNALS:
-                self.old[signum] = signal.signal(signum, self._handle)
-        self.old_hook, sys.unraisablehook = sys.unraisablehook, self._unraisable
-        return self
-
-    def _unraisable(self, unraisable):
-        # a BuildInterrupted dropped in a finaliser: not printed, check() raises it again
-        if not isinstance(unraisable.exc_value, BuildInterrupted):
-            self.old_hook(unraisable)
-
-    def _handle(self, signum, frame):
-        if self.defer:
-            self.pending = self.pending or signum
-            return
-        if self.fired:
-            return
-        self.fired = signum
-        raise BuildInterrupted(signum)
-
-    def check(self):
-        """Raise :class:`BuildInterrupted` if a signal fired (its first raise may have been dropped)."""
-        if self.fired:
-            raise BuildInterrupted(self.fired)
-
-    @contextlib.contextmanager
-    def deferred(self):
-        self.defer = True
-        try:
-            yield
-        finally:
-            self.defer = False
-        if self.pending and not self.fired:
-            self.fired = self.pending
-            raise BuildInterrupted(self.pending)
-
-    def __exit__(self, *exc):
-        for signum, old in self.old.items():
-            signal.signal(signum, old)
-        sys.unraisablehook = self.old_hook
-        return False
+def _StopSignals():
+    """The build's :class:`~jacquard_cl_gen.signals.StopSignals`, raising :class:`BuildInterrupted`."""
+    return StopSignals(BuildInterrupted)
 
 
 @contextlib.contextmanager

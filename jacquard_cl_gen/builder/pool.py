@@ -21,9 +21,7 @@ import traceback
 from multiprocessing.connection import wait
 
 from ..errors import BuildError
-
-#: the signals a terminal, a job scheduler or a container runtime sends to stop a job
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+from ..signals import STOP_SIGNALS, ignore_in_worker
 
 
 class RemoteTraceback(Exception):
@@ -31,9 +29,7 @@ class RemoteTraceback(Exception):
 
 
 def _serve(conn, function, initializer, initargs):
-    for signum in STOP_SIGNALS:
-        signal.signal(signum, signal.SIG_IGN)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    ignore_in_worker()
     initializer(*initargs)
     while True:
         try:
