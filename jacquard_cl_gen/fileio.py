@@ -363,6 +363,7 @@ def atomic_write(path, write: Callable[[Path], None], what: str = "file", error=
         as it was. Exceptions of ``write`` other than OSError propagate, after the cleanup.
     """
     path = Path(path)
+    check_output(path, what, error)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     created = False
     try:
@@ -382,6 +383,7 @@ def atomic_write(path, write: Callable[[Path], None], what: str = "file", error=
             os.fsync(fd)
         finally:
             os.close(fd)
+        check_output(path, what, error)   # again: the name may have changed meanwhile
         os.replace(tmp, path)
         created = False
     except OSError as exc:

@@ -23,8 +23,10 @@ def command(build, weights, output, split, tasks, device, batch_size, workers):
     Then: jcl-gen score BUILD predictions.h5 gives the trainer's test numbers.
     """
     _require_torch()
+    from ..fileio import check_output
     from ..progress import echo
     from ..train.predict import predict_build
+    check_output(output, "predictions file")   # before the work; the write checks again
     try:
         info = predict_build(build, weights, output, split=split, device=device,
                              batch_size=batch_size, workers=workers, tasks=tasks or None)

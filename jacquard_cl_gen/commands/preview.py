@@ -16,6 +16,8 @@ import click
 def command(target, output, scenes, split, grasps_per_scene, tile):
     """A contact sheet of TARGET: one row per task, the same scenes, grasps overlaid."""
     from ..builder.preview import contact_sheet
+    from ..fileio import check_output
+    check_output(output, "sheet")   # before the work; the write checks again
     path = contact_sheet(target, output, scenes=scenes, split=split, grasps_per_scene=grasps_per_scene,
                          tile=tile)
     click.echo(str(path))

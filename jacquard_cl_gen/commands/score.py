@@ -35,7 +35,10 @@ def command(build, predictions, output, split, decode, width_scale):
     with a hit among 10) and Ac per task, and the decoding used; with after/<i> rows also
     A_i and BF_i. The file format is described in docs/metrics.md.
     """
+    from ..fileio import check_output
     from ..score import format_table, score_predictions, write_scores
+    if output:   # before the work: -o over a device node, FIFO, link or folder is refused
+        check_output(output, "scores")
     scores = score_predictions(build, predictions, split=split, decode=decode, width_scale=width_scale)
     if output:
         write_scores(scores, output)

@@ -94,7 +94,7 @@ def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task,
     set_threads(threads)
     from ..torch import retain_freed_memory
     retain_freed_memory()   # batches reuse freed memory instead of faulting in new pages
-    from ..train.config import TrainConfig, grid_values, profile_config, quick_config
+    from ..train.config import TrainConfig, TrainError, profile_config, quick_config
     config = profile_config(TrainConfig(method=method, order=order, seed=seed, tasks=tasks), profile)
     if quick:
         config = quick_config(config)
@@ -103,18 +103,18 @@ def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task,
                  class_weight=class_weight, positive_weight=positive_weight,
                  precision=precision, channels_last=channels_last)
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
-    try:
-        if grid:
-            from ..train.grid import grid_search
-            result = grid_search(build, config, grid_values(grid), out_dir,
-                                 grid_epochs=grid_epochs, device=device, workers=workers,
-                                 compile=compile_model, weights=weights, cache=cache)
-        else:
-            from ..train.loop import train_run
-            result = train_run(build, config, out_dir, device=device, workers=workers,
-                               compile=compile_model, weights=weights, cache=cache)
-    except JclError as exc:
-        raise one_line(exc) from None
+    from ..fileio import check_output_folder, check_outputs, output_folder
+    from ..signals import StopSignals
+    from ..train.checkpoint import checkpoint_path
+    from ..train.weights import weights_path
+    name = config.run_name()
+    check_output_folder(out_dir, "results", TrainError)
+    check_outputs([Path(out_dir) / f"{name}.json", checkpoint_path(out_dir, name),
+                   weights_path(out_dir, name)], "training output", TrainError)
+    # SIGTERM/SIGHUP unwind as Ctrl-C does; a results folder made for a run that fails stays only if used
+    with StopSignals(), output_folder(out_dir, "results", TrainError):
+        result = _run(build, config, grid, grid_epochs, out_dir, device, workers, compile_model,
+                      weights, cache)
     one = result["metrics"]["one_grasp"]
     echo(f"{result['name']}: A1 {100 * one['final_A']:.1f}%"
          + (f", BF1 {100 * one['final_BF']:.1f}%" if one["final_BF"] is not None else "")
@@ -123,3 +123,19 @@ def command(build, method, order, epochs, size, batch_size, lr, buffer_per_task,
         echo(f"{result['name']}: --quick is a smoke test (a few images, one short epoch): "
              f"its accuracies are not benchmark results")
     click.echo(Path(out_dir) / f"{result['name']}.json")
+
+
+def _run(build, config, grid, grid_epochs, out_dir, device, workers, compile_model, weights, cache):
+    """One run, or a grid search then the final run; a library error in one line."""
+    from ..train.config import grid_values
+    try:
+        if grid:
+            from ..train.grid import grid_search
+            return grid_search(build, config, grid_values(grid), out_dir,
+                               grid_epochs=grid_epochs, device=device, workers=workers,
+                               compile=compile_model, weights=weights, cache=cache)
+        from ..train.loop import train_run
+        return train_run(build, config, out_dir, device=device, workers=workers,
+                         compile=compile_model, weights=weights, cache=cache)
+    except JclError as exc:
+        raise one_line(exc) from None

@@ -1,14 +1,26 @@
-"""Writing a whole synthetic release: temp folder, process pool, rename, summary."""
+"""Writing a whole synthetic release: temp folder, process pool, rename, summary.
+
+The release is written into ``.<name>.tmp-<pid>`` beside the target and renamed at the end.
+SIGINT, SIGTERM and SIGHUP unwind the same way (:class:`~jacquard_cl_gen.signals.StopSignals`):
+the pool's workers ignore them (the parent stops them: pending scenes cancelled, running ones
+finished, every worker joined), and the temporary folder is removed. A temporary left by a
+run that was killed (``kill -9``) is removed by the next run into the same folder once its
+process no longer exists.
+"""
 import multiprocessing
 import os
+import re
 import shutil
+import stat
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import BuildError
-from ..progress import progress
+from ..fileio import file_kind, pid_alive
+from ..progress import echo, progress
+from ..signals import StopSignals, ignore_in_worker
 from . import catalog, metadata, scene
 
 
@@ -45,6 +57,7 @@ class SampleSummary:
 
 
 def _init_worker():
+    ignore_in_worker()   # a group signal is for the parent, which stops the pool
     import cv2
     cv2.setNumThreads(1)  # one process per core already
 
@@ -58,10 +71,48 @@ def _tree_bytes(root: Path) -> int:
 
 
 def _check_target(out: Path, force: bool):
-    if out.exists() and not out.is_dir():
-        raise BuildError(f"{out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
+    """Refuse a target that is not a folder (a link is refused too: the rename would replace the
+    link, not what it points to), and with ``force`` a folder that is not a release we wrote."""
+    try:
+        mode = os.lstat(out).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise BuildError(f"{out}: cannot use it as the sample folder ({exc.strerror or exc})") from None
+    if not stat.S_ISDIR(mode):
+        raise BuildError(f"{out}: is {file_kind(mode)}, not a folder; the sample is written only into "
+                         f"a new or empty folder, or over an earlier sample with --force")
+    entries = list(out.iterdir())
+    if entries and not force:
         raise BuildError(f"{out}: folder exists and is not empty (use --force to replace it)")
+    if entries and not _is_sample(entries):
+        raise BuildError(f"{out}: folder holds files that are not a sample's (a sample is metadata.csv "
+                         f"and category folders); --force only replaces an earlier sample")
+
+
+def _is_sample(entries) -> bool:
+    names = {e.name for e in entries}
+    return "metadata.csv" in names and all(
+        e.name == "metadata.csv" or (e.is_dir() and not e.is_symlink()) for e in entries)
+
+
+_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?:tmp|old)-(?P<pid>[0-9]+)$")
+
+
+def _remove_stale(out: Path) -> list:
+    """Remove ``.<name>.tmp-<pid>`` / ``.<name>.old-<pid>`` folders beside ``out`` left by runs
+    that were killed (their process no longer exists)."""
+    removed = []
+    for entry in sorted(out.parent.iterdir()):
+        found = _TEMPORARY.match(entry.name)
+        if not found or found.group("name") != out.name:
+            continue
+        pid = int(found.group("pid"))
+        if pid == os.getpid() or pid_alive(pid) or entry.is_symlink() or not entry.is_dir():
+            continue
+        shutil.rmtree(entry, ignore_errors=True)
+        removed.append(entry)
+    return removed
 
 
 def write_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, force: bool = False,
@@ -101,18 +152,23 @@ def write_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, f
     _check_target(out, force)
     out.parent.mkdir(parents=True, exist_ok=True)
     objects = catalog.plan_objects(scale, int(seed), objects_per_category)
+    for path in _remove_stale(out):
+        echo(f"removed {path}: left by a sample run that was killed")
     temp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if temp.exists():
         shutil.rmtree(temp)
-    temp.mkdir()
-    try:
-        counts = _write_objects(objects, temp, workers)
-        text = metadata.format_metadata(metadata.metadata_rows(objects, scale, int(seed)))
-        (temp / "metadata.csv").write_text(text, encoding="utf-8", newline="")
-        _replace(temp, out)
-    except BaseException:
-        shutil.rmtree(temp, ignore_errors=True)
-        raise
+    with StopSignals() as stop:
+        temp.mkdir()
+        try:
+            counts = _write_objects(objects, temp, workers, stop)
+            text = metadata.format_metadata(metadata.metadata_rows(objects, scale, int(seed)))
+            (temp / "metadata.csv").write_text(text, encoding="utf-8", newline="")
+            stop.check()
+            with stop.deferred():
+                _replace(temp, out)
+        except BaseException:
+            shutil.rmtree(temp, ignore_errors=True)
+            raise
     per_category = {}
     for spec in objects:
         scenes, lines = per_category.get(spec.category.key, (0, 0))
@@ -122,7 +178,7 @@ def write_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, f
                          bytes=_tree_bytes(out), seconds=time.perf_counter() - started)
 
 
-def _write_objects(objects, root: Path, workers):
+def _write_objects(objects, root: Path, workers, stop):
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers < 1:
         raise BuildError(f"--workers {workers}: must be at least 1")
@@ -133,15 +189,21 @@ def _write_objects(objects, root: Path, workers):
             for spec in objects:
                 counts[spec.index] = scene.write_object(spec, root)
                 bar.update(catalog.SCENES_PER_OBJECT)
+                stop.check()
         else:
             context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(workers, len(objects)), mp_context=context,
-                                     initializer=_init_worker) as pool:
+            pool = ProcessPoolExecutor(max_workers=min(workers, len(objects)), mp_context=context,
+                                       initializer=_init_worker)
+            try:
                 futures = [pool.submit(_write_one, spec, str(root)) for spec in objects]
                 for future in as_completed(futures):
                     index, scene_counts = future.result()
                     counts[index] = scene_counts
                     bar.update(catalog.SCENES_PER_OBJECT)
+                    stop.check()
+            finally:
+                # on an error or a signal too: nothing new starts, every worker is joined
+                pool.shutdown(wait=True, cancel_futures=True)
     finally:
         bar.close()
     return counts
