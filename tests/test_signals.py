@@ -101,7 +101,7 @@ def test_group_signal_stops_a_two_worker_build_and_cleans_up(big_recipe, tiny_sa
     assert code == 128 + signum, err
     assert err.strip().splitlines()[-1].startswith("jcl-gen: interrupted"), err
     assert "Traceback" not in err, err
-    assert not out.exists() or sorted(p.name for p in out.iterdir()) == [], list(out.iterdir())
+    assert not out.exists(), "the --out folder this build created stays only if it was used"
     wait_for(lambda: not group_members(process.pid), 10, "the worker processes to exit")
 
 
@@ -203,3 +203,82 @@ def test_library_threads_never_take_a_stop_signal():
     for mask in masks:
         for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             assert mask & (1 << (signum - 1)), f"a library thread takes {signum.name} ({mask:#x})"
+
+
+# -- sample: the same signals, its temporary folder, and the workers ------------------------------
+
+def start_sample(out, *extra):
+    return subprocess.Popen(CLI + ["-q", "sample", str(out), *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def sample_temporaries(out):
+    return sorted(p.name for p in Path(out).parent.glob(f".{Path(out).name}.tmp-*"))
+
+
+@pytest.mark.parametrize("signum, group", [(signal.SIGTERM, False), (signal.SIGHUP, False),
+                                           (signal.SIGTERM, True), (signal.SIGINT, True)])
+def test_a_signal_stops_a_two_worker_sample_with_its_workers_and_temporary(tmp_path, signum, group):
+    out = tmp_path / "jacquard"
+    process = start_sample(out, "--scale", "demo", "--workers", "2")
+    wait_for(lambda: (sample_temporaries(out) and len(workers_of(process.pid)) == 2)
+             or process.poll() is not None, 120, "the sample's workers to start")
+    assert process.poll() is None, process.communicate()[1]
+    time.sleep(0.5)
+    (os.killpg if group else os.kill)(process.pid, signum)
+    code, err = finish(process, 60)
+    assert code == 128 + signum, err
+    assert err.strip().splitlines()[-1].startswith("jcl-gen: interrupted"), err
+    assert "Traceback" not in err, err
+    wait_for(lambda: not workers_of(process.pid), 10, "the sample's workers to exit with it")
+    assert sample_temporaries(out) == [] and not out.exists(), sorted(p.name for p in tmp_path.iterdir())
+
+
+def test_a_killed_samples_temporary_is_removed_by_the_next_run(tmp_path):
+    out = tmp_path / "jacquard"
+    process = start_sample(out, "--scale", "demo", "--workers", "2")
+    wait_for(lambda: sample_temporaries(out) or process.poll() is not None, 120, "the sample to start")
+    os.killpg(process.pid, signal.SIGKILL)
+    process.communicate(timeout=STOP_TIMEOUT)
+    stale = sample_temporaries(out)
+    assert stale, "kill -9 runs no cleanup: the temporary stays"
+    wait_for(lambda: not group_members(process.pid), 10, "the killed workers to exit")
+    done = subprocess.run(CLI + ["sample", str(out), "--scale", "tiny", "--workers", "1"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    for name in stale:
+        assert f"removed {tmp_path / name}: left by a sample run that was killed" in done.stderr
+    assert sample_temporaries(out) == [] and (out / "metadata.csv").is_file()
+
+
+def test_a_build_failing_after_the_recipe_stage_removes_the_out_folder_it_made(tiny_sample, tmp_path):
+    recipe = tmp_path / "greedy.yaml"   # more scenes per category than the tiny sample has
+    recipe.write_text((RECIPES / "tiny.yaml").read_text().replace("per_category: 8,", "per_category: 900,", 1))
+    out = tmp_path / "new" / "out"
+    code, err = finish(start_build(recipe, tiny_sample, out, "--workers", "1"), 120)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "new").exists(), sorted(p.name for p in tmp_path.iterdir())
+
+
+def test_train_failing_or_stopped_leaves_no_empty_results_folder(tiny_build, tmp_path):
+    pytest.importorskip("torch")
+    out = tmp_path / "res"
+    build = str(tiny_build.h5_path.parent)
+    done = subprocess.run(CLI + ["-q", "train", build, "--order", "99", "--quick", "--threads", "1",
+                                 "-o", str(out)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert not out.exists()
+    process = subprocess.Popen(CLI + ["-q", "train", build, "--method", "finetune", "--epochs", "50",
+                                      "--size", "32", "--threads", "1", "--workers", "2", "-o", str(out)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    wait_for(lambda: len(group_members(process.pid)) >= 3 or process.poll() is not None, 200,
+             "the trainer's data workers to start")
+    time.sleep(1.0)
+    assert process.poll() is None, process.communicate()[1]
+    os.kill(process.pid, signal.SIGTERM)
+    code, err = finish(process, 120)
+    assert code == 128 + signal.SIGTERM, err
+    assert "Traceback" not in err, err
+    wait_for(lambda: not group_members(process.pid), 30, "the trainer's workers to exit with it")
+    assert not out.exists() or any(out.iterdir())

@@ -6,7 +6,8 @@ so an interrupted or failed build leaves nothing at the final paths. For the who
 renames included, it holds an exclusive lock (``flock``) on ``<out>/.jcl-build.lock``: a
 second build into the same folder fails at once instead of interleaving its renames with the
 first one's. Under the lock, temporaries left by a build that was killed (``kill -9``, power
-loss: no cleanup ran) are removed when their process no longer exists.
+loss: no cleanup ran) are removed when their process no longer exists. A build that fails or
+is stopped removes the folder again if it created it and nothing else was written there.
 """
 import errno
 import fcntl
@@ -15,7 +16,7 @@ import re
 from pathlib import Path
 
 from ..errors import BuildError
-from ..fileio import os_reason, pid_alive
+from ..fileio import make_folders, os_reason, pid_alive, remove_empty_folders
 
 LOCK_NAME = ".jcl-build.lock"
 #: ``<name>.tmp-<pid>``: the temporary of an output ``<name>`` written by process ``pid``
@@ -40,6 +41,7 @@ class OutputFolder:
         self.outputs = list(outputs)
         self.force = force
         self.removed_stale = []
+        self.created = []
         self._fd = None
         self._temporaries = {}
 
@@ -48,16 +50,14 @@ class OutputFolder:
         """Create the folder if needed, take the lock, check the final paths, drop stale temporaries."""
         if self.path.exists() and not self.path.is_dir():
             raise BuildError(f"{self.path}: --out is not a folder")
-        try:
-            self.path.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise BuildError(f"{self.path}: cannot create the output folder ({os_reason(exc)})") from None
+        self.created = make_folders(self.path, "output", BuildError)
         try:
             self._lock()
             self._check_targets()
             self._remove_stale()
         except BaseException:
             self.release()
+            remove_empty_folders(self.created)
             raise
         return self
 
@@ -111,6 +111,8 @@ class OutputFolder:
         if exc_type is not None:
             self.abort()
         self.release()
+        if exc_type is not None:   # a build that failed or was stopped: a folder it made stays only if used
+            remove_empty_folders(self.created)
         return False
 
     # -- final paths and temporaries --------------------------------------------------------
