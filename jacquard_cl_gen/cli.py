@@ -38,6 +38,8 @@ def _import_threaded_libraries():
 
 _import_threaded_libraries()
 
+import warnings  # noqa: E402
+
 import click  # noqa: E402
 
 from . import __version__
@@ -58,7 +60,40 @@ COMMANDS = {
 }
 
 
+def _warning_line(message, category, filename, lineno, line=None) -> str:
+    """A warning as the CLI prints it: one line ``jcl-gen: warning: ...``, without the Python
+    source location and line (they say where in our code, not what in the input)."""
+    text = " ".join(str(message).split())
+    return f"jcl-gen: warning: {text}\n"
+
+
+def _usage_line(exc: click.UsageError) -> str:
+    """A click usage error in one line (click prints usage, a hint and the error on three)."""
+    text = " ".join(exc.format_message().split()).rstrip(".")
+    where = exc.ctx.command_path if exc.ctx is not None else "jcl-gen"
+    return f"jcl-gen: error: {text} (see '{where} --help')"
+
+
 class LazyGroup(click.Group):
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        """click's ``main``, with usage errors and other click errors as one line, exit 2."""
+        prog_name = prog_name or "jcl-gen"   # not "-c" or "__main__.py" when run as python -c / -m
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        warnings.formatwarning = _warning_line
+        try:
+            value = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as exc:
+            click.echo(_usage_line(exc), err=True)
+            sys.exit(exc.exit_code)
+        except click.ClickException as exc:   # e.g. a file option click could not open
+            click.echo(f"jcl-gen: error: {' '.join(exc.format_message().split())}", err=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:   # Ctrl-C or end of input while click parsed or prompted
+            click.echo("jcl-gen: interrupted", err=True)
+            sys.exit(130)
+        sys.exit(value if isinstance(value, int) else 0)
+
     def list_commands(self, ctx):
         return list(COMMANDS)
 

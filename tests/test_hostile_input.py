@@ -9,6 +9,8 @@ import json
 import os
 import re
 import shutil
+import stat
+import struct
 import subprocess
 
 import cv2
@@ -74,8 +76,17 @@ def fifo(path):
     os.mkfifo(path)
 
 
+_DEVICES = {"/dev/zero": (1, 5), "/dev/urandom": (1, 9)}
+
+
 def device(target):
-    return lambda path: path.symlink_to(target)
+    """A private character device node with the numbers of ``target`` (never the machine's own)."""
+    def make(path):
+        try:
+            os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(*_DEVICES[target]))
+        except PermissionError:
+            pytest.skip("cannot create device nodes here")
+    return make
 
 
 def sparse(size):
@@ -261,7 +272,7 @@ def test_background_image_says_what_the_path_is(tiny_sample, tmp_path, what):
     elif what == "fifo":
         os.mkfifo(image)
     elif what == "device":
-        image.symlink_to("/dev/zero")
+        device("/dev/zero")(image)
     text = TINY.read_text().replace("background: {family: plain, color: [46, 44, 54], vignette: 0.45}",
                                     "background: {image: cloth.png}")
     recipe = tmp_path / "bg.yaml"
@@ -382,7 +393,7 @@ def test_preview_tile_is_bounded(tiny_build, tmp_path):
 def test_preview_on_a_full_disk_leaves_nothing(tiny_build, tmp_path):
     sheet = tmp_path / "sheet.png"
     proc = jcl("preview", tiny_build.h5_path, "-o", sheet, file_size=4096)
-    assert_one_line(proc, sheet, "cannot write the sheet: File too large")
+    assert_one_line(proc, sheet, "cannot write the sheet (File too large)")
     assert not list(tmp_path.iterdir())
     sheet.write_bytes(b"an older sheet")                 # an existing sheet survives a failed write
     jcl("preview", tiny_build.h5_path, "-o", sheet, file_size=4096)
@@ -480,7 +491,132 @@ def full_disk(tmp_path):
 
 def test_full_tmpfs_preview_and_sample_leave_nothing(tiny_build, full_disk):
     assert_one_line(jcl("preview", tiny_build.h5_path, "-o", full_disk / "sheet.png"),
-                    "cannot write the sheet: No space left on device")
+                    "cannot write the sheet (No space left on device)")
     assert_one_line(jcl("sample", full_disk / "sample", "--scale", "tiny", "--workers", 1),
                     "cannot write the sample", "No space left on device")
     assert not list(full_disk.iterdir())
+
+
+# -- image headers: the real format, every header variant, bounded sizes (issue 25, class 6) --------
+
+def _bigtiff(width, height) -> bytes:
+    """A BigTIFF header declaring ``width`` x ``height`` (LONG8 values), padded to 4 kB."""
+    entries = [(256, 16, 1, width), (257, 16, 1, height)]
+    ifd = struct.pack("<Q", len(entries)) + b"".join(struct.pack("<HHQQ", *e) for e in entries)
+    return (b"II+\x00" + struct.pack("<HHQ", 8, 0, 16) + ifd + struct.pack("<Q", 0)).ljust(4096, b"\x00")
+
+
+def _tiff_with_repeated_size_tags(width, height) -> bytes:
+    """A classic TIFF whose width and length tags appear twice: 1024 first, then ``width``/``height``."""
+    entries = [(256, 3, 1, 1024), (257, 3, 1, 1024), (256, 4, 1, width), (257, 4, 1, height)]
+    ifd = struct.pack("<H", len(entries)) + b"".join(struct.pack("<HHII", *e) for e in entries)
+    return (b"II*\x00" + struct.pack("<I", 8) + ifd + struct.pack("<I", 0)).ljust(4096, b"\x00")
+
+
+def _jpeg(side) -> bytes:
+    ok, data = cv2.imencode(".jpg", np.zeros((16, 16, 3), np.uint8))
+    data = bytearray(data.tobytes())
+    at = 2
+    while data[at + 1] not in (0xC0, 0xC2):   # to the frame header, then its height and width
+        at += 2 + int.from_bytes(data[at + 2:at + 4], "big")
+    data[at + 5:at + 9] = side.to_bytes(2, "big") * 2
+    return bytes(data)
+
+
+@pytest.mark.parametrize("kind, make, needle", [
+    ("perfect_depth", lambda: _bigtiff(29696, 29696), "image is 29696x29696, expected 1024x1024"),
+    ("perfect_depth", lambda: _tiff_with_repeated_size_tags(29696, 29696), "image is 29696x29696"),
+    ("rgb", lambda: _jpeg(20000), "RGB image is a JPEG file (by its first bytes), expected PNG"),
+    ("mask", lambda: b"GIF89a" + bytes(64), "mask is a GIF file (by its first bytes), expected PNG"),
+    ("rgb", lambda: b"\x89PNG\r\n\x1a\n" + bytes(4), "header gives no image size"),
+])
+def test_image_headers_are_read_in_every_variant_before_decoding(root_copy, tmp_path, kind, make, needle):
+    root, scene = root_copy
+    path = replace(getattr(scene, kind), make())
+    out = tmp_path / "out"
+    proc = run_jcl(build_args(root, out), memory=1 << 30, timeout=60, cwd=ROOT)
+    assert_one_line(proc, path, needle)
+    assert_nothing_written(out)
+
+
+def _background_recipe(tmp_path, image_bytes, fit="cover"):
+    (tmp_path / "cloth.png").write_bytes(image_bytes)
+    text = TINY.read_text().replace("background: {family: plain, color: [46, 44, 54], vignette: 0.45}",
+                                    f"background: {{image: cloth.png, fit: {fit}}}")
+    recipe = tmp_path / "bg.yaml"
+    recipe.write_text(text)
+    return recipe
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda: _declare_size(cv2.imencode(".png", np.zeros((8, 8, 3), np.uint8))[1].tobytes(), 30000),
+     "declares 30000x30000 pixels, over the limit"),
+    (lambda: cv2.imencode(".png", np.zeros((20000, 1, 3), np.uint8))[1].tobytes(), "is 1x20000 pixels, longer than 16:1"),
+    (lambda: _bigtiff(40000, 40000), "declares 40000x40000 pixels"),
+    (lambda: _jpeg(30000), "declares 30000x30000 pixels"),
+    (lambda: b"GIF89a" + bytes(64), "background image is a GIF file"),
+])
+def test_background_image_header_is_bounded_before_decoding(tiny_sample, tmp_path, make, needle):
+    recipe = _background_recipe(tmp_path, make())
+    out = tmp_path / "out"
+    proc = run_jcl(build_args(tiny_sample, out, recipe), memory=1 << 30, timeout=60, cwd=ROOT)
+    assert_one_line(proc, "tasks[8].background.image:", needle)
+    assert not out.exists()
+
+
+# -- one clean line instead of tracebacks and library noise (issue 25, class 8) ----------------------
+
+def test_click_usage_errors_are_one_line():
+    for args, needle in ((["score"], "Missing argument"), (["build", "--no-such-option"], "No such option"),
+                         (["nonsense"], "No such command"), (["preview", "x", "--scenes", "0"], "--scenes")):
+        assert_one_line(jcl(*args), needle, "--help")
+
+
+def test_a_corrupt_png_is_our_line_only_no_decoder_noise(root_copy, tmp_path):
+    root, scene = root_copy
+    data = bytearray(scene.rgb.read_bytes())
+    data[len(data) // 2:len(data) // 2 + 64] = bytes(64)   # inside IDAT: libpng's CRC / zlib error
+    replace(scene.rgb, bytes(data))
+    out = tmp_path / "out"
+    line = assert_one_line(jcl(*build_args(root, out)), scene.rgb, "cannot decode RGB image")
+    assert "libpng" not in line and "[ERROR" not in line
+
+
+@pytest.mark.parametrize("what, needle", [("loop", "it is a symbolic link loop"),
+                                          ("folder", "RGB image is a folder, not a regular file"),
+                                          ("dangling", "it is a symbolic link to a missing file")])
+def test_rgb_png_that_is_a_link_loop_or_a_folder_says_so(root_copy, tmp_path, what, needle):
+    root, scene = root_copy
+    path = replace(scene.rgb)
+    if what == "loop":
+        path.symlink_to(path.name)
+    elif what == "folder":
+        path.mkdir()
+    else:
+        path.symlink_to(tmp_path / "gone.png")
+    out = tmp_path / "out"
+    line = assert_one_line(jcl(*build_args(root, out)), path, needle)
+    assert "no RGB.png" not in line
+
+
+def test_scene_names_with_a_newline_are_one_clean_warning_line(root_copy, tmp_path):
+    root, scene = root_copy
+    odd = root / "odd\nname"
+    odd.mkdir()
+    for source in scene.files().values():
+        suffix = source.name.split("_", 2)[2]
+        shutil.copyfile(source, odd / f"0_odd\nname_{suffix}")
+    out = tmp_path / "out"
+    proc = jcl(*build_args(root, out))
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("jcl-gen: warning: "), proc.stderr
+    assert "control character" in lines[0] and "odd\\nname" in lines[0]
+    assert ".py:" not in proc.stderr
+
+
+def test_report_on_deeply_nested_json_is_one_line(tmp_path):
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 200000 + "]" * 200000)
+    assert_one_line(jcl("report", deep, "-o", tmp_path / "report"), deep, "nested too deeply")
+    assert not (tmp_path / "report").exists()

@@ -10,7 +10,6 @@ in 0..255 or ``"#rrggbb"``. The functions that use these specs live in
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -164,17 +163,7 @@ def read_background(ctx: Context, value, path: tuple, base_dir: Path):
                        given=dict(image=image, path=resolved, sha256=digest))
 
 
-def read_background_image(path) -> bytes:
-    """The bytes of a background image file: a regular file within its size limit.
-
-    Used by the recipe (to hash it) and by :mod:`jacquard_cl_gen.render.backgrounds` (to decode
-    the same bytes). Raises a one-line :class:`RecipeError`: ``"<path>: background image not
-    found"``, ``"... is a folder, not a regular file"``, ``"... is 300.0 MiB, over ..."``.
-    """
-    from jacquard_cl_gen.source.regular import read_regular_file
-    if not os.path.lexists(path):
-        raise RecipeError(f"background image not found: {path}")
-    return read_regular_file(path, "background image", RecipeError)
+from ..source.images import read_background_image  # noqa: E402  (here for render.backgrounds)
 
 
 def _all_background_keys() -> list:

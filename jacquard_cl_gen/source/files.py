@@ -8,8 +8,9 @@ PNG takes 10-20 ms, and the source decode dominates a build.
 """
 from __future__ import annotations
 
+import contextlib
+import os
 import re
-import struct
 from pathlib import Path
 from typing import NamedTuple
 
@@ -18,7 +19,8 @@ import numpy as np
 
 from ..errors import SourceError
 from .grasps import GRASP_FIELDS, MAX_ABS_THETA, MIN_SIDE, read_grasps  # noqa: F401  (public here too)
-from .regular import read_regular_file
+from ..fileio import read_regular_file
+from .images import check_image_header
 from .scan import Scene
 
 
@@ -53,7 +55,7 @@ def read_file_bytes(path, what: str) -> bytes:
         The file.
     what : str
         What it holds, for the message and the size limit (``"RGB image"``, ``"depth image"``,
-        ``"mask"``, ``"grasps file"``: keys of :data:`~jacquard_cl_gen.source.regular.SIZE_LIMITS`).
+        ``"mask"``, ``"grasps file"``: keys of :data:`~jacquard_cl_gen.fileio.SIZE_LIMITS`).
 
     Returns
     -------
@@ -68,48 +70,57 @@ def read_file_bytes(path, what: str) -> bytes:
     return read_regular_file(path, what)
 
 
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-_TIFF_WIDTH, _TIFF_LENGTH = 256, 257
+#: the format each scene file must have (by its first bytes), and the largest image read when the
+#: size is not checked (``expected_size=None``): 8192² pixels, 16x a Jacquard image
+SCENE_FORMATS = {"RGB image": ("PNG",), "mask": ("PNG",), "depth image": ("TIFF", "BigTIFF")}
+MAX_UNCHECKED_PIXELS = 8192 * 8192
 
 
-def _declared_size(raw: bytes):
-    """``(width, height)`` a PNG or classic TIFF header declares, or ``None`` (other or unparsable)."""
-    if raw[:8] == _PNG_SIGNATURE and raw[12:16] == b"IHDR" and len(raw) >= 24:
-        return struct.unpack(">II", raw[16:24])
-    if raw[:4] not in (b"II*\x00", b"MM\x00*") or len(raw) < 8:
-        return None
-    order = "<" if raw[:2] == b"II" else ">"
-    first = struct.unpack(order + "I", raw[4:8])[0]
-    if first + 2 > len(raw):
-        return None
-    count = struct.unpack(order + "H", raw[first:first + 2])[0]
-    found = {}
-    for entry in range(first + 2, min(first + 2 + 12 * count, len(raw) - 11), 12):
-        tag, kind, n = struct.unpack(order + "HHI", raw[entry:entry + 8])
-        if tag in (_TIFF_WIDTH, _TIFF_LENGTH) and n == 1 and kind in (3, 4):   # SHORT or LONG
-            found[tag] = struct.unpack(order + ("H" if kind == 3 else "I"), raw[entry + 8:entry + (10 if kind == 3 else 12)])[0]
-    if len(found) != 2:
-        return None
-    return found[_TIFF_WIDTH], found[_TIFF_LENGTH]
+@contextlib.contextmanager
+def quiet_decoder():
+    """Silence the decoders' own messages while decoding: OpenCV's log lines (``[ERROR:0@...]``)
+    and libpng's (``libpng error: IDAT: CRC error``, written by libpng straight to file
+    descriptor 2). A bad file is reported once, in our one line; both are restored after."""
+    try:
+        old_level = cv2.setLogLevel(0)   # LOG_LEVEL_SILENT
+    except (AttributeError, cv2.error):   # a build of OpenCV without the logging API
+        old_level = None
+    try:
+        saved = os.dup(2)
+    except OSError:   # no stderr at all: nothing to silence
+        saved = None
+    if saved is not None:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 2)
+        os.close(null)
+    try:
+        yield
+    finally:
+        if saved is not None:
+            os.dup2(saved, 2)
+            os.close(saved)
+        if old_level is not None:
+            cv2.setLogLevel(old_level)
 
 
 def _decode(path, what: str, data: bytes | None = None, expected_size=None) -> np.ndarray:
     """Decode an image file (or its ``data``, already read) with OpenCV, keeping depth and channels.
 
-    With ``expected_size``, a PNG or TIFF whose header declares another size is refused before
-    decoding; a decoder failure (OpenCV's pixel limit, memory) is a :class:`SourceError` too.
+    The header is checked before decoding (:func:`~.images.check_image_header`): the format
+    by the first bytes (PNG for RGB and mask, TIFF or BigTIFF for depth, whatever the name),
+    and the declared size (``expected_size`` square, else at most :data:`MAX_UNCHECKED_PIXELS`):
+    a few kB may declare 30000x30000 pixels, refused before they are allocated. A decoder
+    failure (OpenCV's pixel limit, memory) is a :class:`SourceError` too.
     """
     raw = read_file_bytes(path, what) if data is None else data
     buffer = np.frombuffer(raw, dtype=np.uint8)
     if buffer.size == 0:
         raise SourceError(f"{path}: {what} file is empty")
-    declared = _declared_size(raw) if expected_size is not None else None
-    if declared is not None and declared != (expected_size, expected_size):
-        # a few kB of PNG or TIFF may declare 60000x60000 pixels: refuse before allocating them
-        raise SourceError(f"{path}: image is {declared[0]}x{declared[1]}, "
-                          f"expected {expected_size}x{expected_size}")
+    check_image_header(raw, path, what, SourceError, formats=SCENE_FORMATS.get(what, ("PNG", "TIFF")),
+                       size=expected_size, max_pixels=MAX_UNCHECKED_PIXELS)
     try:
-        image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
+        with quiet_decoder():
+            image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
     except (cv2.error, MemoryError) as exc:   # e.g. over OpenCV's pixel limit, or out of memory
         text = " ".join(str(exc).split())
         found = re.search(r"error: \([^)]*\) (.*?)(?: in function|$)", text)

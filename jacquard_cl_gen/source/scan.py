@@ -29,6 +29,11 @@ _KIND_OF_SUFFIX = {suffix: kind for kind, suffix in KINDS.items()}
 _FILE_RE = re.compile(
     r"^(\d+)_(.+)_(" + "|".join(re.escape(s) for s in KINDS.values()) + r")$")
 
+_SUFFIXES = tuple(KINDS.values())
+#: characters a sample id may not hold: control characters break the line-based outputs
+#: (selection.csv, messages) and cannot be told apart when printed
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
 #: At most this many scene names are spelled out in one warning.
 _MAX_LISTED = 20
 
@@ -110,9 +115,11 @@ def _walk(root: str):
             with os.scandir(directory) as entries:
                 for entry in entries:
                     try:
-                        is_dir = entry.is_dir()
-                    except OSError:
-                        continue
+                        # a scene file's name is a scene file whatever is there (a folder, a link
+                        # loop): reading it then says what it is, instead of "no RGB.png"
+                        is_dir = entry.is_dir() and not entry.name.endswith(_SUFFIXES)
+                    except OSError:   # a link loop, a link into an unreadable folder
+                        is_dir = False
                     if not is_dir:
                         files.append(entry.name)
                     elif not entry.name.startswith("."):
@@ -137,8 +144,13 @@ def _is_text(name: str) -> bool:
     return True
 
 
+def _printable(name: str) -> str:
+    """``name`` with control characters escaped (``\\n``), so that a message stays one line."""
+    return _CONTROL.sub(lambda found: repr(found.group())[1:-1], name)
+
+
 def _describe(names: list[str]) -> str:
-    shown = ", ".join(names[:_MAX_LISTED])
+    shown = ", ".join(_printable(name) for name in names[:_MAX_LISTED])
     if len(names) > _MAX_LISTED:
         shown += f", ... and {len(names) - _MAX_LISTED} more"
     return shown
@@ -182,11 +194,16 @@ def scan(root, on_incomplete: str = "warn") -> list[Scene]:
     found: dict[tuple[str, int], tuple[str, set[str]]] = {}
     mismatched: list[str] = []
     undecodable: list[str] = []
-    suffixes = tuple(KINDS.values())
+    unprintable: list[str] = []
     for directory, names in _walk(str(root_path)):
         object_id = os.path.basename(directory)
         for name in names:
-            match = _FILE_RE.match(name) if name.endswith(suffixes) else None
+            if not name.endswith(_SUFFIXES):
+                continue
+            if _CONTROL.search(name) or _CONTROL.search(object_id):
+                unprintable.append(os.path.join(directory, name))
+                continue
+            match = _FILE_RE.match(name)
             if match is None:
                 continue
             scene_text, file_object_id, suffix = match.groups()
@@ -213,6 +230,11 @@ def scan(root, on_incomplete: str = "warn") -> list[Scene]:
         warnings.warn(
             f"{root_path}: ignored {len(undecodable)} file(s) whose path is not valid UTF-8 "
             f"(a sample id must be text): {_describe(shown)}", JacquardWarning, stacklevel=2)
+    if unprintable:
+        warnings.warn(
+            f"{root_path}: ignored {len(unprintable)} file(s) whose name or folder name holds a "
+            f"control character such as a newline (a sample id must be one printable line): "
+            f"{_describe(sorted(unprintable))}", JacquardWarning, stacklevel=2)
     if mismatched:
         warnings.warn(
             f"{root_path}: ignored {len(mismatched)} file(s) whose object id differs from "

@@ -85,9 +85,12 @@ def _clean_tree(value):
 def read_result(path) -> dict:
     """Load one result JSON; one-line error naming the file when it is not one."""
     path = Path(path)
+    text = fileio.read_regular_text(path, "result JSON", TrainError)   # a FIFO or device: refused
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
+        data = json.loads(text)
+    except RecursionError:   # [[[[...]]]] nested deeper than Python's stack
+        raise TrainError(f"{path}: not a result JSON (nested too deeply)") from None
+    except ValueError as exc:
         raise TrainError(f"{path}: not a readable result JSON ({exc.__class__.__name__})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise TrainError(f"{path}: not a jcl-gen training result (format != {FORMAT!r})")
