@@ -37,6 +37,37 @@ def ignore_in_worker() -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
+@contextlib.contextmanager
+def starting_workers():
+    """Context in which worker processes are started with the stop signals ignored.
+
+    Ignored dispositions survive fork and exec (the signal mask does not: the child's is reset),
+    and Python keeps an ignored SIGINT ignored, so a worker started here never takes a group
+    signal, not even while it is still importing (where it would print a KeyboardInterrupt
+    traceback). Blocked meanwhile, a signal for this process stays pending (Linux never drops a
+    blocked signal) and reaches its own handler when the block ends. Threads started here keep
+    the signals blocked for good, so they never take one meant for the main thread.
+
+    multiprocessing's resource tracker is started first: starting it *unblocks* SIGINT and
+    SIGTERM, which would discard a pending signal while the dispositions are "ignore". The mask
+    is per thread: a stop signal delivered to another thread meanwhile would be ignored, so the
+    caller starts no thread of its own before this (progress.py turns off tqdm's monitor thread).
+    """
+    from multiprocessing import resource_tracker
+    resource_tracker.ensure_running()
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        handlers = {signum: signal.signal(signum, signal.SIG_IGN) for signum in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+        # a signal that arrived meanwhile is delivered here, to this process only
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+
 class StopSignals:
     """SIGTERM and SIGHUP stop the work as Ctrl-C does, so that its cleanup runs.
 
@@ -103,4 +134,4 @@ class StopSignals:
         return False
 
 
-__all__ = ["STOP_SIGNALS", "Interrupted", "StopSignals", "ignore_in_worker"]
+__all__ = ["STOP_SIGNALS", "Interrupted", "StopSignals", "ignore_in_worker", "starting_workers"]

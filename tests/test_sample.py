@@ -274,10 +274,17 @@ def test_refuses_non_empty_folder_unless_forced(tmp_path, monkeypatch):
     assert result.exit_code == 2
     assert result.output.startswith("jcl-gen: error: ") and result.output.count("\n") == 1
     assert "--force" in result.output and (target / "keep.txt").exists()
+    # --force replaces an earlier sample only, never a folder of other files (issue 25)
+    result = runner.invoke(main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"])
+    assert result.exit_code == 2 and "--force only replaces an earlier sample" in result.output
+    assert (target / "keep.txt").exists()
+    (target / "keep.txt").unlink()
+    (target / "metadata.csv").write_text("an earlier sample's\n")
+    (target / "Jacquard_Dataset_7").mkdir()
     result = runner.invoke(main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"])
     assert result.exit_code == 0, result.output
     assert "wrote 5 scenes of 1 objects" in result.output
-    assert not (target / "keep.txt").exists()
+    assert not (target / "Jacquard_Dataset_7").exists()
     assert len(scan(target)) == 5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
     rows = metadata(target)

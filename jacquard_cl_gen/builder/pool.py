@@ -16,12 +16,11 @@ which is exactly what a signal to the whole process group does (``timeout``, sys
 """
 import multiprocessing
 import signal
-import threading
 import traceback
 from multiprocessing.connection import wait
 
 from ..errors import BuildError
-from ..signals import STOP_SIGNALS, ignore_in_worker
+from ..signals import ignore_in_worker, starting_workers
 
 
 class RemoteTraceback(Exception):
@@ -88,22 +87,8 @@ class WorkerPool:
         ctx = multiprocessing.get_context("spawn")
         self.in_flight = int(in_flight)
         self._workers = []
-        # Ignored dispositions survive fork and exec (the signal mask does not: the child's is reset),
-        # and Python keeps an ignored SIGINT ignored. Blocked meanwhile, a signal for this process
-        # stays pending (Linux never drops a blocked signal) and reaches its own handler afterwards.
-        # Start multiprocessing's resource tracker first: starting it *unblocks* SIGINT and SIGTERM,
-        # which would discard a pending signal while the dispositions below are "ignore".
-        # The mask is per thread: a stop signal delivered to another thread meanwhile would be
-        # ignored, so the build starts no thread of its own before this (progress.py turns off
-        # tqdm's monitor thread).
-        from multiprocessing import resource_tracker
-        resource_tracker.ensure_running()
-        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-        handlers = {}
-        if threading.current_thread() is threading.main_thread():
-            handlers = {signum: signal.signal(signum, signal.SIG_IGN) for signum in STOP_SIGNALS}
         try:
-            try:
+            with starting_workers():   # they never take a group signal, even while importing
                 for _ in range(int(workers)):
                     parent_end, child_end = ctx.Pipe(duplex=True)
                     process = ctx.Process(target=_serve, args=(child_end, function, initializer, initargs),
@@ -111,11 +96,6 @@ class WorkerPool:
                     self._workers.append((process, parent_end))
                     process.start()
                     child_end.close()
-            finally:
-                for signum, handler in handlers.items():
-                    signal.signal(signum, handler)
-                # a signal that arrived meanwhile is delivered here, to this process only
-                signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         except BaseException:  # a failed start, or that signal: no worker may outlive the pool
             self.kill()
             raise

@@ -11,7 +11,7 @@ from ..progress import echo
 @click.option("--seed", type=int, default=0, show_default=True, help="Same seed, same bytes.")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Processes (default: the CPU count). The output does not depend on it.")
-@click.option("--force", is_flag=True, help="Replace DIR if it exists and is not empty.")
+@click.option("--force", is_flag=True, help="Replace DIR if it holds an earlier sample (never other files).")
 def command(directory, scale, seed, workers, force):
     """Write a synthetic Jacquard release (+ ShapeNetSem-style metadata.csv) to DIRECTORY."""
     from ..errors import JclError

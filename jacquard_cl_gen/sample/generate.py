@@ -20,7 +20,7 @@ from pathlib import Path
 from ..errors import BuildError
 from ..fileio import file_kind, pid_alive
 from ..progress import echo, progress
-from ..signals import StopSignals, ignore_in_worker
+from ..signals import StopSignals, ignore_in_worker, starting_workers
 from . import catalog, metadata, scene
 
 
@@ -87,13 +87,18 @@ def _check_target(out: Path, force: bool):
         raise BuildError(f"{out}: folder exists and is not empty (use --force to replace it)")
     if entries and not _is_sample(entries):
         raise BuildError(f"{out}: folder holds files that are not a sample's (a sample is metadata.csv "
-                         f"and category folders); --force only replaces an earlier sample")
+                         f"and Jacquard_Dataset_<n> folders); --force only replaces an earlier sample")
+
+
+_PART = re.compile(r"^Jacquard_Dataset_[0-9]+$")
 
 
 def _is_sample(entries) -> bool:
+    """Whether a folder's entries are a sample's: ``metadata.csv`` and ``Jacquard_Dataset_<n>`` folders."""
     names = {e.name for e in entries}
     return "metadata.csv" in names and all(
-        e.name == "metadata.csv" or (e.is_dir() and not e.is_symlink()) for e in entries)
+        e.name == "metadata.csv" or (_PART.match(e.name) and e.is_dir() and not e.is_symlink())
+        for e in entries)
 
 
 _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?:tmp|old)-(?P<pid>[0-9]+)$")
@@ -195,7 +200,8 @@ def _write_objects(objects, root: Path, workers, stop):
             pool = ProcessPoolExecutor(max_workers=min(workers, len(objects)), mp_context=context,
                                        initializer=_init_worker)
             try:
-                futures = [pool.submit(_write_one, spec, str(root)) for spec in objects]
+                with starting_workers():   # submit starts the workers: they never take a group signal
+                    futures = [pool.submit(_write_one, spec, str(root)) for spec in objects]
                 for future in as_completed(futures):
                     index, scene_counts = future.result()
                     counts[index] = scene_counts
