@@ -183,7 +183,7 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
     out = tmp_path / "out"
     result = build_cli(tiny_sample, out)
     assert result.exit_code == 130 and len(calls) == 5
-    assert out.is_dir() and not any(out.iterdir())
+    assert not out.exists(), "the --out folder the build created stays only if it was used"
 
 
 SLOW_BUILD = textwrap.dedent("""
@@ -214,7 +214,7 @@ def test_killed_build_leaves_nothing(tiny_sample, tmp_path, sig):
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode != 0
     assert "interrupted" in stderr
-    assert not any(out.iterdir()), sorted(out.iterdir())
+    assert not out.exists(), sorted(out.iterdir())
 
 
 def test_scene_without_grasps_is_left_out_with_a_warning(broken, tmp_path):
