@@ -156,7 +156,7 @@ def test_full_disk_during_build(tiny_sample, tmp_path):
         out = disk / "out"
         one_line_error(run_build(tiny_sample, out), f"{out / 'jacquard-cl-tiny.h5'}: cannot write",
                        "No space left on device")
-        assert [p.name for p in disk.iterdir()] == ["out"] and list(out.iterdir()) == []
+        assert list(disk.iterdir()) == [], "the --out folder the failed build created is removed"
         free = os.statvfs(disk)
         assert free.f_bfree == free.f_blocks, "every block given back"
     finally:
