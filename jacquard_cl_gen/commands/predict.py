@@ -30,9 +30,11 @@ def command(build, weights, output, split, tasks, device, batch_size, workers, t
     `jcl-gen record` turns it into a result file.
     """
     _require_torch()
+    from ..fileio import check_output
     from ..progress import echo
     from ..train.predict import predict_build, predict_run
     from ..train.speed import set_threads
+    check_output(output, "predictions file")   # before the work; the write checks again
     echo(set_threads(threads))
     try:
         if len(weights) > 1:

@@ -17,8 +17,10 @@ def command(results, out_dir, mix_builds):
     named by its file's label. Outputs are stamped with build, recipe sha256, tool version,
     profile, size and epochs.
     """
+    from ..fileio import check_output_folder
     from ..progress import echo
     from ..train.report import make_report
+    check_output_folder(out_dir, "report")
     report = make_report(results, out_dir, mix_builds=mix_builds)
     click.echo((report["files"][0]).read_text(), nl=False)
     if report["note"]:

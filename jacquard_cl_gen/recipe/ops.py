@@ -26,7 +26,7 @@ import cv2
 from jacquard_cl_gen.errors import RecipeError
 from jacquard_cl_gen.recipe.fields import Context, param, read_params, suggestion, user_fields
 from jacquard_cl_gen.render import backgrounds
-from jacquard_cl_gen.render.backgrounds import read_background_image
+from jacquard_cl_gen.source.images import read_background_image
 from jacquard_cl_gen.render.blur import step as blur_step
 from jacquard_cl_gen.render.light import step as light_step
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import os
 
 import cv2
 import numpy as np
@@ -24,6 +23,7 @@ from jacquard_cl_gen.render.exact import power_unit, sin_turns, sincos_turns, st
 from jacquard_cl_gen.render.noise import mix, rgb01, unit_grid, value_noise
 from jacquard_cl_gen.render.pixels import channels, lookup
 from jacquard_cl_gen.render.resample import area_float, cubic_taps, resize
+from jacquard_cl_gen.source.images import read_background_image
 
 
 def wood(spec, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -200,16 +200,3 @@ def step(frame, spec) -> None:
     """The ``background`` operation on a :class:`~jacquard_cl_gen.render.frame.Frame`: the scene
     composited over the background ``spec`` draws with the frame's (task, scene) generator."""
     frame.image = composite_prepared(frame.prepared, render_background(spec, frame.size, frame.rng()))
-
-
-def read_background_image(path) -> bytes:
-    """The bytes of a background image file: a regular file within its size limit.
-
-    Used by the recipe (to hash it) and here (to decode the same bytes). Raises a one-line
-    :class:`RecipeError`: ``"<path>: background image not found"``, ``"... is a folder, not a
-    regular file"``, ``"... is 300.0 MiB, over ..."``.
-    """
-    from jacquard_cl_gen.source.regular import read_regular_file
-    if not os.path.lexists(path):
-        raise RecipeError(f"background image not found: {path}")
-    return read_regular_file(path, "background image", RecipeError)

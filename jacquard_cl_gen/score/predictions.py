@@ -25,7 +25,6 @@ the build before anything the file declares is allocated.
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 import zlib
 from pathlib import Path
@@ -35,7 +34,7 @@ import h5py
 import numpy as np
 
 from ..errors import PredictionError
-from ..source.regular import not_regular
+from ..fileio import atomic_write, not_regular
 
 PREDICTIONS_FORMAT = "jacquard-cl-predictions"
 PREDICTIONS_FORMAT_VERSION = 1
@@ -372,17 +371,8 @@ def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[
         attrs["order"] = json.dumps(list(order), allow_nan=False)
     if width_scale is not None:
         attrs["width_scale"] = float(width_scale)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        if path.suffix.lower() == ".npz":
-            _write_npz(tmp, arrays, attrs)
-        else:
-            _write_hdf5(tmp, arrays, attrs)
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    write = _write_npz if path.suffix.lower() == ".npz" else _write_hdf5
+    return atomic_write(path, lambda tmp: write(tmp, arrays, attrs), "predictions file", PredictionError)
 
 
 def _write_npz(path: Path, arrays: dict, attrs: dict) -> None:

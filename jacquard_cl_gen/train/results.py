@@ -9,12 +9,12 @@ version 1 files (``class`` for ``class_accuracy``, no ``ten_grasp_any``) are
 read and upgraded in memory, so older results still report.
 """
 import json
-import os
 from pathlib import Path
 from typing import Callable, Dict, List
 
 import numpy as np
 
+from .. import fileio
 from .config import TrainError
 
 FORMAT = "jacquard-cl-train-result"
@@ -69,30 +69,9 @@ def cl_summary(matrix) -> dict:
 
 
 def atomic_write(path, write: Callable[[Path], None], what: str = "file") -> Path:
-    """Call ``write(tmp)`` for a temporary name beside ``path``, fsync it, rename it to ``path``.
-
-    A failed write (full disk, quota, file size limit, read-only folder, a folder in
-    the way) raises :class:`TrainError` in one line and leaves neither the temporary
-    file nor a partial ``path``; an existing ``path`` stays as it was.
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write(tmp)
-        with open(tmp, "rb+") as stream:
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        reason = exc.strerror or (str(exc).splitlines() or [type(exc).__name__])[0]
-        raise TrainError(f"{path}: cannot write the {what} ({reason}); nothing was written "
-                         f"there") from None
-    finally:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-    return path
+    """:func:`jacquard_cl_gen.fileio.atomic_write` raising :class:`TrainError`: ``write(tmp)``
+    for a temporary name beside ``path``, fsync, rename; a failed write leaves nothing behind."""
+    return fileio.atomic_write(path, write, what, TrainError)
 
 
 def write_json(path, data: dict, what: str = "result JSON") -> Path:
@@ -126,9 +105,12 @@ def _upgrade_v1(data: dict) -> dict:
 def read_result(path) -> dict:
     """Load one result JSON (version 1 or 2); one-line error naming the file when it is not one."""
     path = Path(path)
+    text = fileio.read_regular_text(path, "result JSON", TrainError)   # a FIFO or device: refused
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
+        data = json.loads(text)
+    except RecursionError:   # [[[[...]]]] nested deeper than Python's stack
+        raise TrainError(f"{path}: not a result JSON (nested too deeply)") from None
+    except ValueError as exc:
         raise TrainError(f"{path}: not a readable result JSON ({exc.__class__.__name__})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise TrainError(f"{path}: not a jcl-gen training result (format != {FORMAT!r})")
