@@ -27,6 +27,10 @@ class VerifyError(JclError):
     """A build does not match its manifest."""
 
 
+class ResultError(JclError):
+    """A result file (the one ``jcl-gen report`` reads) cannot be read, written or combined."""
+
+
 class PredictionError(JclError):
     """A predictions file does not match the build it is scored against."""
 

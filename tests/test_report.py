@@ -15,7 +15,7 @@ from jacquard_cl_gen.cli import main
 from jacquard_cl_gen.errors import JclError
 from jacquard_cl_gen.train.report import (csv_table, make_report, markdown_table, table_rows,
                                           validation_curves)
-from jacquard_cl_gen.train.results import collect_results
+from jacquard_cl_gen.score.results import collect_results
 
 DATA = Path(__file__).parent / "data" / "report"
 

@@ -108,7 +108,7 @@ def record_predictions(build, predictions: Sequence, output, *, method: str,
     result = recorder.result()
     result["decode"] = first["decode"]   # what score_predictions decoded with (its width scale)
     result["predictions"] = [p.name for p in files]
-    from ..train.results import write_json
+    from .results import write_json
     write_json(output, result)
     return result
 

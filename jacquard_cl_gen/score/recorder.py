@@ -286,7 +286,7 @@ class Recorder:
         RecorderError
             Fewer rows recorded than the run has positions.
         """
-        from ..train.results import FORMAT, FORMAT_VERSION, summarize_matrices
+        from .results import FORMAT, FORMAT_VERSION, summarize_matrices
         if self.done != self.positions:
             raise RecorderError(f"Recorder: {self.done} of {self.positions} row(s) recorded; call "
                                 f"after_task once per task before writing the result")
@@ -314,7 +314,7 @@ class Recorder:
         Path
             The file written; ``jcl-gen report`` reads it like a trainer's.
         """
-        from ..train.results import write_json
+        from .results import write_json
         return write_json(path, self.result())
 
     # -- internals -----------------------------------------------------------------------------

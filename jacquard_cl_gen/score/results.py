@@ -1,4 +1,8 @@
-"""Result JSON of one training run: writing, reading, CL metrics. Torch-free.
+"""The result file of one continual-learning run: writing, reading, CL metrics. Torch-free.
+
+Every producer writes it (the trainer, :class:`~jacquard_cl_gen.score.recorder.Recorder`,
+Avalanche's result plugin, ``jcl-gen record``) and ``jcl-gen report`` reads it, so it lives
+here, below all of them.
 
 Schema (``format = "jacquard-cl-train-result"``, ``format_version = 2``) is
 documented in ``docs/training.md``. Accuracies are fractions in [0, 1];
@@ -15,7 +19,7 @@ from typing import Callable, Dict, List
 import numpy as np
 
 from .. import fileio
-from .config import TrainError
+from ..errors import ResultError
 
 FORMAT = "jacquard-cl-train-result"
 FORMAT_VERSION = 2
@@ -53,7 +57,7 @@ def cl_summary(matrix) -> dict:
         ``A`` (R,), ``BF`` (R,) with None at i = 0, ``final_A``, ``final_BF``,
         ``lopez_paz_bwt``, ``forgetting`` (None where undefined).
     """
-    from ..score import cl_metrics
+    from . import cl_metrics
     a = np.asarray(matrix, dtype=np.float64)
     rows = a.shape[0]
     average = [float(np.mean(a[i])) for i in range(rows)]
@@ -69,9 +73,9 @@ def cl_summary(matrix) -> dict:
 
 
 def atomic_write(path, write: Callable[[Path], None], what: str = "file") -> Path:
-    """:func:`jacquard_cl_gen.fileio.atomic_write` raising :class:`TrainError`: ``write(tmp)``
+    """:func:`jacquard_cl_gen.fileio.atomic_write` raising :class:`ResultError`: ``write(tmp)``
     for a temporary name beside ``path``, fsync, rename; a failed write leaves nothing behind."""
-    return fileio.atomic_write(path, write, what, TrainError)
+    return fileio.atomic_write(path, write, what, ResultError)
 
 
 def write_json(path, data: dict, what: str = "result JSON") -> Path:
@@ -105,30 +109,30 @@ def _upgrade_v1(data: dict) -> dict:
 def read_result(path) -> dict:
     """Load one result JSON (version 1 or 2); one-line error naming the file when it is not one."""
     path = Path(path)
-    text = fileio.read_regular_text(path, "result JSON", TrainError)   # a FIFO or device: refused
+    text = fileio.read_regular_text(path, "result JSON", ResultError)   # a FIFO or device: refused
     try:
         data = json.loads(text)
     except RecursionError:   # [[[[...]]]] nested deeper than Python's stack
-        raise TrainError(f"{path}: not a result JSON (nested too deeply)") from None
+        raise ResultError(f"{path}: not a result JSON (nested too deeply)") from None
     except ValueError as exc:
-        raise TrainError(f"{path}: not a readable result JSON ({exc.__class__.__name__})") from None
+        raise ResultError(f"{path}: not a readable result JSON ({exc.__class__.__name__})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise TrainError(f"{path}: not a jcl-gen training result (format != {FORMAT!r})")
+        raise ResultError(f"{path}: not a jcl-gen training result (format != {FORMAT!r})")
     if data.get("format_version") not in READ_VERSIONS:
-        raise TrainError(f"{path}: result format_version {data.get('format_version')} "
+        raise ResultError(f"{path}: result format_version {data.get('format_version')} "
                          f"is not one of {', '.join(map(str, READ_VERSIONS))}")
     if data["format_version"] == 1:
         data = _upgrade_v1(data)
     for key in ("method", "order", "matrices", "validation"):
         if key not in data:
-            raise TrainError(f"{path}: result lacks the key {key!r}")
+            raise ResultError(f"{path}: result lacks the key {key!r}")
     if not isinstance(data["method"], str) or not data["method"]:
-        raise TrainError(f"{path}: method must be a non-empty string")
+        raise ResultError(f"{path}: method must be a non-empty string")
     if data["order"] is not None and (not isinstance(data["order"], int)
                                       or isinstance(data["order"], bool)):
-        raise TrainError(f"{path}: order must be an order index or null")
+        raise ResultError(f"{path}: order must be an order index or null")
     if not isinstance(data["matrices"], dict):
-        raise TrainError(f"{path}: matrices must map metric names to matrices")
+        raise ResultError(f"{path}: matrices must map metric names to matrices")
     shapes = {}
     for metric in METRIC_NAMES:
         matrix = data["matrices"].get(metric)
@@ -140,7 +144,7 @@ def read_result(path) -> dict:
         except (TypeError, ValueError):
             a = np.zeros(0)
         if a.ndim != 2 or not 1 <= a.shape[0] <= a.shape[1] or not np.all((a >= 0) & (a <= 1)):
-            raise TrainError(f"{path}: matrices.{metric} is not an (R, T) matrix of "
+            raise ResultError(f"{path}: matrices.{metric} is not an (R, T) matrix of "
                              f"accuracies in [0, 1] with R <= T")
         shapes[metric] = a.shape
     _check_shapes(path, data, shapes)
@@ -153,16 +157,16 @@ def _check_shapes(path, data: dict, shapes: Dict[str, tuple]) -> None:
     rows, tasks = shapes[first]
     for metric in shapes:
         if shapes[metric] != shapes[first]:
-            raise TrainError(f"{path}: matrices.{metric} is {shapes[metric][0]}x{shapes[metric][1]} "
+            raise ResultError(f"{path}: matrices.{metric} is {shapes[metric][0]}x{shapes[metric][1]} "
                              f"but matrices.{first} is {rows}x{tasks}; the matrices of one run "
                              f"must agree")
     joint = data["method"] == "offline" or data.get("joint") is True
     expected_rows = 1 if joint else tasks
     if rows != expected_rows:
-        raise TrainError(f"{path}: method {data['method']} must have {expected_rows} matrix "
+        raise ResultError(f"{path}: method {data['method']} must have {expected_rows} matrix "
                          f"row(s) for {tasks} tasks, has {rows}")
     if isinstance(data.get("tasks"), list) and len(data["tasks"]) != tasks:
-        raise TrainError(f"{path}: {len(data['tasks'])} task ids but {tasks} matrix columns")
+        raise ResultError(f"{path}: {len(data['tasks'])} task ids but {tasks} matrix columns")
     validation = data["validation"] if isinstance(data["validation"], dict) else {}
     for metric in METRIC_NAMES:
         curve = validation.get(metric)
@@ -171,7 +175,7 @@ def _check_shapes(path, data: dict, shapes: Dict[str, tuple]) -> None:
             continue
         if not isinstance(curve, list) or len(curve) != rows or not all(
                 v is None or (isinstance(v, (int, float)) and 0 <= v <= 1) for v in curve):
-            raise TrainError(f"{path}: validation.{metric} must list {rows} value(s) "
+            raise ResultError(f"{path}: validation.{metric} must list {rows} value(s) "
                              f"(accuracies in [0, 1] or null), one per matrix row")
 
 
@@ -184,9 +188,9 @@ def collect_results(paths) -> List[dict]:
         elif p.is_file():
             files.append(p)
         else:
-            raise TrainError(f"{p}: no such result file or folder")
+            raise ResultError(f"{p}: no such result file or folder")
     if not files:
-        raise TrainError(f"no result JSONs in {', '.join(map(str, paths))}")
+        raise ResultError(f"no result JSONs in {', '.join(map(str, paths))}")
     results = [read_result(f) for f in files]
     for r, f in zip(results, files):
         r.setdefault("_path", str(f))
@@ -195,7 +199,7 @@ def collect_results(paths) -> List[dict]:
         widths.setdefault(len(r["matrices"]["one_grasp"][0]), r["_path"])
     if len(widths) > 1:
         (n1, f1), (n2, f2) = sorted(widths.items())[:2]
-        raise TrainError(f"{f2}: {n2} tasks, but {f1} has {n1}; report runs over the same "
+        raise ResultError(f"{f2}: {n2} tasks, but {f1} has {n1}; report runs over the same "
                          f"tasks only")
     # an order given as a task list that is none of the build's has order null: first
     return sorted(results, key=lambda r: (r["method"], -1 if r["order"] is None else r["order"],

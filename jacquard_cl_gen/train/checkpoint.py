@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from .config import TrainError
-from .results import atomic_write
+from .. import fileio
 
 MAGIC = b"jacquard-cl-torch"
 CONTAINER_VERSION = 1
@@ -57,7 +57,7 @@ def write_hashed(path, content: dict, kind: str) -> Path:
     payload = buffer.getvalue()
     header = b"%s %s %d\n%s\n" % (MAGIC, kind.encode(), CONTAINER_VERSION,
                                    hashlib.sha256(payload).hexdigest().encode())
-    return atomic_write(path, lambda tmp: tmp.write_bytes(header + payload), kind)
+    return fileio.atomic_write(path, lambda tmp: tmp.write_bytes(header + payload), kind, TrainError)
 
 
 def read_hashed(path, kind: str, device=None) -> dict:

@@ -15,6 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from .catalogue import grid_parameters
+from ..errors import JclError
 from .config import TrainConfig, TrainError
 from .loop import train_run
 
@@ -64,13 +65,13 @@ def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
 def _finished(path: Path, config: TrainConfig, init):
     """The result at ``path`` when it is one of ``config`` (and ``init``), else None (then it is
     retrained)."""
-    from .results import read_result
+    from ..score.results import read_result
     from .weights import init_identity
     if not path.is_file():
         return None
     try:
         result = read_result(path)
-    except TrainError:
+    except JclError:   # not a readable result of ours: retrained
         return None
     same_init = (result.get("init") or {}).get("sha256") == \
         (init_identity(init)["sha256"] if init is not None else None)

@@ -37,7 +37,7 @@ from .loss import config_loss
 from .methods import make_method
 from .methods.base import TaskContext, to_device
 from .model import GraspNet
-from .results import FORMAT, FORMAT_VERSION, METRIC_NAMES, summarize_matrices, write_json
+from ..score.results import FORMAT, FORMAT_VERSION, METRIC_NAMES, summarize_matrices, write_json
 from .source import BuildSource
 from .speed import SpeedSettings, check_precision
 from .weights import init_identity, load_init, save_weights, weights_path

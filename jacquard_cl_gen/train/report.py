@@ -21,7 +21,7 @@ import numpy as np
 from .catalogue import CATALOGUE
 from .config import METHODS_WITH_MEMORY, METHODS_WITHOUT_MEMORY, TrainError
 from .provenance import check_same_build, provenance, stamp_line
-from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results
+from ..score.results import METRIC_NAMES, atomic_write, cl_summary, collect_results
 
 # Table 1's labels and sections, from the method catalogue; methods outside it (a user's own,
 # recorded by the recorder or Avalanche) are labelled and placed from their result files

@@ -45,7 +45,7 @@ def log_path(sweep_out, run: Run) -> Path:
 
 def write_status(sweep_out, run: Run, **fields) -> None:
     """Replace the run's status file (temporary name + rename; a reader never sees half)."""
-    from ..results import write_json
+    from ...score.results import write_json
     write_json(status_path(sweep_out, run), {"run": run.id, "updated": time.time(), **fields},
                "sweep status")
 

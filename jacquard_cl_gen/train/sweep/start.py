@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import List, Optional, Tuple
 
 from ..config import TrainError
-from ..results import read_result, write_json
+from ...score.results import read_result, write_json
 from .executors import local_executor, local_split, slurm_executor
 from .job import SweepJob, log_path, read_status, status_path, write_status
 from .plan import Run, SweepPlan, check_result, expand, first_difference
