@@ -155,7 +155,7 @@ class BuildInfo:
 
 def not_a_file(path, what="build file") -> str:
     """Why ``path`` is no build file: ``"no such build file"`` or ``"is a FIFO (named pipe), ..."``."""
-    from .source.regular import file_kind
+    from .fileio import file_kind
     try:
         mode = os.stat(path).st_mode
     except OSError:

@@ -20,7 +20,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "jacquard_cl_gen"
 #: Lowest first. A module may import its own floor (without a circle) and the floors below it.
 #: Top-level names not yet in the tree (helpers add them) are listed where they belong.
 FLOORS = (
-    ("errors", "progress", "seeds", "fileio", "signals", "buildfile"),   # the ground floor
+    ("errors", "progress", "seeds", "fileio", "signals", "buildfile", "resources"),  # ground floor
     ("source", "render", "grasp"),            # reading a release; pure image and grasp functions
     ("recipe", "sample"),                     # recipe specs + the table of task operations (they
                                               # name render's steps); the synthetic generator

@@ -13,7 +13,7 @@ from pathlib import Path, PurePosixPath
 
 from .. import __version__
 from ..errors import VerifyError
-from ..source.regular import check_regular
+from ..fileio import check_regular
 from .manifest import MANIFEST_VERSION
 
 #: a full 10-task build at 224 px records ~10 MB; far above, far below memory trouble

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from .. import buildfile
 from ..errors import VerifyError
-from ..source.regular import not_regular
+from ..fileio import not_regular
 from .manifest import bounded_record, file_record
 
 

@@ -40,7 +40,7 @@ def parse_recipe(text: str, path: str | Path | None = None) -> Recipe:
 
 def load_recipe(path: str | Path) -> Recipe:
     """Read and validate the recipe file at ``path``."""
-    from jacquard_cl_gen.source.regular import read_regular_text
+    from jacquard_cl_gen.fileio import read_regular_text
     path = Path(path)
     # a regular file within SIZE_LIMITS["recipe"]: not a FIFO, a device or a folder
     text = read_regular_text(path, "recipe", RecipeError)
