@@ -179,3 +179,28 @@ def test_new_style_annotations_have_the_future_import(path):
                 if union or builtin_generic:
                     lines.append(annotation.lineno)
     assert not lines, f"{path.name}: lines {sorted(set(lines))} need 'from __future__ import annotations'"
+
+
+def architecture_map() -> set:
+    """Module paths (``grasp/metric.py``) named by the tree in docs/architecture.md."""
+    text = (PACKAGE.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    block = text.split("```text\n", 1)[1].split("```", 1)[0]
+    paths, folders = set(), []
+    for line in block.splitlines()[1:]:           # the first line is "jacquard_cl_gen/"
+        name = line.strip().split(" ", 1)[0]
+        indent = (len(line) - len(line.lstrip())) // 2 - 1
+        if not name or indent < 0 or not (name.endswith(".py") or name.endswith("/")):
+            continue                              # a continuation line of a description
+        folders = folders[:indent]
+        if name.endswith("/"):
+            folders.append(name[:-1])
+        else:
+            paths.add("/".join(folders + [name]))
+    return paths
+
+
+def test_the_architecture_map_is_the_tree():
+    tree = {str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")}
+    listed = architecture_map()
+    assert sorted(tree - listed) == [], "modules missing from docs/architecture.md"
+    assert sorted(listed - tree) == [], "docs/architecture.md names modules that do not exist"
