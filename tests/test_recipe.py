@@ -252,7 +252,7 @@ def test_unreadable_image_is_an_error(tmp_path):
     (tmp_path / "fake.txt").write_text("not an image")
     path = tmp_path / "r.yaml"
     path.write_text(BASE.replace("{family: wood}", "{image: fake.txt}"))
-    with pytest.raises(RecipeError, match=r"tasks\[1\]\.background\.image: not an image OpenCV can read"):
+    with pytest.raises(RecipeError, match=r"tasks\[1\]\.background\.image: .*fake.txt: background image is not a file of a known image format"):
         load_recipe(path)
 
 

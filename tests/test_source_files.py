@@ -212,7 +212,8 @@ def test_missing_empty_and_garbage_files(tmp_path, reader):
     with pytest.raises(SourceError, match="empty.png: .*file is empty"):
         reader(tmp_path / "empty.png")
     (tmp_path / "junk.png").write_bytes(b"\x89PNG not really an image" * 10)
-    with pytest.raises(SourceError, match="junk.png: cannot decode"):
+    # the first bytes say "PNG" but no image follows: refused from the header, before decoding
+    with pytest.raises(SourceError, match="junk.png: .* is not a file of a known image format"):
         reader(tmp_path / "junk.png")
 
 
@@ -223,7 +224,8 @@ def test_truncated_png_and_tiff(tmp_path):
     for compression in (1, 5):
         tiff = small(tmp_path, f"depth{compression}.tiff",
                      np.ones((256, 256), np.float32), [cv2.IMWRITE_TIFF_COMPRESSION, compression])
-        with pytest.raises(SourceError, match=f"cut_depth{compression}.tiff: cannot decode"):
+        with pytest.raises(SourceError, match=f"cut_depth{compression}.tiff: (cannot decode|depth "
+                                              f"image is a TIFF file whose header gives no image size)"):
             read_depth(truncated(tmp_path, tiff), expected_size=256)
 
 
@@ -260,7 +262,7 @@ def test_integer_and_multichannel_depth_rejected(tmp_path):
                                           "expected floating-point metres"):
         read_depth(ints, expected_size=32)
     png = small(tmp_path, "depth.png", np.zeros((32, 32), np.uint8))
-    with pytest.raises(SourceError, match="depth.png: depth image is uint8 integers"):
+    with pytest.raises(SourceError, match="depth.png: depth image is a PNG file .*expected TIFF"):
         read_depth(png, expected_size=32)
     three = small(tmp_path, "three.tiff", np.ones((32, 32, 3), np.float32))
     with pytest.raises(SourceError, match="three.tiff: depth image has 3 channels, expected 1"):

@@ -384,17 +384,10 @@ def _any_none(matrix) -> bool:
 def build_info(build_file) -> dict:
     """The provenance of a build a result file records: ``build`` (name), ``build_version``,
     ``recipe_sha256``, ``image_size``, ``width_scale``, ``classes``."""
-    with data.open_build(build_file) as handle:
-        attrs = handle.attrs
-
-        def text(key):
-            value = attrs.get(key, "")
-            return value.decode() if isinstance(value, bytes) else str(value)
-        image_size = int(attrs["image_size"])
-        return {"build": text("name"), "build_version": text("version"),
-                "recipe_sha256": text("recipe_sha256"), "image_size": image_size,
-                "width_scale": float(attrs["width_scale"]) if "width_scale" in attrs
-                else image_size / 2, "classes": list(data.classes(build_file))}
+    info = data.info(build_file)   # the root attributes, checked and typed (buildfile.BuildInfo)
+    return {"build": info.name, "build_version": info.version,
+            "recipe_sha256": info.recipe_sha256, "image_size": info.image_size,
+            "width_scale": info.width_scale, "classes": list(info.classes)}
 
 
 def _resolve_order(build_file, order, tasks: Optional[int]):

@@ -77,14 +77,13 @@ def split_sizes(build, config: TrainConfig) -> Dict[str, Dict[str, int]]:
     order = data.orders(build)[config.order]
     tasks = order[:config.tasks] if config.tasks else order
     sizes = {}
-    with data.open_build(build) as handle:
-        for task in tasks:
-            sizes[task] = {}
-            for split in ("train", "val", "test"):
-                n = int(handle[f"tasks/{task}/{split}/rgb"].shape[0])
-                limit = config.max_train if split == "train" else config.max_eval
-                sizes[task][split] = len(subset_indices(n, limit, config.seed, "subset",
-                                                        task, split))
+    for task in tasks:
+        sizes[task] = {}
+        for split in ("train", "val", "test"):
+            with data.load(build, task, split) as part:
+                n = len(part)
+            limit = config.max_train if split == "train" else config.max_eval
+            sizes[task][split] = len(subset_indices(n, limit, config.seed, "subset", task, split))
     return sizes
 
 
@@ -116,8 +115,7 @@ def estimate(build, runs: List[Run], device: str = "auto") -> List[dict]:
     from ..loop import resolve_device
     dev = resolve_device(device)
     n_classes = len(data.classes(build))
-    with data.open_build(build) as handle:
-        image_size = int(handle.attrs["image_size"])
+    image_size = data.info(build).image_size
     measured: Dict[tuple, Tuple[float, float]] = {}
     rows = []
     for run in runs:
