@@ -66,7 +66,7 @@ def score_task(info: GraspBenchmarkInfo, task_id: str, split: str, maps: np.ndar
             r[:, [0, 1, 3, 4]] *= factor
             scaled.append(r)
         rows = scaled
-    scores = score_grasps(rows, grasps)
+    scores = score_grasps(rows, grasps, image_size=info.source_size)   # the build's pixels
     scores["class"] = None if logits is None else class_accuracy(logits, labels)
     return scores
 

@@ -213,7 +213,7 @@ class Recorder:
             got_rows, got_logits = self._outputs(predict, batch["input"], task_id, split)
             rows.extend(got_rows)
             logits.append(got_logits)
-        return _scores(rows, logits, truth)
+        return _scores(rows, logits, truth, self.image_size)
 
     def validate(self, predict: PredictFn) -> dict:
         """Scores on the current task's validation split (all tasks' for a joint run): what the
@@ -356,7 +356,7 @@ class Recorder:
             truth["labels"].append(part["labels"])
             truth["grasps"].extend(part["grasps"])
         truth["labels"] = np.concatenate(truth["labels"])
-        return _scores(rows, logits, truth)
+        return _scores(rows, logits, truth, self.image_size)
 
 
 def _scaled(rows: np.ndarray, factor: float) -> np.ndarray:
@@ -365,9 +365,11 @@ def _scaled(rows: np.ndarray, factor: float) -> np.ndarray:
     return rectangles.scale(rectangles.as_rows(rows), factor).astype(np.float32)
 
 
-def _scores(rows: list, logits: list, truth: dict) -> dict:
-    """1-GA, both 10-GA and Ac of one evaluation, by the functions ``jcl-gen score`` uses."""
-    scores = {"n": truth["n"], **score_grasps(rows, truth["grasps"]), "class_accuracy": None}
+def _scores(rows: list, logits: list, truth: dict, image_size: int) -> dict:
+    """1-GA, both 10-GA and Ac of one evaluation, by the functions ``jcl-gen score`` uses
+    (``image_size``: the build's, in whose pixels the rows are and 10-GA separates grasps)."""
+    scores = {"n": truth["n"], **score_grasps(rows, truth["grasps"], image_size=image_size),
+              "class_accuracy": None}
     if logits and all(part is not None for part in logits):
         scores["class_accuracy"] = class_accuracy(np.concatenate(logits), truth["labels"])
     return scores

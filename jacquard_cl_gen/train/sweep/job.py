@@ -116,7 +116,7 @@ class SweepJob(Checkpointable):
         return [str(run.result_path) for run in self.runs]
 
     def _run(self, run: Run) -> bool:
-        from ...progress import echo
+        from ...progress import echo, show_progress
         log = log_path(self.sweep_out, run)
         log.parent.mkdir(parents=True, exist_ok=True)
         where = job_identity()
@@ -126,8 +126,9 @@ class SweepJob(Checkpointable):
             write_status(self.sweep_out, run, state="running", log=str(log),
                          task=position + 1, epoch=epoch + 1, **where)
 
+        # the run's log is its jcl-gen train output: status lines on, as the CLI turns them on
         with open(log, "a", buffering=1) as stream, contextlib.redirect_stderr(stream), \
-                contextlib.redirect_stdout(stream):
+                contextlib.redirect_stdout(stream), show_progress():
             echo(f"== {run.id} on {where['host']} (pid {where['pid']}, job {where['job_id']}), "
                  f"{time.strftime('%Y-%m-%d %H:%M:%S')}")
             try:
