@@ -2,9 +2,12 @@
 
 (Not named ``avalanche.py``: run as a script, that name would shadow the avalanche package.)
 
-1. **Training stream, samples/s**: a task's training experience read as Avalanche reads it
-   (its plain ``DataLoader`` without task labels, default collate, shuffled; and its
-   ``TaskBalancedDataLoader`` with task labels) against ``DataLoader(GraspDataset,
+1. **Training stream, samples/s**: a task's training experience read by each loader a stock
+   strategy reads it with: the plain ``DataLoader`` (no task labels: default collate,
+   shuffled), the ``TaskBalancedDataLoader`` (task labels), Replay's ``ReplayDataLoader``
+   (the experience plus a buffer: the order's first task) and the evaluation loader, each as
+   Avalanche makes it and as :class:`~jacquard_cl_gen.avalanche.GraspPlugin` leaves it
+   (``batched_loader``: whole batches fetched at once), against ``DataLoader(GraspDataset,
    collate_fn=collate)`` on the same augmented split, same batch size and epochs.
 2. **Evaluation**: what :class:`~jacquard_cl_gen.avalanche.GraspMetrics` adds to a stock
    strategy's ``eval`` of the test stream (the eval with the metric minus the eval without it;
@@ -41,39 +44,65 @@ def _loader_module():
     return module
 
 
-def samples_per_second(make_loader, set_epoch, epochs: int, repeats: int) -> float:
-    """Best of ``repeats`` rates over ``epochs`` passes (each pass a new augmentation)."""
-    best = 0.0
+def samples_per_second(make_loader, set_epoch, epochs: int) -> float:
+    """Samples/s over ``epochs`` passes (each pass a new augmentation) of one loader, made once
+    as a strategy makes its loader once per experience."""
+    count, started = 0, time.perf_counter()
+    loader = make_loader()
+    for epoch in range(epochs):
+        set_epoch(epoch)
+        for batch in loader:
+            count += len(batch[0] if isinstance(batch, (list, tuple)) else batch["input"])
+    return count / (time.perf_counter() - started)
+
+
+def best_rates(runs: dict, epochs: int, repeats: int) -> dict:
+    """Best samples/s of each ``name: (make_loader, set_epoch)`` over ``repeats`` rounds; each
+    round runs every loader once, in turn, so that a slow spell of the machine hits them all."""
+    best = dict.fromkeys(runs, 0.0)
     for _ in range(repeats):
-        count, started = 0, time.perf_counter()
-        for epoch in range(epochs):
-            set_epoch(epoch)
-            for batch in make_loader():
-                count += len(batch[0] if isinstance(batch, (list, tuple)) else batch["input"])
-        best = max(best, count / (time.perf_counter() - started))
+        for name, (make, set_epoch) in runs.items():
+            best[name] = max(best[name], samples_per_second(make, set_epoch, epochs))
     return best
 
 
 def stream_rates(build, task: str, batch_size: int, epochs: int, repeats: int) -> dict:
-    from avalanche.benchmarks.utils.data_loader import TaskBalancedDataLoader
+    """Samples/s of each loader a stock strategy reads the training experience of ``task`` with."""
+    from avalanche.benchmarks.utils.data_loader import (ReplayDataLoader, SingleDatasetDataLoader,
+                                                        TaskBalancedDataLoader)
     from jacquard_cl_gen.avalanche import grasp_benchmark
-    order = [task] + [t for t in data.tasks(build) if t != task]
+    from jacquard_cl_gen.avalanche.benchmark import batched_loader
+    order = [t for t in data.tasks(build) if t != task][:1] + [task]
     plain = GraspDataset(build, task, "train", augment=True)
-    rates = {"GraspDataset + collate": samples_per_second(
-        lambda: DataLoader(plain, batch_size=batch_size, shuffle=True, collate_fn=collate),
-        plain.set_epoch, epochs, repeats)}
-    for task_labels, name in ((False, "Avalanche plain DataLoader (no task labels)"),
-                              (True, "Avalanche TaskBalancedDataLoader (task labels)")):
-        benchmark = grasp_benchmark(build, order, task_labels=task_labels)
-        dataset = benchmark.train_stream[0].dataset.train()
+    runs = {"GraspDataset + collate": (
+        lambda: DataLoader(plain, batch_size=batch_size, shuffle=True, collate_fn=collate), plain.set_epoch)}
+    loaders = {
+        "plain DataLoader (no task labels: Naive, EWC, LwF, AGEM)": (False, lambda d, m: DataLoader(
+            d, batch_size=batch_size, shuffle=True)),
+        "TaskBalancedDataLoader (task labels), as made": (True, lambda d, m: TaskBalancedDataLoader(
+            d, batch_size=batch_size, shuffle=True, oversample_small_groups=True)),
+        "TaskBalancedDataLoader, batched by GraspPlugin": (True, lambda d, m: batched_loader(TaskBalancedDataLoader(
+            d, batch_size=batch_size, shuffle=True, oversample_small_groups=True))),
+        "ReplayDataLoader (Replay: + buffer), as made": (False, lambda d, m: ReplayDataLoader(
+            d, m, batch_size=batch_size, batch_size_mem=batch_size, shuffle=True)),
+        "ReplayDataLoader, batched by GraspPlugin": (False, lambda d, m: batched_loader(ReplayDataLoader(
+            d, m, batch_size=batch_size, batch_size_mem=batch_size, shuffle=True))),
+        "eval loader (SingleDatasetDataLoader), as made": (False, lambda d, m: SingleDatasetDataLoader(
+            d.eval(), batch_size=batch_size)),
+        "eval loader, batched by GraspPlugin": (False, lambda d, m: batched_loader(SingleDatasetDataLoader(
+            d.eval(), batch_size=batch_size))),
+    }
+    benchmarks = {labels: grasp_benchmark(build, order, task_labels=labels) for labels in (False, True)}
+    for name, (task_labels, make) in loaders.items():
+        benchmark = benchmarks[task_labels]
+        dataset = benchmark.train_stream[1].dataset.train()
+        memory = benchmark.train_stream[0].dataset.train()
         clock = benchmark._grasp_clock
 
         def set_epoch(epoch, clock=clock):
             clock.epoch = epoch
-        make = ((lambda d=dataset: TaskBalancedDataLoader(d, batch_size=batch_size, shuffle=True))
-                if task_labels else (lambda d=dataset: DataLoader(d, batch_size=batch_size, shuffle=True)))
-        rates[name] = samples_per_second(make, set_epoch, epochs, repeats)
-    return rates
+        runs[name] = (lambda d=dataset, m=memory, make=make: make(d, m), set_epoch)
+    return best_rates(runs, epochs, repeats)
 
 
 class _Oracle(torch.nn.Module):
@@ -93,7 +122,7 @@ class _Oracle(torch.nn.Module):
 def evaluation_times(build, batch_size: int, repeats: int, tmp: Path) -> dict:
     from avalanche.training import Naive
     from avalanche.training.plugins import EvaluationPlugin
-    from jacquard_cl_gen.avalanche import GraspCriterion, grasp_benchmark, grasp_evaluator
+    from jacquard_cl_gen.avalanche import GraspCriterion, GraspPlugin, grasp_benchmark, grasp_evaluator
     from jacquard_cl_gen.score import score_predictions, write_predictions
     benchmark = grasp_benchmark(build, 0)
     info = benchmark.grasp_info
@@ -114,7 +143,8 @@ def evaluation_times(build, batch_size: int, repeats: int, tmp: Path) -> dict:
     def eval_seconds(evaluator) -> float:
         model = _Oracle(outputs)
         strategy = Naive(model, torch.optim.SGD(model.parameters(), lr=0.1), GraspCriterion(),
-                         eval_mb_size=batch_size, device="cpu", evaluator=evaluator)
+                         eval_mb_size=batch_size, device="cpu", evaluator=evaluator,
+                         plugins=[GraspPlugin(benchmark)])
         started = time.perf_counter()
         strategy.eval(benchmark.test_stream)
         return time.perf_counter() - started
@@ -141,8 +171,8 @@ def main(argv=None) -> None:
     parser.add_argument("--size", type=int, default=224, help="image size of the default build")
     parser.add_argument("--task", default="T5")
     parser.add_argument("--batch-size", type=int, default=8)
-    parser.add_argument("--epochs", type=int, default=3, help="passes over the training split per rate")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--epochs", type=int, default=10, help="passes over the training split per rate")
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
@@ -155,7 +185,7 @@ def main(argv=None) -> None:
         rates = stream_rates(build, args.task, args.batch_size, args.epochs, args.repeats)
         base = rates["GraspDataset + collate"]
         for name, rate in rates.items():
-            print(f"  {name:<48} {rate:8.1f} samples/s   ratio {rate / base:.3f}")
+            print(f"  {name:<58} {rate:8.1f} samples/s   ratio {rate / base:.3f}")
         times = evaluation_times(build, 16, args.repeats, tmp)
         print(f"evaluation of the test stream ({times['images']} images, 10 tasks), best of {args.repeats}:")
         print(f"  stock eval without grasp metrics               {times['without']:8.3f} s")

@@ -35,7 +35,7 @@ def collate(batch: Sequence[dict]) -> dict:
         if key in ("grasps", "sample_id"):
             out[key] = values
         elif isinstance(values[0], torch.Tensor) and all(v.shape == values[0].shape for v in values):
-            whole = _tiled_base(values)
+            whole = tiled_base(values)
             out[key] = torch.stack(values) if whole is None else whole
         elif isinstance(values[0], (int, np.integer)):
             out[key] = torch.tensor([int(v) for v in values], dtype=torch.int64)
@@ -123,7 +123,7 @@ def _unpickle_batch(entries) -> dict:
     return out
 
 
-def _tiled_base(values: Sequence[torch.Tensor]) -> torch.Tensor | None:
+def tiled_base(values: Sequence[torch.Tensor]) -> torch.Tensor | None:
     """The tensor ``torch.stack(values)`` would equal when ``values`` are its consecutive whole
     slices ``base[0], base[1], ...`` (as :meth:`GraspDataset.__getitems__` makes them), else None.
     Returning it instead of a stacked copy is exact: the slices are its memory."""

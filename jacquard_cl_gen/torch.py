@@ -211,7 +211,7 @@ class GraspDataset(Dataset):
         """The items of ``indices``, as a ``DataLoader`` fetches a batch: equal to
         ``[self[i] for i in indices]``, but each item's ``input`` and ``maps`` are consecutive
         views of one batch tensor, which :func:`collate` then hands on without copying."""
-        return _batch_items([(self, int(i) + (len(self) if int(i) < 0 else 0)) for i in indices])
+        return batch_items([(self, int(i) + (len(self) if int(i) < 0 else 0)) for i in indices])
 
     @property
     def _channels(self) -> int:
@@ -257,17 +257,21 @@ class GraspDataset(Dataset):
                 f"size={self.size}, augment={self.augment})")
 
 
-def _batch_items(parts: Sequence[tuple[GraspDataset, int]]) -> list[dict]:
+def batch_items(parts: Sequence[tuple[GraspDataset, int]], maps: np.ndarray | None = None) -> list[dict]:
     """The items of ``(dataset, index)`` pairs, datasets of one size and input depth: their
     inputs, maps and labels are written into one ``(B, C, S, S)``, one ``(B, 4, S, S)`` and one
-    ``(B,)`` tensor (which :func:`collate` hands on whole), every map drawn in one call."""
+    ``(B,)`` tensor (which :func:`collate` hands on whole), every map drawn in one call.
+
+    ``maps``: a ``(B, 4, S, S)`` float32 array (a view of a larger one, e.g.) to draw the maps
+    into instead; the items' ``maps`` are then its slices."""
     if not parts:
         return []
     from jacquard_cl_gen.grasp import draw_map_batch
     first, count = parts[0][0], len(parts)
     side = (first.size, first.size)
     inputs = np.empty((count, first._channels) + side, dtype=np.float32)
-    maps = np.empty((count, 4) + side, dtype=np.float32)
+    if maps is None:
+        maps = np.empty((count, 4) + side, dtype=np.float32)
     grasps = [dataset._input(index, inputs[position]) for position, (dataset, index) in enumerate(parts)]
     scales = [dataset.width_scale for dataset, _ in parts]
     # every map of the batch in one drawing: equal to drawing them one by one (tested)
@@ -365,14 +369,20 @@ class JointDataset(ConcatDataset):
         shapes = {(d.size, d._channels) if isinstance(d, GraspDataset) else None for d in self.datasets}
         if len(shapes) != 1 or None in shapes:
             return [self[i] for i in indices]
-        parts = []
-        for index in indices:
-            index = int(index) + (len(self) if int(index) < 0 else 0)
-            if not 0 <= index < len(self):
-                raise IndexError(f"index {index} out of range for {len(self)} samples")
-            part = bisect.bisect_right(self.cumulative_sizes, index)
-            parts.append((self.datasets[part], index - (self.cumulative_sizes[part - 1] if part else 0)))
-        return _batch_items(parts)
+        return batch_items(concat_parts(self, indices))
+
+
+def concat_parts(concat: ConcatDataset, indices: Sequence[int]) -> list[tuple]:
+    """``(part, index in the part)`` of each of ``indices`` of a ``ConcatDataset`` (negative
+    indices count from the end, as ``concat[i]`` reads them)."""
+    parts = []
+    for index in indices:
+        index = int(index) + (len(concat) if int(index) < 0 else 0)
+        if not 0 <= index < len(concat):
+            raise IndexError(f"index {index} out of range for {len(concat)} samples")
+        part = bisect.bisect_right(concat.cumulative_sizes, index)
+        parts.append((concat.datasets[part], index - (concat.cumulative_sizes[part - 1] if part else 0)))
+    return parts
 
 
 def joint_dataset(path, split: str, **dataset_kwargs) -> JointDataset:

@@ -182,6 +182,91 @@ def test_batches_of_plain_and_avalanche_loaders_are_the_item_batches(h5):
     assert torch.equal(plain[1], torch.stack([item[1] for item in one_by_one]))
 
 
+def _batches(loader, seed=0):
+    torch.manual_seed(seed)
+    return [[t.clone() for t in batch] for batch in loader]
+
+
+@pytest.mark.parametrize("kind", ["task-balanced", "replay", "eval"])
+def test_avalanche_loaders_fetch_whole_batches_once_batched(h5, kind, monkeypatch):
+    """Avalanche's own loaders read through a plain ConcatDataset (item by item);
+    batched_loader, which GraspPlugin applies, fetches each part's share at once and gives
+    the same batches, draw for draw."""
+    from avalanche.benchmarks.utils.data_loader import (ReplayDataLoader, SingleDatasetDataLoader,
+                                                        TaskBalancedDataLoader)
+    from jacquard_cl_gen.avalanche import benchmark as module
+    from jacquard_cl_gen.avalanche.benchmark import batched_loader
+    benchmark = grasp_benchmark(h5, ORDER, task_labels=True)
+    current, earlier = benchmark.train_stream[1].dataset, benchmark.train_stream[0].dataset
+
+    def make():
+        if kind == "task-balanced":
+            return TaskBalancedDataLoader(current, batch_size=5, shuffle=True)
+        if kind == "replay":
+            return ReplayDataLoader(current, earlier.subset([0, 2, 4, 6]), batch_size=5, batch_size_mem=3,
+                                    shuffle=True)
+        return SingleDatasetDataLoader(current.eval(), batch_size=5)
+
+    sizes = []
+    real_fetch = module._grasp_tuples
+    monkeypatch.setattr(module, "_grasp_tuples", lambda leaves: sizes.append(len(leaves)) or real_fetch(leaves))
+    item_by_item = _batches(make())
+    assert set(sizes) == {1}
+    sizes.clear()
+    loader = make()
+    assert batched_loader(batched_loader(loader)) is loader
+    batched = _batches(loader)
+    assert max(sizes) > 1 and len(sizes) < sum(len(b[0]) for b in batched)
+    assert len(batched) == len(item_by_item)
+    for a, b in zip(batched, item_by_item):
+        assert len(a) == len(b) == 4
+        assert all(torch.equal(u, v) for u, v in zip(a, b))
+    plain = DataLoader(current, batch_size=5)
+    assert batched_loader(plain) is plain and "_make_pytorch_loader" not in vars(plain)
+
+
+def test_default_collate_hands_on_a_batch_fetch_whole(h5):
+    """The tuples of one batch fetch are slices of one input and one target tensor: torch's
+    default_collate (Avalanche's) returns those tensors instead of stacked copies, equal to
+    the stacks; tuples of other origins are stacked as before."""
+    from torch.utils.data import default_collate
+    experience = grasp_benchmark(h5, ORDER, task_labels=True).train_stream[1].dataset
+    items = experience.__getitems__([4, 1, 7])
+    batch = default_collate(items)
+    assert isinstance(batch, list) and len(batch) == 4
+    for column, values in zip(batch[:2], zip(*items)):
+        assert column.data_ptr() == values[0].data_ptr()
+        assert torch.equal(column, torch.stack(values))
+    assert batch[2].tolist() == [4, 1, 7] and batch[3].tolist() == [1, 1, 1]
+    mixed = default_collate([items[0], items[2]])            # not one whole fetch: stacked
+    assert mixed[1].data_ptr() != items[0][1].data_ptr()
+    assert torch.equal(mixed[1], torch.stack([items[0][1], items[2][1]]))
+    one = experience[4]
+    assert all(torch.equal(torch.as_tensor(a), torch.as_tensor(b)) for a, b in zip(one, items[0]))
+
+
+def test_grasp_plugin_batches_the_strategy_loaders(h5, torch_one_thread):
+    from avalanche.benchmarks.utils.data_loader import MultiDatasetDataLoader
+    from avalanche.core import SupervisedPlugin
+    benchmark = grasp_benchmark(h5, ORDER, task_labels=True)
+    seen = []
+
+    class Spy(SupervisedPlugin):
+        def after_training_epoch(self, strategy, **kwargs):
+            seen.append(("train", type(strategy.dataloader), "_make_pytorch_loader" in vars(strategy.dataloader)))
+
+        def after_eval_exp(self, strategy, **kwargs):
+            seen.append(("eval", type(strategy.dataloader), "_make_pytorch_loader" in vars(strategy.dataloader)))
+
+    evaluator = grasp_evaluator(benchmark, metrics=("one_grasp",), loggers=[])
+    strategy = _strategy("Replay", GraspModel(GraspNet(n_classes=5)), benchmark, evaluator, plugins=[Spy()])
+    for experience in benchmark.train_stream:
+        strategy.train(experience)
+    strategy.eval(benchmark.test_stream[:1])
+    assert {phase for phase, _, _ in seen} == {"train", "eval"}
+    assert all(issubclass(kind, MultiDatasetDataLoader) and patched for _, kind, patched in seen), seen
+
+
 def test_criterion_is_the_trainer_loss(h5):
     from jacquard_cl_gen.train.loss import grasp_loss
     torch.manual_seed(0)

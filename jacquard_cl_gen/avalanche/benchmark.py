@@ -25,16 +25,19 @@ from pathlib import Path
 from typing import Sequence
 
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import ConcatDataset, Dataset, default_collate
+from torch.utils.data._utils.collate import default_collate_fn_map
 
 from avalanche.benchmarks.scenarios.dataset_scenario import benchmark_from_datasets
+from avalanche.benchmarks.utils import data_loader as _avalanche_loaders
 from avalanche.benchmarks.scenarios.task_aware import with_task_labels
 from avalanche.benchmarks.utils.classification_dataset import TaskAwareSupervisedClassificationDataset
 from avalanche.benchmarks.utils.data_attribute import DataAttribute
 from avalanche.benchmarks.utils.flat_data import FlatData
 
 from .. import data as _data
-from ..torch import GraspDataset, continual_stream
+from ..batching import tiled_base
+from ..torch import GraspDataset, batch_items, concat_parts, continual_stream
 
 #: Avalanche stream names (``benchmark.train_stream``, ``.valid_stream``, ``.test_stream``) by split
 STREAMS = {"train": "train", "valid": "val", "test": "test"}
@@ -104,25 +107,68 @@ class GraspItems(Dataset):
         return self.items([index])[0]
 
     def items(self, indices: Sequence[int]) -> list:
-        """The tuples of ``indices``; more than one are fetched as ``GraspDataset.__getitems__``
-        fetches a batch (maps of the batch drawn in one call)."""
-        dataset = self.dataset
-        dataset.epoch = self.clock.epoch
-        if len(indices) == 1:
-            side = dataset.size
-            inputs = torch.empty((dataset._channels, side, side), dtype=torch.float32)
-            target = torch.empty(1 + 4 * side * side, dtype=torch.float32)
-            entry = dataset._item(int(indices[0]), inputs, target[1:].view(4, side, side))
-            target[0] = float(entry["label"])
-            return [(inputs, target, entry["index"])]
-        return [_as_tuple(entry) for entry in dataset.__getitems__(indices)]
+        """The tuples of ``indices``, fetched as ``GraspDataset.__getitems__`` fetches a batch."""
+        return _grasp_tuples([(self, int(i)) for i in indices])
 
 
-def _as_tuple(entry: dict) -> tuple:
-    target = torch.empty(1 + entry["maps"].numel(), dtype=torch.float32)
-    target[0] = float(entry["label"])
-    target[1:] = entry["maps"].reshape(-1)
-    return entry["input"], target, entry["index"]
+class GraspTuple(tuple):
+    """An item ``(input, target, index[, task label])`` of a batch fetch: a plain tuple that
+    torch's ``default_collate`` batches without copying the batch tensors the fetch wrote.
+
+    The inputs and targets of one fetch are consecutive slices of one ``(B, C, S, S)`` and one
+    ``(B, 1 + 4·S·S)`` tensor, which the collate hands on whole; any other column is collated
+    as torch does. The batch is the list ``default_collate`` gives for tuples, equal to it.
+    """
+
+    __slots__ = ()
+
+
+def _collate_tuples(batch, *, collate_fn_map=None) -> list:
+    columns = []
+    for column in zip(*batch):
+        whole = tiled_base(column) if isinstance(column[0], torch.Tensor) else None
+        columns.append(default_collate(list(column)) if whole is None else whole)
+    return columns
+
+
+# torch >= 2.0 dispatches default_collate on the item's exact type through this table (as for
+# jacquard_cl_gen.batching.GraspItem); no other type is touched
+default_collate_fn_map.setdefault(GraspTuple, _collate_tuples)
+
+
+def _grasp_tuples(leaves: Sequence[tuple]) -> list:
+    """``(input, target, index)`` of ``(GraspItems, index)`` pairs of one size and input depth,
+    fetched as one batch: one map drawing, straight into the rows of one target tensor."""
+    if not leaves:
+        return []
+    for items, _ in leaves:
+        items.dataset.epoch = items.clock.epoch
+    count, side = len(leaves), leaves[0][0].dataset.size
+    target = torch.empty((count, 1 + 4 * side * side), dtype=torch.float32)
+    maps = target.numpy()[:, 1:]
+    maps.shape = (count, 4, side, side)          # a view (raises rather than copy)
+    entries = batch_items([(items.dataset, index) for items, index in leaves], maps=maps)
+    target[:, 0] = torch.tensor([float(items.dataset.labels[index]) for items, index in leaves])
+    return [(entry["input"], target[position], entry["index"]) for position, entry in enumerate(entries)]
+
+
+def _fetch(pairs: Sequence[tuple]) -> list | None:
+    """The items of ``(GraspAvalancheDataset, index)`` pairs as one batch fetch (equal to
+    ``[dataset[index] ...]``), or None where one is not a plain :class:`GraspItems` item or the
+    items differ in size or input depth."""
+    leaves = []
+    for dataset, index in pairs:
+        leaf = _leaf(dataset._flat_data, index)
+        if leaf is None:
+            return None
+        leaves.append(leaf)
+    if len({(items.dataset.size, items.dataset._channels) for items, _ in leaves}) > 1:
+        return None
+    out = []
+    for (dataset, index), item in zip(pairs, _grasp_tuples(leaves)):
+        extras = tuple(da[index] for da in dataset._data_attributes.values() if da.use_in_getitem)
+        out.append(GraspTuple(item + extras))
+    return out
 
 
 def split_target(target: torch.Tensor, size: int) -> tuple:
@@ -143,20 +189,9 @@ class GraspAvalancheDataset(TaskAwareSupervisedClassificationDataset):
     """
 
     def __getitems__(self, indices: Sequence[int]) -> list:
-        indices = [int(i) for i in indices]
-        leaves = [_leaf(self._flat_data, i) for i in indices]
-        if any(leaf is None for leaf in leaves):
-            return [self[i] for i in indices]
-        by_leaf: dict = {}
-        for position, (items, local) in enumerate(leaves):
-            by_leaf.setdefault(id(items), (items, []))[1].append((position, local))
-        out: list = [None] * len(indices)
-        for items, entries in by_leaf.values():
-            for (position, _), item in zip(entries, items.items([local for _, local in entries])):
-                out[position] = item
-        extras = [da for da in self._data_attributes.values() if da.use_in_getitem]
-        return [tuple(item) + tuple(da[i] for da in extras) if extras else item
-                for item, i in zip(out, indices)]
+        pairs = [(self, int(i) + (len(self) if int(i) < 0 else 0)) for i in indices]
+        items = _fetch(pairs)
+        return [self[i] for _, i in pairs] if items is None else items
 
 
 def _leaf(flat, index: int):
@@ -176,6 +211,37 @@ def _leaf(flat, index: int):
         if part:
             index -= flat._cumulative_sizes[part - 1]
         flat, index = flat._datasets[part], int(index)
+
+
+class _BatchedConcat(ConcatDataset):
+    """torch's ``ConcatDataset``, through which Avalanche's own loaders fetch, with a
+    ``__getitems__``: a batch of :class:`GraspAvalancheDataset` parts (the experience, a replay
+    buffer) is fetched at once, one map drawing for all; any other part is read item by item.
+    Equal to ``[self[i] for i in indices]`` (tested)."""
+
+    def __getitems__(self, indices: Sequence[int]) -> list:
+        pairs = concat_parts(self, indices)
+        items = _fetch(pairs) if all(isinstance(d, GraspAvalancheDataset) for d, _ in pairs) else None
+        return [dataset[index] for dataset, index in pairs] if items is None else items
+
+
+def batched_loader(loader):
+    """Make an Avalanche loader fetch batches as ``GraspDataset`` does; returns ``loader``.
+
+    Avalanche's task-balanced, replay and evaluation loaders (every
+    ``MultiDatasetDataLoader``) read their datasets through a plain ``ConcatDataset``, so a
+    ``DataLoader`` fetches them item by item and every item's maps are drawn alone (about
+    half the batched speed at 224 px). This swaps, on this loader only, the concatenation for
+    :class:`_BatchedConcat`; the batches are the same. Any other loader (a plain
+    ``DataLoader``, which already calls our ``__getitems__``) is returned untouched.
+    :class:`~jacquard_cl_gen.avalanche.GraspPlugin` applies it to the strategy's loaders.
+    """
+    if isinstance(loader, _avalanche_loaders.MultiDatasetDataLoader) and "_make_pytorch_loader" not in vars(loader):
+        def make_pytorch_loader(datasets, batch_sampler):
+            return _avalanche_loaders._make_data_loader_with_batched_sampler(
+                _BatchedConcat(datasets), batch_sampler=batch_sampler, data_loader_args=loader.loader_kwargs)
+        loader._make_pytorch_loader = make_pytorch_loader
+    return loader
 
 
 def _experience_dataset(dataset: GraspDataset, clock: _EpochClock, task_label: int) -> GraspAvalancheDataset:

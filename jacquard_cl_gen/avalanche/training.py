@@ -17,7 +17,7 @@ from torch import nn
 from avalanche.core import SupervisedPlugin
 
 from ..train.loss import grasp_loss
-from .benchmark import split_target
+from .benchmark import batched_loader, split_target
 
 
 class GraspModel(nn.Module):
@@ -78,10 +78,14 @@ class GraspCriterion(nn.Module):
 
 
 class GraspPlugin(SupervisedPlugin):
-    """Draws the augmentation of the strategy's epoch (``set_epoch``) before each training epoch.
+    """Draws the augmentation of the strategy's epoch before each training epoch, and makes
+    the strategy's loaders fetch whole batches.
 
     Without it every epoch of a task would see the same rotations and zooms. The epoch is the
     one within the experience (``strategy.clock.train_exp_epochs``), as in ``jcl-gen train``.
+    The training loader (once the other plugins, Replay's among them, have made theirs) and
+    the evaluation loader go through :func:`~jacquard_cl_gen.avalanche.benchmark.batched_loader`:
+    Avalanche's own loaders would otherwise draw every item's maps alone.
     """
 
     def __init__(self, benchmark):
@@ -90,3 +94,7 @@ class GraspPlugin(SupervisedPlugin):
 
     def before_training_epoch(self, strategy, **kwargs):
         self.clock.epoch = int(strategy.clock.train_exp_epochs)
+        batched_loader(getattr(strategy, "dataloader", None))
+
+    def before_eval_exp(self, strategy, **kwargs):
+        batched_loader(getattr(strategy, "dataloader", None))

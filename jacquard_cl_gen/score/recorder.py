@@ -152,6 +152,7 @@ class Recorder:
             raise RecorderError(f"Recorder: producer {producer!r} is not one of {', '.join(PRODUCERS)}")
         self.producer = producer
         self._truth: Dict[tuple, dict] = {}
+        self._readers: Dict[tuple, data.Split] = {}
         self.rows: Dict[str, List[list]] = {m: [] for m in METRICS}
         self.validation: Dict[str, list] = {m: [] for m in METRICS}
         self.task_seconds: List[Optional[float]] = []
@@ -187,16 +188,16 @@ class Recorder:
         """
         truth = self._split_truth(task_id, split)
         channels = 1 if self.depth_only else 4
-        with data.load(self.build_file, task_id, split) as reader:
-            for start in range(0, truth["n"], self.batch_size):
-                stop = min(start + self.batch_size, truth["n"])
-                inputs = np.empty((stop - start, channels, self.size, self.size), dtype=np.float32)
-                for b, n in enumerate(range(start, stop)):
-                    sample = transform_sample(reader.read(n, mask=False), size=self.size)
-                    network_input(sample.image, sample.depth, self.depth_only, out=inputs[b])
-                yield {"input": inputs, "label": truth["labels"][start:stop],
-                       "grasps": truth["grasps"][start:stop],
-                       "sample_id": truth["sample_ids"][start:stop]}
+        reader = self._reader(task_id, split)
+        for start in range(0, truth["n"], self.batch_size):
+            stop = min(start + self.batch_size, truth["n"])
+            inputs = np.empty((stop - start, channels, self.size, self.size), dtype=np.float32)
+            for b, n in enumerate(range(start, stop)):
+                sample = transform_sample(reader.read(n, mask=False), size=self.size)
+                network_input(sample.image, sample.depth, self.depth_only, out=inputs[b])
+            yield {"input": inputs, "label": truth["labels"][start:stop],
+                   "grasps": truth["grasps"][start:stop],
+                   "sample_id": truth["sample_ids"][start:stop]}
 
     def evaluate(self, predict: PredictFn, task_id: str, split: str = "test") -> dict:
         """Scores of ``predict`` on one task's split.
@@ -252,6 +253,8 @@ class Recorder:
             validation = self.validate(predict)
         row = {t: self.evaluate(predict, t, "test") for t in self.task_ids}
         self.add_row(row, validation, seconds=now - self._last if seconds is None else seconds)
+        if self.done == self.positions:
+            self.close()
         self._last = time.perf_counter()
         return row
 
@@ -315,7 +318,28 @@ class Recorder:
             The file written; ``jcl-gen report`` reads it like a trainer's.
         """
         from .results import write_json
+        self.close()
         return write_json(path, self.result())
+
+    def close(self) -> None:
+        """Close the build's splits the recorder holds open (it keeps each split it evaluates
+        open, so that every row reads it without opening and checking the file again). Done
+        by the last :meth:`after_task` and by :meth:`write`; a later evaluation opens again."""
+        readers, self._readers = self._readers, {}
+        for reader in readers.values():
+            reader.close()
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:   # at interpreter exit h5py may be gone already
+            pass
 
     # -- internals -----------------------------------------------------------------------------
     def _protocol(self) -> str:
@@ -330,14 +354,22 @@ class Recorder:
             if task_id not in self.task_ids:
                 raise RecorderError(f"Recorder: task {task_id!r} is not in the order "
                                     f"({', '.join(self.task_ids)})")
-            with data.load(self.build_file, task_id, split) as reader:
-                grasps = reader.all_grasps()
-                if self.size != self.image_size:
-                    grasps = [_scaled(g, self.size / self.image_size) for g in grasps]
-                self._truth[key] = {"n": len(reader), "labels": reader.labels,
-                                    "sample_ids": list(reader.sample_ids), "grasps": grasps,
-                                    "classes": len(reader.classes), "split": split}
+            reader = self._reader(task_id, split)
+            grasps = reader.all_grasps()
+            if self.size != self.image_size:
+                grasps = [_scaled(g, self.size / self.image_size) for g in grasps]
+            self._truth[key] = {"n": len(reader), "labels": reader.labels,
+                                "sample_ids": list(reader.sample_ids), "grasps": grasps,
+                                "classes": len(reader.classes), "split": split}
         return self._truth[key]
+
+    def _reader(self, task_id: str, split: str) -> data.Split:
+        """The split, opened (and its layout checked) once and kept until :meth:`close`."""
+        key = (task_id, split)
+        reader = self._readers.get(key)
+        if reader is None:
+            reader = self._readers[key] = data.load(self.build_file, task_id, split)
+        return reader
 
     def _outputs(self, predict: PredictFn, inputs: np.ndarray, task_id: str, split: str):
         """(decoded rows per image, class logits or None) of one call of ``predict``."""
