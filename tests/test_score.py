@@ -160,8 +160,13 @@ def test_structural_errors(build, truth, tmp_path):
     write_predictions(gap, after=[{task: perfect(truth, task)}] * 2, order=[task, data.tasks(build)[1]])
     with h5py.File(gap, "a") as handle:
         del handle["after/0"]
-    with pytest.raises(PredictionError, match="after/0 missing"):
+    with pytest.raises(PredictionError, match="after/0 missing") as refused:
         score_predictions(build, gap)
+    # the refused file is closed, even while the error (and its frames) lives: HDF5 refuses to
+    # open for writing a file this process still holds read-only
+    with h5py.File(gap, "a") as handle:
+        handle.attrs["checked"] = 1
+    assert refused.value is not None
     typo = tmp_path / "typo.npz"
     np.savez(typo, **{f"tasks/{task}/qualty": np.zeros(3)})
     with pytest.raises(PredictionError, match=f"tasks/{task}/qualty: unknown array 'qualty'"):

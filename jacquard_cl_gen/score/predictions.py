@@ -77,9 +77,16 @@ class Predictions:
         self.path = Path(path)
         self.name = self.path.name
         self._handle, self._keys, attrs = _open(self.path)
+        try:
+            self._check(attrs, build_tasks)
+        except BaseException:
+            self.close()     # a refused file is not left open (nor locked, on Windows)
+            raise
+
+    def _check(self, attrs, build_tasks: Sequence[str]) -> None:
+        """The structure of the file: its format, its sets, rows and order (raises PredictionError)."""
         fmt = attrs.get("format")
         if fmt is not None and _text(fmt) != PREDICTIONS_FORMAT:
-            self.close()
             raise PredictionError(f"{self.name}: format is {_text(fmt)!r}, expected {PREDICTIONS_FORMAT!r}"
                                   " (is this a build rather than predictions?)")
         self._sets = {}
