@@ -125,3 +125,18 @@ def test_manifest_names_match_the_readme():
         assert f"--manifest {name}" in readme
     data = json.loads((ROOT / "manifests" / "tiny-sample.json").read_text())
     assert data["recipe"]["name"] == load_recipe(ROOT / "recipes" / "tiny.yaml").name
+
+
+def test_a_sample_too_small_for_the_recipe_says_which_would_do(tiny_sample, tmp_path, monkeypatch):
+    """`build default --sample tiny`: one line naming the shortfall and what to run instead."""
+    from jacquard_cl_gen.builder.inputs import sample_cache
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("JCL_CACHE", str(tmp_path / "cache"))
+    sample_cache("tiny").parent.mkdir(parents=True)
+    sample_cache("tiny").symlink_to(tiny_sample, target_is_directory=True)   # the cached tiny sample
+    result = run("build", "default", "--sample", "tiny", "--workers", "1", "--out", "out")
+    assert result.exit_code != 0
+    line = result.output.strip().splitlines()[-1]
+    assert "select.per_category asks for 150" in line and "synthetic tiny sample is too small" in line
+    assert "--sample demo" in line and "jcl-gen build tiny --sample tiny" in line
+    assert not Path("out").exists()

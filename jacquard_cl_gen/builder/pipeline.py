@@ -19,7 +19,7 @@ from . import worker
 from ..fileio import os_reason
 from ..signals import Interrupted, StopSignals
 from .outdir import OutputFolder
-from .inputs import find_candidates, relative_name, resolve_sources, select_and_split
+from .inputs import find_candidates, relative_name, resolve_sources, sample_scale, select_and_split
 from ..errors import BuildError
 from ..progress import echo, progress
 
@@ -189,6 +189,21 @@ def _writing(path):
                          f"its partial files") from None
 
 
+def _select(recipe, candidates, scale):
+    """:func:`select_and_split`; where a synthetic sample is too small for the recipe, the one
+    line says which sample would do."""
+    try:
+        return select_and_split(recipe, candidates)
+    except BuildError as exc:
+        if scale is None or "select.per_category asks for" not in str(exc):
+            raise
+        instead = ("--sample demo (the sample of recipe default), or the recipe tiny with this sample "
+                   "(`jcl-gen build tiny --sample tiny`)" if scale == "tiny"
+                   else "the Jacquard release (--jacquard-root), or a recipe with a smaller select.per_category")
+        raise BuildError(f"{exc}; the synthetic {scale} sample is too small for this recipe: "
+                         f"use {instead}") from None
+
+
 def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, workers=None,
           force=False, sample=False) -> BuildResult:
     """Build the benchmark described by a recipe.
@@ -237,7 +252,7 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
             echo(f"removed {path}: left by a build that was killed")
         sources = sources or resolve_sources(recipe, jacquard_root, metadata, sample, workers)
         candidates = find_candidates(recipe, sources)
-        plan = select_and_split(recipe, candidates)
+        plan = _select(recipe, candidates, sample_scale(sample))
         tasks = list(recipe.tasks)
         size = int(recipe.image_size)
         jobs = [worker.SceneJob(split, i, sample_id, candidates.scenes[sample_id], str(sources.root))
