@@ -25,21 +25,6 @@ def jcl(*args, timeout=300):
                           capture_output=True, text=True, timeout=timeout, env=ENV)
 
 
-@pytest.fixture(scope="module")
-def build_dir(tiny_build):
-    return tiny_build.h5_path.parent
-
-
-@pytest.fixture(scope="module")
-def run(build_dir, tmp_path_factory):
-    """`train --quick` on two tasks of the tiny build (32 px), weights after each task."""
-    out = tmp_path_factory.mktemp("run")
-    done = jcl("train", build_dir, "--method", "finetune", "--quick", "--tasks", "2",
-               "--threads", "1", "--weights", "tasks", "-o", out)
-    assert done.returncode == 0, done.stderr
-    return out, json.loads((out / "finetune-order0.json").read_text())
-
-
 def model_predict(weights):
     """A predict callable over saved weights, as a user's own loop would write it."""
     from jacquard_cl_gen.train.weights import load_weights
@@ -52,8 +37,8 @@ def model_predict(weights):
     return predict
 
 
-def test_trainer_result_has_every_matrix_in_the_score_vocabulary(run):
-    _, result = run
+def test_trainer_result_has_every_matrix_in_the_score_vocabulary(quick_run):
+    _, result = quick_run
     assert result["format_version"] == 2 and result["producer"] == "jcl-gen train"
     assert set(result["matrices"]) == set(METRICS) == set(result["validation"])
     assert "class" not in result["matrices"]
@@ -61,8 +46,8 @@ def test_trainer_result_has_every_matrix_in_the_score_vocabulary(run):
     assert np.all(any_ >= np.asarray(result["matrices"]["one_grasp"]))
 
 
-def test_recorder_matrices_equal_the_trainers(run, build_dir, tmp_path):
-    out, result = run
+def test_recorder_matrices_equal_the_trainers(quick_run, build_dir, tmp_path):
+    out, result = quick_run
     recorder = Recorder(build_dir, method="my-finetune", label="My fine-tuning", order=0, tasks=2,
                         size=32, epochs=1, profile="quick", quick=True, config={"lr": 1e-3})
     assert recorder.task_ids == result["tasks"]
@@ -82,8 +67,8 @@ def test_recorder_matrices_equal_the_trainers(run, build_dir, tmp_path):
         recorder.after_task(model_predict(out / "finetune-order0.weights.pt"))
 
 
-def test_recorder_takes_grasp_rows_and_maps_in_any_form(run, build_dir):
-    out, _ = run
+def test_recorder_takes_grasp_rows_and_maps_in_any_form(quick_run, build_dir):
+    out, _ = quick_run
     predict = model_predict(out / "finetune-order0.weights.pt")
     recorder = Recorder(build_dir, method="m", order=0, tasks=2, size=32)
     reference = recorder.evaluate(predict, "T0")
@@ -123,9 +108,9 @@ def test_recorder_refuses_wrong_outputs_in_one_line(build_dir):
         recorder.evaluate(lambda x: x, "T9")
 
 
-def test_predict_over_per_task_weights_then_record_gives_the_trainers_matrix(run, build_dir,
+def test_predict_over_per_task_weights_then_record_gives_the_trainers_matrix(quick_run, build_dir,
                                                                               tmp_path):
-    out, result = run
+    out, result = quick_run
     weights = [out / f"finetune-order0.after{i}.weights.pt" for i in (1, 0)]  # any order
     done = jcl("predict", build_dir, *weights, "-o", tmp_path / "run.h5")
     assert done.returncode == 0, done.stderr
@@ -157,8 +142,8 @@ def test_predict_over_per_task_weights_then_record_gives_the_trainers_matrix(run
         assert per_position["validation"][metric] == result["validation"][metric], metric
 
 
-def test_predict_refuses_a_run_with_a_position_missing(run, build_dir, tmp_path):
-    out, _ = run
+def test_predict_refuses_a_run_with_a_position_missing(quick_run, build_dir, tmp_path):
+    out, _ = quick_run
     first = out / "finetune-order0.after0.weights.pt"
     done = jcl("predict", build_dir, first, out / "finetune-order0.weights.pt", "-o",
                tmp_path / "x.h5")  # the final weights are after position 1: a run of 2 rows
@@ -191,8 +176,28 @@ def test_recorder_scores_as_jcl_gen_score_does(build_dir, tmp_path):
             assert row[task_id][metric] == scores["tasks"][task_id][metric], (task_id, metric)
 
 
-def test_report_puts_recorder_record_and_trainer_side_by_side(run, build_dir, tmp_path):
-    out, result = run
+def test_recorder_opens_each_split_once_and_closes_them_at_the_end(build_dir, monkeypatch, tmp_path):
+    """Each row reads every task's test split: opened (and its layout checked) once per run,
+    not once per row, and closed with the last row; a later evaluation opens it again."""
+    from jacquard_cl_gen import data
+    opened = []
+    real_load = data.load
+    monkeypatch.setattr(data, "load", lambda *a: opened.append(a[1:]) or real_load(*a))
+    recorder = Recorder(build_dir, method="zeros", order=0, tasks=2)
+    zeros = lambda x: np.zeros((len(x), 4, x.shape[2], x.shape[3]), np.float32)  # noqa: E731
+    for _ in recorder.task_ids:
+        assert recorder._readers or not opened
+        recorder.after_task(zeros)
+    assert sorted(opened) == sorted({(t, s) for t in recorder.task_ids for s in ("test", "val")})
+    assert recorder._readers == {}
+    recorder.evaluate(zeros, recorder.task_ids[0])
+    assert len(opened) == 5 and len(recorder._readers) == 1
+    recorder.write(tmp_path / "zeros.json")
+    assert recorder._readers == {}
+
+
+def test_report_puts_recorder_record_and_trainer_side_by_side(quick_run, build_dir, tmp_path):
+    out, result = quick_run
     results = tmp_path / "results"
     results.mkdir()
     (results / "finetune-order0.json").write_text((out / "finetune-order0.json").read_text())
@@ -233,11 +238,11 @@ def test_report_puts_recorder_record_and_trainer_side_by_side(run, build_dir, tm
     assert f"{sha[:12]} / 999999999999" in (tmp_path / "rep3" / "table1.md").read_text()
 
 
-def test_sample_ids_are_str_whatever_the_writer_gave(run, build_dir, tmp_path):
+def test_sample_ids_are_str_whatever_the_writer_gave(quick_run, build_dir, tmp_path):
     """Ids read with raw h5py are bytes; written back they are the same ids, and score passes."""
     from jacquard_cl_gen import data
     from jacquard_cl_gen.score import open_predictions, score_predictions, write_predictions
-    out, _ = run
+    out, _ = quick_run
     done = jcl("predict", build_dir, out / "finetune-order0.weights.pt", "--task", "T0",
                "-o", tmp_path / "p.h5")
     assert done.returncode == 0, done.stderr

@@ -28,11 +28,6 @@ def jcl(*args, env=ENV, quiet=True):
 
 
 @pytest.fixture(scope="module")
-def build_dir(tiny_build):
-    return tiny_build.h5_path.parent
-
-
-@pytest.fixture(scope="module")
 def swept(build_dir, tmp_path_factory):
     """finetune and ewc on both orders of the tiny build, 2 local jobs at once."""
     out = tmp_path_factory.mktemp("sweep") / "results"

@@ -23,11 +23,6 @@ def jcl(*args, file_size=None):
     return run_jcl(args, memory=MEMORY, timeout=TIMEOUT, file_size=file_size, env=ENV)
 
 
-@pytest.fixture(scope="module")
-def build_dir(tiny_build):
-    return tiny_build.h5_path.parent
-
-
 QUICK = ("--method", "finetune", "--quick", "--tasks", "1", "--threads", "1")
 
 

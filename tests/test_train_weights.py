@@ -23,21 +23,6 @@ def jcl(*args, timeout=300):
                           capture_output=True, text=True, timeout=timeout, env=ENV)
 
 
-@pytest.fixture(scope="module")
-def build_dir(tiny_build):
-    return tiny_build.h5_path.parent
-
-
-@pytest.fixture(scope="module")
-def run32(build_dir, tmp_path_factory):
-    """Two quick tasks at 32 px on the 64-px tiny build, weights after each task too."""
-    out = tmp_path_factory.mktemp("w32")
-    done = jcl("train", build_dir, "--method", "finetune", "--quick", "--tasks", "2",
-               "--threads", "1", "--weights", "tasks", "-o", out)
-    assert done.returncode == 0, done.stderr
-    return out, json.loads((out / "finetune-order0.json").read_text())
-
-
 def score_file(build_dir, predictions, tmp_path):
     scores = tmp_path / "scores.json"
     done = jcl("score", build_dir, predictions, "-o", scores)
@@ -54,8 +39,8 @@ def assert_same_as_last_row(result, scores):
         assert got["ten_grasp_any"] == result["matrices"]["ten_grasp_any"][-1][j]
 
 
-def test_weights_are_saved_with_their_config(run32):
-    out, result = run32
+def test_weights_are_saved_with_their_config(quick_run):
+    out, result = quick_run
     from jacquard_cl_gen.train.weights import load_weights
     assert result["weights"] == "finetune-order0.weights.pt"
     model, meta = load_weights(out / result["weights"])
@@ -71,9 +56,9 @@ def test_weights_are_saved_with_their_config(run32):
     assert torch.load(io.BytesIO(payload), weights_only=True)["format"] == "jacquard-cl-weights"
 
 
-def test_predict_then_score_equals_the_trainers_test_row(run32, build_dir, tmp_path):
+def test_predict_then_score_equals_the_trainers_test_row(quick_run, build_dir, tmp_path):
     """Trained at 32 px on a 64-px build: predict writes decoded rows in build pixels."""
-    out, result = run32
+    out, result = quick_run
     predictions = tmp_path / "p.h5"
     done = jcl("predict", build_dir, out / result["weights"], "-o", predictions)
     assert done.returncode == 0, done.stderr
@@ -155,8 +140,8 @@ def test_damaged_checkpoint_is_refused_not_resumed(build_dir, tmp_path):
         train_run(build_dir, config, out, device="cpu")
 
 
-def test_damaged_weights_are_refused(run32, build_dir, tmp_path):
-    out, result = run32
+def test_damaged_weights_are_refused(quick_run, build_dir, tmp_path):
+    out, result = quick_run
     broken = tmp_path / "broken.weights.pt"
     broken.write_bytes((out / result["weights"]).read_bytes())
     flip(broken)
