@@ -26,6 +26,7 @@ of faults per scene), which is faster than a fresh process decodes with the allo
 settings: "best of" compares the builds with that warm floor. The fresh pairs compare like with
 like.
 """
+
 import argparse
 import json
 import re
@@ -82,9 +83,22 @@ def fresh_pairs(recipe_path, out, sources, pairs: int) -> list:
     for _ in range(pairs):
         pair = []
         for what in ("floor", "build"):
-            proc = subprocess.run([sys.executable, "-c", FRESH_CHILD, str(ROOT), what, str(recipe_path), str(out),
-                                   str(sources.root), str(sources.metadata)], capture_output=True, text=True,
-                                  cwd=ROOT)
+            proc = subprocess.run(
+                [
+                    sys.executable,
+                    "-c",
+                    FRESH_CHILD,
+                    str(ROOT),
+                    what,
+                    str(recipe_path),
+                    str(out),
+                    str(sources.root),
+                    str(sources.metadata),
+                ],
+                capture_output=True,
+                text=True,
+                cwd=ROOT,
+            )
             if proc.returncode != 0:
                 raise SystemExit(proc.stderr)
             pair.append(json.loads(proc.stdout.strip().splitlines()[-1]))
@@ -94,8 +108,13 @@ def fresh_pairs(recipe_path, out, sources, pairs: int) -> list:
 
 def cpu_seconds() -> float:
     """User + system CPU time of this process and of its reaped children."""
-    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
-                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
+    return sum(
+        r.ru_utime + r.ru_stime
+        for r in (
+            resource.getrusage(resource.RUSAGE_SELF),
+            resource.getrusage(resource.RUSAGE_CHILDREN),
+        )
+    )
 
 
 def decode_floor(recipe, sources) -> tuple:
@@ -115,7 +134,11 @@ def decode_floor(recipe, sources) -> tuple:
     for scene in scenes:
         load_scene(scene, depth=recipe.source.depth)
     seconds = time.perf_counter() - start
-    return seconds, len(scenes), (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / len(scenes)
+    return (
+        seconds,
+        len(scenes),
+        (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / len(scenes),
+    )
 
 
 def scaled_recipe(recipe_path: Path, per_category: int, folder: Path) -> Path:
@@ -126,18 +149,39 @@ def scaled_recipe(recipe_path: Path, per_category: int, folder: Path) -> Path:
     sp = recipe.splits
     train, val = int(sp.train * factor), int(sp.val * factor)
     test = int(sp.test * factor)
-    text = re.sub(r"select: \{[^}]*\}", f"select: {{per_category: {per_category}, seed: {recipe.select.seed}}}",
-                  text, count=1)
-    text = re.sub(r"splits: \{[^}]*\}", f"splits: {{train: {train}, val: {val}, test: {test}, "
-                                        f"group_by: {sp.group_by}, seed: {sp.seed}}}", text, count=1)
+    text = re.sub(
+        r"select: \{[^}]*\}",
+        f"select: {{per_category: {per_category}, seed: {recipe.select.seed}}}",
+        text,
+        count=1,
+    )
+    text = re.sub(
+        r"splits: \{[^}]*\}",
+        f"splits: {{train: {train}, val: {val}, test: {test}, "
+        f"group_by: {sp.group_by}, seed: {sp.seed}}}",
+        text,
+        count=1,
+    )
     path = folder / f"{recipe_path.stem}-{per_category}.yaml"
     path.write_text(text)
     return path
 
 
 def peak_rss(recipe_path, out, sources) -> dict:
-    proc = subprocess.run([sys.executable, "-c", RSS_CHILD, str(recipe_path), str(out), str(sources.root),
-                           str(sources.metadata)], capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            RSS_CHILD,
+            str(recipe_path),
+            str(out),
+            str(sources.root),
+            str(sources.metadata),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     if proc.returncode != 0:
         raise SystemExit(proc.stderr)
     result = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -149,10 +193,18 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--recipe", type=Path, default=ROOT / "recipes" / "default.yaml")
     parser.add_argument("--skip-rss", action="store_true")
-    parser.add_argument("--fresh", type=int, default=3,
-                        help="pairs of (floor, one-worker build), each alone in a fresh process (0: none)")
-    parser.add_argument("--repeats", type=int, default=1,
-                        help="rounds of floor, 1 worker, 2 workers, interleaved; the best of each is compared")
+    parser.add_argument(
+        "--fresh",
+        type=int,
+        default=3,
+        help="pairs of (floor, one-worker build), each alone in a fresh process (0: none)",
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="rounds of floor, 1 worker, 2 workers, interleaved; the best of each is compared",
+    )
     args = parser.parse_args()
     set_quiet(True)
     sources = ensure_sample()
@@ -160,46 +212,69 @@ def main():
     with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
         tmp = Path(tmp)
         floors, runs, cpus = [], {1: [], 2: []}, {1: [], 2: []}
-        for round_ in range(args.repeats):   # interleaved, so that a change of load hits all three
+        for round_ in range(args.repeats):  # interleaved, so that a change of load hits all three
             floor, n, faults = decode_floor(recipe, sources)
             floors.append(floor)
-            print(f"round {round_ + 1}: floor   decode {n} scenes once (load_scene): {floor:7.1f} s "
-                  f" ({1000 * floor / n:.1f} ms/scene, {faults:.0f} page faults/scene)")
+            print(
+                f"round {round_ + 1}: floor   decode {n} scenes once (load_scene): {floor:7.1f} s "
+                f" ({1000 * floor / n:.1f} ms/scene, {faults:.0f} page faults/scene)"
+            )
             for workers in (1, 2):
                 cpu = cpu_seconds()
-                result = build(args.recipe, tmp / f"w{workers}", jacquard_root=sources.root,
-                               metadata=sources.metadata, workers=workers, force=True)
+                result = build(
+                    args.recipe,
+                    tmp / f"w{workers}",
+                    jacquard_root=sources.root,
+                    metadata=sources.metadata,
+                    workers=workers,
+                    force=True,
+                )
                 cpus[workers].append(cpu_seconds() - cpu)
                 runs[workers].append(result.seconds)
-                print(f"round {round_ + 1}: build   workers={workers}: {result.seconds:7.1f} s  ratio to this "
-                      f"round's floor {result.seconds / floor:.2f}x  CPU {cpus[workers][-1]:.1f} s"
-                      f"  ({result.bytes / 2**20:.0f} MiB, {result.n_scenes} scenes x {result.n_tasks} tasks)")
+                print(
+                    f"round {round_ + 1}: build   workers={workers}: {result.seconds:7.1f} s  ratio to this "
+                    f"round's floor {result.seconds / floor:.2f}x  CPU {cpus[workers][-1]:.1f} s"
+                    f"  ({result.bytes / 2**20:.0f} MiB, {result.n_scenes} scenes x {result.n_tasks} tasks)"
+                )
         floor = min(floors)
         print(f"best of {args.repeats}: floor {floor:.1f} s", end="")
         for workers in (1, 2):
             best = min(runs[workers])
-            print(f"; workers={workers} {best:.1f} s = {best / floor:.2f}x (CPU {min(cpus[workers]) / floor:.2f}x)",
-                  end="")
+            print(
+                f"; workers={workers} {best:.1f} s = {best / floor:.2f}x (CPU {min(cpus[workers]) / floor:.2f}x)",
+                end="",
+            )
         print()
-        same = (tmp / "w1" / f"{recipe.name}.h5").read_bytes() == (tmp / "w2" / f"{recipe.name}.h5").read_bytes()
-        print(f"speed-up 2 workers vs 1: {min(runs[1]) / min(runs[2]):.2f}x   byte-identical outputs: {same}")
+        same = (tmp / "w1" / f"{recipe.name}.h5").read_bytes() == (
+            tmp / "w2" / f"{recipe.name}.h5"
+        ).read_bytes()
+        print(
+            f"speed-up 2 workers vs 1: {min(runs[1]) / min(runs[2]):.2f}x   byte-identical outputs: {same}"
+        )
         if args.fresh:
             ratios = []
-            for number, (floor_run, build_run) in enumerate(fresh_pairs(args.recipe, tmp / "fresh", sources,
-                                                                         args.fresh), start=1):
+            for number, (floor_run, build_run) in enumerate(
+                fresh_pairs(args.recipe, tmp / "fresh", sources, args.fresh), start=1
+            ):
                 ratios.append(build_run["seconds"] / floor_run["seconds"])
-                print(f"fresh pair {number}: floor {floor_run['seconds']:.1f} s ({floor_run['faults']:.0f} page "
-                      f"faults/scene), build workers=1 {build_run['seconds']:.1f} s: {ratios[-1]:.2f}x")
-            print(f"fresh processes, {args.fresh} pairs: build / floor {min(ratios):.2f}x to {max(ratios):.2f}x, "
-                  f"median {statistics.median(ratios):.2f}x")
+                print(
+                    f"fresh pair {number}: floor {floor_run['seconds']:.1f} s ({floor_run['faults']:.0f} page "
+                    f"faults/scene), build workers=1 {build_run['seconds']:.1f} s: {ratios[-1]:.2f}x"
+                )
+            print(
+                f"fresh processes, {args.fresh} pairs: build / floor {min(ratios):.2f}x to {max(ratios):.2f}x, "
+                f"median {statistics.median(ratios):.2f}x"
+            )
         if args.skip_rss:
             return
         for per_category in (30, recipe.select.per_category):
             path = scaled_recipe(args.recipe, per_category, tmp)
             rss = peak_rss(path, tmp / f"rss{per_category}", sources)
-            print(f"peak RSS  {per_category * len(recipe.categories or ()) or per_category} selected / "
-                  f"{rss['scenes']} rendered scenes (workers=1): {rss['maxrss_mib']:.0f} MiB "
-                  f"({rss['seconds']:.1f} s)")
+            print(
+                f"peak RSS  {per_category * len(recipe.categories or ()) or per_category} selected / "
+                f"{rss['scenes']} rendered scenes (workers=1): {rss['maxrss_mib']:.0f} MiB "
+                f"({rss['seconds']:.1f} s)"
+            )
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ and one sha256 over all of them. A refactor of the readers must leave every line
     python benchmarks/item_hashes.py BUILD > after.txt    # on the new code
     diff before.txt after.txt
 """
+
 import hashlib
 import sys
 
@@ -30,6 +31,7 @@ def item_hashes(build) -> dict:
     import torch
     import jacquard_cl_gen as jcl
     from jacquard_cl_gen.torch import GraspDataset
+
     out = {}
     for task in jcl.tasks(build):
         for split in ("train", "val", "test"):

@@ -20,6 +20,7 @@ and after moving each rectangle to the integer-truncated centre the public code 
     python benchmarks/metric.py --build out/             # the test set of a build (task T0 by default)
     python benchmarks/metric.py --reference robotic-grasping/
 """
+
 import argparse
 import time
 
@@ -82,14 +83,18 @@ def baseline_success(pred, gt, size):
 def public_success(ref, pred, gt):
     """Per-prediction success and (K, M) pair decisions with the public ``GraspRectangle.iou``."""
     import reference
+
     pred_grs, gt_grs = reference.rectangles(ref, pred), reference.rectangles(ref, gt)
-    pairs = np.array([[p.iou(g) > 0.25 for g in gt_grs] for p in pred_grs], dtype=bool).reshape(len(pred), len(gt))
+    pairs = np.array([[p.iou(g) > 0.25 for g in gt_grs] for p in pred_grs], dtype=bool).reshape(
+        len(pred), len(gt)
+    )
     return pairs.any(axis=1), pairs
 
 
 def compare_maps(ref, gts, size):
     """Quality pixels that differ between the public drawing and ours, as printed lines."""
     import reference
+
     differ = differ_moved = positive = 0
     public_seconds = ours_seconds = 0.0
     for gt in gts:
@@ -101,21 +106,28 @@ def compare_maps(ref, gts, size):
         ours = draw_maps(gt, size).quality > 0
         ours_seconds += time.perf_counter() - start
         # the public compact region: centre truncated to whole pixels, angle/length/width from the corners
-        moved = np.array([[c[1] + 0.5, c[0] + 0.5, -np.rad2deg(g.angle), g.length, g.width]
-                          for g in grs for c in [g.center]])
+        moved = np.array(
+            [
+                [c[1] + 0.5, c[0] + 0.5, -np.rad2deg(g.angle), g.length, g.width]
+                for g in grs
+                for c in [g.center]
+            ]
+        )
         ours_moved = draw_maps(moved, size).quality > 0
         positive += int(np.count_nonzero(public | ours))
         differ += int(np.count_nonzero(public != ours))
         differ_moved += int(np.count_nonzero(public != ours_moved))
     pixels = len(gts) * size * size
     rectangles = sum(len(gt) for gt in gts) / len(gts)
-    return [f"quality maps, public GraspRectangles.draw vs draw_maps, {len(gts)} images at {size} px "
-            f"({rectangles:.0f} rectangles each):",
-            f"  time per image: public {1e3 * public_seconds / len(gts):.2f} ms, ours "
-            f"{1e3 * ours_seconds / len(gts):.2f} ms ({public_seconds / ours_seconds:.1f}x)",
-            f"  differ on {differ} pixels = {100 * differ / positive:.2f} % of the pixels positive in either "
-            f"map, {100 * differ / pixels:.3f} % of all pixels",
-            f"  with each rectangle moved to the public code's truncated centre: {differ_moved} pixels differ"]
+    return [
+        f"quality maps, public GraspRectangles.draw vs draw_maps, {len(gts)} images at {size} px "
+        f"({rectangles:.0f} rectangles each):",
+        f"  time per image: public {1e3 * public_seconds / len(gts):.2f} ms, ours "
+        f"{1e3 * ours_seconds / len(gts):.2f} ms ({public_seconds / ours_seconds:.1f}x)",
+        f"  differ on {differ} pixels = {100 * differ / positive:.2f} % of the pixels positive in either "
+        f"map, {100 * differ / pixels:.3f} % of all pixels",
+        f"  with each rectangle moved to the public code's truncated centre: {differ_moved} pixels differ",
+    ]
 
 
 def load_images(args, rng):
@@ -123,20 +135,25 @@ def load_images(args, rng):
         gts = [synthetic_image(rng, args.size) for _ in range(args.images)]
         return gts, args.size
     from jacquard_cl_gen import data
+
     with data.load(args.build, args.task, "test") as split:
-        gts = [np.asarray(g, np.float64) for g in split.all_grasps()][:args.images]
+        gts = [np.asarray(g, np.float64) for g in split.all_grasps()][: args.images]
         return gts, split.image_size
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--build", default=None, help="build folder or .h5 (default: synthetic rectangles)")
+    parser.add_argument(
+        "--build", default=None, help="build folder or .h5 (default: synthetic rectangles)"
+    )
     parser.add_argument("--task", default="T0")
     parser.add_argument("--images", type=int, default=130)
     parser.add_argument("--grasps", type=int, default=10)
     parser.add_argument("--size", type=int, default=224)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--reference", default=None, help="checkout of skumra/robotic-grasping: compare with it too")
+    parser.add_argument(
+        "--reference", default=None, help="checkout of skumra/robotic-grasping: compare with it too"
+    )
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     gts, size = load_images(args, rng)
@@ -151,25 +168,34 @@ def main():
     baseline = [baseline_success(p, g, size) for p, g in zip(preds, gts)]
     baseline_seconds = time.perf_counter() - start
 
-    exact_pairs = [(angle_difference_deg(p, g) <= 30.0) & (grasp_iou(p, g) > 0.25) for p, g in zip(preds, gts)]
+    exact_pairs = [
+        (angle_difference_deg(p, g) <= 30.0) & (grasp_iou(p, g) > 0.25) for p, g in zip(preds, gts)
+    ]
     pair_diff = sum(int(np.count_nonzero(e != b[1])) for e, b in zip(exact_pairs, baseline))
     grasp_diff = sum(int(np.count_nonzero(e != b[0])) for e, b in zip(exact, baseline))
     image_diff = sum(int(e[0] != b[0][0]) for e, b in zip(exact, baseline))
     rasterised = sum(b[2] for b in baseline)
     one_ga = np.mean([e[0] for e in exact]), np.mean([b[0][0] for b in baseline])
 
-    print(f"{len(gts)} images x {args.grasps} predicted grasps at {size} px, {n_pairs} pairs "
-          f"({rasterised} within 30° rasterised by the baseline)")
+    print(
+        f"{len(gts)} images x {args.grasps} predicted grasps at {size} px, {n_pairs} pairs "
+        f"({rasterised} within 30° rasterised by the baseline)"
+    )
     print(f"exact vectorised : {exact_seconds:8.3f} s")
-    print(f"raster baseline  : {baseline_seconds:8.3f} s ({1e3 * baseline_seconds / max(rasterised, 1):.3f} ms per rasterised pair)")
+    print(
+        f"raster baseline  : {baseline_seconds:8.3f} s ({1e3 * baseline_seconds / max(rasterised, 1):.3f} ms per rasterised pair)"
+    )
     print(f"ratio            : {baseline_seconds / exact_seconds:8.1f}x  (target >= 50x)")
-    print(f"disagreements    : {pair_diff} of {n_pairs} pair decisions ({100 * pair_diff / n_pairs:.3f} %), "
-          f"{grasp_diff} of {len(gts) * args.grasps} grasp decisions, "
-          f"{image_diff} of {len(gts)} image (1-GA) decisions")
+    print(
+        f"disagreements    : {pair_diff} of {n_pairs} pair decisions ({100 * pair_diff / n_pairs:.3f} %), "
+        f"{grasp_diff} of {len(gts) * args.grasps} grasp decisions, "
+        f"{image_diff} of {len(gts)} image (1-GA) decisions"
+    )
     print(f"1-GA exact {100 * one_ga[0]:.2f} %  raster {100 * one_ga[1]:.2f} %")
     if args.reference is None:
         return
     import reference
+
     ref = reference.load(args.reference)
     start = time.perf_counter()
     public = [public_success(ref, p, g) for p, g in zip(preds, gts)]
@@ -177,11 +203,15 @@ def main():
     pair_diff = sum(int(np.count_nonzero(e != b[1])) for e, b in zip(exact_pairs, public))
     grasp_diff = sum(int(np.count_nonzero(e != b[0])) for e, b in zip(exact, public))
     image_diff = sum(int(e[0] != b[0][0]) for e, b in zip(exact, public))
-    print(f"public code      : {public_seconds:8.3f} s ({1e3 * public_seconds / n_pairs:.3f} ms per pair), "
-          f"ratio {public_seconds / exact_seconds:.1f}x")
-    print(f"disagreements    : {pair_diff} of {n_pairs} pair decisions ({100 * pair_diff / n_pairs:.3f} %), "
-          f"{grasp_diff} of {len(gts) * args.grasps} grasp decisions, "
-          f"{image_diff} of {len(gts)} image (1-GA) decisions  (public GraspRectangle.iou vs exact)")
+    print(
+        f"public code      : {public_seconds:8.3f} s ({1e3 * public_seconds / n_pairs:.3f} ms per pair), "
+        f"ratio {public_seconds / exact_seconds:.1f}x"
+    )
+    print(
+        f"disagreements    : {pair_diff} of {n_pairs} pair decisions ({100 * pair_diff / n_pairs:.3f} %), "
+        f"{grasp_diff} of {len(gts) * args.grasps} grasp decisions, "
+        f"{image_diff} of {len(gts)} image (1-GA) decisions  (public GraspRectangle.iou vs exact)"
+    )
     print("\n".join(compare_maps(ref, gts, size)))
 
 

@@ -14,6 +14,7 @@ The validation split of the current task, which the recorder also evaluates for 
     python benchmarks/recorder.py                   # a tiny build made in a temporary folder
     python benchmarks/recorder.py --build out/ --tasks 3 --repeat 3
 """
+
 import argparse
 import tempfile
 import time
@@ -34,16 +35,24 @@ def model(inputs: np.ndarray, row: int) -> np.ndarray:
     quality = np.clip(0.5 + 2.0 * depth, 0.0, 1.0)
     angle = 0.3 * (row + 1) + inputs[:, 1]
     width = np.full_like(depth, 0.3)
-    return np.stack([quality, np.cos(2 * angle), np.sin(2 * angle), width], axis=1).astype(np.float32)
+    return np.stack([quality, np.cos(2 * angle), np.sin(2 * angle), width], axis=1).astype(
+        np.float32
+    )
 
 
 def make_tiny_build(folder: Path) -> Path:
     from jacquard_cl_gen.builder import build
     from jacquard_cl_gen.sample import generate_sample
+
     source = generate_sample(folder / "jacquard", scale="tiny", seed=0)
     root = Path(__file__).resolve().parent.parent
-    result = build(root / "recipes" / "tiny.yaml", folder / "out", jacquard_root=source,
-                   metadata=source / "metadata.csv", workers=1)
+    result = build(
+        root / "recipes" / "tiny.yaml",
+        folder / "out",
+        jacquard_root=source,
+        metadata=source / "metadata.csv",
+        workers=1,
+    )
     return result.h5_path.parent
 
 
@@ -53,7 +62,7 @@ def main() -> None:
     parser.add_argument("--tasks", type=int, default=3, help="tasks of order 0 (rows = columns)")
     parser.add_argument("--repeat", type=int, default=3, help="timed repetitions (best taken)")
     args = parser.parse_args()
-    set_quiet(True)   # score_predictions draws a progress bar; the recorder does not
+    set_quiet(True)  # score_predictions draws a progress bar; the recorder does not
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         build = args.build or make_tiny_build(tmp)
@@ -64,16 +73,19 @@ def main() -> None:
             sets = {}
             for task_id in order:
                 maps = np.concatenate([model(b["input"], row) for b in recorder.batches(task_id)])
-                sets[task_id] = {name: maps[:, c] for c, name in
-                                 enumerate(("quality", "cos", "sin", "width"))}
+                sets[task_id] = {
+                    name: maps[:, c] for c, name in enumerate(("quality", "cos", "sin", "width"))
+                }
             after.append(sets)
         predictions = write_predictions(tmp / "run.h5", after=after, order=order)
         n = 0
         for task_id in order:
             with data.load(build, task_id, "test") as test:
                 n += len(test)
-        print(f"build {build}, {rows} rows x {rows} tasks, {n} test images per row, "
-              f"image size {recorder.image_size}")
+        print(
+            f"build {build}, {rows} rows x {rows} tasks, {n} test images per row, "
+            f"image size {recorder.image_size}"
+        )
 
         def run_score():
             return score_predictions(build, predictions)["run"]["matrices"]
@@ -101,7 +113,9 @@ def main() -> None:
             recorder.evaluate(lambda x, row=row: model(x, row), order[row], "val")
         val_s = time.perf_counter() - started
         print(f"score_predictions   {score_s:8.3f} s  (best of {args.repeat})")
-        print(f"recorder            {recorder_s:8.3f} s  (best of {args.repeat}; matrices identical)")
+        print(
+            f"recorder            {recorder_s:8.3f} s  (best of {args.repeat}; matrices identical)"
+        )
         print(f"ratio recorder / score = {recorder_s / score_s:.3f}  (allowed: <= 1.10)")
         print(f"+ validation of the current task (Figure 6, not in the ratio): {val_s:.3f} s")
 

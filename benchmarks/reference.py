@@ -6,6 +6,7 @@ functions side by side with ours; nothing of it is copied into this project. Get
 ``--reference``. It needs numpy, scikit-image, torch and matplotlib, all in the project's
 ``[test,train,plot]`` extras.
 """
+
 import importlib
 import sys
 from pathlib import Path
@@ -18,13 +19,16 @@ def load(path) -> SimpleNamespace:
     """``grasp`` (utils/dataset_processing/grasp.py) and ``post_process_output`` of a checkout."""
     root = Path(path)
     if not (root / "utils" / "dataset_processing" / "grasp.py").is_file():
-        raise SystemExit(f"{root}: not a checkout of skumra/robotic-grasping "
-                         "(no utils/dataset_processing/grasp.py)")
+        raise SystemExit(
+            f"{root}: not a checkout of skumra/robotic-grasping "
+            "(no utils/dataset_processing/grasp.py)"
+        )
     # it uses np.int / np.float, removed in numpy 1.24: restore them in this process only
     for name, value in (("int", int), ("float", float)):
         if name not in np.__dict__:
             setattr(np, name, value)
     import matplotlib
+
     matplotlib.use("Agg")
     sys.path.insert(0, str(root))
     grasp = importlib.import_module("utils.dataset_processing.grasp")
@@ -40,9 +44,12 @@ def rectangles(ref, rows, truncate: bool = False):
     ``truncate`` every corner is then cut to an integer, as its Jacquard loader does
     (``get_gtbb`` rotates by 0, which applies ``astype(int)``).
     """
-    grs = ref.grasp.GraspRectangles([
-        ref.grasp.Grasp(np.array([y - 0.5, x - 0.5]), -np.deg2rad(theta), opening, jaw).as_gr
-        for x, y, theta, opening, jaw in np.asarray(rows, dtype=np.float64)])
+    grs = ref.grasp.GraspRectangles(
+        [
+            ref.grasp.Grasp(np.array([y - 0.5, x - 0.5]), -np.deg2rad(theta), opening, jaw).as_gr
+            for x, y, theta, opening, jaw in np.asarray(rows, dtype=np.float64)
+        ]
+    )
     if truncate:
         for gr in grs:
             gr.points = gr.points.astype(int)
@@ -51,5 +58,10 @@ def rectangles(ref, rows, truncate: bool = False):
 
 def grasps_to_rows(grasps) -> np.ndarray:
     """The public code's ``Grasp`` objects (centre = integer pixel) as our rows, ``(K, 5)``."""
-    return np.array([[g.center[1] + 0.5, g.center[0] + 0.5, -np.rad2deg(g.angle), g.length, g.width]
-                     for g in grasps], dtype=np.float64).reshape(-1, 5)
+    return np.array(
+        [
+            [g.center[1] + 0.5, g.center[0] + 0.5, -np.rad2deg(g.angle), g.length, g.width]
+            for g in grasps
+        ],
+        dtype=np.float64,
+    ).reshape(-1, 5)

@@ -5,6 +5,7 @@ through every task of recipes/default.yaml at 224 px. Run from the repository ro
 
     python docs/make_op_images.py
 """
+
 from __future__ import annotations
 
 import sys
@@ -17,9 +18,18 @@ from jacquard_cl_gen.render import prepare_scene, render_task
 from jacquard_cl_gen.sample import catalog, scene
 
 ROOT = Path(__file__).resolve().parent.parent
-NAMES = {"T0": "wood", "T1": "light-dim-warm", "T2": "tiles", "T3": "marble", "T4": "noise",
-         "T5": "original", "T6": "fabric", "T7": "light-cool-directional", "T8": "plain",
-         "T9": "blur"}
+NAMES = {
+    "T0": "wood",
+    "T1": "light-dim-warm",
+    "T2": "tiles",
+    "T3": "marble",
+    "T4": "noise",
+    "T5": "original",
+    "T6": "fabric",
+    "T7": "light-cool-directional",
+    "T8": "plain",
+    "T9": "blur",
+}
 
 
 def main(category: str = "desk_lamp", scene_index: int = 1) -> None:
@@ -34,8 +44,9 @@ def main(category: str = "desk_lamp", scene_index: int = 1) -> None:
         rgb, _ = render_task(task, prepared, sample_id)
         target = out / f"ops-{NAMES.get(task.id, task.id)}.png"
         temp = target.with_suffix(".tmp.png")
-        cv2.imwrite(str(temp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
-                    [cv2.IMWRITE_PNG_COMPRESSION, 9])
+        cv2.imwrite(
+            str(temp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9]
+        )
         temp.replace(target)
         print(target.relative_to(ROOT))
 

@@ -5,6 +5,7 @@ made: :func:`collate` (re-exported by :mod:`jacquard_cl_gen.torch`) hands on the
 batch fetch wrote, :class:`WorkerBatch` carries a worker's batch to the main process, and
 :func:`retain_freed_memory` lets each batch reuse the memory of the ones before it. Imports torch.
 """
+
 from __future__ import annotations
 
 import os
@@ -34,7 +35,9 @@ def collate(batch: Sequence[dict]) -> dict:
         values = [item[key] for item in batch]
         if key in ("grasps", "sample_id"):
             out[key] = values
-        elif isinstance(values[0], torch.Tensor) and all(v.shape == values[0].shape for v in values):
+        elif isinstance(values[0], torch.Tensor) and all(
+            v.shape == values[0].shape for v in values
+        ):
             whole = tiled_base(values)
             out[key] = torch.stack(values) if whole is None else whole
         elif isinstance(values[0], (int, np.integer)):
@@ -65,7 +68,7 @@ def _register_default_collate() -> None:
     dispatches on the item's exact type through this table; other types are untouched)."""
     try:
         from torch.utils.data._utils.collate import default_collate_fn_map
-    except ImportError:   # a torch without the table: collate_fn=collate is still needed
+    except ImportError:  # a torch without the table: collate_fn=collate is still needed
         return
     default_collate_fn_map.setdefault(GraspItem, _collate_items)
 
@@ -76,8 +79,19 @@ _register_default_collate()
 #: Largest tensor (bytes) that :class:`WorkerBatch` sends by value: one batch's grasp rows,
 #: labels and indices are a few kB, a shared-memory segment costs ~0.45 ms apiece.
 BY_VALUE_BYTES = 1 << 16
-_NUMPY_DTYPES = {torch.bool, torch.uint8, torch.int8, torch.int16, torch.int32, torch.int64,
-                 torch.float16, torch.float32, torch.float64, torch.complex64, torch.complex128}
+_NUMPY_DTYPES = {
+    torch.bool,
+    torch.uint8,
+    torch.int8,
+    torch.int16,
+    torch.int32,
+    torch.int64,
+    torch.float16,
+    torch.float32,
+    torch.float64,
+    torch.complex64,
+    torch.complex128,
+}
 
 
 class WorkerBatch(dict):
@@ -108,18 +122,30 @@ class WorkerBatch(dict):
 def _by_value(value) -> bool:
     # plain dense tensors numpy can hold, contiguous (numpy pickles a strided view's values, not
     # its strides); anything else goes the usual way
-    return (isinstance(value, torch.Tensor) and value.device.type == "cpu" and value.layout == torch.strided
-            and value.dtype in _NUMPY_DTYPES and not value.requires_grad and not value.is_conj()
-            and not value.is_neg() and value.is_contiguous()
-            and value.numel() * value.element_size() <= BY_VALUE_BYTES)
+    return (
+        isinstance(value, torch.Tensor)
+        and value.device.type == "cpu"
+        and value.layout == torch.strided
+        and value.dtype in _NUMPY_DTYPES
+        and not value.requires_grad
+        and not value.is_conj()
+        and not value.is_neg()
+        and value.is_contiguous()
+        and value.numel() * value.element_size() <= BY_VALUE_BYTES
+    )
 
 
 def _unpickle_batch(entries) -> dict:
     """The plain dict a :class:`WorkerBatch` was."""
     out = {}
     for key, kind, value in entries:
-        out[key] = (torch.from_numpy(value) if kind == "tensor"
-                    else [torch.from_numpy(v) for v in value] if kind == "tensors" else value)
+        out[key] = (
+            torch.from_numpy(value)
+            if kind == "tensor"
+            else [torch.from_numpy(v) for v in value]
+            if kind == "tensors"
+            else value
+        )
     return out
 
 
@@ -128,13 +154,20 @@ def tiled_base(values: Sequence[torch.Tensor]) -> torch.Tensor | None:
     slices ``base[0], base[1], ...`` (as :meth:`GraspDataset.__getitems__` makes them), else None.
     Returning it instead of a stacked copy is exact: the slices are its memory."""
     base = values[0]._base
-    if (base is None or base.shape[0] != len(values) or base.shape[1:] != values[0].shape
-            or not base.is_contiguous()):
+    if (
+        base is None
+        or base.shape[0] != len(values)
+        or base.shape[1:] != values[0].shape
+        or not base.is_contiguous()
+    ):
         return None
     step = values[0].numel()
     for position, value in enumerate(values):
-        if (value._base is not base or value.storage_offset() != base.storage_offset() + position * step
-                or not value.is_contiguous()):
+        if (
+            value._base is not base
+            or value.storage_offset() != base.storage_offset() + position * step
+            or not value.is_contiguous()
+        ):
             return None
     return base
 
@@ -159,15 +192,17 @@ def retain_freed_memory(threshold: int = 32 << 20) -> bool:
         True when set; False where the C library is not glibc (nothing is changed).
     """
     import ctypes
+
     try:
         if not os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc"):
             return False
-    except (AttributeError, ValueError, OSError):   # not a glibc system
+    except (AttributeError, ValueError, OSError):  # not a glibc system
         return False
     try:
         libc = ctypes.CDLL("libc.so.6")
     except OSError:
         return False
-    m_trim_threshold, m_mmap_threshold = -1, -3      # <malloc.h>
-    return bool(libc.mallopt(m_mmap_threshold, int(threshold))) and \
-        bool(libc.mallopt(m_trim_threshold, 1 << 30))
+    m_trim_threshold, m_mmap_threshold = -1, -3  # <malloc.h>
+    return bool(libc.mallopt(m_mmap_threshold, int(threshold))) and bool(
+        libc.mallopt(m_trim_threshold, 1 << 30)
+    )

@@ -24,6 +24,7 @@ What a valid build may contain (``docs/benchmark.md``, "What a valid build may c
 Anything else is refused with one line naming the object, as the caller's error class
 (:class:`LoadError` for the loaders, ``VerifyError`` for ``verify``, ``info`` and ``preview``).
 """
+
 from __future__ import annotations
 
 import json
@@ -42,11 +43,30 @@ FORMAT_VERSION = 1
 SPLITS = ("train", "val", "test")
 #: per-split datasets, in the writer's creation order
 RGB, DEPTH, MASK, LABEL, SAMPLE_ID, GRASPS, GRASP_OFFSETS = (
-    "rgb", "depth", "mask", "label", "sample_id", "grasps", "grasp_offsets")
+    "rgb",
+    "depth",
+    "mask",
+    "label",
+    "sample_id",
+    "grasps",
+    "grasp_offsets",
+)
 ARRAYS = (RGB, DEPTH, MASK, LABEL, SAMPLE_ID, GRASPS, GRASP_OFFSETS)
 #: root attributes, in the writer's order
-ROOT_ATTRS = ("format", "format_version", "name", "version", "tool_version", "recipe",
-              "recipe_sha256", "image_size", "source_size", "width_scale", "classes", "orders")
+ROOT_ATTRS = (
+    "format",
+    "format_version",
+    "name",
+    "version",
+    "tool_version",
+    "recipe",
+    "recipe_sha256",
+    "image_size",
+    "source_size",
+    "width_scale",
+    "classes",
+    "orders",
+)
 #: the root dataset of class names in label order, and the group of the tasks
 CLASSES, TASKS = "classes", "tasks"
 #: attribute of ``/tasks`` listing the task ids in recipe order (JSON)
@@ -54,14 +74,35 @@ TASK_IDS_ATTR = "task_ids"
 #: attributes of ``/tasks/<task_id>``
 DESCRIPTION_ATTR, OPS_ATTR = "description", "ops"
 #: stored dtype of each numeric per-split array (``sample_id``: fixed-length UTF-8 strings)
-DTYPES = {RGB: np.dtype("u1"), DEPTH: np.dtype("<f4"), MASK: np.dtype("u1"), LABEL: np.dtype("<i8"),
-          GRASPS: np.dtype("<f4"), GRASP_OFFSETS: np.dtype("<i8")}
+DTYPES = {
+    RGB: np.dtype("u1"),
+    DEPTH: np.dtype("<f4"),
+    MASK: np.dtype("u1"),
+    LABEL: np.dtype("<i8"),
+    GRASPS: np.dtype("<f4"),
+    GRASP_OFFSETS: np.dtype("<i8"),
+}
 #: shape after the first axis of each per-split array, for image side S
-TRAILING_SHAPES = {RGB: lambda s: (s, s, 3), DEPTH: lambda s: (s, s), MASK: lambda s: (s, s),
-                   LABEL: lambda s: (), SAMPLE_ID: lambda s: (), GRASPS: lambda s: (5,),
-                   GRASP_OFFSETS: lambda s: ()}
+TRAILING_SHAPES = {
+    RGB: lambda s: (s, s, 3),
+    DEPTH: lambda s: (s, s),
+    MASK: lambda s: (s, s),
+    LABEL: lambda s: (),
+    SAMPLE_ID: lambda s: (),
+    GRASPS: lambda s: (5,),
+    GRASP_OFFSETS: lambda s: (),
+}
 MAX_IMAGE_SIZE = 1 << 16
-_TEXT_ATTRS = ("format", "name", "version", "tool_version", "recipe", "recipe_sha256", "classes", "orders")
+_TEXT_ATTRS = (
+    "format",
+    "name",
+    "version",
+    "tool_version",
+    "recipe",
+    "recipe_sha256",
+    "classes",
+    "orders",
+)
 _INT_ATTRS = ("format_version", "image_size", "source_size")
 #: what h5py raises for a damaged file's metadata (a flipped byte in an object header or a B-tree)
 H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
@@ -88,7 +129,9 @@ def one_line(exc) -> str:
 
 def damaged(path, what: str, error=LoadError) -> JclError:
     """The one-line error for a build file that lacks or cannot read ``what``."""
-    return error(f"{path}: {what} (damaged or incomplete build; `jcl-gen verify` lists every difference)")
+    return error(
+        f"{path}: {what} (damaged or incomplete build; `jcl-gen verify` lists every difference)"
+    )
 
 
 @dataclass(frozen=True)
@@ -156,6 +199,7 @@ class BuildInfo:
 def not_a_file(path, what="build file") -> str:
     """Why ``path`` is no build file: ``"no such build file"`` or ``"is a FIFO (named pipe), ..."``."""
     from .fileio import file_kind
+
     try:
         mode = os.stat(path).st_mode
     except OSError:
@@ -169,7 +213,11 @@ def find(target, error=LoadError) -> Path:
     if path.is_dir():
         found = sorted(path.glob("*.h5"))
         if len(found) != 1:
-            what = "no .h5 file" if not found else f"{len(found)} .h5 files ({', '.join(p.name for p in found)})"
+            what = (
+                "no .h5 file"
+                if not found
+                else f"{len(found)} .h5 files ({', '.join(p.name for p in found)})"
+            )
             raise error(f"{path}: build folder holds {what}; pass the .h5 file itself")
         path = found[0]
     if not path.is_file():
@@ -192,7 +240,9 @@ def open_file(target, error=LoadError) -> h5py.File:
         raise damaged(path, f"root attributes unreadable ({one_line(exc)})", error) from None
     if not isinstance(fmt, str) or fmt != FORMAT:
         handle.close()
-        raise error(f"{path}: not a {FORMAT} build (root attribute 'format' is {fmt!r}, expected {FORMAT!r})")
+        raise error(
+            f"{path}: not a {FORMAT} build (root attribute 'format' is {fmt!r}, expected {FORMAT!r})"
+        )
     return handle
 
 
@@ -226,6 +276,7 @@ def read_info(target, error=LoadError) -> BuildInfo:
 
 # -- the layout check ---------------------------------------------------------------------------
 
+
 def check_layout(handle, error=LoadError, splits=None) -> BuildInfo:
     """Check what a reader relies on, from metadata only (no array is read but ``/classes``).
 
@@ -247,7 +298,7 @@ def check_layout(handle, error=LoadError, splits=None) -> BuildInfo:
         return _check_layout(handle, path, error, splits)
     except JclError:
         raise
-    except H5_ERRORS as exc:   # a damaged object header or B-tree below what the checks look at
+    except H5_ERRORS as exc:  # a damaged object header or B-tree below what the checks look at
         raise damaged(path, f"cannot read its structure ({one_line(exc)})", error) from None
 
 
@@ -277,8 +328,10 @@ def check_storage(handle, error=LoadError) -> None:
             return f"{path}: {where} is a soft link to {target}; a build holds hard links only"
         if info.type == h5py.h5l.TYPE_EXTERNAL:
             file_name, target = (v.decode("utf-8", "backslashreplace") for v in links.get_val(raw))
-            return (f"{path}: {where} is an external link to {file_name}:{target}; "
-                    "a build holds no links to other files")
+            return (
+                f"{path}: {where} is an external link to {file_name}:{target}; "
+                "a build holds no links to other files"
+            )
         return f"{path}: {where} is a user-defined link; a build holds hard links only"
 
     def dataset(raw, info):
@@ -286,7 +339,7 @@ def check_storage(handle, error=LoadError) -> None:
             return _storage_problem(h5py.h5o.open(handle.id, raw), _name(raw), path)
         return None
 
-    try:   # the walk is most of the open cost: skipped for a file seen unchanged in this process
+    try:  # the walk is most of the open cost: skipped for a file seen unchanged in this process
         stat = os.stat(path)
         key = (str(path.resolve()), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns)
     except OSError:
@@ -318,11 +371,18 @@ def _storage_problem(dsid, where, path):
         expected = math.prod(-(-int(n) // int(c)) for n, c in zip(shape, plist.get_chunk()))
         stored = dsid.get_num_chunks()
         if stored != expected:
-            return (f"{path}: {where} has {stored} of its {expected} chunks stored (unwritten samples "
-                    "read as zeros) (damaged or incomplete build; `jcl-gen verify` lists every difference)")
-    elif layout == h5py.h5d.CONTIGUOUS and dsid.get_storage_size() < dsid.get_type().get_size() * size:
-        return (f"{path}: {where} has no storage allocated (it would read as zeros) (damaged or "
-                "incomplete build; `jcl-gen verify` lists every difference)")
+            return (
+                f"{path}: {where} has {stored} of its {expected} chunks stored (unwritten samples "
+                "read as zeros) (damaged or incomplete build; `jcl-gen verify` lists every difference)"
+            )
+    elif (
+        layout == h5py.h5d.CONTIGUOUS
+        and dsid.get_storage_size() < dsid.get_type().get_size() * size
+    ):
+        return (
+            f"{path}: {where} has no storage allocated (it would read as zeros) (damaged or "
+            "incomplete build; `jcl-gen verify` lists every difference)"
+        )
     return None
 
 
@@ -332,10 +392,14 @@ def _text_attr(obj, name, path, where, error) -> str:
         raise damaged(path, f"{where} attribute {name!r} missing", error)
     kind = obj.attrs.get_id(name).get_type()
     value = obj.attrs[name] if isinstance(kind, h5py.h5t.TypeStringID) else None
-    if not (isinstance(value, str) and kind.is_variable_str() and kind.get_cset() == h5py.h5t.CSET_UTF8):
-        raise damaged(path, f"{where} attribute {name!r} is not a variable-length UTF-8 string", error)
+    if not (
+        isinstance(value, str) and kind.is_variable_str() and kind.get_cset() == h5py.h5t.CSET_UTF8
+    ):
+        raise damaged(
+            path, f"{where} attribute {name!r} is not a variable-length UTF-8 string", error
+        )
     try:
-        value.encode("utf-8")   # h5py keeps undecodable bytes as surrogates
+        value.encode("utf-8")  # h5py keeps undecodable bytes as surrogates
     except UnicodeEncodeError:
         raise damaged(path, f"{where} attribute {name!r} is not valid UTF-8", error) from None
     return value
@@ -352,7 +416,11 @@ def _json_list(text, path, where, name, error) -> list:
 
 
 def _strings(values, path, what, error, *, known=None) -> tuple:
-    if not values or not all(isinstance(v, str) and v for v in values) or len(set(values)) != len(values):
+    if (
+        not values
+        or not all(isinstance(v, str) and v for v in values)
+        or len(set(values)) != len(values)
+    ):
         raise damaged(path, f"{what} must be distinct non-empty strings", error)
     unknown = [v for v in values if known is not None and v not in known]
     if unknown:
@@ -369,15 +437,29 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
             raise damaged(path, f"root attribute {name!r} is {value!r}, not an integer", error)
         values[name] = int(value)
     if values["format_version"] != FORMAT_VERSION:
-        raise error(f"{path}: format_version {values['format_version']}; this jcl-gen reads {FORMAT_VERSION}")
+        raise error(
+            f"{path}: format_version {values['format_version']}; this jcl-gen reads {FORMAT_VERSION}"
+        )
     for name in ("image_size", "source_size"):
         if not 1 <= values[name] <= MAX_IMAGE_SIZE:
-            raise damaged(path, f"root attribute {name!r} is {values[name]}, not an image side in pixels", error)
+            raise damaged(
+                path,
+                f"root attribute {name!r} is {values[name]}, not an image side in pixels",
+                error,
+            )
     width_scale = attrs.get("width_scale")
-    if not (isinstance(width_scale, np.floating) and math.isfinite(width_scale) and width_scale > 0):
-        raise damaged(path, f"root attribute 'width_scale' is {width_scale!r}, not a positive float", error)
-    classes = _strings(_json_list(values["classes"], path, "root", "classes", error), path,
-                       "root attribute 'classes'", error)
+    if not (
+        isinstance(width_scale, np.floating) and math.isfinite(width_scale) and width_scale > 0
+    ):
+        raise damaged(
+            path, f"root attribute 'width_scale' is {width_scale!r}, not a positive float", error
+        )
+    classes = _strings(
+        _json_list(values["classes"], path, "root", "classes", error),
+        path,
+        "root attribute 'classes'",
+        error,
+    )
     stored = handle.get(CLASSES)
     if not isinstance(stored, h5py.Dataset):
         raise damaged(path, f"/{CLASSES} missing", error)
@@ -386,12 +468,24 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
     tasks_group = handle.get(TASKS)
     if not isinstance(tasks_group, h5py.Group):
         raise damaged(path, f"group /{TASKS} missing", error)
-    task_ids = _strings(_json_list(_text_attr(tasks_group, TASK_IDS_ATTR, path, f"/{TASKS}", error),
-                                   path, f"/{TASKS}", TASK_IDS_ATTR, error), path, f"/{TASKS} task_ids", error)
+    task_ids = _strings(
+        _json_list(
+            _text_attr(tasks_group, TASK_IDS_ATTR, path, f"/{TASKS}", error),
+            path,
+            f"/{TASKS}",
+            TASK_IDS_ATTR,
+            error,
+        ),
+        path,
+        f"/{TASKS} task_ids",
+        error,
+    )
     orders = _json_list(values["orders"], path, "root", "orders", error)
     if not orders or not all(isinstance(o, list) for o in orders):
         raise damaged(path, "root attribute 'orders' must be a list of task id lists", error)
-    orders = tuple(_strings(o, path, f"order {i}", error, known=task_ids) for i, o in enumerate(orders))
+    orders = tuple(
+        _strings(o, path, f"order {i}", error, known=task_ids) for i, o in enumerate(orders)
+    )
     size = values["image_size"]
     tasks = []
     for task_id in task_ids:
@@ -399,15 +493,28 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
         if not isinstance(group, h5py.Group):
             raise damaged(path, f"{task_group(task_id)} missing", error)
         if DESCRIPTION_ATTR not in group.attrs or OPS_ATTR not in group.attrs:
-            raise damaged(path, f"{task_group(task_id)} lacks its description or ops attribute", error)
-        tasks.append(TaskInfo(task_id, _text_attr(group, DESCRIPTION_ATTR, path, task_group(task_id), error),
-                              _text_attr(group, OPS_ATTR, path, task_group(task_id), error)))
+            raise damaged(
+                path, f"{task_group(task_id)} lacks its description or ops attribute", error
+            )
+        tasks.append(
+            TaskInfo(
+                task_id,
+                _text_attr(group, DESCRIPTION_ATTR, path, task_group(task_id), error),
+                _text_attr(group, OPS_ATTR, path, task_group(task_id), error),
+            )
+        )
         for split in SPLITS:
             if splits is None or (task_id, split) in splits:
                 _check_split(handle, split_group(task_id, split), size, path, error)
     plain = {k: v for k, v in values.items() if k not in ("classes", "orders")}
-    return BuildInfo(path=path, **plain, width_scale=float(width_scale), classes=classes, orders=orders,
-                     tasks=tuple(tasks))
+    return BuildInfo(
+        path=path,
+        **plain,
+        width_scale=float(width_scale),
+        classes=classes,
+        orders=orders,
+        tasks=tuple(tasks),
+    )
 
 
 def _open(parent_id, name: str):
@@ -430,13 +537,19 @@ def _check_split(handle, where, size, path, error) -> None:
         tail = TRAILING_SHAPES[name](size)
         shape = dataset.shape or ()
         if len(shape) != 1 + len(tail) or tuple(shape[1:]) != tail:
-            raise damaged(path, f"{where}/{name} has shape {shape}, expected "
-                                f"(n, {', '.join(map(str, tail))})".replace(", )", ")"), error)
+            raise damaged(
+                path,
+                f"{where}/{name} has shape {shape}, expected "
+                f"(n, {', '.join(map(str, tail))})".replace(", )", ")"),
+                error,
+            )
         if name == SAMPLE_ID:
             _check_string_type(dataset, f"{where}/{name}", path, error)
         elif dataset.dtype != DTYPES[name]:
-            raise damaged(path, f"{where}/{name} is {dataset.dtype}, expected {DTYPES[name]}", error)
-        if name != GRASPS:   # (M, 5): M grasps, not samples
+            raise damaged(
+                path, f"{where}/{name} is {dataset.dtype}, expected {DTYPES[name]}", error
+            )
+        if name != GRASPS:  # (M, 5): M grasps, not samples
             counts[name] = shape[0] - (name == GRASP_OFFSETS)
     if len(set(counts.values())) != 1:
         shown = ", ".join(f"{k} {v}" for k, v in counts.items())
@@ -445,12 +558,16 @@ def _check_split(handle, where, size, path, error) -> None:
 
 def _check_string_type(dataset, where, path, error) -> None:
     kind = (dataset.id if isinstance(dataset, h5py.Dataset) else dataset).get_type()
-    if not (isinstance(kind, h5py.h5t.TypeStringID) and not kind.is_variable_str()
-            and kind.get_cset() == h5py.h5t.CSET_UTF8):
+    if not (
+        isinstance(kind, h5py.h5t.TypeStringID)
+        and not kind.is_variable_str()
+        and kind.get_cset() == h5py.h5t.CSET_UTF8
+    ):
         raise damaged(path, f"{where} is not a fixed-length UTF-8 string dataset", error)
 
 
 # -- reading ----------------------------------------------------------------------------------
+
 
 def read_array(dataset, index=(), error=LoadError):
     """``dataset[index]``; a read failure (a corrupt chunk) as one line naming dataset and index."""
@@ -458,8 +575,10 @@ def read_array(dataset, index=(), error=LoadError):
         return dataset[index]
     except H5_ERRORS as exc:
         where = "" if index == () else f" at {index!r}"
-        raise error(f"{dataset.file.filename}: cannot read {dataset.name}{where}: {one_line(exc)} "
-                    "(corrupt chunk? `jcl-gen verify` checks every array)") from None
+        raise error(
+            f"{dataset.file.filename}: cannot read {dataset.name}{where}: {one_line(exc)} "
+            "(corrupt chunk? `jcl-gen verify` checks every array)"
+        ) from None
 
 
 def read_strings(dataset, error=LoadError) -> list:
@@ -468,8 +587,11 @@ def read_strings(dataset, error=LoadError) -> list:
     try:
         return [bytes(v).decode("utf-8") for v in read_array(dataset, (), error).reshape(-1)]
     except UnicodeDecodeError as exc:
-        raise damaged(dataset.file.filename, f"{dataset.name} is not UTF-8 ({exc.reason} at byte "
-                                             f"{exc.start})", error) from None
+        raise damaged(
+            dataset.file.filename,
+            f"{dataset.name} is not UTF-8 ({exc.reason} at byte {exc.start})",
+            error,
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -515,20 +637,37 @@ def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) 
     labels = np.asarray(read_array(group[LABEL], (), error), dtype=np.int64)
     bad = np.flatnonzero((labels < 0) | (labels >= len(info.classes)))
     if bad.size:
-        raise damaged(path, f"{where}/{LABEL}[{bad[0]}] is {labels[bad[0]]}, not a class index "
-                            f"0..{len(info.classes) - 1}", error)
+        raise damaged(
+            path,
+            f"{where}/{LABEL}[{bad[0]}] is {labels[bad[0]]}, not a class index "
+            f"0..{len(info.classes) - 1}",
+            error,
+        )
     offsets = np.asarray(read_array(group[GRASP_OFFSETS], (), error), dtype=np.int64)
     rows = group[GRASPS].shape[0]
     if offsets[0] != 0 or offsets[-1] != rows or np.any(np.diff(offsets) < 0):
-        raise damaged(path, f"{where}/{GRASP_OFFSETS} must rise from 0 to {rows} (the rows of "
-                            f"{GRASPS}); it holds {offsets[0]}..{offsets[-1]}"
-                            + (", decreasing" if np.any(np.diff(offsets) < 0) else ""), error)
-    return SplitArrays(rgb=group[RGB], depth=group[DEPTH], mask=group[MASK], grasps=group[GRASPS],
-                       labels=labels, sample_ids=read_strings(group[SAMPLE_ID], error), grasp_offsets=offsets)
+        raise damaged(
+            path,
+            f"{where}/{GRASP_OFFSETS} must rise from 0 to {rows} (the rows of "
+            f"{GRASPS}); it holds {offsets[0]}..{offsets[-1]}"
+            + (", decreasing" if np.any(np.diff(offsets) < 0) else ""),
+            error,
+        )
+    return SplitArrays(
+        rgb=group[RGB],
+        depth=group[DEPTH],
+        mask=group[MASK],
+        grasps=group[GRASPS],
+        labels=labels,
+        sample_ids=read_strings(group[SAMPLE_ID], error),
+        grasp_offsets=offsets,
+    )
 
 
 def check_finite(values: np.ndarray, dataset, index, error=LoadError) -> np.ndarray:
     """``values`` (read from ``dataset[index]``) unless it holds NaN or infinity."""
     if not np.isfinite(values).all():
-        raise damaged(dataset.file.filename, f"{dataset.name}[{index}] holds NaN or infinite values", error)
+        raise damaged(
+            dataset.file.filename, f"{dataset.name}[{index}] holds NaN or infinite values", error
+        )
     return values

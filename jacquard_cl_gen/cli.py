@@ -5,6 +5,7 @@ click command named ``command``, parses its options, calls one library
 function and prints. They are loaded lazily so that ``jcl-gen --help`` and the
 data commands never import torch.
 """
+
 import importlib
 import os
 import signal
@@ -28,6 +29,7 @@ def _import_threaded_libraries():
     when it ends.
     """
     from .signals import STOP_SIGNALS
+
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         import cv2  # noqa: F401
@@ -80,7 +82,7 @@ def _usage_line(exc: click.UsageError) -> str:
 class LazyGroup(click.Group):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         """click's ``main``, with usage errors and other click errors as one line, exit 2."""
-        prog_name = prog_name or "jcl-gen"   # not "-c" or "__main__.py" when run as python -c / -m
+        prog_name = prog_name or "jcl-gen"  # not "-c" or "__main__.py" when run as python -c / -m
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
         warnings.formatwarning = _warning_line
@@ -89,10 +91,10 @@ class LazyGroup(click.Group):
         except click.UsageError as exc:
             click.echo(_usage_line(exc), err=True)
             sys.exit(exc.exit_code)
-        except click.ClickException as exc:   # e.g. a file option click could not open
+        except click.ClickException as exc:  # e.g. a file option click could not open
             click.echo(f"jcl-gen: error: {' '.join(exc.format_message().split())}", err=True)
             sys.exit(exc.exit_code)
-        except click.Abort:   # Ctrl-C or end of input while click parsed or prompted
+        except click.Abort:  # Ctrl-C or end of input while click parsed or prompted
             click.echo("jcl-gen: interrupted", err=True)
             sys.exit(130)
         sys.exit(value if isinstance(value, int) else 0)
@@ -115,7 +117,7 @@ class LazyGroup(click.Group):
         return command
 
     def invoke(self, ctx):
-        quiet_before = is_quiet()   # the library's own setting comes back after the command
+        quiet_before = is_quiet()  # the library's own setting comes back after the command
         try:
             return super().invoke(ctx)
         except JclError as exc:
@@ -151,4 +153,4 @@ def main(ctx, quiet, debug):
     """
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug
-    set_quiet(quiet)   # the CLI shows progress; library calls are quiet unless asked
+    set_quiet(quiet)  # the CLI shows progress; library calls are quiet unless asked

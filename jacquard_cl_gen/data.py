@@ -19,6 +19,7 @@ Examples
 ...     sample = train[0]                            # image (S, S, 3), grasps (M, 5), ...
 ...     first_four = train.rgb[:4]                   # (4, S, S, 3) uint8, read now
 """
+
 from __future__ import annotations
 
 import operator
@@ -91,7 +92,12 @@ class Split:
         self.image_size = self.info.image_size
         self.width_scale = self.info.width_scale
         self.classes = list(self.info.classes)
-        self.rgb, self.depth, self.mask, self._grasps = arrays.rgb, arrays.depth, arrays.mask, arrays.grasps
+        self.rgb, self.depth, self.mask, self._grasps = (
+            arrays.rgb,
+            arrays.depth,
+            arrays.mask,
+            arrays.grasps,
+        )
         self.labels = arrays.labels
         self.sample_ids = arrays.sample_ids
         self.grasp_offsets = arrays.grasp_offsets
@@ -102,12 +108,14 @@ class Split:
     def _index(self, n) -> int:
         """``n`` as a position in ``range(len(self))``; negative ``n`` counts from the end (Python)."""
         size = len(self)
-        given = operator.index(n)   # ints and numpy integers; a float or a slice is a TypeError
+        given = operator.index(n)  # ints and numpy integers; a float or a slice is a TypeError
         position = given + size if given < 0 else given
         if not 0 <= position < size:
             valid = f"0..{size - 1} or -{size}..-1" if size else "none: the split is empty"
-            raise IndexError(f"sample {given} out of range for {self.task}/{self.split} "
-                             f"({size} samples; valid: {valid})")
+            raise IndexError(
+                f"sample {given} out of range for {self.task}/{self.split} "
+                f"({size} samples; valid: {valid})"
+            )
         return position
 
     def _read(self, dataset, index):
@@ -115,14 +123,18 @@ class Split:
         try:
             return dataset[index]
         except buildfile.H5_ERRORS as exc:
-            raise LoadError(f"{self.path}: cannot read {dataset.name}[{index}] ({buildfile.one_line(exc)}); "
-                            "the file is damaged: `jcl-gen verify` checks every array") from None
+            raise LoadError(
+                f"{self.path}: cannot read {dataset.name}[{index}] ({buildfile.one_line(exc)}); "
+                "the file is damaged: `jcl-gen verify` checks every array"
+            ) from None
 
     def grasps(self, n: int) -> np.ndarray:
         """Grasp rows of sample ``n``, ``(M, 5)`` float32, pixels at the build's image size."""
         n = self._index(n)
         start, stop = self.grasp_offsets[n], self.grasp_offsets[n + 1]
-        rows = np.asarray(self._read(self._grasps, np.s_[start:stop]), dtype=np.float32).reshape(-1, 5)
+        rows = np.asarray(self._read(self._grasps, np.s_[start:stop]), dtype=np.float32).reshape(
+            -1, 5
+        )
         return buildfile.check_finite(rows, self._grasps, f"{start}:{stop}")
 
     def all_grasps(self) -> list[np.ndarray]:
@@ -138,9 +150,14 @@ class Split:
         n = self._index(n)
         # NaN depth would reach a network as NaN inputs: refused here, per sample read (~20 us at 224 px)
         depth = buildfile.check_finite(self._read(self.depth, n), self.depth, n)
-        return Sample(image=self._read(self.rgb, n), depth=depth,
-                      mask=self._read(self.mask, n) if mask else None,
-                      label=int(self.labels[n]), grasps=self.grasps(n), sample_id=self.sample_ids[n])
+        return Sample(
+            image=self._read(self.rgb, n),
+            depth=depth,
+            mask=self._read(self.mask, n) if mask else None,
+            label=int(self.labels[n]),
+            grasps=self.grasps(n),
+            sample_id=self.sample_ids[n],
+        )
 
     def __iter__(self) -> Iterator[Sample]:
         for n in range(len(self)):
@@ -157,8 +174,10 @@ class Split:
         self.close()
 
     def __repr__(self) -> str:
-        return (f"Split({str(self.path)!r}, task={self.task!r}, split={self.split!r}, "
-                f"n={len(self)}, image_size={self.image_size})")
+        return (
+            f"Split({str(self.path)!r}, task={self.task!r}, split={self.split!r}, "
+            f"n={len(self)}, image_size={self.image_size})"
+        )
 
 
 def load(path, task: str, split: str) -> Split:

@@ -13,6 +13,7 @@ that may be ``/dev/null`` or a device node a colleague placed in a shared folder
 only ever replaces a regular file (never a device, FIFO, socket, folder or symbolic link), and
 the check is made both before writing and right before the rename.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -41,8 +42,12 @@ SIZE_LIMITS = {
 }
 DEFAULT_LIMIT = 64 * MiB
 
-_O_FLAGS = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) \
+_O_FLAGS = (
+    os.O_RDONLY
+    | getattr(os, "O_NONBLOCK", 0)
+    | getattr(os, "O_CLOEXEC", 0)
     | getattr(os, "O_BINARY", 0)
+)
 _O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 #: ``.<name>.tmp-<pid>``: the temporary of an output ``<name>`` written by process ``pid``
 TMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>[0-9]+)$")
@@ -51,10 +56,15 @@ TMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>[0-9]+)$")
 # -- what a path is ------------------------------------------------------------------------------
 def file_kind(mode: int) -> str:
     """What a ``st_mode`` is, in words: ``"a regular file"``, ``"a folder"``, ``"a FIFO (named pipe)"``..."""
-    for test, name in ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a folder"),
-                       (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
-                       (stat.S_ISLNK, "a symbolic link")):
+    for test, name in (
+        (stat.S_ISREG, "a regular file"),
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISLNK, "a symbolic link"),
+    ):
         if test(mode):
             return name
     return "not a regular file"
@@ -138,8 +148,10 @@ def _check_stat(path, what, info, error, limit):
         raise error(f"{path}: {what} is {file_kind(info.st_mode)}, not a regular file")
     limit = SIZE_LIMITS.get(what, DEFAULT_LIMIT) if limit is None else int(limit)
     if info.st_size > limit:
-        raise error(f"{path}: {what} is {_size_text(info.st_size)}, over the "
-                    f"{_size_text(limit)} limit for a {what}")
+        raise error(
+            f"{path}: {what} is {_size_text(info.st_size)}, over the "
+            f"{_size_text(limit)} limit for a {what}"
+        )
 
 
 def read_regular_file(path, what: str, error=SourceError, limit: int | None = None) -> bytes:
@@ -163,7 +175,7 @@ def read_regular_file(path, what: str, error=SourceError, limit: int | None = No
             fd = None
             # read(n) allocates n bytes up front: ask for the size fstat gave (+1 to see growth)
             data = handle.read(info.st_size + 1)
-            if len(data) > info.st_size:   # grown since fstat: read on, never past the limit
+            if len(data) > info.st_size:  # grown since fstat: read on, never past the limit
                 data += handle.read(limit + 1 - len(data))
     except OSError as exc:
         raise error(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
@@ -175,17 +187,19 @@ def read_regular_file(path, what: str, error=SourceError, limit: int | None = No
     return data
 
 
-def read_regular_text(path, what: str, error=SourceError, limit: int | None = None,
-                      encoding: str = "utf-8") -> str:
+def read_regular_text(
+    path, what: str, error=SourceError, limit: int | None = None, encoding: str = "utf-8"
+) -> str:
     """:func:`read_regular_file` decoded as text; a decoding error names the line."""
     data = read_regular_file(path, what, error, limit)
     try:
         return data.decode(encoding)
     except UnicodeDecodeError as exc:
-        line = data[:exc.start].count(b"\n") + 1
+        line = data[: exc.start].count(b"\n") + 1
         name = "UTF-8" if encoding.lower().startswith("utf-8") else encoding
-        raise error(f"{path}:{line}: {what} is not {name} text "
-                    f"(byte {data[exc.start]:#04x})") from None
+        raise error(
+            f"{path}:{line}: {what} is not {name} text (byte {data[exc.start]:#04x})"
+        ) from None
 
 
 # -- writes --------------------------------------------------------------------------------------
@@ -238,8 +252,10 @@ def check_output(path, what: str, error=JclError) -> Path:
     path = Path(path)
     kind = replaceable(path)
     if kind is not None:
-        raise error(f"{path}: is {kind}, not a regular file; the {what} is written only over a "
-                    f"regular file (nothing was written)")
+        raise error(
+            f"{path}: is {kind}, not a regular file; the {what} is written only over a "
+            f"regular file (nothing was written)"
+        )
     return path
 
 
@@ -249,16 +265,20 @@ def check_output_folder(path, what: str, error=JclError) -> Path:
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:
-        kind = replaceable(path)   # a dangling link: mkdir would fail with "File exists"
+        kind = replaceable(path)  # a dangling link: mkdir would fail with "File exists"
         if kind is None:
             return path
-        raise error(f"{path}: is {path_kind(path) or kind}, not a folder; the {what} goes into a "
-                    f"folder (nothing was written)") from None
+        raise error(
+            f"{path}: is {path_kind(path) or kind}, not a folder; the {what} goes into a "
+            f"folder (nothing was written)"
+        ) from None
     except OSError as exc:
         raise error(f"{path}: cannot use it as the {what} folder ({os_reason(exc)})") from None
     if not stat.S_ISDIR(mode):
-        raise error(f"{path}: is {file_kind(mode)}, not a folder; the {what} goes into a folder "
-                    f"(nothing was written)")
+        raise error(
+            f"{path}: is {file_kind(mode)}, not a folder; the {what} goes into a folder "
+            f"(nothing was written)"
+        )
     return path
 
 
@@ -285,7 +305,7 @@ def remove_empty_folders(created) -> None:
     for folder in created:
         try:
             os.rmdir(folder)
-        except OSError:   # not empty (something was written, by us or someone else): stays
+        except OSError:  # not empty (something was written, by us or someone else): stays
             return
 
 
@@ -369,26 +389,36 @@ def atomic_write(path, write: Callable[[Path], None], what: str = "file", error=
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(path)
-        if os.path.lexists(tmp):   # ours, from an earlier write of this process: never written through
+        if os.path.lexists(
+            tmp
+        ):  # ours, from an earlier write of this process: never written through
             os.unlink(tmp)
-        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_NOFOLLOW
-                         | getattr(os, "O_CLOEXEC", 0), 0o644))
+        os.close(
+            os.open(
+                tmp,
+                os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
+                0o644,
+            )
+        )
         created = True
         write(tmp)
         fd = os.open(tmp, os.O_RDONLY | _O_NOFOLLOW)
         try:
             if not stat.S_ISREG(os.fstat(fd).st_mode):
-                raise error(f"{tmp}: the temporary {what} was replaced by something else; "
-                            f"nothing was written")
+                raise error(
+                    f"{tmp}: the temporary {what} was replaced by something else; "
+                    f"nothing was written"
+                )
             os.fsync(fd)
         finally:
             os.close(fd)
-        check_output(path, what, error)   # again: the name may have changed meanwhile
+        check_output(path, what, error)  # again: the name may have changed meanwhile
         os.replace(tmp, path)
         created = False
     except OSError as exc:
-        raise error(f"{path}: cannot write the {what} ({os_reason(exc)}); nothing was written "
-                    f"there") from None
+        raise error(
+            f"{path}: cannot write the {what} ({os_reason(exc)}); nothing was written there"
+        ) from None
     finally:
         if created:
             try:
@@ -403,8 +433,25 @@ def write_text(path, text: str, what: str = "file", error=JclError) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_bytes(text.encode("utf-8")), what, error)
 
 
-__all__ = ["SIZE_LIMITS", "DEFAULT_LIMIT", "file_kind", "not_regular", "path_kind", "check_regular",
-           "read_regular_file", "read_regular_text", "os_reason", "pid_alive", "replaceable",
-           "check_output", "check_output_folder", "check_outputs", "make_folders", "remove_empty_folders",
-           "output_folder", "remove_stale_temporaries", "atomic_write",
-           "write_text"]
+__all__ = [
+    "SIZE_LIMITS",
+    "DEFAULT_LIMIT",
+    "file_kind",
+    "not_regular",
+    "path_kind",
+    "check_regular",
+    "read_regular_file",
+    "read_regular_text",
+    "os_reason",
+    "pid_alive",
+    "replaceable",
+    "check_output",
+    "check_output_folder",
+    "check_outputs",
+    "make_folders",
+    "remove_empty_folders",
+    "output_folder",
+    "remove_stale_temporaries",
+    "atomic_write",
+    "write_text",
+]

@@ -7,6 +7,7 @@ pixels and rectangles, and the reference trainer's network input.
 importable from :mod:`jacquard_cl_gen.data`, and so is :class:`Sample`, defined here. Nothing here
 imports torch.
 """
+
 from __future__ import annotations
 
 import math
@@ -51,8 +52,9 @@ class Sample(NamedTuple):
     sample_id: str
 
 
-def augmentation(seed: int, epoch: int, key: str, rotations=(0, 1, 2, 3),
-                 zoom_range=(0.6, 1.0)) -> tuple[int, float]:
+def augmentation(
+    seed: int, epoch: int, key: str, rotations=(0, 1, 2, 3), zoom_range=(0.6, 1.0)
+) -> tuple[int, float]:
     """The paper's random augmentation of one sample, derived from sha256 (no RNG state).
 
     Parameters
@@ -78,12 +80,13 @@ def augmentation(seed: int, epoch: int, key: str, rotations=(0, 1, 2, 3),
         raise ValueError("rotations must hold at least one quarter-turn count")
     turn_word, zoom_word = augmentation_words(seed, epoch, key)
     k = int(rotations[turn_word % len(rotations)]) % 4
-    z = lo + (hi - lo) * (zoom_word / 2.0 ** 64)
+    z = lo + (hi - lo) * (zoom_word / 2.0**64)
     return k, float(z)
 
 
-def transform_sample(sample: Sample, size: int | None = None, rotation: int = 0,
-                     zoom: float = 1.0) -> Sample:
+def transform_sample(
+    sample: Sample, size: int | None = None, rotation: int = 0, zoom: float = 1.0
+) -> Sample:
     """Resize, rotate and zoom one sample; pixels and grasp rows move identically.
 
     Parameters
@@ -130,13 +133,20 @@ class Scratch(threading.local):
         return buffer
 
 
-def _move(arrays: dict, grasps, size: int | None, rotation: int, zoom: float,
-          scratch: Scratch | None = None) -> tuple[dict, np.ndarray]:
+def _move(
+    arrays: dict,
+    grasps,
+    size: int | None,
+    rotation: int,
+    zoom: float,
+    scratch: Scratch | None = None,
+) -> tuple[dict, np.ndarray]:
     """The arrays and rows of :func:`transform_sample`: ``({name: array}, grasps)``.
 
     With ``scratch`` the pixels are written into its buffers (valid until its next use) instead
     of new arrays; the values are the same. An array no step changes is returned as given.
     """
+
     def target(step, name, shape, dtype):
         return None if scratch is None else scratch.get((step, name), shape, dtype)
 
@@ -146,14 +156,18 @@ def _move(arrays: dict, grasps, size: int | None, rotation: int, zoom: float,
     source = arrays["image"].shape[0]
     out = source if size is None else int(size)
     turns = int(rotation) % 4
-    matrix = transforms.zoom_matrix(out, zoom) if zoom != 1.0 else None   # one for all the arrays
+    matrix = transforms.zoom_matrix(out, zoom) if zoom != 1.0 else None  # one for all the arrays
     # each array through every step before the next array: the pixels a step reads were written
     # moments ago by the step before, and are still in the CPU's cache
     moved = {}
     for n, a in arrays.items():
         if out != source:
-            a = cv2.resize(a, (out, out), dst=target("resize", n, (out, out) + a.shape[2:], a.dtype),
-                           interpolation=cv2.INTER_AREA)
+            a = cv2.resize(
+                a,
+                (out, out),
+                dst=target("resize", n, (out, out) + a.shape[2:], a.dtype),
+                interpolation=cv2.INTER_AREA,
+            )
         if turns:
             a = _rot90(a, turns, target("turn", n, a.shape, a.dtype))
         if matrix is not None:
@@ -162,7 +176,7 @@ def _move(arrays: dict, grasps, size: int | None, rotation: int, zoom: float,
     if out != source:
         grasps = rectangles.scale(grasps, out / source)
     if turns or matrix is not None:
-        grasps = rectangles.rot90_zoom(grasps, turns, zoom, out)   # rot90, then zoom
+        grasps = rectangles.rot90_zoom(grasps, turns, zoom, out)  # rot90, then zoom
     return moved, grasps.astype(out_dtype)
 
 
@@ -194,8 +208,9 @@ def _mean(depth: np.ndarray) -> float:
     """
     if depth.ndim == 2 and depth.flags.c_contiguous and depth.size:
         low, high = cv2.minMaxLoc(depth)[:2]
-        exact = (2.0 ** -120 < low <= high < 2.0 ** 120
-                 and depth.size * high < math.ldexp(1.0, 28 + math.frexp(low)[1]))
+        exact = 2.0**-120 < low <= high < 2.0**120 and depth.size * high < math.ldexp(
+            1.0, 28 + math.frexp(low)[1]
+        )
         if exact:
             total = cv2.sumElems(depth)[0]
             if math.isfinite(total):
@@ -203,8 +218,9 @@ def _mean(depth: np.ndarray) -> float:
     return float(depth.mean(dtype=np.float64))
 
 
-def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False,
-                  out: np.ndarray | None = None) -> np.ndarray:
+def network_input(
+    image: np.ndarray, depth: np.ndarray, depth_only: bool = False, out: np.ndarray | None = None
+) -> np.ndarray:
     """The reference trainer's input: channels depth, R, G, B, each ``(S, S)`` float32.
 
     Depth minus its own mean, clipped to ``[-1, 1]`` (metres); RGB divided by 255 minus its
@@ -225,7 +241,9 @@ def network_input(image: np.ndarray, depth: np.ndarray, depth_only: bool = False
     if out is None:
         out = np.empty(shape, dtype=np.float32)
     elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
-        raise ValueError(f"out must be a C-contiguous {shape} float32 array, not {out.dtype} {out.shape}")
+        raise ValueError(
+            f"out must be a C-contiguous {shape} float32 array, not {out.dtype} {out.shape}"
+        )
     np.subtract(depth, np.float32(_mean(depth)), out=out[0])
     np.clip(out[0], -1.0, 1.0, out=out[0])
     if depth_only:

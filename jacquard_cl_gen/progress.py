@@ -4,6 +4,7 @@ A library stays quiet unless asked: ``build``, ``score_predictions``, ``train_ru
 rest print nothing by default. The CLI turns the output on for the command it runs (``jcl-gen
 -q`` keeps it off); from Python, ``with show_progress():`` (or ``set_quiet(False)``) turns it on.
 """
+
 import contextlib
 import sys
 
@@ -40,8 +41,16 @@ def show_progress(enabled: bool = True):
 
 def progress(iterable=None, *, desc: str, total=None, unit: str = "it", leave: bool = True):
     """A tqdm bar on stderr, disabled when quiet."""
-    return tqdm(iterable, desc=desc, total=total, unit=unit, leave=leave,
-                file=sys.stderr, disable=_quiet, dynamic_ncols=True)
+    return tqdm(
+        iterable,
+        desc=desc,
+        total=total,
+        unit=unit,
+        leave=leave,
+        file=sys.stderr,
+        disable=_quiet,
+        dynamic_ncols=True,
+    )
 
 
 def echo(message: str) -> None:

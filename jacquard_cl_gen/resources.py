@@ -11,6 +11,7 @@ shipped file. The rule never looks at the file system, so a file that happens to
 ``default`` in the current folder cannot change what ``jcl-gen build default`` builds: pass
 it as ``./default``.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -62,7 +63,9 @@ def shipped_folder(kind: str) -> Path:
     ``PYTHONPATH``): the repository's own ``recipes/`` or ``manifests/`` folder.
     """
     folder, _ = KINDS[kind]
-    packaged = resources.files("jacquard_cl_gen").joinpath(_SHIPPED).joinpath(folder)   # 3.9: one part each
+    packaged = (
+        resources.files("jacquard_cl_gen").joinpath(_SHIPPED).joinpath(folder)
+    )  # 3.9: one part each
     if packaged.is_dir():
         return Path(os.fspath(packaged))
     return Path(__file__).resolve().parent.parent / folder
@@ -81,7 +84,7 @@ def shipped(kind: str) -> list[Shipped]:
     base = shipped_folder(kind)
     files = sorted(base.glob(f"*{suffix}")) if base.is_dir() else []
     describe = _recipe_line if kind == "recipe" else _manifest_line
-    return [Shipped(kind, f.name[:-len(suffix)], f, describe(f)) for f in files]
+    return [Shipped(kind, f.name[: -len(suffix)], f, describe(f)) for f in files]
 
 
 def resolve(argument, kind: str) -> Path:
@@ -121,10 +124,15 @@ def resolve(argument, kind: str) -> Path:
     folder, suffix = KINDS[kind]
     close = difflib.get_close_matches(name, list(found), n=1)
     hint = f" (did you mean '{close[0]}'?)" if close else ""
-    here = (f"; a file named '{name}' is here: pass it as ./{name}" if Path(name).exists() else
-            f"; a file of your own needs a path: ./{name}{suffix} or a path with '/'")
-    raise ResourceError(f"{name}: no shipped {kind} of that name{hint}; shipped: "
-                        f"{', '.join(found) or 'none'} (jcl-gen recipes lists them){here}")
+    here = (
+        f"; a file named '{name}' is here: pass it as ./{name}"
+        if Path(name).exists()
+        else f"; a file of your own needs a path: ./{name}{suffix} or a path with '/'"
+    )
+    raise ResourceError(
+        f"{name}: no shipped {kind} of that name{hint}; shipped: "
+        f"{', '.join(found) or 'none'} (jcl-gen recipes lists them){here}"
+    )
 
 
 def copy_out(name: str, destination, *, force: bool = False) -> Path:
@@ -148,8 +156,9 @@ def copy_out(name: str, destination, *, force: bool = False) -> Path:
         names = [item.name for kind in KINDS for item in shipped(kind)]
         close = difflib.get_close_matches(name, names, n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise ResourceError(f"{name}: no shipped recipe or manifest of that name{hint}; "
-                            f"shipped: {', '.join(names)}")
+        raise ResourceError(
+            f"{name}: no shipped recipe or manifest of that name{hint}; shipped: {', '.join(names)}"
+        )
     target = Path(destination)
     if target.is_dir():
         target = target / source.name
@@ -162,7 +171,9 @@ def copy_out(name: str, destination, *, force: bool = False) -> Path:
         tmp.write_bytes(source.read_bytes())
         os.replace(tmp, target)
     except OSError as exc:
-        raise ResourceError(f"{target}: cannot write ({exc.strerror or exc}); nothing was written") from None
+        raise ResourceError(
+            f"{target}: cannot write ({exc.strerror or exc}); nothing was written"
+        ) from None
     finally:
         tmp.unlink(missing_ok=True)
     return target
@@ -185,8 +196,10 @@ def _manifest_line(path: Path) -> str:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
         recipe, build = data["recipe"], data["build"]
-        text = (f"a build of recipe {recipe['name']} {recipe['version']}: {build['n_scenes']} scenes x "
-                f"{len(build['tasks'])} tasks at {build['image_size']} px")
+        text = (
+            f"a build of recipe {recipe['name']} {recipe['version']}: {build['n_scenes']} scenes x "
+            f"{len(build['tasks'])} tasks at {build['image_size']} px"
+        )
     except (OSError, ValueError, KeyError, TypeError):
         return "(not a readable manifest)"
     by_hash = {_sha256(item.path): item.name for item in shipped("recipe")}
@@ -196,4 +209,5 @@ def _manifest_line(path: Path) -> str:
 
 def _sha256(path: Path) -> str:
     import hashlib
+
     return hashlib.sha256(path.read_bytes()).hexdigest()

@@ -18,14 +18,14 @@ Who uses which:
 :func:`train_seed`       the reference trainer's seeds (:mod:`.train`)
 =======================  ======================================================================
 """
+
 from __future__ import annotations
 
 import hashlib
 
 import numpy as np
 
-__all__ = ["hash_order", "task_seed", "task_rng", "augmentation_words", "sample_seed",
-           "train_seed"]
+__all__ = ["hash_order", "task_seed", "task_rng", "augmentation_words", "sample_seed", "train_seed"]
 
 
 def _sha256(text: str) -> bytes:

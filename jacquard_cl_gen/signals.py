@@ -7,6 +7,7 @@ command (build, sample, train) runs inside :class:`StopSignals`, so that all thr
 same way Ctrl-C does, and its worker processes start with them ignored
 (:func:`ignore_in_worker`), so that a group signal reaches only the parent, which owns shutdown.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -54,6 +55,7 @@ def starting_workers():
     caller starts no thread of its own before this (progress.py turns off tqdm's monitor thread).
     """
     from multiprocessing import resource_tracker
+
     resource_tracker.ensure_running()
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     handlers = {}

@@ -22,6 +22,7 @@ Avalanche (not a dependency): every dataset has ``targets`` (class labels) and
 Avalanche reads from plain PyTorch datasets (also through ``Subset`` and
 ``ConcatDataset``). See ``docs/loading.md``.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -76,10 +77,21 @@ class GraspDataset(Dataset):
         filled cache instead of each filling its own (and losing it at the epoch's end).
     """
 
-    def __init__(self, path, task: str, split: str, *, augment: bool = False, size: int | None = None,
-                 seed: int = 0, rotations: Sequence[int] = (0, 1, 2, 3),
-                 zoom_range: tuple[float, float] = (0.6, 1.0), depth_only: bool = False,
-                 task_label: int = 0, cache: bool = False):
+    def __init__(
+        self,
+        path,
+        task: str,
+        split: str,
+        *,
+        augment: bool = False,
+        size: int | None = None,
+        seed: int = 0,
+        rotations: Sequence[int] = (0, 1, 2, 3),
+        zoom_range: tuple[float, float] = (0.6, 1.0),
+        depth_only: bool = False,
+        task_label: int = 0,
+        cache: bool = False,
+    ):
         with _data.load(path, task, split) as split_data:
             self.path = split_data.path
             self.labels = split_data.labels.copy()
@@ -187,9 +199,16 @@ class GraspDataset(Dataset):
         raw = self._stored(index, mask)
         k, zoom = self.augmentation(index)
         out = _items.transform_sample(raw, size=self.size, rotation=k, zoom=zoom)
-        if not mask and self.cache:   # an array the transform passed through is the cache's own: copy it
-            out = out._replace(**{name: getattr(out, name).copy() for name in ("image", "depth", "grasps")
-                                  if np.shares_memory(getattr(out, name), getattr(raw, name))})
+        if (
+            not mask and self.cache
+        ):  # an array the transform passed through is the cache's own: copy it
+            out = out._replace(
+                **{
+                    name: getattr(out, name).copy()
+                    for name in ("image", "depth", "grasps")
+                    if np.shares_memory(getattr(out, name), getattr(raw, name))
+                }
+            )
         return out
 
     def _stored(self, index: int, mask: bool) -> _data.Sample:
@@ -197,8 +216,14 @@ class GraspDataset(Dataset):
         if mask or not self.cache:
             return self._reader().read(index, mask=mask)
         image, depth, grasps = self._raw(index)
-        return _data.Sample(image=image, depth=depth, mask=None, label=int(self.labels[index]),
-                            grasps=grasps, sample_id=self.sample_ids[index])
+        return _data.Sample(
+            image=image,
+            depth=depth,
+            mask=None,
+            label=int(self.labels[index]),
+            grasps=grasps,
+            sample_id=self.sample_ids[index],
+        )
 
     def __getitem__(self, index: int) -> dict:
         index = int(index) + (len(self) if int(index) < 0 else 0)
@@ -226,38 +251,54 @@ class GraspDataset(Dataset):
         """
         raw = self._stored(index, mask=False)
         k, zoom = self.augmentation(index)
-        moved, grasps = _items._move({"image": raw.image, "depth": raw.depth}, raw.grasps, self.size, k, zoom,
-                                     _SCRATCH)
+        moved, grasps = _items._move(
+            {"image": raw.image, "depth": raw.depth}, raw.grasps, self.size, k, zoom, _SCRATCH
+        )
         _items.network_input(moved["image"], moved["depth"], self.depth_only, out=out)
         return grasps
 
     def _item(self, index: int, inputs: torch.Tensor, maps: torch.Tensor) -> dict:
         """Item ``index``, its input and maps written into ``inputs`` and ``maps``."""
         from jacquard_cl_gen.grasp.maps import draw_maps
+
         grasps = self._input(index, inputs.numpy())
         draw_maps(grasps, self.size, self.width_scale, out=maps.numpy())
         return self._entry(index, grasps, inputs, maps)
 
-    def _entry(self, index: int, grasps: np.ndarray, inputs: torch.Tensor, maps: torch.Tensor,
-               label: torch.Tensor | None = None) -> dict:
+    def _entry(
+        self,
+        index: int,
+        grasps: np.ndarray,
+        inputs: torch.Tensor,
+        maps: torch.Tensor,
+        label: torch.Tensor | None = None,
+    ) -> dict:
         """The item dict of item ``index``, its moved rows, input and maps already made
         (``label``: its int64 label as a tensor, made here when None). A :class:`GraspItem`, so
         that a ``DataLoader`` without ``collate_fn`` batches it with :func:`collate`."""
-        return GraspItem({
-            "input": inputs,
-            "maps": maps,
-            "label": torch.tensor(int(self.labels[index]), dtype=torch.int64) if label is None else label,
-            "grasps": torch.from_numpy(grasps),
-            "sample_id": self.sample_ids[index],
-            "index": index,
-        })
+        return GraspItem(
+            {
+                "input": inputs,
+                "maps": maps,
+                "label": torch.tensor(int(self.labels[index]), dtype=torch.int64)
+                if label is None
+                else label,
+                "grasps": torch.from_numpy(grasps),
+                "sample_id": self.sample_ids[index],
+                "index": index,
+            }
+        )
 
     def __repr__(self) -> str:
-        return (f"GraspDataset({str(self.path)!r}, {self.task!r}, {self.split!r}, n={len(self)}, "
-                f"size={self.size}, augment={self.augment})")
+        return (
+            f"GraspDataset({str(self.path)!r}, {self.task!r}, {self.split!r}, n={len(self)}, "
+            f"size={self.size}, augment={self.augment})"
+        )
 
 
-def batch_items(parts: Sequence[tuple[GraspDataset, int]], maps: np.ndarray | None = None) -> list[dict]:
+def batch_items(
+    parts: Sequence[tuple[GraspDataset, int]], maps: np.ndarray | None = None
+) -> list[dict]:
     """The items of ``(dataset, index)`` pairs, datasets of one size and input depth: their
     inputs, maps and labels are written into one ``(B, C, S, S)``, one ``(B, 4, S, S)`` and one
     ``(B,)`` tensor (which :func:`collate` hands on whole), every map drawn in one call.
@@ -267,19 +308,26 @@ def batch_items(parts: Sequence[tuple[GraspDataset, int]], maps: np.ndarray | No
     if not parts:
         return []
     from jacquard_cl_gen.grasp import draw_map_batch
+
     first, count = parts[0][0], len(parts)
     side = (first.size, first.size)
     inputs = np.empty((count, first._channels) + side, dtype=np.float32)
     if maps is None:
         maps = np.empty((count, 4) + side, dtype=np.float32)
-    grasps = [dataset._input(index, inputs[position]) for position, (dataset, index) in enumerate(parts)]
+    grasps = [
+        dataset._input(index, inputs[position]) for position, (dataset, index) in enumerate(parts)
+    ]
     scales = [dataset.width_scale for dataset, _ in parts]
     # every map of the batch in one drawing: equal to drawing them one by one (tested)
     draw_map_batch(grasps, first.size, scales[0] if len(set(scales)) == 1 else scales, out=maps)
     inputs, maps = torch.from_numpy(inputs), torch.from_numpy(maps)
-    labels = torch.tensor([int(dataset.labels[index]) for dataset, index in parts], dtype=torch.int64)
-    return [dataset._entry(index, rows, inputs[position], maps[position], labels[position])
-            for position, ((dataset, index), rows) in enumerate(zip(parts, grasps))]
+    labels = torch.tensor(
+        [int(dataset.labels[index]) for dataset, index in parts], dtype=torch.int64
+    )
+    return [
+        dataset._entry(index, rows, inputs[position], maps[position], labels[position])
+        for position, ((dataset, index), rows) in enumerate(zip(parts, grasps))
+    ]
 
 
 class TaskData(NamedTuple):
@@ -297,17 +345,23 @@ def _resolve_order(path, order) -> list[str]:
     if isinstance(order, (int, np.integer)):
         all_orders = _data.orders(path)
         if not 0 <= int(order) < len(all_orders):
-            raise _data.LoadError(f"{_data.build_file(path)}: order {order} does not exist; "
-                                  f"valid orders: 0..{len(all_orders) - 1}")
+            raise _data.LoadError(
+                f"{_data.build_file(path)}: order {order} does not exist; "
+                f"valid orders: 0..{len(all_orders) - 1}"
+            )
         return list(all_orders[int(order)])
     if isinstance(order, str):
-        raise _data.LoadError(f"{_data.build_file(path)}: order must be an order index or a list of "
-                              f"task ids, got the string {order!r}")
+        raise _data.LoadError(
+            f"{_data.build_file(path)}: order must be an order index or a list of "
+            f"task ids, got the string {order!r}"
+        )
     order = [str(t) for t in order]
     unknown = [t for t in order if t not in task_ids]
     if unknown:
-        raise _data.LoadError(f"{_data.build_file(path)}: unknown task {unknown[0]!r} in order; "
-                              f"valid tasks: {', '.join(task_ids)}")
+        raise _data.LoadError(
+            f"{_data.build_file(path)}: unknown task {unknown[0]!r} in order; "
+            f"valid tasks: {', '.join(task_ids)}"
+        )
     if len(set(order)) != len(order):
         raise _data.LoadError(f"{_data.build_file(path)}: order repeats a task: {order}")
     return order
@@ -335,10 +389,15 @@ def continual_stream(path, order=0, *, augment: bool = True, **dataset_kwargs) -
     dataset_kwargs.pop("task_label", None)
     stream = []
     for position, task_id in enumerate(_resolve_order(path, order)):
+
         def make(split, aug, _task=task_id, _pos=position):
             return GraspDataset(path, _task, split, augment=aug, task_label=_pos, **dataset_kwargs)
-        stream.append(TaskData(task_id, position, make("train", augment), make("val", False),
-                               make("test", False)))
+
+        stream.append(
+            TaskData(
+                task_id, position, make("train", augment), make("val", False), make("test", False)
+            )
+        )
     return stream
 
 
@@ -355,8 +414,11 @@ class JointDataset(ConcatDataset):
     @property
     def targets_task_labels(self) -> list[int]:
         """Each part's own task labels (its position in the list for parts without them)."""
-        return [int(t) for position, d in enumerate(self.datasets)
-                for t in getattr(d, "targets_task_labels", [position] * len(d))]
+        return [
+            int(t)
+            for position, d in enumerate(self.datasets)
+            for t in getattr(d, "targets_task_labels", [position] * len(d))
+        ]
 
     def set_epoch(self, epoch: int) -> None:
         for dataset in self.datasets:
@@ -366,7 +428,9 @@ class JointDataset(ConcatDataset):
     def __getitems__(self, indices: Sequence[int]) -> list[dict]:
         """Equal to ``[self[i] for i in indices]``; when every part is a :class:`GraspDataset`
         of one size and input depth, fetched as :meth:`GraspDataset.__getitems__` fetches."""
-        shapes = {(d.size, d._channels) if isinstance(d, GraspDataset) else None for d in self.datasets}
+        shapes = {
+            (d.size, d._channels) if isinstance(d, GraspDataset) else None for d in self.datasets
+        }
         if len(shapes) != 1 or None in shapes:
             return [self[i] for i in indices]
         return batch_items(concat_parts(self, indices))
@@ -381,12 +445,18 @@ def concat_parts(concat: ConcatDataset, indices: Sequence[int]) -> list[tuple]:
         if not 0 <= index < len(concat):
             raise IndexError(f"index {index} out of range for {len(concat)} samples")
         part = bisect.bisect_right(concat.cumulative_sizes, index)
-        parts.append((concat.datasets[part], index - (concat.cumulative_sizes[part - 1] if part else 0)))
+        parts.append(
+            (concat.datasets[part], index - (concat.cumulative_sizes[part - 1] if part else 0))
+        )
     return parts
 
 
 def joint_dataset(path, split: str, **dataset_kwargs) -> JointDataset:
     """All tasks' ``split`` concatenated; each part's task label is its recipe position."""
     dataset_kwargs.pop("task_label", None)
-    return JointDataset([GraspDataset(path, task_id, split, task_label=position, **dataset_kwargs)
-                         for position, task_id in enumerate(_data.tasks(path))])
+    return JointDataset(
+        [
+            GraspDataset(path, task_id, split, task_label=position, **dataset_kwargs)
+            for position, task_id in enumerate(_data.tasks(path))
+        ]
+    )

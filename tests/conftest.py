@@ -1,4 +1,5 @@
 """Shared fixtures: real Jacquard-layout files from the generator, real builds."""
+
 import os
 from pathlib import Path
 
@@ -12,6 +13,7 @@ RECIPES = ROOT / "recipes"
 def tiny_sample(tmp_path_factory) -> Path:
     """A tiny synthetic Jacquard release (exact layout + metadata.csv), made once per session."""
     from jacquard_cl_gen.sample import generate_sample
+
     out = tmp_path_factory.mktemp("tiny-sample") / "jacquard"
     generate_sample(out, scale="tiny", seed=0)
     return out
@@ -21,9 +23,15 @@ def tiny_sample(tmp_path_factory) -> Path:
 def tiny_build(tiny_sample, tmp_path_factory):
     """``recipes/tiny.yaml`` built from the tiny sample; returns the BuildResult."""
     from jacquard_cl_gen.builder import build
+
     out = tmp_path_factory.mktemp("tiny-build") / "out"
-    return build(RECIPES / "tiny.yaml", out, jacquard_root=tiny_sample,
-                 metadata=tiny_sample / "metadata.csv", workers=1)
+    return build(
+        RECIPES / "tiny.yaml",
+        out,
+        jacquard_root=tiny_sample,
+        metadata=tiny_sample / "metadata.csv",
+        workers=1,
+    )
 
 
 @pytest.fixture(scope="session")
@@ -39,13 +47,34 @@ def quick_run(build_dir, tmp_path_factory):
     import json
     import subprocess
     import sys
+
     pytest.importorskip("torch")
     out = tmp_path_factory.mktemp("quick-run")
-    done = subprocess.run([sys.executable, "-c", "from jacquard_cl_gen.cli import main; main()", "-q",
-                           "train", str(build_dir), "--method", "finetune", "--quick", "--tasks", "2",
-                           "--threads", "1", "--weights", "tasks", "-o", str(out)],
-                          capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from jacquard_cl_gen.cli import main; main()",
+            "-q",
+            "train",
+            str(build_dir),
+            "--method",
+            "finetune",
+            "--quick",
+            "--tasks",
+            "2",
+            "--threads",
+            "1",
+            "--weights",
+            "tasks",
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     assert done.returncode == 0, done.stderr
     return out, json.loads((out / "finetune-order0.json").read_text())
 
@@ -63,11 +92,22 @@ def torch_one_thread():
 #: Test files that run end to end: the CLI in subprocesses under limits, builds of their own,
 #: signals, training. They carry the ``e2e`` marker (registered in pyproject.toml), so that
 #: ``python -m pytest -q -m "not e2e"`` is the fast unit loop; the full suite runs them all.
-E2E_FILES = frozenset({
-    "test_determinism.py", "test_hostile_input.py", "test_signals.py", "test_train_cli.py",
-    "test_train_hardening.py", "test_learning.py", "test_build_errors.py", "test_croissant.py",
-    "test_train_methods.py", "test_train_weights.py", "test_report.py", "test_build_outputs.py",
-})
+E2E_FILES = frozenset(
+    {
+        "test_determinism.py",
+        "test_hostile_input.py",
+        "test_signals.py",
+        "test_train_cli.py",
+        "test_train_hardening.py",
+        "test_learning.py",
+        "test_build_errors.py",
+        "test_croissant.py",
+        "test_train_methods.py",
+        "test_train_weights.py",
+        "test_report.py",
+        "test_build_outputs.py",
+    }
+)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,5 +1,6 @@
 """Editing a copy of a build the way an attacker or a bad disk would, and resealing its manifest
 with the tool's own functions (so that only the layout rules can catch the edit)."""
+
 import json
 import shutil
 from pathlib import Path

@@ -1,5 +1,6 @@
 """Running ``jcl-gen`` in a subprocess under memory, time and file-size limits, and checking that it
 failed the way the CLI promises: one line ``jcl-gen: error: ...``, exit 2."""
+
 import resource
 import subprocess
 import sys
@@ -9,20 +10,33 @@ import pytest
 
 def _limits(memory, file_size):
     def apply():
-        resource.setrlimit(resource.RLIMIT_AS, (memory, memory))   # a runaway allocation fails fast
+        resource.setrlimit(resource.RLIMIT_AS, (memory, memory))  # a runaway allocation fails fast
         if file_size is not None:  # a full disk as the kernel reports it to a writer (EFBIG)
             resource.setrlimit(resource.RLIMIT_FSIZE, (file_size, file_size))
+
     return apply
 
 
 def run_jcl(args, *, memory, timeout, file_size=None, quiet=True, **popen):
     """``jcl-gen [-q] ARGS`` in a subprocess limited to ``memory`` bytes of address space and
     ``timeout`` seconds (a hang fails the test); ``popen`` goes to :func:`subprocess.run`."""
-    cmd = [sys.executable, "-c", "from jacquard_cl_gen.cli import main; main()", *(["-q"] if quiet else []),
-           *map(str, args)]
+    cmd = [
+        sys.executable,
+        "-c",
+        "from jacquard_cl_gen.cli import main; main()",
+        *(["-q"] if quiet else []),
+        *map(str, args),
+    ]
     try:
-        return subprocess.run(cmd, capture_output=True, text=True, errors="replace", timeout=timeout,
-                              preexec_fn=_limits(memory, file_size), **popen)
+        return subprocess.run(
+            cmd,
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=timeout,
+            preexec_fn=_limits(memory, file_size),
+            **popen,
+        )
     except subprocess.TimeoutExpired:
         pytest.fail(f"jcl-gen {' '.join(map(str, args))} ran past {timeout} s (hung?)")
 
@@ -41,6 +55,7 @@ def corrupt_first_chunk(h5_path, dataset):
     """Overwrite 48 bytes inside the first stored chunk of ``dataset`` in the file at ``h5_path``
     (the file still opens; reading that sample fails in the deflate filter)."""
     import h5py
+
     with h5py.File(h5_path, "r") as handle:
         info = handle[dataset].id.get_chunk_info(0)
     with open(h5_path, "r+b") as raw:
@@ -50,14 +65,22 @@ def corrupt_first_chunk(h5_path, dataset):
 
 # --- hostile predictions files (issue 25: scoring reads what a file declares only after checking it) --
 
+
 def npy_header(shape, dtype) -> bytes:
     """The bytes of a ``.npy`` header (format 1.0) declaring ``shape`` and ``dtype``."""
     import io
 
     import numpy as np
+
     stream = io.BytesIO()
-    np.lib.format.write_array_header_1_0(stream, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)),
-                                                  "fortran_order": False, "shape": tuple(shape)})
+    np.lib.format.write_array_header_1_0(
+        stream,
+        {
+            "descr": np.lib.format.dtype_to_descr(np.dtype(dtype)),
+            "fortran_order": False,
+            "shape": tuple(shape),
+        },
+    )
     return stream.getvalue()
 
 
@@ -66,6 +89,7 @@ def deflate_bomb(prefix: bytes, zero_mib: int) -> tuple:
     in milliseconds: after a full flush the compressor starts afresh, so one compressed MiB of zeros
     repeats (a 2 GiB member is ~2 MiB)."""
     import zlib
+
     compressor = zlib.compressobj(9, zlib.DEFLATED, -15)
     head = compressor.compress(prefix) + compressor.flush(zlib.Z_FULL_FLUSH)
     block = compressor.compress(bytes(1 << 20)) + compressor.flush(zlib.Z_FULL_FLUSH)
@@ -76,14 +100,19 @@ def write_raw_zip(path, members) -> None:
     """A zip archive of ``members``: (name, raw deflate bytes, inflated size, crc32) each, written
     byte by byte so that a member may inflate to gigabytes (zipfile would compress them itself)."""
     import struct
+
     local, central = bytearray(), bytearray()
     for name, raw, size, crc in members:
         encoded = name.encode()
         offset = len(local)
-        fields = (20, 0, 8, 0, 33, crc, len(raw), size, len(encoded), 0)   # deflate, 1980-01-01
+        fields = (20, 0, 8, 0, 33, crc, len(raw), size, len(encoded), 0)  # deflate, 1980-01-01
         local += struct.pack("<IHHHHHIIIHH", 0x04034B50, *fields) + encoded + raw
-        central += struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, *fields, 0, 0, 0, 0, offset) + encoded
-    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(members), len(members), len(central), len(local), 0)
+        central += (
+            struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, *fields, 0, 0, 0, 0, offset) + encoded
+        )
+    end = struct.pack(
+        "<IHHHHIIH", 0x06054B50, 0, 0, len(members), len(members), len(central), len(local), 0
+    )
     with open(path, "wb") as stream:
         stream.write(bytes(local) + bytes(central) + end)
 
@@ -93,12 +122,13 @@ def flipped_copies(path, out_dir, count: int, seed: int = 0) -> list:
     offset spread over the whole file (headers, b-trees, chunks, zip directory); returns their paths."""
     import random
     from pathlib import Path
+
     data = Path(path).read_bytes()
     rng = random.Random(seed)
     offsets = sorted({rng.randrange(len(data)) for _ in range(count)} | {len(data) - 5, 3, 40})
     copies = []
     for offset in offsets:
         copy = Path(out_dir) / f"flip{offset}{Path(path).suffix}"
-        copy.write_bytes(data[:offset] + bytes([data[offset] ^ 0xFF]) + data[offset + 1:])
+        copy.write_bytes(data[:offset] + bytes([data[offset] ^ 0xFF]) + data[offset + 1 :])
         copies.append(copy)
     return copies

@@ -1,4 +1,5 @@
 """The public API (issue 24): every documented name resolves, lazily, without torch."""
+
 import subprocess
 import sys
 
@@ -9,26 +10,39 @@ def test_every_exported_name_resolves_and_is_listed():
     for name in jcl.__all__:
         assert getattr(jcl, name) is not None, name
         assert name in dir(jcl)
-    for name in ("build", "verify", "score_predictions", "write_predictions", "load_recipe",
-                 "Split", "Sample", "load"):
+    for name in (
+        "build",
+        "verify",
+        "score_predictions",
+        "write_predictions",
+        "load_recipe",
+        "Split",
+        "Sample",
+        "load",
+    ):
         assert name in jcl.__all__
 
 
 def test_the_main_job_is_the_pipeline_function():
     from jacquard_cl_gen.builder import build, verify
+
     assert jcl.build is build and jcl.verify is verify.verify
 
 
 def test_import_is_cheap_and_torch_free():
-    code = ("import sys, jacquard_cl_gen as j; [getattr(j, n) for n in j.__all__]; "
-            "print(sorted(m for m in ('torch', 'matplotlib', 'avalanche') if m in sys.modules))")
+    code = (
+        "import sys, jacquard_cl_gen as j; [getattr(j, n) for n in j.__all__]; "
+        "print(sorted(m for m in ('torch', 'matplotlib', 'avalanche') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
 
 def test_old_pipeline_import_still_works():
-    code = ("from jacquard_cl_gen.build import build, BuildResult; import jacquard_cl_gen as j; "
-            "from jacquard_cl_gen.builder import build as b; "
-            "assert build is b and callable(j.build); print('ok')")
+    code = (
+        "from jacquard_cl_gen.build import build, BuildResult; import jacquard_cl_gen as j; "
+        "from jacquard_cl_gen.builder import build as b; "
+        "assert build is b and callable(j.build); print('ok')"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "ok"

@@ -7,6 +7,7 @@ under ``if TYPE_CHECKING:`` too: a circle through a function-level import is sti
 that a newcomer must understand before changing either side. Importing from one's own parent
 package (``from .. import __version__``) is not an edge: Python runs the parent first anyway.
 """
+
 from __future__ import annotations
 
 import ast
@@ -21,14 +22,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "jacquard_cl_gen"
 #: Top-level names not yet in the tree (helpers add them) are listed where they belong.
 FLOORS = (
     ("errors", "progress", "seeds", "fileio", "signals", "buildfile", "resources"),  # ground floor
-    ("source", "render", "grasp"),            # reading a release; pure image and grasp functions
-    ("recipe", "sample"),                     # recipe specs + the table of task operations (they
-                                              # name render's steps); the synthetic generator
-    ("builder", "build"),                     # the pipeline (builder.inputs can generate a sample)
-    ("data", "items", "torch", "batching"),   # loaders and framework adapters
-    ("score",),                               # predictions files, scoring, CL metrics
-    ("train", "avalanche"),                   # the reference trainer; Avalanche's plugins use its loss
-    ("commands", "cli", "__main__", ""),      # the CLI and the lazy public API (the root package)
+    ("source", "render", "grasp"),  # reading a release; pure image and grasp functions
+    ("recipe", "sample"),  # recipe specs + the table of task operations (they
+    # name render's steps); the synthetic generator
+    ("builder", "build"),  # the pipeline (builder.inputs can generate a sample)
+    ("data", "items", "torch", "batching"),  # loaders and framework adapters
+    ("score",),  # predictions files, scoring, CL metrics
+    ("train", "avalanche"),  # the reference trainer; Avalanche's plugins use its loss
+    ("commands", "cli", "__main__", ""),  # the CLI and the lazy public API (the root package)
 )
 FLOOR = {name: level for level, names in enumerate(FLOORS) for name in names}
 
@@ -62,13 +63,17 @@ def import_graph() -> dict:
                 names = [alias.name for alias in node.names]
             elif isinstance(node, ast.ImportFrom):
                 if node.level:
-                    base = ".".join(package.split(".")[:len(package.split(".")) - node.level + 1]
-                                    + ([node.module] if node.module else []))
+                    base = ".".join(
+                        package.split(".")[: len(package.split(".")) - node.level + 1]
+                        + ([node.module] if node.module else [])
+                    )
                 else:
                     base = node.module or ""
                 # "from . import store" imports the module store; "from .x import name" the module x
-                names = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
-                         for a in node.names]
+                names = [
+                    f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                    for a in node.names
+                ]
             else:
                 continue
             for name in names:
@@ -127,10 +132,14 @@ def circles(graph: dict) -> list:
 
 def test_the_graph_sees_every_kind_of_import():
     graph = import_graph()
-    assert "jacquard_cl_gen.seeds" in graph["jacquard_cl_gen.builder.select"]          # absolute
-    assert "jacquard_cl_gen.builder.store" in graph["jacquard_cl_gen.builder.worker"]   # from . import
-    assert "jacquard_cl_gen.builder.select" in graph["jacquard_cl_gen.builder.inputs"]  # in a function
-    assert "jacquard_cl_gen.grasp.rectangles" in graph["jacquard_cl_gen.items"]         # from .x import
+    assert "jacquard_cl_gen.seeds" in graph["jacquard_cl_gen.builder.select"]  # absolute
+    assert (
+        "jacquard_cl_gen.builder.store" in graph["jacquard_cl_gen.builder.worker"]
+    )  # from . import
+    assert (
+        "jacquard_cl_gen.builder.select" in graph["jacquard_cl_gen.builder.inputs"]
+    )  # in a function
+    assert "jacquard_cl_gen.grasp.rectangles" in graph["jacquard_cl_gen.items"]  # from .x import
     assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
@@ -154,13 +163,19 @@ def test_imports_point_down_the_floors():
     assert not upward, "\n".join(sorted(upward))
 
 
-@pytest.mark.parametrize("path", sorted(PACKAGE.rglob("*.py")), ids=lambda p: str(p.relative_to(PACKAGE)))
+@pytest.mark.parametrize(
+    "path", sorted(PACKAGE.rglob("*.py")), ids=lambda p: str(p.relative_to(PACKAGE))
+)
 def test_new_style_annotations_have_the_future_import(path):
     """``X | None`` and ``dict[str, int]`` in an annotation need ``from __future__ import
     annotations`` on Python 3.9, which ``requires-python`` admits."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    future = any(isinstance(n, ast.ImportFrom) and n.module == "__future__"
-                 and any(a.name == "annotations" for a in n.names) for n in tree.body)
+    future = any(
+        isinstance(n, ast.ImportFrom)
+        and n.module == "__future__"
+        and any(a.name == "annotations" for a in n.names)
+        for n in tree.body
+    )
     if future:
         return
     lines = []
@@ -174,11 +189,16 @@ def test_new_style_annotations_have_the_future_import(path):
         for annotation in filter(None, annotations):
             for part in ast.walk(annotation):
                 union = isinstance(part, ast.BinOp) and isinstance(part.op, ast.BitOr)
-                builtin_generic = (isinstance(part, ast.Subscript) and isinstance(part.value, ast.Name)
-                                   and part.value.id in ("dict", "list", "tuple", "set", "frozenset", "type"))
+                builtin_generic = (
+                    isinstance(part, ast.Subscript)
+                    and isinstance(part.value, ast.Name)
+                    and part.value.id in ("dict", "list", "tuple", "set", "frozenset", "type")
+                )
                 if union or builtin_generic:
                     lines.append(annotation.lineno)
-    assert not lines, f"{path.name}: lines {sorted(set(lines))} need 'from __future__ import annotations'"
+    assert not lines, (
+        f"{path.name}: lines {sorted(set(lines))} need 'from __future__ import annotations'"
+    )
 
 
 def architecture_map() -> set:
@@ -186,11 +206,11 @@ def architecture_map() -> set:
     text = (PACKAGE.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
     block = text.split("```text\n", 1)[1].split("```", 1)[0]
     paths, folders = set(), []
-    for line in block.splitlines()[1:]:           # the first line is "jacquard_cl_gen/"
+    for line in block.splitlines()[1:]:  # the first line is "jacquard_cl_gen/"
         name = line.strip().split(" ", 1)[0]
         indent = (len(line) - len(line.lstrip())) // 2 - 1
         if not name or indent < 0 or not (name.endswith(".py") or name.endswith("/")):
-            continue                              # a continuation line of a description
+            continue  # a continuation line of a description
         folders = folders[:indent]
         if name.endswith("/"):
             folders.append(name[:-1])

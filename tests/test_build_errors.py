@@ -1,4 +1,5 @@
 """Bad input to ``jcl-gen build``: one line naming what and where, exit != 0, nothing at the outputs."""
+
 import json
 import os
 import re
@@ -25,8 +26,20 @@ TINY = RECIPES / "tiny.yaml"
 
 def build_cli(root, out, *extra, recipe=TINY, metadata=None):
     metadata = metadata if metadata is not None else root / "metadata.csv"
-    args = ["-q", "build", recipe, "--jacquard-root", root, "--metadata", metadata, "--out", out,
-            "--workers", "1", *extra]
+    args = [
+        "-q",
+        "build",
+        recipe,
+        "--jacquard-root",
+        root,
+        "--metadata",
+        metadata,
+        "--out",
+        out,
+        "--workers",
+        "1",
+        *extra,
+    ]
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
@@ -65,16 +78,30 @@ def test_missing_root(tmp_path, tiny_sample):
 def test_no_root_anywhere(tmp_path, tiny_sample, monkeypatch):
     monkeypatch.delenv("JACQUARD_ROOT", raising=False)
     out = tmp_path / "out"
-    result = CliRunner().invoke(main, ["-q", "build", str(TINY), "--metadata",
-                                       str(tiny_sample / "metadata.csv"), "--out", str(out)])
+    result = CliRunner().invoke(
+        main,
+        [
+            "-q",
+            "build",
+            str(TINY),
+            "--metadata",
+            str(tiny_sample / "metadata.csv"),
+            "--out",
+            str(out),
+        ],
+    )
     assert_one_line_error(result, out, "--jacquard-root", "source.root", "$JACQUARD_ROOT")
 
 
 def test_root_with_no_scenes(tmp_path, tiny_sample):
     empty, out = tmp_path / "empty", tmp_path / "out"
     empty.mkdir()
-    assert_one_line_error(build_cli(empty, out, metadata=tiny_sample / "metadata.csv"), out,
-                          empty, "no Jacquard scene")
+    assert_one_line_error(
+        build_cli(empty, out, metadata=tiny_sample / "metadata.csv"),
+        out,
+        empty,
+        "no Jacquard scene",
+    )
 
 
 def test_missing_metadata(tmp_path, tiny_sample):
@@ -92,7 +119,9 @@ def test_malformed_metadata(tmp_path, tiny_sample):
 def test_category_short_of_scenes(broken, tmp_path, selected):
     root, scene = broken
     short = selected[scene.sample_id]
-    for folder in {s.folder for s in scan(root) if s.sample_id in selected and selected[s.sample_id] == short}:
+    for folder in {
+        s.folder for s in scan(root) if s.sample_id in selected and selected[s.sample_id] == short
+    }:
         shutil.rmtree(folder)
         break
     out = tmp_path / "out"
@@ -137,14 +166,20 @@ def test_empty_mask(broken, tmp_path):
     assert_one_line_error(build_cli(root, out), out, scene.mask.name, "empty")
 
 
-@pytest.mark.parametrize("old, new, needle", [
-    (r"version: (.*)", r"version: \1\ncolour: red", "colour"),
-    (r"image_size: \d+", "image_size: big", "image_size"),
-    (r"family: wood", "family: lava", "tasks[0].background.family"),
-    (r"image_size: \d+", "image_size: 4", "image_size"),
-    (r"background: \{family: wood[^}\n]*\}", "background: {image: no-such-picture.png}",
-     "no-such-picture.png"),
-])
+@pytest.mark.parametrize(
+    "old, new, needle",
+    [
+        (r"version: (.*)", r"version: \1\ncolour: red", "colour"),
+        (r"image_size: \d+", "image_size: big", "image_size"),
+        (r"family: wood", "family: lava", "tasks[0].background.family"),
+        (r"image_size: \d+", "image_size: 4", "image_size"),
+        (
+            r"background: \{family: wood[^}\n]*\}",
+            "background: {image: no-such-picture.png}",
+            "no-such-picture.png",
+        ),
+    ],
+)
 def test_bad_recipe(tmp_path, tiny_sample, old, new, needle):
     text = TINY.read_text()
     assert re.search(old, text), old
@@ -160,7 +195,9 @@ def test_output_exists_needs_force(tiny_build, tiny_sample, tmp_path):
     target = out / tiny_build.h5_path.name
     target.write_bytes(b"an older build")
     result = build_cli(tiny_sample, out)
-    assert result.exit_code == 2 and "already exists" in result.output and "--force" in result.output
+    assert (
+        result.exit_code == 2 and "already exists" in result.output and "--force" in result.output
+    )
     assert target.read_bytes() == b"an older build"
     result = build_cli(tiny_sample, out, "--force")
     assert result.exit_code == 0, result.output
@@ -171,6 +208,7 @@ def test_output_exists_needs_force(tiny_build, tiny_sample, tmp_path):
 
 def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
     from jacquard_cl_gen.builder import worker
+
     real, calls = worker.render_prepared, []
 
     def interrupted(job, prepared):
@@ -179,7 +217,9 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(job, prepared)
 
-    monkeypatch.setattr(worker, "render_prepared", interrupted)   # the render of one scene (main thread)
+    monkeypatch.setattr(
+        worker, "render_prepared", interrupted
+    )  # the render of one scene (main thread)
     out = tmp_path / "out"
     result = build_cli(tiny_sample, out)
     assert result.exit_code == 130 and len(calls) == 5
@@ -202,9 +242,25 @@ SLOW_BUILD = textwrap.dedent("""
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_killed_build_leaves_nothing(tiny_sample, tmp_path, sig):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-c", SLOW_BUILD, "-q", "build", str(TINY), "--jacquard-root", str(tiny_sample),
-           "--metadata", str(tiny_sample / "metadata.csv"), "--out", str(out), "--workers", "1"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cmd = [
+        sys.executable,
+        "-c",
+        SLOW_BUILD,
+        "-q",
+        "build",
+        str(TINY),
+        "--jacquard-root",
+        str(tiny_sample),
+        "--metadata",
+        str(tiny_sample / "metadata.csv"),
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     deadline = time.monotonic() + 60
     while not (out.is_dir() and any(p.name.endswith(f"tmp-{proc.pid}") for p in out.iterdir())):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
@@ -221,7 +277,9 @@ def test_scene_without_grasps_is_left_out_with_a_warning(broken, tmp_path):
     root, scene = broken
     scene.grasps.write_text("\n\n")
     out = tmp_path / "out"
-    with pytest.warns(JacquardWarning, match=f"1 scenes have no grasp and are left out: {scene.sample_id}"):
+    with pytest.warns(
+        JacquardWarning, match=f"1 scenes have no grasp and are left out: {scene.sample_id}"
+    ):
         result = build_cli(root, out)
     assert result.exit_code == 0, result.output
     data = json.loads((out / "manifest.json").read_text())

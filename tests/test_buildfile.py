@@ -5,6 +5,7 @@ dataset and links through h5py's own API); the readers (``load``, ``tasks``, ``G
 ``score_predictions``, the trainer's ``BuildSource``) must raise :class:`LoadError`, one line
 naming the dataset, never IndexError / KeyError / UnicodeDecodeError or wrong data.
 """
+
 import json
 import os
 import re
@@ -23,6 +24,7 @@ def _offsets_decreasing(h5, folder):
     def swap(o):
         o[1], o[2] = o[2], o[1]
         return o
+
     write_in_place(h5, "tasks/T0/test/grasp_offsets", swap)
 
 
@@ -47,6 +49,7 @@ def _rgb_float64(h5, folder):
 def _label(value):
     def change(h5, folder):
         write_in_place(h5, "tasks/T0/test/label", lambda v: np.concatenate([[value], v[1:]]))
+
     return change
 
 
@@ -76,6 +79,7 @@ def _ascii_sample_ids(h5, folder):
         made = h5py.h5d.create(group.id, name.encode(), kind, h5py.h5s.create_simple(encoded.shape))
         made.write(h5py.h5s.ALL, h5py.h5s.ALL, encoded, mtype=kind)
         return h5py.Dataset(made)
+
     replace_everywhere(h5, "test", "sample_id", make)
 
 
@@ -83,8 +87,14 @@ def _external_labels(h5, folder):
     """Labels in ``labels.raw`` beside the file: HDF5 resolves the name from the current folder."""
     labels = h5["tasks/T0/test/label"][()]
     (folder / "labels.raw").write_bytes(labels.astype("<i8").tobytes())
-    replace_everywhere(h5, "test", "label", lambda group, name: group.create_dataset(
-        name, shape=labels.shape, dtype="<i8", external=[("labels.raw", 0, labels.nbytes)]))
+    replace_everywhere(
+        h5,
+        "test",
+        "label",
+        lambda group, name: group.create_dataset(
+            name, shape=labels.shape, dtype="<i8", external=[("labels.raw", 0, labels.nbytes)]
+        ),
+    )
 
 
 def _virtual_rgb(h5, folder):
@@ -111,20 +121,48 @@ def _external_link(h5, folder):
 
 #: name -> (damage, task whose test split it reaches, needle of the one-line error)
 DAMAGES = {
-    "offsets-decreasing": (_offsets_decreasing, "T0", "/tasks/T0/test/grasp_offsets must rise from 0"),
-    "offsets-out-of-range": (_offsets_out_of_range, "T0", "/tasks/T0/test/grasp_offsets must rise from 0"),
-    "image-size-disagrees": (_image_size_disagrees, "T0", "rgb has shape (8, 64, 64, 3), expected (n, 32, 32, 3)"),
-    "image-size-string": (_image_size_string, "T0", "root attribute 'image_size' is '64', not an integer"),
+    "offsets-decreasing": (
+        _offsets_decreasing,
+        "T0",
+        "/tasks/T0/test/grasp_offsets must rise from 0",
+    ),
+    "offsets-out-of-range": (
+        _offsets_out_of_range,
+        "T0",
+        "/tasks/T0/test/grasp_offsets must rise from 0",
+    ),
+    "image-size-disagrees": (
+        _image_size_disagrees,
+        "T0",
+        "rgb has shape (8, 64, 64, 3), expected (n, 32, 32, 3)",
+    ),
+    "image-size-string": (
+        _image_size_string,
+        "T0",
+        "root attribute 'image_size' is '64', not an integer",
+    ),
     "rgb-float64": (_rgb_float64, "T4", "/tasks/T4/test/rgb is float64, expected uint8"),
     "label-99": (_label(99), "T0", "/tasks/T0/test/label[0] is 99, not a class index"),
     "label-minus-1": (_label(-1), "T0", "/tasks/T0/test/label[0] is -1, not a class index"),
     "order-minus-1": (_order_minus_one, "T0", "order 0 must be distinct non-empty strings"),
     "unallocated": (_unallocated, "T3", "/tasks/T3/test/rgb has 0 of its 8 chunks stored"),
-    "ascii-sample-id": (_ascii_sample_ids, "T0", "/tasks/T0/test/sample_id is not a fixed-length UTF-8"),
-    "external-storage": (_external_labels, "T0", "/tasks/T0/test/label has external raw storage (labels.raw)"),
+    "ascii-sample-id": (
+        _ascii_sample_ids,
+        "T0",
+        "/tasks/T0/test/sample_id is not a fixed-length UTF-8",
+    ),
+    "external-storage": (
+        _external_labels,
+        "T0",
+        "/tasks/T0/test/label has external raw storage (labels.raw)",
+    ),
     "virtual-dataset": (_virtual_rgb, "T5", "/tasks/T5/test/rgb is a virtual dataset"),
     "soft-link": (_soft_link, "T2", "/tasks/T2/test/rgb is a soft link to /tasks/T1/test/rgb"),
-    "external-link": (_external_link, "T2", "/tasks/T2/test/rgb is an external link to pixels.hdf:rgb"),
+    "external-link": (
+        _external_link,
+        "T2",
+        "/tasks/T2/test/rgb is an external link to pixels.hdf:rgb",
+    ),
 }
 
 
@@ -144,14 +182,14 @@ def test_valid_build_opens_with_typed_info(tiny_build):
     assert [list(o) for o in info.orders] == data.orders(tiny_build.h5_path)
     assert list(info.classes) == data.classes(tiny_build.h5_path) and len(info.classes) == 5
     with pytest.raises(AttributeError):
-        info.image_size = 32   # frozen: one object, read once
+        info.image_size = 32  # frozen: one object, read once
 
 
 @pytest.mark.parametrize("name", sorted(DAMAGES))
 def test_load_refuses_damage_in_one_line(tiny_build, tmp_path, name, monkeypatch):
     h5 = damaged_copy(tiny_build, tmp_path, name)
     _, task, needle = DAMAGES[name]
-    monkeypatch.chdir(tmp_path)   # another folder than the build's: external names resolve from here
+    monkeypatch.chdir(tmp_path)  # another folder than the build's: external names resolve from here
     with pytest.raises(LoadError) as caught:
         with data.load(h5.parent, task, "test") as split:
             [split[n] for n in range(len(split))]
@@ -159,25 +197,38 @@ def test_load_refuses_damage_in_one_line(tiny_build, tmp_path, name, monkeypatch
     assert needle in message and str(h5) in message and "\n" not in message, message
 
 
-@pytest.mark.parametrize("name", ["image-size-disagrees", "label-99", "ascii-sample-id", "external-storage",
-                                  "offsets-decreasing"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "image-size-disagrees",
+        "label-99",
+        "ascii-sample-id",
+        "external-storage",
+        "offsets-decreasing",
+    ],
+)
 def test_every_reader_raises_load_error(tiny_build, tmp_path, name):
     from jacquard_cl_gen.score import score_predictions, write_predictions
     from jacquard_cl_gen.torch import GraspDataset
     from jacquard_cl_gen.train.config import TrainConfig
     from jacquard_cl_gen.train.source import BuildSource
+
     with data.load(tiny_build.h5_path, "T0", "test") as split:
         n, size = len(split), split.image_size
     maps = {m: np.zeros((n, size, size), np.float32) for m in ("quality", "cos", "sin", "width")}
     predictions = write_predictions(tmp_path / "p.h5", {"T0": maps})
     h5 = damaged_copy(tiny_build, tmp_path, name)
     needle = DAMAGES[name][2]
-    with pytest.raises(LoadError, match="damaged or incomplete build|external raw storage") as caught:
+    with pytest.raises(
+        LoadError, match="damaged or incomplete build|external raw storage"
+    ) as caught:
         score_predictions(h5.parent, predictions)
     assert needle in str(caught.value)
     with pytest.raises(LoadError, match="damaged or incomplete build|external raw storage"):
         GraspDataset(h5, "T0", "test")[0]
-    with pytest.raises(LoadError, match=re.escape(needle.split(" (")[0])):   # the trainer: build, then a task
+    with pytest.raises(
+        LoadError, match=re.escape(needle.split(" (")[0])
+    ):  # the trainer: build, then a task
         BuildSource(h5, TrainConfig(method="finetune")).dataset("T0", "test")
 
 
@@ -187,13 +238,17 @@ def test_nan_depth_is_refused_when_read(tiny_build, tmp_path):
     def nan_at_sample_1(depth):
         depth[1, 3, 4] = np.nan
         return depth
+
     with h5py.File(h5, "a") as handle:
         write_in_place(handle, "tasks/T0/test/depth", nan_at_sample_1)
     with data.load(h5, "T0", "test") as split:
         assert np.isfinite(split[0].depth).all()
-        with pytest.raises(LoadError, match=r"/tasks/T0/test/depth\[1\] holds NaN or infinite values"):
+        with pytest.raises(
+            LoadError, match=r"/tasks/T0/test/depth\[1\] holds NaN or infinite values"
+        ):
             split[1]
     from jacquard_cl_gen.torch import GraspDataset
+
     with pytest.raises(LoadError, match="holds NaN"):
         GraspDataset(h5, "T0", "test")[1]
 
@@ -201,13 +256,18 @@ def test_nan_depth_is_refused_when_read(tiny_build, tmp_path):
 def test_non_utf8_sample_ids_and_bad_json_are_load_errors(tiny_build, tmp_path):
     h5 = copy_build(tiny_build, tmp_path)
     with h5py.File(h5, "a") as handle:
-        write_in_place(handle, "tasks/T0/test/sample_id", lambda v: np.array([b"\xff\xfe/1"] + list(v[1:]),
-                                                                               dtype=v.dtype))
+        write_in_place(
+            handle,
+            "tasks/T0/test/sample_id",
+            lambda v: np.array([b"\xff\xfe/1"] + list(v[1:]), dtype=v.dtype),
+        )
     with pytest.raises(LoadError, match=r"/tasks/T0/test/sample_id is not UTF-8"):
         data.load(h5, "T0", "test")
-    for attr, value, needle in (("classes", "[" * 100000, "'classes' is not a JSON list"),
-                                ("orders", json.dumps({"a": 1}), "'orders' is not a JSON list"),
-                                ("classes", json.dumps(["a", "a"]), "must be distinct")):
+    for attr, value, needle in (
+        ("classes", "[" * 100000, "'classes' is not a JSON list"),
+        ("orders", json.dumps({"a": 1}), "'orders' is not a JSON list"),
+        ("classes", json.dumps(["a", "a"]), "must be distinct"),
+    ):
         other = copy_build(tiny_build, tmp_path, f"b-{attr}-{len(value)}")
         with h5py.File(other, "a") as handle:
             handle.attrs[attr] = value
@@ -217,5 +277,7 @@ def test_non_utf8_sample_ids_and_bad_json_are_load_errors(tiny_build, tmp_path):
 
 def test_writer_names_come_from_buildfile():
     assert store.FORMAT is buildfile.FORMAT and store.ARRAYS is buildfile.ARRAYS
-    assert store.ROOT_ATTRS is buildfile.ROOT_ATTRS and store.TASK_IDS_ATTR is buildfile.TASK_IDS_ATTR
+    assert (
+        store.ROOT_ATTRS is buildfile.ROOT_ATTRS and store.TASK_IDS_ATTR is buildfile.TASK_IDS_ATTR
+    )
     assert os.path.basename(buildfile.__file__) == "buildfile.py"

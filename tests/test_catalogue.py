@@ -1,4 +1,5 @@
 """The method catalogue (issue 24): every place that names a method is derived from it."""
+
 import dataclasses
 
 import pytest
@@ -39,6 +40,7 @@ def test_report_labels_and_memory_come_from_the_catalogue():
 def test_plugins_are_the_catalogue_classes():
     pytest.importorskip("torch")
     from jacquard_cl_gen.train.methods import REGISTRY, plugin_class
+
     for entry in catalogue.CATALOGUE:
         cls = plugin_class(entry.name)
         assert cls.name == entry.name and REGISTRY[entry.name] is cls

@@ -1,5 +1,6 @@
 """croissant.json and selection.csv: valid Croissant (checked by mlcroissant, offline), the same
 content as the HDF5 file and the manifest, and covered by verify."""
+
 import csv
 import hashlib
 import json
@@ -20,8 +21,10 @@ mlc = pytest.importorskip("mlcroissant")
 @pytest.fixture()
 def offline(monkeypatch):
     """Any attempt to open a network connection fails the test (mlcroissant must work offline)."""
+
     def refuse(*args, **kwargs):
         raise AssertionError("network access attempted")
+
     monkeypatch.setattr(socket.socket, "connect", refuse)
     monkeypatch.setattr(socket, "create_connection", refuse)
     monkeypatch.setattr(socket, "getaddrinfo", refuse)
@@ -53,14 +56,20 @@ def test_mlcroissant_validates_and_loads_offline(out, data, offline):
     # the only remark: no datePublished (a build carries no timestamps, by design)
     assert all("datePublished" in w for w in issues.warnings), issues.report()
     samples = list(dataset.records("samples"))
-    by_split = {split: [_text(r["samples/sample_id"]) for r in samples
-                        if _text(r["samples/split"]) == split] for split in store.SPLITS}
+    by_split = {
+        split: [
+            _text(r["samples/sample_id"]) for r in samples if _text(r["samples/split"]) == split
+        ]
+        for split in store.SPLITS
+    }
     with h5py.File(tiny_build_h5(out, data), "r") as h5:
         for split in store.SPLITS:
             ids = store.read_strings(h5[f"tasks/T0/{split}/{store.SAMPLE_ID}"])
             labels = h5[f"tasks/T0/{split}/{store.LABEL}"][()].tolist()
             assert by_split[split] == ids
-            assert [r["samples/label"] for r in samples if _text(r["samples/split"]) == split] == labels
+            assert [
+                r["samples/label"] for r in samples if _text(r["samples/split"]) == split
+            ] == labels
         classes = store.read_strings(h5["classes"])
         assert [_text(r["classes/name"]) for r in dataset.records("classes")] == classes
         tasks = list(dataset.records("tasks"))
@@ -86,8 +95,17 @@ def test_file_objects_and_array_fields_describe_the_files(out, data):
     assert set(files) == {h5_path.name, croissant.SELECTION_NAME}
     for name, entry in files.items():
         assert entry["sha256"] == _sha(out / name) == data["outputs"][name]["sha256"]
-    fields = {f["name"]: f for rs in meta["recordSet"] if rs["@id"] == "arrays" for f in rs["field"]}
-    assert set(fields) == {store.RGB, store.DEPTH, store.MASK, store.LABEL, store.SAMPLE_ID, store.GRASPS}
+    fields = {
+        f["name"]: f for rs in meta["recordSet"] if rs["@id"] == "arrays" for f in rs["field"]
+    }
+    assert set(fields) == {
+        store.RGB,
+        store.DEPTH,
+        store.MASK,
+        store.LABEL,
+        store.SAMPLE_ID,
+        store.GRASPS,
+    }
     with h5py.File(h5_path, "r") as h5:
         for name, field in fields.items():
             dataset = h5[f"tasks/T3/val/{name}"]
@@ -106,8 +124,11 @@ def test_selection_csv_columns_and_rows(out, data):
     assert len(rows) == len(data["selection"]) == data["build"]["n_scenes"]
     for row, record in zip(rows, data["selection"]):
         assert row["sample_id"] == record["sample_id"] == f"{row['object_id']}/{row['scene']}"
-        assert (row["category"], int(row["label"]), row["split"]) == (record["class"], record["label"],
-                                                                      record["split"])
+        assert (row["category"], int(row["label"]), row["split"]) == (
+            record["class"],
+            record["label"],
+            record["split"],
+        )
     assert b"\r" not in (out / croissant.SELECTION_NAME).read_bytes()
 
 
@@ -152,13 +173,19 @@ def test_describe_ops_in_words():
 
 def test_mlcroissant_command_line_validates(out):
     """The check a hub runs: ``mlcroissant validate`` (with network access refused in the child)."""
-    guard = ("import socket, runpy, sys\n"
-             "def refuse(*a, **k): raise OSError('network access attempted')\n"
-             "socket.socket.connect = refuse; socket.create_connection = refuse\n"
-             "sys.argv = ['mlcroissant', 'validate', '--jsonld', sys.argv[1]]\n"
-             "from mlcroissant.scripts.cli import main\n"
-             "sys.exit(main())\n")
-    done = subprocess.run([sys.executable, "-c", guard, str(out / croissant.CROISSANT_NAME)],
-                          capture_output=True, text=True, timeout=300)
+    guard = (
+        "import socket, runpy, sys\n"
+        "def refuse(*a, **k): raise OSError('network access attempted')\n"
+        "socket.socket.connect = refuse; socket.create_connection = refuse\n"
+        "sys.argv = ['mlcroissant', 'validate', '--jsonld', sys.argv[1]]\n"
+        "from mlcroissant.scripts.cli import main\n"
+        "sys.exit(main())\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", guard, str(out / croissant.CROISSANT_NAME)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "Done" in done.stderr + done.stdout or "valid" in (done.stderr + done.stdout).lower()

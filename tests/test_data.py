@@ -1,4 +1,5 @@
 """Numpy loading of a real build (recipes/tiny.yaml), the shared per-sample pipeline, HDF5 tools, docs."""
+
 import re
 import shutil
 import subprocess
@@ -18,8 +19,10 @@ from jacquard_cl_gen.grasp import rectangles
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs" / "loading.md"
 # split sizes as recipes/tiny.yaml asks for them (totals over the categories)
-COUNTS = {split: int(yaml.safe_load((ROOT / "recipes" / "tiny.yaml").read_text())["splits"][split])
-          for split in ("train", "val", "test")}
+COUNTS = {
+    split: int(yaml.safe_load((ROOT / "recipes" / "tiny.yaml").read_text())["splits"][split])
+    for split in ("train", "val", "test")
+}
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +31,11 @@ def h5(tiny_build) -> Path:
 
 
 def _parse_grasps(path: Path) -> np.ndarray:
-    rows = [[float(v) for v in line.split(";")] for line in path.read_text().splitlines() if line.strip()]
+    rows = [
+        [float(v) for v in line.split(";")]
+        for line in path.read_text().splitlines()
+        if line.strip()
+    ]
     return np.asarray(rows, dtype=np.float64).reshape(-1, 5)
 
 
@@ -144,11 +151,17 @@ def test_transform_sample_is_each_step_in_turn(h5):
     # resize, quarter turns, zoom: every array as the step functions alone give it, the rows as
     # rectangles.scale / rot90 / zoom give them (with and without the module's scratch buffers)
     from jacquard_cl_gen.grasp import transforms
+
     with data.load(h5, "T3", "train") as s:
         original = s[1]
     scratch = items.Scratch()
-    for size, k, zoom in ((None, 1, 0.7), (None, 2, 1.0), (None, 0, 0.85), (s.image_size // 2, 3, 0.6),
-                          (s.image_size // 2, 0, 1.0)):
+    for size, k, zoom in (
+        (None, 1, 0.7),
+        (None, 2, 1.0),
+        (None, 0, 0.85),
+        (s.image_size // 2, 3, 0.6),
+        (s.image_size // 2, 0, 1.0),
+    ):
         out = s.image_size if size is None else size
         expected, rows = {}, rectangles.as_rows(original.grasps)
         for name in ("image", "depth", "mask"):
@@ -164,10 +177,14 @@ def test_transform_sample_is_each_step_in_turn(h5):
         if zoom != 1.0:
             rows = rectangles.zoom(rows, zoom, out)
         moved = data.transform_sample(original, size=size, rotation=k, zoom=zoom)
-        arrays, moved_rows = items._move({n: getattr(original, n) for n in expected}, original.grasps, size,
-                                         k, zoom, scratch)
+        arrays, moved_rows = items._move(
+            {n: getattr(original, n) for n in expected}, original.grasps, size, k, zoom, scratch
+        )
         for name, want in expected.items():
-            assert getattr(moved, name).tobytes() == want.tobytes() and arrays[name].tobytes() == want.tobytes()
+            assert (
+                getattr(moved, name).tobytes() == want.tobytes()
+                and arrays[name].tobytes() == want.tobytes()
+            )
         assert moved.grasps.tobytes() == moved_rows.tobytes() == rows.astype(np.float32).tobytes()
 
 
@@ -192,8 +209,15 @@ def test_network_input_normalisation(h5):
     rgb = sample.image.astype(np.float64) / 255
     np.testing.assert_allclose(np.moveaxis(x[1:], 0, -1), rgb - rgb.mean(), atol=1e-6)
     assert abs(float(x[1:].mean())) < 1e-5
-    assert data.network_input(sample.image, sample.depth, depth_only=True).shape == (1, s.image_size, s.image_size)
-    far = data.network_input(sample.image, np.where(np.arange(s.image_size) < 3, 100.0, 0.0)[None].repeat(s.image_size, 0))
+    assert data.network_input(sample.image, sample.depth, depth_only=True).shape == (
+        1,
+        s.image_size,
+        s.image_size,
+    )
+    far = data.network_input(
+        sample.image,
+        np.where(np.arange(s.image_size) < 3, 100.0, 0.0)[None].repeat(s.image_size, 0),
+    )
     assert far[0].max() == 1.0 and far[0].min() >= -1.0
     # written into a given array (one image of a batch): the same bytes; a wrong one is refused
     batch = np.full((2, 4, s.image_size, s.image_size), np.nan, np.float32)
@@ -210,7 +234,9 @@ def reference_network_input(image, depth):
     np.clip(depth - np.float32(depth.mean(dtype=np.float64)), -1.0, 1.0, out=out[0])
     mean = np.float32(image.mean(dtype=np.float64) / 255.0)
     for channel in range(3):
-        out[channel + 1] = np.divide(image[..., channel], np.float32(255.0), dtype=np.float32) - mean
+        out[channel + 1] = (
+            np.divide(image[..., channel], np.float32(255.0), dtype=np.float32) - mean
+        )
     return out
 
 
@@ -221,7 +247,7 @@ def test_network_input_is_the_reference_bit_for_bit():
         image = rng.integers(0, 256, (size, size, 3), dtype=np.uint8)
         depth = rng.uniform(0.2, 1.8, (size, size)).astype(np.float32)
         if trial % 4 == 1:
-            depth[rng.random(depth.shape) < 0.3] = 0.0              # stereo holes: numpy's mean
+            depth[rng.random(depth.shape) < 0.3] = 0.0  # stereo holes: numpy's mean
         got = data.network_input(image, depth)
         assert got.tobytes() == reference_network_input(image, depth).tobytes()
 
@@ -229,23 +255,35 @@ def test_network_input_is_the_reference_bit_for_bit():
 def test_depth_mean_is_numpys_bit_for_bit():
     # the fast exact sum is taken only where every partial sum is exact; other arrays go to numpy
     rng = np.random.default_rng(12)
-    cases = [rng.uniform(0.3, 2.0, (224, 224)), rng.uniform(-1, 1, (64, 64)),
-             rng.uniform(0.5, 1.0, (50, 50)) * np.where(rng.random((50, 50)) < 0.5, 1, 1e-9),
-             np.full((224, 224), 3e38), np.full((16, 16), 1e-40), rng.lognormal(0, 4, (300, 300)),
-             np.where(np.eye(32) > 0, np.nan, 1.0), np.where(np.eye(32) > 0, np.inf, 1.0),
-             rng.uniform(0.3, 2.0, (224, 224))[::2, ::3]]
+    cases = [
+        rng.uniform(0.3, 2.0, (224, 224)),
+        rng.uniform(-1, 1, (64, 64)),
+        rng.uniform(0.5, 1.0, (50, 50)) * np.where(rng.random((50, 50)) < 0.5, 1, 1e-9),
+        np.full((224, 224), 3e38),
+        np.full((16, 16), 1e-40),
+        rng.lognormal(0, 4, (300, 300)),
+        np.where(np.eye(32) > 0, np.nan, 1.0),
+        np.where(np.eye(32) > 0, np.inf, 1.0),
+        rng.uniform(0.3, 2.0, (224, 224))[::2, ::3],
+    ]
     for depth in cases:
         depth = depth.astype(np.float32)
         want, got = depth.mean(dtype=np.float64), items._mean(depth)
-        assert np.float64(got).tobytes() == np.float64(want).tobytes() or (np.isnan(got) and np.isnan(want))
+        assert np.float64(got).tobytes() == np.float64(want).tobytes() or (
+            np.isnan(got) and np.isnan(want)
+        )
     for _ in range(200):
-        depth = (rng.uniform(0.1, 3.0, (int(rng.integers(1, 120)),) * 2) ** rng.integers(1, 4)).astype(np.float32)
+        depth = (
+            rng.uniform(0.1, 3.0, (int(rng.integers(1, 120)),) * 2) ** rng.integers(1, 4)
+        ).astype(np.float32)
         assert items._mean(depth) == float(depth.mean(dtype=np.float64))
 
 
 def test_import_does_not_pull_in_torch():
-    code = ("import sys, jacquard_cl_gen, jacquard_cl_gen.data; jacquard_cl_gen.load; "
-            "assert 'torch' not in sys.modules, 'torch imported'")
+    code = (
+        "import sys, jacquard_cl_gen, jacquard_cl_gen.data; jacquard_cl_gen.load; "
+        "assert 'torch' not in sys.modules, 'torch imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -254,16 +292,24 @@ def test_hdf5_command_line_tools_read_the_build(h5, tool):
     if shutil.which(tool) is None:
         pytest.skip(f"{tool} not installed (apt install hdf5-tools)")
     if tool == "h5ls":
-        out = subprocess.run(["h5ls", "-r", str(h5)], check=True, capture_output=True, text=True).stdout
+        out = subprocess.run(
+            ["h5ls", "-r", str(h5)], check=True, capture_output=True, text=True
+        ).stdout
         assert "/tasks/T9/test/grasp_offsets" in out and "/classes" in out
         return
-    header = subprocess.run(["h5dump", "-H", str(h5)], check=True, capture_output=True, text=True).stdout
+    header = subprocess.run(
+        ["h5dump", "-H", str(h5)], check=True, capture_output=True, text=True
+    ).stdout
     assert 'ATTRIBUTE "width_scale"' in header and 'DATASET "rgb"' in header
     with data.load(h5, "T0", "test") as s:
         expected = s.labels.tolist()
-    out = subprocess.run(["h5dump", "-d", "/tasks/T0/test/label", "-y", "-w", "0", str(h5)],
-                         check=True, capture_output=True, text=True).stdout
-    body = out[out.index("DATA {") + len("DATA {"):out.rindex("}", 0, out.rindex("}"))]
+    out = subprocess.run(
+        ["h5dump", "-d", "/tasks/T0/test/label", "-y", "-w", "0", str(h5)],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    body = out[out.index("DATA {") + len("DATA {") : out.rindex("}", 0, out.rindex("}"))]
     assert [int(v) for v in re.findall(r"-?\d+", body)] == expected
 
 
@@ -279,7 +325,14 @@ def test_docs_numpy_snippets_run(h5):
         if "import torch" in code:
             continue  # run by tests/test_torch.py
         assert 'build = "out/jacquard-cl.h5"' in code
-        exec(compile(code.replace('build = "out/jacquard-cl.h5"', f"build = {str(h5)!r}"), str(DOCS), "exec"), {})
+        exec(
+            compile(
+                code.replace('build = "out/jacquard-cl.h5"', f"build = {str(h5)!r}"),
+                str(DOCS),
+                "exec",
+            ),
+            {},
+        )
 
 
 def test_read_without_mask_and_non_uint8_images(h5):
@@ -288,6 +341,11 @@ def test_read_without_mask_and_non_uint8_images(h5):
     assert light.mask is None and np.array_equal(light.image, full.image)
     moved = data.transform_sample(light, rotation=1, zoom=0.8)
     assert moved.mask is None
-    np.testing.assert_array_equal(moved.image, data.transform_sample(full, rotation=1, zoom=0.8).image)
-    np.testing.assert_allclose(data.network_input(full.image.astype(np.float32), full.depth),
-                               data.network_input(full.image, full.depth), atol=1e-6)
+    np.testing.assert_array_equal(
+        moved.image, data.transform_sample(full, rotation=1, zoom=0.8).image
+    )
+    np.testing.assert_allclose(
+        data.network_input(full.image.astype(np.float32), full.depth),
+        data.network_input(full.image, full.depth),
+        atol=1e-6,
+    )

@@ -8,6 +8,7 @@ arrays (rgb, depth, mask, grasps, labels, ids) must hash the same in every varia
 and as in the committed ``manifests/tiny-sample.json``; every file ``jcl-gen sample``
 writes must have the same sha256.
 """
+
 import hashlib
 import json
 import os
@@ -26,6 +27,7 @@ CLI = "import sys; from jacquard_cl_gen.cli import main; sys.exit(main())"
 def numpy_dispatched_features() -> list:
     """The features numpy dispatches to on this CPU beyond its baseline (what NPY_DISABLE_CPU_FEATURES takes)."""
     from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+
     return [f for f in __cpu_dispatch__ if __cpu_features__.get(f) and f not in __cpu_baseline__]
 
 
@@ -33,13 +35,23 @@ def opencv_dispatched_features() -> list:
     """OpenCV's run-time dispatched features on this CPU: marked ``*`` in its features line, named
     as that line writes them (which is what ``OPENCV_CPU_DISABLE`` takes)."""
     import cv2
-    names = [word[1:].rstrip("?") for word in cv2.getCPUFeaturesLine().split() if word.startswith("*")]
-    return names + (["FMA3"] if "AVX2" in names else [])     # FMA3 goes with AVX2, not listed on its own
+
+    names = [
+        word[1:].rstrip("?") for word in cv2.getCPUFeaturesLine().split() if word.startswith("*")
+    ]
+    return names + (
+        ["FMA3"] if "AVX2" in names else []
+    )  # FMA3 goes with AVX2, not listed on its own
 
 
 def environment(simd: bool, threads: int) -> dict:
     env = dict(os.environ)
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM"):
+    for name in (
+        "OMP_NUM_THREADS",
+        "OPENBLAS_NUM_THREADS",
+        "MKL_NUM_THREADS",
+        "OPENCV_FOR_THREADS_NUM",
+    ):
         env[name] = str(threads)
     if not simd:
         env["NPY_DISABLE_CPU_FEATURES"] = " ".join(numpy_dispatched_features())
@@ -49,8 +61,14 @@ def environment(simd: bool, threads: int) -> dict:
 
 
 def run_cli(args, env):
-    proc = subprocess.run([sys.executable, "-c", CLI, *map(str, args)], env=env, cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-c", CLI, *map(str, args)],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return proc
 
@@ -61,8 +79,11 @@ def array_hashes(manifest_path: Path) -> dict:
 
 
 def tree_digest(root: Path) -> dict:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 VARIANTS = {  # name: (SIMD on, threads, workers)
@@ -81,7 +102,9 @@ print(json.dumps({"numpy": [k for k, on in __cpu_features__.items() if on], "ope
 
 def test_the_variant_really_turns_simd_off():
     """The subprocess environment switches off what this machine's numpy and OpenCV dispatch to."""
-    proc = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, env=environment(False, 1))
+    proc = subprocess.run(
+        [sys.executable, "-c", PROBE], capture_output=True, text=True, env=environment(False, 1)
+    )
     assert proc.returncode == 0, proc.stderr
     probe = json.loads(proc.stdout)
     still_on = set(numpy_dispatched_features()) & set(probe["numpy"])
@@ -95,24 +118,41 @@ def variant_builds(tiny_sample, tmp_path_factory):
     out = {}
     for name, (simd, threads, workers) in VARIANTS.items():
         folder = tmp_path_factory.mktemp(f"det-{name}")
-        run_cli(["build", TINY, "--jacquard-root", tiny_sample, "--metadata", tiny_sample / "metadata.csv",
-                 "--out", folder, "--workers", workers], environment(simd, threads))
+        run_cli(
+            [
+                "build",
+                TINY,
+                "--jacquard-root",
+                tiny_sample,
+                "--metadata",
+                tiny_sample / "metadata.csv",
+                "--out",
+                folder,
+                "--workers",
+                workers,
+            ],
+            environment(simd, threads),
+        )
         out[name] = folder
     return out
 
 
 def test_build_arrays_identical_across_simulated_cpus(variant_builds):
-    hashes = {name: array_hashes(folder / "manifest.json") for name, folder in variant_builds.items()}
+    hashes = {
+        name: array_hashes(folder / "manifest.json") for name, folder in variant_builds.items()
+    }
     reference = hashes["default"]
-    assert sum(path.endswith("/rgb") for path in reference) == 3 * 10     # every task, every split
+    assert sum(path.endswith("/rgb") for path in reference) == 3 * 10  # every task, every split
     for name, got in hashes.items():
         differ = sorted(path for path in reference if got.get(path) != reference[path])
         assert not differ, f"{name}: {differ}"
 
 
 def test_build_file_bytes_identical_whatever_the_workers(variant_builds):
-    digests = {name: hashlib.sha256((folder / "jacquard-cl-tiny.h5").read_bytes()).hexdigest()
-               for name, folder in variant_builds.items()}
+    digests = {
+        name: hashlib.sha256((folder / "jacquard-cl-tiny.h5").read_bytes()).hexdigest()
+        for name, folder in variant_builds.items()
+    }
     assert digests["default"] == digests["2-workers-2-threads"]
 
 
@@ -120,14 +160,18 @@ def test_build_arrays_match_the_committed_manifest(variant_builds):
     committed = array_hashes(COMMITTED)
     got = array_hashes(variant_builds["no-simd-1-thread"] / "manifest.json")
     differ = sorted(path for path in committed if got.get(path) != committed[path])
-    assert not differ, f"arrays differ from {COMMITTED.name} (regenerate it, manifests/README.md): {differ}"
+    assert not differ, (
+        f"arrays differ from {COMMITTED.name} (regenerate it, manifests/README.md): {differ}"
+    )
 
 
 def test_sample_files_identical_across_simulated_cpus(tiny_sample, tmp_path):
     """Every file of ``jcl-gen sample --scale tiny`` (made in-process, default SIMD, all workers)
     equals the same command's output with SIMD off on one worker."""
     other = tmp_path / "other"
-    run_cli(["sample", other, "--scale", "tiny", "--seed", "0", "--workers", "1"], environment(False, 1))
+    run_cli(
+        ["sample", other, "--scale", "tiny", "--seed", "0", "--workers", "1"], environment(False, 1)
+    )
     expected, got = tree_digest(tiny_sample), tree_digest(other)
     assert sorted(got) == sorted(expected)
     differ = sorted(name for name in expected if got[name] != expected[name])

@@ -1,10 +1,17 @@
 """The training loss's grasp-pixel terms and the training profiles (``--profile``)."""
+
 import json
 
 import pytest
 
-from jacquard_cl_gen.train.config import (PROFILES, TrainConfig, TrainError, describe_profile,
-                                          profile_config, quick_config)
+from jacquard_cl_gen.train.config import (
+    PROFILES,
+    TrainConfig,
+    TrainError,
+    describe_profile,
+    profile_config,
+    quick_config,
+)
 
 torch = pytest.importorskip("torch")
 F = torch.nn.functional
@@ -18,7 +25,7 @@ def _targets(positive: bool):
     maps[:, 1] = 1.0
     if positive:
         maps[0, 0, 1:3, 2:5] = 1.0
-        maps[0, 1, 1:3, 2:5] = 0.0   # phi = 45 degrees
+        maps[0, 1, 1:3, 2:5] = 0.0  # phi = 45 degrees
         maps[0, 2, 1:3, 2:5] = 1.0
         maps[0, 3, 1:3, 2:5] = 0.25
     return maps
@@ -26,6 +33,7 @@ def _targets(positive: bool):
 
 def test_positive_terms_are_the_mean_over_grasp_pixels_only():
     from jacquard_cl_gen.train.loss import grasp_loss
+
     torch.manual_seed(0)
     maps = _targets(True)
     pred = {"maps": torch.randn(2, 4, 6, 6), "logits": torch.randn(2, 5)}
@@ -44,6 +52,7 @@ def test_positive_terms_are_the_mean_over_grasp_pixels_only():
 
 def test_positive_terms_vanish_without_grasp_pixels_and_move_only_angle_and_width():
     from jacquard_cl_gen.train.loss import grasp_loss
+
     maps = _targets(False)
     pred = {"maps": torch.randn(2, 4, 6, 6), "logits": torch.randn(2, 5)}
     labels = torch.tensor([0, 0])
@@ -54,7 +63,7 @@ def test_positive_terms_vanish_without_grasp_pixels_and_move_only_angle_and_widt
     (grasp_loss(out, maps, labels, 0.0, 1.0) - grasp_loss(out, maps, labels, 0.0, 0.0)).backward()
     grad = out["maps"].grad
     assert float(grad[:, 0].abs().sum()) == 0.0
-    inside = (maps[:, 0] > 0)
+    inside = maps[:, 0] > 0
     for k in (1, 2, 3):
         assert float(grad[:, k][~inside].abs().sum()) < 1e-7
         assert float(grad[:, k][inside].abs().min()) > 0
@@ -83,10 +92,28 @@ def test_profiles_set_their_fields_and_the_paper_profile_is_the_default():
 def test_cli_profile_is_printed_and_recorded(tiny_build, tmp_path):
     from click.testing import CliRunner
     from jacquard_cl_gen.cli import main
+
     build = str(tiny_build.h5_path.parent)
-    result = CliRunner().invoke(main, ["train", build, "--method", "finetune", "--profile", "cpu",
-                                       "--quick", "--tasks", "1", "--class-weight", "0.25",
-                                       "--device", "cpu", "-o", str(tmp_path)])
+    result = CliRunner().invoke(
+        main,
+        [
+            "train",
+            build,
+            "--method",
+            "finetune",
+            "--profile",
+            "cpu",
+            "--quick",
+            "--tasks",
+            "1",
+            "--class-weight",
+            "0.25",
+            "--device",
+            "cpu",
+            "-o",
+            str(tmp_path),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "profile cpu (quick smoke test: not a benchmark result)" in result.output
     data = json.loads((tmp_path / "finetune-order0.json").read_text())

@@ -1,15 +1,30 @@
 """The exact rectangle metric against an independent oracle (shapely), and the accuracies."""
+
 import numpy as np
 import pytest
 
 shapely = pytest.importorskip("shapely")
 
-from jacquard_cl_gen.grasp import (class_accuracy, draw_maps, grasp_iou, grasp_success,  # noqa: E402
-                                   one_grasp_accuracy, ten_grasp_accuracy)
+from jacquard_cl_gen.grasp import (
+    class_accuracy,
+    draw_maps,
+    grasp_iou,
+    grasp_success,  # noqa: E402
+    one_grasp_accuracy,
+    ten_grasp_accuracy,
+)
 from jacquard_cl_gen.grasp.decode import DEFAULT_DECODE, decode_batch  # noqa: E402
-from jacquard_cl_gen.grasp.metric import (MAX_EXTENT_PX, angle_difference_deg, different_grasps,  # noqa: E402
-                                          grasp_separation, image_successes, score_grasps, score_maps,
-                                          ten_grasp_any_accuracy, valid_rectangles)
+from jacquard_cl_gen.grasp.metric import (
+    MAX_EXTENT_PX,
+    angle_difference_deg,
+    different_grasps,  # noqa: E402
+    grasp_separation,
+    image_successes,
+    score_grasps,
+    score_maps,
+    ten_grasp_any_accuracy,
+    valid_rectangles,
+)
 from jacquard_cl_gen.grasp.polygon import intersection_area  # noqa: E402
 from jacquard_cl_gen.grasp.rectangles import corners  # noqa: E402
 
@@ -23,16 +38,23 @@ def shapely_iou(a, b):
 
 
 def random_rows(rng, n, centre=(0, 60), size=(1, 40)):
-    return np.column_stack([rng.uniform(*centre, n), rng.uniform(*centre, n), rng.uniform(-180, 180, n),
-                            rng.uniform(*size, n), rng.uniform(*size, n)])
+    return np.column_stack(
+        [
+            rng.uniform(*centre, n),
+            rng.uniform(*centre, n),
+            rng.uniform(-180, 180, n),
+            rng.uniform(*size, n),
+            rng.uniform(*size, n),
+        ]
+    )
 
 
 def test_iou_matches_shapely_on_thousands_of_random_pairs():
     rng = np.random.default_rng(0)
-    pred, gt = random_rows(rng, 60), random_rows(rng, 80)   # 4800 pairs
+    pred, gt = random_rows(rng, 60), random_rows(rng, 80)  # 4800 pairs
     iou, reference = grasp_iou(pred, gt), shapely_iou(pred, gt)
     assert iou.shape == (60, 80) and iou.dtype == np.float64
-    assert 0.2 < np.mean(reference > 0) < 0.9   # plenty of overlapping and disjoint pairs
+    assert 0.2 < np.mean(reference > 0) < 0.9  # plenty of overlapping and disjoint pairs
     np.testing.assert_allclose(iou, reference, rtol=0, atol=1e-9)
 
 
@@ -44,26 +66,37 @@ def test_iou_matches_shapely_for_near_identical_and_nested_pairs():
     got = np.array([grasp_iou(a, b)[0, 0] for a, b in zip(shifted, gt)])
     pa, pb = shapely.polygons(corners(shifted)), shapely.polygons(corners(gt))
     inter = shapely.area(shapely.intersection(pa, pb))
-    np.testing.assert_allclose(got, inter / (shapely.area(pa) + shapely.area(pb) - inter), atol=1e-9)
+    np.testing.assert_allclose(
+        got, inter / (shapely.area(pa) + shapely.area(pb) - inter), atol=1e-9
+    )
     assert got.min() > 0
 
 
-@pytest.mark.parametrize("pred, gt, expected", [
-    ([10, 10, 17, 20, 8], [10, 10, 17, 20, 8], 1.0),                      # identical
-    ([10, 10, 17, 20, 8], [10, 10, 197, 20, 8], 1.0),                     # half turn: same rectangle
-    ([10, 10, 0, 20, 8], [100, 100, 0, 20, 8], 0.0),                      # disjoint
-    ([10, 10, 30, 4, 2], [10, 10, 30, 40, 20], 8 / 800),                  # one inside the other
-    ([0, 0, 0, 20, 4], [0, 0, 90, 20, 4], 16 / (80 + 80 - 16)),           # crossed at 90°
-    ([0, 0, 0, 2, 2], [2, 0, 0, 2, 2], 0.0),                              # touching edges
-    ([0, 0, 0, 4, 2], [2, 0, 0, 4, 2], 4 / 12),                           # collinear edges, half overlap
-    ([0, 0, 0, 4, 2], [0, 1, 0, 4, 4], 8 / 16),                           # collinear edge, nested
-    ([500.0, 300.0, 12.0, 1e-3, 2e-3], [500.0, 300.0, 12.0, 1e-3, 2e-3], 1.0),   # tiny, far from origin
-    ([0, 0, 45, 1e5, 1e5], [0, 0, 45, 1e5, 5e4], 0.5),                    # huge
-])
+@pytest.mark.parametrize(
+    "pred, gt, expected",
+    [
+        ([10, 10, 17, 20, 8], [10, 10, 17, 20, 8], 1.0),  # identical
+        ([10, 10, 17, 20, 8], [10, 10, 197, 20, 8], 1.0),  # half turn: same rectangle
+        ([10, 10, 0, 20, 8], [100, 100, 0, 20, 8], 0.0),  # disjoint
+        ([10, 10, 30, 4, 2], [10, 10, 30, 40, 20], 8 / 800),  # one inside the other
+        ([0, 0, 0, 20, 4], [0, 0, 90, 20, 4], 16 / (80 + 80 - 16)),  # crossed at 90°
+        ([0, 0, 0, 2, 2], [2, 0, 0, 2, 2], 0.0),  # touching edges
+        ([0, 0, 0, 4, 2], [2, 0, 0, 4, 2], 4 / 12),  # collinear edges, half overlap
+        ([0, 0, 0, 4, 2], [0, 1, 0, 4, 4], 8 / 16),  # collinear edge, nested
+        (
+            [500.0, 300.0, 12.0, 1e-3, 2e-3],
+            [500.0, 300.0, 12.0, 1e-3, 2e-3],
+            1.0,
+        ),  # tiny, far from origin
+        ([0, 0, 45, 1e5, 1e5], [0, 0, 45, 1e5, 5e4], 0.5),  # huge
+    ],
+)
 def test_iou_degenerate_cases(pred, gt, expected):
     iou = grasp_iou(pred, gt)[0, 0]
     assert iou == pytest.approx(expected, abs=1e-9)
-    assert iou == pytest.approx(shapely_iou(np.array([pred], float), np.array([gt], float))[0, 0], abs=1e-9)
+    assert iou == pytest.approx(
+        shapely_iou(np.array([pred], float), np.array([gt], float))[0, 0], abs=1e-9
+    )
 
 
 def test_zero_area_rectangles_and_empty_inputs():
@@ -75,15 +108,25 @@ def test_zero_area_rectangles_and_empty_inputs():
 
 def test_intersection_area_of_general_convex_polygons():
     square = np.array([[[0, 0], [2, 0], [2, 2], [0, 2]]], float)
-    diamond = np.array([[[1, -1], [3, 1], [1, 3], [-1, 1]]], float)   # clockwise winding
+    diamond = np.array([[[1, -1], [3, 1], [1, 3], [-1, 1]]], float)  # clockwise winding
     area = intersection_area(square, diamond)[0]
-    assert area == pytest.approx(shapely.Polygon(square[0]).intersection(shapely.Polygon(diamond[0])).area)
+    assert area == pytest.approx(
+        shapely.Polygon(square[0]).intersection(shapely.Polygon(diamond[0])).area
+    )
 
 
-@pytest.mark.parametrize("theta_pred, theta_gt, diff", [
-    (89.0, -89.0, 2.0), (-90.0, 90.0, 0.0), (10.0, 190.0, 0.0), (0.0, 30.0, 30.0),
-    (170.0, -170.0, 20.0), (45.0, -45.0, 90.0), (-60.0, 50.0, 70.0),
-])
+@pytest.mark.parametrize(
+    "theta_pred, theta_gt, diff",
+    [
+        (89.0, -89.0, 2.0),
+        (-90.0, 90.0, 0.0),
+        (10.0, 190.0, 0.0),
+        (0.0, 30.0, 30.0),
+        (170.0, -170.0, 20.0),
+        (45.0, -45.0, 90.0),
+        (-60.0, 50.0, 70.0),
+    ],
+)
 def test_angle_difference_is_modulo_180(theta_pred, theta_gt, diff):
     got = angle_difference_deg([[0, 0, theta_pred, 1, 1]], [[0, 0, theta_gt, 1, 1]])[0, 0]
     assert got == pytest.approx(diff, abs=1e-9)
@@ -91,15 +134,15 @@ def test_angle_difference_is_modulo_180(theta_pred, theta_gt, diff):
 
 def test_success_needs_angle_within_30_inclusive():
     gt = [[50, 50, 0, 40, 20]]
-    assert grasp_success([[50, 50, 30, 40, 20]], gt)[0]          # exactly 30° passes (IoU is large)
+    assert grasp_success([[50, 50, 30, 40, 20]], gt)[0]  # exactly 30° passes (IoU is large)
     assert not grasp_success([[50, 50, 30.5, 40, 20]], gt)[0]
-    assert grasp_success([[50, 50, 179, 40, 20]], gt)[0]         # 1° modulo 180°
-    assert grasp_success([[50, 50, -89, 40, 20]], [[50, 50, 89, 40, 20]])[0]   # ±90° wrap
+    assert grasp_success([[50, 50, 179, 40, 20]], gt)[0]  # 1° modulo 180°
+    assert grasp_success([[50, 50, -89, 40, 20]], [[50, 50, 89, 40, 20]])[0]  # ±90° wrap
 
 
 def test_success_needs_iou_strictly_above_quarter():
     gt = [[0, 0, 0, 4, 4]]
-    exactly_quarter = [[0, 0, 0, 4, 1]]          # inside: IoU = 4 / 16 = 0.25 exactly
+    exactly_quarter = [[0, 0, 0, 4, 1]]  # inside: IoU = 4 / 16 = 0.25 exactly
     assert grasp_iou(exactly_quarter, gt)[0, 0] == 0.25
     assert not grasp_success(exactly_quarter, gt)[0]
     assert grasp_success([[0, 0, 0, 4, 1.01]], gt)[0]
@@ -122,7 +165,9 @@ def test_one_and_ten_grasp_accuracy():
     # predicting only the good grasp cannot beat predicting it among ten
     assert ten_grasp_accuracy([np.array([good]), np.zeros((0, 5))], gt) == pytest.approx(1 / 20)
     # ten copies of one good grasp are one grasp (issue 25: they scored 100 %)
-    assert ten_grasp_accuracy([np.array([good] * 12), np.array([[30, 30, 0, 20, 10]] * 10)], gt) == 0.1
+    assert (
+        ten_grasp_accuracy([np.array([good] * 12), np.array([[30, 30, 0, 20, 10]] * 10)], gt) == 0.1
+    )
     with pytest.raises(ValueError):
         one_grasp_accuracy(predictions, gt[:1])
 
@@ -138,18 +183,34 @@ def test_score_maps_round_trip_and_constant_maps():
     rng = np.random.default_rng(3)
     size, truths, maps = 64, [], []
     for _ in range(6):
-        rows = np.column_stack([rng.uniform(16, 48, 3), rng.uniform(16, 48, 3), rng.uniform(-90, 90, 3),
-                                rng.uniform(14, 24, 3), rng.uniform(5, 8, 3)])
+        rows = np.column_stack(
+            [
+                rng.uniform(16, 48, 3),
+                rng.uniform(16, 48, 3),
+                rng.uniform(-90, 90, 3),
+                rng.uniform(14, 24, 3),
+                rng.uniform(5, 8, 3),
+            ]
+        )
         truths.append(rows)
         maps.append(draw_maps(rows, size))
-    batch = [np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")]
+    batch = [
+        np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")
+    ]
     assert score_maps(*batch, truths)["one_grasp"] == 1.0
-    flat = [np.zeros_like(batch[0]), np.ones_like(batch[0]), np.zeros_like(batch[0]), np.zeros_like(batch[0])]
+    flat = [
+        np.zeros_like(batch[0]),
+        np.ones_like(batch[0]),
+        np.zeros_like(batch[0]),
+        np.zeros_like(batch[0]),
+    ]
     scores = score_maps(*flat, truths)
     assert (scores["one_grasp"], scores["ten_grasp"], scores["ten_grasp_any"]) == (0.0, 0.0, 0.0)
     assert scores["decode"]["preset"] == "canonical" and scores["decode"]["width_scale"] is None
     grconvnet = score_maps(*batch, truths, decode="grconvnet", width_scale=32.0)
-    assert grconvnet["decode"]["preset"] == "grconvnet" and grconvnet["decode"]["width_scale"] == 32.0
+    assert (
+        grconvnet["decode"]["preset"] == "grconvnet" and grconvnet["decode"]["width_scale"] == 32.0
+    )
     with pytest.raises(ValueError, match="unknown decode preset"):
         score_maps(*batch, truths, decode="nope")
 
@@ -174,23 +235,41 @@ def test_both_readings_of_ten_grasp_accuracy():
     # the paper's (the benchmark's): 1 hit of 10 x 2 attempted grasps; GR-ConvNet's: 1 of 2 images has a hit
     assert ten_grasp_accuracy(predictions, gt) == pytest.approx(1 / 20)
     assert ten_grasp_any_accuracy(predictions, gt) == 0.5
-    assert score_grasps(predictions, gt) == {"one_grasp": 0.0, "ten_grasp": 1 / 20, "ten_grasp_any": 0.5}
+    assert score_grasps(predictions, gt) == {
+        "one_grasp": 0.0,
+        "ten_grasp": 1 / 20,
+        "ten_grasp_any": 0.5,
+    }
     # only the first k count for both
     assert ten_grasp_any_accuracy([np.array([bad] * 10 + [good])] * 2, gt) == 0.0
 
 
 def test_rectangles_without_positive_size_or_beyond_the_extent_fail_without_warnings():
     import warnings
+
     gt = np.array([[30, 30, 10, 20, 10]], float)
-    rows = np.array([[30, 30, 10, 20, 10], [30, 30, 10, -20, 10], [30, 30, 10, 20, -10], [30, 30, 10, -20, -10],
-                     [30, 30, 10, 0, 10], [30, 30, 10, 1e200, 10], [30, 30, 10, 20, 1e200], [1e200, 30, 10, 20, 10],
-                     [30, 30, 10, MAX_EXTENT_PX * 1.01, 10], [30, 30, 10, 1e200, 1e200]])
+    rows = np.array(
+        [
+            [30, 30, 10, 20, 10],
+            [30, 30, 10, -20, 10],
+            [30, 30, 10, 20, -10],
+            [30, 30, 10, -20, -10],
+            [30, 30, 10, 0, 10],
+            [30, 30, 10, 1e200, 10],
+            [30, 30, 10, 20, 1e200],
+            [1e200, 30, 10, 20, 10],
+            [30, 30, 10, MAX_EXTENT_PX * 1.01, 10],
+            [30, 30, 10, 1e200, 1e200],
+        ]
+    )
     np.testing.assert_array_equal(valid_rectangles(rows), [True] + [False] * 9)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         iou = grasp_iou(rows, gt)
         success = grasp_success(rows, gt)
-        assert np.all(np.isfinite(iou)) and np.all(iou[1:] == 0.0) and iou[0, 0] == pytest.approx(1.0)
+        assert (
+            np.all(np.isfinite(iou)) and np.all(iou[1:] == 0.0) and iou[0, 0] == pytest.approx(1.0)
+        )
         np.testing.assert_array_equal(success, [True] + [False] * 9)
         # the mirror images of a negative row are valid, the same rectangle: a hit
         assert grasp_success(np.abs(rows[1:4]), gt).all()
@@ -200,11 +279,14 @@ def test_rectangles_without_positive_size_or_beyond_the_extent_fail_without_warn
 
 # --- 10-GA counts ten *different* grasps (issue 25) -------------------------------------------------
 
+
 def dense_truth(rng, n, size=224):
     """Jacquard-like ground truth: ``n`` grasp positions, each annotated with 3 jaw sizes."""
     centres = np.column_stack([rng.uniform(30, size - 30, n), rng.uniform(30, size - 30, n)])
     theta, opening = rng.uniform(-90, 90, n), rng.uniform(20, 50, n)
-    return np.concatenate([np.column_stack([centres, theta, opening, np.full(n, jaw)]) for jaw in (8, 12, 16)])
+    return np.concatenate(
+        [np.column_stack([centres, theta, opening, np.full(n, jaw)]) for jaw in (8, 12, 16)]
+    )
 
 
 def reference_different(rows, separation):
@@ -222,7 +304,7 @@ def test_repeated_rows_of_a_correct_rectangle_are_one_grasp():
     rng = np.random.default_rng(11)
     gts = [dense_truth(rng, 12) for _ in range(4)]
     repeated = [np.repeat(gt[:1], 10, axis=0) for gt in gts]
-    assert image_successes(repeated, gts, k=10)[0].all()       # every copy is a hit by itself
+    assert image_successes(repeated, gts, k=10)[0].all()  # every copy is a hit by itself
     scores = score_grasps(repeated, gts, image_size=224)
     assert scores == {"one_grasp": 1.0, "ten_grasp": 0.1, "ten_grasp_any": 1.0}
     assert ten_grasp_accuracy(repeated, gts) == 0.1 and ten_grasp_any_accuracy(repeated, gts) == 1.0
@@ -235,8 +317,15 @@ def test_near_identical_rows_are_repeats_and_the_boundary_is_exact():
     separation = grasp_separation(224)
     assert separation == 10.0 == DEFAULT_DECODE.min_distance_at(224) / 2
     base = np.array([100.0, 100.0, 0.0, 40.0, 20.0])
-    shifts = [(0, 0), (separation - 1e-9, 0), (0, -(separation - 1e-9)), (9.9, 9.9), (separation, 0),
-              (-separation, separation), (3, 60)]
+    shifts = [
+        (0, 0),
+        (separation - 1e-9, 0),
+        (0, -(separation - 1e-9)),
+        (9.9, 9.9),
+        (separation, 0),
+        (-separation, separation),
+        (3, 60),
+    ]
     rows = np.array([base + [dx, dy, 0, 0, 0] for dx, dy in shifts])
     got = different_grasps([rows], image_size=224)[0]
     # Chebyshev: (9.9, 9.9) is near; exactly the separation away is different; the last two are far
@@ -262,19 +351,25 @@ def test_vectorised_rule_equals_the_row_by_row_rule_on_random_clusters():
         for _ in range(40):
             k = int(rng.integers(0, 14))
             centre = rng.uniform(0, size, 2)
-            xy = centre + rng.normal(0, 1.2 * separation, (k, 2))   # clusters: many near pairs
-            xy[rng.random(k) < 0.1] = np.nan                        # a few rows with no centre
+            xy = centre + rng.normal(0, 1.2 * separation, (k, 2))  # clusters: many near pairs
+            xy[rng.random(k) < 0.1] = np.nan  # a few rows with no centre
             preds.append(np.column_stack([xy, rng.uniform(-90, 90, (k, 1)), np.full((k, 2), 10.0)]))
         got = different_grasps(preds, image_size=size, k=10)
         for pred, flags in zip(preds, got):
             want = list(reference_different(pred[:10], separation))
             assert flags.tolist() == want
-        assert 0.2 < np.mean(np.concatenate(got)) < 0.9       # both kinds of row present
+        assert 0.2 < np.mean(np.concatenate(got)) < 0.9  # both kinds of row present
 
 
 def test_rows_without_a_finite_centre_block_nothing():
-    rows = np.array([[np.nan, 50, 0, 30, 10], [50, 50, 0, 30, 10], [np.inf, np.inf, 0, 30, 10],
-                     [50, 50, 0, 30, 10]])
+    rows = np.array(
+        [
+            [np.nan, 50, 0, 30, 10],
+            [50, 50, 0, 30, 10],
+            [np.inf, np.inf, 0, 30, 10],
+            [50, 50, 0, 30, 10],
+        ]
+    )
     assert different_grasps([rows])[0].tolist() == [True, True, True, False]
 
 
@@ -284,18 +379,26 @@ def test_genuinely_different_rows_score_exactly_as_before():
     preds = []
     for gt in gts:
         # ten rows on a 12-px grid around the image: Chebyshev >= 12 > 10 apart, some hits, some misses
-        grid = np.stack(np.meshgrid(np.arange(5) * 12 + 60, np.arange(2) * 12 + 60), -1).reshape(-1, 2)
+        grid = np.stack(np.meshgrid(np.arange(5) * 12 + 60, np.arange(2) * 12 + 60), -1).reshape(
+            -1, 2
+        )
         rows = gt[rng.choice(len(gt), 10)].copy()
-        rows[:, :2] = np.where(rng.random((10, 1)) < 0.5, rows[:, :2], grid + rng.uniform(0, 1, (10, 2)))
+        rows[:, :2] = np.where(
+            rng.random((10, 1)) < 0.5, rows[:, :2], grid + rng.uniform(0, 1, (10, 2))
+        )
         preds.append(rows[np.argsort(rows[:, 0])])
     plain = image_successes(preds, gts, k=10)
     distinct = different_grasps(preds, 224, k=10)
-    before = sum(int(s.sum()) for s, d in zip(plain, distinct) if d.all()) / (10 * sum(d.all() for d in distinct))
+    before = sum(int(s.sum()) for s, d in zip(plain, distinct) if d.all()) / (
+        10 * sum(d.all() for d in distinct)
+    )
     kept = [p for p, d in zip(preds, distinct) if d.all()]
     kept_gts = [g for g, d in zip(gts, distinct) if d.all()]
     assert len(kept) >= 10
     assert ten_grasp_accuracy(kept, kept_gts) == before
-    assert ten_grasp_accuracy(kept, kept_gts) == sum(int(s.sum()) for s in image_successes(kept, kept_gts, k=10)) / (10 * len(kept))
+    assert ten_grasp_accuracy(kept, kept_gts) == sum(
+        int(s.sum()) for s in image_successes(kept, kept_gts, k=10)
+    ) / (10 * len(kept))
     assert 0 < before < 1
 
 
@@ -304,10 +407,17 @@ def test_decoded_peaks_are_always_different_so_the_maps_path_is_unchanged():
     for size in (64, 224):
         gts = [dense_truth(rng, 15, size) for _ in range(6)]
         maps = [draw_maps(gt, size) for gt in gts]
-        batch = [np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")]
+        batch = [
+            np.stack([getattr(m, name) for m in maps])
+            for name in ("quality", "cos", "sin", "width")
+        ]
         noisy = [batch[0] + rng.uniform(0, 0.5, batch[0].shape).astype(np.float32)] + batch[1:]
-        for config in (DEFAULT_DECODE, DEFAULT_DECODE.__class__(angle_smoothing="angle", exclude_border=True,
-                                                                 plateau="skimage")):
+        for config in (
+            DEFAULT_DECODE,
+            DEFAULT_DECODE.__class__(
+                angle_smoothing="angle", exclude_border=True, plateau="skimage"
+            ),
+        ):
             for quality in (batch[0], noisy[0]):
                 decoded = decode_batch(quality, *batch[1:], k=10, config=config)
                 assert all(d.all() for d in different_grasps(decoded, size, k=10))
@@ -324,11 +434,16 @@ def test_a_decoder_closer_than_the_separation_is_held_to_it_on_the_maps_path():
     size = 224
     gts = [dense_truth(rng, 30, size) for _ in range(4)]
     maps = [draw_maps(gt, size) for gt in gts]
-    batch = [np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")]
+    batch = [
+        np.stack([getattr(m, name) for m in maps]) for name in ("quality", "cos", "sin", "width")
+    ]
     batch[0] = batch[0] + rng.uniform(0, 0.3, batch[0].shape).astype(np.float32)
-    close = DEFAULT_DECODE.__class__(min_distance=4)        # peaks 4 px apart: repeats by the rule
+    close = DEFAULT_DECODE.__class__(min_distance=4)  # peaks 4 px apart: repeats by the rule
     decoded = decode_batch(*batch, k=10, config=close)
-    flags = [s & d for s, d in zip(image_successes(decoded, gts, k=10), different_grasps(decoded, size, k=10))]
+    flags = [
+        s & d
+        for s, d in zip(image_successes(decoded, gts, k=10), different_grasps(decoded, size, k=10))
+    ]
     assert not all(d.all() for d in different_grasps(decoded, size, k=10))
     assert score_maps(*batch, gts, close)["ten_grasp"] == sum(int(f.sum()) for f in flags) / 40
 
@@ -355,4 +470,6 @@ def test_separation_follows_the_image_size():
     rows = np.array([[100, 100, 0, 40, 20], [115, 100, 0, 40, 20]], float)
     assert different_grasps([rows], image_size=224)[0].tolist() == [True, True]
     assert different_grasps([rows], image_size=448)[0].tolist() == [True, False]
-    assert different_grasps([], image_size=224) == [] and different_grasps([np.zeros((0, 5))])[0].shape == (0,)
+    assert different_grasps([], image_size=224) == [] and different_grasps([np.zeros((0, 5))])[
+        0
+    ].shape == (0,)

@@ -1,4 +1,5 @@
 """Shipped recipes and manifests by name: the rule, `jcl-gen recipes`, build and verify by name."""
+
 import json
 from pathlib import Path
 
@@ -17,10 +18,22 @@ def run(*args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
-@pytest.mark.parametrize("argument, is_path", [
-    ("default", False), ("jacquard-samples", False), ("tiny-sample", False), ("my_recipe.v2", False),
-    ("./default", True), ("recipes/default.yaml", True), ("default.yaml", True), ("x.YML", True),
-    ("out/manifest.json", True), ("m.json", True), ("/abs/default", True)])
+@pytest.mark.parametrize(
+    "argument, is_path",
+    [
+        ("default", False),
+        ("jacquard-samples", False),
+        ("tiny-sample", False),
+        ("my_recipe.v2", False),
+        ("./default", True),
+        ("recipes/default.yaml", True),
+        ("default.yaml", True),
+        ("x.YML", True),
+        ("out/manifest.json", True),
+        ("m.json", True),
+        ("/abs/default", True),
+    ],
+)
 def test_the_rule_looks_at_the_text_only(argument, is_path):
     assert is_path_argument(argument) is is_path
 
@@ -74,7 +87,7 @@ def test_cli_lists_and_copies(tmp_path):
     target.write_text("edited")
     assert run("recipes", "--copy", "default", target, "--force").exit_code == 0
     assert target.read_bytes() == (ROOT / "recipes" / "default.yaml").read_bytes()
-    result = run("recipes", "--copy", "tiny-sample", tmp_path)   # a folder: keeps the name
+    result = run("recipes", "--copy", "tiny-sample", tmp_path)  # a folder: keeps the name
     assert result.exit_code == 0 and (tmp_path / "tiny-sample.json").is_file()
     result = run("recipes", "--copy", "nope", tmp_path / "x.yaml")
     assert result.exit_code == 2 and "no shipped recipe or manifest of that name" in result.output
@@ -92,9 +105,19 @@ def test_copy_does_not_write_through_a_link(tmp_path):
 
 
 def test_build_and_verify_by_name(tiny_sample, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)   # names work from any folder
-    result = run("build", "tiny", "--jacquard-root", tiny_sample, "--metadata", tiny_sample / "metadata.csv",
-                 "--workers", "1", "--out", "out")
+    monkeypatch.chdir(tmp_path)  # names work from any folder
+    result = run(
+        "build",
+        "tiny",
+        "--jacquard-root",
+        tiny_sample,
+        "--metadata",
+        tiny_sample / "metadata.csv",
+        "--workers",
+        "1",
+        "--out",
+        "out",
+    )
     assert result.exit_code == 0, result.output
     result = run("verify", "out/", "--manifest", "tiny-sample")
     assert result.exit_code == 0, result.output
@@ -130,13 +153,16 @@ def test_manifest_names_match_the_readme():
 def test_a_sample_too_small_for_the_recipe_says_which_would_do(tiny_sample, tmp_path, monkeypatch):
     """`build default --sample tiny`: one line naming the shortfall and what to run instead."""
     from jacquard_cl_gen.builder.inputs import sample_cache
+
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("JCL_CACHE", str(tmp_path / "cache"))
     sample_cache("tiny").parent.mkdir(parents=True)
-    sample_cache("tiny").symlink_to(tiny_sample, target_is_directory=True)   # the cached tiny sample
+    sample_cache("tiny").symlink_to(tiny_sample, target_is_directory=True)  # the cached tiny sample
     result = run("build", "default", "--sample", "tiny", "--workers", "1", "--out", "out")
     assert result.exit_code != 0
     line = result.output.strip().splitlines()[-1]
-    assert "select.per_category asks for 150" in line and "synthetic tiny sample is too small" in line
+    assert (
+        "select.per_category asks for 150" in line and "synthetic tiny sample is too small" in line
+    )
     assert "--sample demo" in line and "jcl-gen build tiny --sample tiny" in line
     assert not Path("out").exists()

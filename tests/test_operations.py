@@ -4,6 +4,7 @@ The toy operation below exists only in this test: added as one row (its spec and
 function beside it), it must be read by the recipe schema, run by the renderer after every
 operation already there, and described by both descriptions in words.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ SIZE = 32
 @dataclass(frozen=True)
 class SwapSpec:
     """Toy operation: reverse the colour channels, optionally shift the image right."""
+
     order: str = param("bgr", "choice", choices=("bgr", "rgb"))
     shift: int = param(0, "int", 0, 8, unit="px")
 
@@ -46,9 +48,11 @@ def with_swap(monkeypatch):
 
 
 def recipe_text(task_ops: str) -> str:
-    return ("name: t\nversion: '1'\ncategories: {top: 2}\nselect: {per_category: 4}\n"
-            "splits: {train: 2, val: 1, test: 1}\n"
-            f"tasks:\n  - {{id: A, {task_ops}}}\n")
+    return (
+        "name: t\nversion: '1'\ncategories: {top: 2}\nselect: {per_category: 4}\n"
+        "splits: {train: 2, val: 1, test: 1}\n"
+        f"tasks:\n  - {{id: A, {task_ops}}}\n"
+    )
 
 
 @pytest.fixture
@@ -67,7 +71,10 @@ def test_a_new_operation_flows_through_schema_render_and_descriptions(with_swap,
     assert task.swap == SwapSpec(order="bgr", shift=2)
     assert task.ops()["swap"] == {"order": "bgr", "shift": 2}
     assert not task.changes_depth
-    with pytest.raises(RecipeError, match=r"tasks\[0\]\.swap\.shfit: unknown key 'shfit' \(did you mean 'shift'\?\)"):
+    with pytest.raises(
+        RecipeError,
+        match=r"tasks\[0\]\.swap\.shfit: unknown key 'shfit' \(did you mean 'shift'\?\)",
+    ):
         parse_recipe(recipe_text("swap: {shfit: 2}"))
     # dispatch: a light alone used to return early (one lookup); the swap after it must still run
     rgb, depth = render_task(task, scene, "obj/0")
@@ -86,7 +93,9 @@ def test_without_the_row_the_key_is_unknown():
 
 def test_the_table_orders_the_chain_and_the_recipe_keys():
     assert [row.key for row in ops.OPERATIONS] == ["background", "light", "blur"]
-    task = parse_recipe(recipe_text("blur: {sigma: 1}, background: {family: plain}, light: {gain: 2}")).tasks[0]
+    task = parse_recipe(
+        recipe_text("blur: {sigma: 1}, background: {family: plain}, light: {gain: 2}")
+    ).tasks[0]
     assert [key for key, _ in task.operations] == ["background", "light", "blur"]
     assert [step for step, _ in task.steps()] == [row.step for row in ops.OPERATIONS]
     assert list(task.ops()) == ["seed", "background", "light", "blur"]
@@ -94,13 +103,26 @@ def test_the_table_orders_the_chain_and_the_recipe_keys():
 
 def test_units_come_from_the_specs():
     """The units the Croissant description writes, as they were when they were a table of their own."""
-    assert ops.units() == {"temperature": "K", "sigma": "px", "direction_deg": "deg", "offset": "px",
-                           "blur": "px"}
+    assert ops.units() == {
+        "temperature": "K",
+        "sigma": "px",
+        "direction_deg": "deg",
+        "offset": "px",
+        "blur": "px",
+    }
 
 
 def test_background_families_are_registered_once(scene):
     """Each family's spec names its drawing function: nothing else lists the families."""
-    assert sorted(ops.BACKGROUNDS) == ["fabric", "image", "marble", "noise", "plain", "tiles", "wood"]
+    assert sorted(ops.BACKGROUNDS) == [
+        "fabric",
+        "image",
+        "marble",
+        "noise",
+        "plain",
+        "tiles",
+        "wood",
+    ]
     for family, cls in ops.BACKGROUNDS.items():
         assert cls.family == family
         assert cls.draw.__module__ == "jacquard_cl_gen.render.backgrounds"

@@ -6,6 +6,7 @@ device node, FIFO, socket, folder or symbolic link at an output path in one line
 leave it as it was. The device nodes here are private ones made with ``os.mknod`` in a
 temporary folder (major 1, minor 7 is what ``/dev/full`` is): the machine's own are never named.
 """
+
 import os
 import shutil
 import socket
@@ -26,7 +27,7 @@ from limited_cli import assert_one_line, run_jcl
 MEMORY = 3 << 30
 TIMEOUT = 120
 REPORT_DATA = Path(__file__).parent / "data" / "report"
-FULL = (1, 7)   # the numbers of /dev/full: writes fail with ENOSPC, as a full disk would
+FULL = (1, 7)  # the numbers of /dev/full: writes fail with ENOSPC, as a full disk would
 
 
 def jcl(*args, **popen):
@@ -49,7 +50,7 @@ def _fifo(path):
 def _socket(path):
     server = socket.socket(socket.AF_UNIX)
     server.bind(str(path))
-    server.close()   # the socket file stays
+    server.close()  # the socket file stays
 
 
 def _folder(path):
@@ -68,10 +69,22 @@ def _dangling(path):
     path.symlink_to(path.parent / "nowhere" / "x")
 
 
-MAKERS = {"device": private_device, "fifo": _fifo, "socket": _socket, "folder": _folder,
-          "symlink": _link, "dangling link": _dangling}
-WORDS = {"device": "is a character device", "fifo": "is a FIFO (named pipe)", "socket": "is a socket",
-         "folder": "is a folder", "symlink": "is a symbolic link", "dangling link": "is a symbolic link"}
+MAKERS = {
+    "device": private_device,
+    "fifo": _fifo,
+    "socket": _socket,
+    "folder": _folder,
+    "symlink": _link,
+    "dangling link": _dangling,
+}
+WORDS = {
+    "device": "is a character device",
+    "fifo": "is a FIFO (named pipe)",
+    "socket": "is a socket",
+    "folder": "is a folder",
+    "symlink": "is a symbolic link",
+    "dangling link": "is a symbolic link",
+}
 
 
 def snapshot(path: Path):
@@ -94,6 +107,7 @@ def predictions(tiny_build, tmp_path_factory):
     """Ground-truth grasp rows of the first task, as a predictions file."""
     from jacquard_cl_gen import data
     from jacquard_cl_gen.score import write_predictions
+
     build = tiny_build.h5_path
     task = data.tasks(build)[0]
     with data.load(build, task, "test") as split:
@@ -102,13 +116,15 @@ def predictions(tiny_build, tmp_path_factory):
 
 
 @pytest.mark.parametrize("kind", list(MAKERS))
-def test_score_output_never_replaces_what_is_not_a_regular_file(tiny_build, predictions, tmp_path, kind):
+def test_score_output_never_replaces_what_is_not_a_regular_file(
+    tiny_build, predictions, tmp_path, kind
+):
     target = tmp_path / "devs" / "s.json"
     target.parent.mkdir()
     MAKERS[kind](target)
     before = snapshot(target)
     proc = jcl("score", tiny_build.h5_path.parent, predictions, "-o", target)
-    if kind == "folder":   # click's own check (dir_okay=False), in our one line
+    if kind == "folder":  # click's own check (dir_okay=False), in our one line
         assert_one_line(proc, target, "is a directory", "jcl-gen score --help")
     else:
         assert_one_line(proc, target, WORDS[kind], "nothing was written")
@@ -155,22 +171,41 @@ def test_report_refuses_an_output_that_is_not_a_regular_file(tmp_path, kind):
 def test_report_and_train_refuse_a_folder_that_is_a_device(tmp_path):
     node = private_device(tmp_path / "node")
     before = snapshot(node)
-    assert_one_line(jcl("report", REPORT_DATA, "-o", node), node, "is a character device, not a folder")
+    assert_one_line(
+        jcl("report", REPORT_DATA, "-o", node), node, "is a character device, not a folder"
+    )
     assert snapshot(node) == before
     pytest.importorskip("torch")
-    assert_one_line(jcl("train", tmp_path, "--method", "finetune", "--quick", "-o", node), node, "is a character device, not a folder")
+    assert_one_line(
+        jcl("train", tmp_path, "--method", "finetune", "--quick", "-o", node),
+        node,
+        "is a character device, not a folder",
+    )
     assert snapshot(node) == before
 
 
-@pytest.mark.parametrize("name", ["finetune-order0.json", ".finetune-order0.ckpt", "finetune-order0.weights.pt"])
+@pytest.mark.parametrize(
+    "name", ["finetune-order0.json", ".finetune-order0.ckpt", "finetune-order0.weights.pt"]
+)
 def test_train_refuses_an_output_over_a_device_before_training(tiny_build, tmp_path, name):
     pytest.importorskip("torch")
     out = tmp_path / "res"
     out.mkdir()
     node = private_device(out / name)
     before = snapshot(node)
-    proc = jcl("train", tiny_build.h5_path.parent, "--method", "finetune", "--quick", "--threads", "1",
-               "--tasks", "1", "-o", out)
+    proc = jcl(
+        "train",
+        tiny_build.h5_path.parent,
+        "--method",
+        "finetune",
+        "--quick",
+        "--threads",
+        "1",
+        "--tasks",
+        "1",
+        "-o",
+        out,
+    )
     assert_one_line(proc, node, "is a character device")
     assert_untouched(node, before)
 
@@ -205,13 +240,25 @@ def test_build_refuses_a_device_at_an_output(tiny_sample, tmp_path, name):
     out.mkdir()
     node = private_device(out / name)
     before = snapshot(node)
-    proc = jcl("build", ROOT / "recipes" / "tiny.yaml", "--jacquard-root", tiny_sample,
-               "--metadata", tiny_sample / "metadata.csv", "--out", out, "--workers", "1", "--force")
+    proc = jcl(
+        "build",
+        ROOT / "recipes" / "tiny.yaml",
+        "--jacquard-root",
+        tiny_sample,
+        "--metadata",
+        tiny_sample / "metadata.csv",
+        "--out",
+        out,
+        "--workers",
+        "1",
+        "--force",
+    )
     assert_one_line(proc, node, "not a regular file")
     assert snapshot(node) == before
 
 
 # -- the one atomic write, as a library function ------------------------------------------------
+
 
 @pytest.mark.parametrize("kind", list(MAKERS))
 def test_atomic_write_refuses_and_raises_the_callers_error(tmp_path, kind):
@@ -227,15 +274,16 @@ def test_atomic_write_never_writes_through_a_link_at_its_temporary_name(tmp_path
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
     target = tmp_path / "out.json"
-    (tmp_path / f".out.json.tmp-{os.getpid()}").symlink_to(victim)   # planted at our temporary
+    (tmp_path / f".out.json.tmp-{os.getpid()}").symlink_to(victim)  # planted at our temporary
     atomic_write(target, lambda tmp: tmp.write_bytes(b"{}\n"), "scores")
     assert victim.read_text() == "precious\n" and target.read_bytes() == b"{}\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json", "victim.txt"]
 
 
 def test_atomic_write_removes_a_dead_processs_temporary_and_its_own_on_failure(tmp_path):
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
     stale = tmp_path / f".out.json.tmp-{dead}"
     stale.write_text("half")
 
@@ -263,6 +311,7 @@ def test_output_folder_is_removed_when_the_run_fails_before_writing(tmp_path):
 
 # -- as an unprivileged user (a shared, world-writable results folder) --------------------------
 
+
 def _as_nobody():
     if os.geteuid() != 0 or shutil.which("setpriv") is None:
         pytest.skip("needs root and setpriv to run a command as an unprivileged user")
@@ -280,12 +329,24 @@ def test_unprivileged_user_cannot_replace_a_device_in_a_shared_folder():
         shutil.copytree(REPORT_DATA, data)
         for path in [data, *data.iterdir()]:
             path.chmod(0o755 if path.is_dir() else 0o644)
-        probe = subprocess.run(prefix + [sys.executable, "-c", "import jacquard_cl_gen"], capture_output=True,
-                               text=True, cwd=shared)
+        probe = subprocess.run(
+            prefix + [sys.executable, "-c", "import jacquard_cl_gen"],
+            capture_output=True,
+            text=True,
+            cwd=shared,
+        )
         if probe.returncode != 0:
             pytest.skip("the package is not readable by an unprivileged user here")
-        cmd = prefix + [sys.executable, "-c", "from jacquard_cl_gen.cli import main; main()", "-q",
-                        "report", str(data), "-o", str(shared)]
+        cmd = prefix + [
+            sys.executable,
+            "-c",
+            "from jacquard_cl_gen.cli import main; main()",
+            "-q",
+            "report",
+            str(data),
+            "-o",
+            str(shared),
+        ]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT, cwd=shared)
         assert_one_line(proc, node, "is a character device")
         assert snapshot(node) == before

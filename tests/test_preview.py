@@ -1,4 +1,5 @@
 """``jcl-gen preview`` (contact sheet) and ``jcl-gen info`` on the tiny build."""
+
 import json
 
 import cv2
@@ -44,15 +45,21 @@ def test_contact_sheet(tiny_build, tmp_path):
     size = 64
     factor = -(-preview.MIN_TILE // size)
     tile = size * factor
-    assert sheet.shape == (10 * tile + 9 * preview.GAP, preview.LABEL_WIDTH + 3 * (tile + preview.GAP), 3)
+    assert sheet.shape == (
+        10 * tile + 9 * preview.GAP,
+        preview.LABEL_WIDTH + 3 * (tile + preview.GAP),
+        3,
+    )
     with h5py.File(tiny_build.h5_path, "r") as h5:
         picks = preview.spread_indices(h5["tasks/T0/val/label"].shape[0], 3)
         for row, task_id in enumerate(json.loads(h5["tasks"].attrs["task_ids"])):
             top = row * (tile + preview.GAP)
             for col, index in enumerate(picks):
                 left = preview.LABEL_WIDTH + col * (tile + preview.GAP) + preview.GAP
-                drawn = sheet[top:top + tile, left:left + tile]
-                source = np.repeat(np.repeat(h5[f"tasks/{task_id}/val/rgb"][index], factor, 0), factor, 1)
+                drawn = sheet[top : top + tile, left : left + tile]
+                source = np.repeat(
+                    np.repeat(h5[f"tasks/{task_id}/val/rgb"][index], factor, 0), factor, 1
+                )
                 same = np.all(drawn == source, axis=-1)
                 # the tile is this task's image of this scene, except where rectangles are drawn
                 assert 0.5 < same.mean() < 1.0, (task_id, col, same.mean())

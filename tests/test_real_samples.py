@@ -5,6 +5,7 @@ that folder is absent, as in a user's clone). The shipped recipe lists all ten o
 archive; it is built from a synthetic release rearranged exactly as the archive unpacks
 (``Jacquard_Samples/Samples/<object>/<view>_<object>_<kind>``), read by the same reader.
 """
+
 import shutil
 from pathlib import Path
 
@@ -19,10 +20,18 @@ from jacquard_cl_gen.source import load_scene, scan
 
 ROOT = Path(__file__).resolve().parent.parent
 # ../shared beside the project (the usual layout), or shared/ inside it (a copied checkout)
-REAL = next((p for p in (ROOT.parent / "shared" / "jacquard-samples", ROOT / "shared" / "jacquard-samples")
-             if (p / "Samples").is_dir()), ROOT.parent / "shared" / "jacquard-samples")
+REAL = next(
+    (
+        p
+        for p in (ROOT.parent / "shared" / "jacquard-samples", ROOT / "shared" / "jacquard-samples")
+        if (p / "Samples").is_dir()
+    ),
+    ROOT.parent / "shared" / "jacquard-samples",
+)
 RECIPE = ROOT / "recipes" / "jacquard-samples.yaml"
-needs_real = pytest.mark.skipif(not (REAL / "Samples").is_dir(), reason="../shared/jacquard-samples is absent")
+needs_real = pytest.mark.skipif(
+    not (REAL / "Samples").is_dir(), reason="../shared/jacquard-samples is absent"
+)
 
 
 def run(*args):
@@ -44,7 +53,7 @@ def test_reader_on_real_lzw_files():
     data = load_scene(scenes[0])
     assert data.rgb.shape == (1024, 1024, 3) and data.rgb.dtype == np.uint8
     assert data.depth.shape == (1024, 1024) and data.depth.dtype == np.float32
-    assert np.isfinite(data.depth).all() and 0.5 < float(np.median(data.depth)) < 3.0   # metres
+    assert np.isfinite(data.depth).all() and 0.5 < float(np.median(data.depth)) < 3.0  # metres
     assert set(np.unique(data.mask)) <= {0, 255} and data.mask.any()
     assert data.grasps.ndim == 2 and data.grasps.shape[1] == 5 and len(data.grasps) > 0
 
@@ -54,8 +63,11 @@ def test_build_and_verify_sources_on_real_files(tmp_path):
     """The two objects' categories of the shipped recipe, small: build, verify --sources, preview."""
     text = RECIPE.read_text()
     present = {s.object_id for s in scan(REAL)}
-    keep = [line for line in text.splitlines()
-            if "objects: [" not in line or any(o in line for o in present)]
+    keep = [
+        line
+        for line in text.splitlines()
+        if "objects: [" not in line or any(o in line for o in present)
+    ]
     text = "\n".join(keep).replace("image_size: 224", "image_size: 32")
     text = text.replace("{train: 30, val: 10, test: 10", "{train: 6, val: 2, test: 2")
     recipe = tmp_path / "two.yaml"
@@ -92,16 +104,20 @@ def archive(tiny_sample, tmp_path_factory) -> Path:
 
 def test_shipped_recipe_builds_from_the_archive_layout(archive, tmp_path):
     samples = sorted(p.name for p in (archive / "Samples").iterdir())
-    assert samples == sorted(archive_ids()) and len(list((archive / "Samples" / samples[0]).iterdir())) == 25
+    assert (
+        samples == sorted(archive_ids())
+        and len(list((archive / "Samples" / samples[0]).iterdir())) == 25
+    )
     out = tmp_path / "out"
     # no --metadata: the recipe names every category by its object
     result = run("build", "jacquard-samples", "--jacquard-root", archive, "--out", out)
     assert result.exit_code == 0, result.output
     with h5py.File(out / "jacquard-cl-samples.h5", "r") as h5:
-        assert {split: h5[f"tasks/T0/{split}/rgb"].shape[0] for split in ("train", "val", "test")} == \
-            {"train": 30, "val": 10, "test": 10}
+        assert {
+            split: h5[f"tasks/T0/{split}/rgb"].shape[0] for split in ("train", "val", "test")
+        } == {"train": 30, "val": 10, "test": 10}
         labels = h5["tasks/T0/test/label"][()]
-    assert sorted(labels.tolist()) == list(range(10))   # one view of every object in test
+    assert sorted(labels.tolist()) == list(range(10))  # one view of every object in test
     result = run("verify", out, "--sources", archive)
     assert result.exit_code == 0, result.output
 

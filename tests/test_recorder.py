@@ -1,6 +1,7 @@
 """The recorder for any training loop, `jcl-gen record` and `jcl-gen predict` over a run's
 per-task weights: the same matrices as the trainer's for the same model and weights, and
 `jcl-gen report` treating the files like a built-in baseline."""
+
 import json
 import os
 import subprocess
@@ -20,20 +21,32 @@ ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
 
 
 def jcl(*args, timeout=300):
-    return subprocess.run([sys.executable, "-c", "from jacquard_cl_gen.cli import main; main()",
-                           "-q", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, env=ENV)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from jacquard_cl_gen.cli import main; main()",
+            "-q",
+            *map(str, args),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=ENV,
+    )
 
 
 def model_predict(weights):
     """A predict callable over saved weights, as a user's own loop would write it."""
     from jacquard_cl_gen.train.weights import load_weights
+
     model, _ = load_weights(weights)
 
     def predict(inputs):
         with torch.no_grad():
             out = model(torch.from_numpy(inputs))
         return {"maps": out["maps"], "class_logits": out["logits"]}
+
     return predict
 
 
@@ -48,8 +61,18 @@ def test_trainer_result_has_every_matrix_in_the_score_vocabulary(quick_run):
 
 def test_recorder_matrices_equal_the_trainers(quick_run, build_dir, tmp_path):
     out, result = quick_run
-    recorder = Recorder(build_dir, method="my-finetune", label="My fine-tuning", order=0, tasks=2,
-                        size=32, epochs=1, profile="quick", quick=True, config={"lr": 1e-3})
+    recorder = Recorder(
+        build_dir,
+        method="my-finetune",
+        label="My fine-tuning",
+        order=0,
+        tasks=2,
+        size=32,
+        epochs=1,
+        profile="quick",
+        quick=True,
+        config={"lr": 1e-3},
+    )
     assert recorder.task_ids == result["tasks"]
     for position in range(2):
         assert recorder.current_task == result["tasks"][position]
@@ -76,8 +99,9 @@ def test_recorder_takes_grasp_rows_and_maps_in_any_form(quick_run, build_dir):
 
     def as_rows(inputs):  # a loop that decodes itself hands over rows at size S
         maps = predict(inputs)["maps"].numpy()
-        return {"grasps": decode_batch(*maps.transpose(1, 0, 2, 3), k=10,
-                                       config=recorder.decode_config)}
+        return {
+            "grasps": decode_batch(*maps.transpose(1, 0, 2, 3), k=10, config=recorder.decode_config)
+        }
 
     def as_four(inputs):
         maps = predict(inputs)["maps"].numpy()
@@ -88,13 +112,18 @@ def test_recorder_takes_grasp_rows_and_maps_in_any_form(quick_run, build_dir):
     tuple_ = recorder.evaluate(lambda x: (predict(x)["maps"], predict(x)["class_logits"]), "T0")
     for metric in ("one_grasp", "ten_grasp", "ten_grasp_any"):
         assert rows[metric] == four[metric] == tuple_[metric] == reference[metric]
-    assert rows["class_accuracy"] is None and tuple_["class_accuracy"] == reference["class_accuracy"]
+    assert (
+        rows["class_accuracy"] is None and tuple_["class_accuracy"] == reference["class_accuracy"]
+    )
 
 
 def test_recorder_refuses_wrong_outputs_in_one_line(build_dir):
     recorder = Recorder(build_dir, method="m", order=0, tasks=2, size=32)
-    with pytest.raises(RecorderError, match=r"predict on T0/test: maps of shape \(.*, 4, 64, 64\), "
-                                            r"expected \(.*, 4, 32, 32\)") as info:
+    with pytest.raises(
+        RecorderError,
+        match=r"predict on T0/test: maps of shape \(.*, 4, 64, 64\), "
+        r"expected \(.*, 4, 32, 32\)",
+    ) as info:
         recorder.evaluate(lambda x: np.zeros((len(x), 4, 64, 64), np.float32), "T0")
     assert "\n" not in str(info.value)
     with pytest.raises(RecorderError, match="not finite|finite floats"):
@@ -108,15 +137,27 @@ def test_recorder_refuses_wrong_outputs_in_one_line(build_dir):
         recorder.evaluate(lambda x: x, "T9")
 
 
-def test_predict_over_per_task_weights_then_record_gives_the_trainers_matrix(quick_run, build_dir,
-                                                                              tmp_path):
+def test_predict_over_per_task_weights_then_record_gives_the_trainers_matrix(
+    quick_run, build_dir, tmp_path
+):
     out, result = quick_run
     weights = [out / f"finetune-order0.after{i}.weights.pt" for i in (1, 0)]  # any order
     done = jcl("predict", build_dir, *weights, "-o", tmp_path / "run.h5")
     assert done.returncode == 0, done.stderr
-    done = jcl("record", build_dir, tmp_path / "run.h5", "-o", tmp_path / "rec.json",
-               "--method", "finetune-replayed", "--label", "Fine-tuning (from its weights)",
-               "--epochs", "1", "--quick")
+    done = jcl(
+        "record",
+        build_dir,
+        tmp_path / "run.h5",
+        "-o",
+        tmp_path / "rec.json",
+        "--method",
+        "finetune-replayed",
+        "--label",
+        "Fine-tuning (from its weights)",
+        "--epochs",
+        "1",
+        "--quick",
+    )
     assert done.returncode == 0, done.stderr
     recorded = json.loads((tmp_path / "rec.json").read_text())
     for metric in METRICS:  # scored at the build's 64 px from rows decoded at 32: same numbers
@@ -129,12 +170,31 @@ def test_predict_over_per_task_weights_then_record_gives_the_trainers_matrix(qui
         w = out / f"finetune-order0.after{i}.weights.pt"
         for split, into in (("test", files), ("val", vals)):
             path = tmp_path / f"{split}{i}.npz"
-            done = jcl("predict", build_dir, w, "--split", split, "--task", "T0", "--task", "T1",
-                       "-o", path)
+            done = jcl(
+                "predict",
+                build_dir,
+                w,
+                "--split",
+                split,
+                "--task",
+                "T0",
+                "--task",
+                "T1",
+                "-o",
+                path,
+            )
             assert done.returncode == 0, done.stderr
             into.append(path)
-    done = jcl("record", build_dir, *files, *[a for v in vals for a in ("--val", v)],
-               "-o", tmp_path / "rec2.json", "--method", "finetune-replayed")
+    done = jcl(
+        "record",
+        build_dir,
+        *files,
+        *[a for v in vals for a in ("--val", v)],
+        "-o",
+        tmp_path / "rec2.json",
+        "--method",
+        "finetune-replayed",
+    )
     assert done.returncode == 0, done.stderr
     per_position = json.loads((tmp_path / "rec2.json").read_text())
     for metric in METRICS:
@@ -145,8 +205,9 @@ def test_predict_over_per_task_weights_then_record_gives_the_trainers_matrix(qui
 def test_predict_refuses_a_run_with_a_position_missing(quick_run, build_dir, tmp_path):
     out, _ = quick_run
     first = out / "finetune-order0.after0.weights.pt"
-    done = jcl("predict", build_dir, first, out / "finetune-order0.weights.pt", "-o",
-               tmp_path / "x.h5")  # the final weights are after position 1: a run of 2 rows
+    done = jcl(
+        "predict", build_dir, first, out / "finetune-order0.weights.pt", "-o", tmp_path / "x.h5"
+    )  # the final weights are after position 1: a run of 2 rows
     assert done.returncode == 0, done.stderr
     done = jcl("predict", build_dir, first, first, "-o", tmp_path / "y.h5")
     assert done.returncode == 2 and "weights after position 0, expected after1" in done.stderr
@@ -158,15 +219,19 @@ def test_recorder_scores_as_jcl_gen_score_does(build_dir, tmp_path):
     the same from the recorder as from `score` of a predictions file of the same maps."""
     from jacquard_cl_gen.grasp import draw_map_batch
     from jacquard_cl_gen.score import score_predictions, write_predictions
+
     recorder = Recorder(build_dir, method="oracle", order=0, tasks=2, batch_size=3)
     queue, sets = [], {}
     for task_id in recorder.task_ids:
-        maps = [draw_map_batch(b["grasps"], recorder.size, recorder.width_scale)
-                for b in recorder.batches(task_id)]
+        maps = [
+            draw_map_batch(b["grasps"], recorder.size, recorder.width_scale)
+            for b in recorder.batches(task_id)
+        ]
         queue += maps
         all_maps = np.concatenate(maps)
-        sets[task_id] = {name: all_maps[:, c] for c, name in
-                         enumerate(("quality", "cos", "sin", "width"))}
+        sets[task_id] = {
+            name: all_maps[:, c] for c, name in enumerate(("quality", "cos", "sin", "width"))
+        }
     calls = iter(queue)
     row = {t: recorder.evaluate(lambda x: next(calls), t) for t in recorder.task_ids}
     scores = score_predictions(build_dir, write_predictions(tmp_path / "oracle.h5", sets))
@@ -176,10 +241,13 @@ def test_recorder_scores_as_jcl_gen_score_does(build_dir, tmp_path):
             assert row[task_id][metric] == scores["tasks"][task_id][metric], (task_id, metric)
 
 
-def test_recorder_opens_each_split_once_and_closes_them_at_the_end(build_dir, monkeypatch, tmp_path):
+def test_recorder_opens_each_split_once_and_closes_them_at_the_end(
+    build_dir, monkeypatch, tmp_path
+):
     """Each row reads every task's test split: opened (and its layout checked) once per run,
     not once per row, and closed with the last row; a later evaluation opens it again."""
     from jacquard_cl_gen import data
+
     opened = []
     real_load = data.load
     monkeypatch.setattr(data, "load", lambda *a: opened.append(a[1:]) or real_load(*a))
@@ -201,8 +269,16 @@ def test_report_puts_recorder_record_and_trainer_side_by_side(quick_run, build_d
     results = tmp_path / "results"
     results.mkdir()
     (results / "finetune-order0.json").write_text((out / "finetune-order0.json").read_text())
-    recorder = Recorder(build_dir, method="my-method", label="My method (ours)", order=0, tasks=2,
-                        size=32, epochs=1, memory=True)
+    recorder = Recorder(
+        build_dir,
+        method="my-method",
+        label="My method (ours)",
+        order=0,
+        tasks=2,
+        size=32,
+        epochs=1,
+        memory=True,
+    )
     for position in range(2):
         recorder.after_task(model_predict(out / f"finetune-order0.after{position}.weights.pt"))
     recorder.write(results / "my-method-order0.json")
@@ -242,9 +318,17 @@ def test_sample_ids_are_str_whatever_the_writer_gave(quick_run, build_dir, tmp_p
     """Ids read with raw h5py are bytes; written back they are the same ids, and score passes."""
     from jacquard_cl_gen import data
     from jacquard_cl_gen.score import open_predictions, score_predictions, write_predictions
+
     out, _ = quick_run
-    done = jcl("predict", build_dir, out / "finetune-order0.weights.pt", "--task", "T0",
-               "-o", tmp_path / "p.h5")
+    done = jcl(
+        "predict",
+        build_dir,
+        out / "finetune-order0.weights.pt",
+        "--task",
+        "T0",
+        "-o",
+        tmp_path / "p.h5",
+    )
     assert done.returncode == 0, done.stderr
     with h5py.File(tmp_path / "p.h5", "r") as handle:
         arrays = {name: handle[f"tasks/T0/{name}"][()] for name in handle["tasks/T0"]}
@@ -272,4 +356,5 @@ def test_sample_ids_are_str_whatever_the_writer_gave(quick_run, build_dir, tmp_p
     finally:
         predictions.close()
     from jacquard_cl_gen.torch import GraspDataset
+
     assert isinstance(GraspDataset(build_dir, "T0", "test")[0]["sample_id"], str)

@@ -1,4 +1,5 @@
 """Grasp rectangle geometry: transforms checked against the pixels they describe."""
+
 import numpy as np
 import pytest
 
@@ -8,21 +9,31 @@ from jacquard_cl_gen.grasp.transforms import rot90_image, zoom_image
 
 def random_rows(n, size=224, seed=0):
     rng = np.random.default_rng(seed)
-    return np.column_stack([
-        rng.uniform(0, size, n), rng.uniform(0, size, n), rng.uniform(-180, 180, n),
-        rng.uniform(5, 60, n), rng.uniform(3, 30, n)])
+    return np.column_stack(
+        [
+            rng.uniform(0, size, n),
+            rng.uniform(0, size, n),
+            rng.uniform(-180, 180, n),
+            rng.uniform(5, 60, n),
+            rng.uniform(3, 30, n),
+        ]
+    )
 
 
 def blob_centroid(image):
     """Intensity-weighted centroid in continuous pixel coordinates (centres at c + 1/2)."""
     rows, cols = np.indices(image.shape)
     weight = image.astype(np.float64)
-    return ((cols + 0.5) * weight).sum() / weight.sum(), ((rows + 0.5) * weight).sum() / weight.sum()
+    return ((cols + 0.5) * weight).sum() / weight.sum(), (
+        (rows + 0.5) * weight
+    ).sum() / weight.sum()
 
 
 def gaussian_blob(size, x, y, sigma=2.0):
     rows, cols = np.indices((size, size))
-    return np.exp(-((cols + 0.5 - x) ** 2 + (rows + 0.5 - y) ** 2) / (2 * sigma ** 2)).astype(np.float32)
+    return np.exp(-((cols + 0.5 - x) ** 2 + (rows + 0.5 - y) ** 2) / (2 * sigma**2)).astype(
+        np.float32
+    )
 
 
 def test_corners_of_axis_aligned_grasp():
@@ -94,7 +105,9 @@ def test_zoom_moves_rectangles_as_zoom_image_moves_pixels(factor):
 def test_scale_to_benchmark_resolution():
     rows = np.array([[575.0, 521.69834, 90.0, 131.095, 26.3213]])
     scaled = R.scale(rows, 224 / 1024)
-    assert np.allclose(scaled[0], [575 * 0.21875, 521.69834 * 0.21875, 90.0, 131.095 * 0.21875, 26.3213 * 0.21875])
+    assert np.allclose(
+        scaled[0], [575 * 0.21875, 521.69834 * 0.21875, 90.0, 131.095 * 0.21875, 26.3213 * 0.21875]
+    )
 
 
 def test_as_rows_rejects_bad_shapes():
@@ -107,11 +120,21 @@ def test_rot90_and_zoom_are_the_plain_formulas_bit_for_bit():
     # each coordinate goes through the same float64 operations as written out here, in this order
     rng = np.random.default_rng(21)
     for _ in range(200):
-        rows = rng.normal(100, 80, (int(rng.integers(0, 40)), 5)) * rng.choice([1.0, 1e-30, 1e20], (1, 5))
-        size, k, factor = float(rng.choice([224, 223.5, 7])), int(rng.integers(-5, 9)), float(rng.uniform(0.05, 1))
+        rows = rng.normal(100, 80, (int(rng.integers(0, 40)), 5)) * rng.choice(
+            [1.0, 1e-30, 1e20], (1, 5)
+        )
+        size, k, factor = (
+            float(rng.choice([224, 223.5, 7])),
+            int(rng.integers(-5, 9)),
+            float(rng.uniform(0.05, 1)),
+        )
         turned = rows.copy()
         for _ in range(k % 4):
-            turned[:, 0], turned[:, 1], turned[:, 2] = turned[:, 1], size - turned[:, 0], turned[:, 2] - 90.0
+            turned[:, 0], turned[:, 1], turned[:, 2] = (
+                turned[:, 1],
+                size - turned[:, 0],
+                turned[:, 2] - 90.0,
+            )
         turned[:, 2] = (turned[:, 2] + 180.0) % 360.0 - 180.0
         assert R.rot90(rows, k, size).tobytes() == turned.tobytes()
         zoomed = rows.copy()
@@ -124,7 +147,9 @@ def test_rot90_zoom_is_rot90_then_zoom_bit_for_bit():
     # the dataset's rows take one call for both steps: it must be the two functions in turn
     rng = np.random.default_rng(22)
     for trial in range(600):
-        rows = rng.normal(100, 80, (int(rng.integers(0, 40)), 5)) * rng.choice([1.0, 1e-30, 1e20], (1, 5))
+        rows = rng.normal(100, 80, (int(rng.integers(0, 40)), 5)) * rng.choice(
+            [1.0, 1e-30, 1e20], (1, 5)
+        )
         if trial % 3 == 0:
             rows = rows.astype(np.float32)
         size = float(rng.choice([224, 223.5, 7])) if trial % 2 else int(rng.choice([224, 97]))

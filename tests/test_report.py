@@ -2,6 +2,7 @@
 
 The fixtures are result files of format version 1 (``class`` for ``class_accuracy``, no
 ``ten_grasp_any``, no build record): they must still report."""
+
 import json
 import os
 import subprocess
@@ -13,8 +14,13 @@ from click.testing import CliRunner
 
 from jacquard_cl_gen.cli import main
 from jacquard_cl_gen.errors import JclError
-from jacquard_cl_gen.train.report import (csv_table, make_report, markdown_table, table_rows,
-                                          validation_curves)
+from jacquard_cl_gen.train.report import (
+    csv_table,
+    make_report,
+    markdown_table,
+    table_rows,
+    validation_curves,
+)
 from jacquard_cl_gen.score.results import collect_results
 
 DATA = Path(__file__).parent / "data" / "report"
@@ -71,9 +77,11 @@ def test_cli_report_writes_table_and_figure(tmp_path):
 
 
 def test_report_runs_without_torch(tmp_path):
-    code = ("import sys; sys.modules['torch'] = None\n"
-            "from jacquard_cl_gen.cli import main\n"
-            f"main(['-q', 'report', {str(DATA)!r}, '-o', {str(tmp_path)!r}])\n")
+    code = (
+        "import sys; sys.modules['torch'] = None\n"
+        "from jacquard_cl_gen.cli import main\n"
+        f"main(['-q', 'report', {str(DATA)!r}, '-o', {str(tmp_path)!r}])\n"
+    )
     env = dict(os.environ, MPLBACKEND="Agg")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
@@ -90,7 +98,9 @@ def test_duplicate_and_bad_results_are_one_line_errors(tmp_path):
     (tmp_path / "b.json").write_text(json.dumps(bad))
     result = CliRunner().invoke(main, ["report", str(tmp_path / "b.json")])
     assert result.exit_code == 2
-    assert "b.json: matrices.class_accuracy" in result.output and len(result.output.splitlines()) == 1
+    assert (
+        "b.json: matrices.class_accuracy" in result.output and len(result.output.splitlines()) == 1
+    )
     result = CliRunner().invoke(main, ["report", str(tmp_path / "nothing-here")])
     assert result.exit_code != 0
 
@@ -102,8 +112,13 @@ def _v2(source: str, **changes) -> dict:
     for part in ("matrices", "validation"):
         result[part]["class_accuracy"] = result[part].pop("class")
         result[part]["ten_grasp_any"] = result[part]["one_grasp"]
-    result["build"] = {"build": "jacquard-cl-tiny", "build_version": "2.0.0",
-                       "recipe_sha256": "ab" * 32, "image_size": 64, "classes": ["a", "b"]}
+    result["build"] = {
+        "build": "jacquard-cl-tiny",
+        "build_version": "2.0.0",
+        "recipe_sha256": "ab" * 32,
+        "image_size": 64,
+        "classes": ["a", "b"],
+    }
     result.update(tool_version="9.9.9", profile="cpu", size=32, epochs_per_task=1)
     result.update(changes)
     return result
@@ -115,19 +130,27 @@ def test_version_1_and_2_files_give_the_same_table(tmp_path):
     for name in names:
         (tmp_path / name).write_text(json.dumps(_v2(name)))
     old, new = table_rows(collect_results([DATA])), table_rows(collect_results([tmp_path]))
-    assert [{k: v for k, v in r.items() if k != "provenance"} for r in old] == \
-        [{k: v for k, v in r.items() if k != "provenance"} for r in new]
+    assert [{k: v for k, v in r.items() if k != "provenance"} for r in old] == [
+        {k: v for k, v in r.items() if k != "provenance"} for r in new
+    ]
     report = make_report([tmp_path], tmp_path / "rep")
-    assert report["stamp"] == ("build jacquard-cl-tiny 2.0.0 · recipe sha256 abababababab · "
-                               "jcl-gen 9.9.9 · profile cpu · size 32 px · 1 epochs/task")
+    assert report["stamp"] == (
+        "build jacquard-cl-tiny 2.0.0 · recipe sha256 abababababab · "
+        "jcl-gen 9.9.9 · profile cpu · size 32 px · 1 epochs/task"
+    )
     assert (tmp_path / "rep" / "table1.md").read_text().startswith(f"_{report['stamp']}_\n")
 
 
 def test_a_method_of_ones_own_is_labelled_from_its_file(tmp_path):
     (tmp_path / "a.json").write_text(json.dumps(_v2("finetune-order0.json")))
-    mine = _v2("finetune-order0.json", method="my-method", label="My method (ours)", memory=None,
-               producer="recorder")
-    mine["matrices"]["class_accuracy"] = None   # a method without a class head
+    mine = _v2(
+        "finetune-order0.json",
+        method="my-method",
+        label="My method (ours)",
+        memory=None,
+        producer="recorder",
+    )
+    mine["matrices"]["class_accuracy"] = None  # a method without a class head
     mine["validation"]["class_accuracy"] = [None, None]
     (tmp_path / "b.json").write_text(json.dumps(mine))
     result = CliRunner().invoke(main, ["report", str(tmp_path), "-o", str(tmp_path / "rep")])
@@ -135,7 +158,7 @@ def test_a_method_of_ones_own_is_labelled_from_its_file(tmp_path):
     table = (tmp_path / "rep" / "table1.md").read_text()
     assert "| Other methods |" in table
     line = next(l for l in table.splitlines() if l.startswith("| My method (ours) |"))
-    assert line.split(" | ")[4] == ""   # Ac empty, not 0
+    assert line.split(" | ")[4] == ""  # Ac empty, not 0
     assert "My method (ours)" in (tmp_path / "rep" / "figure6.csv").read_text()
 
 
@@ -143,14 +166,27 @@ def test_figure6_layout(tmp_path):
     """All-zero quick curves on one order: a sane y-range, no ± over one order, distinct curves."""
     pytest.importorskip("matplotlib")
     from jacquard_cl_gen.train.report import _y_range, plot_curves
-    curves = {m: {"mean": [0.0, 0.0, 0.0], "std": [0.0] * 3, "orders": 1, "quick": True,
-                  "label": m, "memory": False} for m in ("finetune", "ewc", "mine")}
+
+    curves = {
+        m: {
+            "mean": [0.0, 0.0, 0.0],
+            "std": [0.0] * 3,
+            "orders": 1,
+            "quick": True,
+            "label": m,
+            "memory": False,
+        }
+        for m in ("finetune", "ewc", "mine")
+    }
     low, high = _y_range(curves)
     assert low <= 0.0 < high and high - low >= 10.0
     import matplotlib.pyplot as plt
+
     titles = []
     original = plt.Axes.set_title
-    plt.Axes.set_title = lambda self, text, *a, **k: titles.append(text) or original(self, text, *a, **k)
+    plt.Axes.set_title = lambda self, text, *a, **k: (
+        titles.append(text) or original(self, text, *a, **k)
+    )
     try:
         plot_curves(curves, tmp_path / "f.png", stamp="build x")
     finally:

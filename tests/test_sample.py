@@ -1,4 +1,5 @@
 """The synthetic Jacquard generator, checked through the real reader on the files it writes."""
+
 import csv
 import hashlib
 import re
@@ -15,18 +16,42 @@ from jacquard_cl_gen.errors import BuildError
 from jacquard_cl_gen.grasp import rectangles
 from jacquard_cl_gen.sample import catalog, generate_sample, write_sample
 from jacquard_cl_gen.sample import scene as scene_module
-from jacquard_cl_gen.source import (PAPER_CATEGORIES, load_scene, read_grasps, read_object_labels,
-                                    resolve_categories, scan)
+from jacquard_cl_gen.source import (
+    PAPER_CATEGORIES,
+    load_scene,
+    read_grasps,
+    read_object_labels,
+    resolve_categories,
+    scan,
+)
 
 SUFFIXES = ("RGB.png", "perfect_depth.tiff", "stereo_depth.tiff", "mask.png", "grasps.txt")
-COLUMNS = ["fullId", "category", "wnsynset", "wnlemmas", "up", "front", "unit", "aligned.dims",
-           "isContainerLike", "surfaceVolume", "solidVolume", "supportSurfaceArea", "weight",
-           "staticFrictionForce", "name", "tags"]
+COLUMNS = [
+    "fullId",
+    "category",
+    "wnsynset",
+    "wnlemmas",
+    "up",
+    "front",
+    "unit",
+    "aligned.dims",
+    "isContainerLike",
+    "surfaceVolume",
+    "solidVolume",
+    "supportSurfaceArea",
+    "weight",
+    "staticFrictionForce",
+    "name",
+    "tags",
+]
 
 
 def tree_digest(root: Path) -> dict:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def metadata(root: Path) -> list:
@@ -98,8 +123,10 @@ def test_reader_assigns_five_categories_and_leaves_out_distractors(tiny_sample, 
     ids = sorted({s.object_id for s in scenes})
     assignment = resolve_categories(PAPER_CATEGORIES, object_labels, ids)
     assert not assignment.ambiguous and not assignment.unlabelled
-    per_label = np.bincount([assignment.label[s.object_id] for s in scenes if s.object_id in assignment.label],
-                            minlength=5)
+    per_label = np.bincount(
+        [assignment.label[s.object_id] for s in scenes if s.object_id in assignment.label],
+        minlength=5,
+    )
     assert per_label.tolist() == [10] * 5  # recipes/tiny.yaml picks 8 of each
     kinds = categories_by_object(tiny_sample)
     left_out = {i for i in ids if i not in assignment.label}
@@ -125,6 +152,7 @@ def test_images_dtypes_and_tiff_encodings(tiny_sample, loaded):
 def test_every_file_kind_reads_with_independent_readers(tiny_sample, loaded):
     """tifffile (no imagecodecs) and Pillow read every image as the project's reader does."""
     import tifffile
+
     for scene, data, stereo in loaded:
         for path, expected in ((scene.perfect_depth, data.depth), (scene.stereo_depth, stereo)):
             with tifffile.TiffFile(path) as tiff:
@@ -149,9 +177,13 @@ def test_every_file_kind_reads_with_independent_readers(tiny_sample, loaded):
 def test_mask_matches_rendered_object(loaded):
     for scene, data, _ in loaded:
         table_depth = np.median(data.depth[data.mask == 0])
-        assert (data.depth[data.mask == 0] == table_depth).all(), "the table is a plane facing the camera"
+        assert (data.depth[data.mask == 0] == table_depth).all(), (
+            "the table is a plane facing the camera"
+        )
         # every object pixel (and only those) is closer than the table
-        np.testing.assert_array_equal(data.mask == 255, data.depth < table_depth, err_msg=scene.sample_id)
+        np.testing.assert_array_equal(
+            data.mask == 255, data.depth < table_depth, err_msg=scene.sample_id
+        )
         # the colour changes across the mask outline: the mask follows the drawn object
         mask = data.mask == 255
         kernel = np.ones((3, 3), np.uint8)
@@ -162,7 +194,9 @@ def test_mask_matches_rendered_object(loaded):
         for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
             ny, nx = np.clip(ys + dy, 0, 1023), np.clip(xs + dx, 0, 1023)
             outside = ~mask[ny, nx]
-            contrast.append(np.abs(rgb[ys[outside], xs[outside]] - rgb[ny[outside], nx[outside]]).sum(axis=1))
+            contrast.append(
+                np.abs(rgb[ys[outside], xs[outside]] - rgb[ny[outside], nx[outside]]).sum(axis=1)
+            )
         assert np.median(np.concatenate(contrast)) > 40, scene.sample_id
 
 
@@ -217,7 +251,9 @@ def test_file_text_format(scenes):
     assert text.endswith("\n") and "\r" not in text
     first = text.splitlines()[0]
     assert re.fullmatch(r"-?\d+\.\d+(;-?\d+\.\d+){4}", first), first
-    np.testing.assert_array_equal(read_grasps(scenes[0].grasps)[0], [float(v) for v in first.split(";")])
+    np.testing.assert_array_equal(
+        read_grasps(scenes[0].grasps)[0], [float(v) for v in first.split(";")]
+    )
 
 
 def test_theta_sign_against_pencil_pixels(tiny_sample, loaded):
@@ -257,13 +293,14 @@ def test_same_seed_same_bytes_whatever_the_workers(tmp_path, monkeypatch):
     # another seed gives other objects
     spec = catalog.plan_objects("tiny", 4, objects_per_category=1)[0]
     assert spec.object_id != catalog.plan_objects("tiny", 3, objects_per_category=1)[0].object_id
-    assert not np.array_equal(scene_module.render(spec, 0).rgb,
-                              load_scene(scan(one.path)[0]).rgb)
+    assert not np.array_equal(scene_module.render(spec, 0).rgb, load_scene(scan(one.path)[0]).rgb)
 
 
 def test_refuses_non_empty_folder_unless_forced(tmp_path, monkeypatch):
     monkeypatch.setattr(catalog, "CATEGORIES", catalog.CATEGORIES[4:5])  # one pencil: quick
-    monkeypatch.setitem(catalog.SCALES, "tiny", catalog.Scale(benchmark=1, distractor=0, parts=2, extra_rows=2))
+    monkeypatch.setitem(
+        catalog.SCALES, "tiny", catalog.Scale(benchmark=1, distractor=0, parts=2, extra_rows=2)
+    )
     target = tmp_path / "out"
     target.mkdir()
     (target / "keep.txt").write_text("mine")
@@ -275,13 +312,17 @@ def test_refuses_non_empty_folder_unless_forced(tmp_path, monkeypatch):
     assert result.output.startswith("jcl-gen: error: ") and result.output.count("\n") == 1
     assert "--force" in result.output and (target / "keep.txt").exists()
     # --force replaces an earlier sample only, never a folder of other files (issue 25)
-    result = runner.invoke(main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"])
+    result = runner.invoke(
+        main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"]
+    )
     assert result.exit_code == 2 and "--force only replaces an earlier sample" in result.output
     assert (target / "keep.txt").exists()
     (target / "keep.txt").unlink()
     (target / "metadata.csv").write_text("an earlier sample's\n")
     (target / "Jacquard_Dataset_7").mkdir()
-    result = runner.invoke(main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"])
+    result = runner.invoke(
+        main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"]
+    )
     assert result.exit_code == 0, result.output
     assert "wrote 5 scenes of 1 objects" in result.output
     assert not (target / "Jacquard_Dataset_7").exists()

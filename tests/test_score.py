@@ -1,4 +1,5 @@
 """Scoring predictions against the real tiny build: round trips, runs, the CLI and every error."""
+
 import json
 import os
 import re
@@ -30,11 +31,18 @@ def truth(build):
     result = {}
     for task in data.tasks(build):
         with data.load(build, task, "test") as split:
-            maps = [draw_maps(split.grasps(n), split.image_size, split.width_scale) for n in range(len(split))]
+            maps = [
+                draw_maps(split.grasps(n), split.image_size, split.width_scale)
+                for n in range(len(split))
+            ]
             result[task] = {
                 "maps": {name: np.stack([m[i] for m in maps]) for i, name in enumerate(MAPS)},
-                "rows": split.all_grasps(), "labels": split.labels, "ids": split.sample_ids,
-                "classes": len(split.classes), "size": split.image_size}
+                "rows": split.all_grasps(),
+                "labels": split.labels,
+                "ids": split.sample_ids,
+                "classes": len(split.classes),
+                "size": split.image_size,
+            }
     return result
 
 
@@ -55,7 +63,11 @@ def test_ground_truth_maps_score_perfectly(build, truth, tmp_path):
         assert 0 < row["ten_grasp"] <= 1.0
     assert scores["decode"]["width_scale"] == data.load(build, "T0", "test").width_scale
     assert scores["decode"]["preset"] == "canonical" and scores["decode"]["min_distance"] == 20
-    assert scores["metric"] == {"iou_threshold": 0.25, "angle_threshold_deg": 30.0, "ten_grasp_k": 10}
+    assert scores["metric"] == {
+        "iou_threshold": 0.25,
+        "angle_threshold_deg": 30.0,
+        "ten_grasp_k": 10,
+    }
     assert "run" not in scores
 
 
@@ -63,9 +75,15 @@ def test_constant_and_shifted_maps_score_near_zero(build, truth, tmp_path):
     task = data.tasks(build)[0]
     good = truth[task]["maps"]
     size = truth[task]["size"]
-    constant = {"quality": np.full_like(good["quality"], 0.1), "cos": np.ones_like(good["cos"]),
-                "sin": np.zeros_like(good["sin"]), "width": np.full_like(good["width"], 0.3)}
-    shifted = {name: np.roll(values, (size // 3, size // 3), axis=(1, 2)) for name, values in good.items()}
+    constant = {
+        "quality": np.full_like(good["quality"], 0.1),
+        "cos": np.ones_like(good["cos"]),
+        "sin": np.zeros_like(good["sin"]),
+        "width": np.full_like(good["width"], 0.3),
+    }
+    shifted = {
+        name: np.roll(values, (size // 3, size // 3), axis=(1, 2)) for name, values in good.items()
+    }
     path = write_predictions(tmp_path / "bad.npz", {task: constant, data.tasks(build)[1]: shifted})
     scores = score_predictions(build, path)["tasks"]
     assert scores[task]["one_grasp"] == 0.0 and scores[task]["ten_grasp"] == 0.0
@@ -74,10 +92,17 @@ def test_constant_and_shifted_maps_score_near_zero(build, truth, tmp_path):
 
 def test_grasp_rows_npz_and_hdf5_agree_and_are_deterministic(build, truth, tmp_path):
     task = data.tasks(build)[2]
-    sets = {task: {"grasps": [rows[:3] for rows in truth[task]["rows"]], "sample_id": truth[task]["ids"]}}
+    sets = {
+        task: {
+            "grasps": [rows[:3] for rows in truth[task]["rows"]],
+            "sample_id": truth[task]["ids"],
+        }
+    }
     scores = []
-    first = {name: write_predictions(tmp_path / name, sets).read_bytes() for name in ("a.h5", "b.npz")}
-    time.sleep(1.1)   # a timestamp in either container would now differ
+    first = {
+        name: write_predictions(tmp_path / name, sets).read_bytes() for name in ("a.h5", "b.npz")
+    }
+    time.sleep(1.1)  # a timestamp in either container would now differ
     for name in ("a.h5", "b.npz"):
         assert write_predictions(tmp_path / name, sets).read_bytes() == first[name]
         scores.append(score_predictions(build, tmp_path / name)["tasks"][task])
@@ -100,8 +125,11 @@ def test_run_gives_matrices_average_accuracy_and_backward_transfer(build, truth,
     assert one.shape == (2, len(order)) and one[1, 0] == 0.0 and one[0].min() == 1.0
     t = len(order)
     assert run["one_grasp"]["average_accuracy"] == pytest.approx([1.0, (t - 1) / t])
-    assert run["one_grasp"]["backward_transfer"] == [None, pytest.approx(1.0)]   # positive = forgetting
-    assert run["one_grasp"]["lopez_paz_bwt"] is None                            # run incomplete
+    assert run["one_grasp"]["backward_transfer"] == [
+        None,
+        pytest.approx(1.0),
+    ]  # positive = forgetting
+    assert run["one_grasp"]["lopez_paz_bwt"] is None  # run incomplete
     assert run["class_accuracy"]["backward_transfer"] == [None, 0.0]
     assert "A_i" in format_table(scores) and "BF_i" in format_table(scores)
 
@@ -116,7 +144,9 @@ def test_cli_end_to_end(build, truth, tmp_path):
     scores = json.loads(out.read_text())
     assert scores["decode"]["threshold"] == 0.2 and set(scores["tasks"]) == set(list(truth)[:2])
     assert scores["decode"]["preset"] == "canonical" and scores["width_scale_from"] == "build"
-    assert all(0 < row["ten_grasp"] <= row["ten_grasp_any"] == 1.0 for row in scores["tasks"].values())
+    assert all(
+        0 < row["ten_grasp"] <= row["ten_grasp_any"] == 1.0 for row in scores["tasks"].values()
+    )
 
 
 def bad_cases(truth, build):
@@ -130,12 +160,31 @@ def bad_cases(truth, build):
         ({task: {k: v[:-1] for k, v in good.items()}}, {}, rf"tasks/{task}/\w+: shape \({n - 1}, "),
         ({task: dict(good, quality=good["quality"][:, :-1])}, {}, rf"tasks/{task}/quality: shape"),
         ({task: nan_width}, {}, rf"tasks/{task}/width: 1 values are NaN or infinite"),
-        ({task: dict(good, class_logits=np.zeros((n, 2)))}, {}, rf"tasks/{task}/class_logits: shape \({n}, 2\)"),
-        ({task: {k: good[k] for k in ("quality", "cos")}}, {}, rf"tasks/{task}: has quality, cos but lacks sin, width"),
-        ({task: dict(good, sample_id=list(reversed(truth[task]["ids"])))}, {}, rf"tasks/{task}/sample_id: sample 0"),
-        ({task: {"grasps": np.zeros((3, 5)), "grasp_offsets": np.array([0, 5] + [3] * (n - 1))}}, {},
-         rf"tasks/{task}/grasp_offsets: must rise"),
-        ({task: {"grasps": [np.zeros((1, 5))] * (n + 1)}}, {}, rf"tasks/{task}/grasp_offsets: shape \({n + 2},\)"),
+        (
+            {task: dict(good, class_logits=np.zeros((n, 2)))},
+            {},
+            rf"tasks/{task}/class_logits: shape \({n}, 2\)",
+        ),
+        (
+            {task: {k: good[k] for k in ("quality", "cos")}},
+            {},
+            rf"tasks/{task}: has quality, cos but lacks sin, width",
+        ),
+        (
+            {task: dict(good, sample_id=list(reversed(truth[task]["ids"])))},
+            {},
+            rf"tasks/{task}/sample_id: sample 0",
+        ),
+        (
+            {task: {"grasps": np.zeros((3, 5)), "grasp_offsets": np.array([0, 5] + [3] * (n - 1))}},
+            {},
+            rf"tasks/{task}/grasp_offsets: must rise",
+        ),
+        (
+            {task: {"grasps": [np.zeros((1, 5))] * (n + 1)}},
+            {},
+            rf"tasks/{task}/grasp_offsets: shape \({n + 2},\)",
+        ),
         (None, {"after": [{task: good}], "order": [task, task]}, "order: lists a task twice"),
         (None, {"after": [{task: good}], "order": [data.tasks(build)[1]]}, rf"after/0/tasks lacks"),
     ]
@@ -150,14 +199,21 @@ def test_each_mismatch_is_one_line_naming_task_and_array(build, truth, tmp_path)
         result = runner.invoke(main, ["-q", "score", str(build), str(path)])
         assert result.exit_code == 2, (pattern, result.output)
         message = result.output.strip()
-        assert message.startswith("jcl-gen: error: ") and "\n" not in message and re.search(pattern, message)
+        assert (
+            message.startswith("jcl-gen: error: ")
+            and "\n" not in message
+            and re.search(pattern, message)
+        )
 
 
 def test_structural_errors(build, truth, tmp_path):
     task = data.tasks(build)[0]
     import h5py
+
     gap = tmp_path / "gap.h5"
-    write_predictions(gap, after=[{task: perfect(truth, task)}] * 2, order=[task, data.tasks(build)[1]])
+    write_predictions(
+        gap, after=[{task: perfect(truth, task)}] * 2, order=[task, data.tasks(build)[1]]
+    )
     with h5py.File(gap, "a") as handle:
         del handle["after/0"]
     with pytest.raises(PredictionError, match="after/0 missing") as refused:
@@ -180,8 +236,11 @@ def test_structural_errors(build, truth, tmp_path):
     with pytest.raises(PredictionError, match="no such predictions file"):
         score_predictions(build, tmp_path / "missing.h5")
     fifo = tmp_path / "fifo.h5"
-    os.mkfifo(fifo)                                # opening it would block until a writer came
-    with pytest.raises(PredictionError, match=r"fifo.h5: the predictions file is a FIFO \(named pipe\), not a regular file"):
+    os.mkfifo(fifo)  # opening it would block until a writer came
+    with pytest.raises(
+        PredictionError,
+        match=r"fifo.h5: the predictions file is a FIFO \(named pipe\), not a regular file",
+    ):
         score_predictions(build, fifo)
     noorder = tmp_path / "noorder.npz"
     np.savez(noorder, **{f"after/0/tasks/{task}/{k}": v for k, v in truth[task]["maps"].items()})
@@ -192,7 +251,7 @@ def test_structural_errors(build, truth, tmp_path):
 def test_docs_example_runs(build, tmp_path, capsys, monkeypatch):
     text = DOCS.read_text()
     example = text.split("### Example", 1)[1].split("```python", 1)[1].split("```", 1)[0]
-    (tmp_path / "out").symlink_to(build.parent)          # where the README's build puts it
+    (tmp_path / "out").symlink_to(build.parent)  # where the README's build puts it
     monkeypatch.chdir(tmp_path)
     namespace = {}
     exec(compile(example, str(DOCS), "exec"), namespace)
@@ -202,7 +261,9 @@ def test_docs_example_runs(build, tmp_path, capsys, monkeypatch):
     # the documented output is what the tiny build gives
     for task, row in namespace["scores"]["tasks"].items():
         assert (row["one_grasp"], row["ten_grasp"], row["ten_grasp_any"]) == (1.0, 0.25, 1.0), task
-    result = CliRunner().invoke(main, ["-q", "score", "out/", "predictions.h5", "--decode", "grconvnet"])
+    result = CliRunner().invoke(
+        main, ["-q", "score", "out/", "predictions.h5", "--decode", "grconvnet"]
+    )
     assert result.exit_code == 0 and "preset grconvnet, width scale 32 px" in result.output
 
 
@@ -210,16 +271,24 @@ def run_score(*args, **kwargs):
     """``jcl-gen -q score ...`` in a subprocess with RuntimeWarnings as errors: (exit code, stdout + stderr)."""
     import subprocess
     import sys
+
     code = "import sys; from jacquard_cl_gen.cli import main; sys.argv[0] = 'jcl-gen'; main()"
-    done = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-c", code, "-q", "score",
-                           *map(str, args)], capture_output=True, text=True, timeout=120, **kwargs)
+    done = subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning", "-c", code, "-q", "score", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        **kwargs,
+    )
     return done.returncode, (done.stdout + done.stderr).strip()
 
 
 def test_cli_decode_presets_and_the_width_scale_it_never_guesses(build, truth, tmp_path):
     tasks = list(truth)[:2]
     maps = write_predictions(tmp_path / "maps.h5", {t: perfect(truth, t) for t in tasks})
-    stated = write_predictions(tmp_path / "stated.npz", {t: perfect(truth, t) for t in tasks}, width_scale=32.0)
+    stated = write_predictions(
+        tmp_path / "stated.npz", {t: perfect(truth, t) for t in tasks}, width_scale=32.0
+    )
     runner = CliRunner()
 
     def score(*args):
@@ -237,7 +306,9 @@ def test_cli_decode_presets_and_the_width_scale_it_never_guesses(build, truth, t
     result, scores = score(maps, "--decode", "grconvnet", "--width-scale", "build")
     assert result.exit_code == 0, result.output
     assert "decode: preset grconvnet, width scale 32 px (the build's width_scale)" in result.output
-    assert scores["decode"]["preset"] == "grconvnet" and scores["decode"]["angle_smoothing"] == "angle"
+    assert (
+        scores["decode"]["preset"] == "grconvnet" and scores["decode"]["angle_smoothing"] == "angle"
+    )
     assert scores["decode"]["width_scale"] == 32.0 and scores["width_scale_from"] == "build"
     assert all(row["one_grasp"] == 1.0 for row in scores["tasks"].values())
 
@@ -251,12 +322,16 @@ def test_cli_decode_presets_and_the_width_scale_it_never_guesses(build, truth, t
     assert scores["width_scale_from"] == "option" and scores["decode"]["preset"] == "canonical"
     assert all(row["one_grasp"] < 0.5 for row in scores["tasks"].values())
 
-    for args, pattern in [((stated, "--width-scale", "150"), r"conflicting width scales 150 px \(option\), 32 px"),
-                          ((maps, "--width-scale", "-3"), r"--width-scale: width scale must be a positive"),
-                          ((maps, "--width-scale", "wide"), r"expected a number of pixels or 'build'"),
-                          ((maps, "--decode", "ggcnn"), r"'ggcnn' is not one of 'canonical', 'grconvnet'")]:
+    for args, pattern in [
+        ((stated, "--width-scale", "150"), r"conflicting width scales 150 px \(option\), 32 px"),
+        ((maps, "--width-scale", "-3"), r"--width-scale: width scale must be a positive"),
+        ((maps, "--width-scale", "wide"), r"expected a number of pixels or 'build'"),
+        ((maps, "--decode", "ggcnn"), r"'ggcnn' is not one of 'canonical', 'grconvnet'"),
+    ]:
         result, scores = score(*args)
-        assert result.exit_code == 2 and scores is None and re.search(pattern, result.output), result.output
+        assert result.exit_code == 2 and scores is None and re.search(pattern, result.output), (
+            result.output
+        )
 
 
 def test_negative_and_overflowing_sizes_fail_alike_from_rows_and_from_maps(build, truth, tmp_path):
@@ -277,41 +352,62 @@ def test_negative_and_overflowing_sizes_fail_alike_from_rows_and_from_maps(build
         path = write_predictions(tmp_path / f"{name}.h5", {task: arrays})
         code, output = run_score(build, path, "-o", tmp_path / f"{name}.json")
         assert code == 0 and "Warning" not in output and "overflow" not in output, (name, output)
-        one_grasp[name] = json.loads((tmp_path / f"{name}.json").read_text())["tasks"][task]["one_grasp"]
-    assert one_grasp == {"rows": 1.0, "negative-opening": 0.0, "negative-jaw": 0.0, "huge-rows": 0.0,
-                         "maps": 1.0, "negative-width": 0.0, "huge-width": 0.0}
+        one_grasp[name] = json.loads((tmp_path / f"{name}.json").read_text())["tasks"][task][
+            "one_grasp"
+        ]
+    assert one_grasp == {
+        "rows": 1.0,
+        "negative-opening": 0.0,
+        "negative-jaw": 0.0,
+        "huge-rows": 0.0,
+        "maps": 1.0,
+        "negative-width": 0.0,
+        "huge-width": 0.0,
+    }
 
 
 def _no_leftovers(folder: Path) -> bool:
-    return not [p for p in folder.iterdir() if p.name.startswith(".s.json.tmp") or p.name == "s.json"]
+    return not [
+        p for p in folder.iterdir() if p.name.startswith(".s.json.tmp") or p.name == "s.json"
+    ]
 
 
 def test_full_disk_while_writing_scores_is_one_line_and_leaves_nothing(build, truth, tmp_path):
     import resource
+
     path = write_predictions(tmp_path / "p.h5", {t: perfect(truth, t) for t in list(truth)[:2]})
     out = tmp_path / "out"
     out.mkdir()
 
-    def small_files():     # any file write past 512 bytes fails with EFBIG, as on a full disk
+    def small_files():  # any file write past 512 bytes fails with EFBIG, as on a full disk
         resource.setrlimit(resource.RLIMIT_FSIZE, (512, 512))
 
     code, output = run_score(build, path, "-o", out / "s.json", preexec_fn=small_files)
     assert code == 2 and "\n" not in output, output
-    assert output.startswith("jcl-gen: error: ") and "s.json: cannot write the scores (File too large)" in output
+    assert (
+        output.startswith("jcl-gen: error: ")
+        and "s.json: cannot write the scores (File too large)" in output
+    )
     assert _no_leftovers(out)
 
 
 def test_full_tmpfs_while_writing_scores(build, truth, tmp_path):
     import os
     import subprocess
+
     path = write_predictions(tmp_path / "p.h5", {t: perfect(truth, t) for t in list(truth)[:2]})
     disk = tmp_path / "disk"
     disk.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)],
-                                           capture_output=True).returncode != 0:
+    if (
+        os.geteuid() != 0
+        or subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)], capture_output=True
+        ).returncode
+        != 0
+    ):
         pytest.skip("mounting a tmpfs is not permitted here")
     try:
-        filler = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)     # fill it up
+        filler = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)  # fill it up
         try:
             while os.write(filler, b"\0" * 4096):
                 pass

@@ -1,5 +1,6 @@
 """Every seed derivation pinned: these values were computed from the code before the derivations
 moved into :mod:`jacquard_cl_gen.seeds`, and a published manifest depends on them not changing."""
+
 from jacquard_cl_gen.builder.select import hash_order
 from jacquard_cl_gen.items import augmentation
 from jacquard_cl_gen.recipe import default_task_seed
@@ -17,19 +18,25 @@ def test_hash_order_is_pinned():
 def test_task_seed_is_pinned():
     assert default_task_seed("T0") == 299237777
     assert default_task_seed("T9") == 3226865177
-    assert default_task_seed("é") == 3722942418     # UTF-8 bytes of the id
+    assert default_task_seed("é") == 3722942418  # UTF-8 bytes of the id
 
 
 def test_task_rng_is_pinned():
     assert int(task_rng(7, "abc/0").integers(1000)) == 342
     assert int(task_rng(7, "abc/1").integers(1 << 30)) == 569943581
     assert task_rng(123456789, "0a1b/2").integers(1 << 62, size=3).tolist() == [
-        1775337757784150049, 2171053894128450114, 3861358435879561117]
+        1775337757784150049,
+        2171053894128450114,
+        3861358435879561117,
+    ]
 
 
 def test_augmentation_is_pinned():
     assert augmentation(0, 1, "x/0") == (0, 0.7303176219749392)
-    assert augmentation(5, 3, "abc/7", rotations=(0, 2), zoom_range=(0.5, 1.0)) == (2, 0.6935307256986584)
+    assert augmentation(5, 3, "abc/7", rotations=(0, 2), zoom_range=(0.5, 1.0)) == (
+        2,
+        0.6935307256986584,
+    )
 
 
 def test_sample_seed_is_pinned():

@@ -1,4 +1,5 @@
 """Selection and splits: sha256 ordering, stratified largest-remainder counts, object grouping."""
+
 import random
 
 import pytest
@@ -43,8 +44,11 @@ def test_select_takes_the_first_in_hash_order_per_class():
 
 
 def test_select_errors():
-    with pytest.raises(BuildError, match=r"^category 'pencil': found 37 scenes, "
-                                         r"select.per_category asks for 150$"):
+    with pytest.raises(
+        BuildError,
+        match=r"^category 'pencil': found 37 scenes, "
+        r"select.per_category asks for 150$",
+    ):
         select_scenes(scenes((150, 150, 150, 150, 37)), 150, 0, CLASSES)
     with pytest.raises(BuildError, match="label 7"):
         select_scenes([("a/0", "a", 7)], 1, 0, CLASSES)
@@ -54,8 +58,13 @@ def test_select_errors():
 
 def test_split_quotas_are_largest_remainder_with_exact_margins():
     quotas = split_quotas({c: 150 for c in range(5)}, [416, 104, 130, 100])
-    assert quotas == {0: [84, 20, 26, 20], 1: [83, 21, 26, 20], 2: [83, 21, 26, 20],
-                      3: [83, 21, 26, 20], 4: [83, 21, 26, 20]}
+    assert quotas == {
+        0: [84, 20, 26, 20],
+        1: [83, 21, 26, 20],
+        2: [83, 21, 26, 20],
+        3: [83, 21, 26, 20],
+        4: [83, 21, 26, 20],
+    }
     uneven = split_quotas({0: 7, 1: 13, 2: 20}, [24, 8, 8])
     assert [sum(q[i] for q in uneven.values()) for i in range(3)] == [24, 8, 8]
     assert {c: sum(q) for c, q in uneven.items()} == {0: 7, 1: 13, 2: 20}
@@ -70,9 +79,14 @@ def test_image_splits_meet_the_papers_counts():
     everything = splits["train"] + splits["val"] + splits["test"]
     assert len(set(everything)) == 650
     labels = {s: lab for s, _, lab in selected}
-    per_class = {k: sorted(sum(labels[s] == c for s in v) for c in range(5)) for k, v in splits.items()}
-    assert per_class == {"train": [83, 83, 83, 83, 84], "val": [20, 21, 21, 21, 21],
-                         "test": [26, 26, 26, 26, 26]}
+    per_class = {
+        k: sorted(sum(labels[s] == c for s in v) for c in range(5)) for k, v in splits.items()
+    }
+    assert per_class == {
+        "train": [83, 83, 83, 83, 84],
+        "val": [20, 21, 21, 21, 21],
+        "test": [26, 26, 26, 26, 26],
+    }
     assert all(v == sorted(v) for v in splits.values())
 
 
@@ -108,7 +122,9 @@ def test_object_splits_never_split_an_object():
 
 
 def test_split_errors():
-    with pytest.raises(BuildError, match=r"^splits: train \+ val \+ test = 50 exceeds the 40 scenes"):
+    with pytest.raises(
+        BuildError, match=r"^splits: train \+ val \+ test = 50 exceeds the 40 scenes"
+    ):
         make_splits(scenes((8,) * 5), SplitSpec(30, 10, 10))
     mixed = [("a/0", "a", 0), ("a/1", "a", 1), ("b/0", "b", 0), ("b/1", "b", 1)]
     with pytest.raises(BuildError, match="object 'a' has scenes of 2 categories"):

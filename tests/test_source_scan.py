@@ -1,4 +1,5 @@
 """scan(): scenes found at every layout depth, incomplete scenes, duplicates."""
+
 import os
 import warnings
 from pathlib import Path
@@ -10,7 +11,7 @@ from jacquard_cl_gen.source import KINDS, Scene, scan, scene_paths
 
 ID_A = "1a2b3c4d5e6f708192a3b4c5d6e7f801"
 ID_B = "ffeeddccbbaa99887766554433221100"
-ID_31 = "abcdef0123456789abcdef012345678"   # a dropped leading zero: 31 characters
+ID_31 = "abcdef0123456789abcdef012345678"  # a dropped leading zero: 31 characters
 
 
 def touch_scene(folder: Path, object_id: str, scene: int, skip=()):
@@ -44,7 +45,7 @@ def test_part_root_finds_scenes_sorted_with_paths(tmp_path):
     assert all(p.is_file() for p in first.files().values())
     assert first.folder == folder
     with pytest.raises(AttributeError):
-        first.scene = 3   # frozen
+        first.scene = 3  # frozen
 
 
 def test_folder_of_parts_merged_and_samples_roots(tmp_path):
@@ -65,7 +66,7 @@ def test_folder_of_parts_merged_and_samples_roots(tmp_path):
 def test_other_files_and_large_scene_numbers(tmp_path):
     make_part(tmp_path, {ID_A: [0, 12]})
     (tmp_path / ID_A / "readme.txt").write_text("x")
-    (tmp_path / ID_A / f"0_{ID_A}_extra.png").write_bytes(b"")     # a richer release's file
+    (tmp_path / ID_A / f"0_{ID_A}_extra.png").write_bytes(b"")  # a richer release's file
     (tmp_path / "__MACOSX" / ID_A).mkdir(parents=True)
     (tmp_path / "__MACOSX" / ID_A / f"._0_{ID_A}_grasps.txt").write_bytes(b"")
     assert ids(scan(tmp_path)) == [f"{ID_A}/0", f"{ID_A}/12"]
@@ -76,14 +77,14 @@ def test_symlinked_merge_is_followed(tmp_path):
     merged = tmp_path / "merged"
     merged.mkdir()
     os.symlink(tmp_path / "Jacquard_Dataset_0" / ID_A, merged / ID_A)
-    os.symlink(merged, merged / "loop")       # a cycle must not hang the walk
+    os.symlink(merged, merged / "loop")  # a cycle must not hang the walk
     assert ids(scan(merged)) == [f"{ID_A}/0"]
 
 
 def test_incomplete_scene_warns_once_and_is_skipped(tmp_path):
     make_part(tmp_path, {ID_A: [0, 1]})
     touch_scene(tmp_path / ID_B, ID_B, 0, skip=("stereo_depth", "mask"))
-    touch_scene(tmp_path / ID_B, ID_B, 2, skip=("grasps",))   # no grasps.txt at all
+    touch_scene(tmp_path / ID_B, ID_B, 2, skip=("grasps",))  # no grasps.txt at all
     with pytest.warns(JacquardWarning) as record:
         scenes = scan(tmp_path)
     assert ids(scenes) == [f"{ID_A}/0", f"{ID_A}/1"]
@@ -159,13 +160,19 @@ def test_scene_is_a_value():
 
 def test_tiny_sample_scans_and_loads(tiny_sample):
     """The generator's release read through the real reader, end to end."""
-    from jacquard_cl_gen.source import (PAPER_CATEGORIES, load_scene, read_object_labels,
-                                        resolve_categories)
+    from jacquard_cl_gen.source import (
+        PAPER_CATEGORIES,
+        load_scene,
+        read_object_labels,
+        resolve_categories,
+    )
+
     with warnings.catch_warnings():
-        warnings.simplefilter("error")          # a generated release is complete
+        warnings.simplefilter("error")  # a generated release is complete
         scenes = scan(tiny_sample)
     assert [(s.object_id, s.scene) for s in scenes] == sorted(
-        (s.object_id, s.scene) for s in scenes)
+        (s.object_id, s.scene) for s in scenes
+    )
     assert all(s.sample_id == f"{s.object_id}/{s.scene}" for s in scenes)
     part = sorted(tiny_sample.glob("Jacquard_Dataset_*"))[0]
     assert 0 < len(scan(part)) < len(scenes)

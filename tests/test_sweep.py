@@ -2,6 +2,7 @@
 job, the code path of Slurm), report over it, a job interrupted and killed mid-run that ends with
 a byte-identical result file, the Slurm submission with a fake sbatch, --status, idempotence,
 refusals, and `train --init`."""
+
 import json
 import os
 import signal
@@ -31,8 +32,9 @@ def jcl(*args, env=ENV, quiet=True):
 def swept(build_dir, tmp_path_factory):
     """finetune and ewc on both orders of the tiny build, 2 local jobs at once."""
     out = tmp_path_factory.mktemp("sweep") / "results"
-    proc = jcl("sweep", build_dir, "-o", out, "--methods", "finetune,ewc", "--parallel", "2",
-               *QUICK)
+    proc = jcl(
+        "sweep", build_dir, "-o", out, "--methods", "finetune,ewc", "--parallel", "2", *QUICK
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return out, proc
 
@@ -40,11 +42,21 @@ def swept(build_dir, tmp_path_factory):
 def test_a_local_sweep_writes_every_result_where_report_reads_it(swept, tmp_path):
     out, proc = swept
     names = sorted(p.name for p in out.glob("*.json"))
-    assert names == ["ewc-order0.json", "ewc-order1.json", "finetune-order0.json",
-                     "finetune-order1.json"]
-    assert proc.stdout.split() == [str(out / n) for n in
-                                   ("finetune-order0.json", "ewc-order0.json",
-                                    "finetune-order1.json", "ewc-order1.json")]
+    assert names == [
+        "ewc-order0.json",
+        "ewc-order1.json",
+        "finetune-order0.json",
+        "finetune-order1.json",
+    ]
+    assert proc.stdout.split() == [
+        str(out / n)
+        for n in (
+            "finetune-order0.json",
+            "ewc-order0.json",
+            "finetune-order1.json",
+            "ewc-order1.json",
+        )
+    ]
     # two submitit jobs ran them (real subprocesses), one log per run
     assert len(list((out / ".sweep" / "jobs").glob("*_submitted.pkl"))) == 2
     log = (out / ".sweep" / "logs" / "ewc-order1.log").read_text()
@@ -59,8 +71,9 @@ def test_a_local_sweep_writes_every_result_where_report_reads_it(swept, tmp_path
 
 def test_status_and_a_second_start_skip_finished_runs(swept, build_dir):
     out, _ = swept
-    status = jcl("sweep", build_dir, "-o", out, "--methods", "finetune,ewc", *QUICK, "--status",
-                 quiet=False)
+    status = jcl(
+        "sweep", build_dir, "-o", out, "--methods", "finetune,ewc", *QUICK, "--status", quiet=False
+    )
     assert status.returncode == 0, status.stderr
     lines = status.stdout.splitlines()
     assert len(lines) == 4 and all(line.split()[1] == "done" for line in lines)
@@ -74,15 +87,32 @@ def test_status_and_a_second_start_skip_finished_runs(swept, build_dir):
 
 def test_a_sweep_of_another_config_is_refused_in_one_line(swept, build_dir, tmp_path):
     out, _ = swept
-    assert_one_line(jcl("sweep", build_dir, "-o", out, "--methods", "finetune", *QUICK,
-                        "--epochs", "2"), str(out), "other options", "epochs: null there, 2 now")
+    assert_one_line(
+        jcl("sweep", build_dir, "-o", out, "--methods", "finetune", *QUICK, "--epochs", "2"),
+        str(out),
+        "other options",
+        "epochs: null there, 2 now",
+    )
     # without the sweep's record, the result file itself says what differs
     copy = tmp_path / "copy"
     copy.mkdir()
     (copy / "finetune-order0.json").write_bytes((out / "finetune-order0.json").read_bytes())
-    assert_one_line(jcl("sweep", build_dir, "-o", copy, "--methods", "finetune", *QUICK,
-                        "--epochs", "2", "--dry-run"),
-                    str(copy / "finetune-order0.json"), "epochs: 1 there, 2 now")
+    assert_one_line(
+        jcl(
+            "sweep",
+            build_dir,
+            "-o",
+            copy,
+            "--methods",
+            "finetune",
+            *QUICK,
+            "--epochs",
+            "2",
+            "--dry-run",
+        ),
+        str(copy / "finetune-order0.json"),
+        "epochs: 1 there, 2 now",
+    )
 
 
 def test_a_failed_run_shows_the_last_line_of_its_log(build_dir, tmp_path):
@@ -91,8 +121,9 @@ def test_a_failed_run_shows_the_last_line_of_its_log(build_dir, tmp_path):
     (out / ".finetune-order0.ckpt").write_bytes(b"not a checkpoint")
     proc = jcl("sweep", build_dir, "-o", out, "--methods", "finetune", "--orders", "0", *QUICK)
     assert_one_line(proc, "1 job(s) failed", "--status")
-    status = jcl("sweep", build_dir, "-o", out, "--methods", "finetune", "--orders", "0", *QUICK,
-                 "--status")
+    status = jcl(
+        "sweep", build_dir, "-o", out, "--methods", "finetune", "--orders", "0", *QUICK, "--status"
+    )
     line = status.stdout.strip()
     log = out / ".sweep" / "logs" / "finetune-order0.log"
     assert line.split()[1] == "failed" and "not a jcl-gen checkpoint file" in line
@@ -114,8 +145,17 @@ def test_an_interrupted_and_killed_job_ends_with_the_same_result_file(build_dir,
     from jacquard_cl_gen.train.sweep.job import read_status, status_path
 
     def plan(out):
-        return SweepPlan(build=str(build_dir), out=str(out), methods=("si",), orders=(0,),
-                         grids=(), quick=True, tasks=2, epochs=2, weights="none")
+        return SweepPlan(
+            build=str(build_dir),
+            out=str(out),
+            methods=("si",),
+            orders=(0,),
+            grids=(),
+            quick=True,
+            tasks=2,
+            epochs=2,
+            weights="none",
+        )
 
     local = LocalSettings(parallel=1, cores=1)
     full = plan(tmp_path / "full")
@@ -135,7 +175,7 @@ def test_an_interrupted_and_killed_job_ends_with_the_same_result_file(build_dir,
     with pytest.raises(Exception):
         job.result()
     assert ckpt.exists() and not run.result_path.exists()
-    assert start_sweep(cut, local=local)["failed"] == []      # the next start resumes
+    assert start_sweep(cut, local=local)["failed"] == []  # the next start resumes
     log = (Path(cut.out) / ".sweep" / "logs" / "si-order0.log").read_text()
     assert log.count("resuming si-order0 after epoch") == 2, log[-3000:]
     assert run.result_path.read_bytes() == (Path(full.out) / "si-order0.json").read_bytes()
@@ -148,9 +188,10 @@ def _fake_slurm(folder: Path) -> dict:
     bin_dir.mkdir()
     (bin_dir / "sbatch").write_text(
         "#!/bin/sh\n"
-        f"cp \"$1\" {folder}/submitted.sh\n"
-        f"echo \"$@\" > {folder}/sbatch-args\n"
-        "echo 'Submitted batch job 4242'\n")
+        f'cp "$1" {folder}/submitted.sh\n'
+        f'echo "$@" > {folder}/sbatch-args\n'
+        "echo 'Submitted batch job 4242'\n"
+    )
     (bin_dir / "srun").write_text("#!/bin/sh\nexit 0\n")
     for tool in bin_dir.iterdir():
         tool.chmod(0o755)
@@ -160,26 +201,55 @@ def _fake_slurm(folder: Path) -> dict:
 def test_slurm_gets_one_array_task_per_run_with_a_requeue_signal(build_dir, tmp_path):
     env = _fake_slurm(tmp_path)
     config = tmp_path / "cluster.yaml"
-    config.write_text("partition: gpu\naccount: lab\ntime: '4:00:00'\nmem: 32G\n"
-                      "setup:\n  - module load cuda\n  - source venv/bin/activate\n")
+    config.write_text(
+        "partition: gpu\naccount: lab\ntime: '4:00:00'\nmem: 32G\n"
+        "setup:\n  - module load cuda\n  - source venv/bin/activate\n"
+    )
     out = tmp_path / "results"
-    proc = jcl("sweep", build_dir, "-o", out, "--executor", "slurm", "--slurm-config", config,
-               "--methods", "finetune,ewc", "--cpus", "6", "--array-parallelism", "3", *QUICK,
-               env=env, quiet=False)
+    proc = jcl(
+        "sweep",
+        build_dir,
+        "-o",
+        out,
+        "--executor",
+        "slurm",
+        "--slurm-config",
+        config,
+        "--methods",
+        "finetune,ewc",
+        "--cpus",
+        "6",
+        "--array-parallelism",
+        "3",
+        *QUICK,
+        env=env,
+        quiet=False,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "4 runs submitted to slurm (jobs 4242_0, 4242_1, 4242_2, 4242_3)" in proc.stderr
     script = (tmp_path / "submitted.sh").read_text()
-    for line in ("#SBATCH --array=0-3%3", "#SBATCH --partition=gpu", "#SBATCH --account=lab",
-                 "#SBATCH --time=240", "#SBATCH --gpus-per-node=1", "#SBATCH --cpus-per-task=6",
-                 "#SBATCH --mem=32G", "#SBATCH --signal=USR2@120", "#SBATCH --open-mode=append",
-                 "module load cuda", "source venv/bin/activate", "submitit.core._submit"):
+    for line in (
+        "#SBATCH --array=0-3%3",
+        "#SBATCH --partition=gpu",
+        "#SBATCH --account=lab",
+        "#SBATCH --time=240",
+        "#SBATCH --gpus-per-node=1",
+        "#SBATCH --cpus-per-task=6",
+        "#SBATCH --mem=32G",
+        "#SBATCH --signal=USR2@120",
+        "#SBATCH --open-mode=append",
+        "module load cuda",
+        "source venv/bin/activate",
+        "submitit.core._submit",
+    ):
         assert line in script, (line, script)
     # each array task's pickle is one run (the job of map over runs), states are 'queued'
     states = {p.stem: json.loads(p.read_text()) for p in (out / ".sweep" / "runs").glob("*.json")}
     assert sorted(states) == ["ewc-order0", "ewc-order1", "finetune-order0", "finetune-order1"]
     assert {s["job_id"] for s in states.values()} == {f"4242_{k}" for k in range(4)}
-    status = jcl("sweep", build_dir, "-o", out, "--methods", "finetune,ewc", *QUICK, "--status",
-                 env=env)
+    status = jcl(
+        "sweep", build_dir, "-o", out, "--methods", "finetune,ewc", *QUICK, "--status", env=env
+    )
     assert [line.split()[1] for line in status.stdout.splitlines()] == ["pending"] * 4
     assert "slurm job 4242_0" in status.stdout
 
@@ -189,16 +259,38 @@ def test_an_array_task_run_as_slurm_would_writes_its_result(build_dir, tmp_path)
     it (submitit's entry point, Slurm's environment), trains its run."""
     env = _fake_slurm(tmp_path)
     out = tmp_path / "results"
-    proc = jcl("sweep", build_dir, "-o", out, "--executor", "slurm", "--methods", "finetune",
-               *QUICK, env=env)
+    proc = jcl(
+        "sweep",
+        build_dir,
+        "-o",
+        out,
+        "--executor",
+        "slurm",
+        "--methods",
+        "finetune",
+        *QUICK,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    slurm = {"SLURM_JOB_ID": "4244", "SLURM_ARRAY_JOB_ID": "4242", "SLURM_ARRAY_TASK_ID": "1",
-             "SLURM_NTASKS": "1", "SLURM_JOB_NUM_NODES": "1", "SLURM_NODEID": "0",
-             "SLURM_PROCID": "0", "SLURM_LOCALID": "0", "SLURM_JOB_NODELIST": "node1",
-             "SUBMITIT_EXECUTOR": "slurm"}
-    task = subprocess.run([sys.executable, "-u", "-m", "submitit.core._submit",
-                           str(out / ".sweep" / "jobs")], env={**env, **slurm},
-                          capture_output=True, text=True, timeout=TIMEOUT)
+    slurm = {
+        "SLURM_JOB_ID": "4244",
+        "SLURM_ARRAY_JOB_ID": "4242",
+        "SLURM_ARRAY_TASK_ID": "1",
+        "SLURM_NTASKS": "1",
+        "SLURM_JOB_NUM_NODES": "1",
+        "SLURM_NODEID": "0",
+        "SLURM_PROCID": "0",
+        "SLURM_LOCALID": "0",
+        "SLURM_JOB_NODELIST": "node1",
+        "SUBMITIT_EXECUTOR": "slurm",
+    }
+    task = subprocess.run(
+        [sys.executable, "-u", "-m", "submitit.core._submit", str(out / ".sweep" / "jobs")],
+        env={**env, **slurm},
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+    )
     assert task.returncode == 0, task.stderr[-3000:]
     assert (out / "finetune-order1.json").exists() and not (out / "finetune-order0.json").exists()
     log = (out / ".sweep" / "logs" / "finetune-order1.log").read_text()
@@ -209,25 +301,70 @@ def test_slurm_settings_are_checked_in_one_line(build_dir, tmp_path):
     env = _fake_slurm(tmp_path)
     config = tmp_path / "cluster.yaml"
     config.write_text("partition: gpu\ngpu: 2\n")
-    assert_one_line(jcl("sweep", build_dir, "-o", tmp_path / "r", "--executor", "slurm",
-                        "--slurm-config", config, *QUICK, env=env),
-                    str(config), "unknown key 'gpu'")
-    assert_one_line(jcl("sweep", build_dir, "-o", tmp_path / "r", "--executor", "slurm",
-                        "--time", "4h", *QUICK, env=env), "slurm time '4h'")
+    assert_one_line(
+        jcl(
+            "sweep",
+            build_dir,
+            "-o",
+            tmp_path / "r",
+            "--executor",
+            "slurm",
+            "--slurm-config",
+            config,
+            *QUICK,
+            env=env,
+        ),
+        str(config),
+        "unknown key 'gpu'",
+    )
+    assert_one_line(
+        jcl(
+            "sweep",
+            build_dir,
+            "-o",
+            tmp_path / "r",
+            "--executor",
+            "slurm",
+            "--time",
+            "4h",
+            *QUICK,
+            env=env,
+        ),
+        "slurm time '4h'",
+    )
 
 
 def test_local_split_shares_devices_and_cores():
     from jacquard_cl_gen.train.sweep.executors import local_split, parse_time
+
     assert local_split(4, (0, 1), cores=16) == [(0, 4), (1, 4), (0, 4), (1, 4)]
     assert local_split(3, (), cores=2) == [(None, 1)] * 3
-    assert [parse_time(t) for t in (90, "90", "4:00:00", "1-02:00:00", "0:30")] == \
-        [90, 90, 240, 1560, 30]
+    assert [parse_time(t) for t in (90, "90", "4:00:00", "1-02:00:00", "0:30")] == [
+        90,
+        90,
+        240,
+        1560,
+        30,
+    ]
 
 
 def test_dry_run_prices_each_run_from_a_measured_step(build_dir, tmp_path):
     out = tmp_path / "r"
-    proc = jcl("sweep", build_dir, "-o", out, "--methods", "finetune,ewc", "--orders", "0",
-               "--quick", "--tasks", "1", "--dry-run", quiet=False)
+    proc = jcl(
+        "sweep",
+        build_dir,
+        "-o",
+        out,
+        "--methods",
+        "finetune,ewc",
+        "--orders",
+        "0",
+        "--quick",
+        "--tasks",
+        "1",
+        "--dry-run",
+        quiet=False,
+    )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert [line.split()[0] for line in lines] == ["finetune-order0", "ewc-order0"]
@@ -241,6 +378,7 @@ def _grconvnet_state(n_classes=5):
     state_dict() would hold them."""
     from jacquard_cl_gen.train.model import GraspNet
     from jacquard_cl_gen.train.weights import GRCONVNET_NAMES
+
     ours = GraspNet(n_classes=n_classes).state_dict()
     back = {v: k for k, v in GRCONVNET_NAMES.items()}
     state = {}
@@ -249,7 +387,7 @@ def _grconvnet_state(n_classes=5):
             continue
         for prefix in sorted(back, key=len, reverse=True):
             if name.startswith(prefix + "."):
-                state[back[prefix] + name[len(prefix):]] = tensor.clone() + 0.5
+                state[back[prefix] + name[len(prefix) :]] = tensor.clone() + 0.5
                 break
     return state
 
@@ -257,6 +395,7 @@ def _grconvnet_state(n_classes=5):
 def test_init_maps_grconvnet_tensors_one_to_one(tmp_path):
     from jacquard_cl_gen.train.model import GraspNet
     from jacquard_cl_gen.train.weights import load_init
+
     state = _grconvnet_state()
     assert "pos_output.weight" in state and "res5.bn2.running_var" in state
     path = tmp_path / "grconvnet.pt"
@@ -274,40 +413,89 @@ def test_train_init_records_the_file_and_refuses_tensors_that_do_not_fit(build_d
     good = tmp_path / "grconvnet.pt"
     torch.save(state, good)
     out = tmp_path / "r"
-    proc = jcl("train", build_dir, "--method", "finetune", "--quick", "--tasks", "1",
-               "--threads", "1", "--weights", "none", "--init", good, "-o", out)
+    proc = jcl(
+        "train",
+        build_dir,
+        "--method",
+        "finetune",
+        "--quick",
+        "--tasks",
+        "1",
+        "--threads",
+        "1",
+        "--weights",
+        "none",
+        "--init",
+        good,
+        "-o",
+        out,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads((out / "finetune-order0.json").read_text())
     assert result["init"]["file"] == "grconvnet.pt" and len(result["init"]["sha256"]) == 64
     state["conv2.weight"] = state["conv2.weight"][:, :16]
     bad = tmp_path / "bad.pt"
     torch.save(state, bad)
-    assert_one_line(jcl("train", build_dir, "--method", "finetune", "--quick", "--tasks", "1",
-                        "--init", bad, "-o", tmp_path / "r2"),
-                    str(bad), "conv2.0.weight: expected shape (64, 32, 4, 4), found (64, 16, 4, 4)")
+    assert_one_line(
+        jcl(
+            "train",
+            build_dir,
+            "--method",
+            "finetune",
+            "--quick",
+            "--tasks",
+            "1",
+            "--init",
+            bad,
+            "-o",
+            tmp_path / "r2",
+        ),
+        str(bad),
+        "conv2.0.weight: expected shape (64, 32, 4, 4), found (64, 16, 4, 4)",
+    )
     whole = tmp_path / "model.pt"
     from jacquard_cl_gen.train.model import GraspNet
-    torch.save(GraspNet(), whole)   # a pickled module, as GR-ConvNet's published files are
-    assert_one_line(jcl("train", build_dir, "--method", "finetune", "--quick", "--tasks", "1",
-                        "--init", whole, "-o", tmp_path / "r3"),
-                    str(whole), "refused", "state_dict()")
+
+    torch.save(GraspNet(), whole)  # a pickled module, as GR-ConvNet's published files are
+    assert_one_line(
+        jcl(
+            "train",
+            build_dir,
+            "--method",
+            "finetune",
+            "--quick",
+            "--tasks",
+            "1",
+            "--init",
+            whole,
+            "-o",
+            tmp_path / "r3",
+        ),
+        str(whole),
+        "refused",
+        "state_dict()",
+    )
 
 
 def test_a_resumed_grid_reuses_its_finished_short_runs(build_dir, tmp_path, monkeypatch):
     """A job requeued after the λ grid does not train the grid again; same final result."""
     from jacquard_cl_gen.train import grid as grid_module
     from jacquard_cl_gen.train.config import TrainConfig, quick_config
+
     config = quick_config(TrainConfig(method="ewc", tasks=1))
-    first = grid_module.grid_search(build_dir, config, (1.0, 100.0), tmp_path, device="cpu",
-                                    weights="none")
+    first = grid_module.grid_search(
+        build_dir, config, (1.0, 100.0), tmp_path, device="cpu", weights="none"
+    )
     final = tmp_path / "ewc-order0.json"
     expected = final.read_bytes()
-    final.unlink()                         # as if the job had died in the final run
+    final.unlink()  # as if the job had died in the final run
     trained = []
     real = grid_module.train_run
-    monkeypatch.setattr(grid_module, "train_run",
-                        lambda *a, **k: trained.append(k.get("name")) or real(*a, **k))
-    again = grid_module.grid_search(build_dir, config, (1.0, 100.0), tmp_path, device="cpu",
-                                    weights="none")
+    monkeypatch.setattr(
+        grid_module, "train_run", lambda *a, **k: trained.append(k.get("name")) or real(*a, **k)
+    )
+    again = grid_module.grid_search(
+        build_dir, config, (1.0, 100.0), tmp_path, device="cpu", weights="none"
+    )
     assert trained == [None] and again["grid"] == first["grid"]
     assert final.read_bytes() == expected

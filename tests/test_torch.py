@@ -1,4 +1,5 @@
 """PyTorch datasets on a real build: items, augmentation checked against the pixels, workers, stream."""
+
 import pickle
 import re
 import warnings
@@ -13,8 +14,14 @@ from torch.utils.data import ConcatDataset, DataLoader, Subset  # noqa: E402
 
 from jacquard_cl_gen import data  # noqa: E402
 from jacquard_cl_gen.grasp import draw_maps, rectangles, transforms  # noqa: E402
-from jacquard_cl_gen.torch import (GraspDataset, JointDataset, WorkerBatch, collate, continual_stream,  # noqa: E402
-                                   joint_dataset)
+from jacquard_cl_gen.torch import (
+    GraspDataset,
+    JointDataset,
+    WorkerBatch,
+    collate,
+    continual_stream,  # noqa: E402
+    joint_dataset,
+)
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "loading.md"
 
@@ -42,9 +49,13 @@ def test_item_fields_and_normalisation(h5):
     assert item["index"] == 1 and item["sample_id"] == ds.sample_ids[1]
     with data.load(h5, "T4", "val") as s:
         raw = s[1]
-    np.testing.assert_allclose(item["input"][0].numpy(), np.clip(raw.depth - raw.depth.mean(), -1, 1), atol=1e-6)
+    np.testing.assert_allclose(
+        item["input"][0].numpy(), np.clip(raw.depth - raw.depth.mean(), -1, 1), atol=1e-6
+    )
     rgb = raw.image / 255.0
-    np.testing.assert_allclose(item["input"][1:].permute(1, 2, 0).numpy(), rgb - rgb.mean(), atol=1e-6)
+    np.testing.assert_allclose(
+        item["input"][1:].permute(1, 2, 0).numpy(), rgb - rgb.mean(), atol=1e-6
+    )
     expected = draw_maps(raw.grasps, size, ds.width_scale)
     for channel, field in enumerate(expected):
         np.testing.assert_array_equal(item["maps"][channel].numpy(), field)
@@ -62,7 +73,9 @@ def test_rotation_equals_np_rot90_of_the_originals(h5, k):
         np.testing.assert_array_equal(turned.image, np.rot90(original.image, k))
         np.testing.assert_array_equal(turned.mask, np.rot90(original.mask, k))
         item, base = ds[index], plain[index]
-        np.testing.assert_array_equal(item["input"].numpy(), np.rot90(base["input"].numpy(), k, axes=(1, 2)))
+        np.testing.assert_array_equal(
+            item["input"].numpy(), np.rot90(base["input"].numpy(), k, axes=(1, 2))
+        )
         # the quality map drawn from the moved rectangles = the original quality map turned
         q_moved, q_turned = item["maps"][0].numpy(), np.rot90(base["maps"][0].numpy(), k)
         assert (q_moved != q_turned).sum() <= 0.02 * max(q_turned.sum(), 1)
@@ -74,7 +87,9 @@ def test_augmented_rectangles_stay_on_the_augmented_pixels(h5):
     plain = GraspDataset(h5, "T0", "train")
     fractions = {"before": [0.0, 0.0], "after": [0.0, 0.0], "wrong": [0.0, 0.0]}
     for epoch in range(2):
-        aug = GraspDataset(h5, "T0", "train", augment=True, rotations=(1, 2, 3), zoom_range=(0.6, 0.8))
+        aug = GraspDataset(
+            h5, "T0", "train", augment=True, rotations=(1, 2, 3), zoom_range=(0.6, 0.8)
+        )
         aug.set_epoch(epoch)
         for index in range(len(plain)):
             k, zoom = aug.augmentation(index)
@@ -83,13 +98,19 @@ def test_augmented_rectangles_stay_on_the_augmented_pixels(h5):
                 "before": (draw_maps(original.grasps, plain.size).quality, original.mask),
                 "after": (draw_maps(moved.grasps, aug.size).quality, moved.mask),
                 # rectangles turned one quarter more than the pixels
-                "wrong": (draw_maps(data.transform_sample(original, rotation=k + 1, zoom=zoom).grasps,
-                                    aug.size).quality, moved.mask),
+                "wrong": (
+                    draw_maps(
+                        data.transform_sample(original, rotation=k + 1, zoom=zoom).grasps, aug.size
+                    ).quality,
+                    moved.mask,
+                ),
             }.items():
                 on, total = _inside_fraction(q, m)
                 fractions[key][0] += on
                 fractions[key][1] += total
-    before, after, wrong = (fractions[key][0] / fractions[key][1] for key in ("before", "after", "wrong"))
+    before, after, wrong = (
+        fractions[key][0] / fractions[key][1] for key in ("before", "after", "wrong")
+    )
     assert before > 0.5, "grasps of the build should lie on their objects"
     assert abs(after - before) < 0.05
     assert wrong < before - 0.1
@@ -99,7 +120,9 @@ def test_moved_rectangles_draw_the_moved_quality_map(h5):
     """The map drawn from the moved rectangles = the original map moved by the pixel operations
     (up to rasterisation at the boundary; checked at 256 px where regions are a few pixels wide)."""
     plain = GraspDataset(h5, "T3", "train", size=256)
-    aug = GraspDataset(h5, "T3", "train", size=256, augment=True, rotations=(0, 1, 2, 3), zoom_range=(0.6, 0.8))
+    aug = GraspDataset(
+        h5, "T3", "train", size=256, augment=True, rotations=(0, 1, 2, 3), zoom_range=(0.6, 0.8)
+    )
     intersection = union = 0.0
     shifts = []
     for index in range(len(plain)):
@@ -126,7 +149,9 @@ def test_four_quarter_turns_give_back_the_sample(h5):
     for name in ("image", "depth", "mask"):
         np.testing.assert_array_equal(getattr(back, name), getattr(original, name))
     np.testing.assert_array_equal(back.grasps[:, [0, 1, 3, 4]], original.grasps[:, [0, 1, 3, 4]])
-    for channel, (a, b) in enumerate(zip(draw_maps(back.grasps, plain.size), draw_maps(original.grasps, plain.size))):
+    for channel, (a, b) in enumerate(
+        zip(draw_maps(back.grasps, plain.size), draw_maps(original.grasps, plain.size))
+    ):
         np.testing.assert_allclose(a, b, atol=1e-5, err_msg=f"map {channel}")
 
 
@@ -156,7 +181,9 @@ def test_dataloader_workers_yield_the_same_samples(h5):
     assert ds_bytes._split is None
     batches = {}
     for workers in (0, 2):
-        loader = DataLoader(ds, batch_size=4, shuffle=False, num_workers=workers, collate_fn=collate)
+        loader = DataLoader(
+            ds, batch_size=4, shuffle=False, num_workers=workers, collate_fn=collate
+        )
         batches[workers] = list(loader)
     assert len(batches[0]) == len(batches[2]) == -(-len(ds) // 4)
     for b0, b2 in zip(batches[0], batches[2]):
@@ -176,7 +203,7 @@ def test_worker_batches_arrive_as_the_main_process_makes_them(h5):
     ds.set_epoch(1)
     local = list(DataLoader(ds, batch_size=3, collate_fn=collate, num_workers=0))
     with warnings.catch_warnings():
-        warnings.simplefilter("error")          # e.g. torch's warning on a non-writable array
+        warnings.simplefilter("error")  # e.g. torch's warning on a non-writable array
         remote = list(DataLoader(ds, batch_size=3, collate_fn=collate, num_workers=1))
     assert len(local) == len(remote) == -(-len(ds) // 3)
     for a, b in zip(local, remote):
@@ -192,29 +219,50 @@ def test_worker_batches_arrive_as_the_main_process_makes_them(h5):
 
 @pytest.mark.parametrize("protocol", [4, 5])
 def test_worker_batch_sends_small_tensors_by_value(protocol):
-    batch = WorkerBatch(input=torch.zeros(2, 4, 64, 64), label=torch.tensor([3, 1]),
-                        grasps=[torch.ones(5, 5), torch.arange(10.0).reshape(2, 5)],
-                        half=torch.ones(3, dtype=torch.bfloat16), view=torch.arange(10.0).reshape(2, 5)[:, ::2],
-                        sparse=torch.eye(2).to_sparse(), sample_id=["a/1", "b/2"])
+    batch = WorkerBatch(
+        input=torch.zeros(2, 4, 64, 64),
+        label=torch.tensor([3, 1]),
+        grasps=[torch.ones(5, 5), torch.arange(10.0).reshape(2, 5)],
+        half=torch.ones(3, dtype=torch.bfloat16),
+        view=torch.arange(10.0).reshape(2, 5)[:, ::2],
+        sparse=torch.eye(2).to_sparse(),
+        sample_id=["a/1", "b/2"],
+    )
     kinds = {key: kind for key, kind, _ in batch.__reduce__()[1][0]}
-    assert kinds == {"input": None, "label": "tensor", "grasps": "tensors", "half": None, "view": None,
-                     "sparse": None, "sample_id": None}
+    assert kinds == {
+        "input": None,
+        "label": "tensor",
+        "grasps": "tensors",
+        "half": None,
+        "view": None,
+        "sparse": None,
+        "sample_id": None,
+    }
     back = pickle.loads(pickle.dumps(batch, protocol=protocol))
     assert type(back) is dict and list(back) == list(batch) and type(back["grasps"]) is list
     for key in ("input", "label", "half", "view"):
         assert back[key].dtype == batch[key].dtype and torch.equal(back[key], batch[key])
         assert back[key].stride() == batch[key].stride()
-    assert all(torch.equal(x, y) and x.stride() == y.stride() for x, y in zip(back["grasps"], batch["grasps"]))
-    assert back["sample_id"] == ["a/1", "b/2"] and torch.equal(back["sparse"].to_dense(), torch.eye(2))
-    assert type(collate([{"label": 1, "grasps": torch.ones(1, 5)}])) is dict    # outside a worker
+    assert all(
+        torch.equal(x, y) and x.stride() == y.stride()
+        for x, y in zip(back["grasps"], batch["grasps"])
+    )
+    assert back["sample_id"] == ["a/1", "b/2"] and torch.equal(
+        back["sparse"].to_dense(), torch.eye(2)
+    )
+    assert type(collate([{"label": 1, "grasps": torch.ones(1, 5)}])) is dict  # outside a worker
 
 
 def test_resized_dataset_scales_grasps(h5):
     small = GraspDataset(h5, "T9", "val", size=32)
     with data.load(h5, "T9", "val") as s:
         factor = 32 / s.image_size
-        np.testing.assert_allclose(small[4]["grasps"].numpy(), rectangles.scale(s.grasps(4), factor), rtol=1e-6)
-        assert small[4]["maps"].shape == (4, 32, 32) and small.width_scale == pytest.approx(s.width_scale * factor)
+        np.testing.assert_allclose(
+            small[4]["grasps"].numpy(), rectangles.scale(s.grasps(4), factor), rtol=1e-6
+        )
+        assert small[4]["maps"].shape == (4, 32, 32) and small.width_scale == pytest.approx(
+            s.width_scale * factor
+        )
 
 
 def test_continual_stream_orders_and_task_labels(h5):
@@ -240,23 +288,35 @@ def test_continual_stream_orders_and_task_labels(h5):
 def test_joint_dataset_and_avalanche_fields_through_wrappers(h5):
     joint = joint_dataset(h5, "val", size=32)
     assert isinstance(joint, JointDataset) and len(joint) == 10 * len(joint.datasets[0])
-    assert joint.targets_task_labels[:len(joint.datasets[0])] == [0] * len(joint.datasets[0])
+    assert joint.targets_task_labels[: len(joint.datasets[0])] == [0] * len(joint.datasets[0])
     assert joint.targets_task_labels[-1] == 9
     assert joint[len(joint.datasets[0])]["sample_id"] == joint.datasets[1].sample_ids[0]
     # what Avalanche reads through Subset / ConcatDataset: the leaves' fields
     sub = Subset(joint.datasets[2], [1, 3])
-    assert [sub.dataset.targets[i] for i in sub.indices] == [joint.datasets[2].targets[i] for i in (1, 3)]
+    assert [sub.dataset.targets[i] for i in sub.indices] == [
+        joint.datasets[2].targets[i] for i in (1, 3)
+    ]
     assert isinstance(ConcatDataset(joint.datasets[:2]).datasets[1].targets_task_labels, list)
 
 
 def test_docs_torch_snippets_run(h5):
     text = DOCS.read_text()
-    snippets = [c for c in re.findall(r"<!-- tested -->\s*```python\n(.*?)```", text, flags=re.S)
-                if "import torch" in c]
+    snippets = [
+        c
+        for c in re.findall(r"<!-- tested -->\s*```python\n(.*?)```", text, flags=re.S)
+        if "import torch" in c
+    ]
     assert snippets, "docs/loading.md has no tested PyTorch block"
     for code in snippets:
         assert 'build = "out/jacquard-cl.h5"' in code
-        exec(compile(code.replace('build = "out/jacquard-cl.h5"', f"build = {str(h5)!r}"), str(DOCS), "exec"), {})
+        exec(
+            compile(
+                code.replace('build = "out/jacquard-cl.h5"', f"build = {str(h5)!r}"),
+                str(DOCS),
+                "exec",
+            ),
+            {},
+        )
 
 
 def _assert_items_identical(a: dict, b: dict) -> None:
@@ -270,8 +330,9 @@ def _assert_items_identical(a: dict, b: dict) -> None:
             assert a[key] == b[key], key
 
 
-@pytest.mark.parametrize("split, augment, size", [("train", True, None), ("train", True, 32),
-                                                  ("val", False, None)])
+@pytest.mark.parametrize(
+    "split, augment, size", [("train", True, None), ("train", True, 32), ("val", False, None)]
+)
 def test_cached_items_are_byte_identical(h5, split, augment, size):
     plain = GraspDataset(h5, "T3", split, augment=augment, size=size)
     cached = GraspDataset(h5, "T3", split, augment=augment, size=size, cache=True)
@@ -313,12 +374,14 @@ def test_batch_fetch_equals_items_and_collates_without_copy(h5, cache, depth_onl
     for item, index in zip(items, indices):
         _assert_items_identical(item, ds[index])
     batch = collate(items)
-    assert batch["input"].data_ptr() == items[0]["input"].data_ptr()    # the items' own memory
+    assert batch["input"].data_ptr() == items[0]["input"].data_ptr()  # the items' own memory
     assert batch["maps"].data_ptr() == items[0]["maps"].data_ptr()
-    expected = collate([ds[i] for i in indices])                         # stacked copies
+    expected = collate([ds[i] for i in indices])  # stacked copies
     assert expected["input"].data_ptr() != ds[indices[0]]["input"].data_ptr()
     for key in ("input", "maps", "label", "index"):
-        assert batch[key].shape == expected[key].shape and torch.equal(batch[key], expected[key]), key
+        assert batch[key].shape == expected[key].shape and torch.equal(batch[key], expected[key]), (
+            key
+        )
     # views that do not tile their base in order are stacked as before
     backwards = collate(items[::-1])
     assert torch.equal(backwards["maps"], expected["maps"].flip(0))
@@ -349,7 +412,9 @@ def test_joint_dataset_batches_across_tasks(h5):
     with pytest.raises(IndexError):
         joint.__getitems__([len(joint)])
     # parts of other sizes: item by item, stacked
-    mixed = JointDataset([GraspDataset(h5, "T0", "val", size=32), GraspDataset(h5, "T1", "val", size=16)])
+    mixed = JointDataset(
+        [GraspDataset(h5, "T0", "val", size=32), GraspDataset(h5, "T1", "val", size=16)]
+    )
     assert [i["input"].shape[-1] for i in mixed.__getitems__([0, len(mixed) - 1])] == [32, 16]
 
 
@@ -378,36 +443,49 @@ def test_retain_freed_memory_lets_batches_reuse_their_pages():
     import os
     import subprocess
     import sys
+
     try:
         glibc = os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
     except (AttributeError, ValueError, OSError):
         glibc = False
     if not glibc:
         from jacquard_cl_gen.torch import retain_freed_memory
+
         assert retain_freed_memory() is False
         pytest.skip("glibc only")
-    faults = {mode: float(subprocess.run([sys.executable, "-c", _FAULTS_CHILD, mode], check=True,
-                                         capture_output=True, text=True).stdout)
-              for mode in ("default", "retain")}
+    faults = {
+        mode: float(
+            subprocess.run(
+                [sys.executable, "-c", _FAULTS_CHILD, mode],
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+        )
+        for mode in ("default", "retain")
+    }
     pages = 2 * 8 * 4 * 224 * 224 * 4 / 4096
-    assert faults["default"] > pages / 10         # fresh pages for much of every batch
-    assert faults["retain"] < pages / 50          # the freed ones reused
+    assert faults["default"] > pages / 10  # fresh pages for much of every batch
+    assert faults["retain"] < pages / 50  # the freed ones reused
 
 
 def test_trainer_subsets_forward_the_batch_fetch(h5):
     from jacquard_cl_gen.train.source import SubsetDataset
+
     ds = GraspDataset(h5, "T4", "train", augment=True, size=48)
     subset = SubsetDataset(ds, [4, 0, 2])
     items = subset.__getitems__([2, 0])
     for item, n in zip(items, [2, 0]):
         _assert_items_identical(item, ds[subset.indices[n]])
-    assert items[0]["maps"]._base is items[1]["maps"]._base        # one batch tensor, drawn at once
-    plain = SubsetDataset(list(range(10)), [3, 5])                    # a dataset without a batch fetch
+    assert items[0]["maps"]._base is items[1]["maps"]._base  # one batch tensor, drawn at once
+    plain = SubsetDataset(list(range(10)), [3, 5])  # a dataset without a batch fetch
     assert plain.__getitems__([1, 0]) == [5, 3]
 
 
-@pytest.mark.parametrize("cache, size, augment", [(False, None, True), (True, None, True), (True, 48, True),
-                                                   (False, 40, False)])
+@pytest.mark.parametrize(
+    "cache, size, augment",
+    [(False, None, True), (True, None, True), (True, 48, True), (False, 40, False)],
+)
 def test_items_are_made_from_the_public_sample(h5, cache, size, augment):
     # items move the pixels into per-thread scratch buffers; the values are those of sample()
     ds = GraspDataset(h5, "T3", "train", augment=augment, size=size, cache=cache)
@@ -423,12 +501,15 @@ def test_items_are_made_from_the_public_sample(h5, cache, size, augment):
 
 def test_items_made_in_threads_at_once_equal_items_made_in_turn(h5):
     from concurrent.futures import ThreadPoolExecutor
+
     ds = GraspDataset(h5, "T6", "train", augment=True, cache=True).preload()
     ds.set_epoch(2)
     indices = list(range(len(ds))) * 3
     expected = [ds[i] for i in indices]
     with ThreadPoolExecutor(2) as pool:
         got = list(pool.map(ds.__getitem__, indices))
-        batches = list(pool.map(ds.__getitems__, [indices[i:i + 4] for i in range(0, len(indices), 4)]))
+        batches = list(
+            pool.map(ds.__getitems__, [indices[i : i + 4] for i in range(0, len(indices), 4)])
+        )
     for item, want in zip(got + [x for batch in batches for x in batch], expected + expected):
         _assert_items_identical(item, want)

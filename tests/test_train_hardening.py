@@ -1,5 +1,6 @@
 """`jcl-gen train` / `report` on bad input, through the CLI in limited subprocesses: one line,
 exit 2, nothing half-written (issue 12), and the small things of issue 13."""
+
 import json
 import os
 import shutil
@@ -14,8 +15,8 @@ from limited_cli import assert_one_line, corrupt_first_chunk, run_jcl
 pytest.importorskip("torch")
 
 DATA = Path(__file__).parent / "data" / "report"
-MEMORY = 6 << 30   # address space per subprocess: torch needs ~2 GB virtual; a runaway fails fast
-TIMEOUT = 240      # seconds
+MEMORY = 6 << 30  # address space per subprocess: torch needs ~2 GB virtual; a runaway fails fast
+TIMEOUT = 240  # seconds
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
 
@@ -26,15 +27,18 @@ def jcl(*args, file_size=None):
 QUICK = ("--method", "finetune", "--quick", "--tasks", "1", "--threads", "1")
 
 
-@pytest.mark.parametrize("option, needle", [
-    (("--lr", "nan"), "option lr must be > 0, got nan"),
-    (("--lr", "-1"), "option lr must be > 0, got -1"),
-    (("--lr", "inf"), "option lr must be a finite number"),
-    (("--workers", "-1"), "--workers must be >= 0, got -1"),
-    (("--size", "100000"), "option size must be <= 1024"),
-    (("--threads", "0"), "--threads must be >= 1"),
-    (("--ewc-lambda", "-5"), "option ewc_lambda must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "option, needle",
+    [
+        (("--lr", "nan"), "option lr must be > 0, got nan"),
+        (("--lr", "-1"), "option lr must be > 0, got -1"),
+        (("--lr", "inf"), "option lr must be a finite number"),
+        (("--workers", "-1"), "--workers must be >= 0, got -1"),
+        (("--size", "100000"), "option size must be <= 1024"),
+        (("--threads", "0"), "--threads must be >= 1"),
+        (("--ewc-lambda", "-5"), "option ewc_lambda must be >= 0"),
+    ],
+)
 def test_bad_numbers_are_one_line(build_dir, tmp_path, option, needle):
     out = tmp_path / "r"
     assert_one_line(jcl("train", build_dir, *QUICK, *option, "-o", out), needle)
@@ -45,8 +49,12 @@ def test_full_disk_during_train_leaves_nothing(build_dir, tmp_path):
     out = tmp_path / "r"
     out.mkdir()
     # 1 MB: the 7.6 MB checkpoint written after the first task does not fit
-    assert_one_line(jcl("train", build_dir, *QUICK, "-o", out, file_size=1 << 20),
-                    ".finetune-order0.ckpt", "cannot write the checkpoint", "File too large")
+    assert_one_line(
+        jcl("train", build_dir, *QUICK, "-o", out, file_size=1 << 20),
+        ".finetune-order0.ckpt",
+        "cannot write the checkpoint",
+        "File too large",
+    )
     assert list(out.iterdir()) == []
 
 
@@ -63,8 +71,11 @@ def test_corrupt_chunk_read_by_train_is_one_line(build_dir, tmp_path, workers):
     h5 = next(build.glob("*.h5"))
     corrupt_first_chunk(h5, "tasks/T0/train/rgb")
     out = tmp_path / "r"
-    assert_one_line(jcl("train", build, *QUICK, "--workers", workers, "-o", out),
-                    "cannot read /tasks/T0/train/rgb", "damaged")
+    assert_one_line(
+        jcl("train", build, *QUICK, "--workers", workers, "-o", out),
+        "cannot read /tasks/T0/train/rgb",
+        "damaged",
+    )
     assert not list(out.glob("*.json")) if out.exists() else True
 
 
@@ -73,14 +84,21 @@ def _write(path, data):
     return path
 
 
-@pytest.mark.parametrize("break_it, needle", [
-    (lambda d: d["matrices"].update({"class": [r + [1.0] for r in d["matrices"]["class"]]}),
-     "matrices.class_accuracy is 2x3 but matrices.one_grasp is 2x2"),
-    (lambda d: d["matrices"].update({m: v[:1] for m, v in d["matrices"].items()}),
-     "method finetune must have 2 matrix row(s) for 2 tasks, has 1"),
-    (lambda d: d["validation"]["one_grasp"].pop(), "validation.one_grasp must list 2 value(s)"),
-    (lambda d: d.update(tasks=["T0"]), "1 task ids but 2 matrix columns"),
-])
+@pytest.mark.parametrize(
+    "break_it, needle",
+    [
+        (
+            lambda d: d["matrices"].update({"class": [r + [1.0] for r in d["matrices"]["class"]]}),
+            "matrices.class_accuracy is 2x3 but matrices.one_grasp is 2x2",
+        ),
+        (
+            lambda d: d["matrices"].update({m: v[:1] for m, v in d["matrices"].items()}),
+            "method finetune must have 2 matrix row(s) for 2 tasks, has 1",
+        ),
+        (lambda d: d["validation"]["one_grasp"].pop(), "validation.one_grasp must list 2 value(s)"),
+        (lambda d: d.update(tasks=["T0"]), "1 task ids but 2 matrix columns"),
+    ],
+)
 def test_report_refuses_matrices_that_disagree(tmp_path, break_it, needle):
     data = json.loads((DATA / "finetune-order0.json").read_text())
     break_it(data)
@@ -92,18 +110,29 @@ def test_report_refuses_matrices_that_disagree(tmp_path, break_it, needle):
 
 def test_report_refuses_runs_over_different_task_counts(tmp_path):
     data = json.loads((DATA / "finetune-order0.json").read_text())
-    data["matrices"] = {m: [r + [0.5] for r in v] + [[0.5, 0.5, 0.5]]
-                        for m, v in data["matrices"].items()}
+    data["matrices"] = {
+        m: [r + [0.5] for r in v] + [[0.5, 0.5, 0.5]] for m, v in data["matrices"].items()
+    }
     data["validation"] = {m: v + [0.5] for m, v in data["validation"].items()}
     data["tasks"] = ["T0", "T1", "T2"]
     wide = _write(tmp_path / "finetune-order0.json", data)
-    assert_one_line(jcl("report", wide, DATA / "replay-order0.json", "-o", tmp_path / "rep"),
-                    "3 tasks", "has 2", "same tasks")
+    assert_one_line(
+        jcl("report", wide, DATA / "replay-order0.json", "-o", tmp_path / "rep"),
+        "3 tasks",
+        "has 2",
+        "same tasks",
+    )
 
 
 def test_quick_says_smoke_test_and_prints_a_clean_path(build_dir, tmp_path):
     out = str(tmp_path / "results") + "/"
-    proc = run_jcl(["train", build_dir, *QUICK, "-o", out], memory=MEMORY, timeout=TIMEOUT, env=ENV, quiet=False)
+    proc = run_jcl(
+        ["train", build_dir, *QUICK, "-o", out],
+        memory=MEMORY,
+        timeout=TIMEOUT,
+        env=ENV,
+        quiet=False,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == str(Path(out) / "finetune-order0.json")
     assert "//" not in proc.stdout
@@ -111,6 +140,7 @@ def test_quick_says_smoke_test_and_prints_a_clean_path(build_dir, tmp_path):
     # and Figure 6 of a quick result says so (legend and title), as Table 1 does
     from jacquard_cl_gen.train.report import make_report, validation_curves
     from jacquard_cl_gen.score.results import collect_results
+
     curves = validation_curves(collect_results([tmp_path / "results"]))
     assert curves["finetune"]["quick"] is True
     report = make_report([tmp_path / "results"], tmp_path / "rep")
@@ -119,15 +149,17 @@ def test_quick_says_smoke_test_and_prints_a_clean_path(build_dir, tmp_path):
 
 
 def test_missing_torch_names_the_readme_command(build_dir, tmp_path):
-    code = ("import sys; sys.modules['torch'] = None\n"
-            "from jacquard_cl_gen.cli import main\n"
-            f"main(['train', {str(build_dir)!r}, '--method', 'finetune', '-o', {str(tmp_path)!r}])\n")
+    code = (
+        "import sys; sys.modules['torch'] = None\n"
+        "from jacquard_cl_gen.cli import main\n"
+        f"main(['train', {str(build_dir)!r}, '--method', 'finetune', '-o', {str(tmp_path)!r}])\n"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert_one_line(proc, "needs PyTorch", "pip install torch==2.13.0")
     assert "[train]" not in proc.stderr
 
 
-EVIL = '''
+EVIL = """
 import hashlib, io, os, sys, torch
 class Evil:
     def __reduce__(self):
@@ -137,7 +169,7 @@ torch.save({"identity": Evil(), "done": 0}, buffer)
 payload = buffer.getvalue()
 open(sys.argv[1], "wb").write(b"jacquard-cl-torch checkpoint 1\\n"
                               + hashlib.sha256(payload).hexdigest().encode() + b"\\n" + payload)
-'''
+"""
 
 
 def test_a_checkpoint_that_would_run_code_is_refused(build_dir, tmp_path):
@@ -148,11 +180,16 @@ def test_a_checkpoint_that_would_run_code_is_refused(build_dir, tmp_path):
     marker = tmp_path / "PWNED"
     ckpt = out / ".finetune-order0.ckpt"
     subprocess.run([sys.executable, "-c", EVIL, str(ckpt), str(marker)], check=True)
-    line = assert_one_line(jcl("train", build_dir, *QUICK, "-o", out),
-                           str(ckpt), "refused", "posix.system", "could run code")
+    line = assert_one_line(
+        jcl("train", build_dir, *QUICK, "-o", out),
+        str(ckpt),
+        "refused",
+        "posix.system",
+        "could run code",
+    )
     assert "Traceback" not in line
     assert not marker.exists()
-    assert sorted(p.name for p in out.iterdir()) == [ckpt.name]   # nothing trained over it
+    assert sorted(p.name for p in out.iterdir()) == [ckpt.name]  # nothing trained over it
 
 
 def _resave(ckpt, change):
@@ -160,6 +197,7 @@ def _resave(ckpt, change):
     import hashlib
     import io
     import torch
+
     blob = ckpt.read_bytes()
     payload = blob.split(b"\n", 2)[2]
     content = torch.load(io.BytesIO(payload), weights_only=True)
@@ -167,17 +205,26 @@ def _resave(ckpt, change):
     buffer = io.BytesIO()
     torch.save(content, buffer)
     payload = buffer.getvalue()
-    ckpt.write_bytes(b"jacquard-cl-torch checkpoint 1\n"
-                     + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+    ckpt.write_bytes(
+        b"jacquard-cl-torch checkpoint 1\n"
+        + hashlib.sha256(payload).hexdigest().encode()
+        + b"\n"
+        + payload
+    )
 
 
-@pytest.mark.parametrize("change, needle", [
-    (lambda c: c.update(done="0"), "entry 'done' missing or of another type"),
-    (lambda c: c.pop("partial"), "entry 'partial' missing"),
-    (lambda c: c["model"].update({"conv1.0.weight": c["model"]["conv1.0.weight"][:1]}),
-     "conv1.0.weight: expected (32, 4, 9, 9), found (1, 4, 9, 9)"),
-    (lambda c: c["task"].update(rng="x"), "entry task.'rng' missing or of another type"),
-])
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        (lambda c: c.update(done="0"), "entry 'done' missing or of another type"),
+        (lambda c: c.pop("partial"), "entry 'partial' missing"),
+        (
+            lambda c: c["model"].update({"conv1.0.weight": c["model"]["conv1.0.weight"][:1]}),
+            "conv1.0.weight: expected (32, 4, 9, 9), found (1, 4, 9, 9)",
+        ),
+        (lambda c: c["task"].update(rng="x"), "entry task.'rng' missing or of another type"),
+    ],
+)
 def test_a_checkpoint_of_another_layout_is_one_line(build_dir, tmp_path, change, needle):
     from jacquard_cl_gen.train.config import TrainConfig, quick_config
     from jacquard_cl_gen.train.loop import train_run

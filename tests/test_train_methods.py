@@ -1,4 +1,5 @@
 """The ten methods: mechanism checks on random tensors, and real two-task runs on tiny_build."""
+
 import dataclasses
 import json
 
@@ -20,8 +21,16 @@ from jacquard_cl_gen.train.methods.podnet import pod_distillation  # noqa: E402
 from jacquard_cl_gen.train.model import GraspNet  # noqa: E402
 
 SIZE = 32
-TINY = dict(epochs=1, size=SIZE, tasks=2, max_train=8, max_eval=4, batch_size=4,
-            buffer_per_task=3, ewc_fisher_samples=4)
+TINY = dict(
+    epochs=1,
+    size=SIZE,
+    tasks=2,
+    max_train=8,
+    max_eval=4,
+    batch_size=4,
+    buffer_per_task=3,
+    ewc_fisher_samples=4,
+)
 
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
@@ -29,22 +38,38 @@ pytestmark = pytest.mark.usefixtures("torch_one_thread")
 def random_items(n, seed=0):
     """Items shaped like GraspDataset's, from random tensors (mechanism tests only)."""
     g = torch.Generator().manual_seed(seed)
-    return [{"input": torch.randn(4, SIZE, SIZE, generator=g),
-             "maps": torch.rand(4, SIZE, SIZE, generator=g),
-             "label": torch.tensor(i % 5), "grasps": torch.zeros(1, 5),
-             "sample_id": f"o{i}/0", "index": i} for i in range(n)]
+    return [
+        {
+            "input": torch.randn(4, SIZE, SIZE, generator=g),
+            "maps": torch.rand(4, SIZE, SIZE, generator=g),
+            "label": torch.tensor(i % 5),
+            "grasps": torch.zeros(1, 5),
+            "sample_id": f"o{i}/0",
+            "index": i,
+        }
+        for i in range(n)
+    ]
 
 
 def context(model, config, position=0, task_id="T0", train=None, datasets=None):
     train = train if train is not None else random_items(8)
     datasets = datasets or {task_id: train}
-    return TaskContext(model=model, config=config, device=torch.device("cpu"), position=position,
-                       task_id=task_id, train=train, rng=np.random.default_rng(0),
-                       dataset_of=datasets.__getitem__, collate=collate)
+    return TaskContext(
+        model=model,
+        config=config,
+        device=torch.device("cpu"),
+        position=position,
+        task_id=task_id,
+        train=train,
+        rng=np.random.default_rng(0),
+        dataset_of=datasets.__getitem__,
+        collate=collate,
+    )
 
 
 def sgd_steps(model, method, ctx, n=2):
     from jacquard_cl_gen.train.loss import grasp_loss
+
     optimiser = torch.optim.Adam(model.parameters(), lr=1e-3)
     for k in range(n):
         batch = collate([ctx.train[i] for i in range(4 * (k % 2), 4 * (k % 2) + 4)])
@@ -120,6 +145,7 @@ def test_agem_hook_leaves_gradients_not_opposing_the_buffer():
     agem.buffer.add_task("T0", len(old_items))
     ctx = context(model, agem.config, 1, "T1", new_items, {"T0": old_items, "T1": new_items})
     from jacquard_cl_gen.train.loss import grasp_loss
+
     batch = collate(new_items[:4])
     out = model(batch["input"])
     grasp_loss(out, batch["maps"], batch["label"]).backward()
@@ -174,8 +200,11 @@ def build_path(tiny_build):
 @pytest.fixture(scope="module")
 def runs(build_path, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
-    return ({m: train_run(build_path, TrainConfig(method=m, **TINY), out) for m in METHODS}, out,
-            build_path)
+    return (
+        {m: train_run(build_path, TrainConfig(method=m, **TINY), out) for m in METHODS},
+        out,
+        build_path,
+    )
 
 
 def result_build(runs):
@@ -198,10 +227,11 @@ def test_every_method_runs_a_two_task_stream(runs, method):
         assert (summary["final_BF"] is None) == (method == "offline")
         assert len(result["validation"][metric]) == rows
     assert len(result["epochs"]) == rows and "seconds" not in result["epochs"][0][0]
-    timing = json.loads((out / result["timing"]).read_text())   # wall times: beside the result
+    timing = json.loads((out / result["timing"]).read_text())  # wall times: beside the result
     assert len(timing["epochs"]) == rows and timing["epochs"][0][0]["images_per_second"] > 0
     assert timing["total_seconds"] == pytest.approx(sum(timing["task_seconds"]))
     from jacquard_cl_gen.data import orders
+
     assert result["config"]["method"] == method
     assert result["tasks"] == orders(result_build(runs))[0][:2]
     assert result["torch_version"] == torch.__version__ and result["device"].startswith("cpu")
@@ -210,6 +240,7 @@ def test_every_method_runs_a_two_task_stream(runs, method):
 def test_memory_methods_fill_the_buffer_and_regularisers_add_their_terms(build_path, tmp_path):
     # One step of the second task, through the real data: the extra terms are present.
     from jacquard_cl_gen.train.source import BuildSource
+
     for method, key in (("replay", "memory_loss"), ("lwf-mem", "distill"), ("ewc", "ewc_penalty")):
         config = TrainConfig(method=method, **TINY)
         source = BuildSource(build_path, config)
@@ -234,8 +265,9 @@ def test_two_runs_are_identical(build_path, runs, tmp_path):
     first = results["replay"]
     assert again["matrices"] == first["matrices"]
     assert again["validation"] == first["validation"]
-    assert [e["loss"] for t in again["epochs"] for e in t] == \
-        [e["loss"] for t in first["epochs"] for e in t]
+    assert [e["loss"] for t in again["epochs"] for e in t] == [
+        e["loss"] for t in first["epochs"] for e in t
+    ]
 
 
 def test_resume_after_an_interruption_equals_an_uninterrupted_run(build_path, runs, tmp_path):
@@ -256,6 +288,7 @@ def test_resume_after_an_interruption_equals_an_uninterrupted_run(build_path, ru
     full = results["si"]
     assert resumed["matrices"] == full["matrices"]
     assert resumed["validation"] == full["validation"]
-    assert [e["loss"] for t in resumed["epochs"] for e in t] == \
-        [e["loss"] for t in full["epochs"] for e in t]
+    assert [e["loss"] for t in resumed["epochs"] for e in t] == [
+        e["loss"] for t in full["epochs"] for e in t
+    ]
     assert not (tmp_path / ".si-order0.ckpt").exists()

@@ -1,4 +1,5 @@
 """GR-ConvNet shapes and size, the loss, the distillation terms, the training config."""
+
 import math
 
 import pytest
@@ -104,9 +105,12 @@ def test_config_defaults_validation_and_quick():
 def test_dropout_is_one_independent_mask_per_map_head_and_off_by_default(torch_one_thread):
     import torch
     from jacquard_cl_gen.train.model import MAP_NAMES, GraspNet
+
     torch.manual_seed(0)
     model, plain = GraspNet(dropout=0.5), GraspNet()
-    assert list(model.state_dict()) == list(plain.state_dict())     # no new keys: checkpoints load either way
+    assert list(model.state_dict()) == list(
+        plain.state_dict()
+    )  # no new keys: checkpoints load either way
     assert all(isinstance(plain.dropouts[n], torch.nn.Identity) for n in MAP_NAMES)
     features = torch.ones(1, 32, 16, 16)
     masks = [model.dropouts[n](features) == 0 for n in MAP_NAMES]

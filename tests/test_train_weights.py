@@ -1,5 +1,6 @@
 """Saved weights, `jcl-gen predict` + `jcl-gen score` against the trainer's own test numbers,
 and hashed checkpoints / weights (a damaged file is refused in one line)."""
+
 import json
 import os
 import subprocess
@@ -18,9 +19,19 @@ ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
 
 def jcl(*args, timeout=300):
-    return subprocess.run([sys.executable, "-c", "from jacquard_cl_gen.cli import main; main()",
-                           "-q", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, env=ENV)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from jacquard_cl_gen.cli import main; main()",
+            "-q",
+            *map(str, args),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=ENV,
+    )
 
 
 def score_file(build_dir, predictions, tmp_path):
@@ -42,6 +53,7 @@ def assert_same_as_last_row(result, scores):
 def test_weights_are_saved_with_their_config(quick_run):
     out, result = quick_run
     from jacquard_cl_gen.train.weights import load_weights
+
     assert result["weights"] == "finetune-order0.weights.pt"
     model, meta = load_weights(out / result["weights"])
     assert meta["config"].to_dict() == result["config"]
@@ -53,6 +65,7 @@ def test_weights_are_saved_with_their_config(quick_run):
     blob = (out / result["weights"]).read_bytes()
     payload = blob.split(b"\n", 2)[2]
     import io
+
     assert torch.load(io.BytesIO(payload), weights_only=True)["format"] == "jacquard-cl-weights"
 
 
@@ -71,11 +84,13 @@ def test_predict_then_score_equals_the_trainers_test_row(quick_run, build_dir, t
     from jacquard_cl_gen.torch import GraspDataset, collate
     from jacquard_cl_gen.train.evaluate import decode_config_for, predict
     from jacquard_cl_gen.train.weights import load_weights
+
     model, _ = load_weights(out / result["weights"])
     dataset = GraspDataset(build_dir, "T1", "test", size=32)
     maps, logits, _, _ = predict(model, dataset, collate, torch.device("cpu"))
-    rows = decode_batch(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=10,
-                        config=decode_config_for(dataset))
+    rows = decode_batch(
+        maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=10, config=decode_config_for(dataset)
+    )
     with h5py.File(predictions) as handle:
         stored, offsets = handle["tasks/T1/grasps"][()], handle["tasks/T1/grasp_offsets"][()]
         np.testing.assert_array_equal(handle["tasks/T1/class_logits"][()], logits)
@@ -88,8 +103,21 @@ def test_predict_then_score_equals_the_trainers_test_row(quick_run, build_dir, t
 
 def test_predict_at_the_build_size_writes_maps(build_dir, tmp_path):
     out = tmp_path / "r"
-    done = jcl("train", build_dir, "--method", "finetune", "--quick", "--tasks", "1", "--size", "64",
-               "--threads", "1", "-o", out)
+    done = jcl(
+        "train",
+        build_dir,
+        "--method",
+        "finetune",
+        "--quick",
+        "--tasks",
+        "1",
+        "--size",
+        "64",
+        "--threads",
+        "1",
+        "-o",
+        out,
+    )
     assert done.returncode == 0, done.stderr
     result = json.loads((out / "finetune-order0.json").read_text())
     predictions = tmp_path / "maps.npz"
@@ -125,8 +153,20 @@ def test_damaged_checkpoint_is_refused_not_resumed(build_dir, tmp_path):
     ckpt = out / ".finetune-order0.ckpt"
     assert ckpt.exists()
     flip(ckpt)  # four bytes inside the last tensors of the payload
-    done = jcl("train", build_dir, "--method", "finetune", "--epochs", "1", "--size", "32",
-               "--tasks", "2", "-o", out)
+    done = jcl(
+        "train",
+        build_dir,
+        "--method",
+        "finetune",
+        "--epochs",
+        "1",
+        "--size",
+        "32",
+        "--tasks",
+        "2",
+        "-o",
+        out,
+    )
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "damaged checkpoint" in lines[0] and str(ckpt) in lines[0]
@@ -159,12 +199,23 @@ def test_damaged_weights_are_refused(quick_run, build_dir, tmp_path):
 def test_cache_and_workers_do_not_change_the_result(build_dir, tmp_path):
     from jacquard_cl_gen.train.config import TrainConfig
     from jacquard_cl_gen.train.loop import train_run
-    config = TrainConfig(method="replay", epochs=1, size=32, tasks=2, max_train=8, max_eval=4,
-                         batch_size=4, buffer_per_task=3)
+
+    config = TrainConfig(
+        method="replay",
+        epochs=1,
+        size=32,
+        tasks=2,
+        max_train=8,
+        max_eval=4,
+        batch_size=4,
+        buffer_per_task=3,
+    )
     plain = train_run(build_dir, config, tmp_path / "a", device="cpu", weights="none")
-    cached = train_run(build_dir, config, tmp_path / "b", device="cpu", weights="none", cache=True,
-                       workers=2)
+    cached = train_run(
+        build_dir, config, tmp_path / "b", device="cpu", weights="none", cache=True, workers=2
+    )
     assert cached["matrices"] == plain["matrices"]
-    assert [[e["loss"] for e in t] for t in cached["epochs"]] == \
-        [[e["loss"] for e in t] for t in plain["epochs"]]
+    assert [[e["loss"] for e in t] for t in cached["epochs"]] == [
+        [e["loss"] for e in t] for t in plain["epochs"]
+    ]
     assert "weights" not in plain and not list((tmp_path / "a").glob("*.pt"))

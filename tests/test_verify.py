@@ -1,4 +1,5 @@
 """``jcl-gen verify``: a clean build passes; each kind of damage is found and explained."""
+
 import json
 import os
 import shutil
@@ -45,7 +46,7 @@ def test_changed_element_names_array_sample_and_size(copy):
     line = next(x for x in result.output.splitlines() if "tasks/T0/val/depth" in x)
     assert f"1 of {len(ids)} samples differ ({ids[2]})" in line
     bound = float(line.rsplit(">= ", 1)[1].split()[0])
-    assert 0.25 / (64 * 64) * 0.99 <= bound <= 0.25 * 1.001   # a lower bound of the true 0.25
+    assert 0.25 / (64 * 64) * 0.99 <= bound <= 0.25 * 1.001  # a lower bound of the true 0.25
     assert "same arrays" not in result.output
 
 
@@ -61,7 +62,9 @@ def test_flipped_byte_in_a_chunk_is_found(copy, tiny_build):
         handle.write(bytes([byte ^ 0xFF]))
     report = verify(copy.parent)
     assert not report.ok
-    assert any(m.startswith("tasks/T4/test/rgb: 1 of") and sample_id in m for m in report.mismatches)
+    assert any(
+        m.startswith("tasks/T4/test/rgb: 1 of") and sample_id in m for m in report.mismatches
+    )
     # the same size is not printed as if it differed
     assert f"{copy.name}: file sha256 differs (same size)" in report.mismatches
     assert not any("same arrays" in n for n in report.notes)
@@ -80,7 +83,8 @@ def test_rewritten_file_with_equal_arrays_only_notes(copy, tmp_path):
             src.copy(src[name], dst, name=name)
     # the files made from the manifest name the .h5 by its sha256: as a build with that writer makes them
     for name, content in croissant.add_derived(
-            dict(data, outputs={copy.name: file_record(other / copy.name)}), copy.name).items():
+        dict(data, outputs={copy.name: file_record(other / copy.name)}), copy.name
+    ).items():
         (other / name).write_bytes(content)
     report = verify(other)
     assert report.ok, report.mismatches
@@ -99,13 +103,16 @@ def test_missing_array_and_damaged_source(copy, tiny_sample, tmp_path):
     (sources / rel).write_bytes((sources / rel).read_bytes()[:-1] + b"\0")
     names = sorted(json.loads((copy.parent / "manifest.json").read_text())["sources"]["files"])
     (sources / names[2]).unlink()
-    os.mkfifo(sources / names[2])                  # never opened: a FIFO would block a reader
+    os.mkfifo(sources / names[2])  # never opened: a FIFO would block a reader
     (sources / names[3]).unlink()
     result = run("verify", copy, "--sources", sources)
     assert result.exit_code == 1
     assert "/tasks/T7/train/rgb: missing from the build (dataset in the manifest)" in result.output
     assert f"source {rel}: sha256/size differ" in result.output
-    assert f"source {names[2]}: a FIFO (named pipe) under {sources}, not a regular file" in result.output
+    assert (
+        f"source {names[2]}: a FIFO (named pipe) under {sources}, not a regular file"
+        in result.output
+    )
     assert f"source {names[3]}: missing under {sources}" in result.output
 
 
@@ -133,37 +140,69 @@ def test_unusable_inputs_are_one_line_errors(tmp_path, copy):
 def _set(path, key, change):
     def apply(h5):
         h5[path].attrs[key] = change(h5[path].attrs[key])
+
     return apply
 
 
 # What a loader or the scorer reads, changed after the build; each must fail verify (issue 12, item 1).
 DAMAGE = {
-    "width_scale": (_set("/", "width_scale", lambda v: v * 2),
-                    "/: attribute width_scale is 64.0 (float64), manifest 32.0 (float64)"),
-    "recipe": (_set("/", "recipe", lambda v: v.replace("seed: 3", "seed: 4", 1)),
-               '/: attribute recipe differs at line'),
-    "classes attribute": (_set("/", "classes", lambda v: json.dumps(list(reversed(json.loads(v))))),
-                          "/: attribute classes is"),
-    "orders": (_set("/", "orders", lambda v: json.dumps(json.loads(v)[:1])), "/: attribute orders differs"),
-    "format_version": (_set("/", "format_version", lambda v: v + 1),
-                       f"/: attribute format_version is {store.FORMAT_VERSION + 1} (int64), "
-                       f"manifest {store.FORMAT_VERSION} (int64)"),
-    "image_size type": (_set("/", "image_size", float), "/: attribute image_size is 64.0 (float64), manifest 64 (int64)"),
-    "task ops": (_set("/tasks/T7", "ops", lambda v: v.replace('"gain": 1.25', '"gain": 1.5')),
-                 "/tasks/T7: attribute ops differs from character"),
-    "task description": (_set("/tasks/T2", "description", lambda v: v + "!"), "/tasks/T2: attribute description is"),
-    "task_ids": (_set("/tasks", "task_ids", lambda v: json.dumps(json.loads(v)[::-1])),
-                 "/tasks: attribute task_ids"),
-    "attribute removed": (lambda h5: h5.attrs.__delitem__("width_scale"),
-                          "/: attribute width_scale missing from the build (manifest: 32.0 (float64))"),
-    "extra attribute": (lambda h5: h5["tasks/T0/test/rgb"].attrs.__setitem__("scale", 2.0),
-                        "/tasks/T0/test/rgb: attribute scale in the build but not in the manifest"),
-    "extra dataset": (lambda h5: h5.create_dataset("tasks/T0/train/weights", data=np.ones(24)),
-                      "/tasks/T0/train/weights: in the build but not in the manifest (dataset)"),
-    "extra task": (lambda h5: h5.copy(h5["tasks/T0"], "tasks/T10"),
-                   "/tasks/T10: in the build but not in the manifest (group, with 24 objects under it)"),
-    "classes dataset": (lambda h5: h5["classes"].__setitem__(0, b"bowl"),
-                        "classes: content differs from the manifest's"),
+    "width_scale": (
+        _set("/", "width_scale", lambda v: v * 2),
+        "/: attribute width_scale is 64.0 (float64), manifest 32.0 (float64)",
+    ),
+    "recipe": (
+        _set("/", "recipe", lambda v: v.replace("seed: 3", "seed: 4", 1)),
+        "/: attribute recipe differs at line",
+    ),
+    "classes attribute": (
+        _set("/", "classes", lambda v: json.dumps(list(reversed(json.loads(v))))),
+        "/: attribute classes is",
+    ),
+    "orders": (
+        _set("/", "orders", lambda v: json.dumps(json.loads(v)[:1])),
+        "/: attribute orders differs",
+    ),
+    "format_version": (
+        _set("/", "format_version", lambda v: v + 1),
+        f"/: attribute format_version is {store.FORMAT_VERSION + 1} (int64), "
+        f"manifest {store.FORMAT_VERSION} (int64)",
+    ),
+    "image_size type": (
+        _set("/", "image_size", float),
+        "/: attribute image_size is 64.0 (float64), manifest 64 (int64)",
+    ),
+    "task ops": (
+        _set("/tasks/T7", "ops", lambda v: v.replace('"gain": 1.25', '"gain": 1.5')),
+        "/tasks/T7: attribute ops differs from character",
+    ),
+    "task description": (
+        _set("/tasks/T2", "description", lambda v: v + "!"),
+        "/tasks/T2: attribute description is",
+    ),
+    "task_ids": (
+        _set("/tasks", "task_ids", lambda v: json.dumps(json.loads(v)[::-1])),
+        "/tasks: attribute task_ids",
+    ),
+    "attribute removed": (
+        lambda h5: h5.attrs.__delitem__("width_scale"),
+        "/: attribute width_scale missing from the build (manifest: 32.0 (float64))",
+    ),
+    "extra attribute": (
+        lambda h5: h5["tasks/T0/test/rgb"].attrs.__setitem__("scale", 2.0),
+        "/tasks/T0/test/rgb: attribute scale in the build but not in the manifest",
+    ),
+    "extra dataset": (
+        lambda h5: h5.create_dataset("tasks/T0/train/weights", data=np.ones(24)),
+        "/tasks/T0/train/weights: in the build but not in the manifest (dataset)",
+    ),
+    "extra task": (
+        lambda h5: h5.copy(h5["tasks/T0"], "tasks/T10"),
+        "/tasks/T10: in the build but not in the manifest (group, with 24 objects under it)",
+    ),
+    "classes dataset": (
+        lambda h5: h5["classes"].__setitem__(0, b"bowl"),
+        "classes: content differs from the manifest's",
+    ),
 }
 
 
@@ -184,14 +223,20 @@ def test_soft_link_is_refused_before_anything_is_read(copy):
         h5["tasks/T1/test/extra"] = h5py.SoftLink("/tasks/T0/test/rgb")
     result = run("verify", copy.parent)
     assert result.exit_code == 2 and result.output.count("\n") == 1, result.output
-    assert "/tasks/T1/test/extra is a soft link to /tasks/T0/test/rgb; a build holds hard links only" in result.output
+    assert (
+        "/tasks/T1/test/extra is a soft link to /tasks/T0/test/rgb; a build holds hard links only"
+        in result.output
+    )
 
 
 def test_tool_version_is_provenance_a_note(copy):
     with h5py.File(copy, "r+") as h5:
         h5.attrs["tool_version"] = __version__ + "x"
     report = verify(copy.parent)
-    assert any(f'attribute tool_version is "{__version__}x", manifest "{__version__}"' in n for n in report.notes)
+    assert any(
+        f'attribute tool_version is "{__version__}x", manifest "{__version__}"' in n
+        for n in report.notes
+    )
     # the arrays and attributes match; croissant.json names the old file's sha256, so that mismatch is real
     assert report.mismatches == [m for m in report.mismatches if croissant.CROISSANT_NAME in m]
 
@@ -200,7 +245,7 @@ def test_equal_statistics_say_a_small_difference(copy):
     with h5py.File(copy, "r+") as h5:
         rgb = h5["tasks/T3/val/rgb"]
         sample = rgb[1]
-        sample[[0, 1], 0, 0] = sample[[1, 0], 0, 0]   # swap two pixels: min, max and mean unchanged
+        sample[[0, 1], 0, 0] = sample[[1, 0], 0, 0]  # swap two pixels: min, max and mean unchanged
         if sample.tobytes() == rgb[1].tobytes():
             sample[[0, 40], 3, 1] = sample[[40, 0], 3, 1]
         assert sample.tobytes() != rgb[1].tobytes()
@@ -222,13 +267,19 @@ def test_published_manifest_names_tasks_and_compares_versions(copy, tmp_path):
     result = run("verify", copy.parent, "--manifest", path)
     assert result.exit_code == 1
     assert "diagnosis: tasks that differ: T3, T8 (rgb)" in result.output
-    assert f"the same jacquard-cl-gen {__version__} made both" in result.output and "report it" in result.output
+    assert (
+        f"the same jacquard-cl-gen {__version__} made both" in result.output
+        and "report it" in result.output
+    )
     assert "diagnosis: library versions are the same in both" in result.output
     reference["tool"]["version"], reference["libraries"]["numpy"] = "0.0.9", "1.26.4"
     path.write_text(json.dumps(reference))
     result = run("verify", copy.parent, "--manifest", path)
     own = json.loads((copy.parent / "manifest.json").read_text())["libraries"]["numpy"]
-    assert "(this build) vs 0.0.9 (reference)" in result.output and "rebuild with jacquard-cl-gen 0.0.9" in result.output
+    assert (
+        "(this build) vs 0.0.9 (reference)" in result.output
+        and "rebuild with jacquard-cl-gen 0.0.9" in result.output
+    )
     assert f"numpy {own} (this build) vs 1.26.4 (reference)" in result.output
 
 
@@ -250,4 +301,7 @@ def test_other_manifest_versions_are_refused_in_one_line(copy, version):
     assert result.exit_code == 2 and result.output.count("\n") == 1, result.output
     assert f"manifest_version {version}" in result.output
     if version == 1:
-        assert f"written by jacquard-cl-gen {__version__}" in result.output and "reads version 2" in result.output
+        assert (
+            f"written by jacquard-cl-gen {__version__}" in result.output
+            and "reads version 2" in result.output
+        )

@@ -5,6 +5,7 @@ so that before the layout rules ``verify`` said OK. Now: storage tricks are one 
 a manifest that agrees with a damaged layout is a MISMATCH, exit 1; a manifest naming files
 outside the folders, or of the wrong shape, is one line, exit 2; nothing is read unbounded.
 """
+
 import json
 import os
 
@@ -26,8 +27,13 @@ def jcl(*args, timeout=120, **popen):
 STORAGE = ("external-storage", "virtual-dataset", "soft-link", "external-link", "unallocated")
 
 
-@pytest.mark.parametrize("name", sorted(STORAGE + ("ascii-sample-id", "label-99", "offsets-decreasing",
-                                                   "rgb-float64", "image-size-string")))
+@pytest.mark.parametrize(
+    "name",
+    sorted(
+        STORAGE
+        + ("ascii-sample-id", "label-99", "offsets-decreasing", "rgb-float64", "image-size-string")
+    ),
+)
 def test_resealed_trick_does_not_verify(tiny_build, tmp_path, name):
     h5 = damaged_copy(tiny_build, tmp_path, name)
     reseal(h5)
@@ -54,11 +60,16 @@ def test_outputs_pointing_at_a_pristine_copy_are_refused(tiny_build, tmp_path):
     h5 = damaged_copy(tiny_build, tmp_path, "label-99")
     manifest = h5.with_name("manifest.json")
     data = json.loads(manifest.read_text())
-    record, derived = data["outputs"][h5.name], {k: v for k, v in data["outputs"].items() if not k.endswith(".h5")}
+    record, derived = (
+        data["outputs"][h5.name],
+        {k: v for k, v in data["outputs"].items() if not k.endswith(".h5")},
+    )
     for name in (f"../pristine/{h5.name}", str(pristine)):
         data["outputs"] = {name: record, **derived}
         manifest.write_text(json.dumps(data))
-        assert_one_line(jcl("verify", h5.parent), "outputs[", "is not a file name of the build folder")
+        assert_one_line(
+            jcl("verify", h5.parent), "outputs[", "is not a file name of the build folder"
+        )
     # a manifest naming another .h5 of the folder is not this build's
     data["outputs"] = {"other.h5": {"bytes": 1, "sha256": "0" * 64}}
     manifest.write_text(json.dumps(data))
@@ -75,12 +86,27 @@ def test_sources_outside_the_root_and_huge_files_are_never_read(tiny_build, tiny
     h5 = copy_build(tiny_build, tmp_path)
     manifest = h5.with_name("manifest.json")
     original = manifest.read_text()
-    _edit(manifest, lambda d: d["sources"]["files"].update({"../../etc/passwd": {"bytes": 10, "sha256": "0" * 64}}))
-    assert_one_line(jcl("verify", h5.parent, "--sources", tiny_sample), "sources.files['../../etc/passwd']",
-                    "not a path under the Jacquard root")
+    _edit(
+        manifest,
+        lambda d: d["sources"]["files"].update(
+            {"../../etc/passwd": {"bytes": 10, "sha256": "0" * 64}}
+        ),
+    )
+    assert_one_line(
+        jcl("verify", h5.parent, "--sources", tiny_sample),
+        "sources.files['../../etc/passwd']",
+        "not a path under the Jacquard root",
+    )
     _edit(manifest, lambda d: d["sources"]["files"].pop("../../etc/passwd"))
-    _edit(manifest, lambda d: d["sources"]["metadata"].update({"/etc/passwd": {"bytes": 10, "sha256": "0" * 64}}))
-    assert_one_line(jcl("verify", h5.parent, "--sources", tiny_sample), "not a path under the Jacquard root")
+    _edit(
+        manifest,
+        lambda d: d["sources"]["metadata"].update(
+            {"/etc/passwd": {"bytes": 10, "sha256": "0" * 64}}
+        ),
+    )
+    assert_one_line(
+        jcl("verify", h5.parent, "--sources", tiny_sample), "not a path under the Jacquard root"
+    )
     # a 200 GB sparse file where the manifest records a small one: one line at once, not a 200 GB read
     manifest.write_text(original)
     sources = tmp_path / "sources"
@@ -91,12 +117,16 @@ def test_sources_outside_the_root_and_huge_files_are_never_read(tiny_build, tiny
         handle.truncate(200 << 30)
     proc = jcl("verify", h5.parent, "--sources", sources, timeout=60)
     assert proc.returncode == 1
-    assert f"source {rel}: sha256/size differ from the manifest ({200 << 30} bytes, manifest" in proc.stdout
-    assert "metadata metadata.csv: missing under" in proc.stdout   # --sources without it fails
+    assert (
+        f"source {rel}: sha256/size differ from the manifest ({200 << 30} bytes, manifest"
+        in proc.stdout
+    )
+    assert "metadata metadata.csv: missing under" in proc.stdout  # --sources without it fails
 
 
 def test_missing_metadata_fails_verify_sources(tiny_build, tiny_sample, tmp_path):
     import shutil
+
     sources = tmp_path / "sources"
     shutil.copytree(tiny_sample, sources)
     (sources / "metadata.csv").unlink()
@@ -109,12 +139,23 @@ MANIFEST_EDITS = {
     "arrays-list": (lambda d: d.update(arrays=[]), "arrays: expected an object, got list"),
     "selection-dict": (lambda d: d.update(selection={}), "selection: expected a list, got dict"),
     "selection-missing": (lambda d: d.pop("selection"), "selection: missing"),
-    "outputs-record-list": (lambda d: d["outputs"].update({k: [1] for k in d["outputs"]}),
-                            "expected an object {bytes, sha256}, got list"),
-    "object-attrs-list": (lambda d: d["objects"]["/"].update(attrs=[]), "objects['/'].attrs: expected an object"),
+    "outputs-record-list": (
+        lambda d: d["outputs"].update({k: [1] for k in d["outputs"]}),
+        "expected an object {bytes, sha256}, got list",
+    ),
+    "object-attrs-list": (
+        lambda d: d["objects"]["/"].update(attrs=[]),
+        "objects['/'].attrs: expected an object",
+    ),
     "recipe-list": (lambda d: d.update(recipe=[]), "recipe: expected an object, got list"),
-    "sources-files-list": (lambda d: d["sources"].update(files=[]), "sources.files: expected an object"),
-    "shape-strings": (lambda d: next(iter(d["arrays"].values())).update(shape="abc"), ".shape: expected a list"),
+    "sources-files-list": (
+        lambda d: d["sources"].update(files=[]),
+        "sources.files: expected an object",
+    ),
+    "shape-strings": (
+        lambda d: next(iter(d["arrays"].values())).update(shape="abc"),
+        ".shape: expected a list",
+    ),
 }
 
 
@@ -128,7 +169,9 @@ def test_hand_edited_manifest_is_one_line(tiny_build, tmp_path, name):
 
 def test_deeply_nested_manifest_is_one_line(tiny_build, tmp_path):
     h5 = copy_build(tiny_build, tmp_path)
-    h5.with_name("manifest.json").write_text('{"arrays": {}, "outputs": {}, "x": ' + "[" * 200000 + "]" * 200000 + "}")
+    h5.with_name("manifest.json").write_text(
+        '{"arrays": {}, "outputs": {}, "x": ' + "[" * 200000 + "]" * 200000 + "}"
+    )
     assert_one_line(jcl("verify", h5.parent), "manifest.json", "nested too deeply")
 
 
@@ -137,15 +180,18 @@ def test_byte_flipped_metadata_is_one_line_or_a_mismatch(tiny_build, tmp_path):
     chunks): verify reports a mismatch or one error line, never a traceback."""
     from click.testing import CliRunner
     from jacquard_cl_gen.cli import main
+
     h5 = copy_build(tiny_build, tmp_path)
     pristine = h5.read_bytes()
     chunks = set()
     with h5py.File(h5, "r") as handle:
+
         def collect(name, obj):
             if isinstance(obj, h5py.Dataset) and obj.chunks:
                 for i in range(obj.id.get_num_chunks()):
                     info = obj.id.get_chunk_info(i)
                     chunks.update(range(info.byte_offset, info.byte_offset + info.size))
+
         handle.visititems(collect)
     metadata = [i for i in range(0, len(pristine)) if i not in chunks]
     outcomes = set()
@@ -154,10 +200,16 @@ def test_byte_flipped_metadata_is_one_line_or_a_mismatch(tiny_build, tmp_path):
         damaged[offset] ^= 0xFF
         h5.write_bytes(bytes(damaged))
         result = CliRunner().invoke(main, ["verify", str(h5.parent)])
-        assert result.exception is None or isinstance(result.exception, SystemExit), (offset, result.output)
+        assert result.exception is None or isinstance(result.exception, SystemExit), (
+            offset,
+            result.output,
+        )
         assert result.exit_code in (0, 1, 2), (offset, result.output)
         if result.exit_code == 2:
-            assert result.output.count("\n") == 1 and "error: " in result.output, (offset, result.output)
+            assert result.output.count("\n") == 1 and "error: " in result.output, (
+                offset,
+                result.output,
+            )
         outcomes.add(result.exit_code)
     assert outcomes & {1, 2}, outcomes
 

@@ -6,6 +6,7 @@ is new enough (else pip fetches setuptools as usual), installed with ``--no-deps
 environment sees this environment's dependencies (numpy, h5py, ...) through a ``.pth`` line, so
 nothing is downloaded; jacquard_cl_gen itself comes from the wheel only.
 """
+
 import os
 import shutil
 import subprocess
@@ -19,9 +20,20 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 #: what the wheel is built from: everything the packaging reads, nothing else
-SOURCES = ("pyproject.toml", "setup.py", "README.md", "LICENSE", "jacquard_cl_gen", "recipes", "manifests")
+SOURCES = (
+    "pyproject.toml",
+    "setup.py",
+    "README.md",
+    "LICENSE",
+    "jacquard_cl_gen",
+    "recipes",
+    "manifests",
+)
 #: the README's quick check, run as a user would (see "Check an installation" there)
-COMMANDS = ("jcl-gen build tiny --sample tiny --out check/", "jcl-gen verify check/ --manifest tiny-sample")
+COMMANDS = (
+    "jcl-gen build tiny --sample tiny --out check/",
+    "jcl-gen verify check/ --manifest tiny-sample",
+)
 
 
 def _setuptools_is_recent() -> bool:
@@ -33,15 +45,17 @@ def _setuptools_is_recent() -> bool:
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
-    src = tmp_path_factory.mktemp("src")   # a copy: the build writes build/ and *.egg-info
+    src = tmp_path_factory.mktemp("src")  # a copy: the build writes build/ and *.egg-info
     for name in SOURCES:
         if (ROOT / name).is_dir():
-            shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            shutil.copytree(
+                ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc")
+            )
         else:
             shutil.copy2(ROOT / name, src / name)
     dist = tmp_path_factory.mktemp("dist")
     command = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(dist), str(src)]
-    if _setuptools_is_recent():   # offline: this environment's setuptools builds it
+    if _setuptools_is_recent():  # offline: this environment's setuptools builds it
         command.insert(4, "--no-build-isolation")
     subprocess.run(command, check=True, capture_output=True, text=True)
     (found,) = dist.glob("jacquard_cl_gen-*.whl")
@@ -66,24 +80,59 @@ def test_readme_commands_run_from_an_installed_wheel(wheel, tmp_path):
     env_dir = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True)
     python = env_dir / "bin" / "python"
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps",
-                    str(wheel)], check=True, capture_output=True, text=True)
-    site = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                               check=True, capture_output=True, text=True).stdout.strip())
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(python),
+            "install",
+            "-q",
+            "--no-deps",
+            str(wheel),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    site = Path(
+        subprocess.run(
+            [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+    )
     # this environment's dependencies, as a path line: its own .pth files (an editable
     # jacquard_cl_gen) are not run from there, so the package comes from the wheel alone
     deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
     (site / "zz_test_dependencies.pth").write_text("\n".join(sorted(deps)) + "\n")
     work = tmp_path / "empty"
     work.mkdir()
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "JACQUARD_ROOT", "SHAPENET_METADATA")}
-    env.update(JCL_CACHE=str(tmp_path / "cache"), PATH=f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}")
-    where = subprocess.run([str(python), "-c", "import jacquard_cl_gen; print(jacquard_cl_gen.__file__)"],
-                           cwd=work, env=env, check=True, capture_output=True, text=True).stdout
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "JACQUARD_ROOT", "SHAPENET_METADATA")
+    }
+    env.update(
+        JCL_CACHE=str(tmp_path / "cache"),
+        PATH=f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}",
+    )
+    where = subprocess.run(
+        [str(python), "-c", "import jacquard_cl_gen; print(jacquard_cl_gen.__file__)"],
+        cwd=work,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
     assert where.startswith(str(site)), where
     outputs = []
     for line in COMMANDS + ("jcl-gen recipes --copy default my.yaml",):
-        done = subprocess.run(line.split(), cwd=work, env=env, capture_output=True, text=True, timeout=600)
+        done = subprocess.run(
+            line.split(), cwd=work, env=env, capture_output=True, text=True, timeout=600
+        )
         assert done.returncode == 0, (line, done.stdout, done.stderr)
         outputs.append(done.stdout)
     assert outputs[1].startswith("OK: ") and "tiny-sample.json" in outputs[1]

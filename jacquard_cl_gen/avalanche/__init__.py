@@ -12,19 +12,44 @@ with four things passed to it::
 
 Importing this module imports avalanche (``import jacquard_cl_gen`` never does).
 """
+
 try:
     import avalanche  # noqa: F401
 except ImportError as exc:  # pragma: no cover - the message is the point
-    raise ImportError("jacquard_cl_gen.avalanche needs avalanche-lib: pip install "
-                      "'jacquard-cl-gen[avalanche]' (docs/your-method.md, 'With Avalanche')") from exc
+    raise ImportError(
+        "jacquard_cl_gen.avalanche needs avalanche-lib: pip install "
+        "'jacquard-cl-gen[avalanche]' (docs/your-method.md, 'With Avalanche')"
+    ) from exc
 
-from .benchmark import (GraspAvalancheDataset, GraspBenchmarkInfo, GraspItems, GraspTuple,  # noqa: E402
-                        batched_loader, grasp_benchmark, split_target)
+from .benchmark import (
+    GraspAvalancheDataset,
+    GraspBenchmarkInfo,
+    GraspItems,
+    GraspTuple,  # noqa: E402
+    batched_loader,
+    grasp_benchmark,
+    split_target,
+)
 from .metrics import METRICS, GraspMetrics, grasp_evaluator, grasp_metrics, score_task  # noqa: E402
 from .results import ResultPlugin  # noqa: E402
 from .training import GraspCriterion, GraspModel, GraspPlugin, split_output  # noqa: E402
 
-__all__ = ["grasp_benchmark", "GraspBenchmarkInfo", "GraspAvalancheDataset", "GraspItems", "GraspTuple",
-           "batched_loader", "split_target",
-           "GraspModel", "GraspCriterion", "GraspPlugin", "split_output",
-           "GraspMetrics", "grasp_metrics", "grasp_evaluator", "score_task", "METRICS", "ResultPlugin"]
+__all__ = [
+    "grasp_benchmark",
+    "GraspBenchmarkInfo",
+    "GraspAvalancheDataset",
+    "GraspItems",
+    "GraspTuple",
+    "batched_loader",
+    "split_target",
+    "GraspModel",
+    "GraspCriterion",
+    "GraspPlugin",
+    "split_output",
+    "GraspMetrics",
+    "grasp_metrics",
+    "grasp_evaluator",
+    "score_task",
+    "METRICS",
+    "ResultPlugin",
+]

@@ -17,6 +17,7 @@ AGEM's own passes), so the maps and the class label travel as one tensor. All el
 fixed shapes, so Avalanche's plain ``DataLoader`` (no task labels, no ``collate_fn``) batches
 them with PyTorch's default collate as well as its own loaders do with ours.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -31,7 +32,9 @@ from torch.utils.data._utils.collate import default_collate_fn_map
 from avalanche.benchmarks.scenarios.dataset_scenario import benchmark_from_datasets
 from avalanche.benchmarks.utils import data_loader as _avalanche_loaders
 from avalanche.benchmarks.scenarios.task_aware import with_task_labels
-from avalanche.benchmarks.utils.classification_dataset import TaskAwareSupervisedClassificationDataset
+from avalanche.benchmarks.utils.classification_dataset import (
+    TaskAwareSupervisedClassificationDataset,
+)
 from avalanche.benchmarks.utils.data_attribute import DataAttribute
 from avalanche.benchmarks.utils.flat_data import FlatData
 
@@ -146,10 +149,12 @@ def _grasp_tuples(leaves: Sequence[tuple]) -> list:
     count, side = len(leaves), leaves[0][0].dataset.size
     target = torch.empty((count, 1 + 4 * side * side), dtype=torch.float32)
     maps = target.numpy()[:, 1:]
-    maps.shape = (count, 4, side, side)          # a view (raises rather than copy)
+    maps.shape = (count, 4, side, side)  # a view (raises rather than copy)
     entries = batch_items([(items.dataset, index) for items, index in leaves], maps=maps)
     target[:, 0] = torch.tensor([float(items.dataset.labels[index]) for items, index in leaves])
-    return [(entry["input"], target[position], entry["index"]) for position, entry in enumerate(entries)]
+    return [
+        (entry["input"], target[position], entry["index"]) for position, entry in enumerate(entries)
+    ]
 
 
 def _fetch(pairs: Sequence[tuple]) -> list | None:
@@ -198,8 +203,13 @@ def _leaf(flat, index: int):
     """``(GraspItems, its index)`` behind item ``index`` of a FlatData tree, or None where a
     transform would apply or the leaf is another dataset."""
     while True:
-        groups = [getattr(flat, name, None) for name in ("_transform_groups", "_frozen_transform_groups")]
-        if any(g is not None and any(t is not None for t in g.transform_groups.values()) for g in groups):
+        groups = [
+            getattr(flat, name, None) for name in ("_transform_groups", "_frozen_transform_groups")
+        ]
+        if any(
+            g is not None and any(t is not None for t in g.transform_groups.values())
+            for g in groups
+        ):
             return None
         if not isinstance(flat, FlatData):
             return (flat, index) if isinstance(flat, GraspItems) else None
@@ -221,7 +231,9 @@ class _BatchedConcat(ConcatDataset):
 
     def __getitems__(self, indices: Sequence[int]) -> list:
         pairs = concat_parts(self, indices)
-        items = _fetch(pairs) if all(isinstance(d, GraspAvalancheDataset) for d, _ in pairs) else None
+        items = (
+            _fetch(pairs) if all(isinstance(d, GraspAvalancheDataset) for d, _ in pairs) else None
+        )
         return [dataset[index] for dataset, index in pairs] if items is None else items
 
 
@@ -236,22 +248,43 @@ def batched_loader(loader):
     ``DataLoader``, which already calls our ``__getitems__``) is returned untouched.
     :class:`~jacquard_cl_gen.avalanche.GraspPlugin` applies it to the strategy's loaders.
     """
-    if isinstance(loader, _avalanche_loaders.MultiDatasetDataLoader) and "_make_pytorch_loader" not in vars(loader):
+    if isinstance(
+        loader, _avalanche_loaders.MultiDatasetDataLoader
+    ) and "_make_pytorch_loader" not in vars(loader):
+
         def make_pytorch_loader(datasets, batch_sampler):
             return _avalanche_loaders._make_data_loader_with_batched_sampler(
-                _BatchedConcat(datasets), batch_sampler=batch_sampler, data_loader_args=loader.loader_kwargs)
+                _BatchedConcat(datasets),
+                batch_sampler=batch_sampler,
+                data_loader_args=loader.loader_kwargs,
+            )
+
         loader._make_pytorch_loader = make_pytorch_loader
     return loader
 
 
-def _experience_dataset(dataset: GraspDataset, clock: _EpochClock, task_label: int) -> GraspAvalancheDataset:
-    return GraspAvalancheDataset([GraspItems(dataset, clock)], data_attributes=[
-        DataAttribute(dataset.targets, "targets"),
-        DataAttribute([task_label] * len(dataset), "targets_task_labels", use_in_getitem=True)])
+def _experience_dataset(
+    dataset: GraspDataset, clock: _EpochClock, task_label: int
+) -> GraspAvalancheDataset:
+    return GraspAvalancheDataset(
+        [GraspItems(dataset, clock)],
+        data_attributes=[
+            DataAttribute(dataset.targets, "targets"),
+            DataAttribute([task_label] * len(dataset), "targets_task_labels", use_in_getitem=True),
+        ],
+    )
 
 
-def grasp_benchmark(build, order=0, *, task_labels: bool = False, size: int | None = None,
-                    augment: bool = True, seed: int = 0, **dataset_kwargs):
+def grasp_benchmark(
+    build,
+    order=0,
+    *,
+    task_labels: bool = False,
+    size: int | None = None,
+    augment: bool = True,
+    seed: int = 0,
+    **dataset_kwargs,
+):
     """An Avalanche benchmark of a build, one experience per task of a training order.
 
     Parameters
@@ -283,15 +316,27 @@ def grasp_benchmark(build, order=0, *, task_labels: bool = False, size: int | No
     """
     stream = continual_stream(build, order, augment=augment, size=size, seed=seed, **dataset_kwargs)
     clock = _EpochClock()
-    streams = {name: [_experience_dataset(getattr(t, split), clock, t.position if task_labels else 0)
-                      for t in stream] for name, split in STREAMS.items()}
+    streams = {
+        name: [
+            _experience_dataset(getattr(t, split), clock, t.position if task_labels else 0)
+            for t in stream
+        ]
+        for name, split in STREAMS.items()
+    }
     benchmark = benchmark_from_datasets(**streams)
     if task_labels:
         benchmark = with_task_labels(benchmark)
     first = stream[0].train
     benchmark.grasp_info = GraspBenchmarkInfo(
-        build=_data.build_file(build), order=tuple(t.task_id for t in stream), task_labels=bool(task_labels),
-        size=first.size, source_size=first.source_size, width_scale=first.width_scale,
-        classes=tuple(first.classes), augment=bool(augment), seed=int(seed))
+        build=_data.build_file(build),
+        order=tuple(t.task_id for t in stream),
+        task_labels=bool(task_labels),
+        size=first.size,
+        source_size=first.source_size,
+        width_scale=first.width_scale,
+        classes=tuple(first.classes),
+        augment=bool(augment),
+        seed=int(seed),
+    )
     benchmark._grasp_clock = clock
     return benchmark

@@ -8,6 +8,7 @@ against the build's own ground truth, exactly as ``jcl-gen score`` scores the pr
 preset and the W they were trained with; at another size ``S`` they are decoded at ``S`` and
 the grasp rows scaled to the build's pixels (tested to give the same numbers).
 """
+
 from __future__ import annotations
 
 from typing import Optional, Sequence
@@ -28,8 +29,15 @@ from .training import split_output
 METRICS = {"one_grasp": "1-GA", "ten_grasp": "10-GA", "ten_grasp_any": "10-GA-any", "class": "Ac"}
 
 
-def score_task(info: GraspBenchmarkInfo, task_id: str, split: str, maps: np.ndarray,
-               logits: Optional[np.ndarray], decode: str = "canonical", truth: Optional[tuple] = None) -> dict:
+def score_task(
+    info: GraspBenchmarkInfo,
+    task_id: str,
+    split: str,
+    maps: np.ndarray,
+    logits: Optional[np.ndarray],
+    decode: str = "canonical",
+    truth: Optional[tuple] = None,
+) -> dict:
     """1-GA, 10-GA (both readings) and Ac of one task's predicted maps, as ``jcl-gen score`` gives them.
 
     Parameters
@@ -56,7 +64,9 @@ def score_task(info: GraspBenchmarkInfo, task_id: str, split: str, maps: np.ndar
     if len(maps) != len(labels):
         raise ValueError(f"{task_id}/{split}: {len(maps)} predictions for {len(labels)} samples")
     config = decode_preset(decode).with_width_scale(info.width_scale)
-    rows = decode_batch(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K, config=config)
+    rows = decode_batch(
+        maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K, config=config
+    )
     if info.size != info.source_size:
         # as jcl-gen predict writes them: decoded at S, x, y, opening and jaw in the build's pixels
         factor = info.source_size / info.size
@@ -66,7 +76,7 @@ def score_task(info: GraspBenchmarkInfo, task_id: str, split: str, maps: np.ndar
             r[:, [0, 1, 3, 4]] *= factor
             scaled.append(r)
         rows = scaled
-    scores = score_grasps(rows, grasps, image_size=info.source_size)   # the build's pixels
+    scores = score_grasps(rows, grasps, image_size=info.source_size)  # the build's pixels
     scores["class"] = None if logits is None else class_accuracy(logits, labels)
     return scores
 
@@ -98,17 +108,21 @@ class GraspMetrics(PluginMetric):
         Decoding preset (``jcl-gen score --decode``).
     """
 
-    def __init__(self, benchmark, metrics: Sequence[str] = tuple(METRICS), decode: str = "canonical"):
+    def __init__(
+        self, benchmark, metrics: Sequence[str] = tuple(METRICS), decode: str = "canonical"
+    ):
         super().__init__()
         unknown = [m for m in metrics if m not in METRICS]
         if unknown:
-            raise ValueError(f"unknown grasp metric {unknown[0]!r} (choose from {', '.join(METRICS)})")
+            raise ValueError(
+                f"unknown grasp metric {unknown[0]!r} (choose from {', '.join(METRICS)})"
+            )
         decode_preset(decode)  # an unknown preset fails here, not after the first experience
         self.info: GraspBenchmarkInfo = benchmark.grasp_info
         self.metrics, self.decode = tuple(metrics), decode
         self.records: list = []
         self._truth: dict = {}
-        self._begun = 0          # training experiences begun: the matrix row of what is evaluated now
+        self._begun = 0  # training experiences begun: the matrix row of what is evaluated now
         self.reset()
 
     def reset(self) -> None:
@@ -146,19 +160,37 @@ class GraspMetrics(PluginMetric):
         if split not in ("val", "test"):
             return None
         if not self._seen.all():
-            raise RuntimeError(f"{stream} experience {experience.current_experience}: "
-                               f"{int((~self._seen).sum())} samples were not evaluated")
+            raise RuntimeError(
+                f"{stream} experience {experience.current_experience}: "
+                f"{int((~self._seen).sum())} samples were not evaluated"
+            )
         position = experience.current_experience
         task_id = self.info.order[position]
         key = (task_id, split)
         if key not in self._truth:
             self._truth[key] = read_truth(self.info, task_id, split)
-        scores = score_task(self.info, task_id, split, self._maps, self._logits, self.decode, self._truth[key])
-        self.records.append({"stream": stream, "trained": self._begun, "position": position,
-                             "task": task_id, **scores})
+        scores = score_task(
+            self.info, task_id, split, self._maps, self._logits, self.decode, self._truth[key]
+        )
+        self.records.append(
+            {
+                "stream": stream,
+                "trained": self._begun,
+                "position": position,
+                "task": task_id,
+                **scores,
+            }
+        )
         step = strategy.clock.train_iterations
-        return [MetricValue(self, get_metric_name(METRICS[m] + "_Exp", strategy, add_experience=True),
-                            scores[m], step) for m in self.metrics]
+        return [
+            MetricValue(
+                self,
+                get_metric_name(METRICS[m] + "_Exp", strategy, add_experience=True),
+                scores[m],
+                step,
+            )
+            for m in self.metrics
+        ]
 
     def matrix(self, metric: str = "one_grasp", stream: str = "test") -> list:
         """Accuracy matrix of the run: row ``i`` after training experience ``i``, column ``j`` the
@@ -170,19 +202,26 @@ class GraspMetrics(PluginMetric):
                 cells[record["trained"] - 1, record["position"]] = record[metric]
         tasks = len(self.info.order)
         rows = sorted({i for i, _ in cells})
-        return [[cells[i, j] for j in range(tasks)] for i in rows if all((i, j) in cells for j in range(tasks))]
+        return [
+            [cells[i, j] for j in range(tasks)]
+            for i in rows
+            if all((i, j) in cells for j in range(tasks))
+        ]
 
     def __str__(self) -> str:
         return "GraspMetrics"
 
 
-def grasp_metrics(benchmark, metrics: Sequence[str] = tuple(METRICS), decode: str = "canonical") -> list:
+def grasp_metrics(
+    benchmark, metrics: Sequence[str] = tuple(METRICS), decode: str = "canonical"
+) -> list:
     """``[GraspMetrics(...)]``, to pass to ``EvaluationPlugin`` beside Avalanche's own metrics."""
     return [GraspMetrics(benchmark, metrics, decode)]
 
 
-def grasp_evaluator(benchmark, *, decode: str = "canonical", metrics: Sequence[str] = tuple(METRICS),
-                    loggers=None):
+def grasp_evaluator(
+    benchmark, *, decode: str = "canonical", metrics: Sequence[str] = tuple(METRICS), loggers=None
+):
     """An ``EvaluationPlugin`` with :class:`GraspMetrics` and Avalanche's loss metrics.
 
     ``evaluator.grasp_metrics`` is the :class:`GraspMetrics` (its :meth:`~GraspMetrics.matrix`).
@@ -192,8 +231,9 @@ def grasp_evaluator(benchmark, *, decode: str = "canonical", metrics: Sequence[s
     """
     from avalanche.evaluation.metrics import loss_metrics
     from avalanche.training.plugins import EvaluationPlugin
+
     kwargs = {} if loggers is None else {"loggers": loggers}
     metric = GraspMetrics(benchmark, metrics, decode)
     evaluator = EvaluationPlugin(metric, loss_metrics(epoch=True, experience=True), **kwargs)
-    evaluator.grasp_metrics = metric    # its records and matrix(), e.g. for the result file
+    evaluator.grasp_metrics = metric  # its records and matrix(), e.g. for the result file
     return evaluator

@@ -9,6 +9,7 @@ recorder's result file (``producer: "avalanche"``): the ``one_grasp``, ``ten_gra
 ``ten_grasp_any`` and ``class_accuracy`` matrices, the validation curve and the provenance.
 The scores are :class:`~.metrics.GraspMetrics`' (``jcl-gen score``'s).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,8 +21,12 @@ from ..score.recorder import Recorder
 from .metrics import GraspMetrics
 
 #: Avalanche's scores -> the result file's names
-_NAMES = {"one_grasp": "one_grasp", "ten_grasp": "ten_grasp", "ten_grasp_any": "ten_grasp_any",
-          "class": "class_accuracy"}
+_NAMES = {
+    "one_grasp": "one_grasp",
+    "ten_grasp": "ten_grasp",
+    "ten_grasp_any": "ten_grasp_any",
+    "class": "class_accuracy",
+}
 
 
 class ResultPlugin(SupervisedPlugin):
@@ -56,15 +61,25 @@ class ResultPlugin(SupervisedPlugin):
         The file, once written.
     """
 
-    def __init__(self, benchmark, path, *, method: Optional[str] = None, label: Optional[str] = None,
-                 decode: str = "canonical", memory: Optional[bool] = None, profile: str = "custom",
-                 quick: bool = False, config: Optional[Mapping] = None):
+    def __init__(
+        self,
+        benchmark,
+        path,
+        *,
+        method: Optional[str] = None,
+        label: Optional[str] = None,
+        decode: str = "canonical",
+        memory: Optional[bool] = None,
+        profile: str = "custom",
+        quick: bool = False,
+        config: Optional[Mapping] = None,
+    ):
         super().__init__()
         self.benchmark, self.info = benchmark, benchmark.grasp_info
         self.path = Path(path)
         self.method, self.label, self.decode, self.memory = method, label, decode, memory
         self.profile, self.quick, self.config = profile, bool(quick), dict(config or {})
-        self.scores = GraspMetrics(benchmark, decode=decode)   # scores our own evaluations
+        self.scores = GraspMetrics(benchmark, decode=decode)  # scores our own evaluations
         self.recorder: Optional[Recorder] = None
         self.written: Optional[Path] = None
         self._recording = False
@@ -89,16 +104,18 @@ class ResultPlugin(SupervisedPlugin):
             self.recorder = self._make_recorder(strategy)
         position = strategy.experience.current_experience
         if position != self.recorder.done or strategy.experience.origin_stream.name != "train":
-            raise RuntimeError(f"ResultPlugin: train on benchmark.train_stream in order, one experience at "
-                               f"a time: got {strategy.experience.origin_stream.name} experience {position}, "
-                               f"expected train experience {self.recorder.done}")
+            raise RuntimeError(
+                f"ResultPlugin: train on benchmark.train_stream in order, one experience at "
+                f"a time: got {strategy.experience.origin_stream.name} experience {position}, "
+                f"expected train experience {self.recorder.done}"
+            )
 
     def after_training_exp(self, strategy, **kwargs):
         position = strategy.experience.current_experience
         self._recording = True
         try:
             start = len(self.scores.records)
-            strategy.eval(self.benchmark.valid_stream[position:position + 1])
+            strategy.eval(self.benchmark.valid_stream[position : position + 1])
             strategy.eval(self.benchmark.test_stream)
         finally:
             self._recording = False
@@ -112,18 +129,34 @@ class ResultPlugin(SupervisedPlugin):
     def _make_recorder(self, strategy) -> Recorder:
         name = type(strategy).__name__
         optimizer = strategy.optimizer
-        config = {"strategy": name, "train_mb_size": strategy.train_mb_size,
-                  "train_epochs": strategy.train_epochs, "eval_mb_size": strategy.eval_mb_size,
-                  "optimizer": type(optimizer).__name__,
-                  "lr": optimizer.param_groups[0].get("lr") if optimizer.param_groups else None,
-                  "plugins": [type(p).__name__ for p in strategy.plugins],
-                  "task_labels": self.info.task_labels, "augment": self.info.augment,
-                  "seed": self.info.seed, **self.config}
-        recorder = Recorder(self.info.build, method=self.method or f"avalanche-{name.lower()}", label=self.label,
-                            order=list(self.info.order), size=self.info.size, decode=self.decode,
-                            width_scale=self.info.width_scale, memory=self.memory, config=config,
-                            profile=self.profile, epochs=int(strategy.train_epochs), quick=self.quick,
-                            producer="avalanche")
+        config = {
+            "strategy": name,
+            "train_mb_size": strategy.train_mb_size,
+            "train_epochs": strategy.train_epochs,
+            "eval_mb_size": strategy.eval_mb_size,
+            "optimizer": type(optimizer).__name__,
+            "lr": optimizer.param_groups[0].get("lr") if optimizer.param_groups else None,
+            "plugins": [type(p).__name__ for p in strategy.plugins],
+            "task_labels": self.info.task_labels,
+            "augment": self.info.augment,
+            "seed": self.info.seed,
+            **self.config,
+        }
+        recorder = Recorder(
+            self.info.build,
+            method=self.method or f"avalanche-{name.lower()}",
+            label=self.label,
+            order=list(self.info.order),
+            size=self.info.size,
+            decode=self.decode,
+            width_scale=self.info.width_scale,
+            memory=self.memory,
+            config=config,
+            profile=self.profile,
+            epochs=int(strategy.train_epochs),
+            quick=self.quick,
+            producer="avalanche",
+        )
         return recorder
 
 

@@ -9,6 +9,7 @@ logits, which is what Avalanche's classification code expects of an output; LwF 
 distils the class head (Avalanche's LwF is a classifier's) and not the maps, unlike
 ``jcl-gen train --method lwf``.
 """
+
 from __future__ import annotations
 
 import torch
@@ -46,7 +47,9 @@ def split_output(output: torch.Tensor, size: int) -> dict:
     """``{"maps": (B, 4, S, S), "logits": (B, C)}`` of a :class:`GraspModel` output ``(B, C + 4·S·S)``."""
     classes = output.shape[1] - 4 * size * size
     if classes < 1:
-        raise ValueError(f"output of {output.shape[1]} columns holds no logits besides 4 maps of {size}²")
+        raise ValueError(
+            f"output of {output.shape[1]} columns holds no logits besides 4 maps of {size}²"
+        )
     return {"maps": output[:, classes:].reshape(-1, 4, size, size), "logits": output[:, :classes]}
 
 
@@ -72,9 +75,13 @@ class GraspCriterion(nn.Module):
     def forward(self, output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         size = int(round(((target.shape[1] - 1) / 4) ** 0.5))
         if 1 + 4 * size * size != target.shape[1]:
-            raise ValueError(f"target of {target.shape[1]} columns is not a label and 4 square maps")
+            raise ValueError(
+                f"target of {target.shape[1]} columns is not a label and 4 square maps"
+            )
         maps, labels = split_target(target, size)
-        return grasp_loss(split_output(output, size), maps, labels, self.class_weight, self.positive_weight)
+        return grasp_loss(
+            split_output(output, size), maps, labels, self.class_weight, self.positive_weight
+        )
 
 
 class GraspPlugin(SupervisedPlugin):

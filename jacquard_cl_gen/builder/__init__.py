@@ -13,5 +13,6 @@ __all__ = ["build", "BuildResult"]
 def __getattr__(name):
     if name in __all__:
         from . import pipeline
+
         return getattr(pipeline, name)
     raise AttributeError(f"module 'jacquard_cl_gen.builder' has no attribute {name!r}")

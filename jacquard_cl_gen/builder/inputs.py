@@ -1,4 +1,5 @@
 """Build inputs: where the sources are, which scenes are candidates, the selection."""
+
 from __future__ import annotations
 
 import os
@@ -46,6 +47,7 @@ def sample_scale(sample) -> str | None:
     if sample is True:
         return DEFAULT_SAMPLE_SCALE
     from ..sample.catalog import SCALES
+
     if sample not in SCALES:
         raise BuildError(f"--sample {sample}: expected one of {', '.join(SCALES)}")
     return str(sample)
@@ -56,6 +58,7 @@ def ensure_sample(workers=None, scale: str = DEFAULT_SAMPLE_SCALE) -> Sources:
     folder = sample_cache(scale)
     if not (folder / "metadata.csv").is_file():
         from ..sample import generate_sample
+
         echo(f"generating the synthetic {scale} sample in {folder} (once)")
         folder.parent.mkdir(parents=True, exist_ok=True)
         generate_sample(folder, scale=scale, seed=0, workers=workers)
@@ -79,7 +82,9 @@ def needs_metadata(recipe) -> bool:
     return not specs or any(spec.needs_metadata for spec in specs)
 
 
-def resolve_sources(recipe, jacquard_root=None, metadata=None, sample=False, workers=None) -> Sources:
+def resolve_sources(
+    recipe, jacquard_root=None, metadata=None, sample=False, workers=None
+) -> Sources:
     """Root and metadata by precedence: argument > recipe ``source.*`` > environment.
 
     The metadata may be missing when :func:`needs_metadata` says so.
@@ -92,23 +97,32 @@ def resolve_sources(recipe, jacquard_root=None, metadata=None, sample=False, wor
     scale = sample_scale(sample)
     if scale is not None:
         if jacquard_root is not None or metadata is not None:
-            raise BuildError("--sample builds from the synthetic sample; drop --jacquard-root/--metadata")
+            raise BuildError(
+                "--sample builds from the synthetic sample; drop --jacquard-root/--metadata"
+            )
         return ensure_sample(workers, scale)
     source = getattr(recipe, "source", None)
     found = {}
-    for key, given, env, option in (("root", jacquard_root, ROOT_ENV, "--jacquard-root"),
-                                    ("metadata", metadata, METADATA_ENV, "--metadata")):
+    for key, given, env, option in (
+        ("root", jacquard_root, ROOT_ENV, "--jacquard-root"),
+        ("metadata", metadata, METADATA_ENV, "--metadata"),
+    ):
         path = Path(given).expanduser() if given is not None else None
         where = option
         if path is None and source is not None:
-            path, where = _from_recipe(recipe, getattr(source, key, None)), f"{recipe.path}: source.{key}"
+            path, where = (
+                _from_recipe(recipe, getattr(source, key, None)),
+                f"{recipe.path}: source.{key}",
+            )
         if path is None and os.environ.get(env):
             path, where = Path(os.environ[env]).expanduser(), f"${env}"
         if path is None and key == "metadata" and not needs_metadata(recipe):
             found[key] = None
             continue
         if path is None:
-            raise BuildError(f"no Jacquard {key} given: use {option}, recipe key source.{key} or ${env}")
+            raise BuildError(
+                f"no Jacquard {key} given: use {option}, recipe key source.{key} or ${env}"
+            )
         if not path.exists():
             raise BuildError(f"{path}: {key} does not exist (from {where})")
         found[key] = path
@@ -147,8 +161,15 @@ class Candidates:
 
 def find_candidates(recipe, sources: Sources) -> Candidates:
     """Scan the root, assign categories, read every candidate's grasps; report what is left out."""
-    from ..source import (read_file_bytes, read_grasps, read_object_labels, resolve_categories, scan,
-                         top_categories)
+    from ..source import (
+        read_file_bytes,
+        read_grasps,
+        read_object_labels,
+        resolve_categories,
+        scan,
+        top_categories,
+    )
+
     scenes = scan(sources.root)
     if not scenes:
         raise BuildError(f"{sources.root}: no Jacquard scenes found (no *_grasps.txt at any depth)")
@@ -160,22 +181,33 @@ def find_candidates(recipe, sources: Sources) -> Candidates:
         specs = top_categories(recipe.top, labels, dict(counts))
     assignment = resolve_categories(specs, labels, object_ids)
     if not assignment.label and sources.metadata is None:
-        raise BuildError(f"{sources.root}: {len(object_ids)} objects found, none of them listed in the "
-                         f"recipe's categories (objects: ...); wrong --jacquard-root for this recipe?")
-    if not assignment.label:   # say which file is wrong, not only "found 0 scenes" per category
+        raise BuildError(
+            f"{sources.root}: {len(object_ids)} objects found, none of them listed in the "
+            f"recipe's categories (objects: ...); wrong --jacquard-root for this recipe?"
+        )
+    if not assignment.label:  # say which file is wrong, not only "found 0 scenes" per category
         known = sum(1 for o in object_ids if o in labels)
-        what = ("lists none of them (wrong metadata file for this root?)" if not known else
-                f"lists {known} of them, none in a recipe category "
-                f"({', '.join(s.name for s in specs)})")
-        raise BuildError(f"{sources.metadata}: {len(object_ids)} objects found under {sources.root}; "
-                         f"the metadata {what}")
+        what = (
+            "lists none of them (wrong metadata file for this root?)"
+            if not known
+            else f"lists {known} of them, none in a recipe category "
+            f"({', '.join(s.name for s in specs)})"
+        )
+        raise BuildError(
+            f"{sources.metadata}: {len(object_ids)} objects found under {sources.root}; "
+            f"the metadata {what}"
+        )
     if assignment.ambiguous or assignment.unlabelled:
-        echo(f"categories: {len(assignment.ambiguous)} ambiguous objects left out, "
-             f"{len(assignment.unlabelled)} objects without metadata")
+        echo(
+            f"categories: {len(assignment.ambiguous)} ambiguous objects left out, "
+            f"{len(assignment.unlabelled)} objects without metadata"
+        )
     rows, counts, empty, files = [], {}, [], {}
-    labelled = [s for s in sorted(scenes, key=lambda s: s.sample_id) if s.object_id in assignment.label]
+    labelled = [
+        s for s in sorted(scenes, key=lambda s: s.sample_id) if s.object_id in assignment.label
+    ]
     for scene in progress(labelled, desc="grasps", unit="scene"):
-        raw = read_file_bytes(scene.grasps, "grasps file")   # read once: parsed and hashed
+        raw = read_file_bytes(scene.grasps, "grasps file")  # read once: parsed and hashed
         n = len(read_grasps(scene.grasps, data=raw))
         files[relative_name(scene.grasps, sources.root)] = bytes_record(raw)
         if n == 0:
@@ -185,20 +217,29 @@ def find_candidates(recipe, sources: Sources) -> Candidates:
         rows.append((scene.sample_id, scene.object_id, assignment.label[scene.object_id]))
     if empty:
         listed = ", ".join(empty[:10]) + (", ..." if len(empty) > 10 else "")
-        warnings.warn(f"{len(empty)} scenes have no grasp and are left out: {listed}", JacquardWarning,
-                      stacklevel=2)
-    excluded = {"no_grasps": empty,
-                "ambiguous": {k: list(v) for k, v in sorted(assignment.ambiguous.items())},
-                "unlabelled": len(assignment.unlabelled)}
-    return Candidates({s.sample_id: s for s in scenes}, rows, counts, files, [s.name for s in specs], excluded)
+        warnings.warn(
+            f"{len(empty)} scenes have no grasp and are left out: {listed}",
+            JacquardWarning,
+            stacklevel=2,
+        )
+    excluded = {
+        "no_grasps": empty,
+        "ambiguous": {k: list(v) for k, v in sorted(assignment.ambiguous.items())},
+        "unlabelled": len(assignment.unlabelled),
+    }
+    return Candidates(
+        {s.sample_id: s for s in scenes}, rows, counts, files, [s.name for s in specs], excluded
+    )
 
 
 def select_and_split(recipe, candidates: Candidates) -> dict:
     """``{split: [(sample_id, label), ...]}`` in sample-id order, every split present."""
     from . import select
     from .store import SPLITS
-    chosen = select.select_scenes(candidates.rows, recipe.select.per_category, recipe.select.seed,
-                                  candidates.class_names)
+
+    chosen = select.select_scenes(
+        candidates.rows, recipe.select.per_category, recipe.select.seed, candidates.class_names
+    )
     splits = select.make_splits(chosen, recipe.splits)
     label = {row[0]: row[2] for row in candidates.rows}
     out = {}

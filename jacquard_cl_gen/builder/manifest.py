@@ -9,6 +9,7 @@ records every group, dataset and link of the file with every attribute's value
 (:func:`object_records`), so that nothing a loader or the scorer reads escapes
 ``verify`` and nothing unknown can be added unseen.
 """
+
 import hashlib
 import json
 import platform
@@ -35,9 +36,16 @@ def library_versions() -> dict:
     import cv2
     import deflate
     import h5py
-    return {"python": platform.python_version(), "numpy": np.__version__, "h5py": h5py.__version__,
-            "hdf5": h5py.version.hdf5_version, "opencv": cv2.__version__, "deflate": deflate.__version__,
-            "zlib": zlib.ZLIB_RUNTIME_VERSION}
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "h5py": h5py.__version__,
+        "hdf5": h5py.version.hdf5_version,
+        "opencv": cv2.__version__,
+        "deflate": deflate.__version__,
+        "zlib": zlib.ZLIB_RUNTIME_VERSION,
+    }
 
 
 def file_record(path) -> dict:
@@ -93,11 +101,14 @@ def _mean(data: np.ndarray) -> float:
     """The mean in a fixed order (``ndarray.mean`` blocks its sum by SIMD width and version):
     integers summed exactly, floats accumulated one by one in float64."""
     flat = data.reshape(-1)
-    if data.dtype == np.uint8 and flat.size < 2 ** 31:
+    if data.dtype == np.uint8 and flat.size < 2**31:
         # cv2.sumElems adds 8-bit levels in integers and returns the exact totals (< 2**53) per
         # channel: the same integer as numpy's sum, several times faster
         import cv2
-        return int(sum(cv2.sumElems(flat.reshape(-1, 4) if flat.size % 4 == 0 else flat))) / flat.size
+
+        return (
+            int(sum(cv2.sumElems(flat.reshape(-1, 4) if flat.size % 4 == 0 else flat))) / flat.size
+        )
     if data.dtype.kind in "iu":
         return int(flat.sum(dtype=np.int64)) / flat.size
     return float(np.cumsum(flat, dtype=np.float64)[-1]) / flat.size
@@ -118,7 +129,11 @@ class ArrayHasher:
     """
 
     def __init__(self, dtype, shape, per_sample=True):
-        self.dtype, self.shape, self.per_sample = np.dtype(dtype), tuple(int(s) for s in shape), per_sample
+        self.dtype, self.shape, self.per_sample = (
+            np.dtype(dtype),
+            tuple(int(s) for s in shape),
+            per_sample,
+        )
         self._sha = hashlib.sha256()
         self._samples = {"sha256": [], "min": [], "max": [], "mean": []}
 
@@ -127,14 +142,18 @@ class ArrayHasher:
         data = np.ascontiguousarray(sample, dtype=self.dtype)
         self._sha.update(_buffer(data))
         if self.per_sample:
-            for key, value in zip(("sha256", "min", "max", "mean"), summary or sample_summary(data)):
+            for key, value in zip(
+                ("sha256", "min", "max", "mean"), summary or sample_summary(data)
+            ):
                 self._samples[key].append(value)
 
     def add_unreadable(self) -> None:
         """Account for a sample that could not be read: the record can no longer match."""
         self._sha.update(b"\0unreadable\0")
         if self.per_sample:
-            for key, value in zip(("sha256", "min", "max", "mean"), ("unreadable", None, None, None)):
+            for key, value in zip(
+                ("sha256", "min", "max", "mean"), ("unreadable", None, None, None)
+            ):
                 self._samples[key].append(value)
 
     def record(self) -> dict:
@@ -205,14 +224,22 @@ def attr_record(value) -> dict:
             item = repr(item)
         return {"type": array.dtype.str, "value": item}
     data = np.ascontiguousarray(array)
-    return {"type": data.dtype.str, "shape": list(data.shape), "sha256": hashlib.sha256(
-        data.tobytes() if data.dtype.kind != "U" else "\0".join(data.ravel().tolist()).encode()).hexdigest()}
+    return {
+        "type": data.dtype.str,
+        "shape": list(data.shape),
+        "sha256": hashlib.sha256(
+            data.tobytes() if data.dtype.kind != "U" else "\0".join(data.ravel().tolist()).encode()
+        ).hexdigest(),
+    }
 
 
 def _text_record(text: str) -> dict:
     if len(text) <= ATTR_TEXT_MAX:
         return {"value": text}
-    return {"chars": len(text), "sha256": hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()}
+    return {
+        "chars": len(text),
+        "sha256": hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest(),
+    }
 
 
 def object_records(handle) -> dict:
@@ -224,6 +251,7 @@ def object_records(handle) -> dict:
     "same_as": first path}`` and not entered again (no endless walk on a cyclic file).
     """
     import h5py
+
     records, seen = {}, {}
 
     def attrs_of(obj):
@@ -234,21 +262,28 @@ def object_records(handle) -> dict:
             except (OSError, TypeError, ValueError, UnicodeDecodeError):  # a type h5py cannot read
                 out[key] = {"type": "unreadable"}
                 continue
-            out[key] = ({"type": "empty", "dtype": np.dtype(value.dtype).str} if isinstance(value, h5py.Empty)
-                        else attr_record(value))
+            out[key] = (
+                {"type": "empty", "dtype": np.dtype(value.dtype).str}
+                if isinstance(value, h5py.Empty)
+                else attr_record(value)
+            )
         return out
 
     def visit(group, path):
         seen[group.id] = path
         records[path] = {"kind": "group", "attrs": attrs_of(group)}
         for name in sorted(group):
-            child = (path.rstrip("/") + "/" + name)
+            child = path.rstrip("/") + "/" + name
             link = group.get(name, getlink=True)
             if isinstance(link, h5py.SoftLink):
                 records[child] = {"kind": "softlink", "target": link.path}
                 continue
             if isinstance(link, h5py.ExternalLink):
-                records[child] = {"kind": "externallink", "file": link.filename, "target": link.path}
+                records[child] = {
+                    "kind": "externallink",
+                    "file": link.filename,
+                    "target": link.path,
+                }
                 continue
             obj = group[name]
             if isinstance(obj, h5py.Group):
@@ -265,15 +300,27 @@ def object_records(handle) -> dict:
     return records
 
 
-def make_manifest(*, recipe, build_info, sources, selection, excluded, arrays, outputs, objects) -> dict:
+def make_manifest(
+    *, recipe, build_info, sources, selection, excluded, arrays, outputs, objects
+) -> dict:
     """Assemble a manifest dict (see ``docs/benchmark.md`` for every field)."""
     return {
         "manifest_version": MANIFEST_VERSION,
-        "format": store.FORMAT, "format_version": store.FORMAT_VERSION,
+        "format": store.FORMAT,
+        "format_version": store.FORMAT_VERSION,
         "tool": {"name": "jacquard-cl-gen", "version": __version__},
         "libraries": library_versions(),
-        "recipe": {"name": recipe.name, "version": recipe.version, "sha256": recipe.sha256,
-                   "text": recipe.text},
-        "build": build_info, "sources": sources, "selection": selection, "excluded": excluded,
-        "arrays": arrays, "outputs": outputs, "objects": objects,
+        "recipe": {
+            "name": recipe.name,
+            "version": recipe.version,
+            "sha256": recipe.sha256,
+            "text": recipe.text,
+        },
+        "build": build_info,
+        "sources": sources,
+        "selection": selection,
+        "excluded": excluded,
+        "arrays": arrays,
+        "outputs": outputs,
+        "objects": objects,
     }

@@ -6,6 +6,7 @@ source paths must stay under the Jacquard root, so that nothing in a manifest ma
 read outside the two folders, and a list where an object was expected is one line naming the
 key, not a traceback.
 """
+
 from __future__ import annotations
 
 import json
@@ -44,9 +45,18 @@ def check_name(path, key, name: str, *, folder: bool) -> None:
     """Refuse a recorded file name that leaves its folder (absolute, ``..``, or, for an output
     (``folder=False``), any folder part at all)."""
     parts = PurePosixPath(name).parts
-    if (not name or "\\" in name or "\0" in name or PurePosixPath(name).is_absolute() or ".." in parts
-            or (not folder and len(parts) != 1) or name in (".",)):
-        where = "a file name of the build folder" if not folder else "a path under the Jacquard root"
+    if (
+        not name
+        or "\\" in name
+        or "\0" in name
+        or PurePosixPath(name).is_absolute()
+        or ".." in parts
+        or (not folder and len(parts) != 1)
+        or name in (".",)
+    ):
+        where = (
+            "a file name of the build folder" if not folder else "a path under the Jacquard root"
+        )
         raise _fail(path, key, f"{name!r} is not {where}")
 
 
@@ -75,7 +85,9 @@ def check_shape(path, data) -> None:
         key = f"objects[{name!r}]"
         _expect(path, key, record, dict, "an object")
         _expect(path, f"{key}.kind", record.get("kind"), str, "a kind text")
-        for attr, value in _expect(path, f"{key}.attrs", record.get("attrs", {}), dict, "an object").items():
+        for attr, value in _expect(
+            path, f"{key}.attrs", record.get("attrs", {}), dict, "an object"
+        ).items():
             _expect(path, f"{key}.attrs[{attr!r}]", value, dict, "an object")
     selection = _expect(path, "selection", data.get("selection"), list, "a list")
     for i, row in enumerate(selection):
@@ -84,7 +96,9 @@ def check_shape(path, data) -> None:
             _expect(path, f"selection[{i}].{field}", row.get(field), str, "a text")
     sources = _expect(path, "sources", data.get("sources", {}), dict, "an object")
     for part in ("files", "metadata"):
-        for name, record in _expect(path, f"sources.{part}", sources.get(part, {}), dict, "an object").items():
+        for name, record in _expect(
+            path, f"sources.{part}", sources.get(part, {}), dict, "an object"
+        ).items():
             check_name(path, f"sources.{part}[{name!r}]", name, folder=True)
             _file_record(path, f"sources.{part}[{name!r}]", record)
     for key in ("recipe", "build", "tool", "libraries"):
@@ -108,15 +122,24 @@ def load_manifest(path) -> dict:
         raise VerifyError(f"{path}: not a jacquard-cl manifest (no 'arrays' / 'outputs')")
     version = data.get("manifest_version")
     if version != MANIFEST_VERSION:
-        tool = (data.get("tool") or {}).get("version", "?") if isinstance(data.get("tool"), dict) else "?"
+        tool = (
+            (data.get("tool") or {}).get("version", "?")
+            if isinstance(data.get("tool"), dict)
+            else "?"
+        )
         if isinstance(version, int) and version < MANIFEST_VERSION:
             raise VerifyError(
                 f"{path}: manifest_version {version} (written by jacquard-cl-gen {tool}) does not record the "
                 f"file's attributes; this jcl-gen reads version {MANIFEST_VERSION}: rebuild with "
-                f"'jcl-gen build --force' or verify with jacquard-cl-gen {tool}")
-        raise VerifyError(f"{path}: manifest_version {version!r} is not one this jcl-gen ({__version__}) reads "
-                          f"(it reads {MANIFEST_VERSION}); use the jacquard-cl-gen version that wrote it ({tool})")
+                f"'jcl-gen build --force' or verify with jacquard-cl-gen {tool}"
+            )
+        raise VerifyError(
+            f"{path}: manifest_version {version!r} is not one this jcl-gen ({__version__}) reads "
+            f"(it reads {MANIFEST_VERSION}); use the jacquard-cl-gen version that wrote it ({tool})"
+        )
     if not isinstance(data.get("objects"), dict):
-        raise VerifyError(f"{path}: manifest_version {version} without 'objects' (damaged manifest)")
+        raise VerifyError(
+            f"{path}: manifest_version {version} without 'objects' (damaged manifest)"
+        )
     check_shape(path, data)
     return data

@@ -9,6 +9,7 @@ first one's. Under the lock, temporaries left by a build that was killed (``kill
 loss: no cleanup ran) are removed when their process no longer exists. A build that fails or
 is stopped removes the folder again if it created it and nothing else was written there.
 """
+
 import errno
 import fcntl
 import os
@@ -67,7 +68,9 @@ class OutputFolder:
             try:
                 fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
             except OSError as exc:
-                raise BuildError(f"{self.path}: cannot write in the output folder ({os_reason(exc)})") from None
+                raise BuildError(
+                    f"{self.path}: cannot write in the output folder ({os_reason(exc)})"
+                ) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:
@@ -75,9 +78,13 @@ class OutputFolder:
                 os.close(fd)
                 if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                     who = f"process {holder}" if holder else "another process"
-                    raise BuildError(f"{self.path}: another build ({who}) is writing into this folder "
-                                     f"(lock {LOCK_NAME}); wait for it to finish or use another --out") from None
-                raise BuildError(f"{self.path}: cannot lock the output folder ({os_reason(exc)})") from None
+                    raise BuildError(
+                        f"{self.path}: another build ({who}) is writing into this folder "
+                        f"(lock {LOCK_NAME}); wait for it to finish or use another --out"
+                    ) from None
+                raise BuildError(
+                    f"{self.path}: cannot lock the output folder ({os_reason(exc)})"
+                ) from None
             # The previous holder unlinks the lock file before releasing it: if the name now
             # points elsewhere (or nowhere), this lock guards a dead file; take a fresh one.
             try:
@@ -111,7 +118,9 @@ class OutputFolder:
         if exc_type is not None:
             self.abort()
         self.release()
-        if exc_type is not None:   # a build that failed or was stopped: a folder it made stays only if used
+        if (
+            exc_type is not None
+        ):  # a build that failed or was stopped: a folder it made stays only if used
             remove_empty_folders(self.created)
         return False
 
@@ -124,8 +133,10 @@ class OutputFolder:
             path = self.final(name)
             if path.is_symlink() or path.exists():
                 if path.is_dir():
-                    raise BuildError(f"{path}: is a folder, not a build output; move it away "
-                                     f"(--force only replaces files)")
+                    raise BuildError(
+                        f"{path}: is a folder, not a build output; move it away "
+                        f"(--force only replaces files)"
+                    )
                 if not path.is_file():
                     raise BuildError(f"{path}: is not a regular file; move it away")
                 if not self.force:
@@ -164,7 +175,9 @@ class OutputFolder:
     def commit(self) -> None:
         """Rename every temporary to its final name, in ``outputs`` order (the manifest last)."""
         if set(self._temporaries) != set(self.outputs):
-            raise RuntimeError(f"not every output was written: {sorted(set(self.outputs) - set(self._temporaries))}")
+            raise RuntimeError(
+                f"not every output was written: {sorted(set(self.outputs) - set(self._temporaries))}"
+            )
         if not self.force:
             self._check_targets()  # the lock keeps other builds out; this catches anything else
         for name in self.outputs:

@@ -5,6 +5,7 @@
 :mod:`.worker` (decode one scene once, render every task, hash and compress)
 and this module (the worker pool, the single writer, the manifest, atomic outputs).
 """
+
 import contextlib
 import json
 import os
@@ -53,12 +54,20 @@ class BuildResult:
 
 
 def _root_attrs(recipe, classes) -> dict:
-    return {"format": store.FORMAT, "format_version": store.FORMAT_VERSION, "name": recipe.name,
-            "version": str(recipe.version), "tool_version": __version__, "recipe": recipe.text,
-            "recipe_sha256": recipe.sha256, "image_size": int(recipe.image_size),
-            "source_size": worker.SOURCE_SIZE, "width_scale": float(recipe.image_size) / 2.0,
-            "classes": json.dumps(list(classes), allow_nan=False),
-            "orders": json.dumps([list(order) for order in recipe.orders], allow_nan=False)}
+    return {
+        "format": store.FORMAT,
+        "format_version": store.FORMAT_VERSION,
+        "name": recipe.name,
+        "version": str(recipe.version),
+        "tool_version": __version__,
+        "recipe": recipe.text,
+        "recipe_sha256": recipe.sha256,
+        "image_size": int(recipe.image_size),
+        "source_size": worker.SOURCE_SIZE,
+        "width_scale": float(recipe.image_size) / 2.0,
+        "classes": json.dumps(list(classes), allow_nan=False),
+        "orders": json.dumps([list(order) for order in recipe.orders], allow_nan=False),
+    }
 
 
 def _results_in_process(jobs, tasks, depth_kind, size, hashes):
@@ -80,6 +89,7 @@ def _results_in_process(jobs, tasks, depth_kind, size, hashes):
     functions in the same order, are the same as :func:`~.worker.render_scene`'s.
     """
     from concurrent.futures import ThreadPoolExecutor
+
     worker.init(tasks, depth_kind, size, in_worker=False)
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-helper") as helper:
         ready, encoded = deque(), deque()
@@ -114,9 +124,15 @@ def _results(jobs, tasks, depth_kind, size, workers, hashes):
         yield from _results_in_process(jobs, tasks, depth_kind, size, hashes)
         return
     from .pool import WorkerPool
-    batches = [jobs[i:i + BATCH_SCENES] for i in range(0, len(jobs), BATCH_SCENES)]
-    pool = WorkerPool(workers, worker.render_batch, worker.init, (tasks, depth_kind, size),
-                      in_flight=BATCHES_PER_WORKER)
+
+    batches = [jobs[i : i + BATCH_SCENES] for i in range(0, len(jobs), BATCH_SCENES)]
+    pool = WorkerPool(
+        workers,
+        worker.render_batch,
+        worker.init,
+        (tasks, depth_kind, size),
+        in_flight=BATCHES_PER_WORKER,
+    )
     try:
         for done in pool.imap(batches):
             for result in done:
@@ -135,11 +151,17 @@ class _Hashes:
         for split, rows in plan.items():
             n = len(rows)
             for task in tasks:
-                self.hashers[split, store.RGB, task.id] = manifest.ArrayHasher("u1", (n, size, size, 3))
+                self.hashers[split, store.RGB, task.id] = manifest.ArrayHasher(
+                    "u1", (n, size, size, 3)
+                )
                 if task.changes_depth:
-                    self.hashers[split, store.DEPTH, task.id] = manifest.ArrayHasher("<f4", (n, size, size))
+                    self.hashers[split, store.DEPTH, task.id] = manifest.ArrayHasher(
+                        "<f4", (n, size, size)
+                    )
             if not all(task.changes_depth for task in tasks):
-                self.hashers[split, store.DEPTH, None] = manifest.ArrayHasher("<f4", (n, size, size))
+                self.hashers[split, store.DEPTH, None] = manifest.ArrayHasher(
+                    "<f4", (n, size, size)
+                )
             self.hashers[split, store.MASK, None] = manifest.ArrayHasher("u1", (n, size, size))
 
     def add(self, result):
@@ -161,12 +183,17 @@ def _array_records(handle, hashes):
             record = hashes.hashers[split, name, None].record()
         else:
             offsets = handle[f"tasks/{task_id}/{split}/{store.GRASP_OFFSETS}"][()]
-            record = manifest.hash_dataset(handle[storage], offsets if name == store.GRASPS else None,
-                                           per_sample=name != store.GRASP_OFFSETS)
+            record = manifest.hash_dataset(
+                handle[storage],
+                offsets if name == store.GRASPS else None,
+                per_sample=name != store.GRASP_OFFSETS,
+            )
         if len(paths) > 1:
             record["links"] = paths[1:]
         records[storage] = record
-    records["classes"] = manifest.hash_dataset(handle["classes"], per_sample=False)  # /classes, label order
+    records["classes"] = manifest.hash_dataset(
+        handle["classes"], per_sample=False
+    )  # /classes, label order
     return records
 
 
@@ -185,8 +212,10 @@ def _writing(path):
     try:
         yield
     except OSError as exc:
-        raise BuildError(f"{path}: cannot write ({os_reason(exc)}); the build stopped and removed "
-                         f"its partial files") from None
+        raise BuildError(
+            f"{path}: cannot write ({os_reason(exc)}); the build stopped and removed "
+            f"its partial files"
+        ) from None
 
 
 def _select(recipe, candidates, scale):
@@ -197,15 +226,27 @@ def _select(recipe, candidates, scale):
     except BuildError as exc:
         if scale is None or "select.per_category asks for" not in str(exc):
             raise
-        instead = ("--sample demo (the sample of recipe default), or the recipe tiny with this sample "
-                   "(`jcl-gen build tiny --sample tiny`)" if scale == "tiny"
-                   else "the Jacquard release (--jacquard-root), or a recipe with a smaller select.per_category")
-        raise BuildError(f"{exc}; the synthetic {scale} sample is too small for this recipe: "
-                         f"use {instead}") from None
+        instead = (
+            "--sample demo (the sample of recipe default), or the recipe tiny with this sample "
+            "(`jcl-gen build tiny --sample tiny`)"
+            if scale == "tiny"
+            else "the Jacquard release (--jacquard-root), or a recipe with a smaller select.per_category"
+        )
+        raise BuildError(
+            f"{exc}; the synthetic {scale} sample is too small for this recipe: use {instead}"
+        ) from None
 
 
-def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, workers=None,
-          force=False, sample=False) -> BuildResult:
+def build(
+    recipe_path,
+    out_dir=None,
+    *,
+    jacquard_root=None,
+    metadata=None,
+    workers=None,
+    force=False,
+    sample=False,
+) -> BuildResult:
     """Build the benchmark described by a recipe.
 
     Parameters
@@ -235,6 +276,7 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
         One line naming the file, line or key; nothing is left at the output paths.
     """
     from ..recipe import load_recipe
+
     started = time.perf_counter()
     recipe = load_recipe(recipe_path)
     workers = max(1, int(workers) if workers else (os.cpu_count() or 1))
@@ -245,8 +287,11 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
     typed = not sample or jacquard_root is not None or metadata is not None
     sources = resolve_sources(recipe, jacquard_root, metadata, sample, workers) if typed else None
     # commit order: the manifest last, so that a manifest always describes files already in place
-    folder = OutputFolder(out_dir, [h5_path.name, croissant.SELECTION_NAME, croissant.CROISSANT_NAME,
-                                    manifest_path.name], force=force)
+    folder = OutputFolder(
+        out_dir,
+        [h5_path.name, croissant.SELECTION_NAME, croissant.CROISSANT_NAME, manifest_path.name],
+        force=force,
+    )
     with _StopSignals() as stop, folder:
         for path in folder.removed_stale:
             echo(f"removed {path}: left by a build that was killed")
@@ -255,28 +300,51 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
         plan = _select(recipe, candidates, sample_scale(sample))
         tasks = list(recipe.tasks)
         size = int(recipe.image_size)
-        jobs = [worker.SceneJob(split, i, sample_id, candidates.scenes[sample_id], str(sources.root))
-                for split in store.SPLITS for i, (sample_id, _) in enumerate(plan[split])]
+        jobs = [
+            worker.SceneJob(split, i, sample_id, candidates.scenes[sample_id], str(sources.root))
+            for split in store.SPLITS
+            for i, (sample_id, _) in enumerate(plan[split])
+        ]
         tmp_h5 = folder.temporary(h5_path.name)
         writer = None
         try:
             with _writing(h5_path):
                 writer = store.BuildWriter(
-                    tmp_h5, attrs=_root_attrs(recipe, candidates.class_names), classes=candidates.class_names,
-                    tasks=[(t.id, t.description, json.dumps(t.ops(), sort_keys=True, allow_nan=False), t.changes_depth)
-                           for t in tasks],
-                    splits={split: ([r[0] for r in rows], [r[1] for r in rows],
-                                    [candidates.grasp_counts[r[0]] for r in rows])
-                            for split, rows in plan.items()},
-                    image_size=size)
+                    tmp_h5,
+                    attrs=_root_attrs(recipe, candidates.class_names),
+                    classes=candidates.class_names,
+                    tasks=[
+                        (
+                            t.id,
+                            t.description,
+                            json.dumps(t.ops(), sort_keys=True, allow_nan=False),
+                            t.changes_depth,
+                        )
+                        for t in tasks
+                    ],
+                    splits={
+                        split: (
+                            [r[0] for r in rows],
+                            [r[1] for r in rows],
+                            [candidates.grasp_counts[r[0]] for r in rows],
+                        )
+                        for split, rows in plan.items()
+                    },
+                    image_size=size,
+                )
             hashes, files = _Hashes(tasks, plan, size), dict(candidates.files)
-            results = _results(jobs, tasks, recipe.source.depth, size, min(workers, max(1, len(jobs))),
-                               hashes)
+            results = _results(
+                jobs, tasks, recipe.source.depth, size, min(workers, max(1, len(jobs))), hashes
+            )
             try:
                 for result in progress(results, desc="build", total=len(jobs), unit="scene"):
                     with _writing(h5_path):
-                        writer.write_sample(result.split, result.index, result.chunks,
-                                            result.arrays[store.GRASPS, None])
+                        writer.write_sample(
+                            result.split,
+                            result.index,
+                            result.chunks,
+                            result.arrays[store.GRASPS, None],
+                        )
                     files.update(result.files)
                     stop.check()
             finally:
@@ -284,21 +352,45 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
             with _writing(h5_path):
                 writer.finish()
                 import h5py
+
                 with h5py.File(tmp_h5, "r") as handle:
-                    arrays, objects = _array_records(handle, hashes), manifest.object_records(handle)
+                    arrays, objects = (
+                        _array_records(handle, hashes),
+                        manifest.object_records(handle),
+                    )
         except BaseException:
             if writer is not None:
                 writer.abort()
             raise
         data = manifest.make_manifest(
-            recipe=recipe, build_info=_build_info(recipe, candidates, plan, tasks),
-            sources={"depth": recipe.source.depth, "files": dict(sorted(files.items())),
-                     "metadata": {} if sources.metadata is None else {
-                         relative_name(sources.metadata, sources.root): manifest.file_record(sources.metadata)}},
-            selection=[{"sample_id": sid, "label": label, "class": candidates.class_names[label],
-                        "split": split} for split in store.SPLITS for sid, label in plan[split]],
-            excluded=candidates.excluded, arrays=arrays,
-            outputs={h5_path.name: manifest.file_record(tmp_h5)}, objects=objects)
+            recipe=recipe,
+            build_info=_build_info(recipe, candidates, plan, tasks),
+            sources={
+                "depth": recipe.source.depth,
+                "files": dict(sorted(files.items())),
+                "metadata": {}
+                if sources.metadata is None
+                else {
+                    relative_name(sources.metadata, sources.root): manifest.file_record(
+                        sources.metadata
+                    )
+                },
+            },
+            selection=[
+                {
+                    "sample_id": sid,
+                    "label": label,
+                    "class": candidates.class_names[label],
+                    "split": split,
+                }
+                for split in store.SPLITS
+                for sid, label in plan[split]
+            ],
+            excluded=candidates.excluded,
+            arrays=arrays,
+            outputs={h5_path.name: manifest.file_record(tmp_h5)},
+            objects=objects,
+        )
         # selection.csv and croissant.json: made from the manifest dict, recorded in its outputs
         for name, content in croissant.add_derived(data, h5_path.name).items():
             with _writing(folder.final(name)):
@@ -309,16 +401,32 @@ def build(recipe_path, out_dir=None, *, jacquard_root=None, metadata=None, worke
         with stop.deferred(), _writing(out_dir):
             folder.commit()
     seconds = time.perf_counter() - started
-    result = BuildResult(h5_path, manifest_path, len(jobs), len(tasks), seconds, h5_path.stat().st_size)
-    echo(f"built {h5_path}: {result.n_scenes} scenes x {result.n_tasks} tasks, "
-         f"{result.bytes / 2**20:.1f} MiB, {seconds:.1f} s")
+    result = BuildResult(
+        h5_path, manifest_path, len(jobs), len(tasks), seconds, h5_path.stat().st_size
+    )
+    echo(
+        f"built {h5_path}: {result.n_scenes} scenes x {result.n_tasks} tasks, "
+        f"{result.bytes / 2**20:.1f} MiB, {seconds:.1f} s"
+    )
     return result
 
 
 def _build_info(recipe, candidates, plan, tasks) -> dict:
-    return {"image_size": int(recipe.image_size), "source_size": worker.SOURCE_SIZE,
-            "classes": candidates.class_names, "orders": [list(o) for o in recipe.orders],
-            "tasks": [{"id": t.id, "description": t.description, "ops": t.ops(),
-                       "changes_depth": bool(t.changes_depth)} for t in tasks],
-            "candidates": len(candidates.rows), "n_scenes": sum(len(v) for v in plan.values()),
-            "splits": {split: len(plan[split]) for split in store.SPLITS}}
+    return {
+        "image_size": int(recipe.image_size),
+        "source_size": worker.SOURCE_SIZE,
+        "classes": candidates.class_names,
+        "orders": [list(o) for o in recipe.orders],
+        "tasks": [
+            {
+                "id": t.id,
+                "description": t.description,
+                "ops": t.ops(),
+                "changes_depth": bool(t.changes_depth),
+            }
+            for t in tasks
+        ],
+        "candidates": len(candidates.rows),
+        "n_scenes": sum(len(v) for v in plan.values()),
+        "splits": {split: len(plan[split]) for split in store.SPLITS},
+    }

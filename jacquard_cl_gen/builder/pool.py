@@ -14,6 +14,7 @@ which is exactly what a signal to the whole process group does (``timeout``, sys
   everything is written by the parent. A worker whose parent vanished (``kill -9``) sees
   its pipe close and exits.
 """
+
 import multiprocessing
 import signal
 import traceback
@@ -47,7 +48,9 @@ def _serve(conn, function, initializer, initargs):
         except (BrokenPipeError, EOFError, OSError):
             return
         except Exception:  # an exception that does not pickle: send its text
-            conn.send((key, False, RuntimeError(f"{type(reply[2]).__name__}: {reply[2]}"), reply[3]))
+            conn.send(
+                (key, False, RuntimeError(f"{type(reply[2]).__name__}: {reply[2]}"), reply[3])
+            )
 
 
 def _death(process) -> str:
@@ -88,11 +91,15 @@ class WorkerPool:
         self.in_flight = int(in_flight)
         self._workers = []
         try:
-            with starting_workers():   # they never take a group signal, even while importing
+            with starting_workers():  # they never take a group signal, even while importing
                 for _ in range(int(workers)):
                     parent_end, child_end = ctx.Pipe(duplex=True)
-                    process = ctx.Process(target=_serve, args=(child_end, function, initializer, initargs),
-                                          daemon=True, name="jcl-worker")
+                    process = ctx.Process(
+                        target=_serve,
+                        args=(child_end, function, initializer, initargs),
+                        daemon=True,
+                        name="jcl-worker",
+                    )
                     self._workers.append((process, parent_end))
                     process.start()
                     child_end.close()
@@ -132,7 +139,9 @@ class WorkerPool:
                         key, ok, value, text = handle.recv()
                     except (EOFError, OSError):
                         process = self._workers[i][0]
-                        raise BuildError(f"a build worker process died ({_death(process)})") from None
+                        raise BuildError(
+                            f"a build worker process died ({_death(process)})"
+                        ) from None
                     busy[i] -= 1
                     if not ok:
                         if text:

@@ -6,6 +6,7 @@ shape or dtype, or refering to bytes outside itself is one line naming the objec
 arrays through :func:`read_array`, so that a chunk that does not decompress is one line naming
 the dataset and the index.
 """
+
 import json
 
 from .. import buildfile
@@ -47,43 +48,60 @@ def describe(target) -> dict:
             try:
                 ops = json.loads(task.ops)
             except (ValueError, RecursionError):
-                raise damaged(handle, f"{buildfile.task_group(task.id)} attribute 'ops' is not JSON") from None
+                raise damaged(
+                    handle, f"{buildfile.task_group(task.id)} attribute 'ops' is not JSON"
+                ) from None
             tasks.append({"id": task.id, "description": task.description, "ops": ops})
         counts = {}
         for split in SPLITS:
             group = handle[split_group(build.task_ids[0], split)]
-            counts[split] = {"samples": int(group[LABEL].shape[0]), "grasps": int(group[GRASPS].shape[0])}
+            counts[split] = {
+                "samples": int(group[LABEL].shape[0]),
+                "grasps": int(group[GRASPS].shape[0]),
+            }
     libraries = {}
     manifest = path.with_name("manifest.json")
     if manifest.is_file():
-        try:   # informative only: a manifest that is no JSON object shows no libraries
+        try:  # informative only: a manifest that is no JSON object shows no libraries
             recorded = json.loads(manifest.read_text(encoding="utf-8"))
             libraries = recorded.get("libraries", {}) if isinstance(recorded, dict) else {}
         except (ValueError, RecursionError, OSError):
             libraries = {}
         libraries = libraries if isinstance(libraries, dict) else {}
-    return {"path": str(path), "bytes": path.stat().st_size, "attrs": build.root_attrs(), "tasks": tasks,
-            "counts": counts, "libraries": libraries}
+    return {
+        "path": str(path),
+        "bytes": path.stat().st_size,
+        "attrs": build.root_attrs(),
+        "tasks": tasks,
+        "counts": counts,
+        "libraries": libraries,
+    }
 
 
 def format_description(info: dict) -> str:
     """The text ``jcl-gen info`` prints for :func:`describe`'s result."""
     a = info["attrs"]
-    lines = [f"{info['path']}  ({info['bytes'] / 2**20:.1f} MiB)",
-             f"benchmark  {a.get('name')} {a.get('version')}  (format {a.get('format')} "
-             f"v{a.get('format_version')}, built by jacquard-cl-gen {a.get('tool_version')})",
-             f"images     {a.get('image_size')} px (from {a.get('source_size')} px), "
-             f"width_scale {a.get('width_scale')}",
-             f"recipe     sha256 {a.get('recipe_sha256')}",
-             "classes    " + ", ".join(f"{i}={c}" for i, c in enumerate(a.get("classes", []))),
-             "splits     " + ", ".join(f"{s} {c['samples']} scenes / {c['grasps']} grasps"
-                                      for s, c in info["counts"].items()),
-             f"tasks      {len(info['tasks'])}"]
+    lines = [
+        f"{info['path']}  ({info['bytes'] / 2**20:.1f} MiB)",
+        f"benchmark  {a.get('name')} {a.get('version')}  (format {a.get('format')} "
+        f"v{a.get('format_version')}, built by jacquard-cl-gen {a.get('tool_version')})",
+        f"images     {a.get('image_size')} px (from {a.get('source_size')} px), "
+        f"width_scale {a.get('width_scale')}",
+        f"recipe     sha256 {a.get('recipe_sha256')}",
+        "classes    " + ", ".join(f"{i}={c}" for i, c in enumerate(a.get("classes", []))),
+        "splits     "
+        + ", ".join(
+            f"{s} {c['samples']} scenes / {c['grasps']} grasps" for s, c in info["counts"].items()
+        ),
+        f"tasks      {len(info['tasks'])}",
+    ]
     for task in info["tasks"]:
         lines.append(f"  {task['id']:<6} {task['description']}  [{summarize_ops(task['ops'])}]")
     lines.append("orders")
     for i, order in enumerate(a.get("orders", [])):
         lines.append(f"  {i}: " + " ".join(order))
     if info["libraries"]:
-        lines.append("libraries  " + ", ".join(f"{k} {v}" for k, v in sorted(info["libraries"].items())))
+        lines.append(
+            "libraries  " + ", ".join(f"{k} {v}" for k, v in sorted(info["libraries"].items()))
+        )
     return "\n".join(lines)

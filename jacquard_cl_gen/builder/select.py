@@ -4,6 +4,7 @@ Ordering candidates by ``sha256(f"{seed}:{key}")`` makes the choice the same on
 every machine and numpy version, and independent of the order the scenes were
 found in.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict
@@ -44,8 +45,10 @@ def select_scenes(candidates, per_category: int, seed: int, class_names) -> list
     for sample_id, object_id, label in candidates:
         label = int(label)
         if not 0 <= label < len(class_names):
-            raise BuildError(f"scene '{sample_id}': label {label} is not one of the "
-                             f"{len(class_names)} categories")
+            raise BuildError(
+                f"scene '{sample_id}': label {label} is not one of the "
+                f"{len(class_names)} categories"
+            )
         if sample_id in seen:
             raise BuildError(f"scene '{sample_id}' is listed twice")
         seen.add(sample_id)
@@ -54,8 +57,10 @@ def select_scenes(candidates, per_category: int, seed: int, class_names) -> list
     for label, name in enumerate(class_names):
         scenes = by_label.get(label, {})
         if len(scenes) < per_category:
-            raise BuildError(f"category '{name}': found {len(scenes)} scenes, "
-                             f"select.per_category asks for {per_category}")
+            raise BuildError(
+                f"category '{name}': found {len(scenes)} scenes, "
+                f"select.per_category asks for {per_category}"
+            )
         selected.extend(scenes[s] for s in hash_order(seed, scenes)[:per_category])
     return sorted(selected)
 
@@ -128,17 +133,19 @@ def make_splits(selected, spec) -> dict:
     selected = sorted(tuple(s) for s in selected)
     requested = [int(spec.train), int(spec.val), int(spec.test)]
     if sum(requested) > len(selected):
-        raise BuildError(f"splits: train + val + test = {sum(requested)} exceeds the "
-                         f"{len(selected)} scenes selected")
+        raise BuildError(
+            f"splits: train + val + test = {sum(requested)} exceeds the "
+            f"{len(selected)} scenes selected"
+        )
     if spec.group_by == "object":
         _check_objects(selected)
-    totals = requested + [len(selected) - sum(requested)]          # the last column: left out
+    totals = requested + [len(selected) - sum(requested)]  # the last column: left out
     by_label = defaultdict(list)
     for sample_id, object_id, label in selected:
         by_label[int(label)].append((sample_id, object_id))
     quotas = split_quotas({c: len(v) for c, v in by_label.items()}, totals)
     splits = {name: [] for name in SPLIT_NAMES}
-    carry = [0] * len(totals)             # object mode: what earlier classes got too few (+) or many
+    carry = [0] * len(totals)  # object mode: what earlier classes got too few (+) or many
     for label in sorted(by_label):
         scenes = by_label[label]
         if spec.group_by == "object":
@@ -157,7 +164,7 @@ def _by_image(scenes, quota, seed) -> list:
     bounds = [0]
     for count in quota:
         bounds.append(bounds[-1] + count)
-    return [order[bounds[i]:bounds[i + 1]] for i in range(len(quota))]
+    return [order[bounds[i] : bounds[i + 1]] for i in range(len(quota))]
 
 
 def _by_object(scenes, quota, seed) -> list:
@@ -167,13 +174,13 @@ def _by_object(scenes, quota, seed) -> list:
     rank = {obj: i for i, obj in enumerate(hash_order(seed, members))}
     objects = sorted(members, key=lambda obj: (-len(members[obj]), rank[obj]))
     parts = [[] for _ in quota]
-    real = len(quota) - 1                       # the last part is "left out": filled last
+    real = len(quota) - 1  # the last part is "left out": filled last
     for obj in objects:
         size = len(members[obj])
         deficits = [quota[i] - len(parts[i]) for i in range(len(quota))]
         target = max(range(real), key=lambda i: (deficits[i], -i))
         if 2 * deficits[target] < size and deficits[real] > deficits[target]:
-            target = real                       # no split gets closer to its count with it
+            target = real  # no split gets closer to its count with it
         parts[target].extend(members[obj])
     return parts
 
@@ -184,5 +191,7 @@ def _check_objects(selected) -> None:
         labels[object_id].add(int(label))
     for object_id, found in sorted(labels.items()):
         if len(found) > 1:
-            raise BuildError(f"object '{object_id}' has scenes of {len(found)} categories; "
-                             f"splits.group_by: object needs one category per object")
+            raise BuildError(
+                f"object '{object_id}' has scenes of {len(found)} categories; "
+                f"splits.group_by: object needs one category per object"
+            )

@@ -5,15 +5,35 @@ holds the arrays of :data:`~jacquard_cl_gen.buildfile.ARRAYS`; arrays that do no
 change between tasks are stored once and hard-linked into every task group. The
 names written come from :mod:`jacquard_cl_gen.buildfile`, which every reader uses.
 """
+
 import json
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from ..buildfile import (ARRAYS, CLASSES, DEPTH, DESCRIPTION_ATTR, FORMAT, FORMAT_VERSION,  # noqa: F401
-                         GRASP_OFFSETS, GRASPS, LABEL, MASK, OPS_ATTR, RGB, ROOT_ATTRS, SAMPLE_ID, SPLITS,
-                         TASK_IDS_ATTR, TASKS, read_strings, split_group, task_group)
+from ..buildfile import (
+    ARRAYS,
+    CLASSES,
+    DEPTH,
+    DESCRIPTION_ATTR,
+    FORMAT,
+    FORMAT_VERSION,  # noqa: F401
+    GRASP_OFFSETS,
+    GRASPS,
+    LABEL,
+    MASK,
+    OPS_ATTR,
+    RGB,
+    ROOT_ATTRS,
+    SAMPLE_ID,
+    SPLITS,
+    TASK_IDS_ATTR,
+    TASKS,
+    read_strings,
+    split_group,
+    task_group,
+)
 from ..errors import BuildError
 
 
@@ -34,6 +54,8 @@ FILTERS = {
     MASK: {"compression": "gzip", "compression_opts": 4, "shuffle": False},
     GRASPS: {"compression": "gzip", "compression_opts": 4, "shuffle": True},
 }
+
+
 def encode_strings(strings) -> np.ndarray:
     """Strings as a fixed-length, NUL-padded UTF-8 array (``|S<L>``, L = longest, at least 1).
 
@@ -52,8 +74,12 @@ def write_strings(group, name, strings):
     Written with the file type as memory type: HDF5 converts no ASCII -> UTF-8 strings.
     """
     data = encode_strings(strings)
-    dataset = group.create_dataset(name, shape=data.shape, track_times=False,
-                                   dtype=h5py.string_dtype("utf-8", length=data.dtype.itemsize))
+    dataset = group.create_dataset(
+        name,
+        shape=data.shape,
+        track_times=False,
+        dtype=h5py.string_dtype("utf-8", length=data.dtype.itemsize),
+    )
     if data.size:
         dataset.id.write(h5py.h5s.ALL, h5py.h5s.ALL, data, mtype=dataset.id.get_type())
     return dataset
@@ -97,6 +123,7 @@ def encode_chunk(name: str, sample: np.ndarray) -> bytes:
     and zlib gave 6 of 6 identical files.
     """
     import deflate
+
     data = np.ascontiguousarray(sample)
     options = FILTERS.get(name)
     if options is None:
@@ -158,10 +185,13 @@ class BuildWriter:
 
     def _dataset(self, group, name, shape, dtype, chunks=None, data=None):
         if chunks and shape[0] == 0:
-            chunks = None  # an empty split (e.g. ``val: 0``): HDF5 rejects chunks larger than the data
+            chunks = (
+                None  # an empty split (e.g. ``val: 0``): HDF5 rejects chunks larger than the data
+            )
         options = dict(FILTERS.get(name, {})) if chunks else {}
-        return group.create_dataset(name, shape=shape, dtype=dtype, data=data, chunks=chunks,
-                                    track_times=False, **options)
+        return group.create_dataset(
+            name, shape=shape, dtype=dtype, data=data, chunks=chunks, track_times=False, **options
+        )
 
     def _create_split(self, groups, split, sample_ids, labels, grasp_counts):
         n, s = len(sample_ids), self.size
@@ -178,20 +208,28 @@ class BuildWriter:
                     group[name] = shared[name]
                     continue
                 if name == RGB:
-                    self._rgb[task_id, split] = self._dataset(group, RGB, (n, s, s, 3), np.uint8, (1, s, s, 3))
+                    self._rgb[task_id, split] = self._dataset(
+                        group, RGB, (n, s, s, 3), np.uint8, (1, s, s, 3)
+                    )
                     continue
                 if name == DEPTH:
                     ds = self._dataset(group, DEPTH, (n, s, s), np.float32, (1, s, s))
                     self._depth[task_id, split] = ds
                 elif name == MASK:
-                    ds = self._mask[split] = self._dataset(group, MASK, (n, s, s), np.uint8, (1, s, s))
+                    ds = self._mask[split] = self._dataset(
+                        group, MASK, (n, s, s), np.uint8, (1, s, s)
+                    )
                 elif name == LABEL:
-                    ds = self._dataset(group, LABEL, None, None, data=np.asarray(labels, dtype=np.int64))
+                    ds = self._dataset(
+                        group, LABEL, None, None, data=np.asarray(labels, dtype=np.int64)
+                    )
                 elif name == SAMPLE_ID:
                     ds = write_strings(group, SAMPLE_ID, sample_ids)
                 elif name == GRASPS:
                     rows = min(m, GRASP_CHUNK_ROWS)
-                    ds = self._grasps[split] = self._dataset(group, GRASPS, (m, 5), np.float32, (rows, 5))
+                    ds = self._grasps[split] = self._dataset(
+                        group, GRASPS, (m, 5), np.float32, (rows, 5)
+                    )
                 else:
                     ds = self._dataset(group, GRASP_OFFSETS, None, None, data=offsets)
                 if name != DEPTH or task_id == depth_owner:
@@ -212,8 +250,10 @@ class BuildWriter:
         """
         offsets = self._offsets[split]
         if len(grasps) != offsets[index + 1] - offsets[index]:
-            raise BuildError(f"sample {index} of {split}: {len(grasps)} grasps, expected "
-                             f"{offsets[index + 1] - offsets[index]} (source changed during the build?)")
+            raise BuildError(
+                f"sample {index} of {split}: {len(grasps)} grasps, expected "
+                f"{offsets[index + 1] - offsets[index]} (source changed during the build?)"
+            )
         at = (index, 0, 0, 0)
         for task_id, changes_depth in self.tasks:
             self._rgb[task_id, split].id.write_direct_chunk(at, chunks[RGB, task_id])
@@ -238,7 +278,7 @@ class BuildWriter:
         start = self._grasp_rows.get(split, 0)
         whole = len(block) if final else (len(block) // GRASP_CHUNK_ROWS) * GRASP_CHUNK_ROWS
         if whole:
-            dataset[start:start + whole] = block[:whole]
+            dataset[start : start + whole] = block[:whole]
         self._grasp_rows[split] = start + whole
         self._grasp_buffer[split] = [block[whole:]]
 
@@ -248,7 +288,9 @@ class BuildWriter:
             self._push_grasps(split, np.zeros((0, 5), np.float32), final=True)
             missing = np.flatnonzero(~self._written[split])
             if missing.size:
-                raise BuildError(f"{self.path}: {missing.size} samples of {split} were never written")
+                raise BuildError(
+                    f"{self.path}: {missing.size} samples of {split} were never written"
+                )
         self._file.close()
 
     def abort(self):

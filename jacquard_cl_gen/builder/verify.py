@@ -13,6 +13,7 @@ What is compared (``docs/benchmark.md``, "What verify covers"):
   made from the manifest (``selection.csv``, ``croissant.json``), byte for byte.
 - with ``--sources``: every source file the build read.
 """
+
 import json
 import math
 from dataclasses import dataclass, field
@@ -83,12 +84,15 @@ def _locate(target, manifest):
     data = load_manifest(manifest_path)
     if h5_path.name not in data["outputs"]:
         listed = ", ".join(n for n in sorted(data["outputs"]) if n.endswith(".h5")) or "no .h5"
-        raise VerifyError(f"{manifest_path}: lists {listed} as the build, but {h5_path} is the build "
-                          "file `load` reads: not this build's manifest")
+        raise VerifyError(
+            f"{manifest_path}: lists {listed} as the build, but {h5_path} is the build "
+            "file `load` reads: not this build's manifest"
+        )
     return h5_path, manifest_path, data
 
 
 # -- structure and attributes ---------------------------------------------------------------
+
 
 def _type_name(code) -> str:
     try:
@@ -102,23 +106,34 @@ def _show(record) -> str:
         if "value" in record:
             text = json.dumps(record["value"], ensure_ascii=False)
             return text if len(text) <= 60 else text[:57] + '..."'
-        return f"a text of {record.get('chars')} characters (sha256 {str(record.get('sha256'))[:12]})"
+        return (
+            f"a text of {record.get('chars')} characters (sha256 {str(record.get('sha256'))[:12]})"
+        )
     if "value" in record:
         return f"{record['value']} ({_type_name(record.get('type'))})"
     if "shape" in record:
-        return (f"a {_type_name(record.get('type'))} array of shape {record['shape']} "
-                f"(sha256 {str(record.get('sha256'))[:12]})")
+        return (
+            f"a {_type_name(record.get('type'))} array of shape {record['shape']} "
+            f"(sha256 {str(record.get('sha256'))[:12]})"
+        )
     return str(record.get("type", "?"))
 
 
 def _difference(actual, expected) -> str:
     """``is X, manifest Y``; for two long texts, where they first differ."""
     a, e = actual.get("value"), expected.get("value")
-    if isinstance(a, str) and isinstance(e, str) and actual["type"] == expected["type"] and max(len(a), len(e)) > 60:
+    if (
+        isinstance(a, str)
+        and isinstance(e, str)
+        and actual["type"] == expected["type"]
+        and max(len(a), len(e)) > 60
+    ):
         i = next((k for k, (x, y) in enumerate(zip(a, e)) if x != y), min(len(a), len(e)))
         lo = max(0, i - 15)
-        return (f"differs from character {i}: ...{json.dumps(a[lo:i + 25], ensure_ascii=False)}..., "
-                f"manifest ...{json.dumps(e[lo:i + 25], ensure_ascii=False)}...")
+        return (
+            f"differs from character {i}: ...{json.dumps(a[lo : i + 25], ensure_ascii=False)}..., "
+            f"manifest ...{json.dumps(e[lo : i + 25], ensure_ascii=False)}..."
+        )
     return f"is {_show(actual)}, manifest {_show(expected)}"
 
 
@@ -127,7 +142,9 @@ def _kind(record) -> str:
     if "same_as" in record:
         return f"{kind} (hard link to {record['same_as']})"
     if "target" in record:
-        return f"{kind} to {record.get('file', '')}{':' if 'file' in record else ''}{record['target']}"
+        return (
+            f"{kind} to {record.get('file', '')}{':' if 'file' in record else ''}{record['target']}"
+        )
     return kind
 
 
@@ -139,8 +156,9 @@ def _text_difference(actual: str, expected: str) -> str:
     """The first line where two texts differ (for the recipe, whose text the manifest holds)."""
     a, e = actual.splitlines(), expected.splitlines()
     i = next((k for k, (x, y) in enumerate(zip(a, e)) if x != y), min(len(a), len(e)))
-    show = (lambda lines: json.dumps(lines[i].strip() if i < len(lines) else "(end of text)",
-                                     ensure_ascii=False)[:70])
+    show = lambda lines: json.dumps(
+        lines[i].strip() if i < len(lines) else "(end of text)", ensure_ascii=False
+    )[:70]
     return f"differs at line {i + 1}: {show(a)}, manifest {show(e)}"
 
 
@@ -155,7 +173,9 @@ def _verify_objects(actual, expected, report, texts=None) -> bool:
         if any(path.startswith(prefix) for prefix in cut):
             continue
         a, e = actual.get(path), expected.get(path)
-        below = sum(1 for p in (actual if e is None else expected) if p.startswith(path.rstrip("/") + "/"))
+        below = sum(
+            1 for p in (actual if e is None else expected) if p.startswith(path.rstrip("/") + "/")
+        )
         under = f", with {below} objects under it" if below else ""
         if e is None or a is None or _shape_key(a) != _shape_key(e):
             if e is None:
@@ -173,17 +193,26 @@ def _verify_objects(actual, expected, report, texts=None) -> bool:
         for key in sorted(set(attrs_a) | set(attrs_e)):
             where = f"{path}: attribute {key}"
             if key not in attrs_e:
-                report.fail(f"{where} in the build but not in the manifest ({_show(attrs_a[key])})", [path],
-                            f"attribute {key}")
+                report.fail(
+                    f"{where} in the build but not in the manifest ({_show(attrs_a[key])})",
+                    [path],
+                    f"attribute {key}",
+                )
                 ok = False
             elif key not in attrs_a:
-                report.fail(f"{where} missing from the build (manifest: {_show(attrs_e[key])})", [path],
-                            f"attribute {key}")
+                report.fail(
+                    f"{where} missing from the build (manifest: {_show(attrs_e[key])})",
+                    [path],
+                    f"attribute {key}",
+                )
                 ok = False
             elif attrs_a[key] != attrs_e[key]:
                 known = (texts or {}).get((path, key))
-                line = f"{where} " + (_text_difference(*known) if known and "value" not in attrs_e[key]
-                                      else _difference(attrs_a[key], attrs_e[key]))
+                line = f"{where} " + (
+                    _text_difference(*known)
+                    if known and "value" not in attrs_e[key]
+                    else _difference(attrs_a[key], attrs_e[key])
+                )
                 if path == "/" and key in PROVENANCE_ATTRS:
                     report.notes.append(printable(line + " (who built it, not what it holds)"))
                 else:
@@ -194,10 +223,13 @@ def _verify_objects(actual, expected, report, texts=None) -> bool:
 
 # -- arrays -------------------------------------------------------------------------------------
 
+
 def _explain(path, expected, actual, sample_ids) -> str:
     """One line: which samples of ``path`` differ and a lower bound of the largest difference."""
     recorded = expected.get("sha256")
-    if not (isinstance(recorded, str) and len(recorded) == 64):   # a null or cut hash: the manifest is bad
+    if not (
+        isinstance(recorded, str) and len(recorded) == 64
+    ):  # a null or cut hash: the manifest is bad
         return f"{path}: the manifest records no valid sha256 ({recorded!r}): damaged or hand-edited manifest"
     if "samples" not in expected:
         return f"{path}: content differs from the manifest's (sha256 of the whole array)"
@@ -207,18 +239,31 @@ def _explain(path, expected, actual, sample_ids) -> str:
         return f"{path}: {len(digests_a)} samples, manifest has {len(digests_e)}"
     differ = [i for i, (a, b) in enumerate(zip(digests_e, digests_a)) if a != b]
     if not differ:
-        hint = "check grasp_offsets" if path.endswith(f"/{buildfile.GRASPS}") else "the whole-array hash differs"
+        hint = (
+            "check grasp_offsets"
+            if path.endswith(f"/{buildfile.GRASPS}")
+            else "the whole-array hash differs"
+        )
         return f"{path}: content hash differs although no single sample does ({hint})"
-    names = [(sample_ids[i] if i < len(sample_ids) else f"#{i}")
-             + (" unreadable" if digests_a[i] == "unreadable" else "") for i in differ[:5]]
-    line = f"{path}: {len(differ)} of {len(digests_e)} samples differ ({', '.join(names)}" + \
-           (", ..." if len(differ) > 5 else "") + ")"
+    names = [
+        (sample_ids[i] if i < len(sample_ids) else f"#{i}")
+        + (" unreadable" if digests_a[i] == "unreadable" else "")
+        for i in differ[:5]
+    ]
+    line = (
+        f"{path}: {len(differ)} of {len(digests_e)} samples differ ({', '.join(names)}"
+        + (", ..." if len(differ) > 5 else "")
+        + ")"
+    )
     if "mean" not in exp:
         return line
     bound, compared = 0.0, False
     for key in ("min", "max", "mean"):
         for i in differ:
-            e, a = exp.get(key, [None] * len(digests_e))[i], act.get(key, [None] * len(digests_e))[i]
+            e, a = (
+                exp.get(key, [None] * len(digests_e))[i],
+                act.get(key, [None] * len(digests_e))[i],
+            )
             if e is not None and a is not None:
                 bound, compared = max(bound, abs(a - e)), True
     if compared and bound == 0:
@@ -246,12 +291,20 @@ def _verify_arrays(handle, data, actual_objects, report) -> bool:
         try:
             actual = hash_dataset(dataset, offsets, per_sample="samples" in expected)
         except (OSError, TypeError, ValueError) as exc:
-            report.fail(f"{first}: cannot be read ({buildfile.one_line(exc)})", names, path.rsplit("/", 1)[-1])
+            report.fail(
+                f"{first}: cannot be read ({buildfile.one_line(exc)})",
+                names,
+                path.rsplit("/", 1)[-1],
+            )
             ok = False
             continue
         report.checked_arrays += 1
         stats = actual.get("samples", {})
-        if any(v is not None and not math.isfinite(v) for key in ("min", "max") for v in stats.get(key, [])):
+        if any(
+            v is not None and not math.isfinite(v)
+            for key in ("min", "max")
+            for v in stats.get(key, [])
+        ):
             report.fail(f"{first}: holds NaN or infinite values (the loaders refuse them)", names)
             ok = False
         for name in available[1:]:
@@ -261,13 +314,20 @@ def _verify_arrays(handle, data, actual_objects, report) -> bool:
                     report.fail(f"{name}: differs from {first} it should equal", [name])
                     ok = False
         if (actual["dtype"], actual["shape"]) != (expected["dtype"], expected["shape"]):
-            report.fail(f"{first}: dtype/shape {actual['dtype']} {actual['shape']}, manifest "
-                        f"{expected['dtype']} {expected['shape']}", names)
+            report.fail(
+                f"{first}: dtype/shape {actual['dtype']} {actual['shape']}, manifest "
+                f"{expected['dtype']} {expected['shape']}",
+                names,
+            )
             ok = False
         elif actual["sha256"] != expected["sha256"]:
             ids_path = f"{split_path}/{buildfile.SAMPLE_ID}"
             try:
-                ids = buildfile.read_strings(handle[ids_path], VerifyError) if ids_path in handle else []
+                ids = (
+                    buildfile.read_strings(handle[ids_path], VerifyError)
+                    if ids_path in handle
+                    else []
+                )
             except VerifyError:
                 ids = []
             report.fail(_explain(first, expected, actual, ids), names)
@@ -289,6 +349,7 @@ def _check_readers(handle, report) -> None:
 
 # -- against a published manifest: what differs and what the versions suggest -------------------
 
+
 def _versions(data) -> tuple:
     tool = data.get("tool", {}) if isinstance(data.get("tool"), dict) else {}
     libraries = data.get("libraries", {}) if isinstance(data.get("libraries"), dict) else {}
@@ -302,25 +363,40 @@ def _diagnose(report, reference, own) -> None:
         what = sorted(set().union(*(report.differing[t] for t in tasks)))
         report.diagnosis.append(f"tasks that differ: {', '.join(tasks)} ({', '.join(what)})")
     if "/" in report.differing:
-        report.diagnosis.append(f"the file root differs too: {', '.join(sorted(report.differing['/']))}")
+        report.diagnosis.append(
+            f"the file root differs too: {', '.join(sorted(report.differing['/']))}"
+        )
     if own is None:
-        mine_tool, mine_libs, whose = __version__, {k: str(v) for k, v in library_versions().items()}, "installed here"
+        mine_tool, mine_libs, whose = (
+            __version__,
+            {k: str(v) for k, v in library_versions().items()},
+            "installed here",
+        )
     else:
         (mine_tool, mine_libs), whose = _versions(own), "this build"
     ref_tool, ref_libs = _versions(reference)
-    changed = [f"{k} {mine_libs.get(k, '-')} ({whose}) vs {ref_libs.get(k, '-')} (reference)"
-               for k in sorted(set(mine_libs) | set(ref_libs)) if mine_libs.get(k) != ref_libs.get(k)]
+    changed = [
+        f"{k} {mine_libs.get(k, '-')} ({whose}) vs {ref_libs.get(k, '-')} (reference)"
+        for k in sorted(set(mine_libs) | set(ref_libs))
+        if mine_libs.get(k) != ref_libs.get(k)
+    ]
     if mine_tool != ref_tool:
         report.diagnosis.append(
             f"jacquard-cl-gen {mine_tool} ({whose}) vs {ref_tool} (reference): builds of different tool "
-            f"versions may legitimately differ; rebuild with jacquard-cl-gen {ref_tool} to compare")
+            f"versions may legitimately differ; rebuild with jacquard-cl-gen {ref_tool} to compare"
+        )
     else:
         report.diagnosis.append(
             f"the same jacquard-cl-gen {mine_tool} made both: stored arrays must not depend on the machine or "
-            f"on library versions, so this is a bug: please report it with both manifests")
-    report.diagnosis.append("library versions differ: " + "; ".join(changed) if changed
-                            else "library versions are the same in both (" +
-                            ", ".join(f"{k} {v}" for k, v in sorted(ref_libs.items())) + ")")
+            f"on library versions, so this is a bug: please report it with both manifests"
+        )
+    report.diagnosis.append(
+        "library versions differ: " + "; ".join(changed)
+        if changed
+        else "library versions are the same in both ("
+        + ", ".join(f"{k} {v}" for k, v in sorted(ref_libs.items()))
+        + ")"
+    )
 
 
 def verify(target, manifest=None, sources=None) -> VerifyReport:
@@ -357,9 +433,13 @@ def verify(target, manifest=None, sources=None) -> VerifyReport:
             arrays_ok = _verify_arrays(handle, data, actual_objects, report)
             if report.ok:
                 _check_readers(handle, report)
-    except buildfile.H5_ERRORS as exc:   # a flipped byte in an object header: h5py's KeyError, OSError
-        raise VerifyError(f"{h5_path}: damaged HDF5 file, its structure cannot be read "
-                          f"({type(exc).__name__}: {buildfile.one_line(exc)})") from None
+    except (
+        buildfile.H5_ERRORS
+    ) as exc:  # a flipped byte in an object header: h5py's KeyError, OSError
+        raise VerifyError(
+            f"{h5_path}: damaged HDF5 file, its structure cannot be read "
+            f"({type(exc).__name__}: {buildfile.one_line(exc)})"
+        ) from None
     verify_outputs(h5_path, data, objects_ok and arrays_ok, report)
     if sources is not None:
         verify_sources(Path(sources), data.get("sources", {}), report)
@@ -371,6 +451,10 @@ def verify(target, manifest=None, sources=None) -> VerifyReport:
         except VerifyError:
             own = None
         _diagnose(report, data, own)
-    for lines in (report.mismatches, report.notes, report.diagnosis):   # names from the file or manifest
+    for lines in (
+        report.mismatches,
+        report.notes,
+        report.diagnosis,
+    ):  # names from the file or manifest
         lines[:] = [printable(line) for line in lines]
     return report

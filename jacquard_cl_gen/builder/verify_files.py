@@ -6,6 +6,7 @@ any other name; a file is hashed only when it is a regular file of the size the 
 and never beyond that size, so a hand-edited manifest cannot make ``verify`` read ``/etc/passwd``
 or a 200 GB sparse file.
 """
+
 from __future__ import annotations
 
 from .. import buildfile
@@ -22,7 +23,7 @@ def _problem(path, expected):
     if problem:
         return "kind", problem
     size = path.stat().st_size
-    if size != expected["bytes"]:   # never read: the sizes already differ
+    if size != expected["bytes"]:  # never read: the sizes already differ
         return "content", f"{size} bytes, manifest {expected['bytes']}"
     if bounded_record(path, expected["bytes"]) != expected:
         return "content", "same size"
@@ -33,9 +34,10 @@ def verify_outputs(h5_path, data, content_ok, report) -> None:
     """The ``.h5`` (a difference alone, with equal content, is a note) and the files made from the
     manifest (``selection.csv``, ``croissant.json``)."""
     from . import croissant
+
     derived = {croissant.SELECTION_NAME, croissant.CROISSANT_NAME}
     for name, expected in sorted(data["outputs"].items()):
-        path = h5_path.parent / name   # a plain file name: load_manifest refuses any other
+        path = h5_path.parent / name  # a plain file name: load_manifest refuses any other
         if name in derived or path == h5_path:
             continue  # made again from the manifest below; the build file: next
         found = _problem(path, expected)
@@ -49,18 +51,25 @@ def verify_outputs(h5_path, data, content_ok, report) -> None:
     h5_record = file_record(h5_path)
     expected = data["outputs"][h5_path.name]
     if h5_record != expected:
-        size = ("same size" if h5_record["bytes"] == expected["bytes"]
-                else f"{h5_record['bytes']} bytes, manifest {expected['bytes']}")
+        size = (
+            "same size"
+            if h5_record["bytes"] == expected["bytes"]
+            else f"{h5_record['bytes']} bytes, manifest {expected['bytes']}"
+        )
         if content_ok:
-            report.notes.append(f"{h5_path.name}: same arrays, file bytes differ (HDF5/deflate): "
-                                f"sha256 differs, {size}")
+            report.notes.append(
+                f"{h5_path.name}: same arrays, file bytes differ (HDF5/deflate): "
+                f"sha256 differs, {size}"
+            )
         else:
             report.mismatches.append(f"{h5_path.name}: file sha256 differs ({size})")
     try:
         lines = croissant.check_derived(h5_path, data, h5_record, notes=report.notes)
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-        lines = [f"{report.manifest_path}: cannot make {', '.join(sorted(derived))} from it "
-                 f"({type(exc).__name__}: {buildfile.one_line(exc)}): damaged or hand-edited manifest"]
+        lines = [
+            f"{report.manifest_path}: cannot make {', '.join(sorted(derived))} from it "
+            f"({type(exc).__name__}: {buildfile.one_line(exc)}): damaged or hand-edited manifest"
+        ]
     report.mismatches.extend(lines)
 
 
@@ -84,4 +93,6 @@ def verify_sources(root, recorded, report) -> None:
             elif kind == "kind":
                 report.mismatches.append(f"{what} {rel}: {words} under {root}, not a regular file")
             else:
-                report.mismatches.append(f"{what} {rel}: sha256/size differ from the manifest ({words})")
+                report.mismatches.append(
+                    f"{what} {rel}: sha256/size differ from the manifest ({words})"
+                )

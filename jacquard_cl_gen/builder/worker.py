@@ -10,6 +10,7 @@ GIL for long stretches), in a helper thread while the main thread resizes and re
 Everything a worker needs
 arrives through :func:`init`, so the module works under the ``spawn`` start method.
 """
+
 from __future__ import annotations
 
 import signal
@@ -31,8 +32,8 @@ class SceneJob:
     split: str
     index: int
     sample_id: str
-    scene: object      # jacquard_cl_gen.source.Scene
-    root: str          # Jacquard root, for relative source paths
+    scene: object  # jacquard_cl_gen.source.Scene
+    root: str  # Jacquard root, for relative source paths
 
 
 @dataclass
@@ -89,12 +90,14 @@ def init(tasks, depth_kind, image_size, in_worker=True):
         # Ctrl-C goes to the whole process group; only the main process handles it.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         import cv2
+
         cv2.setNumThreads(1)
     _state.update(tasks=tuple(tasks), depth=depth_kind, size=int(image_size))
 
 
 def _relative(path, root):
     from .inputs import relative_name
+
     return relative_name(path, root)
 
 
@@ -121,6 +124,7 @@ def read_job(job: SceneJob):
     one-process build runs it in a helper thread, ahead of the scene being rendered.
     """
     from ..source import load_scene_with_bytes
+
     return load_scene_with_bytes(job.scene, depth=_state["depth"])
 
 
@@ -132,11 +136,14 @@ def prepare_loaded(job: SceneJob, loaded) -> PreparedJob:
     """
     from ..grasp.rectangles import scale
     from ..render import prepare_scene
+
     data, raw = loaded
     size = _state["size"]
     prepared = prepare_scene(data.rgb, data.depth, data.mask, size)
     grasps = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
-    return PreparedJob(prepared, grasps, {_relative(path, job.root): content for path, content in raw.items()})
+    return PreparedJob(
+        prepared, grasps, {_relative(path, job.root): content for path, content in raw.items()}
+    )
 
 
 def prepare_job(job: SceneJob) -> PreparedJob:
@@ -147,6 +154,7 @@ def prepare_job(job: SceneJob) -> PreparedJob:
 def render_prepared(job: SceneJob, ready: PreparedJob) -> RenderedScene:
     """Render every task of a prepared scene (the second stage)."""
     from ..render import render_task
+
     prepared = ready.prepared
     arrays = {(store.DEPTH, None): prepared.depth, (store.MASK, None): prepared.mask}
     for task in _state["tasks"]:
@@ -172,8 +180,11 @@ def encode_scene(rendered: RenderedScene) -> SceneResult:
     Pure CPU work on its argument, mostly in deflate and hashlib: safe to run in another thread.
     """
     arrays = rendered.arrays
-    chunks = {key: store.encode_chunk(key[0], value)
-              for key, value in arrays.items() if key[0] != store.GRASPS}
+    chunks = {
+        key: store.encode_chunk(key[0], value)
+        for key, value in arrays.items()
+        if key[0] != store.GRASPS
+    }
     summaries = rendered.summaries if rendered.summaries is not None else summarise(arrays)
     files = {name: bytes_record(content) for name, content in rendered.raw_files.items()}
     job = rendered.job

@@ -1,4 +1,5 @@
 """``jcl-gen info``: thin wrapper of :func:`jacquard_cl_gen.builder.reader.describe`."""
+
 import click
 
 
@@ -7,4 +8,5 @@ import click
 def command(target):
     """Describe the build in TARGET (folder or .h5): tasks, splits, classes, orders, versions."""
     from ..builder.reader import describe, format_description
+
     click.echo(format_description(describe(target)))

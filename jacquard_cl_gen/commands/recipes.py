@@ -1,10 +1,16 @@
 """``jcl-gen recipes``: list the shipped recipes and manifests, or copy one out to edit."""
+
 import click
 
 
 @click.command("recipes")
-@click.option("--copy", "copy_name", metavar="NAME", default=None,
-              help="Copy the shipped recipe (or manifest) NAME to DEST for editing.")
+@click.option(
+    "--copy",
+    "copy_name",
+    metavar="NAME",
+    default=None,
+    help="Copy the shipped recipe (or manifest) NAME to DEST for editing.",
+)
 @click.option("--force", is_flag=True, help="With --copy: replace an existing DEST file.")
 @click.argument("destination", required=False, metavar="[DEST]")
 def command(copy_name, force, destination):
@@ -18,6 +24,7 @@ def command(copy_name, force, destination):
       jcl-gen build my.yaml --sample
     """
     from ..resources import ResourceError, copy_out, shipped
+
     if copy_name is None:
         if destination is not None:
             raise ResourceError(f"{destination}: DEST is only for --copy NAME DEST")
@@ -27,6 +34,7 @@ def command(copy_name, force, destination):
                 click.echo(f"  {item.name:<18} {item.description}")
         return
     if destination is None:
-        raise ResourceError(f"--copy {copy_name}: say where to, e.g. jcl-gen recipes --copy {copy_name} "
-                            f"my.yaml")
+        raise ResourceError(
+            f"--copy {copy_name}: say where to, e.g. jcl-gen recipes --copy {copy_name} my.yaml"
+        )
     click.echo(str(copy_out(copy_name, destination, force=force)))

@@ -1,4 +1,5 @@
 """``jcl-gen record``: predictions files of a run → the result file ``jcl-gen report`` reads."""
+
 import click
 
 from .score import DECODE_PRESETS, _width_scale
@@ -7,27 +8,70 @@ from .score import DECODE_PRESETS, _width_scale
 @click.command("record")
 @click.argument("build", type=click.Path(exists=True, path_type=str))
 @click.argument("predictions", nargs=-1, required=True, type=click.Path(path_type=str))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=str),
-              help="Result JSON to write (e.g. results/my-method-order0.json).")
-@click.option("--method", "-m", required=True, help="Your method's name (Table 1 groups runs by it).")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Result JSON to write (e.g. results/my-method-order0.json).",
+)
+@click.option(
+    "--method", "-m", required=True, help="Your method's name (Table 1 groups runs by it)."
+)
 @click.option("--label", help="How Table 1 and Figure 6 name it [the method name].")
-@click.option("--order", type=int, default=None,
-              help="Task order index of the build [the file's order attribute, else 0].")
-@click.option("--val", "validation", multiple=True, type=click.Path(path_type=str),
-              help="Validation-split predictions after each position (repeat, in order): "
-                   "Figure 6's curve.")
+@click.option(
+    "--order",
+    type=int,
+    default=None,
+    help="Task order index of the build [the file's order attribute, else 0].",
+)
+@click.option(
+    "--val",
+    "validation",
+    multiple=True,
+    type=click.Path(path_type=str),
+    help="Validation-split predictions after each position (repeat, in order): Figure 6's curve.",
+)
 @click.option("--joint", is_flag=True, help="One joint training stage over all tasks (one row).")
-@click.option("--memory/--no-memory", default=None,
-              help="Whether the method keeps a memory of past samples (Table 1's section).")
-@click.option("--decode", type=click.Choice(DECODE_PRESETS), default="canonical", show_default=True,
-              help="How maps become grasps (as jcl-gen score).")
-@click.option("--width-scale", "width_scale", callback=_width_scale, default=None, metavar="PX|build",
-              help="W the width maps were trained with (as jcl-gen score).")
+@click.option(
+    "--memory/--no-memory",
+    default=None,
+    help="Whether the method keeps a memory of past samples (Table 1's section).",
+)
+@click.option(
+    "--decode",
+    type=click.Choice(DECODE_PRESETS),
+    default="canonical",
+    show_default=True,
+    help="How maps become grasps (as jcl-gen score).",
+)
+@click.option(
+    "--width-scale",
+    "width_scale",
+    callback=_width_scale,
+    default=None,
+    metavar="PX|build",
+    help="W the width maps were trained with (as jcl-gen score).",
+)
 @click.option("--profile", default="custom", show_default=True, help="Name of your protocol.")
 @click.option("--epochs", type=int, help="Epochs per task (stamped on Table 1 and Figure 6).")
 @click.option("--quick", is_flag=True, help="Mark the run a smoke test, not a benchmark result.")
-def command(build, predictions, output, method, label, order, validation, joint, memory, decode,
-            width_scale, profile, epochs, quick):
+def command(
+    build,
+    predictions,
+    output,
+    method,
+    label,
+    order,
+    validation,
+    joint,
+    memory,
+    decode,
+    width_scale,
+    profile,
+    epochs,
+    quick,
+):
     """Turn PREDICTIONS of a run on BUILD into a result file, scored as `jcl-gen score` scores.
 
     PREDICTIONS is one file with after/<i> rows (e.g. from `jcl-gen predict BUILD
@@ -37,9 +81,22 @@ def command(build, predictions, output, method, label, order, validation, joint,
     """
     from ..progress import echo
     from ..score.record import describe, record_predictions
-    result = record_predictions(build, predictions, output, method=method, label=label,
-                                order=order, validation=validation or None, joint=joint,
-                                decode=decode, width_scale=width_scale, memory=memory,
-                                profile=profile, epochs=epochs, quick=quick)
+
+    result = record_predictions(
+        build,
+        predictions,
+        output,
+        method=method,
+        label=label,
+        order=order,
+        validation=validation or None,
+        joint=joint,
+        decode=decode,
+        width_scale=width_scale,
+        memory=memory,
+        profile=profile,
+        epochs=epochs,
+        quick=quick,
+    )
     echo(describe(result))
     click.echo(output)

@@ -1,14 +1,25 @@
 """``jcl-gen report``: result JSONs → Table 1 (markdown, CSV) and Figure 6 (PNG). No torch."""
+
 import click
 
 
 @click.command("report")
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True))
-@click.option("-o", "--out", "out_dir", default="report", show_default=True,
-              type=click.Path(file_okay=False), help="Folder for table1.md/.csv, figure6.png/.csv.")
-@click.option("--mix-builds", is_flag=True,
-              help="Put results of different builds (name, recipe sha256, image size, task list) "
-                   "into one table; refused by default, naming what differs.")
+@click.option(
+    "-o",
+    "--out",
+    "out_dir",
+    default="report",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Folder for table1.md/.csv, figure6.png/.csv.",
+)
+@click.option(
+    "--mix-builds",
+    is_flag=True,
+    help="Put results of different builds (name, recipe sha256, image size, task list) "
+    "into one table; refused by default, naming what differs.",
+)
 def command(results, out_dir, mix_builds):
     """Make the paper's Table 1 and Figure 6 from RESULTS (result files or folders).
 
@@ -20,6 +31,7 @@ def command(results, out_dir, mix_builds):
     from ..fileio import check_output_folder
     from ..progress import echo
     from ..train.report import make_report
+
     check_output_folder(out_dir, "report")
     report = make_report(results, out_dir, mix_builds=mix_builds)
     click.echo((report["files"][0]).read_text(), nl=False)

@@ -1,4 +1,5 @@
 """``jcl-gen sweep``: every (method, order, seed, λ) run of Table 1, through submitit."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,6 +21,7 @@ def _ints(text, option):
 
 def _grid(text, option):
     from ..train.config import grid_values
+
     return None if text.strip().lower() == "none" else grid_values(text, option)
 
 
@@ -28,10 +30,14 @@ def _grid_options(command):
     as the default."""
     for method, values in reversed(list(table1_grids().items())):
         entry = method_entry(method)
-        command = click.option(f"--grid-{method}", f"grid_{method.replace('-', '_')}",
-                               default=",".join(_number(v) for v in values), show_default=True,
-                               help=f"{entry.label} {entry.grid} values chosen by validation "
-                               f"('none': the config's {entry.grid}).")(command)
+        command = click.option(
+            f"--grid-{method}",
+            f"grid_{method.replace('-', '_')}",
+            default=",".join(_number(v) for v in values),
+            show_default=True,
+            help=f"{entry.label} {entry.grid} values chosen by validation "
+            f"('none': the config's {entry.grid}).",
+        )(command)
     return command
 
 
@@ -43,51 +49,133 @@ def _number(value: float) -> str:
 
 @click.command("sweep")
 @click.argument("build", type=click.Path(exists=True))
-@click.option("-o", "--out", "out_dir", default="results", show_default=True,
-              type=click.Path(file_okay=False), help="Results folder (what report reads).")
+@click.option(
+    "-o",
+    "--out",
+    "out_dir",
+    default="results",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Results folder (what report reads).",
+)
 @click.option("--methods", help="Comma-separated methods [all ten of Table 1].")
 @click.option("--orders", help="Comma-separated task orders [every order of the build].")
-@click.option("--seeds", default="0", show_default=True, help="Comma-separated seeds; with "
-              "several, results go to <out>/seed<S>/.")
+@click.option(
+    "--seeds",
+    default="0",
+    show_default=True,
+    help="Comma-separated seeds; with several, results go to <out>/seed<S>/.",
+)
 @_grid_options
 @click.option("--grid-epochs", default=2, show_default=True, help="Epochs per task in the grid.")
-@click.option("--profile", type=click.Choice(["paper", "cpu"]), default="paper",
-              show_default=True, help="Training profile of every run (see jcl-gen train).")
+@click.option(
+    "--profile",
+    type=click.Choice(["paper", "cpu"]),
+    default="paper",
+    show_default=True,
+    help="Training profile of every run (see jcl-gen train).",
+)
 @click.option("--quick", is_flag=True, help="CPU smoke profile of jcl-gen train for every run.")
 @click.option("--tasks", type=int, help="Only the first K tasks of each order.")
 @click.option("--epochs", type=int, help="Epochs per task over the profile's.")
-@click.option("--init", type=click.Path(exists=True, dir_okay=False),
-              help="State dict every run starts from (see jcl-gen train --init).")
-@click.option("--weights", type=click.Choice(["final", "tasks", "none"]), default="final",
-              show_default=True, help="Weights each run saves (see jcl-gen train).")
-@click.option("--executor", type=click.Choice(["local", "slurm"]), default="local",
-              show_default=True, help="local: N jobs on this machine; slurm: a job array.")
+@click.option(
+    "--init",
+    type=click.Path(exists=True, dir_okay=False),
+    help="State dict every run starts from (see jcl-gen train --init).",
+)
+@click.option(
+    "--weights",
+    type=click.Choice(["final", "tasks", "none"]),
+    default="final",
+    show_default=True,
+    help="Weights each run saves (see jcl-gen train).",
+)
+@click.option(
+    "--executor",
+    type=click.Choice(["local", "slurm"]),
+    default="local",
+    show_default=True,
+    help="local: N jobs on this machine; slurm: a job array.",
+)
 @click.option("--parallel", default=1, show_default=True, help="local: runs at once.")
-@click.option("--devices", help="local: GPU ids shared round-robin by the parallel jobs "
-              "(each job sees one as CUDA_VISIBLE_DEVICES) [none: CPU].")
-@click.option("--cores", type=int, help="local: cores to split; each job gets cores // "
-              "parallel torch threads [the cores of this process].")
-@click.option("--slurm-config", type=click.Path(exists=True, dir_okay=False),
-              help="YAML with partition, gpus, cpus, time, array_parallelism, mem, account, qos, "
-              "constraint, signal_delay, setup, max_requeues; options below override it.")
+@click.option(
+    "--devices",
+    help="local: GPU ids shared round-robin by the parallel jobs "
+    "(each job sees one as CUDA_VISIBLE_DEVICES) [none: CPU].",
+)
+@click.option(
+    "--cores",
+    type=int,
+    help="local: cores to split; each job gets cores // "
+    "parallel torch threads [the cores of this process].",
+)
+@click.option(
+    "--slurm-config",
+    type=click.Path(exists=True, dir_okay=False),
+    help="YAML with partition, gpus, cpus, time, array_parallelism, mem, account, qos, "
+    "constraint, signal_delay, setup, max_requeues; options below override it.",
+)
 @click.option("--partition", help="slurm: partition.")
 @click.option("--gpus", type=int, help="slurm: GPUs per run [1].")
 @click.option("--cpus", type=int, help="slurm: CPUs per run [4].")
-@click.option("--time", "time_limit", help="slurm: time limit per job, minutes or "
-              "[D-]HH:MM:SS [240]; a job signalled before it checkpoints and is requeued.")
+@click.option(
+    "--time",
+    "time_limit",
+    help="slurm: time limit per job, minutes or "
+    "[D-]HH:MM:SS [240]; a job signalled before it checkpoints and is requeued.",
+)
 @click.option("--array-parallelism", type=int, help="slurm: array tasks at once [32].")
 @click.option("--workers", default=0, show_default=True, help="DataLoader workers per run.")
 @click.option("--cache", is_flag=True, help="Keep decoded images in memory (see jcl-gen train).")
-@click.option("--device", default="auto", show_default=True,
-              help="--dry-run: device the step time is measured on.")
-@click.option("--dry-run", is_flag=True, help="Print the plan with an estimated cost per run "
-              "(from a measured step time); submit nothing.")
-@click.option("--status", "show_status", is_flag=True, help="Print each run's state: pending, "
-              "running, done, failed (with the last line of its log and the log's path).")
-def command(build, out_dir, methods, orders, seeds, grid_epochs, profile,
-            quick, tasks, epochs, init, weights, executor, parallel, devices, cores, slurm_config,
-            partition, gpus, cpus, time_limit, array_parallelism, workers, cache, device,
-            dry_run, show_status, **grid_options):
+@click.option(
+    "--device",
+    default="auto",
+    show_default=True,
+    help="--dry-run: device the step time is measured on.",
+)
+@click.option(
+    "--dry-run",
+    is_flag=True,
+    help="Print the plan with an estimated cost per run "
+    "(from a measured step time); submit nothing.",
+)
+@click.option(
+    "--status",
+    "show_status",
+    is_flag=True,
+    help="Print each run's state: pending, "
+    "running, done, failed (with the last line of its log and the log's path).",
+)
+def command(
+    build,
+    out_dir,
+    methods,
+    orders,
+    seeds,
+    grid_epochs,
+    profile,
+    quick,
+    tasks,
+    epochs,
+    init,
+    weights,
+    executor,
+    parallel,
+    devices,
+    cores,
+    slurm_config,
+    partition,
+    gpus,
+    cpus,
+    time_limit,
+    array_parallelism,
+    workers,
+    cache,
+    device,
+    dry_run,
+    show_status,
+    **grid_options,
+):
     """Train every run of Table 1 on BUILD: each run is what jcl-gen train does for the
     same options, written to OUT where jcl-gen report reads it.
 
@@ -96,27 +184,48 @@ def command(build, out_dir, methods, orders, seeds, grid_epochs, profile,
     """
     from ..progress import echo
     from ..train.sweep.plan import SweepPlan
-    grids = tuple((m, v) for m, v in ((m, _grid(grid_options[f"grid_{m.replace('-', '_')}"],
-                                                 f"--grid-{m}")) for m in table1_grids())
-                  if v is not None)
+
+    grids = tuple(
+        (m, v)
+        for m, v in (
+            (m, _grid(grid_options[f"grid_{m.replace('-', '_')}"], f"--grid-{m}"))
+            for m in table1_grids()
+        )
+        if v is not None
+    )
     plan = SweepPlan(
-        build=str(Path(build).resolve()), out=str(Path(out_dir).resolve()),
-        **({"methods": tuple(m.strip() for m in methods.split(",") if m.strip())}
-           if methods else {}),
-        orders=_ints(orders, "--orders"), seeds=_ints(seeds, "--seeds"), grids=grids,
-        grid_epochs=grid_epochs, profile=profile, quick=quick, tasks=tasks, epochs=epochs,
-        init=str(Path(init).resolve()) if init else None, weights=weights)
+        build=str(Path(build).resolve()),
+        out=str(Path(out_dir).resolve()),
+        **(
+            {"methods": tuple(m.strip() for m in methods.split(",") if m.strip())}
+            if methods
+            else {}
+        ),
+        orders=_ints(orders, "--orders"),
+        seeds=_ints(seeds, "--seeds"),
+        grids=grids,
+        grid_epochs=grid_epochs,
+        profile=profile,
+        quick=quick,
+        tasks=tasks,
+        epochs=epochs,
+        init=str(Path(init).resolve()) if init else None,
+        weights=weights,
+    )
     if show_status:
         from ..train.sweep.start import status_lines, sweep_status
+
         lines, summary = status_lines(sweep_status(plan))
         click.echo("\n".join(lines))
         echo(summary)
         return
     from .train import _require_torch
+
     _require_torch()
     if dry_run:
         from ..train.sweep.estimate import estimate, plan_lines
         from ..train.sweep.start import check_folder
+
         runs, _ = check_folder(plan)
         lines, summary = plan_lines(runs, estimate(plan.build, runs, device))
         click.echo("\n".join(lines))
@@ -124,23 +233,34 @@ def command(build, out_dir, methods, orders, seeds, grid_epochs, profile,
         return
     from ..train.sweep.executors import load_slurm_settings
     from ..train.sweep.start import LocalSettings, start_sweep
+
     slurm = None
     if executor == "slurm":
-        slurm = load_slurm_settings(slurm_config, partition=partition, gpus=gpus, cpus=cpus,
-                                    time=time_limit, array_parallelism=array_parallelism)
-    local = LocalSettings(parallel=parallel, devices=_ints(devices, "--devices") or (),
-                          cores=cores)
-    outcome = start_sweep(plan, executor=executor, local=local, slurm=slurm, workers=workers,
-                          cache=cache)
+        slurm = load_slurm_settings(
+            slurm_config,
+            partition=partition,
+            gpus=gpus,
+            cpus=cpus,
+            time=time_limit,
+            array_parallelism=array_parallelism,
+        )
+    local = LocalSettings(parallel=parallel, devices=_ints(devices, "--devices") or (), cores=cores)
+    outcome = start_sweep(
+        plan, executor=executor, local=local, slurm=slurm, workers=workers, cache=cache
+    )
     for run_id, why in outcome["skipped"]:
         echo(f"{run_id}: skipped, {why}")
     ids = sorted({str(job.job_id) for job in outcome["jobs"]})
-    echo(f"{len(outcome['submitted'])} runs submitted to {executor}"
-         + (f" (jobs {', '.join(ids)})" if ids else "")
-         + f"; jcl-gen sweep {build} -o {out_dir} --status shows them")
+    echo(
+        f"{len(outcome['submitted'])} runs submitted to {executor}"
+        + (f" (jobs {', '.join(ids)})" if ids else "")
+        + f"; jcl-gen sweep {build} -o {out_dir} --status shows them"
+    )
     if "failed" in outcome and outcome["failed"]:
-        raise JclError(f"{len(outcome['failed'])} job(s) failed: {outcome['failed'][0]}; "
-                       f"jcl-gen sweep {build} -o {out_dir} --status shows each run")
+        raise JclError(
+            f"{len(outcome['failed'])} job(s) failed: {outcome['failed'][0]}; "
+            f"jcl-gen sweep {build} -o {out_dir} --status shows each run"
+        )
     for run in outcome["runs"]:
         if run.result_path.exists():
             click.echo(run.result_path)

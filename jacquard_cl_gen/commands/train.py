@@ -1,4 +1,5 @@
 """``jcl-gen train``: one method, one task order → ``<out>/<method>-order<N>.json``."""
+
 import dataclasses
 from pathlib import Path
 
@@ -19,7 +20,7 @@ def one_line(exc: JclError) -> JclError:
     name = type(exc).__name__
     for prefix in (f"{type(exc).__module__}.{name}: ", f"{name}: "):
         if last.startswith(prefix):
-            last = last[len(prefix):]
+            last = last[len(prefix) :]
     return type(exc)(last)
 
 
@@ -32,9 +33,11 @@ def _require_torch():
             raise
         # the README's command (the CPU build), not the [train] extra: resolving torch
         # through the extra can pull a multi-GB CUDA build
-        raise JclError("jcl-gen train needs PyTorch, which is not installed: "
-                       "pip install torch==2.13.0 (the CPU build the README installs; "
-                       "any torch 2.x works)") from None
+        raise JclError(
+            "jcl-gen train needs PyTorch, which is not installed: "
+            "pip install torch==2.13.0 (the CPU build the README installs; "
+            "any torch 2.x works)"
+        ) from None
 
 
 def _method_help() -> str:
@@ -47,8 +50,12 @@ def _hyperparameter_options(command):
     for spec in reversed(hyperparameters()):
         default = getattr(defaults, spec.field)
         shown = "unset" if default is None else f"{default:g}"
-        command = click.option(spec.option, spec.field, type=float if spec.kind == "float" else int,
-                               help=f"{spec.help} [{shown}]")(command)
+        command = click.option(
+            spec.option,
+            spec.field,
+            type=float if spec.kind == "float" else int,
+            help=f"{spec.help} [{shown}]",
+        )(command)
     return command
 
 
@@ -61,47 +68,123 @@ def _hyperparameter_options(command):
 @click.option("--batch-size", type=int, help="Images per step [8].")
 @click.option("--lr", type=float, help="Initial Adam learning rate [5e-5].")
 @_hyperparameter_options
-@click.option("--grid", help=f"{'/'.join(m.upper() for m in grid_parameters())}: "
-              "comma-separated values of its strength, chosen by validation.")
+@click.option(
+    "--grid",
+    help=f"{'/'.join(m.upper() for m in grid_parameters())}: "
+    "comma-separated values of its strength, chosen by validation.",
+)
 @click.option("--grid-epochs", default=2, show_default=True, help="Epochs per task in the grid.")
 @click.option("--device", default="auto", show_default=True, help="auto, cpu or cuda[:N].")
 @click.option("--seed", default=0, show_default=True)
-@click.option("--profile", type=click.Choice(["paper", "cpu"]), default="paper", show_default=True,
-              help="paper: the paper's protocol (224 px, 20 epochs, lr 5e-5 x 0.9/epoch, public "
-              "loss); cpu: a protocol that learns grasps on 2 CPU cores (64 px, 20 epochs, "
-              "lr 1e-3 x 0.9/epoch, grasp-pixel loss terms). Explicit options override it.")
-@click.option("--class-weight", type=float, help="Weight of the class cross-entropy "
-              "[paper 1.0; cpu 0.1].")
-@click.option("--positive-weight", type=float, help="Weight of the grasp-pixel angle/width "
-              "loss terms [paper 0; cpu 1.0].")
-@click.option("--quick", is_flag=True, help="CPU smoke profile: 32 px, 1 epoch, 16 train / "
-              "20 val+test images per task.")
+@click.option(
+    "--profile",
+    type=click.Choice(["paper", "cpu"]),
+    default="paper",
+    show_default=True,
+    help="paper: the paper's protocol (224 px, 20 epochs, lr 5e-5 x 0.9/epoch, public "
+    "loss); cpu: a protocol that learns grasps on 2 CPU cores (64 px, 20 epochs, "
+    "lr 1e-3 x 0.9/epoch, grasp-pixel loss terms). Explicit options override it.",
+)
+@click.option(
+    "--class-weight", type=float, help="Weight of the class cross-entropy [paper 1.0; cpu 0.1]."
+)
+@click.option(
+    "--positive-weight",
+    type=float,
+    help="Weight of the grasp-pixel angle/width loss terms [paper 0; cpu 1.0].",
+)
+@click.option(
+    "--quick",
+    is_flag=True,
+    help="CPU smoke profile: 32 px, 1 epoch, 16 train / 20 val+test images per task.",
+)
 @click.option("--tasks", type=int, help="Only the first K tasks of the order.")
 @click.option("--workers", default=0, show_default=True, help="DataLoader workers.")
-@click.option("--precision", type=click.Choice(["fp32", "bf16"]), help="Compute precision of "
-              "the network: bf16 autocast is ~2-3x faster on CPUs with AVX512-BF16/AMX and on "
-              "recent GPUs; weights and optimiser stay fp32 [fp32].")
-@click.option("--channels-last/--no-channels-last", default=None,
-              help="NHWC memory format for the network (a speed switch) [off].")
-@click.option("--compile", "compile_model", is_flag=True, help="torch.compile the network "
-              "(slow first steps while it compiles; needs a C++ compiler on CPU).")
-@click.option("--threads", type=int, help="torch threads [the CPUs free for this process: "
-              "CPUs less the 1-minute load average, at least 1, at most one per core; printed "
-              "and recorded in the result]. Give it to compare runs bit for bit.")
-@click.option("--cache", is_flag=True, help="Keep decoded images in memory after the first "
-              "epoch (~7 bytes per pixel per scene; same results, less inflate per epoch).")
-@click.option("--weights", type=click.Choice(["final", "tasks", "none"]), default="final",
-              show_default=True, help="Save the final weights as <out>/<run>.weights.pt; "
-              "tasks: also after each task (<run>.after<i>.weights.pt).")
-@click.option("--init", "init", type=click.Path(dir_okay=False),
-              help="Start from this state dict instead of the seeded initialisation: a "
-              "GR-ConvNet state_dict() (its tensor names map 1:1 onto ours), a GraspNet state "
-              "dict or a jcl-gen .weights.pt; read with weights_only=True.")
-@click.option("-o", "--out", "out_dir", default="results", show_default=True,
-              type=click.Path(file_okay=False), help="Results folder.")
-def command(build, method, order, epochs, size, batch_size, lr, grid, grid_epochs, device, seed,
-            profile, class_weight, positive_weight, quick, tasks, workers, precision, channels_last,
-            compile_model, threads, cache, weights, init, out_dir, **method_options):
+@click.option(
+    "--precision",
+    type=click.Choice(["fp32", "bf16"]),
+    help="Compute precision of "
+    "the network: bf16 autocast is ~2-3x faster on CPUs with AVX512-BF16/AMX and on "
+    "recent GPUs; weights and optimiser stay fp32 [fp32].",
+)
+@click.option(
+    "--channels-last/--no-channels-last",
+    default=None,
+    help="NHWC memory format for the network (a speed switch) [off].",
+)
+@click.option(
+    "--compile",
+    "compile_model",
+    is_flag=True,
+    help="torch.compile the network "
+    "(slow first steps while it compiles; needs a C++ compiler on CPU).",
+)
+@click.option(
+    "--threads",
+    type=int,
+    help="torch threads [the CPUs free for this process: "
+    "CPUs less the 1-minute load average, at least 1, at most one per core; printed "
+    "and recorded in the result]. Give it to compare runs bit for bit.",
+)
+@click.option(
+    "--cache",
+    is_flag=True,
+    help="Keep decoded images in memory after the first "
+    "epoch (~7 bytes per pixel per scene; same results, less inflate per epoch).",
+)
+@click.option(
+    "--weights",
+    type=click.Choice(["final", "tasks", "none"]),
+    default="final",
+    show_default=True,
+    help="Save the final weights as <out>/<run>.weights.pt; "
+    "tasks: also after each task (<run>.after<i>.weights.pt).",
+)
+@click.option(
+    "--init",
+    "init",
+    type=click.Path(dir_okay=False),
+    help="Start from this state dict instead of the seeded initialisation: a "
+    "GR-ConvNet state_dict() (its tensor names map 1:1 onto ours), a GraspNet state "
+    "dict or a jcl-gen .weights.pt; read with weights_only=True.",
+)
+@click.option(
+    "-o",
+    "--out",
+    "out_dir",
+    default="results",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Results folder.",
+)
+def command(
+    build,
+    method,
+    order,
+    epochs,
+    size,
+    batch_size,
+    lr,
+    grid,
+    grid_epochs,
+    device,
+    seed,
+    profile,
+    class_weight,
+    positive_weight,
+    quick,
+    tasks,
+    workers,
+    precision,
+    channels_last,
+    compile_model,
+    threads,
+    cache,
+    weights,
+    init,
+    out_dir,
+    **method_options,
+):
     """Train the reference GR-ConvNet on BUILD with a continual-learning METHOD.
 
     Resumes from <out>/.<method>-order<N>.ckpt (written after every epoch)
@@ -113,51 +196,110 @@ def command(build, method, order, epochs, size, batch_size, lr, grid, grid_epoch
     _require_torch()
     from ..progress import echo
     from ..train.speed import set_threads
+
     echo(set_threads(threads))
     from ..torch import retain_freed_memory
-    retain_freed_memory()   # batches reuse freed memory instead of faulting in new pages
+
+    retain_freed_memory()  # batches reuse freed memory instead of faulting in new pages
     from ..train.config import TrainConfig, TrainError, profile_config, quick_config
-    config = profile_config(TrainConfig(method=method, order=order, seed=seed, tasks=tasks), profile)
+
+    config = profile_config(
+        TrainConfig(method=method, order=order, seed=seed, tasks=tasks), profile
+    )
     if quick:
         config = quick_config(config)
-    given = dict(epochs=epochs, size=size, batch_size=batch_size, lr=lr,
-                 class_weight=class_weight, positive_weight=positive_weight,
-                 precision=precision, channels_last=channels_last, **method_options)
+    given = dict(
+        epochs=epochs,
+        size=size,
+        batch_size=batch_size,
+        lr=lr,
+        class_weight=class_weight,
+        positive_weight=positive_weight,
+        precision=precision,
+        channels_last=channels_last,
+        **method_options,
+    )
     config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
     from ..fileio import check_output_folder, check_outputs, output_folder
     from ..signals import StopSignals
     from ..train.checkpoint import checkpoint_path
     from ..train.weights import weights_path
+
     name = config.run_name()
     check_output_folder(out_dir, "results", TrainError)
-    check_outputs([Path(out_dir) / f"{name}.json", checkpoint_path(out_dir, name),
-                   weights_path(out_dir, name)], "training output", TrainError)
+    check_outputs(
+        [
+            Path(out_dir) / f"{name}.json",
+            checkpoint_path(out_dir, name),
+            weights_path(out_dir, name),
+        ],
+        "training output",
+        TrainError,
+    )
     # SIGTERM/SIGHUP unwind as Ctrl-C does; a results folder made for a run that fails stays only if used
     with StopSignals(), output_folder(out_dir, "results", TrainError):
-        result = _run(build, config, grid, grid_epochs, out_dir, device, workers, compile_model,
-                      weights, cache, init)
+        result = _run(
+            build,
+            config,
+            grid,
+            grid_epochs,
+            out_dir,
+            device,
+            workers,
+            compile_model,
+            weights,
+            cache,
+            init,
+        )
     one = result["metrics"]["one_grasp"]
-    echo(f"{result['name']}: A1 {100 * one['final_A']:.1f}%"
-         + (f", BF1 {100 * one['final_BF']:.1f}%" if one["final_BF"] is not None else "")
-         + f", {result['total_seconds']:.1f} s on {result['device']}")
+    echo(
+        f"{result['name']}: A1 {100 * one['final_A']:.1f}%"
+        + (f", BF1 {100 * one['final_BF']:.1f}%" if one["final_BF"] is not None else "")
+        + f", {result['total_seconds']:.1f} s on {result['device']}"
+    )
     if result.get("quick"):
-        echo(f"{result['name']}: --quick is a smoke test (a few images, one short epoch): "
-             f"its accuracies are not benchmark results")
+        echo(
+            f"{result['name']}: --quick is a smoke test (a few images, one short epoch): "
+            f"its accuracies are not benchmark results"
+        )
     click.echo(Path(out_dir) / f"{result['name']}.json")
 
 
-def _run(build, config, grid, grid_epochs, out_dir, device, workers, compile_model, weights, cache,
-         init):
+def _run(
+    build, config, grid, grid_epochs, out_dir, device, workers, compile_model, weights, cache, init
+):
     """One run, or a grid search then the final run; a library error in one line."""
     from ..train.config import grid_values
+
     try:
         if grid:
             from ..train.grid import grid_search
-            return grid_search(build, config, grid_values(grid), out_dir,
-                               grid_epochs=grid_epochs, device=device, workers=workers,
-                               compile=compile_model, weights=weights, cache=cache, init=init)
+
+            return grid_search(
+                build,
+                config,
+                grid_values(grid),
+                out_dir,
+                grid_epochs=grid_epochs,
+                device=device,
+                workers=workers,
+                compile=compile_model,
+                weights=weights,
+                cache=cache,
+                init=init,
+            )
         from ..train.loop import train_run
-        return train_run(build, config, out_dir, device=device, workers=workers,
-                         compile=compile_model, weights=weights, cache=cache, init=init)
+
+        return train_run(
+            build,
+            config,
+            out_dir,
+            device=device,
+            workers=workers,
+            compile=compile_model,
+            weights=weights,
+            cache=cache,
+            init=init,
+        )
     except JclError as exc:
         raise one_line(exc) from None

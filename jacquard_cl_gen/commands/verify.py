@@ -1,4 +1,5 @@
 """``jcl-gen verify``: thin wrapper of :func:`jacquard_cl_gen.builder.verify.verify`."""
+
 import sys
 
 import click
@@ -6,12 +7,20 @@ import click
 
 @click.command("verify")
 @click.argument("target", type=click.Path(path_type=str))
-@click.option("--manifest", default=None, metavar="NAME|PATH",
-              help="Reference manifest: a shipped one by name (jacquard-cl-sample, tiny-sample; "
-                   "`jcl-gen recipes` lists them) or a path (with a '/' or ending in .json). "
-                   "Default: the build's own manifest.json.")
-@click.option("--sources", type=click.Path(file_okay=False, path_type=str), default=None,
-              help="Jacquard root: also re-hash every source file the manifest lists.")
+@click.option(
+    "--manifest",
+    default=None,
+    metavar="NAME|PATH",
+    help="Reference manifest: a shipped one by name (jacquard-cl-sample, tiny-sample; "
+    "`jcl-gen recipes` lists them) or a path (with a '/' or ending in .json). "
+    "Default: the build's own manifest.json.",
+)
+@click.option(
+    "--sources",
+    type=click.Path(file_okay=False, path_type=str),
+    default=None,
+    help="Jacquard root: also re-hash every source file the manifest lists.",
+)
 def command(target, manifest, sources):
     """Re-hash the build in TARGET (folder or .h5) against a manifest; exit 0 only if all match.
 
@@ -24,16 +33,22 @@ def command(target, manifest, sources):
     """
     from ..builder.verify import verify
     from ..resources import resolve
-    report = verify(target, manifest=None if manifest is None else resolve(manifest, "manifest"),
-                    sources=sources)
+
+    report = verify(
+        target,
+        manifest=None if manifest is None else resolve(manifest, "manifest"),
+        sources=sources,
+    )
     for line in report.notes:
         click.echo(f"note: {line}")
     for line in report.mismatches:
         click.echo(f"MISMATCH {line}")
     for line in report.diagnosis:
         click.echo(f"diagnosis: {line}")
-    checked = f"{report.checked_objects} objects with their attributes, {report.checked_arrays} arrays" + (
-        f", {report.checked_sources} source files" if sources is not None else "")
+    checked = (
+        f"{report.checked_objects} objects with their attributes, {report.checked_arrays} arrays"
+        + (f", {report.checked_sources} source files" if sources is not None else "")
+    )
     if report.ok:
         click.echo(f"OK: {report.h5_path} matches {report.manifest_path} ({checked})")
         return

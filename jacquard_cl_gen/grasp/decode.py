@@ -11,6 +11,7 @@ parameter is a field of :class:`DecodeConfig`; :data:`PRESETS` names the
 canonical one and ``grconvnet``, which reproduces the public GR-ConvNet decoding
 (angle smoothed after atan2, border exclusion, skimage's plateau rule).
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
@@ -81,17 +82,25 @@ class DecodeConfig:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"DecodeConfig.{name} must be >= 0, got {getattr(self, name)}")
         if int(self.min_distance) != self.min_distance or self.min_distance < 0:
-            raise ValueError(f"DecodeConfig.min_distance must be an integer >= 0, got {self.min_distance}")
+            raise ValueError(
+                f"DecodeConfig.min_distance must be an integer >= 0, got {self.min_distance}"
+            )
         if self.width_scale is not None and not self.width_scale > 0:
             raise ValueError(f"DecodeConfig.width_scale must be positive, got {self.width_scale}")
         if not self.reference_size > 0 or not self.jaw_ratio > 0:
             raise ValueError("DecodeConfig.reference_size and jaw_ratio must be positive")
         if self.angle_smoothing not in ("vectors", "angle"):
-            raise ValueError(f"DecodeConfig.angle_smoothing must be 'vectors' or 'angle', got {self.angle_smoothing!r}")
+            raise ValueError(
+                f"DecodeConfig.angle_smoothing must be 'vectors' or 'angle', got {self.angle_smoothing!r}"
+            )
         if self.plateau not in ("centre", "skimage"):
-            raise ValueError(f"DecodeConfig.plateau must be 'centre' or 'skimage', got {self.plateau!r}")
+            raise ValueError(
+                f"DecodeConfig.plateau must be 'centre' or 'skimage', got {self.plateau!r}"
+            )
         if not isinstance(self.exclude_border, bool):
-            raise ValueError(f"DecodeConfig.exclude_border must be True or False, got {self.exclude_border!r}")
+            raise ValueError(
+                f"DecodeConfig.exclude_border must be True or False, got {self.exclude_border!r}"
+            )
 
     @property
     def preset(self) -> str:
@@ -185,8 +194,9 @@ def gaussian(image: np.ndarray, sigma: float, truncate: float) -> np.ndarray:
     return cv2.sepFilter2D(image, cv2.CV_64F, kernel, kernel, borderType=cv2.BORDER_REPLICATE)
 
 
-def gaussian_at(image: np.ndarray, sigma: float, truncate: float, rows: np.ndarray,
-                columns: np.ndarray) -> np.ndarray:
+def gaussian_at(
+    image: np.ndarray, sigma: float, truncate: float, rows: np.ndarray, columns: np.ndarray
+) -> np.ndarray:
     """:func:`gaussian` evaluated only at the pixels ``(rows, columns)``: ``(P,)`` float64.
 
     The maps other than quality are needed at the peaks only, so only those
@@ -212,8 +222,15 @@ def gaussian_at(image: np.ndarray, sigma: float, truncate: float, rows: np.ndarr
     return np.einsum("pij,i,j->p", windows, kernel, kernel)
 
 
-def find_peaks(quality: np.ndarray, min_distance: int, threshold: float, k: int, *,
-               exclude_border: bool = False, plateau: str = "centre") -> np.ndarray:
+def find_peaks(
+    quality: np.ndarray,
+    min_distance: int,
+    threshold: float,
+    k: int,
+    *,
+    exclude_border: bool = False,
+    plateau: str = "centre",
+) -> np.ndarray:
     """Peaks of a (smoothed) quality map, strongest first.
 
     A pixel is a candidate when it equals the maximum of its ``(2d + 1)²``
@@ -269,11 +286,13 @@ def find_peaks(quality: np.ndarray, min_distance: int, threshold: float, k: int,
         candidate[:, :min_distance] = candidate[:, -min_distance:] = False
     if not candidate.any():
         return none
-    rows, columns = np.nonzero(candidate)          # row-major
+    rows, columns = np.nonzero(candidate)  # row-major
     if plateau == "centre":
-        _, labels, _, centroids = cv2.connectedComponentsWithStats(candidate.astype(np.uint8), connectivity=8)
+        _, labels, _, centroids = cv2.connectedComponentsWithStats(
+            candidate.astype(np.uint8), connectivity=8
+        )
         group = labels[rows, columns]
-        off_centre = ((columns - centroids[group, 0]) ** 2 + (rows - centroids[group, 1]) ** 2)
+        off_centre = (columns - centroids[group, 0]) ** 2 + (rows - centroids[group, 1]) ** 2
         # one candidate per plateau: nearest its centroid, then row-major
         order = np.lexsort((columns, rows, off_centre, group))
         first = order[np.r_[True, group[order][1:] != group[order][:-1]]]
@@ -288,11 +307,15 @@ def find_peaks(quality: np.ndarray, min_distance: int, threshold: float, k: int,
         best = int(np.argmax(alive))
         peaks.append((rows[best], columns[best]))
         alive[best] = False
-        alive &= np.maximum(np.abs(rows - rows[best]), np.abs(columns - columns[best])) >= min_distance
+        alive &= (
+            np.maximum(np.abs(rows - rows[best]), np.abs(columns - columns[best])) >= min_distance
+        )
     return np.asarray(peaks, dtype=np.int64).reshape(-1, 2)
 
 
-def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = DEFAULT_DECODE) -> np.ndarray:
+def decode_grasps(
+    quality, cos, sin, width, k: int = 1, config: DecodeConfig = DEFAULT_DECODE
+) -> np.ndarray:
     """Decode up to ``k`` grasp rectangles from one image's predicted maps.
 
     Parameters
@@ -325,8 +348,14 @@ def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = D
         raise ValueError(f"maps must be four (S, S) arrays, got {[m.shape for m in maps]}")
     size = shape[0]
     quality_s = gaussian(maps[0], config.sigma_at(config.quality_sigma, size), config.truncate)
-    peaks = find_peaks(quality_s, config.min_distance_at(size), config.threshold, int(k),
-                       exclude_border=config.exclude_border, plateau=config.plateau)
+    peaks = find_peaks(
+        quality_s,
+        config.min_distance_at(size),
+        config.threshold,
+        int(k),
+        exclude_border=config.exclude_border,
+        plateau=config.plateau,
+    )
     if len(peaks) == 0:
         return np.zeros((0, 5), dtype=np.float64)
     rows, columns = peaks[:, 0], peaks[:, 1]
@@ -339,14 +368,19 @@ def decode_grasps(quality, cos, sin, width, k: int = 1, config: DecodeConfig = D
         # GR-ConvNet: the angle of every pixel first, then smoothed (blurs across ±90°)
         phi_map = np.arctan2(maps[2].astype(np.float64), maps[1].astype(np.float64)) / 2.0
         phi = gaussian_at(phi_map, angle_sigma, config.truncate, rows, columns)
-    width_s = gaussian_at(maps[3], config.sigma_at(config.width_sigma, size), config.truncate, rows, columns)
+    width_s = gaussian_at(
+        maps[3], config.sigma_at(config.width_sigma, size), config.truncate, rows, columns
+    )
     # a linear width head can go negative; a negative opening is no grasp, not its mirror image
     opening = np.maximum(width_s, 0.0) * config.width_scale_at(size)
-    return np.column_stack([columns + 0.5, rows + 0.5, -np.rad2deg(phi), opening,
-                            opening * config.jaw_ratio]).astype(np.float64)
+    return np.column_stack(
+        [columns + 0.5, rows + 0.5, -np.rad2deg(phi), opening, opening * config.jaw_ratio]
+    ).astype(np.float64)
 
 
-def decode_batch(quality, cos, sin, width, k: int = 1, config: DecodeConfig = DEFAULT_DECODE) -> list:
+def decode_batch(
+    quality, cos, sin, width, k: int = 1, config: DecodeConfig = DEFAULT_DECODE
+) -> list:
     """:func:`decode_grasps` for every image of ``(N, S, S)`` map batches: list of ``(P_n, 5)`` arrays.
 
     Examples
@@ -359,5 +393,7 @@ def decode_batch(quality, cos, sin, width, k: int = 1, config: DecodeConfig = DE
     quality, cos, sin, width = (np.asarray(m) for m in (quality, cos, sin, width))
     if quality.ndim != 3:
         raise ValueError(f"map batches must be (N, S, S), got {quality.shape}")
-    return [decode_grasps(quality[n], cos[n], sin[n], width[n], k=k, config=config)
-            for n in range(len(quality))]
+    return [
+        decode_grasps(quality[n], cos[n], sin[n], width[n], k=k, config=config)
+        for n in range(len(quality))
+    ]

@@ -13,6 +13,7 @@ least as wide paints over entirely is not drawn (Jacquard lists each grasp once
 per jaw size), and :func:`draw_map_batch` draws the rectangles of several
 images in one pass.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple, Optional, Sequence
@@ -44,8 +45,9 @@ class GraspMaps(NamedTuple):
     width: np.ndarray
 
 
-def draw_maps(grasps, size: int, width_scale: Optional[float] = None,
-              out: Optional[np.ndarray] = None) -> GraspMaps:
+def draw_maps(
+    grasps, size: int, width_scale: Optional[float] = None, out: Optional[np.ndarray] = None
+) -> GraspMaps:
     """Draw the training maps of one image from its grasp rectangles.
 
     Parameters
@@ -80,13 +82,16 @@ def draw_maps(grasps, size: int, width_scale: Optional[float] = None,
     if out is None:
         out = np.empty((4, size, size), dtype=np.float32)
     elif out.shape != (4, size, size) or out.dtype != np.float32:
-        raise ValueError(f"out must be a (4, {size}, {size}) float32 array, not {out.dtype} {out.shape}")
+        raise ValueError(
+            f"out must be a (4, {size}, {size}) float32 array, not {out.dtype} {out.shape}"
+        )
     draw_map_batch([grasps], size, width_scale, out=out[None])
     return GraspMaps(*out)
 
 
-def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
-                   out: Optional[np.ndarray] = None) -> np.ndarray:
+def draw_map_batch(
+    grasps: Sequence, size: int, width_scale=None, out: Optional[np.ndarray] = None
+) -> np.ndarray:
     """The maps of several images at once: ``out[b]`` equals ``np.stack(draw_maps(grasps[b], ...))``.
 
     Every image's rectangles go through one pass of the drawing, so its fixed cost (a few
@@ -131,9 +136,13 @@ def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
     if out is None:
         out = np.empty((count, 4, size, size), dtype=np.float32)
     elif out.shape != (count, 4, size, size) or out.dtype != np.float32:
-        raise ValueError(f"out must be a ({count}, 4, {size}, {size}) float32 array, not {out.dtype} {out.shape}")
+        raise ValueError(
+            f"out must be a ({count}, 4, {size}, {size}) float32 array, not {out.dtype} {out.shape}"
+        )
     parts = [as_rows(g) for g in grasps]
-    rows = np.ascontiguousarray(parts[0] if count == 1 else np.concatenate(parts) if count else np.zeros((0, 5)))
+    rows = np.ascontiguousarray(
+        parts[0] if count == 1 else np.concatenate(parts) if count else np.zeros((0, 5))
+    )
     if not np.all(np.isfinite(rows)):
         raise ValueError("grasp rows must be finite")
     # rectangles that a later one paints over entirely are left out: they never show
@@ -142,15 +151,18 @@ def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
     if hidden is not None:
         kept = np.flatnonzero(~hidden)
         rows = rows[kept]
-        lengths = np.bincount(np.searchsorted(np.cumsum(lengths), kept, side="right"), minlength=count)
+        lengths = np.bincount(
+            np.searchsorted(np.cumsum(lengths), kept, side="right"), minlength=count
+        )
     spans = np.cumsum(lengths)
     # per-rectangle values, then the values outside every region: one 16-byte record per rectangle
     angle = 2.0 * phi(rows)
     table = np.empty((len(rows) + 1, 4), dtype=np.float32)
     table[:-1, 0] = 1.0
     table[:-1, 1], table[:-1, 2] = per_image(np.cos, angle, spans), per_image(np.sin, angle, spans)
-    table[:-1, 3] = np.clip(rows[:, OPENING] / (scale if np.ndim(scale) == 0 else np.repeat(scale, lengths)),
-                            0.0, 1.0)
+    table[:-1, 3] = np.clip(
+        rows[:, OPENING] / (scale if np.ndim(scale) == 0 else np.repeat(scale, lengths)), 0.0, 1.0
+    )
     table[-1] = outside = (0.0, 1.0, 0.0, 0.0)
     image = None if count == 1 else np.repeat(np.arange(count, dtype=np.float64), lengths)
     covered = last_covering(compact(rows), size, image, count, spans)
@@ -164,7 +176,7 @@ def draw_map_batch(grasps: Sequence, size: int, width_scale=None,
         box = boxes.get(index)
         if box is not None:
             top, left, bottom, right, start = box
-            values = records.take(covered[0][start:start + (bottom - top) * (right - left)])
+            values = records.take(covered[0][start : start + (bottom - top) * (right - left)])
             values = values.view(np.float32).reshape(bottom - top, right - left, 4)
             out[index, :, top:bottom, left:right] = values.transpose(2, 0, 1)
     return out
@@ -209,12 +221,12 @@ def _overdrawn(rows: np.ndarray, lengths: np.ndarray, reach: int = 8):
     link = (bits[1:, :JAW] == bits[:-1, :JAW]).view(np.int32)[:, 0] == 0x01010101
     if len(lengths) > 1:
         ends = np.cumsum(lengths)[:-1]
-        link[ends[(ends > 0) & (ends < len(rows))] - 1] = False     # never across two images
+        link[ends[(ends > 0) & (ends < len(rows))] - 1] = False  # never across two images
     if not link.any():
         return None
     covered = np.zeros(len(rows), dtype=bool)
     jaw = np.abs(rows[:, JAW])
-    chain, step = link, 1      # chain[i]: rows i and i + step in one run
+    chain, step = link, 1  # chain[i]: rows i and i + step in one run
     while step <= reach and chain.any():
         covered[:-step] |= chain & (jaw[step:] >= jaw[:-step])
         chain = chain[:-1] & link[step:]

@@ -13,6 +13,7 @@ closer than :func:`grasp_separation` to an earlier different row of its image
 repeats it and counts as an attempted, failed grasp (:func:`different_grasps`),
 on both paths. Definitions: ``docs/metrics.md``.
 """
+
 from __future__ import annotations
 
 from typing import Optional, Sequence
@@ -50,8 +51,12 @@ def valid_rectangles(rows) -> np.ndarray:
     rows = as_rows(rows)
     with np.errstate(invalid="ignore"):
         extent = np.abs(rows[:, [X, Y, OPENING, JAW]])
-        return (np.isfinite(rows).all(axis=1) & (rows[:, OPENING] > 0) & (rows[:, JAW] > 0)
-                & (extent <= MAX_EXTENT_PX).all(axis=1))
+        return (
+            np.isfinite(rows).all(axis=1)
+            & (rows[:, OPENING] > 0)
+            & (rows[:, JAW] > 0)
+            & (extent <= MAX_EXTENT_PX).all(axis=1)
+        )
 
 
 def grasp_iou(pred, gt) -> np.ndarray:
@@ -102,8 +107,9 @@ def angle_difference_deg(pred, gt) -> np.ndarray:
     return np.abs((diff + 90.0) % 180.0 - 90.0)
 
 
-def grasp_success(pred, gt, iou_threshold: float = IOU_THRESHOLD,
-                  angle_threshold_deg: float = ANGLE_THRESHOLD_DEG) -> np.ndarray:
+def grasp_success(
+    pred, gt, iou_threshold: float = IOU_THRESHOLD, angle_threshold_deg: float = ANGLE_THRESHOLD_DEG
+) -> np.ndarray:
     """Which predicted grasps of one image succeed under the rectangle metric.
 
     Parameters
@@ -130,8 +136,9 @@ def grasp_success(pred, gt, iou_threshold: float = IOU_THRESHOLD,
     >>> grasp_success([[70, 50, 0, 40, 20], [50, 50, 40, 40, 20], [150, 50, 0, 40, 20]], gt)
     array([ True, False, False])
     """
-    return image_successes([pred], [gt], iou_threshold=iou_threshold,
-                           angle_threshold_deg=angle_threshold_deg)[0]
+    return image_successes(
+        [pred], [gt], iou_threshold=iou_threshold, angle_threshold_deg=angle_threshold_deg
+    )[0]
 
 
 def _pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -141,7 +148,9 @@ def _pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a, b = (np.where(nonzero[:, None], r, [0.0, 0.0, 0.0, 1.0, 1.0]) for r in (a, b))
     area_a, area_b = a[:, OPENING] * a[:, JAW], b[:, OPENING] * b[:, JAW]
     # rectangles whose circumscribed circles are apart cannot meet: exactly 0, no clipping needed
-    reach = (np.hypot(a[:, OPENING], a[:, JAW]) + np.hypot(b[:, OPENING], b[:, JAW])) / 2 * (1 + 1e-9)
+    reach = (
+        (np.hypot(a[:, OPENING], a[:, JAW]) + np.hypot(b[:, OPENING], b[:, JAW])) / 2 * (1 + 1e-9)
+    )
     near = np.hypot(a[:, X] - b[:, X], a[:, Y] - b[:, Y]) <= reach
     clip = nonzero & near
     inter = np.zeros(len(a), dtype=np.float64)
@@ -152,7 +161,9 @@ def _pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(nonzero, inter / union, 0.0)
 
 
-def _ten_grasp_flags(predictions: Sequence, ground_truths: Sequence, k: int, image_size: int) -> list:
+def _ten_grasp_flags(
+    predictions: Sequence, ground_truths: Sequence, k: int, image_size: int
+) -> list:
     """Per image, which of the first ``k`` rows are different *and* successful grasps."""
     successes = image_successes(predictions, ground_truths, k=k)
     return [s & d for s, d in zip(successes, different_grasps(predictions, image_size, k=k))]
@@ -166,9 +177,13 @@ def _check_lengths(predictions: Sequence, ground_truths: Sequence) -> int:
     return len(predictions)
 
 
-def image_successes(predictions: Sequence, ground_truths: Sequence, k: Optional[int] = None,
-                    iou_threshold: float = IOU_THRESHOLD,
-                    angle_threshold_deg: float = ANGLE_THRESHOLD_DEG) -> list:
+def image_successes(
+    predictions: Sequence,
+    ground_truths: Sequence,
+    k: Optional[int] = None,
+    iou_threshold: float = IOU_THRESHOLD,
+    angle_threshold_deg: float = ANGLE_THRESHOLD_DEG,
+) -> list:
     """:func:`grasp_success` for many images, with one batched IoU over all their pairs.
 
     Parameters
@@ -195,7 +210,7 @@ def image_successes(predictions: Sequence, ground_truths: Sequence, k: Optional[
     _check_lengths(predictions, ground_truths)
     preds = [as_rows(p)[:k] for p in predictions]
     gts = [as_rows(g) for g in ground_truths]
-    pairs = []   # (image, prediction index, gt index) of every angle-matching pair
+    pairs = []  # (image, prediction index, gt index) of every angle-matching pair
     for image, (pred, gt) in enumerate(zip(preds, gts)):
         if len(pred) and len(gt):
             rows, cols = np.nonzero(angle_difference_deg(pred, gt) <= angle_threshold_deg)
@@ -239,8 +254,9 @@ def one_grasp_accuracy(predictions: Sequence, ground_truths: Sequence) -> float:
     return sum(int(s.sum()) for s in image_successes(predictions, ground_truths, k=1)) / n
 
 
-def ten_grasp_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *,
-                       image_size: int = 224) -> float:
+def ten_grasp_accuracy(
+    predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *, image_size: int = 224
+) -> float:
     """10-GA: different successful grasps among the first ``k`` per image over ``k`` x number of images.
 
     A grasp that was not produced (fewer than ``k`` rows) counts as an attempted, failed grasp,
@@ -308,8 +324,9 @@ def class_accuracy(logits_or_labels, labels) -> float:
     return float(np.mean(predicted.astype(np.int64) == labels.astype(np.int64)))
 
 
-def ten_grasp_any_accuracy(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *,
-                           image_size: int = 224) -> float:
+def ten_grasp_any_accuracy(
+    predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *, image_size: int = 224
+) -> float:
     """GR-ConvNet's reading of 10-GA: fraction of images where **any** of the first ``k`` grasps succeeds.
 
     This is what the public code's ``calculate_iou_match(..., no_grasps=10)`` counts. It is not the
@@ -336,11 +353,14 @@ def ten_grasp_any_accuracy(predictions: Sequence, ground_truths: Sequence, k: in
     0.5
     """
     n = _check_lengths(predictions, ground_truths)
-    return sum(bool(s.any()) for s in _ten_grasp_flags(predictions, ground_truths, k, image_size)) / n
+    return (
+        sum(bool(s.any()) for s in _ten_grasp_flags(predictions, ground_truths, k, image_size)) / n
+    )
 
 
-def score_grasps(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *,
-                 image_size: int = 224) -> dict:
+def score_grasps(
+    predictions: Sequence, ground_truths: Sequence, k: int = TEN_GRASP_K, *, image_size: int = 224
+) -> dict:
     """1-GA and both readings of 10-GA of decoded grasps (each image's rows strongest first), one IoU pass.
 
     Parameters
@@ -363,13 +383,24 @@ def score_grasps(predictions: Sequence, ground_truths: Sequence, k: int = TEN_GR
     """
     n = _check_lengths(predictions, ground_truths)
     flags = _ten_grasp_flags(predictions, ground_truths, k, image_size)
-    return {"one_grasp": sum(bool(s[:1].any()) for s in flags) / n,
-            "ten_grasp": sum(int(s.sum()) for s in flags) / (k * n),
-            "ten_grasp_any": sum(bool(s.any()) for s in flags) / n}
+    return {
+        "one_grasp": sum(bool(s[:1].any()) for s in flags) / n,
+        "ten_grasp": sum(int(s.sum()) for s in flags) / (k * n),
+        "ten_grasp_any": sum(bool(s.any()) for s in flags) / n,
+    }
 
 
-def score_maps(quality, cos, sin, width, ground_truths: Sequence, config=None, *,
-               decode: Optional[str] = None, width_scale: Optional[float] = None) -> dict:
+def score_maps(
+    quality,
+    cos,
+    sin,
+    width,
+    ground_truths: Sequence,
+    config=None,
+    *,
+    decode: Optional[str] = None,
+    width_scale: Optional[float] = None,
+) -> dict:
     """Decode a batch of predicted maps and score them: what a trainer calls on its test set.
 
     Parameters
@@ -411,9 +442,16 @@ def score_maps(quality, cos, sin, width, ground_truths: Sequence, config=None, *
 
     if decode is not None and config is not None:
         raise ValueError("score_maps: give config or decode, not both")
-    config = decode_preset(decode) if decode is not None else (DEFAULT_DECODE if config is None else config)
+    config = (
+        decode_preset(decode)
+        if decode is not None
+        else (DEFAULT_DECODE if config is None else config)
+    )
     if width_scale is not None:
         config = config.with_width_scale(width_scale)
     quality = np.asarray(quality)
     decoded = decode_batch(quality, cos, sin, width, k=TEN_GRASP_K, config=config)
-    return {**score_grasps(decoded, ground_truths, image_size=quality.shape[-1]), "decode": config.to_dict()}
+    return {
+        **score_grasps(decoded, ground_truths, image_size=quality.shape[-1]),
+        "decode": config.to_dict(),
+    }

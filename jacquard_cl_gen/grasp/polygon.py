@@ -7,6 +7,7 @@ other one (Sutherland–Hodgman). Every pair is clipped at once: polygons are
 fixed-width vertex arrays with a validity mask, so there is no Python loop over
 pairs, only over the four clip edges.
 """
+
 import numpy as np
 
 
@@ -69,8 +70,9 @@ def _clip_half_plane(x, y, keep, start, direction, sign):
     sign : ndarray, (P,)
         +1 keeps the left side of ``direction`` (x, y-up terms), -1 the right side.
     """
-    dist = (sign * direction[:, 0])[:, None] * (y - start[:, 1:2]) \
-        - (sign * direction[:, 1])[:, None] * (x - start[:, 0:1])
+    dist = (sign * direction[:, 0])[:, None] * (y - start[:, 1:2]) - (sign * direction[:, 1])[
+        :, None
+    ] * (x - start[:, 0:1])
     previous = np.roll(np.arange(x.shape[1]), 1)
     prev_x, prev_y, prev_dist = x[:, previous], y[:, previous], dist[:, previous]
     inside, prev_inside = dist >= 0.0, prev_dist >= 0.0
@@ -123,6 +125,8 @@ def intersection_area(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
     vertices = clip.shape[1]
     for edge in range(vertices):
         start = clip[:, edge]
-        x, y, keep = _clip_half_plane(x, y, keep, start, clip[:, (edge + 1) % vertices] - start, sign)
+        x, y, keep = _clip_half_plane(
+            x, y, keep, start, clip[:, (edge + 1) % vertices] - start, sign
+        )
     area = np.abs(signed_area(np.stack([x, y], axis=-1)))
     return np.where(keep.sum(axis=1) >= 3, area, 0.0)

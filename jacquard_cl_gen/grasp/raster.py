@@ -10,6 +10,7 @@ pixels the per-pixel test accepts. Regions too close to axis-aligned for that
 by pixel. The runs are expanded to pixels and each pixel keeps the largest
 region index covering it (the last rectangle wins).
 """
+
 from __future__ import annotations
 
 from typing import Optional
@@ -42,8 +43,13 @@ def _expand(counts: np.ndarray):
     return owner, position
 
 
-def last_covering(regions: np.ndarray, size: int, image: Optional[np.ndarray] = None, count: int = 1,
-                   spans: Optional[np.ndarray] = None):
+def last_covering(
+    regions: np.ndarray,
+    size: int,
+    image: Optional[np.ndarray] = None,
+    count: int = 1,
+    spans: Optional[np.ndarray] = None,
+):
     """Index of the last region covering each pixel centre, -1 where none does.
 
     Parameters
@@ -79,8 +85,13 @@ def last_covering(regions: np.ndarray, size: int, image: Optional[np.ndarray] = 
     np.add(half_opening * abs_cos, half_jaw * abs_sin, out=reach[:, 0])
     np.add(half_opening * abs_sin, half_jaw * abs_cos, out=reach[:, 1])
     centre = regions[:, :2]
-    low = np.ceil(np.minimum(np.maximum(centre - reach, -2.0), size + 2.0) - 0.5).astype(np.int64) - 1
-    high = np.floor(np.minimum(np.maximum(centre + reach, -2.0), size + 2.0) - 0.5).astype(np.int64) + 2
+    low = (
+        np.ceil(np.minimum(np.maximum(centre - reach, -2.0), size + 2.0) - 0.5).astype(np.int64) - 1
+    )
+    high = (
+        np.floor(np.minimum(np.maximum(centre + reach, -2.0), size + 2.0) - 0.5).astype(np.int64)
+        + 2
+    )
     low, high = np.minimum(np.maximum(low, 0), size), np.minimum(np.maximum(high, 0), size)
     extent = np.maximum(high - low, 0)
     area = extent[:, 0] * extent[:, 1]
@@ -93,17 +104,32 @@ def last_covering(regions: np.ndarray, size: int, image: Optional[np.ndarray] = 
         if used.all():
             held, first, last = np.zeros(1, np.int64), low.min(axis=0)[None], high.max(axis=0)[None]
         else:
-            held, first, last = np.zeros(1, np.int64), low[used].min(axis=0)[None], high[used].max(axis=0)[None]
+            held, first, last = (
+                np.zeros(1, np.int64),
+                low[used].min(axis=0)[None],
+                high[used].max(axis=0)[None],
+            )
     else:
         held = image[used].astype(np.int64)
         starts = np.flatnonzero(np.r_[True, held[1:] != held[:-1]])
         held = held[starts]
-        first, last = np.minimum.reduceat(low[used], starts), np.maximum.reduceat(high[used], starts)
+        first, last = (
+            np.minimum.reduceat(low[used], starts),
+            np.maximum.reduceat(high[used], starts),
+        )
     width = last[:, 0] - first[:, 0]
     sizes = width * (last[:, 1] - first[:, 1])
     offset = np.cumsum(sizes) - sizes
-    boxes = list(zip(held.tolist(), first[:, 1].tolist(), first[:, 0].tolist(), last[:, 1].tolist(),
-                     last[:, 0].tolist(), offset.tolist()))
+    boxes = list(
+        zip(
+            held.tolist(),
+            first[:, 1].tolist(),
+            first[:, 0].tolist(),
+            last[:, 1].tolist(),
+            last[:, 0].tolist(),
+            offset.tolist(),
+        )
+    )
     winner = np.empty(int(sizes.sum()), dtype=np.int64)
     winner.fill(-1)
     # per image: the index in winner of its pixel (0, 0) and its box's width (0 without a box)
@@ -183,8 +209,8 @@ def _paint(winner, columns, heights, index, solve: bool) -> None:
     slope, half = lines[3:5], lines[9:11]
     row = top + position
     dy = row + 0.5 - y
-    base = lines[1:3] + dy * lines[5:7]      # the along and across tests' values at column 0
-    line_start = lines[14] + row * lines[15]     # index in winner of column 0 (exact integers)
+    base = lines[1:3] + dy * lines[5:7]  # the along and across tests' values at column 0
+    line_start = lines[14] + row * lines[15]  # index in winner of column 0 (exact integers)
     if solve:
         begin, end = _run(base, slope, lines[7:9], half)
         begin = np.maximum(np.maximum(begin[0], begin[1]), first)
@@ -198,8 +224,9 @@ def _paint(winner, columns, heights, index, solve: bool) -> None:
         # the per-pixel test on every candidate pixel of the lines
         line, at = _expand((last - first).astype(np.int64) + 1)
         column = first[line] + at
-        inside = ((np.abs(column * slope[0, line] + base[0, line]) <= half[0, line])
-                  & (np.abs(column * slope[1, line] + base[1, line]) <= half[1, line]))
+        inside = (np.abs(column * slope[0, line] + base[0, line]) <= half[0, line]) & (
+            np.abs(column * slope[1, line] + base[1, line]) <= half[1, line]
+        )
         pixel = (line_start[line] + column)[inside].astype(np.int64)
         owners = owner[line[inside]]
     np.maximum.at(winner, pixel, owners)
@@ -237,7 +264,7 @@ def _run(base, slope, inverse, half):
     np.ceil(begin, out=begin)
     np.floor(end, out=end)
     low = np.negative(half)
-    value = np.empty_like(base)     # q at a column next to an end, one line after the other
+    value = np.empty_like(base)  # q at a column next to an end, one line after the other
     # begin - 1, begin or begin + 1 is the first column with q >= -half (q is non-decreasing)
     first = begin - 1.0
     np.multiply(first, slope, out=value)

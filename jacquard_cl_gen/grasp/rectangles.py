@@ -9,6 +9,7 @@ jaws), ``jaw`` = side across it. Arrays of rows have shape ``(N, 5)``.
 Every transform here moves rectangles exactly as the matching image operation
 in :mod:`jacquard_cl_gen.grasp.transforms` moves pixels.
 """
+
 import numpy as np
 
 FIELDS = ("x", "y", "theta_deg", "opening", "jaw")
@@ -98,7 +99,11 @@ def corners(grasps) -> np.ndarray:
     half_u = (rows[:, OPENING] / 2)[:, None] * u
     half_v = (rows[:, JAW] / 2)[:, None] * v
     signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64)
-    return centre + signs[None, :, 0, None] * half_u[:, None, :] + signs[None, :, 1, None] * half_v[:, None, :]
+    return (
+        centre
+        + signs[None, :, 0, None] * half_u[:, None, :]
+        + signs[None, :, 1, None] * half_v[:, None, :]
+    )
 
 
 def area(grasps) -> np.ndarray:
@@ -167,7 +172,7 @@ def zoom(grasps, factor: float, size: float) -> np.ndarray:
     """
     rows = as_rows(grasps).copy()
     half = size / 2.0
-    centre, sides = rows[:, X:Y + 1], rows[:, OPENING:JAW + 1]
+    centre, sides = rows[:, X : Y + 1], rows[:, OPENING : JAW + 1]
     centre -= half
     centre /= factor
     centre += half
@@ -192,18 +197,18 @@ def rot90_zoom(grasps, k: int, factor: float, size: float) -> np.ndarray:
     """
     rows = as_rows(grasps)
     count = len(rows)
-    columns = np.array(rows.T, order="C")          # (5, N): each field a contiguous run
+    columns = np.array(rows.T, order="C")  # (5, N): each field a contiguous run
     turns = int(k) % 4
     if turns:
         x, y, theta = columns[X], columns[Y], columns[THETA]
-        for _ in range(turns):                     # (x, y) -> (y, size - x), theta - 90, per turn
+        for _ in range(turns):  # (x, y) -> (y, size - x), theta - 90, per turn
             x, y = y, np.subtract(size, x)
             theta = theta - 90.0
         columns[X], columns[Y] = x, y
         np.subtract(np.remainder(theta + 180.0, 360.0), 180.0, out=columns[THETA])
     if factor != 1.0:
         half, flat = size / 2.0, columns.reshape(-1)
-        centre, sides = flat[X * count:(Y + 1) * count], flat[OPENING * count:(JAW + 1) * count]
+        centre, sides = flat[X * count : (Y + 1) * count], flat[OPENING * count : (JAW + 1) * count]
         centre -= half
         centre /= factor
         centre += half

@@ -6,6 +6,7 @@ row within :func:`grasp_separation` of an earlier kept row of its image is a
 repeat of it, and :mod:`~jacquard_cl_gen.grasp.metric` scores it as an attempted,
 failed grasp, whether the rows were decoded from maps or read from a file.
 """
+
 from __future__ import annotations
 
 from typing import Optional, Sequence
@@ -78,12 +79,13 @@ def different_grasps(predictions: Sequence, image_size: int = 224, k: Optional[i
     # images padded to one (N, width, 2) array of centres; padding is NaN, near nothing
     centres = np.full((len(preds), width, 2), np.nan)
     centres[np.arange(width)[None, :] < lengths[:, None]] = (
-        np.concatenate([p[:, [X, Y]] for p in preds]) if width else np.zeros((0, 2)))
+        np.concatenate([p[:, [X, Y]] for p in preds]) if width else np.zeros((0, 2))
+    )
     separation = grasp_separation(image_size)
     different = np.zeros((len(preds), width), dtype=bool)
     with np.errstate(invalid="ignore", over="ignore"):
-        for j in range(width):   # the rows of an image one after the other, all images at once
-            gap = np.abs(centres[:, :j] - centres[:, j:j + 1]).max(axis=2)
+        for j in range(width):  # the rows of an image one after the other, all images at once
+            gap = np.abs(centres[:, :j] - centres[:, j : j + 1]).max(axis=2)
             repeat = (different[:, :j] & (gap < separation)).any(axis=1)
             different[:, j] = (j < lengths) & ~repeat
     return [different[n, :length] for n, length in enumerate(lengths)]

@@ -1,4 +1,5 @@
 """Image operations that move pixels exactly as :mod:`.rectangles` moves grasps."""
+
 from __future__ import annotations
 
 import cv2
@@ -19,8 +20,12 @@ def rot90_image(image: np.ndarray, k: int) -> np.ndarray:
     return np.ascontiguousarray(np.rot90(image, int(k) % 4, axes=(0, 1)))
 
 
-def zoom_image(image: np.ndarray, factor: float, interpolation: int = cv2.INTER_LINEAR,
-               dst: np.ndarray | None = None) -> np.ndarray:
+def zoom_image(
+    image: np.ndarray,
+    factor: float,
+    interpolation: int = cv2.INTER_LINEAR,
+    dst: np.ndarray | None = None,
+) -> np.ndarray:
     """Keep the central ``factor * S`` square of an ``(S, S[, C])`` image and resize it back to ``S``.
 
     Implemented as one exact affine warp in continuous pixel coordinates (pixel
@@ -58,8 +63,12 @@ def zoom_matrix(size: int, factor: float) -> np.ndarray:
     return np.array([[factor, 0.0, offset], [0.0, factor, offset]], dtype=np.float64)
 
 
-def warp_zoom(image: np.ndarray, matrix: np.ndarray, interpolation: int = cv2.INTER_LINEAR,
-              dst: np.ndarray | None = None) -> np.ndarray:
+def warp_zoom(
+    image: np.ndarray,
+    matrix: np.ndarray,
+    interpolation: int = cv2.INTER_LINEAR,
+    dst: np.ndarray | None = None,
+) -> np.ndarray:
     """:func:`zoom_image` with its :func:`zoom_matrix` already made.
 
     Examples
@@ -69,6 +78,12 @@ def warp_zoom(image: np.ndarray, matrix: np.ndarray, interpolation: int = cv2.IN
     True
     """
     size = image.shape[0]
-    warped = cv2.warpAffine(image, matrix, (size, size), dst=dst, flags=interpolation | cv2.WARP_INVERSE_MAP,
-                            borderMode=cv2.BORDER_REPLICATE)
+    warped = cv2.warpAffine(
+        image,
+        matrix,
+        (size, size),
+        dst=dst,
+        flags=interpolation | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
     return warped if warped.shape == image.shape else warped.reshape(image.shape)

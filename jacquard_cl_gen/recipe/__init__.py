@@ -3,26 +3,65 @@
 Every error is a :class:`~jacquard_cl_gen.errors.RecipeError` of one line:
 ``"<file>:<line>: <key path>: <what> (did you mean 'xyz'?)"``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
 
 from jacquard_cl_gen.errors import RecipeError
-from jacquard_cl_gen.recipe.ops import (BACKGROUNDS, OPERATIONS, BlurSpec, FabricBackground,
-                                        GradientSpec, ImageBackground, LightSpec,
-                                        MarbleBackground, NoiseBackground, Operation,
-                                        PlainBackground, ShadowSpec, TilesBackground,
-                                        WoodBackground)
-from jacquard_cl_gen.recipe.schema import (Recipe, SelectSpec, SourceSpec, SplitSpec, TaskSpec,
-                                           build_recipe, default_task_seed)
+from jacquard_cl_gen.recipe.ops import (
+    BACKGROUNDS,
+    OPERATIONS,
+    BlurSpec,
+    FabricBackground,
+    GradientSpec,
+    ImageBackground,
+    LightSpec,
+    MarbleBackground,
+    NoiseBackground,
+    Operation,
+    PlainBackground,
+    ShadowSpec,
+    TilesBackground,
+    WoodBackground,
+)
+from jacquard_cl_gen.recipe.schema import (
+    Recipe,
+    SelectSpec,
+    SourceSpec,
+    SplitSpec,
+    TaskSpec,
+    build_recipe,
+    default_task_seed,
+)
 from jacquard_cl_gen.recipe.yamltree import parse_yaml
 from jacquard_cl_gen.source.categories import CategorySpec
 
-__all__ = ["Recipe", "SourceSpec", "SelectSpec", "SplitSpec", "TaskSpec", "CategorySpec",
-           "LightSpec", "GradientSpec", "ShadowSpec", "BlurSpec", "BACKGROUNDS", "WoodBackground",
-           "TilesBackground", "MarbleBackground", "NoiseBackground", "FabricBackground",
-           "PlainBackground", "ImageBackground", "OPERATIONS", "Operation", "load_recipe",
-           "parse_recipe", "default_task_seed"]
+__all__ = [
+    "Recipe",
+    "SourceSpec",
+    "SelectSpec",
+    "SplitSpec",
+    "TaskSpec",
+    "CategorySpec",
+    "LightSpec",
+    "GradientSpec",
+    "ShadowSpec",
+    "BlurSpec",
+    "BACKGROUNDS",
+    "WoodBackground",
+    "TilesBackground",
+    "MarbleBackground",
+    "NoiseBackground",
+    "FabricBackground",
+    "PlainBackground",
+    "ImageBackground",
+    "OPERATIONS",
+    "Operation",
+    "load_recipe",
+    "parse_recipe",
+    "default_task_seed",
+]
 
 
 def parse_recipe(text: str, path: str | Path | None = None) -> Recipe:
@@ -41,6 +80,7 @@ def parse_recipe(text: str, path: str | Path | None = None) -> Recipe:
 def load_recipe(path: str | Path) -> Recipe:
     """Read and validate the recipe file at ``path``."""
     from jacquard_cl_gen.fileio import read_regular_text
+
     path = Path(path)
     # a regular file within SIZE_LIMITS["recipe"]: not a FIFO, a device or a folder
     text = read_regular_text(path, "recipe", RecipeError)

@@ -1,4 +1,5 @@
 """Checking recipe values: types, ranges, known keys; one-line errors naming file, line and key."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -26,8 +27,15 @@ def suggestion(word: str, options) -> str:
 
 
 def type_name(value) -> str:
-    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean",
-            int: "an integer", float: "a number", type(None): "null"}.get(type(value), type(value).__name__)
+    return {
+        dict: "a mapping",
+        list: "a list",
+        str: "a string",
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        type(None): "null",
+    }.get(type(value), type(value).__name__)
 
 
 class Context:
@@ -64,10 +72,20 @@ class Context:
         return value
 
     # -- scalars ------------------------------------------------------------------------------
-    def string(self, value, path: tuple, pattern: str | None = None, what: str = "",
-               max_length: int | None = None) -> str:
+    def string(
+        self,
+        value,
+        path: tuple,
+        pattern: str | None = None,
+        what: str = "",
+        max_length: int | None = None,
+    ) -> str:
         if not isinstance(value, str):
-            hint = " (quote it)" if isinstance(value, (int, float)) and not isinstance(value, bool) else ""
+            hint = (
+                " (quote it)"
+                if isinstance(value, (int, float)) and not isinstance(value, bool)
+                else ""
+            )
             raise self.error(path, f"must be a string, got {type_name(value)}{hint}")
         if not value.strip():
             raise self.error(path, "must not be empty")
@@ -80,8 +98,10 @@ class Context:
     def choice(self, value, path: tuple, choices) -> str:
         if not isinstance(value, str) or value not in choices:
             shown = "', '".join(choices)
-            raise self.error(path, f"unknown value {value!r}, expected one of '{shown}'"
-                                   f"{suggestion(value, choices)}")
+            raise self.error(
+                path,
+                f"unknown value {value!r}, expected one of '{shown}'{suggestion(value, choices)}",
+            )
         return value
 
     def boolean(self, value, path: tuple) -> bool:
@@ -92,8 +112,9 @@ class Context:
             raise self.error(path, f"write true or false, not {written!r}")
         return value
 
-    def number(self, value, path: tuple, lo=None, hi=None, *, integer: bool = False,
-               lo_open: bool = False):
+    def number(
+        self, value, path: tuple, lo=None, hi=None, *, integer: bool = False, lo_open: bool = False
+    ):
         """An int (``integer``) or a finite number within ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``).
 
         An unquoted ``1e9`` or ``2.5e-3`` (a string to YAML 1.1) is read as the number it writes;
@@ -105,16 +126,21 @@ class Context:
         ok = isinstance(value, int) if integer else isinstance(value, (int, float))
         if isinstance(value, bool) or not ok:
             quoted = isinstance(value, str) and _NUMBER.fullmatch(value.strip()) is not None
-            raise self.error(path, f"must be {'an integer' if integer else 'a number'}, "
-                                   f"got {type_name(value)} {value!r}"
-                                   f"{' (a number in quotes is a string: remove the quotes)' if quoted else ''}")
+            raise self.error(
+                path,
+                f"must be {'an integer' if integer else 'a number'}, "
+                f"got {type_name(value)} {value!r}"
+                f"{' (a number in quotes is a string: remove the quotes)' if quoted else ''}",
+            )
         if not integer and not math.isfinite(value):
             raise self.error(path, f"must be finite, got {value!r}")
         low_bad = lo is not None and (value <= lo if lo_open else value < lo)
         if low_bad or (hi is not None and value > hi):
             low = "" if lo is None else (f"> {lo}" if lo_open else f">= {lo}")
             high = "" if hi is None else f"<= {hi}"
-            raise self.error(path, f"must be {' and '.join(b for b in (low, high) if b)}, got {value!r}")
+            raise self.error(
+                path, f"must be {' and '.join(b for b in (low, high) if b)}, got {value!r}"
+            )
         return int(value) if integer else float(value)
 
     def color(self, value, path: tuple) -> tuple[int, int, int]:
@@ -124,24 +150,46 @@ class Context:
             if match is None:
                 raise self.error(path, f"colour {value!r} is not '#rrggbb' or [r, g, b]")
             digits = match.group(1)
-            return tuple(int(digits[i:i + 2], 16) for i in (0, 2, 4))
+            return tuple(int(digits[i : i + 2], 16) for i in (0, 2, 4))
         if not isinstance(value, list) or len(value) != 3:
             raise self.error(path, f"a colour is [r, g, b] (0..255) or '#rrggbb', got {value!r}")
         return tuple(self.number(c, path + (i,), 0, 255, integer=True) for i, c in enumerate(value))
 
 
 # -- frozen dataclasses described by field metadata --------------------------------------------
-def param(default=dataclasses.MISSING, kind: str = "float", lo=None, hi=None, *, lo_open=False,
-          choices=None, spec=None, user: bool = True, record: bool = False, unit: str = ""):
+def param(
+    default=dataclasses.MISSING,
+    kind: str = "float",
+    lo=None,
+    hi=None,
+    *,
+    lo_open=False,
+    choices=None,
+    spec=None,
+    user: bool = True,
+    record: bool = False,
+    unit: str = "",
+):
     """A dataclass field whose metadata says how to read it from a recipe.
 
     ``user=False`` fields are filled by the parser (resolved paths, file hashes), not read from
     the recipe; ``record=True`` keeps such a field in :func:`to_json` anyway. ``unit`` (``"px"``,
     ``"K"``, ...) is written after the value where the operations are described in words.
     """
-    return dataclasses.field(default=default, metadata=dict(
-        kind=kind, lo=lo, hi=hi, lo_open=lo_open, choices=choices, spec=spec, user=user,
-        record=record, unit=unit))
+    return dataclasses.field(
+        default=default,
+        metadata=dict(
+            kind=kind,
+            lo=lo,
+            hi=hi,
+            lo_open=lo_open,
+            choices=choices,
+            spec=spec,
+            user=user,
+            record=record,
+            unit=unit,
+        ),
+    )
 
 
 def user_fields(cls) -> list:
@@ -152,8 +200,9 @@ def read_params(ctx: Context, cls, value, path: tuple, extra_keys=(), given=None
     """Build ``cls`` from a recipe mapping using each field's ``param`` metadata."""
     given = dict(given or {})
     names = [f.name for f in user_fields(cls)]
-    required = [f.name for f in user_fields(cls)
-                if f.default is dataclasses.MISSING and f.name not in given]
+    required = [
+        f.name for f in user_fields(cls) if f.default is dataclasses.MISSING and f.name not in given
+    ]
     value = ctx.mapping({} if value is None else value, path, names + list(extra_keys), required)
     kwargs = dict(given)
     for f in user_fields(cls):
@@ -165,8 +214,9 @@ def read_params(ctx: Context, cls, value, path: tuple, extra_keys=(), given=None
 def read_value(ctx: Context, meta, value, path: tuple):
     kind = meta["kind"]
     if kind in ("float", "int"):
-        return ctx.number(value, path, meta["lo"], meta["hi"], integer=kind == "int",
-                          lo_open=meta["lo_open"])
+        return ctx.number(
+            value, path, meta["lo"], meta["hi"], integer=kind == "int", lo_open=meta["lo_open"]
+        )
     if kind == "bool":
         return ctx.boolean(value, path)
     if kind == "color":
@@ -177,7 +227,9 @@ def read_value(ctx: Context, meta, value, path: tuple):
     if kind == "pair":
         if not isinstance(value, list) or len(value) != 2:
             raise ctx.error(path, f"must be a pair [x, y], got {value!r}")
-        return tuple(ctx.number(v, path + (i,), meta["lo"], meta["hi"]) for i, v in enumerate(value))
+        return tuple(
+            ctx.number(v, path + (i,), meta["lo"], meta["hi"]) for i, v in enumerate(value)
+        )
     if kind == "path":
         return ctx.string(value, path)
     if kind == "choice":

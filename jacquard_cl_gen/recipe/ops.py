@@ -14,6 +14,7 @@ units in the Croissant description and both descriptions in words (:func:`descri
 and its step function in :mod:`jacquard_cl_gen.render` (``docs/architecture.md``, "Adding a
 render operation").
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -35,9 +36,11 @@ def background(draw: Callable):
     """Class decorator of a background family's spec: the family is named by the function of
     :mod:`jacquard_cl_gen.render.backgrounds` that draws it (``family``, ``draw``), so each family
     is registered once, here, and :data:`BACKGROUNDS` lists the specs."""
+
     def register(cls):
         cls.family, cls.draw = draw.__name__, draw
         return cls
+
     return register
 
 
@@ -45,43 +48,47 @@ def background(draw: Callable):
 @dataclass(frozen=True)
 class WoodBackground:
     """Wooden planks: growth rings bent by noise, fine grain, dark seams between planks."""
+
     light: tuple = param((201, 152, 100), "color")
     dark: tuple = param((122, 76, 40), "color")
-    rings: float = param(8.0, "float", 0.5, 100)            # rings across one plank's width, roughly
-    turbulence: float = param(0.6, "float", 0, 10)          # how much noise bends the rings
-    grain: float = param(0.25, "float", 0, 1)               # weight of the fine grain streaks
-    planks: int = param(3, "int", 1, 32)                    # planks across the image (1 = one board)
+    rings: float = param(8.0, "float", 0.5, 100)  # rings across one plank's width, roughly
+    turbulence: float = param(0.6, "float", 0, 10)  # how much noise bends the rings
+    grain: float = param(0.25, "float", 0, 1)  # weight of the fine grain streaks
+    planks: int = param(3, "int", 1, 32)  # planks across the image (1 = one board)
 
 
 @background(backgrounds.tiles)
 @dataclass(frozen=True)
 class TilesBackground:
     """Square tiles in a grid with grout lines and a random tint per tile."""
-    count: int = param(5, "int", 1, 64)                     # tiles across the image
+
+    count: int = param(5, "int", 1, 64)  # tiles across the image
     color: tuple = param((176, 98, 70), "color")
     grout: tuple = param((222, 218, 208), "color")
-    grout_width: float = param(0.08, "float", 0, 0.5)       # grout line width as a fraction of a tile
-    tint: float = param(0.12, "float", 0, 1)                # ± brightness variation between tiles
-    noise: float = param(0.06, "float", 0, 1)               # glaze mottling inside a tile
+    grout_width: float = param(0.08, "float", 0, 0.5)  # grout line width as a fraction of a tile
+    tint: float = param(0.12, "float", 0, 1)  # ± brightness variation between tiles
+    noise: float = param(0.06, "float", 0, 1)  # glaze mottling inside a tile
 
 
 @background(backgrounds.marble)
 @dataclass(frozen=True)
 class MarbleBackground:
     """Marble: a light cloudy base crossed by thin dark veins of turbulent noise."""
+
     base: tuple = param((232, 229, 222), "color")
     vein: tuple = param((92, 94, 106), "color")
-    scale: float = param(1.2, "float", 0.1, 50)             # vein bands across the image
-    turbulence: float = param(1.0, "float", 0, 20)          # how far noise pushes the veins
-    sharpness: float = param(12.0, "float", 1, 100)         # higher = thinner veins
+    scale: float = param(1.2, "float", 0.1, 50)  # vein bands across the image
+    turbulence: float = param(1.0, "float", 0, 20)  # how far noise pushes the veins
+    sharpness: float = param(12.0, "float", 1, 100)  # higher = thinner veins
 
 
 @background(backgrounds.noise)
 @dataclass(frozen=True)
 class NoiseBackground:
     """Fractal value noise mapped through a colour palette (blotchy, camouflage-like)."""
+
     colors: tuple = param(((38, 62, 44), (112, 146, 74), (204, 190, 128)), "colors")
-    cells: int = param(3, "int", 1, 256)                    # noise cells across the image, first octave
+    cells: int = param(3, "int", 1, 256)  # noise cells across the image, first octave
     octaves: int = param(5, "int", 1, 8)
     persistence: float = param(0.55, "float", 0, 1, lo_open=True)
 
@@ -90,61 +97,80 @@ class NoiseBackground:
 @dataclass(frozen=True)
 class FabricBackground:
     """A plain-weave fabric: warp and weft threads alternating over and under."""
+
     warp: tuple = param((52, 72, 128), "color")
     weft: tuple = param((176, 178, 170), "color")
-    threads: int = param(40, "int", 2, 512)                 # threads across the image
+    threads: int = param(40, "int", 2, 512)  # threads across the image
     weave: str = param("twill", "choice", choices=("twill", "plain"))
-    contrast: float = param(0.45, "float", 0, 1)            # shading across a thread (roundness)
-    jitter: float = param(0.08, "float", 0, 1)              # brightness spread between threads
+    contrast: float = param(0.45, "float", 0, 1)  # shading across a thread (roundness)
+    jitter: float = param(0.08, "float", 0, 1)  # brightness spread between threads
 
 
 @background(backgrounds.plain)
 @dataclass(frozen=True)
 class PlainBackground:
     """One colour with vignetting (darker corners) and faint noise."""
+
     color: tuple = param((46, 44, 54), "color")
-    vignette: float = param(0.45, "float", 0, 1)            # fraction of light lost at the corners
-    noise: float = param(0.01, "float", 0, 0.5)             # per-pixel noise, relative
+    vignette: float = param(0.45, "float", 0, 1)  # fraction of light lost at the corners
+    noise: float = param(0.01, "float", 0, 0.5)  # per-pixel noise, relative
 
 
 @background(backgrounds.image)
 @dataclass(frozen=True)
 class ImageBackground:
     """A user's image file (read with OpenCV): ``cover`` crops it to fill, ``tile`` repeats it."""
-    image: str = param(kind="path")                         # as written in the recipe
+
+    image: str = param(kind="path")  # as written in the recipe
     fit: str = param("cover", "choice", choices=("cover", "tile"))
-    repeats: int = param(2, "int", 1, 64)                   # tile: copies across the image
-    path: Path = param(None, user=False)                    # resolved against the recipe folder
-    sha256: str = param("", user=False, record=True)        # of the file, so ops() pins its content
+    repeats: int = param(2, "int", 1, 64)  # tile: copies across the image
+    path: Path = param(None, user=False)  # resolved against the recipe folder
+    sha256: str = param("", user=False, record=True)  # of the file, so ops() pins its content
 
 
-BACKGROUNDS = {cls.family: cls for cls in (WoodBackground, TilesBackground, MarbleBackground,
-                                           NoiseBackground, FabricBackground, PlainBackground,
-                                           ImageBackground)}
+BACKGROUNDS = {
+    cls.family: cls
+    for cls in (
+        WoodBackground,
+        TilesBackground,
+        MarbleBackground,
+        NoiseBackground,
+        FabricBackground,
+        PlainBackground,
+        ImageBackground,
+    )
+}
 
 
 @dataclass(frozen=True)
 class GradientSpec:
     """Directional light: brighter on the side the light comes from."""
-    direction_deg: float = param(45.0, "float", -360, 360, unit="deg")  # from the right = 0, top = 90
-    strength: float = param(0.4, "float", 0, 1)             # ± relative change at the far edges
+
+    direction_deg: float = param(
+        45.0, "float", -360, 360, unit="deg"
+    )  # from the right = 0, top = 90
+    strength: float = param(0.4, "float", 0, 1)  # ± relative change at the far edges
 
 
 @dataclass(frozen=True)
 class ShadowSpec:
     """The object's soft cast shadow on the background."""
+
     offset: tuple = param((6.0, 6.0), "pair", -1024, 1024, unit="px")  # (dx, dy), y down
-    blur: float = param(4.0, "float", 0, 256, unit="px")    # Gaussian sigma in output pixels
-    opacity: float = param(0.5, "float", 0, 1)              # darkening right under the object
+    blur: float = param(4.0, "float", 0, 256, unit="px")  # Gaussian sigma in output pixels
+    opacity: float = param(0.5, "float", 0, 1)  # darkening right under the object
 
 
 @dataclass(frozen=True)
 class LightSpec:
     """Illumination: out = (gain · temperature · shadow · gradient · in + brightness) ** gamma."""
+
     gain: float = param(1.0, "float", 0, 10, lo_open=True)
     brightness: float = param(0.0, "float", -1, 1)
     gamma: float = param(1.0, "float", 0, 10, lo_open=True)  # > 1 darkens the mid-tones
-    temperature: float = param(6500.0, "float", 1000, 40000, unit="K")  # 6500 neutral, lower = warmer
+    temperature: float = param(
+        6500.0, "float", 1000, 40000, unit="K"
+    )  # 6500 neutral, lower = warmer
     gradient: GradientSpec = param(None, "spec", spec=GradientSpec)
     shadow: ShadowSpec = param(None, "spec", spec=ShadowSpec)
 
@@ -152,7 +178,8 @@ class LightSpec:
 @dataclass(frozen=True)
 class BlurSpec:
     """Gaussian blur of the input; depth only when asked (depth is geometry)."""
-    sigma: float = param(kind="float", lo=0, hi=100, lo_open=True, unit="px")   # output pixels
+
+    sigma: float = param(kind="float", lo=0, hi=100, lo_open=True, unit="px")  # output pixels
     depth: bool = param(False, "bool")
 
 
@@ -163,7 +190,9 @@ def read_background(ctx: Context, value, path: tuple, base_dir: Path):
     if family is None:
         raise ctx.error(path, "needs 'family' (one of " + ", ".join(BACKGROUNDS) + ") or 'image'")
     if family not in BACKGROUNDS:
-        raise ctx.error(path + ("family",), f"unknown family {family!r}{suggestion(family, BACKGROUNDS)}")
+        raise ctx.error(
+            path + ("family",), f"unknown family {family!r}{suggestion(family, BACKGROUNDS)}"
+        )
     cls = BACKGROUNDS[family]
     if cls is not ImageBackground:
         return read_params(ctx, cls, value, path, extra_keys=("family",))
@@ -174,14 +203,20 @@ def read_background(ctx: Context, value, path: tuple, base_dir: Path):
     resolved = resolved if resolved.is_absolute() else (base_dir / resolved).absolute()
     try:
         content = read_background_image(resolved)
-    except RecipeError as exc:   # the reason, at the recipe key that named the file
+    except RecipeError as exc:  # the reason, at the recipe key that named the file
         raise ctx.error(path + ("image",), str(exc)) from None
     if not cv2.haveImageReader(str(resolved)):
         raise ctx.error(path + ("image",), f"not an image OpenCV can read: {resolved}")
     digest = hashlib.sha256(content).hexdigest()
     rest = {k: v for k, v in value.items() if k not in ("image", "family")}
-    return read_params(ctx, ImageBackground, rest, path, extra_keys=("family", "image"),
-                       given=dict(image=image, path=resolved, sha256=digest))
+    return read_params(
+        ctx,
+        ImageBackground,
+        rest,
+        path,
+        extra_keys=("family", "image"),
+        given=dict(image=image, path=resolved, sha256=digest),
+    )
 
 
 def _all_background_keys() -> list:
@@ -243,8 +278,14 @@ class Operation:
 #: relight, blur. The recipe, the renderer, the Croissant description and ``jcl-gen info``
 #: take what they know of the operations from here.
 OPERATIONS = (
-    Operation("background", None, backgrounds.step, read=read_background, families=BACKGROUNDS,
-              summary_key="family"),
+    Operation(
+        "background",
+        None,
+        backgrounds.step,
+        read=read_background,
+        families=BACKGROUNDS,
+        summary_key="family",
+    ),
     Operation("light", LightSpec, light_step),
     Operation("blur", BlurSpec, blur_step, changes_depth=lambda spec: bool(spec.depth)),
 )
@@ -265,7 +306,9 @@ def units() -> dict:
 
 def _value(key, value, unit_of) -> str:
     if isinstance(value, dict):
-        return "(" + ", ".join(f"{k} {_value(k, v, unit_of)}" for k, v in sorted(value.items())) + ")"
+        return (
+            "(" + ", ".join(f"{k} {_value(k, v, unit_of)}" for k, v in sorted(value.items())) + ")"
+        )
     if isinstance(value, (list, tuple)):
         if len(value) == 3 and all(isinstance(v, int) for v in value) and key not in unit_of:
             return "RGB (" + ", ".join(str(v) for v in value) + ")"
@@ -294,8 +337,11 @@ def describe_ops(ops: dict) -> str:
             continue
         if isinstance(params, dict):
             family = params.get("family")
-            rest = ", ".join(f"{k} {_value(k, v, unit_of)}" for k, v in sorted(params.items())
-                             if k != "family" and v is not None)
+            rest = ", ".join(
+                f"{k} {_value(k, v, unit_of)}"
+                for k, v in sorted(params.items())
+                if k != "family" and v is not None
+            )
             steps.append(f"{name}{' ' + family if family else ''}: {rest}" if rest else name)
         else:
             steps.append(f"{name}: {_value(name, params, unit_of)}")

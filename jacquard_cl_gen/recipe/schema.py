@@ -1,4 +1,5 @@
 """The recipe as frozen dataclasses, and the parser that validates a whole recipe up front."""
+
 from __future__ import annotations
 
 import hashlib
@@ -6,13 +7,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json, type_name
-from jacquard_cl_gen.recipe import ops as table   # read at call time: the table is the one place
+from jacquard_cl_gen.recipe import ops as table  # read at call time: the table is the one place
 from jacquard_cl_gen.recipe.yamltree import Tree, format_path
 from jacquard_cl_gen.seeds import hash_order, task_seed
 from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset, object_key
 
 NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
-OBJECT_PATTERN = NAME_PATTERN   # a folder name of the release: no separator, no ".."
+OBJECT_PATTERN = NAME_PATTERN  # a folder name of the release: no separator, no ".."
 #: Longest recipe ``name``: it names the output file (``<name>.h5``, and its temporary
 #: ``<name>.h5.tmp-<pid>``), and a file system holds a file name to 255 bytes.
 MAX_NAME_LENGTH = 128
@@ -29,6 +30,7 @@ class SourceSpec:
     Paths written relative in the recipe are resolved against the recipe's folder (the current
     folder for a recipe given as text) and stored absolute.
     """
+
     root: Path | None = None
     metadata: Path | None = None
     depth: str = "perfect"
@@ -37,6 +39,7 @@ class SourceSpec:
 @dataclass(frozen=True)
 class SelectSpec:
     """How many scenes per category, and the seed of the sha256 ordering that picks them."""
+
     per_category: int = 150
     seed: int = 0
 
@@ -44,6 +47,7 @@ class SelectSpec:
 @dataclass(frozen=True)
 class SplitSpec:
     """Scene counts per split (stratified by category, largest remainder) and how scenes group."""
+
     train: int
     val: int
     test: int
@@ -60,6 +64,7 @@ class TaskSpec:
     its key (``task.background``, ``task.light``, ``task.blur``), ``None`` when the task does not
     have it.
     """
+
     id: str
     description: str
     seed: int
@@ -96,6 +101,7 @@ class TaskSpec:
 @dataclass(frozen=True)
 class Recipe:
     """A validated recipe. Exactly one of ``categories`` / ``top`` is set."""
+
     path: Path | None
     text: str
     sha256: str
@@ -121,8 +127,17 @@ class Recipe:
         raise KeyError(task_id)
 
 
-TOP_KEYS = ("name", "version", "source", "categories", "select", "splits", "image_size",
-            "tasks", "orders")
+TOP_KEYS = (
+    "name",
+    "version",
+    "source",
+    "categories",
+    "select",
+    "splits",
+    "image_size",
+    "tasks",
+    "orders",
+)
 
 
 def default_task_seed(task_id: str) -> int:
@@ -134,10 +149,19 @@ def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Rec
     """Validate the YAML tree and build the :class:`Recipe` (every error a RecipeError)."""
     ctx = Context(filename, tree)
     base_dir = path.parent if path is not None else Path.cwd()
-    doc = ctx.mapping(tree.value if tree.value is not None else {}, (), TOP_KEYS,
-                      required=("name", "version", "categories", "splits", "tasks"))
-    name = ctx.string(doc["name"], ("name",), NAME_PATTERN, "a file-safe name (letters, digits, _ . -)",
-                      max_length=MAX_NAME_LENGTH)
+    doc = ctx.mapping(
+        tree.value if tree.value is not None else {},
+        (),
+        TOP_KEYS,
+        required=("name", "version", "categories", "splits", "tasks"),
+    )
+    name = ctx.string(
+        doc["name"],
+        ("name",),
+        NAME_PATTERN,
+        "a file-safe name (letters, digits, _ . -)",
+        max_length=MAX_NAME_LENGTH,
+    )
     version = ctx.string(doc["version"], ("version",))
     source = _source(ctx, doc.get("source"), base_dir)
     categories, top = _categories(ctx, doc["categories"])
@@ -148,10 +172,21 @@ def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Rec
     tasks = _tasks(ctx, doc["tasks"], base_dir)
     ids = [task.id for task in tasks]
     orders = _orders(ctx, doc.get("orders"), ids, hash_order)
-    return Recipe(path=path, text=text, sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
-                  name=name, version=version, source=source, categories=categories, top=top,
-                  select=select, splits=splits, image_size=image_size, tasks=tuple(tasks),
-                  orders=orders)
+    return Recipe(
+        path=path,
+        text=text,
+        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        name=name,
+        version=version,
+        source=source,
+        categories=categories,
+        top=top,
+        select=select,
+        splits=splits,
+        image_size=image_size,
+        tasks=tuple(tasks),
+        orders=orders,
+    )
 
 
 def _source(ctx, value, base_dir) -> SourceSpec:
@@ -176,22 +211,34 @@ def _categories(ctx, value, path=("categories",)):
     specs, seen, owner = [], {}, {}
     for index, item in enumerate(items):
         where = path + (index,)
-        item = ctx.mapping(item, where, ("name", "synsets", "labels", "objects"), required=("name",))
+        item = ctx.mapping(
+            item, where, ("name", "synsets", "labels", "objects"), required=("name",)
+        )
         name = ctx.string(item["name"], where + ("name",))
         if name in seen:
-            raise ctx.error(where + ("name",), f"category '{name}' already given at {path[0]}[{seen[name]}]")
+            raise ctx.error(
+                where + ("name",), f"category '{name}' already given at {path[0]}[{seen[name]}]"
+            )
         seen[name] = index
         synsets = []
         for i, synset in enumerate(ctx.sequence(item.get("synsets", []), where + ("synsets",))):
-            raw = ctx.tree.raw.get(where + ("synsets", i), synset)   # as written: 02691156 is not octal
+            raw = ctx.tree.raw.get(
+                where + ("synsets", i), synset
+            )  # as written: 02691156 is not octal
             try:
                 synsets.append(normalize_synset(str(raw)))
             except ValueError:
-                raise ctx.error(where + ("synsets", i), f"not a WordNet synset offset: {raw!r}") from None
-        labels = tuple(ctx.string(label, where + ("labels", i))
-                       for i, label in enumerate(ctx.sequence(item.get("labels", []), where + ("labels",))))
+                raise ctx.error(
+                    where + ("synsets", i), f"not a WordNet synset offset: {raw!r}"
+                ) from None
+        labels = tuple(
+            ctx.string(label, where + ("labels", i))
+            for i, label in enumerate(ctx.sequence(item.get("labels", []), where + ("labels",)))
+        )
         objects = _category_objects(ctx, item.get("objects", []), where + ("objects",), owner)
-        specs.append(CategorySpec(name=name, synsets=tuple(synsets), labels=labels, objects=objects))
+        specs.append(
+            CategorySpec(name=name, synsets=tuple(synsets), labels=labels, objects=objects)
+        )
     return tuple(specs), None
 
 
@@ -201,12 +248,18 @@ def _category_objects(ctx, value, where, owner: dict) -> tuple:
     for i, raw_value in enumerate(ctx.sequence(value, where)):
         raw = ctx.tree.raw.get(where + (i,), raw_value)
         if isinstance(raw_value, (bool, list, dict)) or raw_value is None:
-            raise ctx.error(where + (i,), f"must be an object id (a folder name of the release), "
-                                          f"got {type_name(raw_value)}")
-        object_id = ctx.string(str(raw), where + (i,), OBJECT_PATTERN, "an object id (letters, digits, _.-)")
+            raise ctx.error(
+                where + (i,),
+                f"must be an object id (a folder name of the release), got {type_name(raw_value)}",
+            )
+        object_id = ctx.string(
+            str(raw), where + (i,), OBJECT_PATTERN, "an object id (letters, digits, _.-)"
+        )
         key = object_key(object_id)
         if key in owner:
-            raise ctx.error(where + (i,), f"object '{object_id}' is already in {format_path(owner[key])}")
+            raise ctx.error(
+                where + (i,), f"object '{object_id}' is already in {format_path(owner[key])}"
+            )
         owner[key] = where + (i,)
         objects.append(object_id)
     return tuple(objects)
@@ -215,23 +268,33 @@ def _category_objects(ctx, value, where, owner: dict) -> tuple:
 def _select(ctx, value) -> SelectSpec:
     value = ctx.mapping({} if value is None else value, ("select",), ("per_category", "seed"))
     return SelectSpec(
-        per_category=ctx.number(value.get("per_category", 150), ("select", "per_category"), 1,
-                                integer=True),
-        seed=ctx.number(value.get("seed", 0), ("select", "seed"), 0, integer=True))
+        per_category=ctx.number(
+            value.get("per_category", 150), ("select", "per_category"), 1, integer=True
+        ),
+        seed=ctx.number(value.get("seed", 0), ("select", "seed"), 0, integer=True),
+    )
 
 
 def _splits(ctx, value, n_selected: int) -> SplitSpec:
     path = ("splits",)
-    value = ctx.mapping(value, path, ("train", "val", "test", "group_by", "seed"),
-                        required=("train", "val", "test"))
-    counts = {key: ctx.number(value[key], path + (key,), 1 if key != "val" else 0, integer=True)
-              for key in ("train", "val", "test")}
+    value = ctx.mapping(
+        value, path, ("train", "val", "test", "group_by", "seed"), required=("train", "val", "test")
+    )
+    counts = {
+        key: ctx.number(value[key], path + (key,), 1 if key != "val" else 0, integer=True)
+        for key in ("train", "val", "test")
+    }
     if sum(counts.values()) > n_selected:
-        raise ctx.error(path, f"train + val + test = {sum(counts.values())} exceeds the "
-                              f"{n_selected} scenes selected (select.per_category x categories)")
-    return SplitSpec(**counts,
-                     group_by=ctx.choice(value.get("group_by", "image"), path + ("group_by",), GROUP_BY),
-                     seed=ctx.number(value.get("seed", 0), path + ("seed",), 0, integer=True))
+        raise ctx.error(
+            path,
+            f"train + val + test = {sum(counts.values())} exceeds the "
+            f"{n_selected} scenes selected (select.per_category x categories)",
+        )
+    return SplitSpec(
+        **counts,
+        group_by=ctx.choice(value.get("group_by", "image"), path + ("group_by",), GROUP_BY),
+        seed=ctx.number(value.get("seed", 0), path + ("seed",), 0, integer=True),
+    )
 
 
 def _tasks(ctx, value, base_dir) -> list:
@@ -239,20 +302,37 @@ def _tasks(ctx, value, base_dir) -> list:
     tasks, seen = [], {}
     for index, item in enumerate(items):
         where = ("tasks", index)
-        item = ctx.mapping(item, where, ("id", "description", "seed", *table.OPERATION), required=("id",))
-        task_id = ctx.string(item["id"], where + ("id",), NAME_PATTERN,
-                             "a valid task id (letters, digits, _ . -)", max_length=MAX_TASK_ID_LENGTH)
+        item = ctx.mapping(
+            item, where, ("id", "description", "seed", *table.OPERATION), required=("id",)
+        )
+        task_id = ctx.string(
+            item["id"],
+            where + ("id",),
+            NAME_PATTERN,
+            "a valid task id (letters, digits, _ . -)",
+            max_length=MAX_TASK_ID_LENGTH,
+        )
         if task_id in seen:
-            raise ctx.error(where + ("id",), f"duplicate task id '{task_id}' (also tasks[{seen[task_id]}])")
+            raise ctx.error(
+                where + ("id",), f"duplicate task id '{task_id}' (also tasks[{seen[task_id]}])"
+            )
         seen[task_id] = index
         description = item.get("description", "")
         if not isinstance(description, str):
             raise ctx.error(where + ("description",), "must be a string")
-        seed = (ctx.number(item["seed"], where + ("seed",), 0, integer=True) if "seed" in item
-                else default_task_seed(task_id))
-        operations = tuple((row.key, row.read_spec(ctx, item[row.key], where + (row.key,), base_dir))
-                           for row in table.OPERATIONS if item.get(row.key) is not None)
-        tasks.append(TaskSpec(id=task_id, description=description, seed=seed, operations=operations))
+        seed = (
+            ctx.number(item["seed"], where + ("seed",), 0, integer=True)
+            if "seed" in item
+            else default_task_seed(task_id)
+        )
+        operations = tuple(
+            (row.key, row.read_spec(ctx, item[row.key], where + (row.key,), base_dir))
+            for row in table.OPERATIONS
+            if item.get(row.key) is not None
+        )
+        tasks.append(
+            TaskSpec(id=task_id, description=description, seed=seed, operations=operations)
+        )
     return tasks
 
 
@@ -275,9 +355,15 @@ def _orders(ctx, value, ids: list, hash_order) -> tuple:
         duplicates = sorted({t for t in order if order.count(t) > 1})
         missing = [t for t in ids if t not in order]
         if duplicates or missing:
-            what = ", ".join(filter(None, [duplicates and f"repeats {', '.join(duplicates)}",
-                                           missing and f"misses {', '.join(missing)}"]))
+            what = ", ".join(
+                filter(
+                    None,
+                    [
+                        duplicates and f"repeats {', '.join(duplicates)}",
+                        missing and f"misses {', '.join(missing)}",
+                    ],
+                )
+            )
             raise ctx.error(where, f"is not a permutation of the tasks: {what}")
         orders.append(tuple(order))
     return tuple(orders)
-

@@ -5,6 +5,7 @@ ourselves so that each key path (``("tasks", 3, "background", "family")``)
 remembers its 1-based line, and each scalar its text exactly as written
 (WordNet offsets such as ``02691156`` must not go through YAML's int rules).
 """
+
 from __future__ import annotations
 
 import re
@@ -19,9 +20,9 @@ class Tree:
 
     def __init__(self, value, lines: dict, raw: dict, plain=frozenset()):
         self.value = value
-        self.lines = lines   # path tuple -> 1-based line
-        self.raw = raw       # path tuple -> scalar text as written
-        self.plain = plain   # paths of the scalars written without quotes
+        self.lines = lines  # path tuple -> 1-based line
+        self.raw = raw  # path tuple -> scalar text as written
+        self.plain = plain  # paths of the scalars written without quotes
 
     def line(self, path: tuple):
         """Line of ``path``, or of its nearest ancestor that has one (``None`` for the document)."""
@@ -43,8 +44,9 @@ _SURROGATE = re.compile("[\ud800-\udfff]")
 _CORE = "tag:yaml.org,2002:"
 #: Tags a recipe may carry (all of them implicit in plain YAML): anything else, such as
 #: ``!!python/object/apply:...`` or a custom ``!secret``, is refused by name.
-_ALLOWED_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null", "map", "seq",
-                                     "timestamp")}
+_ALLOWED_TAGS = {
+    _CORE + t for t in ("str", "int", "float", "bool", "null", "map", "seq", "timestamp")
+}
 
 
 def parse_yaml(text: str, filename: str) -> Tree:
@@ -61,10 +63,12 @@ def parse_yaml(text: str, filename: str) -> Tree:
         refusals above (naming the line and key path).
     """
     bad = _SURROGATE.search(text)
-    if bad:   # only from a str built in Python: a file read as UTF-8 cannot hold one
+    if bad:  # only from a str built in Python: a file read as UTF-8 cannot hold one
         line = text.count("\n", 0, bad.start()) + 1
-        raise RecipeError(f"{filename}:{line}: holds a lone surrogate \\u{ord(bad.group()):04x} "
-                          "(not valid Unicode text)")
+        raise RecipeError(
+            f"{filename}:{line}: holds a lone surrogate \\u{ord(bad.group()):04x} "
+            "(not valid Unicode text)"
+        )
     loader = _DepthLimitedLoader(text)
     try:
         node = loader.get_single_node()
@@ -104,8 +108,10 @@ class _DepthLimitedLoader(yaml.SafeLoader):
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
-                raise yaml.MarkedYAMLError(problem=f"nested more than {MAX_DEPTH} levels deep",
-                                           problem_mark=self.peek_event().start_mark)
+                raise yaml.MarkedYAMLError(
+                    problem=f"nested more than {MAX_DEPTH} levels deep",
+                    problem_mark=self.peek_event().start_mark,
+                )
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
@@ -113,7 +119,7 @@ class _DepthLimitedLoader(yaml.SafeLoader):
 
 def _tag_name(tag: str) -> str:
     """``tag:yaml.org,2002:python/name`` -> ``!!python/name`` (as a user writes it)."""
-    return "!!" + tag[len(_CORE):] if tag.startswith(_CORE) else tag
+    return "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
 
 
 def _bad_text(value: str):
@@ -133,22 +139,31 @@ class _Builder:
         self.loader, self.filename = loader, filename
         self.lines, self.raw, self.plain = {}, {}, set()
         self.count = 0
-        self.active = set()   # ids of the mapping/sequence nodes being constructed (cycle check)
+        self.active = set()  # ids of the mapping/sequence nodes being constructed (cycle check)
 
     def fail(self, node, path, message):
-        return RecipeError(f"{self.filename}:{node.start_mark.line + 1}: {format_path(path)}: "
-                           f"{message}")
+        return RecipeError(
+            f"{self.filename}:{node.start_mark.line + 1}: {format_path(path)}: {message}"
+        )
 
     def construct(self, node, path):
         self.count += 1
         if self.count > MAX_VALUES:
-            raise self.fail(node, path, f"the recipe expands to more than {MAX_VALUES} values "
-                                        "(YAML aliases nested too deep?)")
+            raise self.fail(
+                node,
+                path,
+                f"the recipe expands to more than {MAX_VALUES} values "
+                "(YAML aliases nested too deep?)",
+            )
         if len(path) > MAX_DEPTH:
             raise self.fail(node, path, f"nested more than {MAX_DEPTH} levels deep")
         if node.tag not in _ALLOWED_TAGS:
-            raise self.fail(node, path, f"YAML tag '{_tag_name(node.tag)}' is not allowed "
-                                        "(a recipe holds plain mappings, lists, strings and numbers)")
+            raise self.fail(
+                node,
+                path,
+                f"YAML tag '{_tag_name(node.tag)}' is not allowed "
+                "(a recipe holds plain mappings, lists, strings and numbers)",
+            )
         self.lines.setdefault(path, node.start_mark.line + 1)
         if isinstance(node, yaml.ScalarNode):
             self.raw[path] = node.value
@@ -164,7 +179,9 @@ class _Builder:
         self.active.add(id(node))
         try:
             if isinstance(node, yaml.SequenceNode):
-                return [self.construct(item, path + (index,)) for index, item in enumerate(node.value)]
+                return [
+                    self.construct(item, path + (index,)) for index, item in enumerate(node.value)
+                ]
             result = {}
             for key_node, value_node in self.pairs(node, path):
                 key = self.key(key_node, path)
@@ -183,8 +200,11 @@ class _Builder:
             return self.loader.construct_object(node, deep=True)
         except (ValueError, OverflowError, TypeError) as exc:
             shown = node.value if len(node.value) <= 40 else node.value[:40] + "..."
-            raise self.fail(node, path, f"cannot read {shown!r} as {_tag_name(node.tag)[2:]}: "
-                                        f"{str(exc).split(';')[0]}") from None
+            raise self.fail(
+                node,
+                path,
+                f"cannot read {shown!r} as {_tag_name(node.tag)[2:]}: {str(exc).split(';')[0]}",
+            ) from None
 
     def key(self, key_node, path) -> str:
         if not isinstance(key_node, yaml.ScalarNode):
@@ -203,16 +223,24 @@ class _Builder:
         pairs, merged = [], []
         for key_node, value_node in node.value:
             if key_node.tag == _CORE + "merge":
-                sources = value_node.value if isinstance(value_node, yaml.SequenceNode) else [value_node]
+                sources = (
+                    value_node.value if isinstance(value_node, yaml.SequenceNode) else [value_node]
+                )
                 for source in sources:
                     if not isinstance(source, yaml.MappingNode):
                         raise _marked_error(source, "'<<' merges only mappings")
                     if id(source) in merging or id(source) == id(node):
-                        raise self.fail(source, path, "recursive YAML merge (a mapping merges itself)")
+                        raise self.fail(
+                            source, path, "recursive YAML merge (a mapping merges itself)"
+                        )
                     self.count += len(source.value)
                     if self.count > MAX_VALUES:
-                        raise self.fail(source, path, f"the recipe expands to more than {MAX_VALUES} "
-                                                      "values (YAML merges nested too deep?)")
+                        raise self.fail(
+                            source,
+                            path,
+                            f"the recipe expands to more than {MAX_VALUES} "
+                            "values (YAML merges nested too deep?)",
+                        )
                     merged.extend(self.pairs(source, path, merging + (id(node),)))
             else:
                 pairs.append((key_node, value_node))

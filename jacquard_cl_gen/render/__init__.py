@@ -5,6 +5,7 @@ task's operations (the table :data:`jacquard_cl_gen.recipe.ops.OPERATIONS`) on o
 :class:`~.frame.Frame`. The operations live in :mod:`.backgrounds`, :mod:`.light`, :mod:`.blur`
 and :mod:`.composite`.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +17,17 @@ from jacquard_cl_gen.render.frame import Frame
 from jacquard_cl_gen.render.light import apply_light
 from jacquard_cl_gen.seeds import task_rng
 
-__all__ = ["PreparedScene", "prepare_scene", "composite", "render_task", "task_rng", "Frame",
-           "render_background", "apply_light", "gaussian_blur"]
+__all__ = [
+    "PreparedScene",
+    "prepare_scene",
+    "composite",
+    "render_task",
+    "task_rng",
+    "Frame",
+    "render_background",
+    "apply_light",
+    "gaussian_blur",
+]
 
 
 def render_task(task, prepared: PreparedScene, sample_id: str) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ the caller seeds from the task seed and the sample id: each scene gets its own
 deterministic variant. Sines and powers come from :mod:`.exact` and resizing
 from :mod:`.resample`, so every pixel is the same on every machine.
 """
+
 from __future__ import annotations
 
 import functools
@@ -31,13 +32,13 @@ def wood(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     streaks, a shade per plank and dark seams between planks."""
     x, y = unit_grid(size)
     planks = max(int(spec.planks), 1)
-    plank = np.minimum((y[:, 0] * planks).astype(np.int64), planks - 1)          # (S,) plank per row
+    plank = np.minimum((y[:, 0] * planks).astype(np.int64), planks - 1)  # (S,) plank per row
     # each plank is cut from a different log: its own ring centre, phase and shade
     centre_x = rng.uniform(-0.5, 1.5, planks).astype(np.float32)[plank][:, None]
     centre_y = rng.uniform(-1.5, -0.6, planks).astype(np.float32)[plank][:, None]
     phase = rng.random(planks).astype(np.float32)[plank][:, None]
     shade = (1 + rng.uniform(-0.08, 0.08, planks)).astype(np.float32)[plank][:, None]
-    across = (y * planks - plank[:, None]).astype(np.float32)                      # 0..1 in a plank
+    across = (y * planks - plank[:, None]).astype(np.float32)  # 0..1 in a plank
     # rings are circles around a pith outside the plank, stretched along x (the grain direction)
     stretched = (x - centre_x) * np.float32(0.25 * planks)
     offset = across - centre_y
@@ -45,7 +46,7 @@ def wood(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     bend = value_noise(rng, size, (2, 3 * planks), octaves=3)
     ring = distance * np.float32(spec.rings) + phase + np.float32(spec.turbulence) * bend
     fraction = ring - np.floor(ring)
-    tone = fraction * fraction * fraction                                      # late wood: dark, thin
+    tone = fraction * fraction * fraction  # late wood: dark, thin
     grain = value_noise(rng, size, (3, 64 * planks), octaves=2)
     tone = np.clip(tone * np.float32(1 - spec.grain) + np.float32(spec.grain) * grain, 0, 1)
     gain = np.broadcast_to(shade, (size, size))
@@ -68,7 +69,9 @@ def tiles(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     iu, iv = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
     tint_table = rng.uniform(-1, 1, (count + 2, count + 2)).astype(np.float32)
     glaze = value_noise(rng, size, 8, octaves=2) - np.float32(0.5)
-    face = (1 + np.float32(spec.tint) * tint_table[iv, iu] + np.float32(spec.noise) * glaze) * (1 - grout)
+    face = (1 + np.float32(spec.tint) * tint_table[iv, iu] + np.float32(spec.noise) * glaze) * (
+        1 - grout
+    )
     color, grout_color = rgb01(spec.color), rgb01(spec.grout)
     return np.clip(channels(lambda k: color[k] * face + grout_color[k] * grout), 0, 1)
 
@@ -77,11 +80,14 @@ def marble(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     """Marble: a light cloudy base crossed by veins following a sine of turbulent noise
     (``sin(2π(scale · u + turbulence · fbm))``), sharp main veins over soft secondary ones."""
     x, y = unit_grid(size)
-    angle_sin, angle_cos = sincos_turns(rng.uniform(0, 0.5))                  # direction, half a turn
+    angle_sin, angle_cos = sincos_turns(rng.uniform(0, 0.5))  # direction, half a turn
     along = x * np.float32(angle_cos) + y * np.float32(angle_sin)
     turbulence = value_noise(rng, size, 2, octaves=5, persistence=0.5)
-    wave = sin_turns(np.float32(spec.scale) * along + np.float32(spec.turbulence) * turbulence
-                     + np.float32(rng.random()))
+    wave = sin_turns(
+        np.float32(spec.scale) * along
+        + np.float32(spec.turbulence) * turbulence
+        + np.float32(rng.random())
+    )
     vein = power_unit(1 - np.abs(wave), float(spec.sharpness))
     soft = value_noise(rng, size, 3, octaves=4, persistence=0.5)
     wave2 = sin_turns(np.float32(1.7 * spec.scale) * along + np.float32(spec.turbulence) * soft)
@@ -94,8 +100,9 @@ def marble(spec, size: int, rng: np.random.Generator) -> np.ndarray:
 
 def noise(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     """Fractal value noise mapped through a palette of two or more colours (256-level lookup)."""
-    field = value_noise(rng, size, int(spec.cells), octaves=int(spec.octaves),
-                        persistence=float(spec.persistence))
+    field = value_noise(
+        rng, size, int(spec.cells), octaves=int(spec.octaves), persistence=float(spec.persistence)
+    )
     palette = np.stack([rgb01(c) for c in spec.colors]).astype(np.float64)  # (K, 3)
     # level i sits at i (K-1) / 255 along the palette: piecewise linear between the stops
     position = np.arange(256, dtype=np.float64) * (len(palette) - 1) / 255.0
@@ -122,22 +129,33 @@ def fabric(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     warp_shade = 1 + spec.jitter * standard_normal(rng, threads + 2).astype(np.float32)
     weft_shade = 1 + spec.jitter * standard_normal(rng, threads + 2).astype(np.float32)
     # sin(π f) across each thread: half a turn
-    warp_round = (1 - np.float32(spec.contrast) * (1 - sin_turns(fu * 0.5).astype(np.float32))) * warp_shade[iu]
-    weft_round = (1 - np.float32(spec.contrast) * (1 - sin_turns(fv * 0.5).astype(np.float32))) * weft_shade[iv]
+    warp_round = (
+        1 - np.float32(spec.contrast) * (1 - sin_turns(fu * 0.5).astype(np.float32))
+    ) * warp_shade[iu]
+    weft_round = (
+        1 - np.float32(spec.contrast) * (1 - sin_turns(fv * 0.5).astype(np.float32))
+    ) * weft_shade[iv]
     mottle = np.float32(0.92) + np.float32(0.08) * value_noise(rng, size, 6, octaves=2)
     warp, weft = rgb01(spec.warp), rgb01(spec.weft)
-    return np.clip(channels(lambda k: np.where(warp_on_top, warp[k] * warp_round,
-                                               weft[k] * weft_round) * mottle), 0, 1)
+    return np.clip(
+        channels(
+            lambda k: np.where(warp_on_top, warp[k] * warp_round, weft[k] * weft_round) * mottle
+        ),
+        0,
+        1,
+    )
 
 
 def plain(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     """One colour darkened toward the corners (vignetting), with faint sensor-like noise."""
     x, y = unit_grid(size)
     cx, cy = (0.5 + rng.uniform(-0.05, 0.05, 2)).astype(np.float32)
-    radius2 = ((x - cx) * (x - cx) + (y - cy) * (y - cy)) * np.float32(2.0)   # 1 at the corners
+    radius2 = ((x - cx) * (x - cx) + (y - cy) * (y - cy)) * np.float32(2.0)  # 1 at the corners
     capped = np.minimum(radius2, np.float32(1.5))
-    falloff = 1 - np.float32(spec.vignette) * (capped * np.sqrt(capped))        # capped ** 1.5
-    grain = (rng.random((size, size), dtype=np.float32) - np.float32(0.5)) * np.float32(2 * spec.noise)
+    falloff = 1 - np.float32(spec.vignette) * (capped * np.sqrt(capped))  # capped ** 1.5
+    grain = (rng.random((size, size), dtype=np.float32) - np.float32(0.5)) * np.float32(
+        2 * spec.noise
+    )
     color = rgb01(spec.color)
     gain = falloff + grain
     return np.clip(channels(lambda k: color[k] * gain), 0, 1)
@@ -150,8 +168,10 @@ def _load_image(path: str, sha256: str, size: int, fit: str, repeats: int):
     Returns ``(picture, tile_height, tile_width)``. ``cover``: ``(S, S, 3)``; ``tile``: the tile
     repeated to cover ``tile + S`` on each side, so a window at any offset is a plain slice.
     """
-    content = read_background_image(path)   # a regular file within its size limit
-    if hashlib.sha256(content).hexdigest() != sha256:   # ops() recorded that hash: same bytes or none
+    content = read_background_image(path)  # a regular file within its size limit
+    if (
+        hashlib.sha256(content).hexdigest() != sha256
+    ):  # ops() recorded that hash: same bytes or none
         raise RecipeError(f"{path}: background image changed since the recipe was read")
     bgr = cv2.imdecode(np.frombuffer(content, np.uint8), cv2.IMREAD_COLOR)
     if bgr is None:
@@ -164,10 +184,12 @@ def _load_image(path: str, sha256: str, size: int, fit: str, repeats: int):
     if scale < 1:  # exact area mean of the 8-bit levels
         resized = area_float(rgb, new_h, new_w, per=255)
     else:
-        resized = np.clip(resize(rgb.astype(np.float32) / np.float32(255.0), new_h, new_w, cubic_taps), 0, 1)
+        resized = np.clip(
+            resize(rgb.astype(np.float32) / np.float32(255.0), new_h, new_w, cubic_taps), 0, 1
+        )
     if fit == "cover":
         top, left = (new_h - size) // 2, (new_w - size) // 2
-        resized = resized[top:top + size, left:left + size]
+        resized = resized[top : top + size, left : left + size]
     else:
         reps_y, reps_x = -(-(new_h + size) // new_h), -(-(new_w + size) // new_w)
         resized = np.tile(resized, (reps_y, reps_x, 1))
@@ -179,12 +201,13 @@ def _load_image(path: str, sha256: str, size: int, fit: str, repeats: int):
 def image(spec, size: int, rng: np.random.Generator) -> np.ndarray:
     """A user image: ``cover`` scales it to cover the frame and crops the centre; ``tile`` repeats
     it ``repeats`` times across the image from a random offset (per sample)."""
-    picture, tile_h, tile_w = _load_image(str(spec.path), spec.sha256, size, spec.fit,
-                                          int(spec.repeats))
+    picture, tile_h, tile_w = _load_image(
+        str(spec.path), spec.sha256, size, spec.fit, int(spec.repeats)
+    )
     if spec.fit == "cover":
         return picture.copy()
     top, left = int(rng.integers(tile_h)), int(rng.integers(tile_w))
-    return picture[top:top + size, left:left + size].copy()
+    return picture[top : top + size, left : left + size].copy()
 
 
 def render_background(spec, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -199,4 +222,6 @@ def render_background(spec, size: int, rng: np.random.Generator) -> np.ndarray:
 def step(frame, spec) -> None:
     """The ``background`` operation on a :class:`~jacquard_cl_gen.render.frame.Frame`: the scene
     composited over the background ``spec`` draws with the frame's (task, scene) generator."""
-    frame.image = composite_prepared(frame.prepared, render_background(spec, frame.size, frame.rng()))
+    frame.image = composite_prepared(
+        frame.prepared, render_background(spec, frame.size, frame.rng())
+    )

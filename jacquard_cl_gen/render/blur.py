@@ -1,4 +1,5 @@
 """Gaussian blur of the input (the paper's T9)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,7 +26,9 @@ def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
     numpy.ndarray
         Same shape, float32.
     """
-    return resample.gaussian_blur(np.asarray(image, dtype=np.float32), float(sigma), border="reflect")
+    return resample.gaussian_blur(
+        np.asarray(image, dtype=np.float32), float(sigma), border="reflect"
+    )
 
 
 def step(frame, spec) -> None:

@@ -3,6 +3,7 @@
 The 1024² source is resized once per scene (:func:`prepare_scene`); every task
 then costs one blend at the output size (:func:`composite`).
 """
+
 from __future__ import annotations
 
 import functools
@@ -77,22 +78,32 @@ def prepare_scene(rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, size: in
     premultiplied = np.zeros((size, size, 3), np.float32)
     alpha = np.zeros((size, size), np.float32)
     window = _object_window(mask, size)
-    if window is not None:   # outside it the mask is 0, so are both sums: only the window is summed
+    if window is not None:  # outside it the mask is 0, so are both sums: only the window is summed
         (src_rows, out_rows), (src_cols, out_cols) = window
         rgb_part, mask_part = rgb[src_rows, src_cols], mask[src_rows, src_cols]
         height, width = out_rows.stop - out_rows.start, out_cols.stop - out_cols.start
         # premultiply before resizing so the object's edge does not pick up the old background
-        if cv2.countNonZero(cv2.inRange(mask_part, 1, 254)) == 0:   # integer comparisons: exact
+        if cv2.countNonZero(cv2.inRange(mask_part, 1, 254)) == 0:  # integer comparisons: exact
             # rgb · mask / 255 is a masked copy (bitwise, exact): sum(rgb · [mask]) · 255 = sum(rgb · mask)
-            premul_sums, _ = area_sum(cv2.bitwise_and(rgb_part, rgb_part, mask=mask_part), height, width)
+            premul_sums, _ = area_sum(
+                cv2.bitwise_and(rgb_part, rgb_part, mask=mask_part), height, width
+            )
             premultiplied[out_rows, out_cols] = premul_sums / float(divisor * 255)
         else:
-            premul_sums, _ = area_sum(rgb_part * mask_part[:, :, None].astype(np.int32), height, width)
+            premul_sums, _ = area_sum(
+                rgb_part * mask_part[:, :, None].astype(np.int32), height, width
+            )
             premultiplied[out_rows, out_cols] = premul_sums / float(divisor * 255 * 255)
         alpha[out_rows, out_cols] = area_float(mask_part, height, width, per=255)
     depth_small = area_float(np.ascontiguousarray(depth, dtype=np.float32), size, size)
-    return PreparedScene(rgb=to_uint8(colour), fg_premul=premultiplied, alpha=alpha, depth=depth_small,
-                         mask=to_uint8(alpha), size=int(size))
+    return PreparedScene(
+        rgb=to_uint8(colour),
+        fg_premul=premultiplied,
+        alpha=alpha,
+        depth=depth_small,
+        mask=to_uint8(alpha),
+        size=int(size),
+    )
 
 
 def _object_window(mask: np.ndarray, size: int):
@@ -108,7 +119,7 @@ def _object_window(mask: np.ndarray, size: int):
         ``((source rows, output rows), (source columns, output columns))`` as slices, or
         ``None`` for an empty mask.
     """
-    left, top, width, height = cv2.boundingRect(mask)    # of the non-zero pixels: integers
+    left, top, width, height = cv2.boundingRect(mask)  # of the non-zero pixels: integers
     if width == 0 or height == 0:
         return None
     window = []
@@ -116,7 +127,9 @@ def _object_window(mask: np.ndarray, size: int):
         g = math.gcd(n, size)
         per_in, per_out = n // g, size // g
         first, stop = start // per_in, -(-(start + extent) // per_in)
-        window.append((slice(first * per_in, stop * per_in), slice(first * per_out, stop * per_out)))
+        window.append(
+            (slice(first * per_in, stop * per_in), slice(first * per_out, stop * per_out))
+        )
     return tuple(window)
 
 

@@ -15,6 +15,7 @@ The rounding rule of the project: round to nearest, ties to even — every 8-bit
 value is :func:`unit_to_uint8` of a float32 intensity; :func:`round_half_even_div`
 applies the same rule to integer quotients.
 """
+
 from __future__ import annotations
 
 import functools
@@ -31,10 +32,10 @@ SQRT_HALF = 0.7071067811865476
 _FACT = [1]
 for _k in range(1, 24):
     _FACT.append(_FACT[-1] * _k)
-_SIN = tuple((-1) ** k / _FACT[2 * k + 1] for k in range(8))      # x - x^3/3! + ... (to x^15)
-_COS = tuple((-1) ** k / _FACT[2 * k] for k in range(9))          # 1 - x^2/2! + ... (to x^16)
-_EXP = tuple(1 / _FACT[k] for k in range(15))                      # e^z to z^14, |z| <= ln2 / 2
-_ATANH = tuple(1 / (2 * k + 1) for k in range(12))                 # atanh(s)/s to s^22
+_SIN = tuple((-1) ** k / _FACT[2 * k + 1] for k in range(8))  # x - x^3/3! + ... (to x^15)
+_COS = tuple((-1) ** k / _FACT[2 * k] for k in range(9))  # 1 - x^2/2! + ... (to x^16)
+_EXP = tuple(1 / _FACT[k] for k in range(15))  # e^z to z^14, |z| <= ln2 / 2
+_ATANH = tuple(1 / (2 * k + 1) for k in range(12))  # atanh(s)/s to s^22
 
 
 def _horner(x, coefficients):
@@ -77,7 +78,7 @@ def sincos_turns(turns):
 _SIN_HALF = tuple((-1) ** k / _FACT[2 * k + 1] for k in range(11))  # to x^21, |x| <= π/2
 
 
-_SIN_HALF_32 = tuple(np.float32(c) for c in _SIN_HALF[:7])       # to x^13: below float32 rounding
+_SIN_HALF_32 = tuple(np.float32(c) for c in _SIN_HALF[:7])  # to x^13: below float32 rounding
 
 
 def sin_turns(turns):
@@ -87,9 +88,9 @@ def sin_turns(turns):
     single = t.dtype == np.float32
     t = t if single else t.astype(np.float64)
     kind = t.dtype.type
-    r = t - np.rint(t)                                   # [-1/2, 1/2], exact
+    r = t - np.rint(t)  # [-1/2, 1/2], exact
     half = np.where(r < 0, kind(-0.5), kind(0.5))
-    r = np.where(np.abs(r) > kind(0.25), half - r, r)    # [-1/4, 1/4], exact
+    r = np.where(np.abs(r) > kind(0.25), half - r, r)  # [-1/4, 1/4], exact
     x = r * kind(TWO_PI)
     if not single:
         return x * _horner(x * x, _SIN_HALF)
@@ -115,9 +116,11 @@ def power_unit(u, exponent: float, steps: int = 4096):
     (exact operations; error below 1e-5 for exponents up to ~30), float32."""
     table, rise = _power_steps(float(exponent), steps)
     position = np.clip(np.asarray(u, dtype=np.float32), 0, 1) * np.float32(steps)
-    below = np.minimum(position.astype(np.int32), steps - 1)     # truncation = floor (position >= 0)
+    below = np.minimum(position.astype(np.int32), steps - 1)  # truncation = floor (position >= 0)
     t = position - below.astype(np.float32)
-    return np.take(table, below) + np.take(rise, below) * t    # take: the gather of table[below], faster
+    return (
+        np.take(table, below) + np.take(rise, below) * t
+    )  # take: the gather of table[below], faster
 
 
 @functools.lru_cache(maxsize=32)
@@ -211,8 +214,8 @@ def unit_to_uint8(image):
     ``x * 255`` is one correctly rounded float multiply in the dtype of ``image``; NaN maps to 0.
     """
     image = np.asarray(image)
-    scaled = image * image.dtype.type(255)                   # clip(x, 0, 1) · 255 = clip(x · 255, 0, 255)
-    np.fmax(scaled, 0, out=scaled)                           # fmax: NaN -> 0
+    scaled = image * image.dtype.type(255)  # clip(x, 0, 1) · 255 = clip(x · 255, 0, 255)
+    np.fmax(scaled, 0, out=scaled)  # fmax: NaN -> 0
     np.minimum(scaled, 255, out=scaled)
     return np.rint(scaled, out=scaled).astype(np.uint8)
 
@@ -235,7 +238,7 @@ def standard_normal(rng, size):
     shape = (int(size),) if np.ndim(size) == 0 else tuple(int(s) for s in size)
     n = int(np.prod(shape, dtype=np.int64))
     pairs = (n + 1) // 2
-    u1 = 1.0 - rng.random(pairs)                             # (0, 1]: log is finite
+    u1 = 1.0 - rng.random(pairs)  # (0, 1]: log is finite
     u2 = rng.random(pairs)
     radius = np.sqrt(-2.0 * log(u1))
     sin, cos = sincos_turns(u2)

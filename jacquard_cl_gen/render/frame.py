@@ -7,6 +7,7 @@ pointwise, by one table lookup), and it converts to float only when a step asks
 (:meth:`Frame.float_image`). Every step sees the same frame interface, so an operation added
 to the table runs wherever it stands in the order: no step can end the chain early.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -4,6 +4,7 @@ The order is fixed and documented in ``docs/recipes.md``: the object's soft
 cast shadow darkens the background, then colour temperature, gain, the
 directional gradient and the additive brightness, then the gamma curve.
 """
+
 from __future__ import annotations
 
 import functools
@@ -11,7 +12,15 @@ import functools
 import numpy as np
 
 from jacquard_cl_gen.render import exact, resample
-from jacquard_cl_gen.render.pixels import curve, level_image, lookup, times_color, times_plane, to_uint8, unit
+from jacquard_cl_gen.render.pixels import (
+    curve,
+    level_image,
+    lookup,
+    times_color,
+    times_plane,
+    to_uint8,
+    unit,
+)
 
 NEUTRAL_KELVIN = 6500.0
 
@@ -20,11 +29,13 @@ def _cached(function):
     """Memoise a pure function of numbers that returns an array; the array is made read-only,
     since every caller gets the same one. The light of a task is the same for all its scenes,
     and evaluating it through :mod:`.exact` costs about 0.2 ms a time."""
+
     @functools.lru_cache(maxsize=32)
     def cached(*args):
         array = function(*args)
         array.setflags(write=False)
         return array
+
     return functools.wraps(function)(cached)
 
 
@@ -51,7 +62,11 @@ def kelvin_to_rgb(kelvin: float) -> np.ndarray:
 def temperature_gain(kelvin: float) -> np.ndarray:
     """Per-channel multipliers ``(3,)`` float32 turning neutral (6500 K) light into ``kelvin`` light."""
     gain = kelvin_to_rgb(kelvin) / kelvin_to_rgb(NEUTRAL_KELVIN)
-    return (gain / gain.max()).astype(np.float32) if kelvin < NEUTRAL_KELVIN else gain.astype(np.float32)
+    return (
+        (gain / gain.max()).astype(np.float32)
+        if kelvin < NEUTRAL_KELVIN
+        else gain.astype(np.float32)
+    )
 
 
 @_cached
@@ -59,15 +74,16 @@ def gradient_field(size: int, direction_deg: float, strength: float) -> np.ndarr
     """Multiplicative light falloff ``(S, S)`` float32: ``1 + strength`` on the lit side, ``1 - strength``
     opposite. ``direction_deg`` is where the light comes from, counter-clockwise from the image's
     +x axis as displayed (0 = from the right, 90 = from the top)."""
-    axis = (np.arange(size, dtype=np.float32) + 0.5) / size * 2 - 1               # -1..1
+    axis = (np.arange(size, dtype=np.float32) + 0.5) / size * 2 - 1  # -1..1
     sin, cos = exact.sincos_degrees(direction_deg)
     dx, dy = float(cos), -float(sin)
     projection = (axis[None, :] * dx + axis[:, None] * dy) / (abs(dx) + abs(dy))
     return (1 + strength * projection).astype(np.float32)
 
 
-def shadow_field(alpha: np.ndarray, offset: tuple[float, float], blur: float,
-                 opacity: float) -> np.ndarray:
+def shadow_field(
+    alpha: np.ndarray, offset: tuple[float, float], blur: float, opacity: float
+) -> np.ndarray:
     """Multiplicative shadow ``(S, S)`` float32 in ``[1 - opacity, 1]``.
 
     The object's alpha shifted by ``offset`` = ``(dx, dy)`` output pixels (y down, bilinear),

@@ -4,6 +4,7 @@ Everything here is float32 and vectorised; one ``(S, S)`` field costs a few
 small separable resizes (:mod:`.resample`, exact operations in a fixed order),
 so textures can be made per sample at the output size without dominating a build.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,13 @@ from jacquard_cl_gen.render.pixels import channels
 from jacquard_cl_gen.render.resample import cubic_taps, linear_taps, resize
 
 
-def value_noise(rng: np.random.Generator, size: int, cells: tuple[int, int] | int,
-                octaves: int = 1, persistence: float = 0.5) -> np.ndarray:
+def value_noise(
+    rng: np.random.Generator,
+    size: int,
+    cells: tuple[int, int] | int,
+    octaves: int = 1,
+    persistence: float = 0.5,
+) -> np.ndarray:
     """Fractal value noise over an ``size`` x ``size`` image.
 
     The octaves are summed on their small random grids (each upsampled to the next one's
@@ -43,8 +49,8 @@ def value_noise(rng: np.random.Generator, size: int, cells: tuple[int, int] | in
     total = None
     amplitude = 1.0
     for octave in range(int(octaves)):
-        nx = int(min(max(1, cells_x * 2 ** octave), size)) + 1
-        ny = int(min(max(1, cells_y * 2 ** octave), size)) + 1
+        nx = int(min(max(1, cells_x * 2**octave), size)) + 1
+        ny = int(min(max(1, cells_y * 2**octave), size)) + 1
         grid = rng.random((ny, nx), dtype=np.float32) * np.float32(amplitude)
         total = grid if total is None else grid + resize(total, ny, nx, cubic_taps)
         amplitude *= persistence
@@ -68,9 +74,11 @@ def unit_grid(size: int) -> tuple[np.ndarray, np.ndarray]:
 def mix(color_a: np.ndarray, color_b: np.ndarray, t: np.ndarray, gain=None) -> np.ndarray:
     """Blend two RGB colours (``(3,)`` floats in ``[0, 1]``) by ``t`` ``(S, S)`` → ``(S, S, 3)``
     float32, optionally times a brightness plane ``gain`` ``(S, S)``."""
+
     def plane(k):
         out = color_a[k] + (color_b[k] - color_a[k]) * t
         return out if gain is None else out * gain
+
     return channels(plane)
 
 

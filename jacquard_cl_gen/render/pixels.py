@@ -6,6 +6,7 @@ trailing axis of length 3. Multiplications are numpy's (one correctly rounded
 product per element); OpenCV arithmetic is avoided because its vectorised
 paths may fuse or reorder operations.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -27,7 +28,9 @@ def times_plane(image: np.ndarray, plane: np.ndarray) -> np.ndarray:
 
 def times_color(image: np.ndarray, factors) -> np.ndarray:
     """``image * factors``: each channel scaled by its float32 factor ``(3,)``."""
-    return np.multiply(image, np.asarray(factors, dtype=np.float32).reshape(1, 1, 3), dtype=np.float32)
+    return np.multiply(
+        image, np.asarray(factors, dtype=np.float32).reshape(1, 1, 3), dtype=np.float32
+    )
 
 
 def to_uint8(image: np.ndarray) -> np.ndarray:
@@ -69,4 +72,6 @@ def curve(image: np.ndarray, table: np.ndarray) -> np.ndarray:
     table = np.asarray(table, dtype=np.float32)
     if table.ndim == 1:
         return table[levels]
-    return np.take_along_axis(table[0], levels.reshape(-1, 3).astype(np.intp), 0).reshape(levels.shape)
+    return np.take_along_axis(table[0], levels.reshape(-1, 3).astype(np.intp), 0).reshape(
+        levels.shape
+    )

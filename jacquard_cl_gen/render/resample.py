@@ -6,6 +6,7 @@ library reduction whose order could change). Area weights are integers, so a
 resized 8-bit image is an exact integer sum, divided once in float64; float data
 use sums of the same integer weights in a fixed order, divided once.
 """
+
 from __future__ import annotations
 
 import functools
@@ -36,7 +37,7 @@ def weighted_sum(x, index, weight, axis):
     axis : int
     """
     axis = axis % x.ndim
-    terms = np.take(x, index.T, axis=axis)                     # (.., K, n, ..)
+    terms = np.take(x, index.T, axis=axis)  # (.., K, n, ..)
     shape = [1] * terms.ndim
     shape[axis], shape[axis + 1] = weight.shape[1], weight.shape[0]
     w = weight.T.reshape(shape)
@@ -91,7 +92,7 @@ def _area_rows(data, n_out: int, kind):
     blocks = data.reshape((g, per_in) + data.shape[1:])
     out = np.empty((g, per_out) + data.shape[1:], kind)
     for j in range(per_out):
-        start, stop = j * per_in, (j + 1) * per_in        # in 1/per_out of a source row
+        start, stop = j * per_in, (j + 1) * per_in  # in 1/per_out of a source row
         first, last = start // per_out, (stop - 1) // per_out
         if first == last:
             np.multiply(blocks[:, first], per_in, out=out[:, j], dtype=kind)
@@ -127,12 +128,21 @@ def area_sum(image: np.ndarray, height: int, width: int):
     rows_total, cols_total = n_rows // math.gcd(n_rows, height), n_cols // math.gcd(n_cols, width)
     divisor = rows_total * cols_total
     if image.dtype.kind in "iub":
-        largest = int(np.iinfo(image.dtype).max) if image.dtype.itemsize == 1 else int(image.max(initial=0))
+        largest = (
+            int(np.iinfo(image.dtype).max)
+            if image.dtype.itemsize == 1
+            else int(image.max(initial=0))
+        )
         if image.dtype.kind == "i" and int(image.min(initial=0)) < 0:
-            largest = 2 ** 62
-        first = np.uint16 if largest * rows_total < 2 ** 16 else np.int32 if largest * rows_total < 2 ** 31 \
+            largest = 2**62
+        first = (
+            np.uint16
+            if largest * rows_total < 2**16
+            else np.int32
+            if largest * rows_total < 2**31
             else np.int64
-        second = np.int32 if largest * divisor < 2 ** 31 else np.int64
+        )
+        second = np.int32 if largest * divisor < 2**31 else np.int64
     else:  # float32 data accumulate in float32 (as precise as the stored result), others in float64
         first = second = np.float32 if image.dtype == np.float32 else np.float64
     rows = _area_rows
@@ -143,8 +153,9 @@ def area_sum(image: np.ndarray, height: int, width: int):
     return transpose(sums), divisor
 
 
-_CV_TRANSPOSE = frozenset(np.dtype(t) for t in (np.uint8, np.uint16, np.int16, np.int32, np.float32,
-                                                np.float64))
+_CV_TRANSPOSE = frozenset(
+    np.dtype(t) for t in (np.uint8, np.uint16, np.int16, np.int32, np.float32, np.float64)
+)
 
 
 def transpose(array: np.ndarray) -> np.ndarray:
@@ -153,7 +164,9 @@ def transpose(array: np.ndarray) -> np.ndarray:
     ``cv2.transpose`` moves the elements several times faster than numpy's strided copy when
     it takes the dtype and at most 4 trailing channels; the result is the same either way.
     """
-    if array.dtype in _CV_TRANSPOSE and (array.ndim == 2 or (array.ndim == 3 and 1 < array.shape[2] <= 4)):
+    if array.dtype in _CV_TRANSPOSE and (
+        array.ndim == 2 or (array.ndim == 3 and 1 < array.shape[2] <= 4)
+    ):
         return cv2.transpose(np.ascontiguousarray(array))
     return np.ascontiguousarray(array.swapaxes(0, 1))
 
@@ -189,8 +202,15 @@ def cubic_taps(n_in: int, n_out: int):
     t = src - base
     t2 = t * t
     t3 = t2 * t
-    weight = np.stack([(t2 * 2.0 - t3 - t) * 0.5, (t3 * 3.0 - t2 * 5.0 + 2.0) * 0.5,
-                       (t2 * 4.0 - t3 * 3.0 + t) * 0.5, (t3 - t2) * 0.5], 1)
+    weight = np.stack(
+        [
+            (t2 * 2.0 - t3 - t) * 0.5,
+            (t3 * 3.0 - t2 * 5.0 + 2.0) * 0.5,
+            (t2 * 4.0 - t3 * 3.0 + t) * 0.5,
+            (t3 - t2) * 0.5,
+        ],
+        1,
+    )
     base = base.astype(np.int64)
     index = np.clip(base[:, None] + np.arange(-1, 3, dtype=np.int64)[None, :], 0, n_in - 1)
     return index, weight
@@ -199,7 +219,7 @@ def cubic_taps(n_in: int, n_out: int):
 def resize(image: np.ndarray, height: int, width: int, taps=cubic_taps) -> np.ndarray:
     """Separable resize (rows, then columns) of a float image with ``taps`` (cubic or linear), float32."""
     data = np.asarray(image, dtype=np.float32)
-    for size in (height, width):       # rows, then (on the transpose) columns: whole-row gathers
+    for size in (height, width):  # rows, then (on the transpose) columns: whole-row gathers
         index, weight = _float32_taps(taps, data.shape[0], size)
         data = transpose(weighted_sum(data, index, weight, 0))
     return data
@@ -263,28 +283,35 @@ def _nonzero_window(data: np.ndarray, margin: int):
     """The rows and columns of the bounding box of the elements other than +0.0, widened by
     ``margin`` (within the image), as two slices; None when every element is +0.0."""
     # by their bits: -0.0 counts (its terms are -0.0, which an all-zero window would not give)
-    nonzero = data.view(np.uint32) != 0 if data.dtype == np.float32 and data.flags.c_contiguous \
+    nonzero = (
+        data.view(np.uint32) != 0
+        if data.dtype == np.float32 and data.flags.c_contiguous
         else (data != 0) | np.signbit(data)
+    )
     if nonzero.ndim > 2:
         nonzero = nonzero.any(axis=tuple(range(2, nonzero.ndim)))
     rows, columns = np.flatnonzero(nonzero.any(axis=1)), np.flatnonzero(nonzero.any(axis=0))
     if len(rows) == 0:
         return None
-    return tuple(slice(max(int(found[0]) - margin, 0), min(int(found[-1]) + margin + 1, n))
-                 for found, n in ((rows, data.shape[0]), (columns, data.shape[1])))
+    return tuple(
+        slice(max(int(found[0]) - margin, 0), min(int(found[-1]) + margin + 1, n))
+        for found, n in ((rows, data.shape[0]), (columns, data.shape[1]))
+    )
 
 
 def _blur(data: np.ndarray, taps: np.ndarray, radius: int, mode: str) -> np.ndarray:
     """The two passes of :func:`gaussian_blur` with ``np.pad`` mode ``mode``."""
-    for _ in range(2):       # rows, then (on the transpose) columns: every view is whole rows
+    for _ in range(2):  # rows, then (on the transpose) columns: every view is whole rows
         n = data.shape[0]
         # numpy's "reflect" mirrors without repeating the edge, again and again for wide pads
         padded = np.pad(data, [(radius, radius)] + [(0, 0)] * (data.ndim - 1), mode=mode)
         # symmetric kernel: centre, then w_k (x[i-k] + x[i+k]) for k = 1..r (in place: no new arrays)
-        out = padded[radius:radius + n] * taps[radius]
+        out = padded[radius : radius + n] * taps[radius]
         pair = np.empty_like(out)
         for k in range(1, radius + 1):
-            np.add(padded[radius - k:radius - k + n], padded[radius + k:radius + k + n], out=pair)
+            np.add(
+                padded[radius - k : radius - k + n], padded[radius + k : radius + k + n], out=pair
+            )
             pair *= taps[radius + k]
             out += pair
         data = transpose(out)

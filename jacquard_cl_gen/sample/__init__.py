@@ -5,6 +5,7 @@ writes ``Jacquard_Dataset_<k>/<object_id>/<scene>_<object_id>_{RGB.png,
 perfect_depth.tiff, stereo_depth.tiff, mask.png, grasps.txt}`` and a
 ShapeNetSem-style ``metadata.csv``. See ``docs/sample.md``.
 """
+
 from .generate import SampleSummary, generate_sample, write_sample
 
 __all__ = ["SampleSummary", "generate_sample", "write_sample"]

@@ -5,6 +5,7 @@ seeded by sha256 of a string naming the thing it is for (``"<seed>:<category>:
 <index>:..."``), never from a shared stream, so an object comes out the same
 whatever the number of workers or the order they run in.
 """
+
 import hashlib
 from dataclasses import dataclass
 
@@ -48,16 +49,34 @@ class Category:
 
 
 CATEGORIES = (
-    Category("airplane", "n02691156", ("Airplane", "Airplane,_StanfordSceneDBModels", "Airplane"),
-             "airplane,aeroplane,plane", True),
-    Category("desk_lamp", "n04380533", ("Lamp,DeskLamp", "DeskLamp,Lamp", "Lamp,DeskLamp,_Attributes"),
-             "table lamp", True),
+    Category(
+        "airplane",
+        "n02691156",
+        ("Airplane", "Airplane,_StanfordSceneDBModels", "Airplane"),
+        "airplane,aeroplane,plane",
+        True,
+    ),
+    Category(
+        "desk_lamp",
+        "n04380533",
+        ("Lamp,DeskLamp", "DeskLamp,Lamp", "Lamp,DeskLamp,_Attributes"),
+        "table lamp",
+        True,
+    ),
     Category("bowl", "n02880940", ("Bowl", "Bowl,_GeoAutotagEvalSet", "Bowl"), "bowl", True, True),
-    Category("soda_can", "n04255586", ("SodaCan", "SodaCan,_StanfordSceneDBModels", "SodaCan"),
-             "soda can", True, True),
+    Category(
+        "soda_can",
+        "n04255586",
+        ("SodaCan", "SodaCan,_StanfordSceneDBModels", "SodaCan"),
+        "soda can",
+        True,
+        True,
+    ),
     Category("pencil", "n03908204", ("Pencil", "Pencil", "Pencil,_Attributes"), "pencil", True),
     Category("mug", "n03797390", ("Mug", "Cup,Mug", "Mug"), "mug", False, True),
-    Category("bottle", "n02876657", ("Bottle", "WineBottle,Bottle", "Bottle"), "bottle", False, True),
+    Category(
+        "bottle", "n02876657", ("Bottle", "WineBottle,Bottle", "Bottle"), "bottle", False, True
+    ),
 )
 
 #: Metadata rows for models that have no image folder, as in the real ShapeNetSem
@@ -135,7 +154,9 @@ def object_id(seed: int, category: str, number: int) -> str:
     dropped; every third object of a category (``number % 3 == 1``) gets such
     an id here, so that readers cannot assume 32.
     """
-    digest = hashlib.sha256(f"{seed}:object-id:{category}:{number}".encode("utf-8")).hexdigest()[:32]
+    digest = hashlib.sha256(f"{seed}:object-id:{category}:{number}".encode("utf-8")).hexdigest()[
+        :32
+    ]
     if number % 3 == 1:
         return digest[1:]
     if digest[0] == "0":  # a 32-digit id never starts with a zero
@@ -167,7 +188,14 @@ def plan_objects(scale: str, seed: int, objects_per_category=None) -> list:
             count = wanted if category.benchmark else min(count, wanted)
         for number in range(count):
             index = len(objects)
-            objects.append(ObjectSpec(index=index, category=category, number=number,
-                                      object_id=object_id(seed, category.key, number),
-                                      part=index % spec.parts, seed=seed))
+            objects.append(
+                ObjectSpec(
+                    index=index,
+                    category=category,
+                    number=number,
+                    object_id=object_id(seed, category.key, number),
+                    part=index % spec.parts,
+                    seed=seed,
+                )
+            )
     return objects

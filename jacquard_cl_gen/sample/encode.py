@@ -8,6 +8,7 @@ either uncompressed or deflate without a predictor, which ``tifffile`` (with no
 come from Python's :mod:`zlib` at a fixed level and strategy: equal pixels
 give equal bytes for a given zlib (``zlib.ZLIB_RUNTIME_VERSION``).
 """
+
 from __future__ import annotations
 
 import struct
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-TIFF_NONE, TIFF_DEFLATE = 1, 8   # TIFF Compression tag values (8: Adobe deflate, zlib stream)
+TIFF_NONE, TIFF_DEFLATE = 1, 8  # TIFF Compression tag values (8: Adobe deflate, zlib stream)
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -39,12 +40,16 @@ def png_bytes(image: np.ndarray, level: int = 3, rle: bool = False) -> bytes:
     image = np.ascontiguousarray(image, dtype=np.uint8)
     height, width = image.shape[:2]
     colour_type = 2 if image.ndim == 3 else 0
-    rows = np.zeros((height, 1 + image[0].size), np.uint8)       # leading 0: filter "none"
+    rows = np.zeros((height, 1 + image[0].size), np.uint8)  # leading 0: filter "none"
     rows[:, 1:] = image.reshape(height, -1)
     header = struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, 0)
     strategy = zlib.Z_RLE if rle else zlib.Z_DEFAULT_STRATEGY
-    return (_PNG_SIGNATURE + _chunk(b"IHDR", header)
-            + _chunk(b"IDAT", _deflate(rows.tobytes(), level, strategy)) + _chunk(b"IEND", b""))
+    return (
+        _PNG_SIGNATURE
+        + _chunk(b"IHDR", header)
+        + _chunk(b"IDAT", _deflate(rows.tobytes(), level, strategy))
+        + _chunk(b"IEND", b"")
+    )
 
 
 def tiff_bytes(image: np.ndarray, compression: int = TIFF_DEFLATE, level: int = 3) -> bytes:
@@ -59,16 +64,26 @@ def tiff_bytes(image: np.ndarray, compression: int = TIFF_DEFLATE, level: int = 
     raw = image.tobytes()
     data = raw if compression == TIFF_NONE else _deflate(raw, level, zlib.Z_DEFAULT_STRATEGY)
     short, long_ = 3, 4
-    entries = [(256, long_, width), (257, long_, height), (258, short, 32), (259, short, compression),
-               (262, short, 1), (273, long_, 0), (277, short, 1), (278, long_, height),
-               (279, long_, len(data)), (284, short, 1), (339, short, 3)]
+    entries = [
+        (256, long_, width),
+        (257, long_, height),
+        (258, short, 32),
+        (259, short, compression),
+        (262, short, 1),
+        (273, long_, 0),
+        (277, short, 1),
+        (278, long_, height),
+        (279, long_, len(data)),
+        (284, short, 1),
+        (339, short, 3),
+    ]
     data_offset = 8 + 2 + 12 * len(entries) + 4
     ifd = struct.pack("<H", len(entries))
     for tag, kind, value in entries:
         value = data_offset if tag == 273 else value
         packed = struct.pack("<HH", value, 0) if kind == short else struct.pack("<I", value)
         ifd += struct.pack("<HHI", tag, kind, 1) + packed
-    ifd += struct.pack("<I", 0)                                    # no further image
+    ifd += struct.pack("<I", 0)  # no further image
     return b"II*\x00" + struct.pack("<I", 8) + ifd + data
 
 

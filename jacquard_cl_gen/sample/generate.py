@@ -7,6 +7,7 @@ finished, every worker joined), and the temporary folder is removed. A temporary
 run that was killed (``kill -9``) is removed by the next run into the same folder once its
 process no longer exists.
 """
+
 import multiprocessing
 import os
 import re
@@ -52,13 +53,16 @@ class SampleSummary:
 
     def line(self) -> str:
         """One-line human summary."""
-        return (f"wrote {self.scenes} scenes of {self.objects} objects, {self.grasps} grasp lines, "
-                f"{self.bytes / 1e6:.1f} MB in {self.seconds:.1f} s to {self.path}")
+        return (
+            f"wrote {self.scenes} scenes of {self.objects} objects, {self.grasps} grasp lines, "
+            f"{self.bytes / 1e6:.1f} MB in {self.seconds:.1f} s to {self.path}"
+        )
 
 
 def _init_worker():
-    ignore_in_worker()   # a group signal is for the parent, which stops the pool
+    ignore_in_worker()  # a group signal is for the parent, which stops the pool
     import cv2
+
     cv2.setNumThreads(1)  # one process per core already
 
 
@@ -78,16 +82,22 @@ def _check_target(out: Path, force: bool):
     except FileNotFoundError:
         return
     except OSError as exc:
-        raise BuildError(f"{out}: cannot use it as the sample folder ({exc.strerror or exc})") from None
+        raise BuildError(
+            f"{out}: cannot use it as the sample folder ({exc.strerror or exc})"
+        ) from None
     if not stat.S_ISDIR(mode):
-        raise BuildError(f"{out}: is {file_kind(mode)}, not a folder; the sample is written only into "
-                         f"a new or empty folder, or over an earlier sample with --force")
+        raise BuildError(
+            f"{out}: is {file_kind(mode)}, not a folder; the sample is written only into "
+            f"a new or empty folder, or over an earlier sample with --force"
+        )
     entries = list(out.iterdir())
     if entries and not force:
         raise BuildError(f"{out}: folder exists and is not empty (use --force to replace it)")
     if entries and not _is_sample(entries):
-        raise BuildError(f"{out}: folder holds files that are not a sample's (a sample is metadata.csv "
-                         f"and Jacquard_Dataset_<n> folders); --force only replaces an earlier sample")
+        raise BuildError(
+            f"{out}: folder holds files that are not a sample's (a sample is metadata.csv "
+            f"and Jacquard_Dataset_<n> folders); --force only replaces an earlier sample"
+        )
 
 
 _PART = re.compile(r"^Jacquard_Dataset_[0-9]+$")
@@ -98,7 +108,8 @@ def _is_sample(entries) -> bool:
     names = {e.name for e in entries}
     return "metadata.csv" in names and all(
         e.name == "metadata.csv" or (_PART.match(e.name) and e.is_dir() and not e.is_symlink())
-        for e in entries)
+        for e in entries
+    )
 
 
 _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?:tmp|old)-(?P<pid>[0-9]+)$")
@@ -120,8 +131,15 @@ def _remove_stale(out: Path) -> list:
     return removed
 
 
-def write_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, force: bool = False,
-                 objects_per_category=None) -> SampleSummary:
+def write_sample(
+    out_dir,
+    scale: str = "tiny",
+    seed: int = 0,
+    workers=None,
+    *,
+    force: bool = False,
+    objects_per_category=None,
+) -> SampleSummary:
     """Write a synthetic release in the exact Jacquard layout, plus ``metadata.csv``.
 
     Parameters
@@ -177,10 +195,19 @@ def write_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, f
     per_category = {}
     for spec in objects:
         scenes, lines = per_category.get(spec.category.key, (0, 0))
-        per_category[spec.category.key] = (scenes + len(counts[spec.index]), lines + sum(counts[spec.index]))
-    return SampleSummary(path=out, objects=len(objects), scenes=sum(s for s, _ in per_category.values()),
-                         grasps=sum(g for _, g in per_category.values()), per_category=per_category,
-                         bytes=_tree_bytes(out), seconds=time.perf_counter() - started)
+        per_category[spec.category.key] = (
+            scenes + len(counts[spec.index]),
+            lines + sum(counts[spec.index]),
+        )
+    return SampleSummary(
+        path=out,
+        objects=len(objects),
+        scenes=sum(s for s, _ in per_category.values()),
+        grasps=sum(g for _, g in per_category.values()),
+        per_category=per_category,
+        bytes=_tree_bytes(out),
+        seconds=time.perf_counter() - started,
+    )
 
 
 def _write_objects(objects, root: Path, workers, stop):
@@ -197,10 +224,13 @@ def _write_objects(objects, root: Path, workers, stop):
                 stop.check()
         else:
             context = multiprocessing.get_context("spawn")
-            pool = ProcessPoolExecutor(max_workers=min(workers, len(objects)), mp_context=context,
-                                       initializer=_init_worker)
+            pool = ProcessPoolExecutor(
+                max_workers=min(workers, len(objects)), mp_context=context, initializer=_init_worker
+            )
             try:
-                with starting_workers():   # submit starts the workers: they never take a group signal
+                with (
+                    starting_workers()
+                ):  # submit starts the workers: they never take a group signal
                     futures = [pool.submit(_write_one, spec, str(root)) for spec in objects]
                 for future in as_completed(futures):
                     index, scene_counts = future.result()
@@ -226,8 +256,16 @@ def _replace(temp: Path, out: Path):
         temp.rename(out)
 
 
-def generate_sample(out_dir, scale: str = "tiny", seed: int = 0, workers=None, *, force: bool = False,
-                    objects_per_category=None) -> Path:
+def generate_sample(
+    out_dir,
+    scale: str = "tiny",
+    seed: int = 0,
+    workers=None,
+    *,
+    force: bool = False,
+    objects_per_category=None,
+) -> Path:
     """Write a synthetic Jacquard release (see :func:`write_sample`); returns its folder."""
-    return write_sample(out_dir, scale, seed, workers, force=force,
-                        objects_per_category=objects_per_category).path
+    return write_sample(
+        out_dir, scale, seed, workers, force=force, objects_per_category=objects_per_category
+    ).path

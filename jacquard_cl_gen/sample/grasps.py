@@ -15,6 +15,7 @@ line with the scene's default jaw. Angles go through
 :func:`jacquard_cl_gen.render.exact.sincos_degrees` (exact operations), so the
 kept grasps are the same on every machine.
 """
+
 import numpy as np
 
 from ..grasp import rectangles
@@ -69,7 +70,7 @@ def candidates_pencil(p, rng, n):
 def candidates_bowl(p, rng, n):
     """Pinches across the rim wall, the axis radial, all around the bowl."""
     big, t = p["radius"], p["rim"]
-    psi = rng.uniform(0, 360, n)                                       # degrees around the bowl
+    psi = rng.uniform(0, 360, n)  # degrees around the bowl
     radius = big - t / 2 + _normal(rng, t / 10, n)
     angle = psi + _normal(rng, 4, n)
     sin, cos = sincos_degrees(psi)
@@ -85,17 +86,28 @@ def candidates_airplane(p, rng, n):
     s = rng.uniform(rf + 25, p["span"] / 2 - 15, n)
     lead, chord = shapes.wing_leading_edge(s, p)
     side = np.where(rng.random(n) < 0.5, -1.0, 1.0)
-    wing = _rows(lead - chord / 2 + _normal(rng, 0.08, n) * chord, side * s,
-                 _normal(rng, 4, n), chord * 1.04 + 2 * _margin(rng, n))
+    wing = _rows(
+        lead - chord / 2 + _normal(rng, 0.08, n) * chord,
+        side * s,
+        _normal(rng, 4, n),
+        chord * 1.04 + 2 * _margin(rng, n),
+    )
     # fuselage ahead of the wing root
     uf = rng.uniform(p["wing_at"] + 15, 0.42 * length, n)
     rho = shapes.fuselage_radius(uf, p)
-    front = _rows(uf, rng.uniform(-0.2, 0.2, n) * rho, 90 + _normal(rng, 4, n), 2 * rho + 2 * _margin(rng, n))
+    front = _rows(
+        uf, rng.uniform(-0.2, 0.2, n) * rho, 90 + _normal(rng, 4, n), 2 * rho + 2 * _margin(rng, n)
+    )
     # fuselage between the wing's trailing edge (where a jaw would reach it) and the tailplane
     lead_r, chord_r = shapes.wing_leading_edge(np.full(n, rf + 40.0), p)
     ur = rng.uniform(-0.28 * length, np.maximum(lead_r - chord_r - 15, -0.28 * length + 1))
     rho_r = shapes.fuselage_radius(ur, p)
-    rear = _rows(ur, rng.uniform(-0.2, 0.2, n) * rho_r, 90 + _normal(rng, 4, n), 2 * rho_r + 2 * _margin(rng, n))
+    rear = _rows(
+        ur,
+        rng.uniform(-0.2, 0.2, n) * rho_r,
+        90 + _normal(rng, 4, n),
+        2 * rho_r + 2 * _margin(rng, n),
+    )
     for k, rows in enumerate((wing, front, rear)):
         out[kind == k] = rows[kind == k]
     return out
@@ -105,34 +117,55 @@ def candidates_desk_lamp(p, rng, n):
     """Across the free part of the arm, or across the base on the side away from the arm."""
     lo, hi = shapes.arm_grasp_range(p)
     on_arm = rng.random(n) < 0.6
-    arm = _rows(rng.uniform(lo, hi, n), rng.uniform(-0.2, 0.2, n) * p["arm_width"],
-                90 + _normal(rng, 4, n), p["arm_width"] + 2 * _margin(rng, n))
+    arm = _rows(
+        rng.uniform(lo, hi, n),
+        rng.uniform(-0.2, 0.2, n) * p["arm_width"],
+        90 + _normal(rng, 4, n),
+        p["arm_width"] + 2 * _margin(rng, n),
+    )
     rb = p["base"]
     ub = rng.uniform(-0.6, -0.15, n) * rb
     chord = 2 * np.sqrt(rb * rb - ub * ub)
-    base = _rows(ub - p["centre_shift"], rng.uniform(-0.1, 0.1, n) * rb, 90 + _normal(rng, 4, n),
-                 chord + 2 * _margin(rng, n))
+    base = _rows(
+        ub - p["centre_shift"],
+        rng.uniform(-0.1, 0.1, n) * rb,
+        90 + _normal(rng, 4, n),
+        chord + 2 * _margin(rng, n),
+    )
     return np.where(on_arm[:, None], arm, base)
 
 
 def candidates_mug(p, rng, n):
     """Across the body, the axis away from the handle."""
     r = p["radius"]
-    return _rows(_normal(rng, 0.08 * r, n), _normal(rng, 0.08 * r, n), 90 + rng.uniform(-15, 15, n),
-                 2 * r + 2 * _margin(rng, n))
+    return _rows(
+        _normal(rng, 0.08 * r, n),
+        _normal(rng, 0.08 * r, n),
+        90 + rng.uniform(-15, 15, n),
+        2 * r + 2 * _margin(rng, n),
+    )
 
 
 def candidates_bottle(p, rng, n):
     """Across the body or across the neck."""
     length = p["length"]
-    u = np.where(rng.random(n) < 0.7, rng.uniform(-0.45, 0.1, n), rng.uniform(0.3, 0.45, n)) * length
+    u = (
+        np.where(rng.random(n) < 0.7, rng.uniform(-0.45, 0.1, n), rng.uniform(0.3, 0.45, n))
+        * length
+    )
     rad = shapes.bottle_radius(u, p).astype(np.float64)
-    return _rows(u, rng.uniform(-0.15, 0.15, n) * rad, 90 + _normal(rng, 4, n), 2 * rad + 2 * _margin(rng, n))
+    return _rows(
+        u, rng.uniform(-0.15, 0.15, n) * rad, 90 + _normal(rng, 4, n), 2 * rad + 2 * _margin(rng, n)
+    )
 
 
 CANDIDATES = {
-    "soda_can": candidates_soda_can, "pencil": candidates_pencil, "bowl": candidates_bowl,
-    "airplane": candidates_airplane, "desk_lamp": candidates_desk_lamp, "mug": candidates_mug,
+    "soda_can": candidates_soda_can,
+    "pencil": candidates_pencil,
+    "bowl": candidates_bowl,
+    "airplane": candidates_airplane,
+    "desk_lamp": candidates_desk_lamp,
+    "mug": candidates_mug,
     "bottle": candidates_bottle,
 }
 
@@ -178,8 +211,11 @@ def valid(rows, height, mask, clear_tips=False):
     size = height.shape[0]
     x, y, opening = rows[:, rectangles.X], rows[:, rectangles.Y], rows[:, rectangles.OPENING]
     sin, cos = sincos_degrees(rows[:, rectangles.THETA])
-    u = np.stack([cos, sin], axis=1)                                   # along the grasp axis
-    tips = [rows[:, [rectangles.X, rectangles.Y]] + sign * (opening / 2)[:, None] * u for sign in (-1, 1)]
+    u = np.stack([cos, sin], axis=1)  # along the grasp axis
+    tips = [
+        rows[:, [rectangles.X, rectangles.Y]] + sign * (opening / 2)[:, None] * u
+        for sign in (-1, 1)
+    ]
     ok = (x >= 0) & (x < size) & (y >= 0) & (y < size) & _lookup(mask, x, y)
     centre_height = _lookup(height, x, y)
     for tip in tips:
@@ -193,7 +229,9 @@ def valid(rows, height, mask, clear_tips=False):
 def jaw_runs(base, default_jaw, rng):
     """Expand ``(n, 5)`` grasps into runs of jaw-size repeats; the first of a run has ``default_jaw``."""
     lengths = rng.choice(RUN_LENGTHS, size=len(base), p=RUN_WEIGHTS)
-    factors = np.stack([np.concatenate([[1.0], rng.permutation(JAW_FACTORS)[:4]]) for _ in range(len(base))])
+    factors = np.stack(
+        [np.concatenate([[1.0], rng.permutation(JAW_FACTORS)[:4]]) for _ in range(len(base))]
+    )
     repeat = np.repeat(np.arange(len(base)), lengths)
     within = np.arange(len(repeat)) - np.repeat(np.cumsum(lengths) - lengths, lengths)
     rows = base[repeat].copy()

@@ -10,6 +10,7 @@ Every pixel comes from exact operations (:mod:`jacquard_cl_gen.render.exact`,
 :mod:`jacquard_cl_gen.render.resample`) and the files from :mod:`.encode`, so a
 seed gives the same files on every machine.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,8 +18,9 @@ import numpy as np
 from ..render import exact, resample
 from . import catalog, encode, grasps, shapes
 
-TABLE_COLOURS = np.array([[176, 150, 118], [150, 152, 156], [196, 188, 170], [120, 128, 118], [168, 132, 96]],
-                         np.float32)
+TABLE_COLOURS = np.array(
+    [[176, 150, 118], [150, 152, 156], [196, 188, 170], [120, 128, 118], [168, 132, 96]], np.float32
+)
 PNG_LEVEL = 3
 DEFLATE_LEVEL = 3
 TIFF_NONE, TIFF_DEFLATE = encode.TIFF_NONE, encode.TIFF_DEFLATE
@@ -89,7 +91,10 @@ def _difference(height, axis):
         index = [slice(None)] * 2
         index[axis] = sl
         return tuple(index)
-    out[at(slice(1, -1))] = (height[at(slice(2, None))] - height[at(slice(None, -2))]) / np.float32(2)
+
+    out[at(slice(1, -1))] = (height[at(slice(2, None))] - height[at(slice(None, -2))]) / np.float32(
+        2
+    )
     out[at(slice(0, 1))] = height[at(slice(1, 2))] - height[at(slice(0, 1))]
     out[at(slice(-1, None))] = height[at(slice(-1, None))] - height[at(slice(-2, -1))]
     return out
@@ -107,7 +112,7 @@ def _shading(height, light):
     spec2 = spec * spec
     spec4 = spec2 * spec2
     spec8 = spec4 * spec4
-    spec30 = spec8 * spec8 * spec8 * spec4 * spec2                  # spec ** 30, by multiplication
+    spec30 = spec8 * spec8 * spec8 * spec4 * spec2  # spec ** 30, by multiplication
     return (0.32 + 0.68 * lambert + 0.25 * spec30).astype(np.float32)
 
 
@@ -156,8 +161,13 @@ def render(spec, scene: int) -> SceneImages:
     perfect = (camera - height * np.float32(catalog.METRES_PER_PIXEL)).astype(np.float32)
     stereo = _stereo(perfect, mask, rng)
     rows = grasps.scene_grasps(key, p, centre, pose, height, mask, rng)
-    return SceneImages(rgb=rgb, perfect_depth=perfect, stereo_depth=stereo,
-                       mask=mask.astype(np.uint8) * np.uint8(255), grasps=rows)
+    return SceneImages(
+        rgb=rgb,
+        perfect_depth=perfect,
+        stereo_depth=stereo,
+        mask=mask.astype(np.uint8) * np.uint8(255),
+        grasps=rows,
+    )
 
 
 def _table_image(mask, light, table, small=256):
@@ -250,11 +260,16 @@ def write_object(spec, root):
         stem = folder / f"{scene}_{spec.object_id}_"
         encode.write_bytes(f"{stem}RGB.png", encode.png_bytes(images.rgb, PNG_LEVEL))
         encode.write_bytes(f"{stem}mask.png", encode.png_bytes(images.mask, 1, rle=True))
-        encode.write_bytes(f"{stem}perfect_depth.tiff",
-                           encode.tiff_bytes(images.perfect_depth, TIFF_DEFLATE, DEFLATE_LEVEL))
-        encode.write_bytes(f"{stem}stereo_depth.tiff",
-                           encode.tiff_bytes(images.stereo_depth, stereo_compression(spec.index, scene),
-                                             DEFLATE_LEVEL))
+        encode.write_bytes(
+            f"{stem}perfect_depth.tiff",
+            encode.tiff_bytes(images.perfect_depth, TIFF_DEFLATE, DEFLATE_LEVEL),
+        )
+        encode.write_bytes(
+            f"{stem}stereo_depth.tiff",
+            encode.tiff_bytes(
+                images.stereo_depth, stereo_compression(spec.index, scene), DEFLATE_LEVEL
+            ),
+        )
         with open(f"{stem}grasps.txt", "w", encoding="ascii", newline="\n") as handle:
             handle.write(grasps.format_grasps(images.grasps))
         counts.append(len(images.grasps))

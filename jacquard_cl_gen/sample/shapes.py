@@ -16,6 +16,7 @@ Grasp construction uses the same parameters (:mod:`.grasps`). Only exact
 operations are used (squares as products, no ``**`` or ``hypot``), so the
 shapes are the same on every machine.
 """
+
 import math
 
 import numpy as np
@@ -88,8 +89,12 @@ def render_soda_can(u, v, p):
 
 # --------------------------------------------------------------------------- pencil
 def params_pencil(obj_rng, scene_rng):
-    p = {"length": obj_rng.uniform(480, 680), "apothem": obj_rng.uniform(10, 14),
-         "tip": obj_rng.uniform(50, 70), "eraser": obj_rng.uniform(28, 40)}
+    p = {
+        "length": obj_rng.uniform(480, 680),
+        "apothem": obj_rng.uniform(10, 14),
+        "tip": obj_rng.uniform(50, 70),
+        "eraser": obj_rng.uniform(28, 40),
+    }
     s = scene_rng.uniform(0.9, 1.1)
     return {k: v * s for k, v in p.items()}
 
@@ -120,8 +125,12 @@ def render_pencil(u, v, p):
 # --------------------------------------------------------------------------- bowl
 def params_bowl(obj_rng, scene_rng):
     radius = obj_rng.uniform(110, 175)
-    p = {"radius": radius, "rim": obj_rng.uniform(9, 15), "depth": radius * obj_rng.uniform(0.35, 0.55),
-         "base": obj_rng.uniform(5, 8)}
+    p = {
+        "radius": radius,
+        "rim": obj_rng.uniform(9, 15),
+        "depth": radius * obj_rng.uniform(0.35, 0.55),
+        "base": obj_rng.uniform(5, 8),
+    }
     s = scene_rng.uniform(0.88, 1.12)
     return {k: v * s for k, v in p.items()}
 
@@ -145,10 +154,15 @@ def render_bowl(u, v, p):
 # --------------------------------------------------------------------------- airplane
 def params_airplane(obj_rng, scene_rng):
     length = obj_rng.uniform(460, 660)
-    p = {"length": length, "fuselage": length * obj_rng.uniform(0.05, 0.065),
-         "span": length * obj_rng.uniform(0.8, 0.98), "root_chord": length * obj_rng.uniform(0.18, 0.23),
-         "tip_chord": length * obj_rng.uniform(0.07, 0.1), "sweep": length * obj_rng.uniform(0.05, 0.16),
-         "wing_at": length * obj_rng.uniform(0.05, 0.12)}
+    p = {
+        "length": length,
+        "fuselage": length * obj_rng.uniform(0.05, 0.065),
+        "span": length * obj_rng.uniform(0.8, 0.98),
+        "root_chord": length * obj_rng.uniform(0.18, 0.23),
+        "tip_chord": length * obj_rng.uniform(0.07, 0.1),
+        "sweep": length * obj_rng.uniform(0.05, 0.16),
+        "wing_at": length * obj_rng.uniform(0.05, 0.12),
+    }
     s = scene_rng.uniform(0.85, 1.1)
     return {k: v * s for k, v in p.items()}
 
@@ -162,7 +176,9 @@ def fuselage_radius(u, p):
 def wing_leading_edge(s, p):
     """Leading edge ``u`` and chord of the main wing at spanwise distance ``s = |v|``."""
     frac = np.clip(s / (p["span"] / 2), 0, 1)
-    return p["wing_at"] - p["sweep"] * frac, p["root_chord"] + (p["tip_chord"] - p["root_chord"]) * frac
+    return p["wing_at"] - p["sweep"] * frac, p["root_chord"] + (
+        p["tip_chord"] - p["root_chord"]
+    ) * frac
 
 
 def render_airplane(u, v, p):
@@ -195,9 +211,14 @@ def render_airplane(u, v, p):
 
 # --------------------------------------------------------------------------- desk lamp
 def params_desk_lamp(obj_rng, scene_rng):
-    p = {"base": obj_rng.uniform(60, 88), "base_height": obj_rng.uniform(12, 20),
-         "arm": obj_rng.uniform(250, 340), "arm_width": obj_rng.uniform(12, 18),
-         "arm_height": obj_rng.uniform(150, 220), "shade": obj_rng.uniform(70, 100)}
+    p = {
+        "base": obj_rng.uniform(60, 88),
+        "base_height": obj_rng.uniform(12, 20),
+        "arm": obj_rng.uniform(250, 340),
+        "arm_width": obj_rng.uniform(12, 18),
+        "arm_height": obj_rng.uniform(150, 220),
+        "shade": obj_rng.uniform(70, 100),
+    }
     s = scene_rng.uniform(0.88, 1.1)
     p = {k: v * s for k, v in p.items()}
     p["centre_shift"] = p["arm"] / 2  # puts the object's middle at the frame origin
@@ -223,7 +244,7 @@ def render_desk_lamp(u, v, p):
     shade = rsh < rs
     dome = p["arm_height"] - 0.3 * rs + 0.6 * rs * _cap(1 - _sq(rsh / rs))
     _layer(height, part, dome.astype(np.float32), shade, 3)
-    knob = (np.sqrt(u * u + v * v) < 0.8 * p["arm_width"])
+    knob = np.sqrt(u * u + v * v) < 0.8 * p["arm_width"]
     _layer(height, part, np.full(u.shape, hb + 8, np.float32), knob, 4)
     return height, part
 
@@ -237,8 +258,12 @@ def arm_grasp_range(p):
 
 # --------------------------------------------------------------------------- distractors
 def params_mug(obj_rng, scene_rng):
-    p = {"radius": obj_rng.uniform(55, 75), "wall": obj_rng.uniform(6, 9), "height": obj_rng.uniform(150, 200),
-         "handle": obj_rng.uniform(35, 50)}
+    p = {
+        "radius": obj_rng.uniform(55, 75),
+        "wall": obj_rng.uniform(6, 9),
+        "height": obj_rng.uniform(150, 200),
+        "handle": obj_rng.uniform(35, 50),
+    }
     s = scene_rng.uniform(0.9, 1.1)
     return {k: v * s for k, v in p.items()}
 
@@ -295,7 +320,11 @@ SHAPES = {
 def extent(key, p) -> float:
     """Radius (pixels) of a disc around the frame origin that holds the whole object."""
     if key == "soda_can":
-        return _hypot(p["length"] / 2, p["radius"]) if not p["standing"] else p["radius"] + p["tilt"] + 2
+        return (
+            _hypot(p["length"] / 2, p["radius"])
+            if not p["standing"]
+            else p["radius"] + p["tilt"] + 2
+        )
     if key == "pencil":
         return p["length"] / 2 + 2
     if key == "bowl":

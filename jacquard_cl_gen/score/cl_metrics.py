@@ -12,6 +12,7 @@ Signs differ between papers, so every function says which way is forgetting:
 - :func:`lopez_paz_bwt` — Lopez-Paz & Ranzato's BWT, **negative = forgetting**.
 - :func:`forgetting` — Chaudhry et al.'s average forgetting, **positive = forgetting**.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -93,7 +94,7 @@ def lopez_paz_bwt(a) -> float:
     t = a.shape[0]
     if t < 2:
         raise ValueError("backward transfer needs at least two tasks")
-    return float(np.mean(a[t - 1, :t - 1] - np.diagonal(a)[:t - 1]))
+    return float(np.mean(a[t - 1, : t - 1] - np.diagonal(a)[: t - 1]))
 
 
 def forgetting(a) -> float:
@@ -113,8 +114,8 @@ def forgetting(a) -> float:
     t = a.shape[0]
     if t < 2:
         raise ValueError("forgetting needs at least two tasks")
-    best_before = a[:t - 1, :t - 1].max(axis=0)
-    return float(np.mean(best_before - a[t - 1, :t - 1]))
+    best_before = a[: t - 1, : t - 1].max(axis=0)
+    return float(np.mean(best_before - a[t - 1, : t - 1]))
 
 
 def summarize(a) -> dict:

@@ -6,6 +6,7 @@ optionally ``"class_logits"``; numpy or anything ``numpy.asarray`` takes (torch 
 detached and copied to the CPU). :func:`decoded_output` checks it and decodes maps with the
 given :class:`~jacquard_cl_gen.grasp.decode.DecodeConfig`.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -64,19 +65,24 @@ def decoded_output(out: Any, n: int, size: int, config: DecodeConfig, where: str
         else:
             missing = [k for k in MAP_NAMES if k not in out]
             if missing:
-                raise RecorderError(f"{where}: the output dict has neither 'maps', 'grasps' nor "
-                                    f"{', '.join(missing)}")
+                raise RecorderError(
+                    f"{where}: the output dict has neither 'maps', 'grasps' nor "
+                    f"{', '.join(missing)}"
+                )
             maps = np.stack([_numpy(out[k]) for k in MAP_NAMES], axis=1)
     else:
         maps = _numpy(out)
     expected = (n, 4, size, size)
     if maps.shape != expected:
-        raise RecorderError(f"{where}: maps of shape {maps.shape}, expected {expected} "
-                            f"(quality, cos, sin, width at size {size})")
+        raise RecorderError(
+            f"{where}: maps of shape {maps.shape}, expected {expected} "
+            f"(quality, cos, sin, width at size {size})"
+        )
     if maps.dtype.kind != "f" or not np.all(np.isfinite(maps)):
         raise RecorderError(f"{where}: maps must be finite floats")
-    rows = decode_batch(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K,
-                        config=config)
+    rows = decode_batch(
+        maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K, config=config
+    )
     return rows, _logits(logits, n, where)
 
 

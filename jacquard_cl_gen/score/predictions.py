@@ -22,6 +22,7 @@ external or virtual storage and soft or external links are refused; :meth:`Predi
 array's shape and dtype without reading it, so the scorer checks them against
 the build before anything the file declares is allocated.
 """
+
 from __future__ import annotations
 
 import json
@@ -45,8 +46,16 @@ _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 #: Root attributes (``format``, ``order``, ...) larger than this (bytes) are refused unread.
 MAX_ATTRIBUTE_BYTES = 1 << 20
 #: What reading a damaged file raises in h5py, numpy's .npy reader, zipfile and zlib.
-_READ_ERRORS = (OSError, ValueError, KeyError, RuntimeError, TypeError, EOFError,
-                zipfile.BadZipFile, zlib.error)
+_READ_ERRORS = (
+    OSError,
+    ValueError,
+    KeyError,
+    RuntimeError,
+    TypeError,
+    EOFError,
+    zipfile.BadZipFile,
+    zlib.error,
+)
 
 
 def _text(value) -> str:
@@ -80,15 +89,17 @@ class Predictions:
         try:
             self._check(attrs, build_tasks)
         except BaseException:
-            self.close()     # a refused file is not left open (nor locked, on Windows)
+            self.close()  # a refused file is not left open (nor locked, on Windows)
             raise
 
     def _check(self, attrs, build_tasks: Sequence[str]) -> None:
         """The structure of the file: its format, its sets, rows and order (raises PredictionError)."""
         fmt = attrs.get("format")
         if fmt is not None and _text(fmt) != PREDICTIONS_FORMAT:
-            raise PredictionError(f"{self.name}: format is {_text(fmt)!r}, expected {PREDICTIONS_FORMAT!r}"
-                                  " (is this a build rather than predictions?)")
+            raise PredictionError(
+                f"{self.name}: format is {_text(fmt)!r}, expected {PREDICTIONS_FORMAT!r}"
+                " (is this a build rather than predictions?)"
+            )
         self._sets = {}
         for key in self._keys:
             self._add(key, build_tasks)
@@ -96,10 +107,14 @@ class Predictions:
         self.tasks = [t for t in build_tasks if t in top]
         positions = sorted(p for p in self._sets if p is not None)
         if not self.tasks and not positions:
-            raise PredictionError(f"{self.name}: holds no tasks/<task_id>/ nor after/<i>/tasks/<task_id>/ groups")
+            raise PredictionError(
+                f"{self.name}: holds no tasks/<task_id>/ nor after/<i>/tasks/<task_id>/ groups"
+            )
         for expected, position in enumerate(positions):
             if position != expected:
-                raise PredictionError(f"{self.name}: after/{expected} missing (after/ rows must be 0, 1, 2, ...)")
+                raise PredictionError(
+                    f"{self.name}: after/{expected} missing (after/ rows must be 0, 1, 2, ...)"
+                )
         self.after = positions
         self.order = self._order(attrs.get("order"), build_tasks) if positions else []
         #: the root attribute ``width_scale`` as stored (checked by the scorer), or None
@@ -108,12 +123,18 @@ class Predictions:
             held = self._sets[position]
             lacking = [t for t in self.order if t not in held]
             if lacking:
-                raise PredictionError(f"{self.name}: after/{position}/tasks lacks {', '.join(lacking)} of the order")
+                raise PredictionError(
+                    f"{self.name}: after/{position}/tasks lacks {', '.join(lacking)} of the order"
+                )
             extra = [t for t in held if t not in self.order]
             if extra:
-                raise PredictionError(f"{self.name}: after/{position}/tasks/{extra[0]}: task not in the order")
+                raise PredictionError(
+                    f"{self.name}: after/{position}/tasks/{extra[0]}: task not in the order"
+                )
         if len(positions) > len(self.order):
-            raise PredictionError(f"{self.name}: after/{len(self.order)}: more rows than tasks in the order")
+            raise PredictionError(
+                f"{self.name}: after/{len(self.order)}: more rows than tasks in the order"
+            )
 
     def _add(self, key: str, build_tasks: Sequence[str]) -> None:
         parts = key.split("/")
@@ -123,22 +144,32 @@ class Predictions:
             position, task_id, name = None, parts[1], parts[2]
         elif len(parts) == 5 and parts[0] == "after" and parts[2] == "tasks":
             if not parts[1].isdigit():
-                raise PredictionError(f"{self.name}: {key}: after/<i> needs an integer position, got {parts[1]!r}")
+                raise PredictionError(
+                    f"{self.name}: {key}: after/<i> needs an integer position, got {parts[1]!r}"
+                )
             position, task_id, name = int(parts[1]), parts[3], parts[4]
         else:
-            raise PredictionError(f"{self.name}: {key}: unexpected array; expected tasks/<task_id>/<name> "
-                                  "or after/<i>/tasks/<task_id>/<name>")
+            raise PredictionError(
+                f"{self.name}: {key}: unexpected array; expected tasks/<task_id>/<name> "
+                "or after/<i>/tasks/<task_id>/<name>"
+            )
         if task_id not in build_tasks:
-            raise PredictionError(f"{self.name}: {key}: unknown task {task_id!r} "
-                                  f"(build tasks: {', '.join(build_tasks)})")
+            raise PredictionError(
+                f"{self.name}: {key}: unknown task {task_id!r} "
+                f"(build tasks: {', '.join(build_tasks)})"
+            )
         if name not in ARRAY_NAMES:
-            raise PredictionError(f"{self.name}: {key}: unknown array {name!r} "
-                                  f"(expected one of {', '.join(ARRAY_NAMES)})")
+            raise PredictionError(
+                f"{self.name}: {key}: unknown array {name!r} "
+                f"(expected one of {', '.join(ARRAY_NAMES)})"
+            )
         self._sets.setdefault(position, {}).setdefault(task_id, {})[name] = key
 
     def _order(self, value, build_tasks: Sequence[str]) -> list:
         if value is None:
-            raise PredictionError(f"{self.name}: after/ rows need the root attribute 'order' (JSON list of task ids)")
+            raise PredictionError(
+                f"{self.name}: after/ rows need the root attribute 'order' (JSON list of task ids)"
+            )
         try:
             order = json.loads(_text(value))
         except ValueError:
@@ -147,16 +178,22 @@ class Predictions:
             raise PredictionError(f"{self.name}: attribute 'order' must be a JSON list of task ids")
         for task_id in order:
             if task_id not in build_tasks:
-                raise PredictionError(f"{self.name}: order: unknown task {task_id!r} "
-                                      f"(build tasks: {', '.join(build_tasks)})")
+                raise PredictionError(
+                    f"{self.name}: order: unknown task {task_id!r} "
+                    f"(build tasks: {', '.join(build_tasks)})"
+                )
         if len(set(order)) != len(order):
             raise PredictionError(f"{self.name}: order: lists a task twice")
         return order
 
     def has_maps(self) -> bool:
         """Whether any prediction set holds maps (so a width scale is needed to decode them)."""
-        return any(name in MAP_NAMES for sets in self._sets.values() for names in sets.values()
-                   for name in names)
+        return any(
+            name in MAP_NAMES
+            for sets in self._sets.values()
+            for names in sets.values()
+            for name in names
+        )
 
     def all_tasks(self) -> list:
         """Every task id with predictions (top-level first)."""
@@ -183,15 +220,24 @@ class Predictions:
             else:
                 dataset = self._handle[key]
                 if dataset.is_virtual or dataset.external:
-                    raise PredictionError(f"{self.name}: {key}: stored outside the file (virtual or external "
-                                          "dataset); predictions must hold their own data")
+                    raise PredictionError(
+                        f"{self.name}: {key}: stored outside the file (virtual or external "
+                        "dataset); predictions must hold their own data"
+                    )
                 shape, dtype = tuple(dataset.shape or ()), dataset.dtype
         except _READ_ERRORS as exc:
-            raise PredictionError(f"{self.name}: {key}: cannot be read ({_first_line(exc)})") from None
+            raise PredictionError(
+                f"{self.name}: {key}: cannot be read ({_first_line(exc)})"
+            ) from None
         if dtype.hasobject and h5py.check_string_dtype(dtype) is None:
-            why = ("it would need pickle" if isinstance(self._handle, np.lib.npyio.NpzFile)
-                   else "references or variable-length data")
-            raise PredictionError(f"{self.name}: {key}: an object array ({why}); store numbers or strings")
+            why = (
+                "it would need pickle"
+                if isinstance(self._handle, np.lib.npyio.NpzFile)
+                else "references or variable-length data"
+            )
+            raise PredictionError(
+                f"{self.name}: {key}: an object array ({why}); store numbers or strings"
+            )
         return shape, dtype
 
     def arrays(self, position: Optional[int], task_id: str) -> dict:
@@ -207,7 +253,9 @@ class Predictions:
                 if name == "sample_id":
                     arrays[name] = text_ids(arrays[name], f"{self.name}: {key}")
             except _READ_ERRORS as exc:
-                raise PredictionError(f"{self.name}: {key}: cannot be read ({_first_line(exc)})") from None
+                raise PredictionError(
+                    f"{self.name}: {key}: cannot be read ({_first_line(exc)})"
+                ) from None
         return arrays
 
     def close(self) -> None:
@@ -253,17 +301,23 @@ def _attribute(handle, path: Path, key: str):
         if isinstance(handle, np.lib.npyio.NpzFile):
             shape, dtype = _npz_header(handle, key)
             if dtype.hasobject:
-                raise PredictionError(f"{path.name}: {key}: an object array (it would need pickle); "
-                                      "store numbers or strings")
+                raise PredictionError(
+                    f"{path.name}: {key}: an object array (it would need pickle); "
+                    "store numbers or strings"
+                )
             if int(np.prod(shape, dtype=np.float64)) * dtype.itemsize > MAX_ATTRIBUTE_BYTES:
-                raise PredictionError(f"{path.name}: {key}: {shape} {dtype} is too large for an attribute")
+                raise PredictionError(
+                    f"{path.name}: {key}: {shape} {dtype} is too large for an attribute"
+                )
             return _read(handle, key)
         attribute = handle.attrs.get_id(key)
         if attribute.get_storage_size() > MAX_ATTRIBUTE_BYTES:
             raise PredictionError(f"{path.name}: attribute {key} is too large")
         return handle.attrs[key]
     except _READ_ERRORS as exc:
-        raise PredictionError(f"{path.name}: attribute {key}: cannot be read ({_first_line(exc)})") from None
+        raise PredictionError(
+            f"{path.name}: attribute {key}: cannot be read ({_first_line(exc)})"
+        ) from None
 
 
 def _open(path: Path):
@@ -279,7 +333,9 @@ def _open(path: Path):
                 raise PredictionError(f"{path.name}: not a readable NPZ file (not a zip archive)")
             handle = np.load(path, allow_pickle=False)
         except _READ_ERRORS as exc:
-            raise PredictionError(f"{path.name}: not a readable NPZ file ({_first_line(exc)})") from None
+            raise PredictionError(
+                f"{path.name}: not a readable NPZ file ({_first_line(exc)})"
+            ) from None
         try:
             keys = sorted(handle.files)
             return handle, keys, {k: _attribute(handle, path, k) for k in ATTR_NAMES if k in keys}
@@ -292,18 +348,26 @@ def _open(path: Path):
         raise PredictionError(f"{path.name}: not a readable HDF5 or NPZ predictions file") from None
     try:
         links = []
-        handle.visititems_links(lambda name, link: None if isinstance(link, h5py.HardLink) else links.append(name))
+        handle.visititems_links(
+            lambda name, link: None if isinstance(link, h5py.HardLink) else links.append(name)
+        )
         keys = []
-        handle.visititems(lambda name, obj: keys.append(name) if isinstance(obj, h5py.Dataset) else None)
+        handle.visititems(
+            lambda name, obj: keys.append(name) if isinstance(obj, h5py.Dataset) else None
+        )
         names = [k for k in ATTR_NAMES if k in handle.attrs]
     except _READ_ERRORS as exc:
         handle.close()
-        raise PredictionError(f"{path.name}: damaged HDF5 predictions file ({_first_line(exc)})") from None
+        raise PredictionError(
+            f"{path.name}: damaged HDF5 predictions file ({_first_line(exc)})"
+        ) from None
     if links:
         handle.close()
         # a soft or external link is invisible to the walk above and may point into another file
-        raise PredictionError(f"{path.name}: {links[0]}: a soft or external link; predictions must hold "
-                              "their own datasets")
+        raise PredictionError(
+            f"{path.name}: {links[0]}: a soft or external link; predictions must hold "
+            "their own datasets"
+        )
     try:
         return handle, sorted(keys), {k: _attribute(handle, path, k) for k in names}
     except BaseException:
@@ -320,13 +384,17 @@ def _set_arrays(task_id: str, arrays: Mapping) -> dict:
     """One prediction set as name -> ndarray in the file's dtypes."""
     unknown = [k for k in arrays if k not in ARRAY_NAMES]
     if unknown:
-        raise ValueError(f"task {task_id}: unknown prediction array {unknown[0]!r}; expected {ARRAY_NAMES}")
+        raise ValueError(
+            f"task {task_id}: unknown prediction array {unknown[0]!r}; expected {ARRAY_NAMES}"
+        )
     out = {}
     for name, values in arrays.items():
         if name == "grasps" and not isinstance(values, np.ndarray):
             rows = [np.asarray(r, dtype=np.float64).reshape(-1, 5) for r in values]
             out["grasps"] = np.concatenate(rows) if rows else np.zeros((0, 5))
-            out["grasp_offsets"] = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+            out["grasp_offsets"] = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(
+                np.int64
+            )
         elif name == "sample_id":
             out[name] = text_ids(values, f"task {task_id}: sample_id")
         elif name == "grasp_offsets":
@@ -336,9 +404,14 @@ def _set_arrays(task_id: str, arrays: Mapping) -> dict:
     return out
 
 
-def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[Sequence[Mapping]] = None,
-                      order: Optional[Sequence[str]] = None,
-                      width_scale: Optional[float] = None) -> Path:
+def write_predictions(
+    path,
+    tasks: Optional[Mapping] = None,
+    *,
+    after: Optional[Sequence[Mapping]] = None,
+    order: Optional[Sequence[str]] = None,
+    width_scale: Optional[float] = None,
+) -> Path:
     """Write a predictions file for ``jcl-gen score`` (``.h5``/``.hdf5`` or ``.npz`` by suffix).
 
     Parameters
@@ -379,7 +452,9 @@ def write_predictions(path, tasks: Optional[Mapping] = None, *, after: Optional[
     if width_scale is not None:
         attrs["width_scale"] = float(width_scale)
     write = _write_npz if path.suffix.lower() == ".npz" else _write_hdf5
-    return atomic_write(path, lambda tmp: write(tmp, arrays, attrs), "predictions file", PredictionError)
+    return atomic_write(
+        path, lambda tmp: write(tmp, arrays, attrs), "predictions file", PredictionError
+    )
 
 
 def _write_npz(path: Path, arrays: dict, attrs: dict) -> None:
@@ -390,7 +465,9 @@ def _write_npz(path: Path, arrays: dict, attrs: dict) -> None:
             info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
             with archive.open(info, "w", force_zip64=True) as stream:
-                np.lib.format.write_array(stream, np.ascontiguousarray(entries[key]), allow_pickle=False)
+                np.lib.format.write_array(
+                    stream, np.ascontiguousarray(entries[key]), allow_pickle=False
+                )
 
 
 def _write_hdf5(path: Path, arrays: dict, attrs: dict) -> None:
@@ -400,9 +477,18 @@ def _write_hdf5(path: Path, arrays: dict, attrs: dict) -> None:
         for key in sorted(arrays):
             value = arrays[key]
             if value.dtype.kind == "U":
-                handle.create_dataset(key, data=value.astype(object), dtype=h5py.string_dtype(), track_times=False)
+                handle.create_dataset(
+                    key, data=value.astype(object), dtype=h5py.string_dtype(), track_times=False
+                )
             elif value.ndim == 3 and value.size:
-                handle.create_dataset(key, data=value, chunks=(1,) + value.shape[1:], compression="gzip",
-                                      compression_opts=4, shuffle=True, track_times=False)
+                handle.create_dataset(
+                    key,
+                    data=value,
+                    chunks=(1,) + value.shape[1:],
+                    compression="gzip",
+                    compression_opts=4,
+                    shuffle=True,
+                    track_times=False,
+                )
             else:
                 handle.create_dataset(key, data=value, track_times=False)

@@ -4,6 +4,7 @@ Each file is scored by :func:`~jacquard_cl_gen.score.score_predictions`, exactly
 ``jcl-gen score`` scores it; the rows go into a :class:`~.recorder.Recorder`, which writes
 the result file with its provenance.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,10 +18,20 @@ from .outputs import RecorderError
 from .recorder import METRICS, Recorder, _resolve_order
 
 
-def record_predictions(build, predictions: Sequence, output, *, method: str,
-                       validation: Optional[Sequence] = None, label: Optional[str] = None,
-                       order: Union[int, Sequence[str], None] = None, joint: bool = False,
-                       decode: str = "canonical", width_scale=None, **provenance) -> dict:
+def record_predictions(
+    build,
+    predictions: Sequence,
+    output,
+    *,
+    method: str,
+    validation: Optional[Sequence] = None,
+    label: Optional[str] = None,
+    order: Union[int, Sequence[str], None] = None,
+    joint: bool = False,
+    decode: str = "canonical",
+    width_scale=None,
+    **provenance,
+) -> dict:
     """Predictions files of a run -> the result file (what ``jcl-gen record`` calls).
 
     Parameters
@@ -49,6 +60,7 @@ def record_predictions(build, predictions: Sequence, output, *, method: str,
         The result, as written.
     """
     from .scoring import score_predictions
+
     files = [Path(p) for p in predictions]
     if not files:
         raise RecorderError("record: no predictions files given")
@@ -59,33 +71,53 @@ def record_predictions(build, predictions: Sequence, output, *, method: str,
     first = score(files[0])
     if "run" in first:  # one file with after/<i> rows: its order is the run's
         if len(files) > 1:
-            raise RecorderError(f"{files[0]}: holds after/ rows; give it alone, not with "
-                                f"{len(files) - 1} more file(s)")
+            raise RecorderError(
+                f"{files[0]}: holds after/ rows; give it alone, not with "
+                f"{len(files) - 1} more file(s)"
+            )
         run = first["run"]
         order_ids = list(run["order"])
         if order is not None and not isinstance(order, (list, tuple)):
             stated = _resolve_order(data.build_file(build), order, None)[1]
-            if stated[:len(order_ids)] != order_ids:
-                raise RecorderError(f"{files[0]}: its order {', '.join(order_ids)} is not order "
-                                    f"{order} of the build ({', '.join(stated)})")
+            if stated[: len(order_ids)] != order_ids:
+                raise RecorderError(
+                    f"{files[0]}: its order {', '.join(order_ids)} is not order "
+                    f"{order} of the build ({', '.join(stated)})"
+                )
         none = [[None] * len(order_ids) for _ in range(run["rows"])]
-        rows = [{t: {m: run["matrices"].get(m, none)[i][j] for m in METRICS}
-                 for j, t in enumerate(order_ids)} for i in range(run["rows"])]
+        rows = [
+            {
+                t: {m: run["matrices"].get(m, none)[i][j] for m in METRICS}
+                for j, t in enumerate(order_ids)
+            }
+            for i in range(run["rows"])
+        ]
         order, tasks = order_ids, None
     else:  # one file per training position (or one for a joint run)
         rows = [first["tasks"]] + [score(p)["tasks"] for p in files[1:]]
         order = 0 if order is None else order
         ids = _resolve_order(data.build_file(build), order, None)[1]
-        if joint:   # the order's tasks the file holds
+        if joint:  # the order's tasks the file holds
             order, tasks = [t for t in ids if t in rows[0]], None
         else:
             tasks = min(len(rows), len(ids))
-    recorder = Recorder(build, method=method, label=label, order=order, tasks=tasks,
-                        joint=joint, decode=decode, producer="jcl-gen record", **provenance)
+    recorder = Recorder(
+        build,
+        method=method,
+        label=label,
+        order=order,
+        tasks=tasks,
+        joint=joint,
+        decode=decode,
+        producer="jcl-gen record",
+        **provenance,
+    )
     if len(rows) != recorder.positions:
-        raise RecorderError(f"{files[0]}: {len(rows)} row(s) of predictions for "
-                            f"{recorder.positions} training position(s) of order "
-                            f"{', '.join(recorder.task_ids)}")
+        raise RecorderError(
+            f"{files[0]}: {len(rows)} row(s) of predictions for "
+            f"{recorder.positions} training position(s) of order "
+            f"{', '.join(recorder.task_ids)}"
+        )
     vals = [Path(p) for p in (validation or [])]
     if vals and len(vals) != len(rows):
         raise RecorderError(f"record: {len(vals)} validation file(s) for {len(rows)} row(s)")
@@ -96,19 +128,24 @@ def record_predictions(build, predictions: Sequence, output, *, method: str,
             current = recorder.task_ids if joint else [recorder.task_ids[i]]
             lacking = [t for t in current if t not in tasks]
             if lacking:
-                raise RecorderError(f"{vals[i]}: lacks tasks/{lacking[0]} (validation of the "
-                                    f"task trained at position {i})")
+                raise RecorderError(
+                    f"{vals[i]}: lacks tasks/{lacking[0]} (validation of the "
+                    f"task trained at position {i})"
+                )
             val = _pooled([tasks[t] for t in current])
         lacking = [t for t in recorder.task_ids if t not in row]
         if lacking:
             where = files[0] if len(files) == 1 else files[i]
-            raise RecorderError(f"{where}: lacks tasks/{lacking[0]} (every task of the order "
-                                f"{', '.join(recorder.task_ids)} after position {i})")
+            raise RecorderError(
+                f"{where}: lacks tasks/{lacking[0]} (every task of the order "
+                f"{', '.join(recorder.task_ids)} after position {i})"
+            )
         recorder.add_row(row, val)
     result = recorder.result()
-    result["decode"] = first["decode"]   # what score_predictions decoded with (its width scale)
+    result["decode"] = first["decode"]  # what score_predictions decoded with (its width scale)
     result["predictions"] = [p.name for p in files]
     from .results import write_json
+
     write_json(output, result)
     return result
 
@@ -119,14 +156,19 @@ def _pooled(parts: List[Mapping]) -> dict:
     out = {"n": total}
     for metric in METRICS:
         values = [p.get(metric) for p in parts]
-        out[metric] = None if any(v is None for v in values) else \
-            sum(v * p["n"] for v, p in zip(values, parts)) / total
+        out[metric] = (
+            None
+            if any(v is None for v in values)
+            else sum(v * p["n"] for v, p in zip(values, parts)) / total
+        )
     return out
 
 
 def describe(result: Mapping) -> str:
     """One line about a result: method, label, rows x tasks, final 1-GA (for the CLI)."""
     matrix = result["matrices"]["one_grasp"]
-    return (f"{result['method']} ({result.get('label', result['method'])}): {len(matrix)}x"
-            f"{len(matrix[0])} matrices, final 1-GA {100 * np.mean(matrix[-1]):.1f} %, "
-            f"order {json.dumps(result['tasks'])}")
+    return (
+        f"{result['method']} ({result.get('label', result['method'])}): {len(matrix)}x"
+        f"{len(matrix[0])} matrices, final 1-GA {100 * np.mean(matrix[-1]):.1f} %, "
+        f"order {json.dumps(result['tasks'])}"
+    )

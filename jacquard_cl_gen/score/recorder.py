@@ -34,6 +34,7 @@ grad or lives on a GPU is detached and copied). Without class logits the
 Predictions files (any framework, no callable): :func:`.record.record_predictions` turns
 ``jcl-gen score``-able files into the same result file (CLI: ``jcl-gen record``).
 """
+
 from __future__ import annotations
 
 import platform
@@ -117,14 +118,28 @@ class Recorder:
     >>> recorder.write("results/my-method-order0.json")                      # doctest: +SKIP
     """
 
-    def __init__(self, build, *, method: str, label: Optional[str] = None,
-                 order: Union[int, Sequence[str]] = 0, tasks: Optional[int] = None,
-                 size: Optional[int] = None, decode: str = "canonical",
-                 width_scale: Optional[float] = None, batch_size: int = 16,
-                 depth_only: bool = False, joint: bool = False, memory: Optional[bool] = None,
-                 config: Optional[Mapping] = None, profile: str = "custom",
-                 epochs: Optional[int] = None, quick: bool = False, name: Optional[str] = None,
-                 producer: str = "recorder"):
+    def __init__(
+        self,
+        build,
+        *,
+        method: str,
+        label: Optional[str] = None,
+        order: Union[int, Sequence[str]] = 0,
+        tasks: Optional[int] = None,
+        size: Optional[int] = None,
+        decode: str = "canonical",
+        width_scale: Optional[float] = None,
+        batch_size: int = 16,
+        depth_only: bool = False,
+        joint: bool = False,
+        memory: Optional[bool] = None,
+        config: Optional[Mapping] = None,
+        profile: str = "custom",
+        epochs: Optional[int] = None,
+        quick: bool = False,
+        name: Optional[str] = None,
+        producer: str = "recorder",
+    ):
         if not isinstance(method, str) or not method.strip():
             raise RecorderError("Recorder: method must be a non-empty name")
         if batch_size < 1:
@@ -137,19 +152,28 @@ class Recorder:
         self.size = int(size) if size is not None else self.image_size
         if self.size <= 0:
             raise RecorderError(f"Recorder: size must be positive, got {size}")
-        self.width_scale = (float(width_scale) if width_scale is not None
-                            else float(self.info["width_scale"]) * self.size / self.image_size)
+        self.width_scale = (
+            float(width_scale)
+            if width_scale is not None
+            else float(self.info["width_scale"]) * self.size / self.image_size
+        )
         try:
-            self.decode_config: DecodeConfig = decode_preset(decode).with_width_scale(self.width_scale)
+            self.decode_config: DecodeConfig = decode_preset(decode).with_width_scale(
+                self.width_scale
+            )
         except ValueError as exc:
             raise RecorderError(f"Recorder: decode: {exc}") from None
         self.batch_size, self.depth_only = int(batch_size), bool(depth_only)
         self.joint, self.memory = bool(joint), memory
         self.config = dict(config or {})
         self.profile, self.epochs, self.quick = str(profile), epochs, bool(quick)
-        self.name = name or f"{method}-order{self.order_index if self.order_index is not None else 'x'}"
+        self.name = (
+            name or f"{method}-order{self.order_index if self.order_index is not None else 'x'}"
+        )
         if producer not in PRODUCERS:
-            raise RecorderError(f"Recorder: producer {producer!r} is not one of {', '.join(PRODUCERS)}")
+            raise RecorderError(
+                f"Recorder: producer {producer!r} is not one of {', '.join(PRODUCERS)}"
+            )
         self.producer = producer
         self._truth: Dict[tuple, dict] = {}
         self._readers: Dict[tuple, data.Split] = {}
@@ -195,9 +219,12 @@ class Recorder:
             for b, n in enumerate(range(start, stop)):
                 sample = transform_sample(reader.read(n, mask=False), size=self.size)
                 network_input(sample.image, sample.depth, self.depth_only, out=inputs[b])
-            yield {"input": inputs, "label": truth["labels"][start:stop],
-                   "grasps": truth["grasps"][start:stop],
-                   "sample_id": truth["sample_ids"][start:stop]}
+            yield {
+                "input": inputs,
+                "label": truth["labels"][start:stop],
+                "grasps": truth["grasps"][start:stop],
+                "sample_id": truth["sample_ids"][start:stop],
+            }
 
     def evaluate(self, predict: PredictFn, task_id: str, split: str = "test") -> dict:
         """Scores of ``predict`` on one task's split.
@@ -226,8 +253,13 @@ class Recorder:
             raise RecorderError(f"Recorder: all {len(self.task_ids)} tasks are recorded already")
         return self.evaluate(predict, task_id, "val")
 
-    def after_task(self, predict: PredictFn, *, validation: Optional[Mapping] = None,
-                   seconds: Optional[float] = None) -> Dict[str, dict]:
+    def after_task(
+        self,
+        predict: PredictFn,
+        *,
+        validation: Optional[Mapping] = None,
+        seconds: Optional[float] = None,
+    ) -> Dict[str, dict]:
         """Record the row of the task just trained: test scores on every task of the order.
 
         Parameters
@@ -246,8 +278,10 @@ class Recorder:
             task id -> :meth:`evaluate` scores (the row just recorded).
         """
         if self.done >= self.positions:
-            raise RecorderError(f"Recorder: {self.positions} row(s) already recorded; "
-                                f"after_task was called once too often")
+            raise RecorderError(
+                f"Recorder: {self.positions} row(s) already recorded; "
+                f"after_task was called once too often"
+            )
         now = time.perf_counter()
         if validation is None:
             validation = self.validate(predict)
@@ -258,8 +292,13 @@ class Recorder:
         self._last = time.perf_counter()
         return row
 
-    def add_row(self, row: Mapping[str, Mapping], validation: Optional[Mapping] = None, *,
-                seconds: Optional[float] = None) -> None:
+    def add_row(
+        self,
+        row: Mapping[str, Mapping],
+        validation: Optional[Mapping] = None,
+        *,
+        seconds: Optional[float] = None,
+    ) -> None:
         """Record a row of scores measured elsewhere (e.g. by ``score_predictions``).
 
         Parameters
@@ -273,11 +312,14 @@ class Recorder:
             raise RecorderError(f"Recorder: {self.positions} row(s) already recorded")
         lacking = [t for t in self.task_ids if t not in row]
         if lacking:
-            raise RecorderError(f"Recorder: the row lacks task(s) {', '.join(lacking)} of the order")
+            raise RecorderError(
+                f"Recorder: the row lacks task(s) {', '.join(lacking)} of the order"
+            )
         for metric in METRICS:
             self.rows[metric].append([_fraction(row[t].get(metric)) for t in self.task_ids])
-            self.validation[metric].append(None if validation is None
-                                           else _fraction(validation.get(metric)))
+            self.validation[metric].append(
+                None if validation is None else _fraction(validation.get(metric))
+            )
         self.task_seconds.append(None if seconds is None else float(seconds))
 
     # -- the result file -----------------------------------------------------------------------
@@ -290,22 +332,42 @@ class Recorder:
             Fewer rows recorded than the run has positions.
         """
         from .results import FORMAT, FORMAT_VERSION, summarize_matrices
+
         if self.done != self.positions:
-            raise RecorderError(f"Recorder: {self.done} of {self.positions} row(s) recorded; call "
-                                f"after_task once per task before writing the result")
-        matrices = {m: (None if m == "class_accuracy" and _any_none(self.rows[m]) else self.rows[m])
-                    for m in METRICS}
+            raise RecorderError(
+                f"Recorder: {self.done} of {self.positions} row(s) recorded; call "
+                f"after_task once per task before writing the result"
+            )
+        matrices = {
+            m: (None if m == "class_accuracy" and _any_none(self.rows[m]) else self.rows[m])
+            for m in METRICS
+        }
         seconds = [s for s in self.task_seconds if s is not None]
         return {
-            "format": FORMAT, "format_version": FORMAT_VERSION, "producer": self.producer,
-            "name": self.name, "method": self.method, "label": self.label,
-            "order": self.order_index, "tasks": list(self.task_ids), "joint": self.joint,
-            "memory": self.memory, "quick": self.quick, "profile": self.profile,
-            "epochs_per_task": self.epochs, "protocol": self._protocol(), "config": self.config,
-            "decode": self.decode_config.to_dict(), "build": dict(self.info), "size": self.size,
-            "matrices": matrices, "metrics": summarize_matrices(matrices),
-            "validation": self.validation, "task_seconds": self.task_seconds,
-            "total_seconds": float(sum(seconds)), "tool_version": __version__,
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "producer": self.producer,
+            "name": self.name,
+            "method": self.method,
+            "label": self.label,
+            "order": self.order_index,
+            "tasks": list(self.task_ids),
+            "joint": self.joint,
+            "memory": self.memory,
+            "quick": self.quick,
+            "profile": self.profile,
+            "epochs_per_task": self.epochs,
+            "protocol": self._protocol(),
+            "config": self.config,
+            "decode": self.decode_config.to_dict(),
+            "build": dict(self.info),
+            "size": self.size,
+            "matrices": matrices,
+            "metrics": summarize_matrices(matrices),
+            "validation": self.validation,
+            "task_seconds": self.task_seconds,
+            "total_seconds": float(sum(seconds)),
+            "tool_version": __version__,
             "python": platform.python_version(),
         }
 
@@ -318,6 +380,7 @@ class Recorder:
             The file written; ``jcl-gen report`` reads it like a trainer's.
         """
         from .results import write_json
+
         self.close()
         return write_json(path, self.result())
 
@@ -338,7 +401,7 @@ class Recorder:
     def __del__(self):
         try:
             self.close()
-        except Exception:   # at interpreter exit h5py may be gone already
+        except Exception:  # at interpreter exit h5py may be gone already
             pass
 
     # -- internals -----------------------------------------------------------------------------
@@ -352,15 +415,21 @@ class Recorder:
         key = (task_id, split)
         if key not in self._truth:
             if task_id not in self.task_ids:
-                raise RecorderError(f"Recorder: task {task_id!r} is not in the order "
-                                    f"({', '.join(self.task_ids)})")
+                raise RecorderError(
+                    f"Recorder: task {task_id!r} is not in the order ({', '.join(self.task_ids)})"
+                )
             reader = self._reader(task_id, split)
             grasps = reader.all_grasps()
             if self.size != self.image_size:
                 grasps = [_scaled(g, self.size / self.image_size) for g in grasps]
-            self._truth[key] = {"n": len(reader), "labels": reader.labels,
-                                "sample_ids": list(reader.sample_ids), "grasps": grasps,
-                                "classes": len(reader.classes), "split": split}
+            self._truth[key] = {
+                "n": len(reader),
+                "labels": reader.labels,
+                "sample_ids": list(reader.sample_ids),
+                "grasps": grasps,
+                "classes": len(reader.classes),
+                "split": split,
+            }
         return self._truth[key]
 
     def _reader(self, task_id: str, split: str) -> data.Split:
@@ -373,8 +442,13 @@ class Recorder:
 
     def _outputs(self, predict: PredictFn, inputs: np.ndarray, task_id: str, split: str):
         """(decoded rows per image, class logits or None) of one call of ``predict``."""
-        return decoded_output(predict(inputs), len(inputs), self.size, self.decode_config,
-                              f"predict on {task_id}/{split}")
+        return decoded_output(
+            predict(inputs),
+            len(inputs),
+            self.size,
+            self.decode_config,
+            f"predict on {task_id}/{split}",
+        )
 
     def _joint_scores(self, predict: PredictFn, split: str) -> dict:
         rows, logits, truth = [], [], {"n": 0, "labels": [], "grasps": []}
@@ -394,14 +468,18 @@ class Recorder:
 def _scaled(rows: np.ndarray, factor: float) -> np.ndarray:
     """Rows at the build's size -> at size S, exactly as ``transform_sample`` scales them."""
     from ..grasp import rectangles
+
     return rectangles.scale(rectangles.as_rows(rows), factor).astype(np.float32)
 
 
 def _scores(rows: list, logits: list, truth: dict, image_size: int) -> dict:
     """1-GA, both 10-GA and Ac of one evaluation, by the functions ``jcl-gen score`` uses
     (``image_size``: the build's, in whose pixels the rows are and 10-GA separates grasps)."""
-    scores = {"n": truth["n"], **score_grasps(rows, truth["grasps"], image_size=image_size),
-              "class_accuracy": None}
+    scores = {
+        "n": truth["n"],
+        **score_grasps(rows, truth["grasps"], image_size=image_size),
+        "class_accuracy": None,
+    }
     if logits and all(part is not None for part in logits):
         scores["class_accuracy"] = class_accuracy(np.concatenate(logits), truth["labels"])
     return scores
@@ -418,10 +496,15 @@ def _any_none(matrix) -> bool:
 def build_info(build_file) -> dict:
     """The provenance of a build a result file records: ``build`` (name), ``build_version``,
     ``recipe_sha256``, ``image_size``, ``width_scale``, ``classes``."""
-    info = data.info(build_file)   # the root attributes, checked and typed (buildfile.BuildInfo)
-    return {"build": info.name, "build_version": info.version,
-            "recipe_sha256": info.recipe_sha256, "image_size": info.image_size,
-            "width_scale": info.width_scale, "classes": list(info.classes)}
+    info = data.info(build_file)  # the root attributes, checked and typed (buildfile.BuildInfo)
+    return {
+        "build": info.name,
+        "build_version": info.version,
+        "recipe_sha256": info.recipe_sha256,
+        "image_size": info.image_size,
+        "width_scale": info.width_scale,
+        "classes": list(info.classes),
+    }
 
 
 def _resolve_order(build_file, order, tasks: Optional[int]):
@@ -429,17 +512,21 @@ def _resolve_order(build_file, order, tasks: Optional[int]):
     orders = data.orders(build_file)
     if isinstance(order, (int, np.integer)) and not isinstance(order, bool):
         if not 0 <= int(order) < len(orders):
-            raise RecorderError(f"{build_file}: order {order}: the build has {len(orders)} task "
-                                f"orders (0..{len(orders) - 1})")
+            raise RecorderError(
+                f"{build_file}: order {order}: the build has {len(orders)} task "
+                f"orders (0..{len(orders) - 1})"
+            )
         index, ids = int(order), list(orders[int(order)])
     else:
         ids = [str(t) for t in order]
         known = data.tasks(build_file)
         unknown = [t for t in ids if t not in known]
         if unknown or not ids or len(set(ids)) != len(ids):
-            raise RecorderError(f"{build_file}: order {ids}: needs distinct task ids of the build "
-                                f"({', '.join(known)})")
-        index = next((k for k, o in enumerate(orders) if list(o[:len(ids)]) == ids), None)
+            raise RecorderError(
+                f"{build_file}: order {ids}: needs distinct task ids of the build "
+                f"({', '.join(known)})"
+            )
+        index = next((k for k, o in enumerate(orders) if list(o[: len(ids)]) == ids), None)
     if tasks is not None:
         if not 1 <= tasks <= len(ids):
             raise RecorderError(f"Recorder: tasks {tasks}: the order has {len(ids)} tasks")

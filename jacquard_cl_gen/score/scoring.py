@@ -11,6 +11,7 @@ is recorded (the build's, the predictions file's or the caller's; never guessed)
 and returns 1-GA, both readings of 10-GA, Ac, the accuracy matrices and the
 continual-learning metrics.
 """
+
 from __future__ import annotations
 
 import json
@@ -26,12 +27,23 @@ from ..fileio import write_text
 from . import cl_metrics
 from ..errors import JclError, PredictionError
 from ..grasp.decode import DecodeConfig, decode_batch, decode_preset
-from ..grasp.metric import (ANGLE_THRESHOLD_DEG, IOU_THRESHOLD, TEN_GRASP_K, class_accuracy,
-                           score_grasps)
+from ..grasp.metric import (
+    ANGLE_THRESHOLD_DEG,
+    IOU_THRESHOLD,
+    TEN_GRASP_K,
+    class_accuracy,
+    score_grasps,
+)
 from .predictions import MAP_NAMES, open_predictions, write_predictions
 from ..progress import progress
 
-__all__ = ["score_predictions", "write_predictions", "write_scores", "format_table", "SCORES_FORMAT"]
+__all__ = [
+    "score_predictions",
+    "write_predictions",
+    "write_scores",
+    "format_table",
+    "SCORES_FORMAT",
+]
 
 SCORES_FORMAT = "jacquard-cl-scores"
 GRASP_METRICS = ("one_grasp", "ten_grasp", "ten_grasp_any")
@@ -45,21 +57,31 @@ class _Truth:
     """The ground truth of one split of every task, read once per task from the build."""
 
     def __init__(self, build_path, split: str):
-        build = data.info(build_path)   # checked root attributes (LoadError if damaged)
+        build = data.info(build_path)  # checked root attributes (LoadError if damaged)
         self.build_file = build.path
         self.split = split
         self.task_ids = build.task_ids
         self._cache = {}
-        self.build_info = {"file": build.path.name, "name": build.name, "version": build.version,
-                           "recipe_sha256": build.recipe_sha256}
+        self.build_info = {
+            "file": build.path.name,
+            "name": build.name,
+            "version": build.version,
+            "recipe_sha256": build.recipe_sha256,
+        }
 
     def task(self, task_id: str) -> dict:
         if task_id not in self._cache:
             with data.load(self.build_file, task_id, self.split) as split:
                 self._cache[task_id] = {
-                    "n": len(split), "split": self.split, "size": split.image_size,
-                    "width_scale": split.width_scale, "classes": len(split.classes),
-                    "labels": split.labels, "sample_ids": split.sample_ids, "grasps": split.all_grasps()}
+                    "n": len(split),
+                    "split": self.split,
+                    "size": split.image_size,
+                    "width_scale": split.width_scale,
+                    "classes": len(split.classes),
+                    "labels": split.labels,
+                    "sample_ids": split.sample_ids,
+                    "grasps": split.all_grasps(),
+                }
         return self._cache[task_id]
 
 
@@ -93,18 +115,27 @@ def _check_declared(source: str, prefix: str, declared: Mapping, truth: dict) ->
     """
     n, size = truth["n"], truth["size"]
     samples = f"{n} {truth['split']} samples"
-    expected = {**{m: ((n, size, size), f"{samples} at image_size {size}") for m in MAP_NAMES},
-                "class_logits": ((n, truth["classes"]), f"{n} samples x {truth['classes']} classes"),
-                "grasp_offsets": ((n + 1,), f"{samples} + 1"), "sample_id": ((n,), f"{samples}")}
+    expected = {
+        **{m: ((n, size, size), f"{samples} at image_size {size}") for m in MAP_NAMES},
+        "class_logits": ((n, truth["classes"]), f"{n} samples x {truth['classes']} classes"),
+        "grasp_offsets": ((n + 1,), f"{samples} + 1"),
+        "sample_id": ((n,), f"{samples}"),
+    }
     for name, (shape, dtype) in declared.items():
         where = f"{prefix}/{name}"
         if name == "sample_id":
-            kind = "U" if dtype.kind == "U" else ("S" if h5py.check_string_dtype(dtype) is not None else None)
+            kind = (
+                "U"
+                if dtype.kind == "U"
+                else ("S" if h5py.check_string_dtype(dtype) is not None else None)
+            )
             if kind is None:
                 raise PredictionError(f"{source}: {where}: dtype {dtype}, expected strings")
             chars = dtype.itemsize // (4 if dtype.kind == "U" else 1)
             if chars > MAX_SAMPLE_ID_CHARS:
-                raise PredictionError(f"{source}: {where}: {chars}-character ids, at most {MAX_SAMPLE_ID_CHARS}")
+                raise PredictionError(
+                    f"{source}: {where}: {chars}-character ids, at most {MAX_SAMPLE_ID_CHARS}"
+                )
         elif name == "grasp_offsets":
             if dtype.kind not in "iu":
                 raise PredictionError(f"{source}: {where}: dtype {dtype}, expected integers")
@@ -114,13 +145,17 @@ def _check_declared(source: str, prefix: str, declared: Mapping, truth: dict) ->
             if len(shape) != 2 or shape[1] != 5:
                 raise PredictionError(f"{source}: {where}: shape {shape}, expected (M, 5)")
             if shape[0] > n * size * size:
-                raise PredictionError(f"{source}: {where}: {shape[0]} rows for {samples} of {size}x{size} px; "
-                                      f"at most {n * size * size} (one per pixel)")
+                raise PredictionError(
+                    f"{source}: {where}: {shape[0]} rows for {samples} of {size}x{size} px; "
+                    f"at most {n * size * size} (one per pixel)"
+                )
         else:
             _check_shape(source, where, shape, *expected[name])
 
 
-def _decoded_rows(source: str, prefix: str, arrays: Mapping, truth: dict, config: DecodeConfig) -> tuple:
+def _decoded_rows(
+    source: str, prefix: str, arrays: Mapping, truth: dict, config: DecodeConfig
+) -> tuple:
     """Per-sample grasp rows of one prediction set and whether they came from maps."""
     n, size = truth["n"], truth["size"]
     present = [m for m in MAP_NAMES if m in arrays]
@@ -129,16 +164,25 @@ def _decoded_rows(source: str, prefix: str, arrays: Mapping, truth: dict, config
     if present:
         missing = [m for m in MAP_NAMES if m not in arrays]
         if missing:
-            raise PredictionError(f"{source}: {prefix}: has {', '.join(present)} but lacks {', '.join(missing)}")
+            raise PredictionError(
+                f"{source}: {prefix}: has {', '.join(present)} but lacks {', '.join(missing)}"
+            )
         maps = []
         for name in MAP_NAMES:
             values = _check_finite(source, f"{prefix}/{name}", arrays[name])
-            _check_shape(source, f"{prefix}/{name}", values, (n, size, size),
-                         f"{n} {truth['split']} samples at image_size {size}")
+            _check_shape(
+                source,
+                f"{prefix}/{name}",
+                values,
+                (n, size, size),
+                f"{n} {truth['split']} samples at image_size {size}",
+            )
             maps.append(values)
         return decode_batch(*maps, k=TEN_GRASP_K, config=config), "maps"
     if "grasps" not in arrays:
-        raise PredictionError(f"{source}: {prefix}: holds neither maps ({', '.join(MAP_NAMES)}) nor grasps")
+        raise PredictionError(
+            f"{source}: {prefix}: holds neither maps ({', '.join(MAP_NAMES)}) nor grasps"
+        )
     if "grasp_offsets" not in arrays:
         raise PredictionError(f"{source}: {prefix}: grasps without grasp_offsets")
     rows = _check_finite(source, f"{prefix}/grasps", arrays["grasps"])
@@ -146,31 +190,51 @@ def _decoded_rows(source: str, prefix: str, arrays: Mapping, truth: dict, config
         raise PredictionError(f"{source}: {prefix}/grasps: shape {rows.shape}, expected (M, 5)")
     offsets = arrays["grasp_offsets"]
     if offsets.dtype.kind not in "iu":
-        raise PredictionError(f"{source}: {prefix}/grasp_offsets: dtype {offsets.dtype}, expected integers")
-    _check_shape(source, f"{prefix}/grasp_offsets", offsets, (n + 1,), f"{n} {truth['split']} samples + 1")
+        raise PredictionError(
+            f"{source}: {prefix}/grasp_offsets: dtype {offsets.dtype}, expected integers"
+        )
+    _check_shape(
+        source, f"{prefix}/grasp_offsets", offsets, (n + 1,), f"{n} {truth['split']} samples + 1"
+    )
     offsets = offsets.astype(np.int64)
     if offsets[0] != 0 or offsets[-1] != len(rows) or np.any(np.diff(offsets) < 0):
-        raise PredictionError(f"{source}: {prefix}/grasp_offsets: must rise from 0 to {len(rows)} (len(grasps))")
+        raise PredictionError(
+            f"{source}: {prefix}/grasp_offsets: must rise from 0 to {len(rows)} (len(grasps))"
+        )
     return np.split(rows.astype(np.float64), offsets[1:-1]), "grasps"
 
 
-def _score_set(source: str, prefix: str, arrays: Mapping, truth: dict, config: DecodeConfig) -> dict:
+def _score_set(
+    source: str, prefix: str, arrays: Mapping, truth: dict, config: DecodeConfig
+) -> dict:
     """1-GA, 10-GA and Ac of one task's prediction set."""
     if "sample_id" in arrays:
         ids = [str(s) for s in np.asarray(arrays["sample_id"]).reshape(-1)]
         if len(ids) != truth["n"]:
-            raise PredictionError(f"{source}: {prefix}/sample_id: {len(ids)} ids for {truth['n']} samples")
+            raise PredictionError(
+                f"{source}: {prefix}/sample_id: {len(ids)} ids for {truth['n']} samples"
+            )
         for n, (got, want) in enumerate(zip(ids, truth["sample_ids"])):
             if got != want:
-                raise PredictionError(f"{source}: {prefix}/sample_id: sample {n} is {got!r}, the build's is {want!r}")
+                raise PredictionError(
+                    f"{source}: {prefix}/sample_id: sample {n} is {got!r}, the build's is {want!r}"
+                )
     rows, kind = _decoded_rows(source, prefix, arrays, truth, config)
-    result = {"n": truth["n"], "predicted": kind,
-              **score_grasps(rows, truth["grasps"], image_size=truth["size"]),
-              "class_accuracy": None}
+    result = {
+        "n": truth["n"],
+        "predicted": kind,
+        **score_grasps(rows, truth["grasps"], image_size=truth["size"]),
+        "class_accuracy": None,
+    }
     if "class_logits" in arrays:
         logits = _check_finite(source, f"{prefix}/class_logits", arrays["class_logits"])
-        _check_shape(source, f"{prefix}/class_logits", logits, (truth["n"], truth["classes"]),
-                     f"{truth['n']} samples x {truth['classes']} classes")
+        _check_shape(
+            source,
+            f"{prefix}/class_logits",
+            logits,
+            (truth["n"], truth["classes"]),
+            f"{truth['n']} samples x {truth['classes']} classes",
+        )
         result["class_accuracy"] = class_accuracy(logits, truth["labels"])
     return result
 
@@ -198,13 +262,20 @@ def _width_scale(predictions, config: DecodeConfig, requested, build_scale) -> t
         else:
             stated.append((_positive_scale(requested, "--width-scale"), "option"))
     if predictions.width_scale is not None:
-        stated.append((_positive_scale(predictions.width_scale, f"{name}: attribute width_scale"), "predictions"))
+        stated.append(
+            (
+                _positive_scale(predictions.width_scale, f"{name}: attribute width_scale"),
+                "predictions",
+            )
+        )
     if config.width_scale is not None:
         stated.append((float(config.width_scale), "config"))
     values = {value for value, _ in stated}
     if len(values) > 1:
         said = ", ".join(f"{value:g} px ({where})" for value, where in stated)
-        raise PredictionError(f"{name}: conflicting width scales {said}; the maps were trained with one of them")
+        raise PredictionError(
+            f"{name}: conflicting width scales {said}; the maps were trained with one of them"
+        )
     if stated:
         return stated[0]
     if config.preset == "canonical" or not predictions.has_maps():
@@ -212,22 +283,33 @@ def _width_scale(predictions, config: DecodeConfig, requested, build_scale) -> t
     raise PredictionError(
         f"{name}: decode preset {config.preset!r} needs the width scale the maps were trained with: "
         f"--width-scale build (this build's, {build_scale:g} px) or --width-scale 150 (the public "
-        "GR-ConvNet training at 224 px), or a width_scale attribute in the predictions file")
+        "GR-ConvNet training at 224 px), or a width_scale attribute in the predictions file"
+    )
 
 
 def _positive_scale(value, what: str) -> float:
     try:
         scale = float(value.item() if isinstance(value, np.ndarray) else value)
     except (TypeError, ValueError):
-        raise PredictionError(f"{what}: width scale must be a number of pixels, got {value!r}") from None
+        raise PredictionError(
+            f"{what}: width scale must be a number of pixels, got {value!r}"
+        ) from None
     if not (math.isfinite(scale) and scale > 0):
-        raise PredictionError(f"{what}: width scale must be a positive number of pixels, got {value!r}")
+        raise PredictionError(
+            f"{what}: width scale must be a positive number of pixels, got {value!r}"
+        )
     return scale
 
 
-def score_predictions(build_path, predictions_path, *, split: str = "test",
-                      config: Optional[DecodeConfig] = None, decode: Optional[str] = None,
-                      width_scale: Union[None, str, float] = None) -> dict:
+def score_predictions(
+    build_path,
+    predictions_path,
+    *,
+    split: str = "test",
+    config: Optional[DecodeConfig] = None,
+    decode: Optional[str] = None,
+    width_scale: Union[None, str, float] = None,
+) -> dict:
     """Score a predictions file against a build.
 
     Parameters
@@ -279,28 +361,45 @@ def score_predictions(build_path, predictions_path, *, split: str = "test",
     predictions = open_predictions(predictions_path, truth.task_ids)
     try:
         first = truth.task(predictions.all_tasks()[0])
-        scale, scale_from = _width_scale(predictions, config, width_scale, float(first["width_scale"]))
+        scale, scale_from = _width_scale(
+            predictions, config, width_scale, float(first["width_scale"])
+        )
         config = config.with_width_scale(scale)
         source = predictions.name
-        scores = {"format": SCORES_FORMAT, "format_version": 1, "build": truth.build_info,
-                  "predictions": source, "split": split, "decode": config.to_dict(),
-                  "width_scale_from": scale_from,
-                  "metric": {"iou_threshold": IOU_THRESHOLD, "angle_threshold_deg": ANGLE_THRESHOLD_DEG,
-                             "ten_grasp_k": TEN_GRASP_K}}
-        jobs = [(None, t) for t in predictions.tasks] + [(i, t) for i in predictions.after
-                                                        for t in predictions.order]
+        scores = {
+            "format": SCORES_FORMAT,
+            "format_version": 1,
+            "build": truth.build_info,
+            "predictions": source,
+            "split": split,
+            "decode": config.to_dict(),
+            "width_scale_from": scale_from,
+            "metric": {
+                "iou_threshold": IOU_THRESHOLD,
+                "angle_threshold_deg": ANGLE_THRESHOLD_DEG,
+                "ten_grasp_k": TEN_GRASP_K,
+            },
+        }
+        jobs = [(None, t) for t in predictions.tasks] + [
+            (i, t) for i in predictions.after for t in predictions.order
+        ]
         results = {}
         for position, task_id in progress(jobs, desc="scoring", unit="set"):
             prefix = predictions.prefix(position, task_id)
-            _check_declared(source, prefix, predictions.declared(position, task_id), truth.task(task_id))
-            results[position, task_id] = _score_set(source, prefix, predictions.arrays(position, task_id),
-                                                    truth.task(task_id), config)
+            _check_declared(
+                source, prefix, predictions.declared(position, task_id), truth.task(task_id)
+            )
+            results[position, task_id] = _score_set(
+                source, prefix, predictions.arrays(position, task_id), truth.task(task_id), config
+            )
     finally:
         predictions.close()
     if predictions.tasks:
         scores["tasks"] = {t: results[None, t] for t in predictions.tasks}
     if predictions.after:
-        after = [{t: results[i, t] for t in predictions.order} for i in range(len(predictions.after))]
+        after = [
+            {t: results[i, t] for t in predictions.order} for i in range(len(predictions.after))
+        ]
         matrices = _matrices(after, predictions.order)
         run = {"order": predictions.order, "rows": len(after), "matrices": matrices}
         for name, matrix in matrices.items():
@@ -317,8 +416,12 @@ def _cell(value) -> str:
     return "-" if value is None else f"{100 * value:6.2f}"
 
 
-_SCALE_FROM = {"build": "the build's width_scale", "option": "--width-scale",
-               "predictions": "the predictions file's width_scale", "config": "the decode config"}
+_SCALE_FROM = {
+    "build": "the build's width_scale",
+    "option": "--width-scale",
+    "predictions": "the predictions file's width_scale",
+    "config": "the decode config",
+}
 
 
 def format_table(scores: dict) -> str:
@@ -329,24 +432,35 @@ def format_table(scores: dict) -> str:
     """
     lines = [f"{'task':<10} {'n':>5} {'1-GA':>7} {'10-GA':>7} {'10-GA any':>9} {'Ac':>7}"]
     for task_id, row in scores["tasks"].items():
-        lines.append(f"{task_id:<10} {row['n']:>5} {_cell(row['one_grasp']):>7} "
-                     f"{_cell(row['ten_grasp']):>7} {_cell(row.get('ten_grasp_any')):>9} "
-                     f"{_cell(row['class_accuracy']):>7}")
+        lines.append(
+            f"{task_id:<10} {row['n']:>5} {_cell(row['one_grasp']):>7} "
+            f"{_cell(row['ten_grasp']):>7} {_cell(row.get('ten_grasp_any')):>9} "
+            f"{_cell(row['class_accuracy']):>7}"
+        )
     run = scores.get("run")
     if run:
         lines.append(f"run over order {', '.join(run['order'])} ({run['rows']} rows)")
         for name in run["matrices"]:
             metrics = run[name]
-            lines.append(f"  {name}: A_i  " + " ".join(_cell(v).strip() for v in metrics["average_accuracy"]))
-            lines.append(f"  {name}: BF_i " + " ".join(_cell(v).strip() for v in metrics["backward_transfer"]))
+            lines.append(
+                f"  {name}: A_i  " + " ".join(_cell(v).strip() for v in metrics["average_accuracy"])
+            )
+            lines.append(
+                f"  {name}: BF_i "
+                + " ".join(_cell(v).strip() for v in metrics["backward_transfer"])
+            )
             if metrics["lopez_paz_bwt"] is not None:
-                lines.append(f"  {name}: BWT (Lopez-Paz) {_cell(metrics['lopez_paz_bwt']).strip()}  "
-                             f"forgetting (Chaudhry) {_cell(metrics['forgetting']).strip()}")
+                lines.append(
+                    f"  {name}: BWT (Lopez-Paz) {_cell(metrics['lopez_paz_bwt']).strip()}  "
+                    f"forgetting (Chaudhry) {_cell(metrics['forgetting']).strip()}"
+                )
     decode = dict(scores["decode"])
     preset, scale = decode.pop("preset", "custom"), decode.pop("width_scale")
     where = _SCALE_FROM.get(scores.get("width_scale_from"), scores.get("width_scale_from", "?"))
-    lines.append(f"decode: preset {preset}, width scale {scale:g} px ({where}); "
-                 + ", ".join(f"{k}={v}" for k, v in decode.items()))
+    lines.append(
+        f"decode: preset {preset}, width scale {scale:g} px ({where}); "
+        + ", ".join(f"{k}={v}" for k, v in decode.items())
+    )
     return "\n".join(lines)
 
 

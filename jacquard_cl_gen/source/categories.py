@@ -5,6 +5,7 @@ metadata or a plain CSV. A category of the benchmark is a WordNet synset (the
 paper regroups Jacquard "by WordNet synset"), a label, or a list of object ids
 (for objects without metadata, such as those of the Jacquard sample archive).
 """
+
 from __future__ import annotations
 
 import re
@@ -142,7 +143,7 @@ def resolve_categories(specs, object_labels: dict, object_ids) -> CategoryAssign
                 raise ValueError(f"object {object_id} is listed in two categories")
     label, ambiguous, unlabelled = {}, {}, []
     for object_id in sorted(set(object_ids)):
-        if object_key(object_id) in listed:   # named by id: the recipe's word beats metadata
+        if object_key(object_id) in listed:  # named by id: the recipe's word beats metadata
             label[object_id] = listed[object_key(object_id)]
             continue
         labels = _lookup(object_labels, index, object_id)
@@ -211,8 +212,16 @@ def top_categories(n: int, object_labels: dict, scene_counts: dict) -> list[Cate
     # Two synsets sharing a lemma (or a lemma equal to a label) would give two
     # categories one name: tell them apart by synset, or as the label.
     name_count = Counter(spec.name for _, spec in specs)
-    specs = [(c, s if name_count[s.name] == 1 else CategorySpec(
-        f"{s.name} ({s.synsets[0] if s.synsets else 'label'})", s.synsets, s.labels))
-        for c, s in specs]
+    specs = [
+        (
+            c,
+            s
+            if name_count[s.name] == 1
+            else CategorySpec(
+                f"{s.name} ({s.synsets[0] if s.synsets else 'label'})", s.synsets, s.labels
+            ),
+        )
+        for c, s in specs
+    ]
     specs.sort(key=lambda item: (-item[0], item[1].name))
     return [spec for _, spec in specs[:n]]

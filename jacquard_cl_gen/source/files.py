@@ -6,6 +6,7 @@ of ``cv2.imread``, fed the file's bytes so that an unreadable file and a
 corrupt one give different messages), the fastest decoder at hand: a 1024²
 PNG takes 10-20 ms, and the source decode dominates a build.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -82,12 +83,12 @@ def quiet_decoder():
     and libpng's (``libpng error: IDAT: CRC error``, written by libpng straight to file
     descriptor 2). A bad file is reported once, in our one line; both are restored after."""
     try:
-        old_level = cv2.setLogLevel(0)   # LOG_LEVEL_SILENT
-    except (AttributeError, cv2.error):   # a build of OpenCV without the logging API
+        old_level = cv2.setLogLevel(0)  # LOG_LEVEL_SILENT
+    except (AttributeError, cv2.error):  # a build of OpenCV without the logging API
         old_level = None
     try:
         saved = os.dup(2)
-    except OSError:   # no stderr at all: nothing to silence
+    except OSError:  # no stderr at all: nothing to silence
         saved = None
     if saved is not None:
         null = os.open(os.devnull, os.O_WRONLY)
@@ -116,12 +117,19 @@ def _decode(path, what: str, data: bytes | None = None, expected_size=None) -> n
     buffer = np.frombuffer(raw, dtype=np.uint8)
     if buffer.size == 0:
         raise SourceError(f"{path}: {what} file is empty")
-    check_image_header(raw, path, what, SourceError, formats=SCENE_FORMATS.get(what, ("PNG", "TIFF")),
-                       size=expected_size, max_pixels=MAX_UNCHECKED_PIXELS)
+    check_image_header(
+        raw,
+        path,
+        what,
+        SourceError,
+        formats=SCENE_FORMATS.get(what, ("PNG", "TIFF")),
+        size=expected_size,
+        max_pixels=MAX_UNCHECKED_PIXELS,
+    )
     try:
         with quiet_decoder():
             image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
-    except (cv2.error, MemoryError) as exc:   # e.g. over OpenCV's pixel limit, or out of memory
+    except (cv2.error, MemoryError) as exc:  # e.g. over OpenCV's pixel limit, or out of memory
         text = " ".join(str(exc).split())
         found = re.search(r"error: \([^)]*\) (.*?)(?: in function|$)", text)
         reason = (found.group(1) if found else text)[:160] or type(exc).__name__
@@ -136,8 +144,9 @@ def _check_size(path, image: np.ndarray, expected_size) -> None:
         return
     height, width = image.shape[:2]
     if (height, width) != (expected_size, expected_size):
-        raise SourceError(f"{path}: image is {width}x{height}, "
-                          f"expected {expected_size}x{expected_size}")
+        raise SourceError(
+            f"{path}: image is {width}x{height}, expected {expected_size}x{expected_size}"
+        )
 
 
 def _channels(image: np.ndarray) -> int:
@@ -170,8 +179,9 @@ def read_rgb(path, expected_size=1024, data: bytes | None = None) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
-def read_depth(path, expected_size=1024, data: bytes | None = None,
-               invalid: str = "error") -> np.ndarray:
+def read_depth(
+    path, expected_size=1024, data: bytes | None = None, invalid: str = "error"
+) -> np.ndarray:
     """Read a scene's ``perfect_depth.tiff`` or ``stereo_depth.tiff``.
 
     Compressed and uncompressed float TIFFs are accepted. Finite values are passed through
@@ -209,9 +219,11 @@ def read_depth(path, expected_size=1024, data: bytes | None = None,
     if _channels(image) != 1:
         raise SourceError(f"{path}: depth image has {_channels(image)} channels, expected 1")
     if image.dtype not in (np.float32, np.float64):
-        raise SourceError(f"{path}: depth image is {image.dtype} integers, "
-                          "expected floating-point metres (float32)")
-    with np.errstate(over="ignore"):   # float64 beyond float32's range becomes inf: caught below
+        raise SourceError(
+            f"{path}: depth image is {image.dtype} integers, "
+            "expected floating-point metres (float32)"
+        )
+    with np.errstate(over="ignore"):  # float64 beyond float32's range becomes inf: caught below
         depth = np.ascontiguousarray(image, dtype=np.float32)
     bad = ~np.isfinite(depth)
     if bad.any():
@@ -219,8 +231,10 @@ def read_depth(path, expected_size=1024, data: bytes | None = None,
             depth[bad] = 0.0
         else:
             row, col = (int(v[0]) for v in np.nonzero(bad))
-            raise SourceError(f"{path}: depth image has {int(bad.sum())} NaN/inf pixel(s), first at "
-                              f"x={col}, y={row} (value {depth[row, col]}); perfect depth has no holes")
+            raise SourceError(
+                f"{path}: depth image has {int(bad.sum())} NaN/inf pixel(s), first at "
+                f"x={col}, y={row} (value {depth[row, col]}); perfect depth has no holes"
+            )
     return depth
 
 
@@ -269,8 +283,9 @@ def load_scene(scene: Scene, depth: str = "perfect", expected_size=1024) -> Scen
     return load_scene_with_bytes(scene, depth, expected_size)[0]
 
 
-def load_scene_with_bytes(scene: Scene, depth: str = "perfect",
-                          expected_size=1024) -> tuple[SceneData, dict[Path, bytes]]:
+def load_scene_with_bytes(
+    scene: Scene, depth: str = "perfect", expected_size=1024
+) -> tuple[SceneData, dict[Path, bytes]]:
     """Decode one scene and keep the bytes of the four files it read (each file is read once).
 
     The build hashes those bytes for the manifest instead of reading the files a second time.
@@ -314,12 +329,17 @@ def load_scene_with_bytes(scene: Scene, depth: str = "perfect",
     if expected_size is None:
         # Unchecked size: the other images must still match the RGB image.
         if rgb.shape[0] != rgb.shape[1]:
-            raise SourceError(f"{scene.rgb}: image is {rgb.shape[1]}x{rgb.shape[0]}, "
-                              "expected a square image")
+            raise SourceError(
+                f"{scene.rgb}: image is {rgb.shape[1]}x{rgb.shape[0]}, expected a square image"
+            )
         expected_size = rgb.shape[0]
     depth_path = scene.perfect_depth if depth == "perfect" else scene.stereo_depth
-    depth_map = read_depth(depth_path, expected_size, read(depth_path, "depth image"),
-                           invalid="zero" if depth == "stereo" else "error")
+    depth_map = read_depth(
+        depth_path,
+        expected_size,
+        read(depth_path, "depth image"),
+        invalid="zero" if depth == "stereo" else "error",
+    )
     mask = read_mask(scene.mask, expected_size, read(scene.mask, "mask"))
     grasps = read_grasps(scene.grasps, rgb.shape[0], read(scene.grasps, "grasps file"))
     return SceneData(rgb=rgb, depth=depth_map, mask=mask, grasps=grasps), files

@@ -4,6 +4,7 @@ Every rejection names the file and the line. Besides the format (field count, nu
 the values are bounded so that each one survives what the build does with it: scaled to the
 output size and stored as float32, it stays finite and an opening or jaw stays > 0.
 """
+
 from __future__ import annotations
 
 import math
@@ -50,30 +51,48 @@ def _valid_rows(rows: np.ndarray, image_size: int) -> np.ndarray:
     """``(M,)`` bool: rows that pass :func:`_check_values` (vectorised; NaN rows are invalid)."""
     low, high = -image_size, 2 * image_size
     with np.errstate(invalid="ignore"):
-        return ((np.abs(rows[:, 2]) <= MAX_ABS_THETA)
-                & (rows[:, 3] >= MIN_SIDE) & (rows[:, 4] >= MIN_SIDE)
-                & (rows[:, 3] <= 2 * image_size) & (rows[:, 4] <= 2 * image_size)
-                & (rows[:, 0] >= low) & (rows[:, 0] <= high)
-                & (rows[:, 1] >= low) & (rows[:, 1] <= high))
+        return (
+            (np.abs(rows[:, 2]) <= MAX_ABS_THETA)
+            & (rows[:, 3] >= MIN_SIDE)
+            & (rows[:, 4] >= MIN_SIDE)
+            & (rows[:, 3] <= 2 * image_size)
+            & (rows[:, 4] <= 2 * image_size)
+            & (rows[:, 0] >= low)
+            & (rows[:, 0] <= high)
+            & (rows[:, 1] >= low)
+            & (rows[:, 1] <= high)
+        )
 
 
 def _check_values(path, number: int, row: np.ndarray, image_size: int) -> None:
     x, y, theta, opening, jaw = row[0]
     if not abs(theta) <= MAX_ABS_THETA:
-        _fail_line(path, number, f"theta must be within +-{MAX_ABS_THETA:g} degrees, got {float(theta)!r}")
+        _fail_line(
+            path, number, f"theta must be within +-{MAX_ABS_THETA:g} degrees, got {float(theta)!r}"
+        )
     for name, value in (("opening", opening), ("jaw", jaw)):
         if value <= 0:
             _fail_line(path, number, f"{name} must be > 0 pixels, got {value:g}")
         if value < MIN_SIDE:
-            _fail_line(path, number, f"{name} {value:g} pixels is too small to store "
-                                     f"(float32 keeps it only from {MIN_SIDE:.3g})")
+            _fail_line(
+                path,
+                number,
+                f"{name} {value:g} pixels is too small to store "
+                f"(float32 keeps it only from {MIN_SIDE:.3g})",
+            )
         if value > 2 * image_size:
-            _fail_line(path, number, f"{name} {value:g} pixels is more than twice the "
-                                     f"{image_size}-pixel image side")
+            _fail_line(
+                path,
+                number,
+                f"{name} {value:g} pixels is more than twice the {image_size}-pixel image side",
+            )
     low, high = -image_size, 2 * image_size
     if not (low <= x <= high and low <= y <= high):
-        _fail_line(path, number, f"centre ({x:g}, {y:g}) is far outside the "
-                                 f"{image_size}x{image_size} image")
+        _fail_line(
+            path,
+            number,
+            f"centre ({x:g}, {y:g}) is far outside the {image_size}x{image_size} image",
+        )
 
 
 def read_grasps(path, image_size: int = 1024, data: bytes | None = None) -> np.ndarray:
@@ -115,7 +134,7 @@ def read_grasps(path, image_size: int = 1024, data: bytes | None = None) -> np.n
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
+        line = raw[: exc.start].count(b"\n") + 1
         raise SourceError(f"{path}:{line}: not a text line (byte {raw[exc.start]:#04x})") from None
 
     numbers, lines = [], []
@@ -144,5 +163,5 @@ def read_grasps(path, image_size: int = 1024, data: bytes | None = None) -> np.n
         i = int(np.flatnonzero(~valid)[0])
         if not finite[i]:
             _check_line(path, numbers[i], lines[i].split(";"), image_size)
-        _check_values(path, numbers[i], rows[i:i + 1], image_size)
+        _check_values(path, numbers[i], rows[i : i + 1], image_size)
     return rows

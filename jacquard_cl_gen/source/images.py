@@ -7,14 +7,23 @@ accept (PNG IHDR; classic TIFF and BigTIFF, SHORT, LONG or LONG8 values, the lar
 repeated tags; JPEG's frame headers; WebP's three chunk kinds; BMP), and an image is refused
 in one line when it is not the format its role needs or declares more pixels than allowed.
 """
+
 from __future__ import annotations
 
 import struct
 
 #: formats by their first bytes, in the words of the messages
-_MAGIC = ((b"\x89PNG\r\n\x1a\n", "PNG"), (b"II*\x00", "TIFF"), (b"MM\x00*", "TIFF"),
-          (b"II+\x00", "BigTIFF"), (b"MM\x00+", "BigTIFF"), (b"\xff\xd8\xff", "JPEG"),
-          (b"BM", "BMP"), (b"GIF87a", "GIF"), (b"GIF89a", "GIF"))
+_MAGIC = (
+    (b"\x89PNG\r\n\x1a\n", "PNG"),
+    (b"II*\x00", "TIFF"),
+    (b"MM\x00*", "TIFF"),
+    (b"II+\x00", "BigTIFF"),
+    (b"MM\x00+", "BigTIFF"),
+    (b"\xff\xd8\xff", "JPEG"),
+    (b"BM", "BMP"),
+    (b"GIF87a", "GIF"),
+    (b"GIF89a", "GIF"),
+)
 _TIFF_WIDTH, _TIFF_LENGTH = 256, 257
 #: TIFF field types holding an unsigned integer: SHORT, LONG, LONG8 (BigTIFF) -> struct code
 _TIFF_INTS = {3: "H", 4: "I", 16: "Q"}
@@ -49,32 +58,36 @@ def declared_size(raw: bytes) -> tuple[int, int] | None:
         if kind == "BMP":
             width, height = struct.unpack("<ii", raw[18:26])
             return abs(width), abs(height)
-    except struct.error:   # truncated header
+    except struct.error:  # truncated header
         return None
     return None
 
 
 def _tiff_size(raw: bytes, big: bool):
     order = "<" if raw[:2] == b"II" else ">"
-    if big:   # BigTIFF: bytesize 8, 0, then an 8-byte offset; 8-byte counts, 20-byte entries
+    if big:  # BigTIFF: bytesize 8, 0, then an 8-byte offset; 8-byte counts, 20-byte entries
         first = struct.unpack(order + "Q", raw[8:16])[0]
         count_code, count_size, entry_size, count_of = "Q", 8, 20, "Q"
     else:
         first = struct.unpack(order + "I", raw[4:8])[0]
         count_code, count_size, entry_size, count_of = "H", 2, 12, "I"
-    count = struct.unpack(order + count_code, raw[first:first + count_size])[0]
+    count = struct.unpack(order + count_code, raw[first : first + count_size])[0]
     found = {}
     start = first + count_size
-    for entry in range(start, min(start + entry_size * count, len(raw) - entry_size + 1), entry_size):
-        tag, kind = struct.unpack(order + "HH", raw[entry:entry + 4])
+    for entry in range(
+        start, min(start + entry_size * count, len(raw) - entry_size + 1), entry_size
+    ):
+        tag, kind = struct.unpack(order + "HH", raw[entry : entry + 4])
         if tag not in (_TIFF_WIDTH, _TIFF_LENGTH) or kind not in _TIFF_INTS:
             continue
-        n = struct.unpack(order + count_of, raw[entry + 4:entry + 4 + struct.calcsize(count_of)])[0]
+        n = struct.unpack(order + count_of, raw[entry + 4 : entry + 4 + struct.calcsize(count_of)])[
+            0
+        ]
         value_at = entry + 4 + struct.calcsize(count_of)
         code = _TIFF_INTS[kind]
         if n != 1 or struct.calcsize(code) > entry_size - (value_at - entry):
-            return None   # not one value held in the entry: not a size we can trust
-        value = struct.unpack(order + code, raw[value_at:value_at + struct.calcsize(code)])[0]
+            return None  # not one value held in the entry: not a size we can trust
+        value = struct.unpack(order + code, raw[value_at : value_at + struct.calcsize(code)])[0]
         # a tag given twice: decoders differ on which one wins, so the bound takes the larger
         found[tag] = max(found.get(tag, 0), value)
     if len(found) != 2:
@@ -88,17 +101,17 @@ def _jpeg_size(raw: bytes):
         if raw[at] != 0xFF:
             return size
         marker = raw[at + 1]
-        if marker == 0xFF:   # fill byte
+        if marker == 0xFF:  # fill byte
             at += 1
             continue
-        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:   # no length
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # no length
             at += 2
             continue
-        if marker in (0xD9, 0xDA):   # end of image, start of scan: headers are over
+        if marker in (0xD9, 0xDA):  # end of image, start of scan: headers are over
             return size
-        length = struct.unpack(">H", raw[at + 2:at + 4])[0]
+        length = struct.unpack(">H", raw[at + 2 : at + 4])[0]
         if marker in _JPEG_FRAMES:
-            height, width = struct.unpack(">HH", raw[at + 5:at + 9])
+            height, width = struct.unpack(">HH", raw[at + 5 : at + 9])
             size = (max(width, size[0]), max(height, size[1])) if size else (width, height)
         at += 2 + length
     return size
@@ -119,8 +132,17 @@ def _webp_size(raw: bytes):
     return None
 
 
-def check_image_header(raw: bytes, path, what: str, error, *, formats, size=None,
-                       max_pixels: int | None = None, max_aspect: float | None = None) -> tuple:
+def check_image_header(
+    raw: bytes,
+    path,
+    what: str,
+    error,
+    *,
+    formats,
+    size=None,
+    max_pixels: int | None = None,
+    max_aspect: float | None = None,
+) -> tuple:
     """Check an image file's header before decoding; returns ``(format, (width, height))``.
 
     Parameters
@@ -152,23 +174,30 @@ def check_image_header(raw: bytes, path, what: str, error, *, formats, size=None
     kind = image_format(raw)
     if kind not in formats:
         found = f"a {kind} file" if kind else "not a file of a known image format"
-        raise error(f"{path}: {what} is {found} (by its first bytes), expected "
-                    f"{' or '.join(formats)}")
+        raise error(
+            f"{path}: {what} is {found} (by its first bytes), expected {' or '.join(formats)}"
+        )
     declared = declared_size(raw)
     if declared is None:
-        raise error(f"{path}: {what} is a {kind} file whose header gives no image size we can "
-                    f"read (truncated or corrupt)")
+        raise error(
+            f"{path}: {what} is a {kind} file whose header gives no image size we can "
+            f"read (truncated or corrupt)"
+        )
     width, height = declared
     if size is not None and (width, height) != (size, size):
         raise error(f"{path}: image is {width}x{height}, expected {size}x{size}")
     if width < 1 or height < 1:
         raise error(f"{path}: {what} is {width}x{height} pixels, an empty image")
     if max_pixels is not None and width * height > max_pixels:
-        raise error(f"{path}: {what} declares {width}x{height} pixels, over the limit of "
-                    f"{max_pixels / 1e6:.1f} million pixels")
+        raise error(
+            f"{path}: {what} declares {width}x{height} pixels, over the limit of "
+            f"{max_pixels / 1e6:.1f} million pixels"
+        )
     if max_aspect is not None and max(width, height) > max_aspect * min(width, height):
-        raise error(f"{path}: {what} is {width}x{height} pixels, longer than {max_aspect:g}:1; "
-                    f"scaled to cover the image it would be too large")
+        raise error(
+            f"{path}: {what} is {width}x{height} pixels, longer than {max_aspect:g}:1; "
+            f"scaled to cover the image it would be too large"
+        )
     return kind, declared
 
 
@@ -198,13 +227,28 @@ def read_background_image(path) -> bytes:
     import os
     from ..errors import RecipeError
     from ..fileio import read_regular_file
+
     if not os.path.lexists(path):
         raise RecipeError(f"background image not found: {path}")
     content = read_regular_file(path, "background image", RecipeError)
-    check_image_header(content, path, "background image", RecipeError, formats=BACKGROUND_FORMATS,
-                       max_pixels=MAX_BACKGROUND_PIXELS, max_aspect=MAX_BACKGROUND_ASPECT)
+    check_image_header(
+        content,
+        path,
+        "background image",
+        RecipeError,
+        formats=BACKGROUND_FORMATS,
+        max_pixels=MAX_BACKGROUND_PIXELS,
+        max_aspect=MAX_BACKGROUND_ASPECT,
+    )
     return content
 
 
-__all__ = ["image_format", "declared_size", "check_image_header", "read_background_image",
-           "BACKGROUND_FORMATS", "MAX_BACKGROUND_PIXELS", "MAX_BACKGROUND_ASPECT"]
+__all__ = [
+    "image_format",
+    "declared_size",
+    "check_image_header",
+    "read_background_image",
+    "BACKGROUND_FORMATS",
+    "MAX_BACKGROUND_PIXELS",
+    "MAX_BACKGROUND_ASPECT",
+]

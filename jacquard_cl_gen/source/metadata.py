@@ -4,6 +4,7 @@ Every reader returns ``{object_id: ObjectLabels}``; :func:`read_object_labels`
 detects the format of each path and merges several sources (ShapeNetSem
 first, then ShapeNetCore, then a plain CSV).
 """
+
 from __future__ import annotations
 
 import csv
@@ -99,15 +100,17 @@ def _synsets(path, line, column, text) -> tuple[str, ...]:
     try:
         return tuple(dict.fromkeys(normalize_synset(part) for part in _split(text)))
     except ValueError:
-        raise SourceError(f"{path}:{line}: {column} {text!r} is not a WordNet synset "
-                          "offset") from None
+        raise SourceError(
+            f"{path}:{line}: {column} {text!r} is not a WordNet synset offset"
+        ) from None
 
 
 def _add(table: dict, path, line, labels: ObjectLabels) -> None:
     previous = table.get(labels.object_id)
     if previous is not None and previous != labels:
-        raise SourceError(f"{path}:{line}: object {labels.object_id} listed again with "
-                          "different categories")
+        raise SourceError(
+            f"{path}:{line}: object {labels.object_id} listed again with different categories"
+        )
     table[labels.object_id] = labels
 
 
@@ -120,9 +123,17 @@ def _read_shapenetsem(path: Path) -> dict:
             raise SourceError(f"{path}:{line}: empty fullId")
         # `_`-prefixed entries are collection tags (_StanfordSceneDBModels), not categories.
         labels = tuple(x for x in _split(row.get("category")) if not x.startswith("_"))
-        _add(table, path, line, ObjectLabels(
-            object_id, synsets=_synsets(path, line, "wnsynset", row["wnsynset"]),
-            labels=labels, lemmas=tuple(_split(row.get("wnlemmas")))))
+        _add(
+            table,
+            path,
+            line,
+            ObjectLabels(
+                object_id,
+                synsets=_synsets(path, line, "wnsynset", row["wnsynset"]),
+                labels=labels,
+                lemmas=tuple(_split(row.get("wnlemmas"))),
+            ),
+        )
     return table
 
 
@@ -143,33 +154,41 @@ def _read_taxonomy(path: Path) -> dict[str, list[str]]:
         try:
             names[normalize_synset(node["synsetId"])] = _split(str(node["name"]))
         except ValueError:
-            raise SourceError(f"{path}: node {number}: synsetId {node['synsetId']!r} is not "
-                              "a WordNet offset") from None
+            raise SourceError(
+                f"{path}: node {number}: synsetId {node['synsetId']!r} is not a WordNet offset"
+            ) from None
     return names
 
 
 def _read_shapenetcore(all_csv: Path, taxonomy: Path) -> dict:
     if not taxonomy.is_file():
-        raise SourceError(f"{all_csv}: ShapeNetCore all.csv needs taxonomy.json beside it "
-                          f"({taxonomy} not found)")
+        raise SourceError(
+            f"{all_csv}: ShapeNetCore all.csv needs taxonomy.json beside it ({taxonomy} not found)"
+        )
     if not all_csv.is_file():
-        raise SourceError(f"{taxonomy}: ShapeNetCore taxonomy.json needs all.csv beside it "
-                          f"({all_csv} not found)")
+        raise SourceError(
+            f"{taxonomy}: ShapeNetCore taxonomy.json needs all.csv beside it ({all_csv} not found)"
+        )
     names = _read_taxonomy(taxonomy)
     synsets: dict[str, list[str]] = {}
     for line, row in _table(all_csv, ("synsetId", "subSynsetId", "modelId")):
         object_id = row["modelId"].lower()
         if not object_id:
             raise SourceError(f"{all_csv}:{line}: empty modelId")
-        found = (_synsets(all_csv, line, "subSynsetId", row["subSynsetId"])
-                 + _synsets(all_csv, line, "synsetId", row["synsetId"]))
+        found = _synsets(all_csv, line, "subSynsetId", row["subSynsetId"]) + _synsets(
+            all_csv, line, "synsetId", row["synsetId"]
+        )
         synsets.setdefault(object_id, []).extend(found)
     table = {}
     for object_id, found in synsets.items():
         found = tuple(dict.fromkeys(found))
         labels = tuple(dict.fromkeys(n for s in found for n in names.get(s, [])))
-        table[object_id] = ObjectLabels(object_id, synsets=found, labels=labels,
-                                        lemmas=tuple(names.get(found[0], [])) if found else ())
+        table[object_id] = ObjectLabels(
+            object_id,
+            synsets=found,
+            labels=labels,
+            lemmas=tuple(names.get(found[0], [])) if found else (),
+        )
     return table
 
 
@@ -179,14 +198,17 @@ def _read_plain(path: Path) -> dict:
     for line, fields in _rows(path):
         if line == 1 and not re.fullmatch(r"[0-9a-fA-F]+", fields[0]):
             if [f.lower() for f in fields] != ["object_id", "category"]:
-                raise SourceError(f"{path}:1: unrecognised metadata header {','.join(fields)!r}: "
-                                  "expected ShapeNetSem metadata.csv (fullId,...,wnsynset), "
-                                  "ShapeNetCore all.csv or 'object_id,category'")
+                raise SourceError(
+                    f"{path}:1: unrecognised metadata header {','.join(fields)!r}: "
+                    "expected ShapeNetSem metadata.csv (fullId,...,wnsynset), "
+                    "ShapeNetCore all.csv or 'object_id,category'"
+                )
             header = True
             continue
         if len(fields) != 2 or not fields[0]:
-            raise SourceError(f"{path}:{line}: expected 'object_id,category', "
-                              f"found {len(fields)} field(s)")
+            raise SourceError(
+                f"{path}:{line}: expected 'object_id,category', found {len(fields)} field(s)"
+            )
         object_id, category = fields[0].lower(), fields[1]
         if re.fullmatch(r"n?\d{7,8}", category):
             labels = ObjectLabels(object_id, synsets=(normalize_synset(category),))
@@ -208,8 +230,10 @@ def _read_source(path) -> tuple[str, dict]:
             return "shapenetcore", _read_shapenetcore(path / "all.csv", path / "taxonomy.json")
         if (path / "metadata.csv").is_file():
             return "shapenetsem", _read_shapenetsem(path / "metadata.csv")
-        raise SourceError(f"{path}: folder holds neither metadata.csv (ShapeNetSem) nor "
-                          "taxonomy.json + all.csv (ShapeNetCore)")
+        raise SourceError(
+            f"{path}: folder holds neither metadata.csv (ShapeNetSem) nor "
+            "taxonomy.json + all.csv (ShapeNetCore)"
+        )
     if path.name == "taxonomy.json":
         return "shapenetcore", _read_shapenetcore(path.parent / "all.csv", path)
     header = next(_rows(path), (0, None))[1]
@@ -256,7 +280,8 @@ def read_object_labels(*paths) -> dict[str, ObjectLabels]:
             candidates[object_id].append((_PRIORITY[kind], order, labels))
     merged = {}
     for object_id in sorted(candidates):
-        ranked = sorted(candidates[object_id], key=lambda c: (not (c[2].synsets or c[2].labels),
-                                                              c[0], c[1]))
+        ranked = sorted(
+            candidates[object_id], key=lambda c: (not (c[2].synsets or c[2].labels), c[0], c[1])
+        )
         merged[object_id] = ranked[0][2]
     return merged

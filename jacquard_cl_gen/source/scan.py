@@ -6,6 +6,7 @@ the object. The release ships as twelve parts (``Jacquard_Dataset_0`` ...
 the parts; :func:`scan` therefore searches the whole tree instead of assuming
 one depth.
 """
+
 from __future__ import annotations
 
 import os
@@ -26,8 +27,7 @@ KINDS = {
     "grasps": "grasps.txt",
 }
 _KIND_OF_SUFFIX = {suffix: kind for kind, suffix in KINDS.items()}
-_FILE_RE = re.compile(
-    r"^(\d+)_(.+)_(" + "|".join(re.escape(s) for s in KINDS.values()) + r")$")
+_FILE_RE = re.compile(r"^(\d+)_(.+)_(" + "|".join(re.escape(s) for s in KINDS.values()) + r")$")
 
 _SUFFIXES = tuple(KINDS.values())
 #: characters a sample id may not hold: control characters break the line-based outputs
@@ -118,7 +118,7 @@ def _walk(root: str):
                         # a scene file's name is a scene file whatever is there (a folder, a link
                         # loop): reading it then says what it is, instead of "no RGB.png"
                         is_dir = entry.is_dir() and not entry.name.endswith(_SUFFIXES)
-                    except OSError:   # a link loop, a link into an unreadable folder
+                    except OSError:  # a link loop, a link into an unreadable folder
                         is_dir = False
                     if not is_dir:
                         files.append(entry.name)
@@ -208,7 +208,7 @@ def scan(root, on_incomplete: str = "warn") -> list[Scene]:
                 continue
             scene_text, file_object_id, suffix = match.groups()
             if not _is_text(directory) or not _is_text(name):
-                undecodable.append(os.path.join(directory, name))   # ids must be storable text
+                undecodable.append(os.path.join(directory, name))  # ids must be storable text
                 continue
             if file_object_id != object_id:
                 mismatched.append(os.path.join(directory, name))
@@ -221,24 +221,36 @@ def scan(root, on_incomplete: str = "warn") -> list[Scene]:
                 first, second = sorted([entry[0], directory])
                 raise SourceError(
                     f"scene {object_id}/{key[1]} found twice: in {first} and in {second} "
-                    "(two copies of a part? point the root at one copy)")
+                    "(two copies of a part? point the root at one copy)"
+                )
             else:
                 entry[1].add(_KIND_OF_SUFFIX[suffix])
 
     if undecodable:
-        shown = [os.fsencode(name).decode("utf-8", "backslashreplace") for name in sorted(undecodable)]
+        shown = [
+            os.fsencode(name).decode("utf-8", "backslashreplace") for name in sorted(undecodable)
+        ]
         warnings.warn(
             f"{root_path}: ignored {len(undecodable)} file(s) whose path is not valid UTF-8 "
-            f"(a sample id must be text): {_describe(shown)}", JacquardWarning, stacklevel=2)
+            f"(a sample id must be text): {_describe(shown)}",
+            JacquardWarning,
+            stacklevel=2,
+        )
     if unprintable:
         warnings.warn(
             f"{root_path}: ignored {len(unprintable)} file(s) whose name or folder name holds a "
             f"control character such as a newline (a sample id must be one printable line): "
-            f"{_describe(sorted(unprintable))}", JacquardWarning, stacklevel=2)
+            f"{_describe(sorted(unprintable))}",
+            JacquardWarning,
+            stacklevel=2,
+        )
     if mismatched:
         warnings.warn(
             f"{root_path}: ignored {len(mismatched)} file(s) whose object id differs from "
-            f"their folder name: {_describe(sorted(mismatched))}", JacquardWarning, stacklevel=2)
+            f"their folder name: {_describe(sorted(mismatched))}",
+            JacquardWarning,
+            stacklevel=2,
+        )
 
     scenes: list[Scene] = []
     incomplete: list[str] = []
@@ -252,16 +264,20 @@ def scan(root, on_incomplete: str = "warn") -> list[Scene]:
         if folder is None:
             folder = folders[directory] = Path(directory)
         paths = scene_paths(folder, object_id, number)
-        scenes.append(Scene(sample_id=f"{object_id}/{number}", object_id=object_id,
-                            scene=number, **paths))
+        scenes.append(
+            Scene(sample_id=f"{object_id}/{number}", object_id=object_id, scene=number, **paths)
+        )
 
     if incomplete:
         if on_incomplete == "error":
             raise SourceError(
-                f"{root_path}: {len(incomplete)} incomplete scene(s): {_describe(incomplete)}")
+                f"{root_path}: {len(incomplete)} incomplete scene(s): {_describe(incomplete)}"
+            )
         warnings.warn(
             f"{root_path}: skipped {len(incomplete)} incomplete scene(s): {_describe(incomplete)}",
-            JacquardWarning, stacklevel=2)
+            JacquardWarning,
+            stacklevel=2,
+        )
     if not scenes:
         what = "no complete Jacquard scenes" if found else "no Jacquard scenes (*_grasps.txt)"
         raise SourceError(f"{root_path}: {what} found in this folder or below")

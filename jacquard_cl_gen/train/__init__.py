@@ -9,4 +9,5 @@ Entry points: :func:`jacquard_cl_gen.train.loop.train_run` (one method, one
 order) and :func:`jacquard_cl_gen.train.report.make_report` (Table 1 and
 Figure 6 from result JSONs).
 """
+
 from .config import METHODS, TrainConfig, quick_config  # noqa: F401

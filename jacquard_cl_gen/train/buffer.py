@@ -4,6 +4,7 @@ The buffer stores (task id, index into that task's training set) pairs, not
 images, so that it is tiny in a checkpoint and its samples are read (and
 augmented) exactly like training data.
 """
+
 from typing import Callable, Dict, List, Tuple
 
 import numpy as np
@@ -41,8 +42,9 @@ class ReplayBuffer:
         """All (task id, index) pairs, in insertion order of the tasks."""
         return [(task, i) for task, indices in self.entries.items() for i in indices]
 
-    def sample(self, rng: np.random.Generator, batch_size: int,
-               dataset_of: Callable[[str], object]):
+    def sample(
+        self, rng: np.random.Generator, batch_size: int, dataset_of: Callable[[str], object]
+    ):
         """A mini-batch of buffer items (list of dataset item dicts), drawn without replacement."""
         items = self.items()
         if not items:
@@ -51,8 +53,11 @@ class ReplayBuffer:
         return [dataset_of(items[p][0])[items[p][1]] for p in sorted(picks)]
 
     def state_dict(self) -> dict:
-        return {"per_task": self.per_task, "seed": self.seed,
-                "entries": {k: list(v) for k, v in self.entries.items()}}
+        return {
+            "per_task": self.per_task,
+            "seed": self.seed,
+            "entries": {k: list(v) for k, v in self.entries.items()},
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.per_task = state["per_task"]

@@ -14,6 +14,7 @@ Examples
 >>> table_order(memory=True)
 ('replay', 'agem', 'lwf-mem', 'podnet-mem')
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -99,18 +100,36 @@ class MethodEntry:
     step_cost: float = 1.0
 
 
-_BUFFER = Hyperparameter("buffer_per_task", "--buffer", "int",
-                         "Memory methods: images kept per finished task.", minimum=1)
-_TEMPERATURE = Hyperparameter("temperature", "--temperature", "float",
-                              "LwF: softmax temperature of the class distillation.",
-                              strict=True)
-_EWC = (Hyperparameter("ewc_lambda", "--ewc-lambda", "float", "Online EWC strength λ."),
-        Hyperparameter("ewc_gamma", "--ewc-gamma", "float", "Online EWC Fisher decay γ."),
-        Hyperparameter("ewc_fisher_samples", "--ewc-fisher-samples", "int",
-                       "Online EWC: training images for the Fisher (unset: all).",
-                       minimum=1, optional=True))
-_SI = (Hyperparameter("si_c", "--si-c", "float", "SI strength c."),
-       Hyperparameter("si_xi", "--si-xi", "float", "SI damping ξ."))
+_BUFFER = Hyperparameter(
+    "buffer_per_task",
+    "--buffer",
+    "int",
+    "Memory methods: images kept per finished task.",
+    minimum=1,
+)
+_TEMPERATURE = Hyperparameter(
+    "temperature",
+    "--temperature",
+    "float",
+    "LwF: softmax temperature of the class distillation.",
+    strict=True,
+)
+_EWC = (
+    Hyperparameter("ewc_lambda", "--ewc-lambda", "float", "Online EWC strength λ."),
+    Hyperparameter("ewc_gamma", "--ewc-gamma", "float", "Online EWC Fisher decay γ."),
+    Hyperparameter(
+        "ewc_fisher_samples",
+        "--ewc-fisher-samples",
+        "int",
+        "Online EWC: training images for the Fisher (unset: all).",
+        minimum=1,
+        optional=True,
+    ),
+)
+_SI = (
+    Hyperparameter("si_c", "--si-c", "float", "SI strength c."),
+    Hyperparameter("si_xi", "--si-xi", "float", "SI damping ξ."),
+)
 
 # The λ values searched by validation for Table 1 (the paper: "grid search"; our losses are
 # per-pixel means, so the useful range is wide)
@@ -118,30 +137,93 @@ _TABLE1_GRID = (1e0, 1e2, 1e4, 1e6)
 
 # Table 1's order: the methods without memory, then those with memory.
 CATALOGUE: Tuple[MethodEntry, ...] = (
-    MethodEntry("offline", "Offline (upper bound)", False, "finetune:Offline",
-                "all tasks' training sets at once (the upper bound)"),
-    MethodEntry("finetune", "Fine-tuning", False, "finetune:Finetune",
-                "the tasks in turn, nothing kept (the lower bound)"),
-    MethodEntry("ewc", "Online EWC", False, "ewc:EWC",
-                "a Fisher-weighted pull towards earlier weights", _EWC, grid="ewc_lambda",
-                table1_grid=_TABLE1_GRID),
-    MethodEntry("si", "SI", False, "si:SI",
-                "a path-integral-weighted pull towards earlier weights", _SI, grid="si_c",
-                table1_grid=_TABLE1_GRID),
-    MethodEntry("lwf", "LwF without memory", False, "lwf:LwF",
-                "the previous model distils into the current batch", (_TEMPERATURE,),
-                step_cost=1.3),
-    MethodEntry("podnet", "PodNet without memory", False, "podnet:PodNet",
-                "pooled-feature distillation of the previous model on the current batch",
-                step_cost=1.3),
-    MethodEntry("replay", "Memory Replay", True, "replay:Replay",
-                "a memory batch beside every current batch", (_BUFFER,), step_cost=2.0),
-    MethodEntry("agem", "A-GEM", True, "agem:AGEM",
-                "gradients projected so the memory's loss does not rise", (_BUFFER,), step_cost=2.0),
-    MethodEntry("lwf-mem", "LwF", True, "lwf:LwFMemory",
-                "LwF distilled on memory batches", (_BUFFER, _TEMPERATURE), step_cost=2.0),
-    MethodEntry("podnet-mem", "PodNet", True, "podnet:PodNetMemory",
-                "PodNet distilled on memory batches", (_BUFFER,), step_cost=2.0),
+    MethodEntry(
+        "offline",
+        "Offline (upper bound)",
+        False,
+        "finetune:Offline",
+        "all tasks' training sets at once (the upper bound)",
+    ),
+    MethodEntry(
+        "finetune",
+        "Fine-tuning",
+        False,
+        "finetune:Finetune",
+        "the tasks in turn, nothing kept (the lower bound)",
+    ),
+    MethodEntry(
+        "ewc",
+        "Online EWC",
+        False,
+        "ewc:EWC",
+        "a Fisher-weighted pull towards earlier weights",
+        _EWC,
+        grid="ewc_lambda",
+        table1_grid=_TABLE1_GRID,
+    ),
+    MethodEntry(
+        "si",
+        "SI",
+        False,
+        "si:SI",
+        "a path-integral-weighted pull towards earlier weights",
+        _SI,
+        grid="si_c",
+        table1_grid=_TABLE1_GRID,
+    ),
+    MethodEntry(
+        "lwf",
+        "LwF without memory",
+        False,
+        "lwf:LwF",
+        "the previous model distils into the current batch",
+        (_TEMPERATURE,),
+        step_cost=1.3,
+    ),
+    MethodEntry(
+        "podnet",
+        "PodNet without memory",
+        False,
+        "podnet:PodNet",
+        "pooled-feature distillation of the previous model on the current batch",
+        step_cost=1.3,
+    ),
+    MethodEntry(
+        "replay",
+        "Memory Replay",
+        True,
+        "replay:Replay",
+        "a memory batch beside every current batch",
+        (_BUFFER,),
+        step_cost=2.0,
+    ),
+    MethodEntry(
+        "agem",
+        "A-GEM",
+        True,
+        "agem:AGEM",
+        "gradients projected so the memory's loss does not rise",
+        (_BUFFER,),
+        step_cost=2.0,
+    ),
+    MethodEntry(
+        "lwf-mem",
+        "LwF",
+        True,
+        "lwf:LwFMemory",
+        "LwF distilled on memory batches",
+        (_BUFFER, _TEMPERATURE),
+        step_cost=2.0,
+    ),
+    MethodEntry(
+        "podnet-mem",
+        "PodNet",
+        True,
+        "podnet:PodNetMemory",
+        "PodNet distilled on memory batches",
+        (_BUFFER,),
+        step_cost=2.0,
+    ),
 )
 
 _BY_NAME = {entry.name: entry for entry in CATALOGUE}

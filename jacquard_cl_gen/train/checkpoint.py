@@ -29,6 +29,7 @@ The hash is checked before anything is unpickled, so a damaged or truncated
 file is refused with one line instead of being resumed from (a flipped byte
 inside a weight tensor is otherwise invisible to ``torch.load``).
 """
+
 import hashlib
 import io
 import pickle
@@ -55,9 +56,15 @@ def write_hashed(path, content: dict, kind: str) -> Path:
     buffer = io.BytesIO()
     torch.save(content, buffer)
     payload = buffer.getvalue()
-    header = b"%s %s %d\n%s\n" % (MAGIC, kind.encode(), CONTAINER_VERSION,
-                                   hashlib.sha256(payload).hexdigest().encode())
-    return fileio.atomic_write(path, lambda tmp: tmp.write_bytes(header + payload), kind, TrainError)
+    header = b"%s %s %d\n%s\n" % (
+        MAGIC,
+        kind.encode(),
+        CONTAINER_VERSION,
+        hashlib.sha256(payload).hexdigest().encode(),
+    )
+    return fileio.atomic_write(
+        path, lambda tmp: tmp.write_bytes(header + payload), kind, TrainError
+    )
 
 
 def read_hashed(path, kind: str, device=None) -> dict:
@@ -90,21 +97,28 @@ def read_hashed(path, kind: str, device=None) -> dict:
     if not sep or len(parts) != 3 or parts[0] != MAGIC:
         raise TrainError(f"{path}: not a jcl-gen {kind} file (no jacquard-cl-torch header); {hint}")
     if parts[1].decode(errors="replace") != kind:
-        raise TrainError(f"{path}: a jcl-gen {parts[1].decode(errors='replace')} file, "
-                         f"not a {kind} file")
+        raise TrainError(
+            f"{path}: a jcl-gen {parts[1].decode(errors='replace')} file, not a {kind} file"
+        )
     if parts[2] != str(CONTAINER_VERSION).encode():
-        raise TrainError(f"{path}: {kind} container version {parts[2].decode(errors='replace')} "
-                         f"is not {CONTAINER_VERSION}")
+        raise TrainError(
+            f"{path}: {kind} container version {parts[2].decode(errors='replace')} "
+            f"is not {CONTAINER_VERSION}"
+        )
     digest, sep, payload = rest.partition(b"\n")
     if not sep or hashlib.sha256(payload).hexdigest().encode() != digest:
-        raise TrainError(f"{path}: damaged {kind} (sha256 of its content does not match the "
-                         f"recorded hash); {hint}")
+        raise TrainError(
+            f"{path}: damaged {kind} (sha256 of its content does not match the "
+            f"recorded hash); {hint}"
+        )
     try:
         return torch.load(io.BytesIO(payload), map_location=device or "cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        raise TrainError(f"{path}: refused: the {kind} holds {unsafe_global(exc)}, not only "
-                         f"tensors, containers, numbers and strings (loading it could run code); "
-                         f"{hint}") from None
+        raise TrainError(
+            f"{path}: refused: the {kind} holds {unsafe_global(exc)}, not only "
+            f"tensors, containers, numbers and strings (loading it could run code); "
+            f"{hint}"
+        ) from None
     except Exception as exc:  # an intact hash over content torch cannot read: a foreign writer
         raise TrainError(f"{path}: unreadable {kind} ({exc.__class__.__name__}); {hint}") from None
 
@@ -139,19 +153,37 @@ def plain(value, where: str = "state"):
     if isinstance(value, (list, tuple)):
         items = [plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if isinstance(value, tuple) else items
-    raise TrainError(f"checkpoint state {where}: a {type(value).__name__} cannot be stored "
-                     f"(tensors, containers, numbers and strings only)")
+    raise TrainError(
+        f"checkpoint state {where}: a {type(value).__name__} cannot be stored "
+        f"(tensors, containers, numbers and strings only)"
+    )
 
 
 # what each top-level entry of a checkpoint must be (checked before any of it is used)
-CHECKPOINT_KEYS = {"identity": dict, "done": int, "model": dict, "method": dict,
-                   "partial": dict, "task": (dict, type(None)), "timing": dict}
+CHECKPOINT_KEYS = {
+    "identity": dict,
+    "done": int,
+    "model": dict,
+    "method": dict,
+    "partial": dict,
+    "task": (dict, type(None)),
+    "timing": dict,
+}
 
 
 # ... and of the ``task`` entry written after each epoch
-TASK_KEYS = {"epoch": int, "optimiser": dict, "best": dict, "best_model": dict, "log": list,
-             "times": list, "rng": dict, "method": dict, "start_model": dict,
-             "seconds": (int, float)}
+TASK_KEYS = {
+    "epoch": int,
+    "optimiser": dict,
+    "best": dict,
+    "best_model": dict,
+    "log": list,
+    "times": list,
+    "rng": dict,
+    "method": dict,
+    "start_model": dict,
+    "seconds": (int, float),
+}
 PARTIAL_KEYS = {"rows": dict, "validation": dict, "epochs": list}
 
 
@@ -159,8 +191,10 @@ def _check_entries(path, state: dict, keys: dict, where: str) -> None:
     for key, kind in keys.items():
         value = state.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
-            raise TrainError(f"{path}: not a checkpoint of this tool version (entry "
-                             f"{where}{key!r} missing or of another type); delete it to start over")
+            raise TrainError(
+                f"{path}: not a checkpoint of this tool version (entry "
+                f"{where}{key!r} missing or of another type); delete it to start over"
+            )
 
 
 def check_state_dict(path, what: str, state: dict, reference: dict) -> None:
@@ -169,26 +203,44 @@ def check_state_dict(path, what: str, state: dict, reference: dict) -> None:
         found = state.get(name)
         if not torch.is_tensor(found) or tuple(found.shape) != tuple(tensor.shape):
             shape = tuple(found.shape) if torch.is_tensor(found) else type(found).__name__
-            raise TrainError(f"{path}: checkpoint {what} does not fit the network ({name}: "
-                             f"expected {tuple(tensor.shape)}, found {shape}); delete it to "
-                             f"start over")
+            raise TrainError(
+                f"{path}: checkpoint {what} does not fit the network ({name}: "
+                f"expected {tuple(tensor.shape)}, found {shape}); delete it to "
+                f"start over"
+            )
     extra = sorted(set(state) - set(reference), key=str)
     if extra:
-        raise TrainError(f"{path}: checkpoint {what} has the unknown tensor {extra[0]!r}; "
-                         f"delete it to start over")
+        raise TrainError(
+            f"{path}: checkpoint {what} has the unknown tensor {extra[0]!r}; "
+            f"delete it to start over"
+        )
 
 
-def save_checkpoint(path, *, identity: dict, done: int, model_state: dict, method_state: dict,
-                    partial: dict, task: Optional[dict] = None,
-                    timing: Optional[dict] = None) -> None:
+def save_checkpoint(
+    path,
+    *,
+    identity: dict,
+    done: int,
+    model_state: dict,
+    method_state: dict,
+    partial: dict,
+    task: Optional[dict] = None,
+    timing: Optional[dict] = None,
+) -> None:
     """Write the checkpoint through a temporary file and a rename.
 
     ``done`` tasks are finished; ``task`` (None between tasks) is the state inside task
     ``done`` after its last finished epoch (see the module doc).
     """
-    content = {"identity": identity, "done": done, "model": model_state,
-               "method": method_state, "partial": partial, "task": task,
-               "timing": timing or {}}
+    content = {
+        "identity": identity,
+        "done": done,
+        "model": model_state,
+        "method": method_state,
+        "partial": partial,
+        "task": task,
+        "timing": timing or {},
+    }
     write_hashed(path, plain(content, "checkpoint"), "checkpoint")
 
 
@@ -203,8 +255,10 @@ def load_checkpoint(path, identity: dict, device=None) -> Optional[dict]:
         return None
     state = read_hashed(path, "checkpoint", device)
     if not isinstance(state, dict):
-        raise TrainError(f"{path}: not a checkpoint of this tool (its content is not a dict); "
-                         f"delete it to start over")
+        raise TrainError(
+            f"{path}: not a checkpoint of this tool (its content is not a dict); "
+            f"delete it to start over"
+        )
     _check_entries(path, state, CHECKPOINT_KEYS, "")
     _check_entries(path, state["partial"], PARTIAL_KEYS, "partial.")
     if state["task"] is not None:
@@ -214,10 +268,22 @@ def load_checkpoint(path, identity: dict, device=None) -> Optional[dict]:
         if saved.get(key) != identity.get(key):
             detail = ""
             if isinstance(saved.get(key), dict) and isinstance(identity.get(key), dict):
-                diff = sorted((k for k in set(saved[key]) | set(identity[key])
-                               if saved[key].get(k) != identity[key].get(k)), key=str)
-                detail = f" (option {diff[0]}: {saved[key].get(diff[0])!r} there, " \
-                         f"{identity[key].get(diff[0])!r} now)" if diff else ""
-            raise TrainError(f"{path}: checkpoint of a different run, {key} differs{detail}; "
-                             f"use the same options or delete it")
+                diff = sorted(
+                    (
+                        k
+                        for k in set(saved[key]) | set(identity[key])
+                        if saved[key].get(k) != identity[key].get(k)
+                    ),
+                    key=str,
+                )
+                detail = (
+                    f" (option {diff[0]}: {saved[key].get(diff[0])!r} there, "
+                    f"{identity[key].get(diff[0])!r} now)"
+                    if diff
+                    else ""
+                )
+            raise TrainError(
+                f"{path}: checkpoint of a different run, {key} differs{detail}; "
+                f"use the same options or delete it"
+            )
     return state

@@ -3,6 +3,7 @@
 Torch-free, so that the CLI can validate options and ``report`` can read
 configs without torch installed.
 """
+
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -130,8 +131,9 @@ class TrainConfig:
         if self.size is not None and self.size % 4:
             raise TrainError(f"option size must be a multiple of 4, got {self.size}")
         if self.profile not in PROFILES:
-            raise TrainError(f"unknown profile {self.profile!r}; "
-                             f"choose one of {', '.join(PROFILES)}")
+            raise TrainError(
+                f"unknown profile {self.profile!r}; choose one of {', '.join(PROFILES)}"
+            )
         for name in ("lr", "lr_decay"):
             if not getattr(self, name) > 0:
                 raise TrainError(f"option {name} must be > 0, got {getattr(self, name)}")
@@ -142,8 +144,9 @@ class TrainConfig:
             raise TrainError(f"option precision must be fp32 or bf16, got {self.precision!r}")
         if self.size is not None and self.size > MAX_SIZE:
             # activations grow with S²: 1024 px (Jacquard's own resolution) needs ~30 GB at batch 8
-            raise TrainError(f"option size must be <= {MAX_SIZE} (Jacquard's resolution), "
-                             f"got {self.size}")
+            raise TrainError(
+                f"option size must be <= {MAX_SIZE} (Jacquard's resolution), got {self.size}"
+            )
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if isinstance(value, float) and not math.isfinite(value):
@@ -185,8 +188,7 @@ PROFILES = {
     # A CPU protocol that learns grasps on 2 cores: the paper's 20 epochs and 0.9 decay, but at
     # 64 px, from GR-ConvNet's own Adam rate (1e-3), with the grasp-pixel angle/width terms on
     # and the class term at 0.1 (the measurements behind each choice: docs/training.md).
-    "cpu": dict(size=64, epochs=20, lr=1e-3, lr_decay=0.9, class_weight=0.1,
-                positive_weight=1.0),
+    "cpu": dict(size=64, epochs=20, lr=1e-3, lr_decay=0.9, class_weight=0.1, positive_weight=1.0),
 }
 
 
@@ -201,10 +203,12 @@ def describe_profile(config: TrainConfig) -> str:
     """One line with what the schedule of ``config`` is (printed at the start of a run)."""
     size = config.size if config.size is not None else "build size"
     quick = " (quick smoke test: not a benchmark result)" if config.quick else ""
-    return (f"profile {config.profile}{quick}: size {size}, {config.epochs} epochs/task, "
-            f"batch {config.batch_size}, Adam lr {config.lr:g} x {config.lr_decay:g}^epoch, "
-            f"class weight {config.class_weight:g}, grasp-pixel weight {config.positive_weight:g}, "
-            f"augment {'on' if config.augment else 'off'}")
+    return (
+        f"profile {config.profile}{quick}: size {size}, {config.epochs} epochs/task, "
+        f"batch {config.batch_size}, Adam lr {config.lr:g} x {config.lr_decay:g}^epoch, "
+        f"class weight {config.class_weight:g}, grasp-pixel weight {config.positive_weight:g}, "
+        f"augment {'on' if config.augment else 'off'}"
+    )
 
 
 # What --quick changes, in one place (documented in docs/training.md).

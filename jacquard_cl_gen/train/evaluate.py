@@ -4,6 +4,7 @@ Predicted maps are decoded and scored by ``jacquard_cl_gen.grasp`` with the
 canonical decoding config (its ``width_scale`` set to the dataset's, so the
 width map is read back with the W it was trained with).
 """
+
 import dataclasses
 
 import numpy as np
@@ -16,6 +17,7 @@ from .methods.base import to_device
 def decode_config_for(dataset):
     """The canonical decode config with ``width_scale`` = the dataset's (pixels at its size)."""
     from ..grasp.decode import DEFAULT_DECODE
+
     width_scale = getattr(dataset, "width_scale", None)
     if width_scale is None and hasattr(dataset, "dataset"):
         width_scale = getattr(dataset.dataset, "width_scale", None)
@@ -41,8 +43,9 @@ def predict(model, dataset, collate, device, batch_size: int = 16, workers: int 
     maps, logits, labels, grasps = [], [], [], []
     if hasattr(dataset, "preload"):  # --cache: fill it here, not in each worker
         dataset.preload()
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate,
-                        num_workers=workers)
+    loader = DataLoader(
+        dataset, batch_size=batch_size, shuffle=False, collate_fn=collate, num_workers=workers
+    )
     for batch in loader:
         batch = to_device(batch, device)
         out = model(batch["input"])
@@ -58,9 +61,14 @@ def evaluate(model, dataset, collate, device, batch_size: int = 16, workers: int
     """Accuracies of ``model`` on ``dataset`` in [0, 1], named as the score file names them:
     ``{"one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"}``."""
     from ..grasp.metric import class_accuracy, score_maps
+
     maps, logits, labels, grasps = predict(model, dataset, collate, device, batch_size, workers)
-    scores = score_maps(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], grasps,
-                        config=decode_config_for(dataset))
-    return {"one_grasp": float(scores["one_grasp"]), "ten_grasp": float(scores["ten_grasp"]),
-            "ten_grasp_any": float(scores["ten_grasp_any"]),
-            "class_accuracy": float(class_accuracy(logits, labels))}
+    scores = score_maps(
+        maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], grasps, config=decode_config_for(dataset)
+    )
+    return {
+        "one_grasp": float(scores["one_grasp"]),
+        "ten_grasp": float(scores["ten_grasp"]),
+        "ten_grasp_any": float(scores["ten_grasp_any"]),
+        "class_accuracy": float(class_accuracy(logits, labels)),
+    }

@@ -8,6 +8,7 @@ the grid is recorded in the final result under ``"grid"``. A short run whose res
 already there with the same config is not trained again (a requeued sweep job resumes the
 grid where it stopped).
 """
+
 import dataclasses
 from pathlib import Path
 from typing import Sequence
@@ -23,10 +24,20 @@ from .loop import train_run
 GRID_PARAMETER = grid_parameters()
 
 
-def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
-                grid_epochs: int = 2, device: str = "auto", workers: int = 0,
-                compile: bool = False, weights: str = "final", cache: bool = False,
-                init=None) -> dict:
+def grid_search(
+    build,
+    config: TrainConfig,
+    values: Sequence[float],
+    out_dir,
+    *,
+    grid_epochs: int = 2,
+    device: str = "auto",
+    workers: int = 0,
+    compile: bool = False,
+    weights: str = "final",
+    cache: bool = False,
+    init=None,
+) -> dict:
     """Pick ``config``'s regularisation strength from ``values`` by validation; run it fully.
 
     ``compile``, ``weights``, ``cache`` and ``init`` are passed to :func:`~.loop.train_run` (the short grid
@@ -38,28 +49,53 @@ def grid_search(build, config: TrainConfig, values: Sequence[float], out_dir, *,
         The final run's result (with ``grid`` = values, scores, parameter, chosen value).
     """
     if config.method not in GRID_PARAMETER:
-        raise TrainError(f"--grid applies to {' and '.join(GRID_PARAMETER)}, "
-                         f"not to method {config.method}")
+        raise TrainError(
+            f"--grid applies to {' and '.join(GRID_PARAMETER)}, not to method {config.method}"
+        )
     parameter = GRID_PARAMETER[config.method]
     scores = []
     for value in values:
-        short = dataclasses.replace(config, **{parameter: float(value)},
-                                    epochs=min(config.epochs, grid_epochs))
+        short = dataclasses.replace(
+            config, **{parameter: float(value)}, epochs=min(config.epochs, grid_epochs)
+        )
         name = f"{config.run_name()}-{parameter}-{value:g}"
         result = _finished(Path(out_dir) / "grid" / f"{name}.json", short, init)
         if result is None:
-            result = train_run(build, short, Path(out_dir) / "grid", device=device,
-                               workers=workers, name=name, compile=compile, weights="none",
-                               cache=cache, init=init)
+            result = train_run(
+                build,
+                short,
+                Path(out_dir) / "grid",
+                device=device,
+                workers=workers,
+                name=name,
+                compile=compile,
+                weights="none",
+                cache=cache,
+                init=init,
+            )
         scores.append(float(np.mean(result["final_validation"]["one_grasp"])))
     chosen = float(values[int(np.argmax(scores))])
     final = dataclasses.replace(config, **{parameter: chosen})
-    grid = {"parameter": parameter, "values": [float(v) for v in values], "scores": scores,
-            "chosen": chosen, "grid_epochs": min(config.epochs, grid_epochs),
-            "criterion": "mean final validation 1-GA over all tasks"}
-    return train_run(build, final, out_dir, device=device, workers=workers,
-                     extra={"grid": grid}, compile=compile, weights=weights,
-                     cache=cache, init=init)
+    grid = {
+        "parameter": parameter,
+        "values": [float(v) for v in values],
+        "scores": scores,
+        "chosen": chosen,
+        "grid_epochs": min(config.epochs, grid_epochs),
+        "criterion": "mean final validation 1-GA over all tasks",
+    }
+    return train_run(
+        build,
+        final,
+        out_dir,
+        device=device,
+        workers=workers,
+        extra={"grid": grid},
+        compile=compile,
+        weights=weights,
+        cache=cache,
+        init=init,
+    )
 
 
 def _finished(path: Path, config: TrainConfig, init):
@@ -67,12 +103,14 @@ def _finished(path: Path, config: TrainConfig, init):
     retrained)."""
     from ..score.results import read_result
     from .weights import init_identity
+
     if not path.is_file():
         return None
     try:
         result = read_result(path)
-    except JclError:   # not a readable result of ours: retrained
+    except JclError:  # not a readable result of ours: retrained
         return None
-    same_init = (result.get("init") or {}).get("sha256") == \
-        (init_identity(init)["sha256"] if init is not None else None)
+    same_init = (result.get("init") or {}).get("sha256") == (
+        init_identity(init)["sha256"] if init is not None else None
+    )
     return result if result.get("config") == config.to_dict() and same_init else None

@@ -17,6 +17,7 @@ result file, byte for byte, as an uninterrupted one. Wall-clock measurements,
 which differ between any two runs, are kept out of the result file: they go to
 ``<out>/timing/<name>.json``.
 """
+
 import copy
 import os
 import platform
@@ -73,9 +74,15 @@ def preload(dataset) -> None:
 
 def _loader(dataset, collate, config: TrainConfig, order, workers: int):
     preload(dataset)
-    return DataLoader(dataset, batch_size=config.batch_size, sampler=list(order),
-                      collate_fn=collate, num_workers=workers, drop_last=False,
-                      persistent_workers=False)
+    return DataLoader(
+        dataset,
+        batch_size=config.batch_size,
+        sampler=list(order),
+        collate_fn=collate,
+        num_workers=workers,
+        drop_last=False,
+        persistent_workers=False,
+    )
 
 
 class RunClock:
@@ -97,15 +104,21 @@ class RunClock:
             return ""
         seconds = (time.perf_counter() - self.started) / self.done * self.left
         minutes = int(seconds // 60 + 0.5)
-        text = f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else (
-            f"{minutes} min" if minutes else f"{int(seconds + 0.5)} s")
+        text = (
+            f"{minutes // 60} h {minutes % 60:02d} min"
+            if minutes >= 60
+            else (f"{minutes} min" if minutes else f"{int(seconds + 0.5)} s")
+        )
         return f"run ~{text} left"
 
 
 def rng_state(ctx: TaskContext) -> dict:
     """Every random state the rest of a task draws from (torch CPU / CUDA, the memory sampler)."""
-    state = {"torch": torch.get_rng_state(), "memory": ctx.rng.bit_generator.state,
-             "step": ctx.step}
+    state = {
+        "torch": torch.get_rng_state(),
+        "memory": ctx.rng.bit_generator.state,
+        "step": ctx.step,
+    }
     if ctx.device.type == "cuda":
         state["cuda"] = torch.cuda.get_rng_state(ctx.device)
     return state
@@ -119,9 +132,20 @@ def set_rng_state(ctx: TaskContext, state: dict) -> None:
     ctx.step = int(state["step"])
 
 
-def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
-             workers: int, label: str, *, resume: Optional[dict] = None,
-             save: Optional[Callable[[dict], None]] = None, clock: "RunClock | None" = None):
+def fit_task(
+    model,
+    method,
+    ctx: TaskContext,
+    val,
+    collate,
+    config: TrainConfig,
+    workers: int,
+    label: str,
+    *,
+    resume: Optional[dict] = None,
+    save: Optional[Callable[[dict], None]] = None,
+    clock: "RunClock | None" = None,
+):
     """Train one task; restore its best-validation weights.
 
     ``resume`` is the ``task`` entry of a checkpoint (continue after its last epoch);
@@ -138,26 +162,32 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
         try:
             optimiser.load_state_dict(resume["optimiser"])
         except (RuntimeError, KeyError, TypeError, ValueError, IndexError) as exc:
-            raise TrainError(f"checkpoint optimiser state does not fit this run "
-                             f"({type(exc).__name__}); delete the checkpoint to start "
-                             f"over") from None
+            raise TrainError(
+                f"checkpoint optimiser state does not fit this run "
+                f"({type(exc).__name__}); delete the checkpoint to start "
+                f"over"
+            ) from None
         best, best_state = resume["best"], resume["best_model"]
         log, times, first = list(resume["log"]), list(resume["times"]), int(resume["epoch"])
     train = ctx.train
     for epoch in range(first, config.epochs):
-        lr = config.lr * config.lr_decay ** epoch
+        lr = config.lr * config.lr_decay**epoch
         for group in optimiser.param_groups:
             group["lr"] = lr
         if hasattr(train, "set_epoch"):
             train.set_epoch(epoch)
         order = np.random.default_rng(
-            derive_seed(config.seed, "shuffle", ctx.task_id, epoch)).permutation(len(train))
+            derive_seed(config.seed, "shuffle", ctx.task_id, epoch)
+        ).permutation(len(train))
         model.train()
         started, losses = time.perf_counter(), []
         eta = clock.eta() if clock is not None else ""
-        batches = progress(_loader(train, collate, config, order, workers),
-                           desc=f"{label} epoch {epoch + 1}/{config.epochs}" + (f" ({eta})" if eta else ""),
-                           unit="batch", leave=False)
+        batches = progress(
+            _loader(train, collate, config, order, workers),
+            desc=f"{label} epoch {epoch + 1}/{config.epochs}" + (f" ({eta})" if eta else ""),
+            unit="batch",
+            leave=False,
+        )
         for batch in batches:
             batch = to_device(batch, ctx.device)
             ctx.extra = {}
@@ -175,24 +205,44 @@ def fit_task(model, method, ctx: TaskContext, val, collate, config: TrainConfig,
             torch.cuda.synchronize(ctx.device)
         seconds = time.perf_counter() - started
         scores = evaluate(model, val, collate, ctx.device, workers=workers)
-        entry = {"epoch": epoch, "lr": lr, "loss": float(np.mean(losses)) if losses else None,
-                 "val": scores}
+        entry = {
+            "epoch": epoch,
+            "lr": lr,
+            "loss": float(np.mean(losses)) if losses else None,
+            "val": scores,
+        }
         log.append(entry)
-        times.append({"epoch": epoch, "seconds": seconds,
-                      "images_per_second": len(train) / max(seconds, 1e-9)})
+        times.append(
+            {
+                "epoch": epoch,
+                "seconds": seconds,
+                "images_per_second": len(train) / max(seconds, 1e-9),
+            }
+        )
         if clock is not None:
             clock.tick()
         eta = clock.eta() if clock is not None else ""
-        echo(f"{label} epoch {epoch + 1}/{config.epochs}: loss {entry['loss']:.4f}, "
-             f"val 1-GA {100 * scores['one_grasp']:.1f}%, {seconds:.2f} s/epoch, "
-             f"{times[-1]['images_per_second']:.1f} images/s" + (f", {eta}" if eta else ""))
+        echo(
+            f"{label} epoch {epoch + 1}/{config.epochs}: loss {entry['loss']:.4f}, "
+            f"val 1-GA {100 * scores['one_grasp']:.1f}%, {seconds:.2f} s/epoch, "
+            f"{times[-1]['images_per_second']:.1f} images/s" + (f", {eta}" if eta else "")
+        )
         if best is None or scores["one_grasp"] > best["one_grasp"]:
             best = scores
             best_state = copy.deepcopy(model.state_dict())
         if save is not None:
-            save({"epoch": epoch + 1, "optimiser": optimiser.state_dict(), "best": best,
-                  "best_model": best_state, "log": log, "times": times, "rng": rng_state(ctx),
-                  "method": method.task_state_dict()})
+            save(
+                {
+                    "epoch": epoch + 1,
+                    "optimiser": optimiser.state_dict(),
+                    "best": best,
+                    "best_model": best_state,
+                    "log": log,
+                    "times": times,
+                    "rng": rng_state(ctx),
+                    "method": method.task_state_dict(),
+                }
+            )
     model.load_state_dict(best_state)
     return best, log, times
 
@@ -202,15 +252,32 @@ def _stages(source: BuildSource, joint: bool):
     if not joint:
         return [(t, source.dataset(t, "train"), source.dataset(t, "val")) for t in source.task_ids]
     from ..torch import JointDataset
-    return [("joint", JointDataset([source.dataset(t, "train") for t in source.task_ids]),
-             JointDataset([source.dataset(t, "val") for t in source.task_ids]))]
+
+    return [
+        (
+            "joint",
+            JointDataset([source.dataset(t, "train") for t in source.task_ids]),
+            JointDataset([source.dataset(t, "val") for t in source.task_ids]),
+        )
+    ]
 
 
-def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", workers: int = 0,
-              name: Optional[str] = None, on_task_end: Optional[Callable[[int], None]] = None,
-              extra: Optional[dict] = None, compile: bool = False,
-              weights: str = "final", cache: bool = False, init=None,
-              on_epoch_end: Optional[Callable[[int, int], None]] = None) -> dict:
+def train_run(
+    build,
+    config: TrainConfig,
+    out_dir,
+    *,
+    device: str = "auto",
+    workers: int = 0,
+    name: Optional[str] = None,
+    on_task_end: Optional[Callable[[int], None]] = None,
+    extra: Optional[dict] = None,
+    compile: bool = False,
+    weights: str = "final",
+    cache: bool = False,
+    init=None,
+    on_epoch_end: Optional[Callable[[int, int], None]] = None,
+) -> dict:
     """Train one method on one task order of a build; write ``<out_dir>/<name>.json``.
 
     Parameters
@@ -251,6 +318,7 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
         The result, as written, plus ``total_seconds`` (from the timing file).
     """
     from ..torch import collate
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     name = name or config.run_name()
@@ -265,18 +333,26 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
     torch.manual_seed(derive_seed(config.seed, "init"))
     model = GraspNet(n_classes=source.n_classes, dropout=config.dropout).to(dev)
     check_precision(config.precision, dev)
-    SpeedSettings(precision=config.precision, channels_last=config.channels_last,
-                  compile=compile).prepare_model(model)
+    SpeedSettings(
+        precision=config.precision, channels_last=config.channels_last, compile=compile
+    ).prepare_model(model)
     if weights not in WEIGHTS_CHOICES:
         raise TrainError(f"--weights {weights}: choose one of {', '.join(WEIGHTS_CHOICES)}")
     width_scale = decode_config_for(tests[0]).width_scale
-    identity = {"config": config.to_dict(), "tasks": source.task_ids,
-                "recipe_sha256": source.info["recipe_sha256"], "build": source.info["build"]}
+    identity = {
+        "config": config.to_dict(),
+        "tasks": source.task_ids,
+        "recipe_sha256": source.info["recipe_sha256"],
+        "build": source.info["build"],
+    }
     if init is not None:
         identity["init"] = init_identity(init)
     ckpt = checkpoint_path(out_dir, name)
-    partial = {"rows": {m: [] for m in METRIC_NAMES}, "validation": {m: [] for m in METRIC_NAMES},
-               "epochs": []}
+    partial = {
+        "rows": {m: [] for m in METRIC_NAMES},
+        "validation": {m: [] for m in METRIC_NAMES},
+        "epochs": [],
+    }
     timing = {"epochs": [], "task_seconds": [], "sessions": []}
     start, task_resume = 0, None
     state = load_checkpoint(ckpt, identity, dev)
@@ -293,13 +369,17 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
             model.load_state_dict(state["model"])
             method.load_state_dict(state["method"])
         except (RuntimeError, KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise TrainError(f"{ckpt}: checkpoint content does not fit this run "
-                             f"({type(exc).__name__}); delete it to start over") from None
+            raise TrainError(
+                f"{ckpt}: checkpoint content does not fit this run "
+                f"({type(exc).__name__}); delete it to start over"
+            ) from None
         partial, start, task_resume = state["partial"], state["done"], state["task"]
-        timing.update({k: v for k, v in state["timing"].items()
-                       if k in timing and isinstance(v, list)})
-        where = (f"epoch {task_resume['epoch']} of task {start + 1}" if task_resume
-                 else f"task {start}")
+        timing.update(
+            {k: v for k, v in state["timing"].items() if k in timing and isinstance(v, list)}
+        )
+        where = (
+            f"epoch {task_resume['epoch']} of task {start + 1}" if task_resume else f"task {start}"
+        )
         echo(f"resuming {name} after {where}/{len(stages)} from {ckpt}")
     elif init is not None:
         load_init(model, init)
@@ -312,10 +392,17 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
         task_started = time.perf_counter()
         resume = task_resume if position == start else None
         torch.manual_seed(derive_seed(config.seed, "task", position))
-        ctx = TaskContext(model=model, config=config, device=dev, position=position,
-                          task_id=stage, train=train,
-                          rng=np.random.default_rng(derive_seed(config.seed, "memory", stage)),
-                          dataset_of=train_of.__getitem__, collate=collate)
+        ctx = TaskContext(
+            model=model,
+            config=config,
+            device=dev,
+            position=position,
+            task_id=stage,
+            train=train,
+            rng=np.random.default_rng(derive_seed(config.seed, "memory", stage)),
+            dataset_of=train_of.__getitem__,
+            collate=collate,
+        )
         try:
             if resume is not None:  # before_task sees the model the task started from
                 current = {k: v.clone() for k, v in model.state_dict().items()}
@@ -327,69 +414,132 @@ def train_run(build, config: TrainConfig, out_dir, *, device: str = "auto", work
                 method.load_task_state_dict(resume["method"])
                 set_rng_state(ctx, resume["rng"])
         except (RuntimeError, KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise TrainError(f"{ckpt}: checkpoint content does not fit this run "
-                             f"({type(exc).__name__}); delete it to start over") from None
+            raise TrainError(
+                f"{ckpt}: checkpoint content does not fit this run "
+                f"({type(exc).__name__}); delete it to start over"
+            ) from None
         spent = float(resume.get("seconds", 0.0)) if resume else 0.0
 
-        def save_epoch(task_state, position=position, start_model=start_model, spent=spent,
-                       task_started=task_started):
-            task_state.update(start_model=start_model,
-                              seconds=spent + time.perf_counter() - task_started)
-            save_checkpoint(ckpt, identity=identity, done=position,
-                            model_state=model.state_dict(), method_state=method.state_dict(),
-                            partial=partial, task=task_state, timing=timing)
+        def save_epoch(
+            task_state,
+            position=position,
+            start_model=start_model,
+            spent=spent,
+            task_started=task_started,
+        ):
+            task_state.update(
+                start_model=start_model, seconds=spent + time.perf_counter() - task_started
+            )
+            save_checkpoint(
+                ckpt,
+                identity=identity,
+                done=position,
+                model_state=model.state_dict(),
+                method_state=method.state_dict(),
+                partial=partial,
+                task=task_state,
+                timing=timing,
+            )
             if on_epoch_end is not None:
                 on_epoch_end(position, task_state["epoch"] - 1)
 
         label = f"[{config.method}] task {position + 1}/{len(stages)} ({stage})"
-        best, log, times = fit_task(model, method, ctx, val, collate, config, workers, label,
-                                    resume=resume, save=save_epoch, clock=clock)
+        best, log, times = fit_task(
+            model,
+            method,
+            ctx,
+            val,
+            collate,
+            config,
+            workers,
+            label,
+            resume=resume,
+            save=save_epoch,
+            clock=clock,
+        )
         method.after_task(ctx)
-        row = [evaluate(model, test, collate, dev, workers=workers) for test in progress(
-            tests, desc=f"{label} test", unit="task", leave=False)]
+        row = [
+            evaluate(model, test, collate, dev, workers=workers)
+            for test in progress(tests, desc=f"{label} test", unit="task", leave=False)
+        ]
         for metric in METRIC_NAMES:
             partial["rows"][metric].append([r[metric] for r in row])
             partial["validation"][metric].append(best[metric])
         partial["epochs"].append(log)
         timing["epochs"].append(times)
         timing["task_seconds"].append(spent + time.perf_counter() - task_started)
-        save_checkpoint(ckpt, identity=identity, done=position + 1,
-                        model_state=model.state_dict(), method_state=method.state_dict(),
-                        partial=partial, timing=timing)
+        save_checkpoint(
+            ckpt,
+            identity=identity,
+            done=position + 1,
+            model_state=model.state_dict(),
+            method_state=method.state_dict(),
+            partial=partial,
+            timing=timing,
+        )
         if weights == "tasks":
-            save_weights(weights_path(out_dir, name, position), model, config, source=source,
-                         tasks=source.task_ids[:position + 1] if not method.joint
-                         else source.task_ids, after=position, width_scale=width_scale)
+            save_weights(
+                weights_path(out_dir, name, position),
+                model,
+                config,
+                source=source,
+                tasks=source.task_ids[: position + 1] if not method.joint else source.task_ids,
+                after=position,
+                width_scale=width_scale,
+            )
         if on_task_end is not None:
             on_task_end(position)
 
-    final_val = [evaluate(model, source.dataset(t, "val"), collate, dev, workers=workers)
-                 for t in source.task_ids]
+    final_val = [
+        evaluate(model, source.dataset(t, "val"), collate, dev, workers=workers)
+        for t in source.task_ids
+    ]
     result = {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "producer": "jcl-gen train",
-        "name": name, "method": config.method, "order": config.order, "quick": config.quick,
-        "joint": method.joint, "profile": config.profile, "epochs_per_task": config.epochs,
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "producer": "jcl-gen train",
+        "name": name,
+        "method": config.method,
+        "order": config.order,
+        "quick": config.quick,
+        "joint": method.joint,
+        "profile": config.profile,
+        "epochs_per_task": config.epochs,
         "protocol": describe_profile(config),
-        "config": config.to_dict(), "decode": _decode_dict(tests[0]),
+        "config": config.to_dict(),
+        "decode": _decode_dict(tests[0]),
         "build": {k: v for k, v in source.info.items() if k != "orders"},
-        "size": source.size, "tasks": source.task_ids,
-        "matrices": partial["rows"], "metrics": summarize_matrices(partial["rows"]),
+        "size": source.size,
+        "tasks": source.task_ids,
+        "matrices": partial["rows"],
+        "metrics": summarize_matrices(partial["rows"]),
         "validation": partial["validation"],
         "final_validation": {m: [v[m] for v in final_val] for m in METRIC_NAMES},
-        "epochs": partial["epochs"], "timing": f"timing/{name}.json",
-        "device": _device_name(dev), "torch_version": torch.__version__,
-        "tool_version": __version__, "python": platform.python_version(),
+        "epochs": partial["epochs"],
+        "timing": f"timing/{name}.json",
+        "device": _device_name(dev),
+        "torch_version": torch.__version__,
+        "tool_version": __version__,
+        "python": platform.python_version(),
     }
     if init is not None:
         result["init"] = identity["init"]
     if weights != "none":
-        saved = save_weights(weights_path(out_dir, name), model, config, source=source,
-                             tasks=source.task_ids, after=len(stages) - 1, width_scale=width_scale)
+        saved = save_weights(
+            weights_path(out_dir, name),
+            model,
+            config,
+            source=source,
+            tasks=source.task_ids,
+            after=len(stages) - 1,
+            width_scale=width_scale,
+        )
         result["weights"] = saved.name
     result.update(extra or {})
     timing["sessions"].append(time.perf_counter() - run_started)
-    timing.update(name=name, device=_device_name(dev),
-                  total_seconds=float(sum(timing["task_seconds"])))
+    timing.update(
+        name=name, device=_device_name(dev), total_seconds=float(sum(timing["task_seconds"]))
+    )
     write_json(timing_path(out_dir, name), timing, "timing JSON")
     write_json(out_dir / f"{name}.json", result)
     ckpt.unlink(missing_ok=True)

@@ -2,12 +2,18 @@
 
 All losses are means over pixels (maps) or samples (logits): scalar tensors.
 """
+
 import torch
 import torch.nn.functional as F
 
 
-def grasp_loss(outputs: dict, maps: torch.Tensor, labels: torch.Tensor,
-               class_weight: float = 1.0, positive_weight: float = 0.0) -> torch.Tensor:
+def grasp_loss(
+    outputs: dict,
+    maps: torch.Tensor,
+    labels: torch.Tensor,
+    class_weight: float = 1.0,
+    positive_weight: float = 0.0,
+) -> torch.Tensor:
     """Map smooth-L1 losses + ``positive_weight`` × grasp-pixel terms + ``class_weight`` × CE.
 
     ``L = Σ_maps mean_all(smooth-L1) + positive_weight · Σ_{cos, sin, width} mean_pos(smooth-L1)
@@ -44,8 +50,9 @@ def config_loss(outputs: dict, maps: torch.Tensor, labels: torch.Tensor, config)
     return grasp_loss(outputs, maps, labels, config.class_weight, config.positive_weight)
 
 
-def distill_outputs(new: dict, old: dict, temperature: float = 2.0,
-                    class_weight: float = 1.0) -> torch.Tensor:
+def distill_outputs(
+    new: dict, old: dict, temperature: float = 2.0, class_weight: float = 1.0
+) -> torch.Tensor:
     """LwF distillation: smooth-L1 of the maps to the old maps + KL of tempered logits.
 
     ``old`` is treated as a constant target. The KL term is multiplied by T²
@@ -54,9 +61,16 @@ def distill_outputs(new: dict, old: dict, temperature: float = 2.0,
     maps = F.smooth_l1_loss(new["maps"], old["maps"].detach(), reduction="none")
     maps = maps.mean(dim=(0, 2, 3)).sum()
     t = temperature
-    kl = F.kl_div(F.log_softmax(new["logits"] / t, dim=1),
-                  F.log_softmax(old["logits"].detach() / t, dim=1),
-                  reduction="batchmean", log_target=True) * t * t
+    kl = (
+        F.kl_div(
+            F.log_softmax(new["logits"] / t, dim=1),
+            F.log_softmax(old["logits"].detach() / t, dim=1),
+            reduction="batchmean",
+            log_target=True,
+        )
+        * t
+        * t
+    )
     return maps + class_weight * kl
 
 
@@ -69,8 +83,10 @@ def _pod_embed(feature: torch.Tensor) -> torch.Tensor:
 
 def pod_spatial(new_features, old_features) -> torch.Tensor:
     """POD-spatial: mean over layers of the batch-mean L2 distance of pooled embeddings."""
-    distances = [(_pod_embed(n) - _pod_embed(o.detach())).norm(dim=1).mean()
-                 for n, o in zip(new_features, old_features)]
+    distances = [
+        (_pod_embed(n) - _pod_embed(o.detach())).norm(dim=1).mean()
+        for n, o in zip(new_features, old_features)
+    ]
     return torch.stack(distances).mean()
 
 

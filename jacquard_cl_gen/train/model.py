@@ -4,6 +4,7 @@ Input (B, 4, S, S) float32: depth, R, G, B normalised as in
 ``grasp-conventions.md``; S a multiple of 4. Outputs, at the same size S:
 quality, cos 2φ, sin 2φ and width maps (B, 1, S, S) and class logits (B, C).
 """
+
 from typing import Dict, List
 
 import torch
@@ -55,14 +56,17 @@ class GraspNet(nn.Module):
         self.conv2 = _conv_bn(nn.Conv2d(32, 64, 4, stride=2, padding=1), 64)
         self.conv3 = _conv_bn(nn.Conv2d(64, 128, 4, stride=2, padding=1), 128)
         self.res = nn.ModuleList(ResidualBlock(128) for _ in range(5))
-        self.deconv1 = _conv_bn(nn.ConvTranspose2d(128, 64, 4, stride=2, padding=1,
-                                                   output_padding=1), 64)
-        self.deconv2 = _conv_bn(nn.ConvTranspose2d(64, 32, 4, stride=2, padding=2,
-                                                   output_padding=1), 32)
+        self.deconv1 = _conv_bn(
+            nn.ConvTranspose2d(128, 64, 4, stride=2, padding=1, output_padding=1), 64
+        )
+        self.deconv2 = _conv_bn(
+            nn.ConvTranspose2d(64, 32, 4, stride=2, padding=2, output_padding=1), 32
+        )
         self.deconv3 = nn.ConvTranspose2d(32, 32, 9, stride=1, padding=4)
         self.heads = nn.ModuleDict({name: nn.Conv2d(32, 1, 2) for name in MAP_NAMES})
-        self.dropouts = nn.ModuleDict({name: nn.Dropout(dropout) if dropout > 0 else nn.Identity()
-                                       for name in MAP_NAMES})
+        self.dropouts = nn.ModuleDict(
+            {name: nn.Dropout(dropout) if dropout > 0 else nn.Identity() for name in MAP_NAMES}
+        )
         self.classifier = nn.Linear(128, n_classes)
         # speed switches (train/speed.py): bf16 autocast inside forward, NHWC input
         self.autocast_dtype = None
@@ -98,8 +102,10 @@ class GraspNet(nn.Module):
         with torch.autocast(x.device.type, dtype=self.autocast_dtype):
             out = self._forward(x, return_features)
         # losses, decoding and distillation see float32 whatever the compute precision
-        return {k: ([f.float() for f in v] if isinstance(v, list) else v.float())
-                for k, v in out.items()}
+        return {
+            k: ([f.float() for f in v] if isinstance(v, list) else v.float())
+            for k, v in out.items()
+        }
 
     def _forward(self, x: torch.Tensor, return_features: bool) -> Dict[str, torch.Tensor]:
         features: List[torch.Tensor] = []
@@ -122,7 +128,7 @@ class GraspNet(nn.Module):
         h = self.deconv3(h)
         maps = torch.cat([self.heads[name](self.dropouts[name](h)) for name in MAP_NAMES], dim=1)
         out = {"maps": maps, "logits": logits}
-        out.update({name: maps[:, i:i + 1] for i, name in enumerate(MAP_NAMES)})
+        out.update({name: maps[:, i : i + 1] for i, name in enumerate(MAP_NAMES)})
         if return_features:
             out["features"] = features
             out["embedding"] = embedding

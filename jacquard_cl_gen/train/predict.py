@@ -16,6 +16,7 @@ evaluation does (``evaluate.predict``). Per task of the build:
 written too. ``score`` of this file gives the numbers of the trainer's last test row
 (tested in ``tests/test_train_weights.py``).
 """
+
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -25,9 +26,17 @@ from ..progress import echo, progress
 from .config import TrainError
 
 
-def predict_build(build, weights, output, *, split: str = "test", device: str = "auto",
-                  batch_size: int = 16, workers: int = 0,
-                  tasks: Optional[Sequence[str]] = None) -> dict:
+def predict_build(
+    build,
+    weights,
+    output,
+    *,
+    split: str = "test",
+    device: str = "auto",
+    batch_size: int = 16,
+    workers: int = 0,
+    tasks: Optional[Sequence[str]] = None,
+) -> dict:
     """Write predictions of the model in ``weights`` for every task of ``build``.
 
     Parameters
@@ -58,7 +67,9 @@ def predict_build(build, weights, output, *, split: str = "test", device: str = 
     if split not in ("test", "val", "train"):
         raise TrainError(f"--split {split}: choose test, val or train")
     if batch_size < 1 or workers < 0:
-        raise TrainError(f"--batch-size must be >= 1 and --workers >= 0, got {batch_size}, {workers}")
+        raise TrainError(
+            f"--batch-size must be >= 1 and --workers >= 0, got {batch_size}, {workers}"
+        )
     dev = resolve_device(device)
     model, meta = load_weights(weights, dev)
     build_tasks = data.tasks(build)
@@ -69,16 +80,26 @@ def predict_build(build, weights, output, *, split: str = "test", device: str = 
     classes = list(data.classes(build))
     with_logits = len(classes) == meta["n_classes"]
     if not with_logits:
-        echo(f"{weights}: the model has {meta['n_classes']} classes, the build {len(classes)}: "
-             f"class logits are not written (grasps only)")
+        echo(
+            f"{weights}: the model has {meta['n_classes']} classes, the build {len(classes)}: "
+            f"class logits are not written (grasps only)"
+        )
     elif classes != list(meta.get("classes", classes)):
-        echo(f"{weights}: class names differ from the build's ({', '.join(meta['classes'])} vs "
-             f"{', '.join(classes)}); logits are written by label index")
-    sets, kind = _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers,
-                               with_logits)
+        echo(
+            f"{weights}: class names differ from the build's ({', '.join(meta['classes'])} vs "
+            f"{', '.join(classes)}); logits are written by label index"
+        )
+    sets, kind = _predict_sets(
+        model, meta, build, chosen, split, dev, batch_size, workers, with_logits
+    )
     path = _write(output, sets)
-    return {"path": path, "tasks": chosen, "size": int(meta["size"]), "predicted": kind,
-            "class_logits": with_logits}
+    return {
+        "path": path,
+        "tasks": chosen,
+        "size": int(meta["size"]),
+        "predicted": kind,
+        "class_logits": with_logits,
+    }
 
 
 def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, with_logits):
@@ -87,6 +108,7 @@ def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, w
     from ..grasp.metric import TEN_GRASP_K
     from ..torch import GraspDataset, collate
     from .evaluate import decode_config_for, predict
+
     size = int(meta["size"])
     sets, kind = {}, None
     for task_id in progress(chosen, desc="predicting", unit="task"):
@@ -98,8 +120,14 @@ def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, w
             arrays.update(quality=maps[:, 0], cos=maps[:, 1], sin=maps[:, 2], width=maps[:, 3])
         else:
             kind = "grasps"
-            rows = decode_batch(maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K,
-                                config=decode_config_for(dataset))
+            rows = decode_batch(
+                maps[:, 0],
+                maps[:, 1],
+                maps[:, 2],
+                maps[:, 3],
+                k=TEN_GRASP_K,
+                config=decode_config_for(dataset),
+            )
             factor = dataset.source_size / size
             scaled = []
             for r in rows:
@@ -114,8 +142,16 @@ def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, w
     return sets, kind
 
 
-def predict_run(build, weights: Sequence, output, *, split: str = "test", device: str = "auto",
-                batch_size: int = 16, workers: int = 0) -> dict:
+def predict_run(
+    build,
+    weights: Sequence,
+    output,
+    *,
+    split: str = "test",
+    device: str = "auto",
+    batch_size: int = 16,
+    workers: int = 0,
+) -> dict:
     """Predictions of a run's per-task weights on every task of its order: one file with
     ``after/<i>`` rows, whose ``jcl-gen score`` is the run's whole accuracy matrix.
 
@@ -156,39 +192,55 @@ def predict_run(build, weights: Sequence, output, *, split: str = "test", device
     order = list(loaded[-1][3]["tasks"])
     for expected, (after, path, _, meta) in enumerate(loaded):
         if after != expected:
-            raise TrainError(f"{path}: weights after position {after}, expected after{expected} "
-                             f"(give one weights file per position 0..{len(loaded) - 1})")
-        if list(meta["tasks"]) != order[:after + 1] and list(meta["tasks"]) != order:
-            raise TrainError(f"{path}: trained on {', '.join(meta['tasks'])}, not the first "
-                             f"{after + 1} task(s) of {', '.join(order)}: weights of another run")
+            raise TrainError(
+                f"{path}: weights after position {after}, expected after{expected} "
+                f"(give one weights file per position 0..{len(loaded) - 1})"
+            )
+        if list(meta["tasks"]) != order[: after + 1] and list(meta["tasks"]) != order:
+            raise TrainError(
+                f"{path}: trained on {', '.join(meta['tasks'])}, not the first "
+                f"{after + 1} task(s) of {', '.join(order)}: weights of another run"
+            )
         if meta["build"] != loaded[0][3]["build"] or meta["config"] != loaded[0][3]["config"]:
-            raise TrainError(f"{path}: weights of another run than {loaded[0][1]} "
-                             f"(build or config differ)")
+            raise TrainError(
+                f"{path}: weights of another run than {loaded[0][1]} (build or config differ)"
+            )
     build_tasks = data.tasks(build)
     unknown = [t for t in order if t not in build_tasks]
     if unknown:
-        raise TrainError(f"{build}: no task {unknown[0]!r} of the run's order "
-                         f"(tasks: {', '.join(build_tasks)})")
+        raise TrainError(
+            f"{build}: no task {unknown[0]!r} of the run's order (tasks: {', '.join(build_tasks)})"
+        )
     with_logits = len(data.classes(build)) == loaded[0][3]["n_classes"]
     after, kind = [], None
     for position, path, model, meta in progress(loaded, desc="predicting", unit="weights"):
-        sets, kind = _predict_sets(model, meta, build, order, split, dev, batch_size, workers,
-                                   with_logits)
+        sets, kind = _predict_sets(
+            model, meta, build, order, split, dev, batch_size, workers, with_logits
+        )
         after.append(sets)
     path = _write(output, None, after=after, order=order)
-    return {"path": path, "order": order, "rows": len(after), "size": int(loaded[0][3]["size"]),
-            "predicted": kind, "class_logits": with_logits}
+    return {
+        "path": path,
+        "order": order,
+        "rows": len(after),
+        "size": int(loaded[0][3]["size"]),
+        "predicted": kind,
+        "class_logits": with_logits,
+    }
 
 
 def _write(output, sets, **run) -> Path:
     """``write_predictions`` with a failed write (full disk, read-only folder) as one line."""
     from ..score.predictions import write_predictions
+
     output = Path(output)
     if output.suffix.lower() not in (".h5", ".hdf5", ".npz"):
         raise TrainError(f"-o {output}: the predictions file must end in .h5, .hdf5 or .npz")
     try:
         return write_predictions(output, sets, **run)
     except OSError as exc:
-        raise TrainError(f"{output}: cannot write the predictions "
-                         f"({exc.strerror or str(exc).splitlines()[0]}); nothing was written "
-                         f"there") from None
+        raise TrainError(
+            f"{output}: cannot write the predictions "
+            f"({exc.strerror or str(exc).splitlines()[0]}); nothing was written "
+            f"there"
+        ) from None

@@ -5,6 +5,7 @@ image size, classes), the task list of its order, the tool version and the proto
 (profile, network size, epochs per task). Runs of different builds measure different
 things; :func:`check_same_build` refuses to put them in one table, naming what differs.
 """
+
 from __future__ import annotations
 
 from typing import Dict, List, Sequence
@@ -53,13 +54,18 @@ def check_same_build(results: Sequence[dict]) -> None:
     reference = build_identity(first)
     for other in results[1:]:
         identity = build_identity(other)
-        differs = [f"{key} {_short(key, reference[key])} vs {_short(key, identity[key])}"
-                   for key in reference if reference[key] != identity[key]]
+        differs = [
+            f"{key} {_short(key, reference[key])} vs {_short(key, identity[key])}"
+            for key in reference
+            if reference[key] != identity[key]
+        ]
         if differs:
-            raise TrainError(f"{first.get('_path', first['method'])} and "
-                             f"{other.get('_path', other['method'])} come from different builds "
-                             f"({'; '.join(differs)}); report them apart, or pass --mix-builds "
-                             f"to put them in one table")
+            raise TrainError(
+                f"{first.get('_path', first['method'])} and "
+                f"{other.get('_path', other['method'])} come from different builds "
+                f"({'; '.join(differs)}); report them apart, or pass --mix-builds "
+                f"to put them in one table"
+            )
 
 
 def _short(key: str, value) -> str:
@@ -97,9 +103,13 @@ def provenance(results: Sequence[dict]) -> Dict[str, List]:
 def stamp_line(stamp: Dict[str, List]) -> str:
     """One line: ``build jacquard-cl-tiny 2.0.0 · recipe sha256 1f2e3d4c5b6a · jcl-gen 0.4.0 ·
     profile paper · size 32 px · 1 epochs/task`` (``/`` between several values; ``?`` unknown)."""
+
     def join(field, short=None):
         items = stamp.get(field) or ["?"]
         return " / ".join(v[:short] if short and v != "?" else v for v in items)
-    return (f"build {join('build')} · recipe sha256 {join('recipe_sha256', 12)} · "
-            f"jcl-gen {join('tool_version')} · profile {join('profile')} · "
-            f"size {join('size')} px · {join('epochs')} epochs/task")
+
+    return (
+        f"build {join('build')} · recipe sha256 {join('recipe_sha256', 12)} · "
+        f"jcl-gen {join('tool_version')} · profile {join('profile')} · "
+        f"size {join('size')} px · {join('epochs')} epochs/task"
+    )

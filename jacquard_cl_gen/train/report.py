@@ -11,6 +11,7 @@ Results of different builds are refused (:func:`provenance.check_same_build`) un
 mixing is asked for; every output is stamped with the build, recipe sha256, tool
 version, profile, size and epochs it comes from.
 """
+
 import csv
 import io
 from pathlib import Path
@@ -26,14 +27,25 @@ from ..score.results import METRIC_NAMES, atomic_write, cl_summary, collect_resu
 # Table 1's labels and sections, from the method catalogue; methods outside it (a user's own,
 # recorded by the recorder or Avalanche) are labelled and placed from their result files
 LABELS = {entry.name: entry.label for entry in CATALOGUE}
-SECTIONS = (("without memory", METHODS_WITHOUT_MEMORY), ("with memory", METHODS_WITH_MEMORY),
-            ("other", ()))
-SECTION_TITLES = {"without memory": "Methods without memory", "with memory": "Methods with memory",
-                  "other": "Other methods"}
+SECTIONS = (
+    ("without memory", METHODS_WITHOUT_MEMORY),
+    ("with memory", METHODS_WITH_MEMORY),
+    ("other", ()),
+)
+SECTION_TITLES = {
+    "without memory": "Methods without memory",
+    "with memory": "Methods with memory",
+    "other": "Other methods",
+}
 # column -> (metric in the result JSON, summary key)
-COLUMNS = {"A1": ("one_grasp", "final_A"), "A10": ("ten_grasp", "final_A"),
-           "Ac": ("class_accuracy", "final_A"), "BF1": ("one_grasp", "final_BF"),
-           "BF10": ("ten_grasp", "final_BF"), "BFc": ("class_accuracy", "final_BF")}
+COLUMNS = {
+    "A1": ("one_grasp", "final_A"),
+    "A10": ("ten_grasp", "final_A"),
+    "Ac": ("class_accuracy", "final_A"),
+    "BF1": ("one_grasp", "final_BF"),
+    "BF10": ("ten_grasp", "final_BF"),
+    "BFc": ("class_accuracy", "final_BF"),
+}
 
 
 def method_label(method: str, results: Sequence[dict] = ()) -> str:
@@ -61,8 +73,11 @@ def _methods_in_order(groups: Dict[str, List[dict]]):
     placed = []
     for section, methods in SECTIONS:
         placed += [(section, m) for m in methods if m in groups]
-        placed += [(section, m) for m in sorted(groups) if m not in LABELS
-                   and _section(m, groups[m]) == section]
+        placed += [
+            (section, m)
+            for m in sorted(groups)
+            if m not in LABELS and _section(m, groups[m]) == section
+        ]
     return placed
 
 
@@ -80,8 +95,10 @@ def _by_method(results: List[dict]) -> Dict[str, List[dict]]:
     for r in results:
         key = (r["method"], r["order"], tuple(r.get("tasks") or ()))
         if key in seen:
-            raise TrainError(f"{r.get('_path', r['method'])}: a second result for method "
-                             f"{r['method']} order {r['order']}; report one run per order")
+            raise TrainError(
+                f"{r.get('_path', r['method'])}: a second result for method "
+                f"{r['method']} order {r['order']}; report one run per order"
+            )
         seen.add(key)
         groups.setdefault(r["method"], []).append(r)
     return groups
@@ -101,15 +118,26 @@ def table_rows(results: List[dict]) -> List[dict]:
     rows = []
     for section, method in _methods_in_order(groups):
         runs = sorted(groups[method], key=_order_key)
-        row = {"section": section, "method": method, "label": method_label(method, runs),
-               "orders": [r["order"] for r in runs], "quick": any(r.get("quick") for r in runs),
-               "provenance": provenance(runs)}
+        row = {
+            "section": section,
+            "method": method,
+            "label": method_label(method, runs),
+            "orders": [r["order"] for r in runs],
+            "quick": any(r.get("quick") for r in runs),
+            "provenance": provenance(runs),
+        }
         # recomputed from the matrices: the table never trusts stored summaries
-        summaries = [{m: None if r["matrices"].get(m) is None else cl_summary(r["matrices"][m])
-                      for m in METRIC_NAMES} for r in runs]
+        summaries = [
+            {
+                m: None if r["matrices"].get(m) is None else cl_summary(r["matrices"][m])
+                for m in METRIC_NAMES
+            }
+            for r in runs
+        ]
         for column, (metric, key) in COLUMNS.items():
-            row[column] = _mean_std([None if s[metric] is None else s[metric][key]
-                                     for s in summaries])
+            row[column] = _mean_std(
+                [None if s[metric] is None else s[metric][key] for s in summaries]
+            )
         rows.append(row)
     return rows
 
@@ -138,8 +166,11 @@ def markdown_table(rows: List[dict], stamp: Optional[str] = None) -> str:
         lines.append(f"| {title} | orders | " + " | ".join(f"{c} (%)" for c in COLUMNS) + " |")
         lines.append("| --- | ---: | " + " | ".join("---:" for _ in COLUMNS) + " |")
         for r in part:
-            lines.append(f"| {r['label']} | {len(r['orders'])} | "
-                         + " | ".join(_cell(r[c], len(r["orders"])) for c in COLUMNS) + " |")
+            lines.append(
+                f"| {r['label']} | {len(r['orders'])} | "
+                + " | ".join(_cell(r[c], len(r["orders"])) for c in COLUMNS)
+                + " |"
+            )
         lines.append("")
     if any(r["quick"] for r in rows):
         lines.append("Rows from `--quick` runs are smoke tests, not benchmark results.")
@@ -151,6 +182,7 @@ def csv_table(rows: List[dict]) -> str:
     """Table 1 as CSV: one row per method, mean and std columns in % (empty = undefined), then
     the row's provenance (:data:`~.provenance.STAMP_FIELDS`; several values joined by ``;``)."""
     from .provenance import STAMP_FIELDS
+
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     header = ["section", "method", "label", "orders", "quick"]
@@ -183,15 +215,24 @@ def validation_curves(results: List[dict], metric: str = "one_grasp") -> Dict[st
         runs = groups[method]
         lengths = {len(r["validation"][metric]) for r in runs}
         if len(lengths) != 1:
-            raise TrainError(f"method {method}: runs have different numbers of tasks "
-                             f"({sorted(lengths)}); report comparable runs only")
-        a = 100.0 * np.asarray([[np.nan if v is None else v for v in r["validation"][metric]]
-                                for r in runs], dtype=np.float64)
+            raise TrainError(
+                f"method {method}: runs have different numbers of tasks "
+                f"({sorted(lengths)}); report comparable runs only"
+            )
+        a = 100.0 * np.asarray(
+            [[np.nan if v is None else v for v in r["validation"][metric]] for r in runs],
+            dtype=np.float64,
+        )
         with np.errstate(invalid="ignore"):
             mean, std = a.mean(axis=0), a.std(axis=0)
-        curves[method] = {"mean": mean.tolist(), "std": std.tolist(), "orders": len(runs),
-                          "quick": any(r.get("quick") for r in runs),
-                          "label": method_label(method, runs), "memory": section == "with memory"}
+        curves[method] = {
+            "mean": mean.tolist(),
+            "std": std.tolist(),
+            "orders": len(runs),
+            "quick": any(r.get("quick") for r in runs),
+            "label": method_label(method, runs),
+            "memory": section == "with memory",
+        }
     return curves
 
 
@@ -207,7 +248,7 @@ def _y_range(curves: Dict[str, dict]) -> tuple:
     low, high = float(values.min()), float(values.max())
     pad = max(2.0, 0.08 * (high - low))
     low, high = max(0.0, low - pad), min(100.0, high + pad)
-    if high - low < 10.0:   # flat or all-zero curves: a readable band, not ±0.04 %
+    if high - low < 10.0:  # flat or all-zero curves: a readable band, not ±0.04 %
         middle = min(max((low + high) / 2, 5.0), 95.0)
         low, high = middle - 5.0, middle + 5.0
     return low, high
@@ -223,6 +264,7 @@ def plot_curves(curves: Dict[str, dict], path, stamp: Optional[str] = None) -> O
     """
     try:
         import matplotlib
+
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
@@ -239,34 +281,53 @@ def plot_curves(curves: Dict[str, dict], path, stamp: Optional[str] = None) -> O
             continue
         rank = drawn.index(method)
         x = np.arange(1, len(curve["mean"]) + 1) + 0.05 * (rank - (len(drawn) - 1) / 2)
-        line, = ax.plot(x, curve["mean"], "--" if curve.get("memory") else "-",
-                        marker=_MARKERS[rank % len(_MARKERS)], markersize=5, linewidth=1.4,
-                        alpha=0.85, label=label)
+        (line,) = ax.plot(
+            x,
+            curve["mean"],
+            "--" if curve.get("memory") else "-",
+            marker=_MARKERS[rank % len(_MARKERS)],
+            markersize=5,
+            linewidth=1.4,
+            alpha=0.85,
+            label=label,
+        )
         if curve["orders"] > 1:
             mean, std = np.asarray(curve["mean"]), np.asarray(curve["std"])
             ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.12)
     low, high = _y_range(curves)
-    margin = 0.03 * (high - low)   # points at 0 % or 100 % stay off the axes' frame
+    margin = 0.03 * (high - low)  # points at 0 % or 100 % stay off the axes' frame
     ax.set_ylim(low - margin, high + margin)
     ax.set_xlabel("task (position in the training order)")
     ax.set_ylabel("validation 1-GA of the current task (%)")
     ax.set_xticks(np.arange(1, n_tasks + 1))
     orders = sorted({c["orders"] for c in curves.values()})
-    spread = (f"mean ± std over {orders[0]} orders" if len(orders) == 1 else
-              f"mean ± std over {orders[0]}-{orders[-1]} orders") if many else "one order"
+    spread = (
+        (
+            f"mean ± std over {orders[0]} orders"
+            if len(orders) == 1
+            else f"mean ± std over {orders[0]}-{orders[-1]} orders"
+        )
+        if many
+        else "one order"
+    )
     ax.set_title(f"Validation accuracy after each task ({spread})", fontsize=11)
     if any(c.get("quick") for c in curves.values()):
         # a --quick curve must not pass for a result when the PNG travels without its table
-        fig.suptitle("SMOKE TEST (--quick runs): not benchmark results", color="red",
-                     fontsize=10, fontweight="bold")
+        fig.suptitle(
+            "SMOKE TEST (--quick runs): not benchmark results",
+            color="red",
+            fontsize=10,
+            fontweight="bold",
+        )
     if stamp:
         fig.supxlabel(stamp, fontsize=6.5, color="0.3")
     ax.grid(alpha=0.3)
     if curves:
         ax.legend(fontsize=7, ncol=2)
     try:
-        atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}),
-                     "figure")
+        atomic_write(
+            path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}), "figure"
+        )
     finally:
         plt.close(fig)
     return path
@@ -310,10 +371,14 @@ def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise TrainError(f"{out}: cannot create the report folder ({exc.strerror or exc})") from None
-    files = [_write_text(out / "table1.md", markdown_table(rows, stamp)),
-             _write_text(out / "table1.csv", csv_table(rows)),
-             _write_text(out / "figure6.csv", curves_csv(curves))]
+        raise TrainError(
+            f"{out}: cannot create the report folder ({exc.strerror or exc})"
+        ) from None
+    files = [
+        _write_text(out / "table1.md", markdown_table(rows, stamp)),
+        _write_text(out / "table1.csv", csv_table(rows)),
+        _write_text(out / "figure6.csv", curves_csv(curves)),
+    ]
     png = plot_curves(curves, out / "figure6.png", stamp)
     note = None if png else "matplotlib is not installed: figure6.png skipped (data in figure6.csv)"
     if png:
@@ -328,7 +393,14 @@ def curves_csv(curves: Dict[str, dict]) -> str:
     writer.writerow(["method", "label", "task", "mean", "std", "orders"])
     for method, c in curves.items():
         for i, (m, s) in enumerate(zip(c["mean"], c["std"])):
-            writer.writerow([method, c.get("label", method), i + 1,
-                             "" if not np.isfinite(m) else f"{m:.4f}",
-                             "" if not np.isfinite(s) else f"{s:.4f}", c["orders"]])
+            writer.writerow(
+                [
+                    method,
+                    c.get("label", method),
+                    i + 1,
+                    "" if not np.isfinite(m) else f"{m:.4f}",
+                    "" if not np.isfinite(s) else f"{s:.4f}",
+                    c["orders"],
+                ]
+            )
     return buffer.getvalue()

@@ -4,6 +4,7 @@ A :class:`BuildSource` hands out one dataset per (task, split), applying the
 config's size, augmentation (train only) and seeded subsets. Everything the
 loop needs to rebuild a dataset after a resume is (task id, split).
 """
+
 from typing import List, Optional
 
 import numpy as np
@@ -71,15 +72,18 @@ class BuildSource:
     def __init__(self, path, config: TrainConfig, cache: bool = False):
         self.cache = bool(cache)
         from .. import data
+
         self.path = path
         self.config = config
-        build = data.info(path)   # the root attributes, checked once (LoadError if damaged)
+        build = data.info(path)  # the root attributes, checked once (LoadError if damaged)
         all_orders = [list(order) for order in build.orders]
         if not 0 <= config.order < len(all_orders):
-            raise TrainError(f"--order {config.order}: the build {path} has "
-                             f"{len(all_orders)} task orders (0..{len(all_orders) - 1})")
+            raise TrainError(
+                f"--order {config.order}: the build {path} has "
+                f"{len(all_orders)} task orders (0..{len(all_orders) - 1})"
+            )
         order = list(all_orders[config.order])
-        self.task_ids: List[str] = order[:config.tasks] if config.tasks else order
+        self.task_ids: List[str] = order[: config.tasks] if config.tasks else order
         self.classes = list(build.classes)
         self.image_size = build.image_size
         self.info = {
@@ -100,10 +104,17 @@ class BuildSource:
     def dataset(self, task_id: str, split: str):
         """The dataset of one task's split (train augmented when the config says so)."""
         from ..torch import GraspDataset
+
         augment = self.config.augment and split == "train"
-        full = GraspDataset(self.path, task_id, split, augment=augment, size=self.size,
-                            seed=derive_seed(self.config.seed, "augment", task_id),
-                            cache=self.cache)
+        full = GraspDataset(
+            self.path,
+            task_id,
+            split,
+            augment=augment,
+            size=self.size,
+            seed=derive_seed(self.config.seed, "augment", task_id),
+            cache=self.cache,
+        )
         limit = self.config.max_train if split == "train" else self.config.max_eval
         indices = subset_indices(len(full), limit, self.config.seed, "subset", task_id, split)
         return full if len(indices) == len(full) else SubsetDataset(full, indices)

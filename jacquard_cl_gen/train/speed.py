@@ -7,6 +7,7 @@ float32 outputs. ``precision`` and ``channels_last`` are part of the training co
 ``compile`` and the thread count are run options. ``benchmarks/train_step.py``
 measures each; ``docs/training.md`` ("Speed switches") has the numbers.
 """
+
 from __future__ import annotations
 
 import os
@@ -50,8 +51,9 @@ class SpeedSettings:
 
     def __post_init__(self):
         if self.precision not in PRECISIONS:
-            raise TrainError(f"option precision must be one of {', '.join(PRECISIONS)}, "
-                             f"got {self.precision!r}")
+            raise TrainError(
+                f"option precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}"
+            )
 
     def prepare_model(self, model: torch.nn.Module) -> torch.nn.Module:
         """Apply the switches to a :class:`~.model.GraspNet` in place; returns it."""
@@ -67,9 +69,11 @@ class SpeedSettings:
 def check_precision(precision: str, device: torch.device) -> None:
     """Refuse bf16 where this device has no bf16 kernels (it would be slower, not faster)."""
     if precision == "bf16" and not bf16_supported(device):
-        raise TrainError(f"--precision bf16: this {device.type.upper()} has no fast bf16 kernels "
-                         f"(needs AVX512-BF16/AMX on CPU, compute capability 8.0+ on CUDA); "
-                         f"use --precision fp32")
+        raise TrainError(
+            f"--precision bf16: this {device.type.upper()} has no fast bf16 kernels "
+            f"(needs AVX512-BF16/AMX on CPU, compute capability 8.0+ on CUDA); "
+            f"use --precision fp32"
+        )
 
 
 def default_threads() -> tuple[int, str]:
@@ -82,10 +86,12 @@ def default_threads() -> tuple[int, str]:
     (rounded), at least 1 and at most torch's default. An idle laptop gets torch's default;
     a shared, busy machine gets what is free.
     """
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cpus = (
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    )
     try:
         load = os.getloadavg()[0]
-    except (AttributeError, OSError):   # not on this platform
+    except (AttributeError, OSError):  # not on this platform
         load = 0.0
     threads = max(1, min(torch.get_num_threads(), cpus - int(load + 0.5)))
     return threads, f"{cpus} CPUs, load average {load:.1f}"

@@ -18,6 +18,7 @@ loadable with ``torch.load(weights_only=True)``::
 initialisation: a GR-ConvNet ``state_dict()`` (its tensor names are mapped 1:1 onto ours by
 :data:`GRCONVNET_NAMES`), a GraspNet state dict or such a weights file (:func:`load_init`).
 """
+
 import hashlib
 import math
 import pickle
@@ -40,18 +41,26 @@ def weights_path(out_dir, name: str, after: Optional[int] = None) -> Path:
     return Path(out_dir) / f"{name}{suffix}.weights.pt"
 
 
-def save_weights(path, model, config: TrainConfig, *, source, tasks, after: int,
-                 width_scale: float) -> Path:
+def save_weights(
+    path, model, config: TrainConfig, *, source, tasks, after: int, width_scale: float
+) -> Path:
     """Write ``model``'s weights with ``config`` and what a predictor needs (see module doc)."""
     state = {k: v.detach().to("cpu", copy=True).contiguous() for k, v in model.state_dict().items()}
     content = {
-        "format": WEIGHTS_FORMAT, "format_version": WEIGHTS_FORMAT_VERSION,
-        "config": config.to_dict(), "model": state,
-        "n_classes": int(source.n_classes), "in_channels": 4, "size": int(source.size),
-        "width_scale": float(width_scale), "classes": list(source.classes),
+        "format": WEIGHTS_FORMAT,
+        "format_version": WEIGHTS_FORMAT_VERSION,
+        "config": config.to_dict(),
+        "model": state,
+        "n_classes": int(source.n_classes),
+        "in_channels": 4,
+        "size": int(source.size),
+        "width_scale": float(width_scale),
+        "classes": list(source.classes),
         "build": {k: source.info[k] for k in ("build", "build_version", "recipe_sha256")},
-        "tasks": list(tasks), "after": int(after),
-        "tool_version": str(__version__), "torch_version": str(torch.__version__),
+        "tasks": list(tasks),
+        "after": int(after),
+        "tool_version": str(__version__),
+        "torch_version": str(torch.__version__),
     }
     return write_hashed(path, content, "weights")
 
@@ -66,22 +75,29 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
     """
     from .model import GraspNet
     from .speed import SpeedSettings
+
     content = read_hashed(path, "weights", device)
     if not isinstance(content, dict) or content.get("format") != WEIGHTS_FORMAT:
         raise TrainError(f"{path}: not a jcl-gen weights file (format != {WEIGHTS_FORMAT!r})")
     if content.get("format_version") != WEIGHTS_FORMAT_VERSION:
-        raise TrainError(f"{path}: weights format_version {content.get('format_version')} "
-                         f"is not {WEIGHTS_FORMAT_VERSION}")
+        raise TrainError(
+            f"{path}: weights format_version {content.get('format_version')} "
+            f"is not {WEIGHTS_FORMAT_VERSION}"
+        )
     _check_content(path, content)
     config = TrainConfig.from_dict(content["config"])
-    model = GraspNet(n_classes=content["n_classes"], in_channels=content["in_channels"],
-                     dropout=config.dropout)
+    model = GraspNet(
+        n_classes=content["n_classes"], in_channels=content["in_channels"], dropout=config.dropout
+    )
     try:
         model.load_state_dict(content["model"])
     except (RuntimeError, KeyError) as exc:
-        raise TrainError(f"{path}: weights do not fit the network "
-                         f"({str(exc).splitlines()[0][:160]})") from None
-    SpeedSettings(precision=config.precision, channels_last=config.channels_last).prepare_model(model)
+        raise TrainError(
+            f"{path}: weights do not fit the network ({str(exc).splitlines()[0][:160]})"
+        ) from None
+    SpeedSettings(precision=config.precision, channels_last=config.channels_last).prepare_model(
+        model
+    )
     model.to(device or "cpu").eval()
     return model, {**content, "config": config}
 
@@ -94,8 +110,11 @@ def _check_content(path, content: dict) -> None:
     size the trainer accepts (a multiple of 4, at most ``MAX_SIZE``); ``width_scale`` a positive
     number of pixels.
     """
-    missing = [k for k in ("config", "model", "n_classes", "in_channels", "size", "width_scale")
-               if k not in content]
+    missing = [
+        k
+        for k in ("config", "model", "n_classes", "in_channels", "size", "width_scale")
+        if k not in content
+    ]
     if missing:
         raise TrainError(f"{path}: weights file lacks {', '.join(missing)}")
     if not isinstance(content["config"], dict) or not isinstance(content["model"], dict):
@@ -103,32 +122,56 @@ def _check_content(path, content: dict) -> None:
     for key in ("n_classes", "in_channels", "size"):
         value = content[key]
         if isinstance(value, bool) or not isinstance(value, int):
-            raise TrainError(f"{path}: weights {key} must be an integer, got {type(value).__name__}")
+            raise TrainError(
+                f"{path}: weights {key} must be an integer, got {type(value).__name__}"
+            )
     head = content["model"].get("classifier.weight")
     rows = head.shape[0] if isinstance(head, torch.Tensor) and head.ndim == 2 else None
     if content["n_classes"] < 1 or content["n_classes"] != rows:
-        raise TrainError(f"{path}: weights n_classes {content['n_classes']} does not match the stored "
-                         f"class head ({rows} rows)")
+        raise TrainError(
+            f"{path}: weights n_classes {content['n_classes']} does not match the stored "
+            f"class head ({rows} rows)"
+        )
     if content["in_channels"] != 4:
-        raise TrainError(f"{path}: weights in_channels {content['in_channels']}, expected 4 (depth, R, G, B)")
+        raise TrainError(
+            f"{path}: weights in_channels {content['in_channels']}, expected 4 (depth, R, G, B)"
+        )
     size = content["size"]
     if not (4 <= size <= MAX_SIZE and size % 4 == 0):
-        raise TrainError(f"{path}: weights size {size}: the network input size must be a multiple of 4 "
-                         f"in 4..{MAX_SIZE}")
+        raise TrainError(
+            f"{path}: weights size {size}: the network input size must be a multiple of 4 "
+            f"in 4..{MAX_SIZE}"
+        )
     scale = content["width_scale"]
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and scale > 0):
-        raise TrainError(f"{path}: weights width_scale must be a positive number of pixels, got {scale!r}")
+    if (
+        isinstance(scale, bool)
+        or not isinstance(scale, (int, float))
+        or not (math.isfinite(scale) and scale > 0)
+    ):
+        raise TrainError(
+            f"{path}: weights width_scale must be a positive number of pixels, got {scale!r}"
+        )
 
 
 # GR-ConvNet (skumra/robotic-grasping, inference/models/grconvnet3.py) module names → ours; the
 # tensors under them have the same shapes (our Sequential(conv, bn, relu) = their conv + bn).
 GRCONVNET_NAMES = {
-    "conv1": "conv1.0", "bn1": "conv1.1", "conv2": "conv2.0", "bn2": "conv2.1",
-    "conv3": "conv3.0", "bn3": "conv3.1",
+    "conv1": "conv1.0",
+    "bn1": "conv1.1",
+    "conv2": "conv2.0",
+    "bn2": "conv2.1",
+    "conv3": "conv3.0",
+    "bn3": "conv3.1",
     **{f"res{k}": f"res.{k - 1}" for k in range(1, 6)},
-    "conv4": "deconv1.0", "bn4": "deconv1.1", "conv5": "deconv2.0", "bn5": "deconv2.1",
-    "conv6": "deconv3", "pos_output": "heads.quality", "cos_output": "heads.cos",
-    "sin_output": "heads.sin", "width_output": "heads.width",
+    "conv4": "deconv1.0",
+    "bn4": "deconv1.1",
+    "conv5": "deconv2.0",
+    "bn5": "deconv2.1",
+    "conv6": "deconv3",
+    "pos_output": "heads.quality",
+    "cos_output": "heads.cos",
+    "sin_output": "heads.sin",
+    "width_output": "heads.width",
 }
 
 
@@ -172,19 +215,25 @@ def read_init(path) -> Tuple[Dict[str, torch.Tensor], str]:
         try:
             content = torch.load(path, map_location="cpu", weights_only=True)
         except pickle.UnpicklingError as exc:
-            raise TrainError(f"--init {path}: refused: holds {unsafe_global(exc)}, not a state "
-                             f"dict of tensors (a whole pickled model? save its state_dict() where you "
-                             f"trust it)") from None
+            raise TrainError(
+                f"--init {path}: refused: holds {unsafe_global(exc)}, not a state "
+                f"dict of tensors (a whole pickled model? save its state_dict() where you "
+                f"trust it)"
+            ) from None
         except Exception as exc:
-            raise TrainError(f"--init {path}: not a torch state dict file "
-                             f"({type(exc).__name__})") from None
+            raise TrainError(
+                f"--init {path}: not a torch state dict file ({type(exc).__name__})"
+            ) from None
     for key in ("state_dict", "model"):
         if isinstance(content, dict) and isinstance(content.get(key), dict):
             content = content[key]
-    if not isinstance(content, dict) or not content or \
-            not all(isinstance(k, str) and torch.is_tensor(v) for k, v in content.items()):
+    if (
+        not isinstance(content, dict)
+        or not content
+        or not all(isinstance(k, str) and torch.is_tensor(v) for k, v in content.items())
+    ):
         raise TrainError(f"--init {path}: not a state dict (a dict of named tensors)")
-    names = {k[len("module."):] if k.startswith("module.") else k: v for k, v in content.items()}
+    names = {k[len("module.") :] if k.startswith("module.") else k: v for k, v in content.items()}
     if any(k.split(".")[0] in ("pos_output", "bn1", "res1") for k in names):
         mapped = {}
         for key, tensor in names.items():
@@ -211,14 +260,19 @@ def load_init(model: torch.nn.Module, path) -> str:
     expected = model.state_dict()
     for name, tensor in sorted(state.items()):
         if name not in expected:
-            raise TrainError(f"--init {path}: tensor {name} ({layout} layout) has no "
-                             f"counterpart in the network")
+            raise TrainError(
+                f"--init {path}: tensor {name} ({layout} layout) has no counterpart in the network"
+            )
         if tuple(tensor.shape) != tuple(expected[name].shape):
-            raise TrainError(f"--init {path}: tensor {name}: expected shape "
-                             f"{tuple(expected[name].shape)}, found {tuple(tensor.shape)}")
+            raise TrainError(
+                f"--init {path}: tensor {name}: expected shape "
+                f"{tuple(expected[name].shape)}, found {tuple(tensor.shape)}"
+            )
     missing = sorted(k for k in expected if k not in state and not k.startswith("classifier."))
     if missing:
-        raise TrainError(f"--init {path}: tensor {missing[0]} of the network is not in the "
-                         f"file ({layout} layout)")
+        raise TrainError(
+            f"--init {path}: tensor {missing[0]} of the network is not in the "
+            f"file ({layout} layout)"
+        )
     model.load_state_dict({**expected, **{k: v.to(expected[k].dtype) for k, v in state.items()}})
     return layout

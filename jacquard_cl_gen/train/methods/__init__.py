@@ -3,6 +3,7 @@
 Which methods exist, and which class is each one's plugin, is the catalogue's
 (:data:`jacquard_cl_gen.train.catalogue.CATALOGUE`); this package only holds the plugins.
 """
+
 import importlib
 
 from ..catalogue import CATALOGUE, method_entry
@@ -18,8 +19,10 @@ def plugin_class(name: str) -> type:
     module, _, cls = entry.plugin.partition(":")
     plugin = getattr(importlib.import_module(f"{__name__}.{module}"), cls)
     if plugin.name != entry.name:
-        raise TrainError(f"catalogue entry {entry.name!r} names plugin {entry.plugin}, "
-                         f"whose name is {plugin.name!r}")
+        raise TrainError(
+            f"catalogue entry {entry.name!r} names plugin {entry.plugin}, "
+            f"whose name is {plugin.name!r}"
+        )
     return plugin
 
 

@@ -5,6 +5,7 @@ computed on a buffer mini-batch; when g·g_ref < 0 the update is projected,
 ``g ← g − (g·g_ref / g_ref·g_ref) g_ref``, over all trainable parameters
 flattened into one vector. No hyperparameter besides the buffer.
 """
+
 import torch
 
 from ..loss import config_loss
@@ -20,8 +21,9 @@ def agem_project(g: torch.Tensor, g_ref: torch.Tensor) -> torch.Tensor:
 
 
 def _flat_grad(params) -> torch.Tensor:
-    return torch.cat([(p.grad if p.grad is not None else torch.zeros_like(p)).flatten()
-                      for p in params])
+    return torch.cat(
+        [(p.grad if p.grad is not None else torch.zeros_like(p)).flatten() for p in params]
+    )
 
 
 class AGEM(Method):
@@ -43,5 +45,5 @@ class AGEM(Method):
         offset = 0
         for p in params:
             n = p.numel()
-            p.grad = projected[offset:offset + n].view_as(p).clone()
+            p.grad = projected[offset : offset + n].view_as(p).clone()
             offset += n

@@ -19,6 +19,7 @@ task calls ``before_task`` on the task's start weights, then
 ``load_task_state_dict``. States hold tensors, containers, numbers and
 strings only (checkpoints are read with ``weights_only=True``).
 """
+
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
@@ -52,8 +53,9 @@ class TaskContext:
 
 def to_device(batch: dict, device: torch.device) -> dict:
     """Move the stacked tensors of a collated batch to ``device``."""
-    return {k: (v.to(device, non_blocking=True) if torch.is_tensor(v) else v)
-            for k, v in batch.items()}
+    return {
+        k: (v.to(device, non_blocking=True) if torch.is_tensor(v) else v) for k, v in batch.items()
+    }
 
 
 def trainable(model: torch.nn.Module) -> List[torch.nn.Parameter]:
@@ -65,8 +67,9 @@ def snapshot(model: torch.nn.Module) -> Dict[str, torch.Tensor]:
     return {n: p.detach().clone() for n, p in model.named_parameters() if p.requires_grad}
 
 
-def quadratic_penalty(model: torch.nn.Module, importance: Dict[str, torch.Tensor],
-                      anchor: Dict[str, torch.Tensor]) -> torch.Tensor:
+def quadratic_penalty(
+    model: torch.nn.Module, importance: Dict[str, torch.Tensor], anchor: Dict[str, torch.Tensor]
+) -> torch.Tensor:
     """Σ importance · (θ − θ*)² over the parameters named in ``importance`` (EWC, SI)."""
     total = None
     for name, p in model.named_parameters():
@@ -82,20 +85,22 @@ class Method:
     """Fine-tuning: every hook does nothing. Subclasses override the hooks they need."""
 
     name = "finetune"
-    joint = False        # offline: one joint "task" made of all tasks
+    joint = False  # offline: one joint "task" made of all tasks
     uses_buffer = False
 
     def __init__(self, config: TrainConfig):
         self.config = config
         self.buffer: Optional[ReplayBuffer] = (
-            ReplayBuffer(config.buffer_per_task, config.seed) if self.uses_buffer else None)
+            ReplayBuffer(config.buffer_per_task, config.seed) if self.uses_buffer else None
+        )
 
     # hooks --------------------------------------------------------------
     def before_task(self, ctx: TaskContext) -> None:
         pass
 
-    def batch_loss(self, ctx: TaskContext, batch: dict, outputs: dict,
-                   loss: torch.Tensor) -> torch.Tensor:
+    def batch_loss(
+        self, ctx: TaskContext, batch: dict, outputs: dict, loss: torch.Tensor
+    ) -> torch.Tensor:
         return loss
 
     def after_backward(self, ctx: TaskContext) -> None:

@@ -6,6 +6,7 @@ backward pass, BN in eval mode), is folded into a running sum
 ``F ← γ·F + F_new`` and the anchor becomes θ* = θ. During later tasks the loss
 gains ``λ · Σ F (θ − θ*)²``.
 """
+
 import numpy as np
 import torch
 
@@ -14,8 +15,9 @@ from ..loss import grasp_loss
 from .base import Method, quadratic_penalty, snapshot, to_device, trainable
 
 
-def empirical_fisher(model, dataset, collate, device, class_weight: float,
-                     indices, positive_weight: float = 0.0) -> dict:
+def empirical_fisher(
+    model, dataset, collate, device, class_weight: float, indices, positive_weight: float = 0.0
+) -> dict:
     """Mean squared per-image gradient of the training loss, by parameter name."""
     was_training = model.training
     model.eval()
@@ -62,11 +64,19 @@ class EWC(Method):
         else:
             rng = np.random.default_rng(derive_seed(self.config.seed, "fisher", ctx.task_id))
             indices = np.sort(rng.choice(n, size=limit, replace=False))
-        new = empirical_fisher(ctx.model, ctx.train, ctx.collate, ctx.device,
-                               self.config.class_weight, indices, self.config.positive_weight)
+        new = empirical_fisher(
+            ctx.model,
+            ctx.train,
+            ctx.collate,
+            ctx.device,
+            self.config.class_weight,
+            indices,
+            self.config.positive_weight,
+        )
         gamma = self.config.ewc_gamma
-        self.fisher = {k: (gamma * self.fisher[k] + v if k in self.fisher else v)
-                       for k, v in new.items()}
+        self.fisher = {
+            k: (gamma * self.fisher[k] + v if k in self.fisher else v) for k, v in new.items()
+        }
         self.anchor = snapshot(ctx.model)
 
     def state_dict(self):

@@ -1,4 +1,5 @@
 """Fine-tuning (lower bound) and offline joint training (upper bound)."""
+
 from .base import Method
 
 

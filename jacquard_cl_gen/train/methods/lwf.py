@@ -7,6 +7,7 @@ Without memory the inputs are the current batch; with memory (``lwf-mem``)
 they are a buffer mini-batch. Loss = (1/t)·current + (1 − 1/t)·distillation,
 t = tasks seen so far (the paper, after van de Ven & Tolias).
 """
+
 import copy
 
 import torch

@@ -9,6 +9,7 @@ embeddings. Distillation = POD-spatial + POD-flat; loss = (1/t)·current +
 (1 − 1/t)·distillation, on the current batch (``podnet``) or on a buffer
 mini-batch (``podnet-mem``).
 """
+
 import torch
 
 from ..loss import pod_flat, pod_spatial
@@ -21,8 +22,9 @@ def pod_distillation(model, old_model, inputs) -> torch.Tensor:
     new = model(inputs, return_features=True)
     with torch.no_grad():
         old = old_model(inputs, return_features=True)
-    return pod_spatial(new["features"], old["features"]) + pod_flat(new["embedding"],
-                                                                    old["embedding"])
+    return pod_spatial(new["features"], old["features"]) + pod_flat(
+        new["embedding"], old["embedding"]
+    )
 
 
 class PodNet(LwF):

@@ -4,6 +4,7 @@ Loss = (1/t)·L(current batch) + (1 − 1/t)·L(buffer batch), t = tasks seen so
 far; the buffer keeps ``buffer_per_task`` random training images of each
 finished task.
 """
+
 from ..loss import config_loss
 from .base import Method, mix
 

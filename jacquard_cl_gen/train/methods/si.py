@@ -7,6 +7,7 @@ gradient used by that step. At the task's end
 and θ* = θ.
 The loss gains ``c · Σ Ω (θ − θ*)²``.
 """
+
 import torch
 
 from .base import Method, quadratic_penalty, snapshot
@@ -17,9 +18,9 @@ class SI(Method):
 
     def __init__(self, config):
         super().__init__(config)
-        self.omega = {}        # Ω: importances, updated only at task ends
-        self.anchor = {}       # θ*
-        self._path = {}        # ω: running path integral within the task
+        self.omega = {}  # Ω: importances, updated only at task ends
+        self.anchor = {}  # θ*
+        self._path = {}  # ω: running path integral within the task
         self._start = {}
         self._before = {}
         self._grad = {}
@@ -40,8 +41,11 @@ class SI(Method):
 
     def after_backward(self, ctx):
         self._before = snapshot(ctx.model)
-        self._grad = {n: p.grad.detach().clone() for n, p in ctx.model.named_parameters()
-                      if p.requires_grad and p.grad is not None}
+        self._grad = {
+            n: p.grad.detach().clone()
+            for n, p in ctx.model.named_parameters()
+            if p.requires_grad and p.grad is not None
+        }
 
     def after_step(self, ctx):
         for name, p in ctx.model.named_parameters():

@@ -4,8 +4,16 @@
 runs; ``executors`` makes the submitit executors; ``start`` submits, skips, refuses and
 reports; ``estimate`` prices a plan from a measured step time (``--dry-run``).
 """
+
 from .plan import SweepPlan, Run, expand, make_config
 from .start import LocalSettings, start_sweep, sweep_status
 
-__all__ = ["SweepPlan", "Run", "expand", "make_config", "LocalSettings", "start_sweep",
-           "sweep_status"]
+__all__ = [
+    "SweepPlan",
+    "Run",
+    "expand",
+    "make_config",
+    "LocalSettings",
+    "start_sweep",
+    "sweep_status",
+]

@@ -9,6 +9,7 @@ per step (memory batch: x2; distillation forward: x1.3; EWC's Fisher: one single
 backward per training image per task). Data loading and checkpoints are not counted,
 so a data-bound run takes longer than estimated.
 """
+
 from __future__ import annotations
 
 import math
@@ -18,10 +19,12 @@ from typing import Dict, List, Tuple
 from ..config import TrainConfig
 from .plan import Run
 
+
 # extra passes per training step, relative to fine-tuning
 def _step_cost(method: str) -> float:
     """A training step's cost relative to fine-tuning's (the catalogue's ``step_cost``)."""
     from ..catalogue import method_entry
+
     entry = method_entry(method)
     return entry.step_cost if entry is not None else 1.0
 
@@ -32,9 +35,11 @@ def measure(config: TrainConfig, n_classes: int, size: int, device) -> Tuple[flo
     from ..loss import config_loss
     from ..model import GraspNet
     from ..speed import SpeedSettings
+
     model = GraspNet(n_classes=n_classes, dropout=config.dropout).to(device)
-    SpeedSettings(precision=config.precision,
-                  channels_last=config.channels_last).prepare_model(model)
+    SpeedSettings(precision=config.precision, channels_last=config.channels_last).prepare_model(
+        model
+    )
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     generator = torch.Generator().manual_seed(0)
     b = config.batch_size
@@ -74,8 +79,9 @@ def split_sizes(build, config: TrainConfig) -> Dict[str, Dict[str, int]]:
     """Images per task and split that ``config`` trains / evaluates on."""
     from ... import data
     from ..source import subset_indices
+
     order = data.orders(build)[config.order]
-    tasks = order[:config.tasks] if config.tasks else order
+    tasks = order[: config.tasks] if config.tasks else order
     sizes = {}
     for task in tasks:
         sizes[task] = {}
@@ -87,8 +93,9 @@ def split_sizes(build, config: TrainConfig) -> Dict[str, Dict[str, int]]:
     return sizes
 
 
-def run_seconds(config: TrainConfig, sizes: Dict[str, Dict[str, int]], step: float,
-                forward: float) -> float:
+def run_seconds(
+    config: TrainConfig, sizes: Dict[str, Dict[str, int]], step: float, forward: float
+) -> float:
     """Estimated seconds of one training run (no grid) from step / forward times."""
     b = config.batch_size
     batches = {t: {s: math.ceil(n / b) for s, n in v.items()} for t, v in sizes.items()}
@@ -113,6 +120,7 @@ def estimate(build, runs: List[Run], device: str = "auto") -> List[dict]:
     import dataclasses
     from ... import data
     from ..loop import resolve_device
+
     dev = resolve_device(device)
     n_classes = len(data.classes(build))
     image_size = data.info(build).image_size
@@ -130,10 +138,19 @@ def estimate(build, runs: List[Run], device: str = "auto") -> List[dict]:
         if run.grid is not None:
             short = dataclasses.replace(config, epochs=min(config.epochs, run.grid_epochs))
             seconds += len(run.grid) * run_seconds(short, sizes, step, forward)
-        steps = sum(math.ceil(v["train"] / config.batch_size) for v in sizes.values()) \
-            * config.epochs
-        rows.append({"run": run.id, "steps": steps, "seconds": seconds, "step_seconds": step,
-                     "forward_seconds": forward, "device": str(dev)})
+        steps = (
+            sum(math.ceil(v["train"] / config.batch_size) for v in sizes.values()) * config.epochs
+        )
+        rows.append(
+            {
+                "run": run.id,
+                "steps": steps,
+                "seconds": seconds,
+                "step_seconds": step,
+                "forward_seconds": forward,
+                "device": str(dev),
+            }
+        )
     return rows
 
 
@@ -144,12 +161,16 @@ def plan_lines(runs: List[Run], rows: List[dict]) -> Tuple[List[str], str]:
     lines = []
     for run, row in zip(runs, rows):
         grid = f", grid {','.join(f'{v:g}' for v in run.grid)}" if run.grid else ""
-        lines.append(f"{run.id:<{width}}  {row['steps']:>7} steps  ~{duration(row['seconds'])}"
-                     f"  {run.result_path}{grid}")
+        lines.append(
+            f"{run.id:<{width}}  {row['steps']:>7} steps  ~{duration(row['seconds'])}"
+            f"  {run.result_path}{grid}"
+        )
     total = sum(r["seconds"] for r in rows)
     step = rows[0]["step_seconds"]
-    return lines, (f"{len(runs)} runs, ~{duration(total)} in all on {rows[0]['device']} "
-                   f"(measured {1000 * step:.1f} ms per training step); nothing submitted")
+    return lines, (
+        f"{len(runs)} runs, ~{duration(total)} in all on {rows[0]['device']} "
+        f"(measured {1000 * step:.1f} ms per training step); nothing submitted"
+    )
 
 
 def duration(seconds: float) -> str:

@@ -8,6 +8,7 @@ pickled :class:`~.job.SweepJob` and entry point as on Slurm); job k runs the run
 k, k + N, k + 2N, ... one after another, sees the GPU ``devices[k % len(devices)]`` alone
 (``CUDA_VISIBLE_DEVICES``, set by submitit) and uses ``cores // N`` torch threads.
 """
+
 from __future__ import annotations
 
 import os
@@ -18,8 +19,20 @@ from typing import Optional, Tuple
 
 from ..config import TrainError
 
-SLURM_KEYS = ("partition", "gpus", "cpus", "time", "array_parallelism", "mem", "account",
-              "qos", "constraint", "signal_delay", "setup", "max_requeues")
+SLURM_KEYS = (
+    "partition",
+    "gpus",
+    "cpus",
+    "time",
+    "array_parallelism",
+    "mem",
+    "account",
+    "qos",
+    "constraint",
+    "signal_delay",
+    "setup",
+    "max_requeues",
+)
 
 
 @dataclass(frozen=True)
@@ -64,19 +77,29 @@ class SlurmSettings:
     def __post_init__(self):
         for name in ("cpus", "time", "array_parallelism", "signal_delay"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise TrainError(f"slurm {name} must be an integer >= 1, got "
-                                 f"{getattr(self, name)!r}")
+                raise TrainError(
+                    f"slurm {name} must be an integer >= 1, got {getattr(self, name)!r}"
+                )
         if not isinstance(self.gpus, int) or self.gpus < 0:
             raise TrainError(f"slurm gpus must be an integer >= 0, got {self.gpus!r}")
         if self.signal_delay >= self.time * 60:
-            raise TrainError(f"slurm signal_delay {self.signal_delay} s is not below the time "
-                             f"limit ({self.time} min)")
+            raise TrainError(
+                f"slurm signal_delay {self.signal_delay} s is not below the time "
+                f"limit ({self.time} min)"
+            )
 
     def parameters(self) -> dict:
         """``SlurmExecutor.update_parameters`` keywords."""
-        params = dict(time=self.time, gpus_per_node=self.gpus, cpus_per_task=self.cpus,
-                      ntasks_per_node=1, nodes=1, array_parallelism=self.array_parallelism,
-                      signal_delay_s=self.signal_delay, job_name="jcl-gen-sweep")
+        params = dict(
+            time=self.time,
+            gpus_per_node=self.gpus,
+            cpus_per_task=self.cpus,
+            ntasks_per_node=1,
+            nodes=1,
+            array_parallelism=self.array_parallelism,
+            signal_delay_s=self.signal_delay,
+            job_name="jcl-gen-sweep",
+        )
         for name in ("partition", "mem", "account", "qos", "constraint"):
             if getattr(self, name) is not None:
                 params[name] = getattr(self, name)
@@ -107,17 +130,20 @@ def load_slurm_settings(path=None, **options) -> SlurmSettings:
     data = {}
     if path is not None:
         import yaml
+
         try:
             data = yaml.safe_load(Path(path).read_text()) or {}
         except (OSError, yaml.YAMLError) as exc:
-            raise TrainError(f"{path}: not a readable YAML file "
-                             f"({str(exc).splitlines()[0]})") from None
+            raise TrainError(
+                f"{path}: not a readable YAML file ({str(exc).splitlines()[0]})"
+            ) from None
         if not isinstance(data, dict):
             raise TrainError(f"{path}: expected a mapping of slurm settings")
         unknown = sorted(set(map(str, data)) - set(SLURM_KEYS))
         if unknown:
-            raise TrainError(f"{path}: unknown key {unknown[0]!r}; expected "
-                             f"{', '.join(SLURM_KEYS)}")
+            raise TrainError(
+                f"{path}: unknown key {unknown[0]!r}; expected {', '.join(SLURM_KEYS)}"
+            )
     data.update({k: v for k, v in options.items() if v is not None})
     if "time" in data:
         data["time"] = parse_time(data["time"])
@@ -135,8 +161,10 @@ def _submitit():
     try:
         import submitit
     except ImportError:
-        raise TrainError("jcl-gen sweep needs submitit: pip install 'jacquard-cl-gen[cluster]' "
-                         "(or pip install submitit)") from None
+        raise TrainError(
+            "jcl-gen sweep needs submitit: pip install 'jacquard-cl-gen[cluster]' "
+            "(or pip install submitit)"
+        ) from None
     return submitit
 
 
@@ -152,7 +180,7 @@ def slurm_executor(folder, settings: SlurmSettings):
 
 def local_executor(folder, *, gpu: Optional[int], timeout_min: int):
     submitit = _submitit()
-    executor = submitit.LocalExecutor(folder=str(folder), max_num_timeout=10 ** 6)
+    executor = submitit.LocalExecutor(folder=str(folder), max_num_timeout=10**6)
     params = dict(timeout_min=timeout_min, signal_delay_s=60)
     if gpu is not None:
         params.update(gpus_per_node=1, visible_gpus=(gpu,))
@@ -160,14 +188,18 @@ def local_executor(folder, *, gpu: Optional[int], timeout_min: int):
     return executor
 
 
-def local_split(parallel: int, devices: Optional[Tuple[int, ...]] = None,
-                cores: Optional[int] = None):
+def local_split(
+    parallel: int, devices: Optional[Tuple[int, ...]] = None, cores: Optional[int] = None
+):
     """(GPU id or None, torch threads) for each of ``parallel`` local jobs."""
     if parallel < 1:
         raise TrainError(f"--parallel must be >= 1, got {parallel}")
     if cores is None:
-        cores = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                 else os.cpu_count() or 1)
+        cores = (
+            len(os.sched_getaffinity(0))
+            if hasattr(os, "sched_getaffinity")
+            else os.cpu_count() or 1
+        )
     threads = max(1, cores // parallel)
     if not devices:
         return [(None, threads) for _ in range(parallel)]

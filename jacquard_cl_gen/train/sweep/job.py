@@ -10,6 +10,7 @@ Each run logs to ``<out>/.sweep/logs/<run id>.log`` and keeps its state in
 ``<out>/.sweep/runs/<run id>.json`` (``queued``, ``running``, ``failed``; ``done`` is the
 result file itself), which ``jcl-gen sweep --status`` reads.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -46,31 +47,65 @@ def log_path(sweep_out, run: Run) -> Path:
 def write_status(sweep_out, run: Run, **fields) -> None:
     """Replace the run's status file (temporary name + rename; a reader never sees half)."""
     from ...score.results import write_json
-    write_json(status_path(sweep_out, run), {"run": run.id, "updated": time.time(), **fields},
-               "sweep status")
+
+    write_json(
+        status_path(sweep_out, run),
+        {"run": run.id, "updated": time.time(), **fields},
+        "sweep status",
+    )
 
 
 def job_identity() -> dict:
     """Where this process runs: host, pid, and the Slurm job id when there is one."""
     slurm = os.environ.get("SLURM_ARRAY_JOB_ID")
-    job = (f"{slurm}_{os.environ.get('SLURM_ARRAY_TASK_ID')}" if slurm
-           else os.environ.get("SLURM_JOB_ID") or os.environ.get("SUBMITIT_LOCAL_JOB_ID"))
+    job = (
+        f"{slurm}_{os.environ.get('SLURM_ARRAY_TASK_ID')}"
+        if slurm
+        else os.environ.get("SLURM_JOB_ID") or os.environ.get("SUBMITIT_LOCAL_JOB_ID")
+    )
     executor = "slurm" if os.environ.get("SLURM_JOB_ID") else "local"
     return {"host": socket.gethostname(), "pid": os.getpid(), "job_id": job, "executor": executor}
 
 
-def run_one(build, run: Run, *, device: str = "auto", workers: int = 0, cache: bool = False,
-            on_epoch_end=None) -> dict:
+def run_one(
+    build,
+    run: Run,
+    *,
+    device: str = "auto",
+    workers: int = 0,
+    cache: bool = False,
+    on_epoch_end=None,
+) -> dict:
     """Exactly what ``jcl-gen train`` does for the run's options: ``grid_search`` with a grid,
     else ``train_run``; returns the result."""
     if run.grid is not None:
         from ..grid import grid_search
-        return grid_search(build, run.config, run.grid, run.out,
-                           grid_epochs=run.grid_epochs, device=device, workers=workers,
-                           weights=run.weights, cache=cache, init=run.init)
+
+        return grid_search(
+            build,
+            run.config,
+            run.grid,
+            run.out,
+            grid_epochs=run.grid_epochs,
+            device=device,
+            workers=workers,
+            weights=run.weights,
+            cache=cache,
+            init=run.init,
+        )
     from ..loop import train_run
-    return train_run(build, run.config, run.out, device=device, workers=workers,
-                     weights=run.weights, cache=cache, init=run.init, on_epoch_end=on_epoch_end)
+
+    return train_run(
+        build,
+        run.config,
+        run.out,
+        device=device,
+        workers=workers,
+        weights=run.weights,
+        cache=cache,
+        init=run.init,
+        on_epoch_end=on_epoch_end,
+    )
 
 
 class SweepJob(Checkpointable):
@@ -91,8 +126,17 @@ class SweepJob(Checkpointable):
         DataLoader workers per run.
     """
 
-    def __init__(self, runs: Sequence[Run], sweep_out: str, build: str, *, device: str = "auto",
-                 threads: Optional[int] = None, workers: int = 0, cache: bool = False):
+    def __init__(
+        self,
+        runs: Sequence[Run],
+        sweep_out: str,
+        build: str,
+        *,
+        device: str = "auto",
+        threads: Optional[int] = None,
+        workers: int = 0,
+        cache: bool = False,
+    ):
         self.runs = list(runs)
         self.sweep_out = str(sweep_out)
         self.build = str(build)
@@ -103,6 +147,7 @@ class SweepJob(Checkpointable):
 
     def __call__(self) -> List[str]:
         from ..speed import set_threads
+
         set_threads(self.threads)
         failed = []
         for run in self.runs:
@@ -111,39 +156,68 @@ class SweepJob(Checkpointable):
             if not self._run(run):
                 failed.append(run.id)
         if failed:
-            raise JclError(f"{len(failed)} run(s) failed: {', '.join(failed)} "
-                           f"(jcl-gen sweep --status shows why)")
+            raise JclError(
+                f"{len(failed)} run(s) failed: {', '.join(failed)} "
+                f"(jcl-gen sweep --status shows why)"
+            )
         return [str(run.result_path) for run in self.runs]
 
     def _run(self, run: Run) -> bool:
         from ...progress import echo, show_progress
+
         log = log_path(self.sweep_out, run)
         log.parent.mkdir(parents=True, exist_ok=True)
         where = job_identity()
         write_status(self.sweep_out, run, state="running", log=str(log), **where)
 
         def heartbeat(position, epoch):
-            write_status(self.sweep_out, run, state="running", log=str(log),
-                         task=position + 1, epoch=epoch + 1, **where)
+            write_status(
+                self.sweep_out,
+                run,
+                state="running",
+                log=str(log),
+                task=position + 1,
+                epoch=epoch + 1,
+                **where,
+            )
 
         # the run's log is its jcl-gen train output: status lines on, as the CLI turns them on
-        with open(log, "a", buffering=1) as stream, contextlib.redirect_stderr(stream), \
-                contextlib.redirect_stdout(stream), show_progress():
-            echo(f"== {run.id} on {where['host']} (pid {where['pid']}, job {where['job_id']}), "
-                 f"{time.strftime('%Y-%m-%d %H:%M:%S')}")
+        with (
+            open(log, "a", buffering=1) as stream,
+            contextlib.redirect_stderr(stream),
+            contextlib.redirect_stdout(stream),
+            show_progress(),
+        ):
+            echo(
+                f"== {run.id} on {where['host']} (pid {where['pid']}, job {where['job_id']}), "
+                f"{time.strftime('%Y-%m-%d %H:%M:%S')}"
+            )
             try:
-                result = run_one(self.build, run, device=self.device, workers=self.workers,
-                                 cache=self.cache, on_epoch_end=heartbeat)
+                result = run_one(
+                    self.build,
+                    run,
+                    device=self.device,
+                    workers=self.workers,
+                    cache=self.cache,
+                    on_epoch_end=heartbeat,
+                )
             except JclError as exc:
                 message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
                 print(f"jcl-gen: error: {message}", file=sys.stderr)
-                write_status(self.sweep_out, run, state="failed", log=str(log), error=message,
-                             **where)
+                write_status(
+                    self.sweep_out, run, state="failed", log=str(log), error=message, **where
+                )
                 return False
             except Exception as exc:  # a bug: keep the traceback in the log, the line in the state
                 traceback.print_exc()
-                write_status(self.sweep_out, run, state="failed", log=str(log),
-                             error=f"{type(exc).__name__}: {exc}".splitlines()[0], **where)
+                write_status(
+                    self.sweep_out,
+                    run,
+                    state="failed",
+                    log=str(log),
+                    error=f"{type(exc).__name__}: {exc}".splitlines()[0],
+                    **where,
+                )
                 return False
             echo(f"== {run.id} done: {run.result_path}")
         status_path(self.sweep_out, run).unlink(missing_ok=True)

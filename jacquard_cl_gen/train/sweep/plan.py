@@ -5,6 +5,7 @@ A run is one result file, exactly what ``jcl-gen train`` would write for the sam
 options: ``<out>/<method>-order<N>.json``, or ``<out>/seed<S>/...`` when the plan
 has several seeds (``jcl-gen report`` reads one folder per seed).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -18,7 +19,7 @@ from ..catalogue import table1_grids
 from ..config import METHODS, TrainConfig, TrainError, profile_config, quick_config
 
 # The paper's λ grids (§4.2 "grid search"; docs/training.md, Reproducing Table 1).
-TABLE1_GRIDS = table1_grids()   # method -> λ values searched by default (the catalogue's)
+TABLE1_GRIDS = table1_grids()  # method -> λ values searched by default (the catalogue's)
 STATE_DIR = ".sweep"
 
 
@@ -68,8 +69,9 @@ class SweepPlan:
     def __post_init__(self):
         for method in self.methods:
             if method not in METHODS:
-                raise TrainError(f"--methods: unknown method {method!r}; choose from "
-                                 f"{', '.join(METHODS)}")
+                raise TrainError(
+                    f"--methods: unknown method {method!r}; choose from {', '.join(METHODS)}"
+                )
         if not self.methods or not self.seeds or (self.orders is not None and not self.orders):
             raise TrainError("a sweep needs at least one method, order and seed")
         if len(set(self.seeds)) != len(self.seeds):
@@ -89,9 +91,9 @@ class SweepPlan:
 class Run:
     """One run of a sweep: one result file."""
 
-    id: str                 # unique in the sweep: "<method>-order<N>" [+ "-seed<S>"]
+    id: str  # unique in the sweep: "<method>-order<N>" [+ "-seed<S>"]
     config: TrainConfig
-    out: str                # folder of the result file
+    out: str  # folder of the result file
     grid: Optional[Tuple[float, ...]]
     grid_epochs: int
     init: Optional[str]
@@ -106,12 +108,20 @@ class Run:
         return Path(self.out) / f".{self.config.run_name()}.ckpt"
 
 
-def make_config(method: str, order: int, seed: int, profile: str, quick: bool,
-                tasks: Optional[int] = None, **given) -> TrainConfig:
+def make_config(
+    method: str,
+    order: int,
+    seed: int,
+    profile: str,
+    quick: bool,
+    tasks: Optional[int] = None,
+    **given,
+) -> TrainConfig:
     """The config ``jcl-gen train`` builds from the same options (profile, then quick, then
     explicit options)."""
-    config = profile_config(TrainConfig(method=method, order=order, seed=seed, tasks=tasks),
-                            profile)
+    config = profile_config(
+        TrainConfig(method=method, order=order, seed=seed, tasks=tasks), profile
+    )
     if quick:
         config = quick_config(config)
     return dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
@@ -122,21 +132,31 @@ def expand(plan: SweepPlan, n_orders: int) -> List[Run]:
     orders = plan.orders if plan.orders is not None else tuple(range(n_orders))
     for order in orders:
         if not 0 <= order < n_orders:
-            raise TrainError(f"--orders: order {order} is not one of the build's "
-                             f"{n_orders} task orders (0..{n_orders - 1})")
+            raise TrainError(
+                f"--orders: order {order} is not one of the build's "
+                f"{n_orders} task orders (0..{n_orders - 1})"
+            )
     grids = dict(plan.grids)
     runs = []
     for seed in plan.seeds:
         out = Path(plan.out) if len(plan.seeds) == 1 else Path(plan.out) / f"seed{seed}"
         for order in orders:
             for method in plan.methods:
-                config = make_config(method, order, seed, plan.profile, plan.quick,
-                                     plan.tasks, epochs=plan.epochs)
+                config = make_config(
+                    method, order, seed, plan.profile, plan.quick, plan.tasks, epochs=plan.epochs
+                )
                 suffix = f"-seed{seed}" if len(plan.seeds) > 1 else ""
-                runs.append(Run(id=f"{config.run_name()}{suffix}", config=config, out=str(out),
-                                grid=tuple(grids[method]) if method in grids else None,
-                                grid_epochs=plan.grid_epochs, init=plan.init,
-                                weights=plan.weights))
+                runs.append(
+                    Run(
+                        id=f"{config.run_name()}{suffix}",
+                        config=config,
+                        out=str(out),
+                        grid=tuple(grids[method]) if method in grids else None,
+                        grid_epochs=plan.grid_epochs,
+                        init=plan.init,
+                        weights=plan.weights,
+                    )
+                )
     return runs
 
 
@@ -160,6 +180,7 @@ def check_result(run: Run, result: dict, build_info: dict) -> None:
     found = dict(result.get("config") or {})
     if run.grid is not None:
         from ..grid import GRID_PARAMETER
+
         parameter = GRID_PARAMETER[run.config.method]
         found.pop(parameter, None)
         config.pop(parameter, None)
@@ -169,14 +190,18 @@ def check_result(run: Run, result: dict, build_info: dict) -> None:
     diff = first_difference(found, config)
     if diff is None:
         build = result.get("build") or {}
-        diff = first_difference({k: build.get(k) for k in ("build", "recipe_sha256")},
-                                {k: build_info.get(k) for k in ("build", "recipe_sha256")},
-                                "build ")
+        diff = first_difference(
+            {k: build.get(k) for k in ("build", "recipe_sha256")},
+            {k: build_info.get(k) for k in ("build", "recipe_sha256")},
+            "build ",
+        )
     if diff is None and (result.get("init") or {}).get("sha256") != run_init_sha(run):
         diff = "init differs"
     if diff is not None:
-        raise TrainError(f"{run.result_path}: a result of another config is already there "
-                         f"({diff}); use another --out or move it away")
+        raise TrainError(
+            f"{run.result_path}: a result of another config is already there "
+            f"({diff}); use another --out or move it away"
+        )
 
 
 def run_init_sha(run: Run) -> Optional[str]:

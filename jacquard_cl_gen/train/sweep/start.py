@@ -4,6 +4,7 @@ Starting is idempotent: finished runs are skipped, runs with a checkpoint resume
 runs that are running now are left alone, and a results folder holding a sweep or results
 of another config or build is refused with one line naming what differs.
 """
+
 from __future__ import annotations
 
 import json
@@ -23,14 +24,24 @@ from .plan import Run, SweepPlan, check_result, expand, first_difference
 
 STATES = ("pending", "running", "done", "failed")
 # plan fields every run of a results folder shares
-SAME_IN_A_SWEEP = ("profile", "quick", "tasks", "epochs", "init", "grids", "grid_epochs",
-                   "weights", "build_info")
+SAME_IN_A_SWEEP = (
+    "profile",
+    "quick",
+    "tasks",
+    "epochs",
+    "init",
+    "grids",
+    "grid_epochs",
+    "weights",
+    "build_info",
+)
 
 
 def _source(plan: SweepPlan):
     from ... import data
     from ..config import TrainConfig
     from ..source import BuildSource
+
     n_orders = len(data.orders(plan.build))
     return BuildSource(plan.build, TrainConfig()), n_orders
 
@@ -53,22 +64,32 @@ def _check(plan: SweepPlan):
     source, n_orders = _source(plan)
     runs = expand(plan, n_orders)
     recorded = plan.state_dir / "plan.json"
-    now = json.loads(json.dumps({**plan.to_dict(), "build_info": {
-        k: source.info[k] for k in ("build", "recipe_sha256")}}))
+    now = json.loads(
+        json.dumps(
+            {
+                **plan.to_dict(),
+                "build_info": {k: source.info[k] for k in ("build", "recipe_sha256")},
+            }
+        )
+    )
     if recorded.exists():
         try:
             there = json.loads(recorded.read_text())
         except (OSError, ValueError):
-            raise TrainError(f"{recorded}: unreadable sweep plan; delete it to start "
-                             f"over") from None
+            raise TrainError(
+                f"{recorded}: unreadable sweep plan; delete it to start over"
+            ) from None
         if not isinstance(there, dict):
             raise TrainError(f"{recorded}: not a sweep plan; delete it to start over")
         # methods, orders and seeds select runs (a sweep may grow); these change every run
-        diff = first_difference({k: there.get(k) for k in SAME_IN_A_SWEEP},
-                                {k: now.get(k) for k in SAME_IN_A_SWEEP})
+        diff = first_difference(
+            {k: there.get(k) for k in SAME_IN_A_SWEEP}, {k: now.get(k) for k in SAME_IN_A_SWEEP}
+        )
         if diff is not None:
-            raise TrainError(f"{plan.out}: holds a sweep with other options ({diff}); "
-                             f"use another --out, or the same options")
+            raise TrainError(
+                f"{plan.out}: holds a sweep with other options ({diff}); "
+                f"use another --out, or the same options"
+            )
     for run in runs:
         if run.result_path.exists():
             check_result(run, read_result(run.result_path), source.info)
@@ -85,8 +106,16 @@ class LocalSettings:
     timeout_min: int = 7 * 24 * 60
 
 
-def start_sweep(plan: SweepPlan, *, executor: str = "local", local: LocalSettings = LocalSettings(),
-                slurm=None, workers: int = 0, cache: bool = False, wait: Optional[bool] = None):
+def start_sweep(
+    plan: SweepPlan,
+    *,
+    executor: str = "local",
+    local: LocalSettings = LocalSettings(),
+    slurm=None,
+    workers: int = 0,
+    cache: bool = False,
+    wait: Optional[bool] = None,
+):
     """Submit the unfinished runs of ``plan``.
 
     Returns
@@ -101,7 +130,7 @@ def start_sweep(plan: SweepPlan, *, executor: str = "local", local: LocalSetting
         state = run_state(plan, run)
         if state["state"] == "done":
             skipped.append((run.id, "done"))
-        elif state.get("where"):   # running, or queued in a job that is still there
+        elif state.get("where"):  # running, or queued in a job that is still there
             skipped.append((run.id, f"{state['state']} ({state['where']})"))
         else:
             todo.append(run)
@@ -110,34 +139,65 @@ def start_sweep(plan: SweepPlan, *, executor: str = "local", local: LocalSetting
     folder.mkdir(parents=True, exist_ok=True)
     folder.chmod(0o700)
     for run in todo:  # before submitting: a job that starts at once then writes "running"
-        write_status(plan.out, run, state="queued", host=socket.gethostname(), executor=executor,
-                     log=str(log_path(plan.out, run)))
+        write_status(
+            plan.out,
+            run,
+            state="queued",
+            host=socket.gethostname(),
+            executor=executor,
+            log=str(log_path(plan.out, run)),
+        )
     jobs = []
     if todo and executor == "slurm":
         ex = slurm_executor(folder, slurm)
         with ex.batch():
             for run in todo:
-                jobs.append(ex.submit(SweepJob([run], plan.out, plan.build, device="auto",
-                                               threads=slurm.cpus, workers=workers,
-                                               cache=cache)))
+                jobs.append(
+                    ex.submit(
+                        SweepJob(
+                            [run],
+                            plan.out,
+                            plan.build,
+                            device="auto",
+                            threads=slurm.cpus,
+                            workers=workers,
+                            cache=cache,
+                        )
+                    )
+                )
     elif todo:
         if executor != "local":
             raise TrainError(f"--executor {executor}: choose local or slurm")
         split = local_split(min(local.parallel, len(todo)), local.devices, local.cores)
         for k, (gpu, threads) in enumerate(split):
-            share = todo[k::len(split)]
+            share = todo[k :: len(split)]
             ex = local_executor(folder, gpu=gpu, timeout_min=local.timeout_min)
-            jobs.append(ex.submit(SweepJob(share, plan.out, plan.build,
-                                           device="cpu" if gpu is None else "cuda",
-                                           threads=threads, workers=workers, cache=cache)))
+            jobs.append(
+                ex.submit(
+                    SweepJob(
+                        share,
+                        plan.out,
+                        plan.build,
+                        device="cpu" if gpu is None else "cuda",
+                        threads=threads,
+                        workers=workers,
+                        cache=cache,
+                    )
+                )
+            )
     for job, share in zip(jobs, _job_runs(todo, executor, len(jobs))):
         for run in share:
             if read_status(status_path(plan.out, run)).get("state") == "queued":
-                write_status(plan.out, run, state="queued", job_id=str(job.job_id),
-                             host=socket.gethostname(), executor=executor,
-                             log=str(log_path(plan.out, run)))
-    outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped,
-               "runs": runs}
+                write_status(
+                    plan.out,
+                    run,
+                    state="queued",
+                    job_id=str(job.job_id),
+                    host=socket.gethostname(),
+                    executor=executor,
+                    log=str(log_path(plan.out, run)),
+                )
+    outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped, "runs": runs}
     if wait if wait is not None else executor == "local":
         outcome["failed"] = wait_for(jobs)
     return outcome
@@ -176,8 +236,12 @@ def _alive(status: dict) -> Optional[str]:
     job = status.get("job_id")
     if job and status.get("executor", "slurm") == "slurm":
         try:
-            out = subprocess.run(["squeue", "-h", "-j", str(job), "-o", "%T"], capture_output=True,
-                                 text=True, timeout=30)
+            out = subprocess.run(
+                ["squeue", "-h", "-j", str(job), "-o", "%T"],
+                capture_output=True,
+                text=True,
+                timeout=30,
+            )
         except (OSError, subprocess.TimeoutExpired):
             return f"slurm job {job} (squeue unavailable)"
         return f"slurm job {job}, {out.stdout.split()[0].lower()}" if out.stdout.strip() else None
@@ -202,8 +266,11 @@ def run_state(plan: SweepPlan, run: Run) -> dict:
     status = read_status(status_path(plan.out, run))
     kind = status.get("state")
     if kind == "failed":
-        return {"state": "failed", "detail": last_line(log) or status.get("error", ""),
-                "log": str(log)}
+        return {
+            "state": "failed",
+            "detail": last_line(log) or status.get("error", ""),
+            "log": str(log),
+        }
     if kind in ("running", "queued"):
         where = _alive(status) if kind == "running" or status.get("executor") == "slurm" else None
         if kind == "queued" and status.get("executor") != "slurm":
@@ -212,8 +279,12 @@ def run_state(plan: SweepPlan, run: Run) -> dict:
             detail = where
             if status.get("task"):
                 detail += f", task {status['task']} epoch {status.get('epoch')} done"
-            return {"state": "running" if kind == "running" else "pending", "detail": detail,
-                    "log": str(log), "where": where}
+            return {
+                "state": "running" if kind == "running" else "pending",
+                "detail": detail,
+                "log": str(log),
+                "where": where,
+            }
     detail = "not started"
     if run.checkpoint_path.exists():
         detail = f"interrupted; resumes from {run.checkpoint_path}"
