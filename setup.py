@@ -16,6 +16,7 @@ setup(
     packages=find_packages(include=["jacquard_cl_gen", "jacquard_cl_gen.*"]) + list(SHIPPED),
     package_dir=SHIPPED,
     package_data={
+        "jacquard_cl_gen": ["py.typed"],  # PEP 561: the package's annotations are for type checkers
         "jacquard_cl_gen._shipped.recipes": ["*.yaml"],
         "jacquard_cl_gen._shipped.manifests": ["*.json"],
     },

@@ -44,9 +44,9 @@ import warnings  # noqa: E402
 
 import click  # noqa: E402
 
-from . import __version__
-from .errors import JclError
-from .progress import is_quiet, set_quiet
+from . import __version__  # noqa: E402
+from .errors import JclError  # noqa: E402
+from .progress import is_quiet, set_quiet  # noqa: E402
 
 # verb -> (module, one-line help shown by `jcl-gen --help`)
 COMMANDS = {

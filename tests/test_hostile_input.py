@@ -540,7 +540,7 @@ def test_null_hash_in_the_manifest_is_named_as_such(tiny_build, tmp_path):
     (build / "manifest.json").write_text(json.dumps(manifest))
     proc = jcl("verify", build)
     assert proc.returncode != 0
-    line = next(l for l in (proc.stdout + proc.stderr).splitlines() if key in l)
+    line = next(ln for ln in (proc.stdout + proc.stderr).splitlines() if key in ln)
     assert "records no valid sha256" in line and "grasp_offsets" not in line
 
 

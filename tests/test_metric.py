@@ -292,7 +292,7 @@ def dense_truth(rng, n, size=224):
 def reference_different(rows, separation):
     """The rule one row at a time, as the decoder thins peaks: near an accepted centre -> dropped."""
     kept = []
-    for j, (x, y) in enumerate(np.asarray(rows, float).reshape(-1, 5)[:, :2]):
+    for x, y in np.asarray(rows, float).reshape(-1, 5)[:, :2]:
         if not any(max(abs(x - kx), abs(y - ky)) < separation for kx, ky in kept):
             kept.append((x, y))
             yield True

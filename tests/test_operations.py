@@ -139,4 +139,4 @@ def test_task_without_operations_is_the_source(scene):
     rgb, depth = render_task(task, scene, "obj/0")
     assert rgb is scene.rgb and depth is scene.depth
     with pytest.raises(AttributeError):
-        task.no_such_operation
+        _ = task.no_such_operation

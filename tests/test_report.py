@@ -157,7 +157,7 @@ def test_a_method_of_ones_own_is_labelled_from_its_file(tmp_path):
     assert result.exit_code == 0, result.output
     table = (tmp_path / "rep" / "table1.md").read_text()
     assert "| Other methods |" in table
-    line = next(l for l in table.splitlines() if l.startswith("| My method (ours) |"))
+    line = next(ln for ln in table.splitlines() if ln.startswith("| My method (ours) |"))
     assert line.split(" | ")[4] == ""  # Ac empty, not 0
     assert "My method (ours)" in (tmp_path / "rep" / "figure6.csv").read_text()
 

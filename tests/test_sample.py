@@ -232,7 +232,7 @@ def test_grasps_lie_on_the_object_and_span_it(tiny_sample, loaded):
 
 
 def test_grasp_lines_repeat_with_jaw_sizes(loaded):
-    for scene, data, _ in loaded:
+    for _scene, data, _ in loaded:
         rows = data.grasps
         key = rows[:, :4]
         starts = np.ones(len(rows), bool)

@@ -186,7 +186,7 @@ def bad_cases(truth, build):
             rf"tasks/{task}/grasp_offsets: shape \({n + 2},\)",
         ),
         (None, {"after": [{task: good}], "order": [task, task]}, "order: lists a task twice"),
-        (None, {"after": [{task: good}], "order": [data.tasks(build)[1]]}, rf"after/0/tasks lacks"),
+        (None, {"after": [{task: good}], "order": [data.tasks(build)[1]]}, r"after/0/tasks lacks"),
     ]
 
 

@@ -12,13 +12,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..buildfile import (
+from ..buildfile import (  # noqa: F401  (re-exported: store.FORMAT, store.read_strings, ...)
     ARRAYS,
     CLASSES,
     DEPTH,
     DESCRIPTION_ATTR,
     FORMAT,
-    FORMAT_VERSION,  # noqa: F401
+    FORMAT_VERSION,
     GRASP_OFFSETS,
     GRASPS,
     LABEL,

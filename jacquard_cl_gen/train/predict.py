@@ -213,7 +213,7 @@ def predict_run(
         )
     with_logits = len(data.classes(build)) == loaded[0][3]["n_classes"]
     after, kind = [], None
-    for position, path, model, meta in progress(loaded, desc="predicting", unit="weights"):
+    for _position, _path, model, meta in progress(loaded, desc="predicting", unit="weights"):
         sets, kind = _predict_sets(
             model, meta, build, order, split, dev, batch_size, workers, with_logits
         )

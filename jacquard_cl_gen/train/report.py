@@ -274,7 +274,7 @@ def plot_curves(curves: Dict[str, dict], path, stamp: Optional[str] = None) -> O
     n_tasks = max((len(c["mean"]) for c in curves.values()), default=1)
     drawn = [m for m, c in curves.items() if len(c["mean"]) > 1]
     many = max((c["orders"] for c in curves.values()), default=1) > 1
-    for k, (method, curve) in enumerate(curves.items()):
+    for method, curve in curves.items():
         label = _label(method, curve)
         if len(curve["mean"]) == 1:  # offline: one joint stage, drawn as a reference line
             ax.axhline(curve["mean"][0], color="black", linestyle=":", label=label)

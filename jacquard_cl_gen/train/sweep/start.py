@@ -11,7 +11,6 @@ import json
 import os
 import socket
 import subprocess
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional, Tuple

@@ -1,0 +1,16 @@
+# pre-commit install   (once per checkout; pip install -e ".[test]" brings ruff and pre-commit)
+# The hooks run the ruff of your environment (pinned in pyproject.toml's test extra), so they need
+# no download and agree with .ci/run, which runs the same two commands first.
+repos:
+  - repo: local
+    hooks:
+      - id: ruff-check
+        name: ruff check
+        entry: ruff check --force-exclude
+        language: system
+        types_or: [python, pyi]
+      - id: ruff-format
+        name: ruff format
+        entry: ruff format --force-exclude
+        language: system
+        types_or: [python, pyi]
