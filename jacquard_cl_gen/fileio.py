@@ -299,6 +299,47 @@ def make_folders(path, what: str, error=JclError) -> list:
     return missing
 
 
+def private_folder(path, what: str, error=JclError) -> Path:
+    """Folder ``path``, made (mode 0700) if missing, that nobody but this user can write into.
+
+    For folders whose files we later load as code (submitit's pickles): a symbolic link there
+    would send our writes, and the loads, elsewhere; a folder of another user, or one others may
+    write to, lets them plant or swap files. Each is refused in one line rather than repaired
+    (a chmod leaves an owner its access, and what it planted in place).
+
+    Raises
+    ------
+    error
+        ``"<path>: the <what> folder is a symbolic link; ..."``, ``"... belongs to uid 1000,
+        not to uid 0 ..."``, ``"... may be written by others (mode 0777) ..."``.
+    """
+    path = Path(path)
+    try:
+        path.mkdir(mode=0o700)
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise error(f"{path}: cannot create the {what} folder ({os_reason(exc)})") from None
+    try:
+        info = os.lstat(path)
+    except OSError as exc:
+        raise error(f"{path}: cannot use it as the {what} folder ({os_reason(exc)})") from None
+    fix = "remove it (jcl-gen makes it anew) or use another output folder"
+    if not stat.S_ISDIR(info.st_mode):
+        raise error(f"{path}: the {what} folder is {file_kind(info.st_mode)}, not a folder; {fix}")
+    if info.st_uid != os.geteuid():
+        raise error(
+            f"{path}: the {what} folder belongs to uid {info.st_uid}, not to uid {os.geteuid()} "
+            f"who runs this; {fix}"
+        )
+    if info.st_mode & 0o022:
+        raise error(
+            f"{path}: the {what} folder may be written by others (mode "
+            f"{stat.S_IMODE(info.st_mode):04o}); {fix}"
+        )
+    return path
+
+
 def remove_empty_folders(created) -> None:
     """Remove the folders :func:`make_folders` created, deepest first, as long as they are empty:
     a run that failed or was stopped before writing anything leaves no trace."""

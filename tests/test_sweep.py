@@ -58,7 +58,8 @@ def test_a_local_sweep_writes_every_result_where_report_reads_it(swept, tmp_path
         )
     ]
     # two submitit jobs ran them (real subprocesses), one log per run
-    assert len(list((out / ".sweep" / "jobs").glob("*_submitted.pkl"))) == 2
+    # (in the fresh jobs folder of the one start)
+    assert len(list((out / ".sweep" / "jobs").glob("*/*_submitted.pkl"))) == 2
     log = (out / ".sweep" / "logs" / "ewc-order1.log").read_text()
     assert "== ewc-order1 done" in log
     result = json.loads((out / "ewc-order1.json").read_text())
@@ -284,8 +285,9 @@ def test_an_array_task_run_as_slurm_would_writes_its_result(build_dir, tmp_path)
         "SLURM_JOB_NODELIST": "node1",
         "SUBMITIT_EXECUTOR": "slurm",
     }
+    (start,) = (out / ".sweep" / "jobs").iterdir()  # the start's own submitit folder
     task = subprocess.run(
-        [sys.executable, "-u", "-m", "submitit.core._submit", str(out / ".sweep" / "jobs")],
+        [sys.executable, "-u", "-m", "submitit.core._submit", str(start)],
         env={**env, **slurm},
         capture_output=True,
         text=True,

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 from ...errors import JclError
+from ..config import TrainError
 from .plan import STATE_DIR, Run
 
 try:  # submitit is the optional [cluster] extra; without it a job is a plain callable
@@ -34,6 +35,38 @@ except ImportError:  # pragma: no cover - exercised where submitit is absent
 
 def state_dir(sweep_out) -> Path:
     return Path(sweep_out) / STATE_DIR
+
+
+#: the folders of ``<out>/.sweep``: run logs, run states, and one folder of submitit's files
+#: (pickled jobs and results, loaded as code by the jobs and by us) for each start
+STATE_FOLDERS = ("logs", "runs", "jobs")
+
+
+def private_state(sweep_out) -> Path:
+    """``<out>/.sweep`` and its :data:`STATE_FOLDERS`, made if missing; each must be a real
+    folder of this user that nobody else may write into (one line refuses anything else)."""
+    from ...fileio import make_folders, private_folder
+
+    make_folders(sweep_out, "sweep results", TrainError)
+    state = private_folder(state_dir(sweep_out), "sweep state", TrainError)
+    for name in STATE_FOLDERS:
+        private_folder(state / name, f"sweep {name}", TrainError)
+    return state
+
+
+def fresh_jobs_folder(sweep_out) -> Path:
+    """A new, empty folder only we can write into, for the submitit files of one start.
+
+    submitit loads pickles from its folder (the jobs their ``*_submitted.pkl``, the sweep
+    each job's ``*_result.pkl``, also when a job died before writing one), so a folder shared
+    with earlier starts, or with anyone else, would load what was planted there. A fresh one
+    holds only what this start's jobs write; its name (start time and a random part) cannot be
+    planted in advance. A requeued Slurm job keeps the folder its submission named.
+    """
+    import tempfile
+
+    jobs = private_state(sweep_out) / "jobs"
+    return Path(tempfile.mkdtemp(prefix=time.strftime("start-%Y%m%d-%H%M%S-"), dir=jobs))
 
 
 def status_path(sweep_out, run: Run) -> Path:
@@ -166,7 +199,7 @@ class SweepJob(Checkpointable):
         from ...progress import echo, show_progress
 
         log = log_path(self.sweep_out, run)
-        log.parent.mkdir(parents=True, exist_ok=True)
+        private_state(self.sweep_out)
         where = job_identity()
         write_status(self.sweep_out, run, state="running", log=str(log), **where)
 

@@ -18,7 +18,15 @@ from typing import List, Optional, Tuple
 from ..config import TrainError
 from ...score.results import read_result, write_json
 from .executors import local_executor, local_split, slurm_executor
-from .job import SweepJob, log_path, read_status, status_path, write_status
+from .job import (
+    SweepJob,
+    fresh_jobs_folder,
+    log_path,
+    private_state,
+    read_status,
+    status_path,
+    write_status,
+)
 from .plan import Run, SweepPlan, check_result, expand, first_difference
 
 STATES = ("pending", "running", "done", "failed")
@@ -49,6 +57,7 @@ def prepare(plan: SweepPlan) -> Tuple[List[Run], dict]:
     """The runs of ``plan`` after checking the results folder (refusals in one line);
     returns (runs, build info). Records the plan in ``<out>/.sweep/plan.json``."""
     runs, info, now = _check(plan)
+    private_state(plan.out)
     write_json(plan.state_dir / "plan.json", now, "sweep plan")
     return runs, info
 
@@ -133,10 +142,7 @@ def start_sweep(
             skipped.append((run.id, f"{state['state']} ({state['where']})"))
         else:
             todo.append(run)
-    folder = plan.state_dir / "jobs"
-    # submitit's pickled jobs, unpickled by the jobs themselves: nobody else may write there
-    folder.mkdir(parents=True, exist_ok=True)
-    folder.chmod(0o700)
+    folder = fresh_jobs_folder(plan.out)  # never a folder of an earlier start: see there
     for run in todo:  # before submitting: a job that starts at once then writes "running"
         write_status(
             plan.out,
