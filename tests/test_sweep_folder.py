@@ -3,6 +3,7 @@ folder, so nothing planted there may ever be loaded. Each start writes its submi
 fresh private folder; a jobs or state folder that is a link, belongs to someone else or may be
 written by others is refused in one line, and nothing is written through it."""
 
+import json
 import os
 import pickle
 import shutil
@@ -176,3 +177,110 @@ def test_a_state_folder_others_may_write_is_refused(build_dir, tmp_path, name):
     proc = sweep(build_dir, out)
     assert_one_line(proc, name, "may be written by others (mode 0777)")
     assert not (out / ".sweep" / "plan.json").exists()
+
+
+# -- what the sweep writes and reads in its folder (issue 32, classes 2, 3 and 5) ----------------
+
+
+def state(out: Path) -> Path:
+    """``out/.sweep`` with its folders, as a sweep makes them."""
+    for folder in (".sweep", ".sweep/jobs", ".sweep/logs", ".sweep/runs"):
+        (out / folder).mkdir(parents=True, exist_ok=True)
+        (out / folder).chmod(0o700)
+    return out / ".sweep"
+
+
+@pytest.mark.e2e
+def test_a_run_log_planted_as_a_link_is_not_written_through(build_dir, tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    out = tmp_path / "results"
+    (state(out) / "logs" / "finetune-order0.log").symlink_to(victim)
+    proc = sweep(build_dir, out)
+    assert proc.returncode != 0
+    assert victim.read_text() == "precious\n"
+    assert not (out / "finetune-order0.json").exists()
+    status = sweep(build_dir, out, "--status")
+    (line,) = [ln for ln in status.stdout.splitlines() if ln.startswith("finetune-order0")]
+    assert "failed" in line and "symbolic link" in line, status.stdout
+
+
+def _plant(path: Path, kind: str) -> None:
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "zero":  # a character device that reads without end, made in our folder
+        if os.geteuid() != 0:
+            pytest.skip("mknod needs root")
+        os.mknod(path, 0o600 | 0o020000, os.makedev(1, 5))
+    elif kind == "deep":
+        path.write_text("[" * 100_000 + "]" * 100_000)
+    elif kind == "huge":  # sparse: 5 GB on paper, nothing on disk
+        with open(path, "wb") as stream:
+            stream.truncate(5 << 30)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "zero", "deep", "huge"])
+def test_a_hostile_sweep_plan_is_refused_in_one_line(build_dir, tmp_path, kind):
+    out = tmp_path / "results"
+    _plant(state(out) / "plan.json", kind)
+    proc = sweep(build_dir, out, "--dry-run")
+    assert_one_line(proc, "plan.json", "not a readable sweep plan")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "zero", "deep", "huge"])
+def test_status_reads_past_hostile_run_files_and_logs(build_dir, tmp_path, kind):
+    out = tmp_path / "results"
+    folder = state(out)
+    _plant(folder / "runs" / "finetune-order0.json", kind)
+    (folder / "runs" / "ewc-order0.json").write_text('{"state": "failed", "error": "boom"}')
+    _plant(folder / "logs" / "ewc-order0.log", kind)
+    proc = sweep(build_dir, out, "--status", "--methods", "finetune,ewc")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = dict(line.split(None, 1) for line in proc.stdout.splitlines() if "order0" in line)
+    assert lines["finetune-order0"].startswith("pending"), proc.stdout
+    failed = lines["ewc-order0"]
+    assert failed.startswith("failed") and len(failed) < 400 + len(str(out)), failed
+    # a readable log shows its last line (bounded); an unreadable one, the run's own error
+    assert ("]]]]" in failed) if kind == "deep" else ("boom" in failed), failed
+
+
+@pytest.mark.parametrize(
+    "field, value", [("config", [["method", "finetune"]]), ("build", "tiny"), ("grid", 5)]
+)
+def test_a_result_of_the_wrong_shape_in_the_folder_is_one_line_even_in_a_dry_run(
+    build_dir, tmp_path, quick_run, field, value
+):
+    _, result = quick_run
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "finetune-order0.json").write_text(json.dumps({**result, field: value}))
+    proc = sweep(build_dir, out, "--dry-run")
+    assert_one_line(proc, "finetune-order0.json")
+
+
+def _slurm_settings(path):
+    from jacquard_cl_gen.train.sweep.executors import load_slurm_settings
+
+    return load_slurm_settings(path)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "zero", "huge", "bomb", "tag", "setup"])
+def test_hostile_slurm_settings_are_refused_in_one_line(tmp_path, kind):
+    from jacquard_cl_gen.errors import JclError
+
+    path = tmp_path / "cluster.yaml"
+    if kind == "bomb":  # nine levels of nine aliases: 9**9 strings once expanded
+        lines = ["l0: &l0 [x, x, x, x, x, x, x, x, x]"]
+        lines += [f"l{k}: &l{k} [{', '.join([f'*l{k - 1}'] * 9)}]" for k in range(1, 9)]
+        path.write_text("\n".join(lines) + "\nsetup: *l8\n")
+    elif kind == "tag":
+        path.write_text("setup: !!python/object/apply:os.system ['touch pwned']\n")
+    elif kind == "setup":
+        path.write_text("setup:\n  - [module, load]\n")
+    else:
+        _plant(path, kind)
+    with pytest.raises(JclError) as caught:
+        _slurm_settings(path)
+    message = str(caught.value)
+    assert "\n" not in message and str(path) in message
+    assert not (tmp_path / "pwned").exists()

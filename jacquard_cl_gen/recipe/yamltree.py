@@ -152,7 +152,7 @@ class _Builder:
             raise self.fail(
                 node,
                 path,
-                f"the recipe expands to more than {MAX_VALUES} values "
+                f"the document expands to more than {MAX_VALUES} values "
                 "(YAML aliases nested too deep?)",
             )
         if len(path) > MAX_DEPTH:
@@ -162,7 +162,7 @@ class _Builder:
                 node,
                 path,
                 f"YAML tag '{_tag_name(node.tag)}' is not allowed "
-                "(a recipe holds plain mappings, lists, strings and numbers)",
+                "(the file holds plain mappings, lists, strings and numbers)",
             )
         self.lines.setdefault(path, node.start_mark.line + 1)
         if isinstance(node, yaml.ScalarNode):
@@ -238,7 +238,7 @@ class _Builder:
                         raise self.fail(
                             source,
                             path,
-                            f"the recipe expands to more than {MAX_VALUES} "
+                            f"the document expands to more than {MAX_VALUES} "
                             "values (YAML merges nested too deep?)",
                         )
                     merged.extend(self.pairs(source, path, merging + (id(node),)))

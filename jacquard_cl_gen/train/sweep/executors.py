@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import re
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 from typing import Optional, Tuple
 
 from ..config import TrainError
@@ -125,18 +124,30 @@ def parse_time(value) -> int:
     return minutes + 1440 * int(days or 0)
 
 
+#: Largest --slurm-config file read (a real one is a dozen lines).
+SETTINGS_LIMIT = 1 << 20
+
+
+def _read_settings(path):
+    """The YAML of a --slurm-config file, read as a recipe is: a regular file within
+    :data:`SETTINGS_LIMIT`, aliases expanded with a bound (no "billion laughs"), plain YAML
+    tags only; each refusal in one line."""
+    from ...errors import RecipeError
+    from ...fileio import read_regular_text
+    from ...recipe.yamltree import parse_yaml
+
+    text = read_regular_text(path, "slurm settings", TrainError, limit=SETTINGS_LIMIT)
+    try:
+        return parse_yaml(text, str(path)).value or {}
+    except RecipeError as exc:
+        raise TrainError(str(exc)) from None
+
+
 def load_slurm_settings(path=None, **options) -> SlurmSettings:
     """Settings from a YAML file (keys :data:`SLURM_KEYS`), then options that are not None."""
     data = {}
     if path is not None:
-        import yaml
-
-        try:
-            data = yaml.safe_load(Path(path).read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise TrainError(
-                f"{path}: not a readable YAML file ({str(exc).splitlines()[0]})"
-            ) from None
+        data = _read_settings(path)
         if not isinstance(data, dict):
             raise TrainError(f"{path}: expected a mapping of slurm settings")
         unknown = sorted(set(map(str, data)) - set(SLURM_KEYS))
@@ -149,7 +160,10 @@ def load_slurm_settings(path=None, **options) -> SlurmSettings:
         data["time"] = parse_time(data["time"])
     if "setup" in data:
         setup = data["setup"]
-        data["setup"] = (setup,) if isinstance(setup, str) else tuple(map(str, setup))
+        setup = [setup] if isinstance(setup, str) else setup
+        if not isinstance(setup, list) or not all(isinstance(line, str) for line in setup):
+            raise TrainError(f"{path}: setup must be a shell line or a list of shell lines")
+        data["setup"] = tuple(setup)
     names = {f.name for f in fields(SlurmSettings)}
     try:
         return SlurmSettings(**{k: v for k, v in data.items() if k in names})

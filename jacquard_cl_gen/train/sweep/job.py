@@ -17,6 +17,7 @@ import contextlib
 import json
 import os
 import socket
+import stat
 import sys
 import time
 import traceback
@@ -199,8 +200,14 @@ class SweepJob(Checkpointable):
         from ...progress import echo, show_progress
 
         log = log_path(self.sweep_out, run)
-        private_state(self.sweep_out)
         where = job_identity()
+        try:
+            private_state(self.sweep_out)
+            stream = open_log(log)
+        except TrainError as exc:  # nothing planted is written through; the state says why
+            print(f"jcl-gen: error: {exc}", file=sys.stderr)
+            write_status(self.sweep_out, run, state="failed", log=str(log), error=str(exc), **where)
+            return False
         write_status(self.sweep_out, run, state="running", log=str(log), **where)
 
         def heartbeat(position, epoch):
@@ -216,7 +223,7 @@ class SweepJob(Checkpointable):
 
         # the run's log is its jcl-gen train output: status lines on, as the CLI turns them on
         with (
-            open(log, "a", buffering=1) as stream,
+            stream,
             contextlib.redirect_stderr(stream),
             contextlib.redirect_stdout(stream),
             show_progress(),
@@ -262,9 +269,60 @@ class SweepJob(Checkpointable):
         return DelayedSubmission(self, *args, **kwargs)
 
 
-def read_status(path: Path) -> dict:
+#: Largest sweep state file read (plan, run states): they hold a few hundred bytes.
+STATE_LIMIT = 1 << 20
+
+
+def read_state_json(path: Path, what: str):
+    """A JSON object of the sweep's own state, or None when it is missing or not one.
+
+    The folder may hold anything by now: a FIFO or a device node is not opened, a file over
+    :data:`STATE_LIMIT` is not read, and a document nested past Python's stack is not one.
+    """
+    from ...fileio import read_regular_text
+
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
+        data = json.loads(read_regular_text(path, what, TrainError, limit=STATE_LIMIT))
+    except (JclError, ValueError, RecursionError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def read_status(path: Path) -> dict:
+    """A run's state file (``{}`` when missing or unreadable: the run is then pending)."""
+    return read_state_json(path, "sweep run state") or {}
+
+
+def read_log_tail(path: Path, size: int) -> str:
+    """The last ``size`` bytes of a run log as text; ``""`` when it is missing or is not a
+    regular file (a FIFO is not waited on, a device not read, a link not followed)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return ""
+    with os.fdopen(fd, "rb") as stream:
+        info = os.fstat(stream.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            return ""
+        stream.seek(max(0, info.st_size - size))
+        return stream.read(size).decode("utf-8", "replace")
+
+
+def open_log(path: Path):
+    """The run log ``path`` opened for appending, line-buffered: never through a link, and only
+    a regular file (or a new one); one line refuses anything else planted at its name."""
+    from ...fileio import file_kind
+
+    flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        fd = os.open(path, flags, 0o600)
+    except OSError as exc:
+        kind = "it is a symbolic link" if os.path.islink(path) else exc.strerror
+        raise TrainError(f"{path}: cannot write the run log ({kind})") from None
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(fd)
+        raise TrainError(
+            f"{path}: the run log is {file_kind(info.st_mode)}, not a regular file; remove it"
+        )
+    return os.fdopen(fd, "a", buffering=1)

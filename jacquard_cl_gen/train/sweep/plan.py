@@ -177,6 +177,12 @@ def check_result(run: Run, result: dict, build_info: dict) -> None:
     """Refuse (one line) a result already at ``run.result_path`` made with another config or
     build than ``run``'s; with a grid, the λ it chose may differ, the grid values may not."""
     config = run.config.to_dict()
+    for key in ("config", "build", "grid", "init"):
+        if result.get(key) is not None and not isinstance(result[key], dict):
+            raise TrainError(
+                f"{run.result_path}: not a result of this sweep ({key} is "
+                f"{type(result[key]).__name__}, not a mapping); use another --out or move it away"
+            )
     found = dict(result.get("config") or {})
     if run.grid is not None:
         from ..grid import GRID_PARAMETER
@@ -185,7 +191,12 @@ def check_result(run: Run, result: dict, build_info: dict) -> None:
         found.pop(parameter, None)
         config.pop(parameter, None)
         grid = result.get("grid") or {}
-        if [float(v) for v in grid.get("values", [])] != list(run.grid):
+        values = grid.get("values")
+        if not isinstance(values, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
+        ):
+            values = None
+        if values is None or [float(v) for v in values] != list(run.grid):
             config["grid"], found["grid"] = list(run.grid), grid.get("values")
     diff = first_difference(found, config)
     if diff is None:

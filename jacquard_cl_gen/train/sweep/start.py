@@ -23,6 +23,8 @@ from .job import (
     fresh_jobs_folder,
     log_path,
     private_state,
+    read_log_tail,
+    read_state_json,
     read_status,
     status_path,
     write_status,
@@ -80,15 +82,10 @@ def _check(plan: SweepPlan):
             }
         )
     )
-    if recorded.exists():
-        try:
-            there = json.loads(recorded.read_text())
-        except (OSError, ValueError):
-            raise TrainError(
-                f"{recorded}: unreadable sweep plan; delete it to start over"
-            ) from None
-        if not isinstance(there, dict):
-            raise TrainError(f"{recorded}: not a sweep plan; delete it to start over")
+    if os.path.lexists(recorded):
+        there = read_state_json(recorded, "sweep plan")
+        if there is None:
+            raise TrainError(f"{recorded}: not a readable sweep plan; delete it to start over")
         # methods, orders and seeds select runs (a sweep may grow); these change every run
         diff = first_difference(
             {k: there.get(k) for k in SAME_IN_A_SWEEP}, {k: now.get(k) for k in SAME_IN_A_SWEEP}
@@ -303,16 +300,20 @@ def _local_job_pid(status: dict):
         return None
 
 
+#: the most characters ``--status`` shows of a log's last line
+LINE_LIMIT = 200
+
+
 def last_line(path: Path) -> str:
-    """The last non-empty line of a log (progress bars split on carriage returns)."""
-    try:
-        with open(path, "rb") as stream:
-            stream.seek(max(0, os.path.getsize(path) - 8192))
-            text = stream.read().decode("utf-8", "replace")
-    except OSError:
-        return ""
+    """The last non-empty line of a log (progress bars split on carriage returns), printable
+    characters only and at most :data:`LINE_LIMIT` of them: a log is shown, never trusted."""
+    text = read_log_tail(path, 8192)
+    text = "".join(c if c.isprintable() or c in "\n\r" else " " for c in text)
     lines = [seg.strip() for line in text.split("\n") for seg in line.split("\r") if seg.strip()]
-    return lines[-1] if lines else ""
+    if not lines:
+        return ""
+    line = lines[-1]
+    return line if len(line) <= LINE_LIMIT else line[: LINE_LIMIT - 1] + "…"
 
 
 def sweep_status(plan: SweepPlan) -> List[Tuple[Run, dict]]:
