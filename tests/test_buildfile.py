@@ -208,6 +208,7 @@ def test_load_refuses_damage_in_one_line(tiny_build, tmp_path, name, monkeypatch
     ],
 )
 def test_every_reader_raises_load_error(tiny_build, tmp_path, name):
+    pytest.importorskip("torch", reason="GraspDataset and the trainer need the [train] extra")
     from jacquard_cl_gen.score import score_predictions, write_predictions
     from jacquard_cl_gen.torch import GraspDataset
     from jacquard_cl_gen.train.config import TrainConfig
@@ -233,6 +234,7 @@ def test_every_reader_raises_load_error(tiny_build, tmp_path, name):
 
 
 def test_nan_depth_is_refused_when_read(tiny_build, tmp_path):
+    pytest.importorskip("torch", reason="GraspDataset and the trainer need the [train] extra")
     h5 = copy_build(tiny_build, tmp_path)
 
     def nan_at_sample_1(depth):

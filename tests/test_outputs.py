@@ -142,6 +142,8 @@ def test_score_still_replaces_its_own_regular_file(tiny_build, predictions, tmp_
 @pytest.mark.parametrize("command", ["preview", "predict"])
 @pytest.mark.parametrize("kind", ["device", "fifo", "symlink"])
 def test_preview_and_predict_refuse_before_any_work(tiny_build, tmp_path, command, kind):
+    if command == "predict":
+        pytest.importorskip("torch", reason="predict needs the [train] extra")
     target = tmp_path / ("sheet.png" if command == "preview" else "p.h5")
     MAKERS[kind](target)
     before = snapshot(target)

@@ -33,8 +33,10 @@ def _require_torch():
             raise
         # the README's command (the CPU build), not the [train] extra: resolving torch
         # through the extra can pull a multi-GB CUDA build
+        command = click.get_current_context(silent=True)
+        name = command.command_path if command is not None else "jcl-gen train"
         raise JclError(
-            "jcl-gen train needs PyTorch, which is not installed: "
+            f"{name} needs PyTorch, which is not installed: "
             "pip install torch==2.13.0 (the CPU build the README installs; "
             "any torch 2.x works)"
         ) from None
