@@ -64,6 +64,68 @@ def orders(path) -> list[list[str]]:
     return [list(order) for order in info(path).orders]
 
 
+class OrderError(LoadError):
+    """A task order that is none of the build's: an index out of range, an unknown or repeated
+    task id, a cut longer than the order. One class for every door that takes an order."""
+
+
+def resolve_order(path, order, tasks: int | None = None) -> tuple[int | None, list[str]]:
+    """A training order given as an index or as task ids -> (its index or None, its task ids).
+
+    The one order resolution of the package: the trainer, the recorder, ``jcl-gen record``,
+    the torch stream and the Avalanche benchmark all call it.
+
+    Parameters
+    ----------
+    path : str or Path
+        Build folder or ``.h5``.
+    order : int or sequence of str
+        An index into :func:`orders`, or distinct task ids of the build.
+    tasks : int, optional
+        Keep only the first ``tasks`` tasks (``jcl-gen train --tasks``).
+
+    Returns
+    -------
+    (index, task ids)
+        ``index`` is the order's index, or for explicit ids the index of the first stored
+        order that begins with them (None when none does).
+
+    Raises
+    ------
+    OrderError
+        One line naming the build file and what is wrong.
+    """
+    file, built = build_file(path), info(path)
+    stored = [list(o) for o in built.orders]
+    if isinstance(order, (int, np.integer)) and not isinstance(order, bool):
+        if not 0 <= int(order) < len(stored):
+            raise OrderError(
+                f"{file}: order {order} does not exist; the build has {len(stored)} task "
+                f"orders (valid orders: 0..{len(stored) - 1})"
+            )
+        index, ids = int(order), stored[int(order)]
+    elif isinstance(order, (str, bytes, bool)) or order is None:
+        raise OrderError(
+            f"{file}: order must be an order index or a list of task ids, got {order!r}"
+        )
+    else:
+        ids = [str(t) for t in order]
+        unknown = [t for t in ids if t not in built.task_ids]
+        if unknown:
+            raise OrderError(
+                f"{file}: unknown task {unknown[0]!r} in order {ids}; valid tasks: "
+                f"{', '.join(built.task_ids)}"
+            )
+        if not ids or len(set(ids)) != len(ids):
+            raise OrderError(f"{file}: order {ids} must list distinct task ids, at least one")
+        index = next((k for k, o in enumerate(stored) if o[: len(ids)] == ids), None)
+    if tasks is not None:
+        if isinstance(tasks, bool) or not 1 <= int(tasks) <= len(ids):
+            raise OrderError(f"{file}: tasks {tasks}: order {ids} has {len(ids)} tasks")
+        ids = ids[: int(tasks)]
+    return index, list(ids)
+
+
 def classes(path) -> list[str]:
     """Class names in label order (label ``i`` is ``classes(path)[i]``)."""
     return list(info(path).classes)

@@ -340,33 +340,6 @@ class TaskData(NamedTuple):
     test: GraspDataset
 
 
-def _resolve_order(path, order) -> list[str]:
-    task_ids = _data.tasks(path)
-    if isinstance(order, (int, np.integer)):
-        all_orders = _data.orders(path)
-        if not 0 <= int(order) < len(all_orders):
-            raise _data.LoadError(
-                f"{_data.build_file(path)}: order {order} does not exist; "
-                f"valid orders: 0..{len(all_orders) - 1}"
-            )
-        return list(all_orders[int(order)])
-    if isinstance(order, str):
-        raise _data.LoadError(
-            f"{_data.build_file(path)}: order must be an order index or a list of "
-            f"task ids, got the string {order!r}"
-        )
-    order = [str(t) for t in order]
-    unknown = [t for t in order if t not in task_ids]
-    if unknown:
-        raise _data.LoadError(
-            f"{_data.build_file(path)}: unknown task {unknown[0]!r} in order; "
-            f"valid tasks: {', '.join(task_ids)}"
-        )
-    if len(set(order)) != len(order):
-        raise _data.LoadError(f"{_data.build_file(path)}: order repeats a task: {order}")
-    return order
-
-
 def continual_stream(path, order=0, *, augment: bool = True, **dataset_kwargs) -> list[TaskData]:
     """The tasks of a build in a training order, each with train / val / test datasets.
 
@@ -388,7 +361,7 @@ def continual_stream(path, order=0, *, augment: bool = True, **dataset_kwargs) -
     """
     dataset_kwargs.pop("task_label", None)
     stream = []
-    for position, task_id in enumerate(_resolve_order(path, order)):
+    for position, task_id in enumerate(_data.resolve_order(path, order)[1]):
 
         def make(split, aug, _task=task_id, _pos=position):
             return GraspDataset(path, _task, split, augment=aug, task_label=_pos, **dataset_kwargs)

@@ -144,7 +144,7 @@ def test_stock_strategy_trains_and_its_matrices_equal_jcl_gen_score(
         ("one_grasp", "one_grasp"),
         ("ten_grasp", "ten_grasp"),
         ("ten_grasp_any", "ten_grasp_any"),
-        ("class", "class_accuracy"),
+        ("class_accuracy", "class_accuracy"),
     ]:
         assert metric.matrix(ours) == scores["run"]["matrices"][theirs], ours
         assert result["matrices"][theirs] == scores["run"]["matrices"][theirs], theirs

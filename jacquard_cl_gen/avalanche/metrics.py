@@ -1,12 +1,11 @@
 """Avalanche evaluation metrics of a grasp benchmark: 1-GA, both 10-GA readings, class accuracy.
 
-The predicted maps of an evaluation experience are decoded and scored by the functions
-``jcl-gen score`` uses (:func:`~jacquard_cl_gen.grasp.decode.decode_batch`,
-:func:`~jacquard_cl_gen.grasp.metric.score_grasps`, :func:`~jacquard_cl_gen.grasp.metric.class_accuracy`)
-against the build's own ground truth, exactly as ``jcl-gen score`` scores the predictions file
-``jcl-gen predict`` writes for the same model: maps at the build's size are decoded with the
-preset and the W they were trained with; at another size ``S`` they are decoded at ``S`` and
-the grasp rows scaled to the build's pixels (tested to give the same numbers).
+The predicted maps of an evaluation experience are scored by the evaluation core
+(:mod:`jacquard_cl_gen.score.evaluation`), which every door calls: decoded at the network size
+``S`` with the preset and the W they were trained with, scored in the build's pixels against
+the build's own ground truth — exactly as ``jcl-gen score`` scores the predictions file
+``jcl-gen predict`` writes for the same model (tested to give the same numbers). The scores are
+named by the core's vocabulary (:data:`~jacquard_cl_gen.score.evaluation.METRIC_NAMES`).
 """
 
 from __future__ import annotations
@@ -19,14 +18,15 @@ from avalanche.evaluation import PluginMetric
 from avalanche.evaluation.metric_results import MetricValue
 from avalanche.evaluation.metric_utils import get_metric_name
 
-from .. import data as _data
-from ..grasp.decode import decode_batch, decode_preset
-from ..grasp.metric import TEN_GRASP_K, class_accuracy, score_grasps
+from ..grasp.decode import decode_preset
+from ..score import evaluation
+from ..score.evaluation import METRIC_NAMES
 from .benchmark import STREAMS, GraspBenchmarkInfo
 from .training import split_output
 
-#: metric key -> name in Avalanche's logs (``1-GA_Exp/eval_phase/test_stream/Exp001``)
-METRICS = {"one_grasp": "1-GA", "ten_grasp": "10-GA", "ten_grasp_any": "10-GA-any", "class": "Ac"}
+#: metric key (:data:`~jacquard_cl_gen.score.evaluation.METRIC_NAMES`) -> name in Avalanche's
+#: logs (``1-GA_Exp/eval_phase/test_stream/Exp001``)
+METRICS = dict(zip(METRIC_NAMES, ("1-GA", "10-GA", "10-GA-any", "Ac")))
 
 
 def score_task(
@@ -36,9 +36,9 @@ def score_task(
     maps: np.ndarray,
     logits: Optional[np.ndarray],
     decode: str = "canonical",
-    truth: Optional[tuple] = None,
+    truth: Optional[evaluation.SplitTruth] = None,
 ) -> dict:
-    """1-GA, 10-GA (both readings) and Ac of one task's predicted maps, as ``jcl-gen score`` gives them.
+    """1-GA, 10-GA (both readings) and Ac of one task's predicted maps, by the evaluation core.
 
     Parameters
     ----------
@@ -50,41 +50,24 @@ def score_task(
     logits : (N, C) float32 or None
     decode : {"canonical", "grconvnet"}
         Decoding preset; W is the one the maps were trained with (``info.width_scale``).
-    truth : (grasps, labels), optional
-        The split's ground truth (``Split.all_grasps()``, ``Split.labels``), read when None.
+    truth : SplitTruth, optional
+        The split's ground truth (:func:`read_truth`), read when None.
 
     Returns
     -------
     dict
-        ``one_grasp``, ``ten_grasp``, ``ten_grasp_any``, ``class`` (None without logits) in [0, 1].
+        ``n`` and :data:`~jacquard_cl_gen.score.evaluation.METRIC_NAMES` (``class_accuracy``
+        None without logits), fractions in [0, 1].
     """
     if truth is None:
         truth = read_truth(info, task_id, split)
-    grasps, labels = truth
-    if len(maps) != len(labels):
-        raise ValueError(f"{task_id}/{split}: {len(maps)} predictions for {len(labels)} samples")
-    config = decode_preset(decode).with_width_scale(info.width_scale)
-    rows = decode_batch(
-        maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K, config=config
-    )
-    if info.size != info.source_size:
-        # as jcl-gen predict writes them: decoded at S, x, y, opening and jaw in the build's pixels
-        factor = info.source_size / info.size
-        scaled = []
-        for r in rows:
-            r = np.array(r, dtype=np.float64).reshape(-1, 5)
-            r[:, [0, 1, 3, 4]] *= factor
-            scaled.append(r)
-        rows = scaled
-    scores = score_grasps(rows, grasps, image_size=info.source_size)  # the build's pixels
-    scores["class"] = None if logits is None else class_accuracy(logits, labels)
-    return scores
+    config = evaluation.decoder(decode, info.width_scale)
+    return evaluation.score_maps(truth, maps, config, logits)
 
 
-def read_truth(info: GraspBenchmarkInfo, task_id: str, split: str) -> tuple:
-    """``(grasps per sample, labels)`` of a task's split, as stored in the build."""
-    with _data.load(info.build, task_id, split) as stored:
-        return stored.all_grasps(), stored.labels.copy()
+def read_truth(info: GraspBenchmarkInfo, task_id: str, split: str) -> evaluation.SplitTruth:
+    """The ground truth of a task's split, as stored in the build (build pixels)."""
+    return evaluation.read_truth(info.build, task_id, split)
 
 
 class GraspMetrics(PluginMetric):

@@ -20,14 +20,6 @@ from avalanche.core import SupervisedPlugin
 from ..score.recorder import Recorder
 from .metrics import GraspMetrics
 
-#: Avalanche's scores -> the result file's names
-_NAMES = {
-    "one_grasp": "one_grasp",
-    "ten_grasp": "ten_grasp",
-    "ten_grasp_any": "ten_grasp_any",
-    "class": "class_accuracy",
-}
-
 
 class ResultPlugin(SupervisedPlugin):
     """Record an Avalanche run and write its result file after the last experience.
@@ -121,8 +113,8 @@ class ResultPlugin(SupervisedPlugin):
             self._recording = False
         records = self.scores.records[start:]
         validation = next(r for r in records if r["stream"] == "valid")
-        row = {r["task"]: _renamed(r) for r in records if r["stream"] == "test"}
-        self.recorder.add_row(row, _renamed(validation))
+        row = {r["task"]: r for r in records if r["stream"] == "test"}
+        self.recorder.add_row(row, validation)
         if self.recorder.done == self.recorder.positions:
             self.written = self.recorder.write(self.path)
 
@@ -158,7 +150,3 @@ class ResultPlugin(SupervisedPlugin):
             producer="avalanche",
         )
         return recorder
-
-
-def _renamed(record: Mapping) -> dict:
-    return {theirs: record[ours] for ours, theirs in _NAMES.items()}

@@ -2,9 +2,11 @@
 
 A predict callable (``jacquard_cl_gen.score.recorder``) returns maps ``(B, 4, S, S)``, a tuple
 ``(maps, class_logits)``, or a dict with ``"maps"``, the four map names or ``"grasps"``, and
-optionally ``"class_logits"``; numpy or anything ``numpy.asarray`` takes (torch tensors are
-detached and copied to the CPU). :func:`decoded_output` checks it and decodes maps with the
-given :class:`~jacquard_cl_gen.grasp.decode.DecodeConfig`.
+optionally ``"class_logits"`` (and with ``"grasps"`` optionally ``"frame"``, the image size in
+pixels the rows are in); numpy or anything ``numpy.asarray`` takes (torch tensors are detached
+and copied to the CPU). :func:`decoded_output` checks it and decodes maps with the given
+:class:`~jacquard_cl_gen.grasp.decode.DecodeConfig` through the evaluation core
+(:func:`~.evaluation.decode_maps`).
 """
 
 from __future__ import annotations
@@ -15,8 +17,8 @@ from typing import Any, Optional
 import numpy as np
 
 from ..errors import JclError
-from ..grasp.decode import DecodeConfig, decode_batch
-from ..grasp.metric import TEN_GRASP_K
+from ..grasp.decode import DecodeConfig
+from .evaluation import decode_maps
 
 MAP_NAMES = ("quality", "cos", "sin", "width")
 
@@ -37,13 +39,16 @@ def _numpy(value) -> np.ndarray:
 
 
 def decoded_output(out: Any, n: int, size: int, config: DecodeConfig, where: str):
-    """(rows, logits) of one predict output for ``n`` images at size ``size``.
+    """(rows, logits, frame) of one predict output for ``n`` images at size ``size``.
 
     Returns
     -------
     rows : list of (K_b, 5) float64 ndarray
-        Decoded (or given) grasp rows per image, strongest first, pixels at ``size``.
+        Decoded (or given) grasp rows per image, strongest first, pixels of ``frame``.
     logits : (n, C) ndarray or None
+    frame : float
+        The image size the rows' pixels belong to: ``size`` for decoded maps, the output's
+        ``"frame"`` for given rows (``size`` when it declares none).
 
     Raises
     ------
@@ -59,7 +64,8 @@ def decoded_output(out: Any, n: int, size: int, config: DecodeConfig, where: str
     if isinstance(out, Mapping):
         logits = out.get("class_logits", logits)
         if "grasps" in out:
-            return _grasp_rows(out["grasps"], n, where), _logits(logits, n, where)
+            frame = _frame(out.get("frame", size), where)
+            return _grasp_rows(out["grasps"], n, where), _logits(logits, n, where), frame
         if "maps" in out:
             maps = _numpy(out["maps"])
         else:
@@ -80,10 +86,17 @@ def decoded_output(out: Any, n: int, size: int, config: DecodeConfig, where: str
         )
     if maps.dtype.kind != "f" or not np.all(np.isfinite(maps)):
         raise RecorderError(f"{where}: maps must be finite floats")
-    rows = decode_batch(
-        maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], k=TEN_GRASP_K, config=config
-    )
-    return rows, _logits(logits, n, where)
+    return decode_maps(maps, config), _logits(logits, n, where), size
+
+
+def _frame(value, where: str) -> float:
+    try:
+        frame = float(value)
+    except (TypeError, ValueError):
+        frame = float("nan")
+    if isinstance(value, bool) or not (np.isfinite(frame) and frame > 0):
+        raise RecorderError(f"{where}: frame must be an image size in pixels, got {value!r}")
+    return frame
 
 
 def _grasp_rows(grasps, n: int, where: str) -> list:

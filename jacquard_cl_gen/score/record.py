@@ -7,15 +7,18 @@ the result file with its provenance.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
-from typing import List, Mapping, Optional, Sequence, Union
+from typing import Mapping, Optional, Sequence, Union
 
 import numpy as np
 
 from .. import data
+from .evaluation import METRIC_NAMES, pooled
 from .outputs import RecorderError
-from .recorder import METRICS, Recorder, _resolve_order
+from .recorder import Recorder
+from .results import RunResult, write_result
 
 
 def record_predictions(
@@ -78,7 +81,7 @@ def record_predictions(
         run = first["run"]
         order_ids = list(run["order"])
         if order is not None and not isinstance(order, (list, tuple)):
-            stated = _resolve_order(data.build_file(build), order, None)[1]
+            stated = data.resolve_order(build, order)[1]
             if stated[: len(order_ids)] != order_ids:
                 raise RecorderError(
                     f"{files[0]}: its order {', '.join(order_ids)} is not order "
@@ -87,7 +90,7 @@ def record_predictions(
         none = [[None] * len(order_ids) for _ in range(run["rows"])]
         rows = [
             {
-                t: {m: run["matrices"].get(m, none)[i][j] for m in METRICS}
+                t: {m: run["matrices"].get(m, none)[i][j] for m in METRIC_NAMES}
                 for j, t in enumerate(order_ids)
             }
             for i in range(run["rows"])
@@ -96,7 +99,7 @@ def record_predictions(
     else:  # one file per training position (or one for a joint run)
         rows = [first["tasks"]] + [score(p)["tasks"] for p in files[1:]]
         order = 0 if order is None else order
-        ids = _resolve_order(data.build_file(build), order, None)[1]
+        ids = data.resolve_order(build, order)[1]
         if joint:  # the order's tasks the file holds
             order, tasks = [t for t in ids if t in rows[0]], None
         else:
@@ -132,7 +135,7 @@ def record_predictions(
                     f"{vals[i]}: lacks tasks/{lacking[0]} (validation of the "
                     f"task trained at position {i})"
                 )
-            val = _pooled([tasks[t] for t in current])
+            val = pooled([tasks[t] for t in current])
         lacking = [t for t in recorder.task_ids if t not in row]
         if lacking:
             where = files[0] if len(files) == 1 else files[i]
@@ -141,31 +144,19 @@ def record_predictions(
                 f"{', '.join(recorder.task_ids)} after position {i})"
             )
         recorder.add_row(row, val)
-    result = recorder.result()
-    result["decode"] = first["decode"]  # what score_predictions decoded with (its width scale)
-    result["predictions"] = [p.name for p in files]
-    from .results import write_json
-
-    write_json(output, result)
-    return result
-
-
-def _pooled(parts: List[Mapping]) -> dict:
-    """Scores of several splits pooled by their sample counts (a joint run's validation)."""
-    total = sum(p["n"] for p in parts)
-    out = {"n": total}
-    for metric in METRICS:
-        values = [p.get(metric) for p in parts]
-        out[metric] = (
-            None
-            if any(v is None for v in values)
-            else sum(v * p["n"] for v, p in zip(values, parts)) / total
-        )
-    return out
+    recorded = recorder.result()
+    result = dataclasses.replace(
+        recorded,
+        decode=first["decode"],  # what score_predictions decoded with (its width scale)
+        extra={**recorded.extra, "predictions": [p.name for p in files]},
+    )
+    write_result(output, result)
+    return result.to_dict()
 
 
-def describe(result: Mapping) -> str:
+def describe(result: Union[Mapping, RunResult]) -> str:
     """One line about a result: method, label, rows x tasks, final 1-GA (for the CLI)."""
+    result = result.to_dict() if isinstance(result, RunResult) else result
     matrix = result["matrices"]["one_grasp"]
     return (
         f"{result['method']} ({result.get('label', result['method'])}): {len(matrix)}x"

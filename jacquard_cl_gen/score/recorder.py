@@ -4,11 +4,10 @@ A :class:`Recorder` stands beside a training loop written in any framework (plai
 PyTorch, TensorFlow, JAX, ...). After each task of the order the loop calls
 :meth:`Recorder.after_task` with a *predict callable*; the recorder feeds it the
 network inputs of every task's test split (and of the current task's validation
-split), decodes the maps it returns with the canonical decoder
-(:mod:`jacquard_cl_gen.grasp.decode`, preset selectable) and scores the grasps with
-the functions ``jcl-gen score`` uses (:func:`~jacquard_cl_gen.grasp.metric.score_grasps`,
-:func:`~jacquard_cl_gen.grasp.metric.class_accuracy`). :meth:`Recorder.write` then
-writes the result file ``jcl-gen train`` writes (``docs/training.md``): every
+split), hands what it returns to the evaluation core (:mod:`.evaluation`, what every door
+scores with: maps decoded at ``S`` with the canonical decoder or another preset, rows
+scored in the build's pixels). :meth:`Recorder.write` then writes the result file
+``jcl-gen train`` writes (:class:`~.results.RunResult`, ``docs/training.md``): every
 matrix, the validation curves and the provenance, so that ``jcl-gen report`` puts
 the run beside the built-in baselines.
 
@@ -24,8 +23,9 @@ what the trainer's model sees at test time. It returns one of:
 - a tuple ``(maps, class_logits)`` with ``class_logits`` ``(B, C)``;
 - a dict with ``"maps"`` ``(B, 4, S, S)`` or ``"quality"``, ``"cos"``, ``"sin"``,
   ``"width"`` ``(B, S, S)`` each, or ``"grasps"`` (a sequence of ``B`` arrays
-  ``(K_b, 5)`` of rows x, y, theta_deg, opening, jaw in pixels at size ``S``,
-  strongest first), and optionally ``"class_logits"`` ``(B, C)``.
+  ``(K_b, 5)`` of rows x, y, theta_deg, opening, jaw, strongest first, in pixels at size
+  ``S`` or of the size ``"frame"`` declares, e.g. ``"frame": recorder.image_size`` for
+  rows in the build's pixels), and optionally ``"class_logits"`` ``(B, C)``.
 
 Anything ``numpy.asarray`` converts works (CPU tensors; a torch tensor that needs
 grad or lives on a GPU is detached and copied). Without class logits the
@@ -45,17 +45,18 @@ from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Seque
 import numpy as np
 
 from .. import __version__, data
-from ..grasp.decode import DecodeConfig, decode_preset
-from ..grasp.metric import class_accuracy, score_grasps
+from ..grasp import rectangles
+from ..grasp.decode import DecodeConfig
 from ..items import network_input, transform_sample
+from . import evaluation
+from .evaluation import METRIC_NAMES
 from .outputs import RecorderError, decoded_output
+from .results import PRODUCERS, RunResult, build_provenance, write_result
 
 __all__ = ["Recorder", "RecorderError", "METRICS", "PRODUCERS"]
 
-#: The result file's accuracy matrices, named as the score file names them.
-METRICS = ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy")
-#: What wrote a result file (its ``producer`` field).
-PRODUCERS = ("jcl-gen train", "recorder", "jcl-gen record", "avalanche")
+#: The result file's accuracy matrices: the evaluation core's :data:`~.evaluation.METRIC_NAMES`.
+METRICS = METRIC_NAMES
 
 PredictFn = Callable[[np.ndarray], Any]
 
@@ -146,23 +147,20 @@ class Recorder:
             raise RecorderError(f"Recorder: batch_size must be >= 1, got {batch_size}")
         self.build_file = data.build_file(build)
         self.method, self.label = method, label or method
-        self.order_index, self.task_ids = _resolve_order(self.build_file, order, tasks)
-        self.info = build_info(self.build_file)
+        self.order_index, self.task_ids = data.resolve_order(self.build_file, order, tasks)
+        self.info = build_provenance(self.build_file)
         self.image_size = int(self.info["image_size"])
-        self.size = int(size) if size is not None else self.image_size
-        if self.size <= 0:
+        if size is not None and (isinstance(size, bool) or int(size) <= 0):
             raise RecorderError(f"Recorder: size must be positive, got {size}")
-        self.width_scale = (
-            float(width_scale)
-            if width_scale is not None
-            else float(self.info["width_scale"]) * self.size / self.image_size
-        )
         try:
-            self.decode_config: DecodeConfig = decode_preset(decode).with_width_scale(
-                self.width_scale
+            self.evaluator = evaluation.Evaluator(
+                self.build_file, size=size, decode=decode, width_scale=width_scale
             )
         except ValueError as exc:
             raise RecorderError(f"Recorder: decode: {exc}") from None
+        self.size = self.evaluator.size
+        self.decode_config: DecodeConfig = self.evaluator.config
+        self.width_scale = float(self.decode_config.width_scale)
         self.batch_size, self.depth_only = int(batch_size), bool(depth_only)
         self.joint, self.memory = bool(joint), memory
         self.config = dict(config or {})
@@ -175,7 +173,7 @@ class Recorder:
                 f"Recorder: producer {producer!r} is not one of {', '.join(PRODUCERS)}"
             )
         self.producer = producer
-        self._truth: Dict[tuple, dict] = {}
+        self._truth: Dict[tuple, list] = {}
         self._readers: Dict[tuple, data.Split] = {}
         self.rows: Dict[str, List[list]] = {m: [] for m in METRICS}
         self.validation: Dict[str, list] = {m: [] for m in METRICS}
@@ -211,19 +209,20 @@ class Recorder:
             ``B`` ``(M_b, 5)`` float32, pixels at ``S``), ``sample_id`` (list of ``B`` str).
         """
         truth = self._split_truth(task_id, split)
+        grasps = self._grasps_at_size(task_id, split)
         channels = 1 if self.depth_only else 4
         reader = self._reader(task_id, split)
-        for start in range(0, truth["n"], self.batch_size):
-            stop = min(start + self.batch_size, truth["n"])
+        for start in range(0, truth.n, self.batch_size):
+            stop = min(start + self.batch_size, truth.n)
             inputs = np.empty((stop - start, channels, self.size, self.size), dtype=np.float32)
             for b, n in enumerate(range(start, stop)):
                 sample = transform_sample(reader.read(n, mask=False), size=self.size)
                 network_input(sample.image, sample.depth, self.depth_only, out=inputs[b])
             yield {
                 "input": inputs,
-                "label": truth["labels"][start:stop],
-                "grasps": truth["grasps"][start:stop],
-                "sample_id": truth["sample_ids"][start:stop],
+                "label": truth.labels[start:stop],
+                "grasps": grasps[start:stop],
+                "sample_id": list(truth.sample_ids[start:stop]),
             }
 
     def evaluate(self, predict: PredictFn, task_id: str, split: str = "test") -> dict:
@@ -235,13 +234,10 @@ class Recorder:
             ``n``, ``one_grasp``, ``ten_grasp`` (the paper's), ``ten_grasp_any`` (GR-ConvNet's),
             ``class_accuracy`` (None without class logits): fractions in [0, 1].
         """
-        truth = self._split_truth(task_id, split)
-        rows, logits = [], []
-        for batch in self.batches(task_id, split):
-            got_rows, got_logits = self._outputs(predict, batch["input"], task_id, split)
-            rows.extend(got_rows)
-            logits.append(got_logits)
-        return _scores(rows, logits, truth, self.image_size)
+        rows, logits = self._predicted(predict, task_id, split)
+        return evaluation.score_rows(
+            self._split_truth(task_id, split), rows, frame_size=self.image_size, logits=logits
+        )
 
     def validate(self, predict: PredictFn) -> dict:
         """Scores on the current task's validation split (all tasks' for a joint run): what the
@@ -323,16 +319,14 @@ class Recorder:
         self.task_seconds.append(None if seconds is None else float(seconds))
 
     # -- the result file -----------------------------------------------------------------------
-    def result(self) -> dict:
-        """The result dict (format ``jacquard-cl-train-result``, ``docs/training.md``).
+    def result(self) -> RunResult:
+        """The run's :class:`~.results.RunResult` (``docs/training.md``).
 
         Raises
         ------
         RecorderError
             Fewer rows recorded than the run has positions.
         """
-        from .results import FORMAT, FORMAT_VERSION, summarize_matrices
-
         if self.done != self.positions:
             raise RecorderError(
                 f"Recorder: {self.done} of {self.positions} row(s) recorded; call "
@@ -343,33 +337,29 @@ class Recorder:
             for m in METRICS
         }
         seconds = [s for s in self.task_seconds if s is not None]
-        return {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "producer": self.producer,
-            "name": self.name,
-            "method": self.method,
-            "label": self.label,
-            "order": self.order_index,
-            "tasks": list(self.task_ids),
-            "joint": self.joint,
-            "memory": self.memory,
-            "quick": self.quick,
-            "profile": self.profile,
-            "epochs_per_task": self.epochs,
-            "protocol": self._protocol(),
-            "config": self.config,
-            "decode": self.decode_config.to_dict(),
-            "build": dict(self.info),
-            "size": self.size,
-            "matrices": matrices,
-            "metrics": summarize_matrices(matrices),
-            "validation": self.validation,
-            "task_seconds": self.task_seconds,
-            "total_seconds": float(sum(seconds)),
-            "tool_version": __version__,
-            "python": platform.python_version(),
-        }
+        return RunResult(
+            producer=self.producer,
+            name=self.name,
+            method=self.method,
+            label=self.label,
+            order=self.order_index,
+            tasks=tuple(self.task_ids),
+            joint=self.joint,
+            memory=self.memory,
+            quick=self.quick,
+            profile=self.profile,
+            epochs_per_task=self.epochs,
+            protocol=self._protocol(),
+            config=self.config,
+            decode=self.decode_config.to_dict(),
+            build=self.info,
+            size=self.size,
+            matrices=matrices,
+            validation=self.validation,
+            tool_version=__version__,
+            python=platform.python_version(),
+            extra={"task_seconds": self.task_seconds, "total_seconds": float(sum(seconds))},
+        )
 
     def write(self, path) -> Path:
         """Write :meth:`result` as JSON to ``path`` (a temporary name, then renamed).
@@ -379,10 +369,8 @@ class Recorder:
         Path
             The file written; ``jcl-gen report`` reads it like a trainer's.
         """
-        from .results import write_json
-
         self.close()
-        return write_json(path, self.result())
+        return write_result(path, self.result())
 
     def close(self) -> None:
         """Close the build's splits the recorder holds open (it keeps each split it evaluates
@@ -410,26 +398,23 @@ class Recorder:
         quick = " (quick smoke test: not a benchmark result)" if self.quick else ""
         return f"profile {self.profile}{quick}: size {self.size}{epochs}, recorded by jcl-gen {__version__}"
 
-    def _split_truth(self, task_id: str, split: str) -> dict:
-        """Labels, sample ids and ground-truth rows at size ``S`` of one split (read once)."""
+    def _split_truth(self, task_id: str, split: str) -> evaluation.SplitTruth:
+        """The ground truth of one split, in the build's pixels (read once)."""
+        if task_id not in self.task_ids:
+            raise RecorderError(
+                f"Recorder: task {task_id!r} is not in the order ({', '.join(self.task_ids)})"
+            )
+        return self.evaluator.truth(task_id, split, self._reader(task_id, split))
+
+    def _grasps_at_size(self, task_id: str, split: str) -> list:
+        """The split's rectangles at size ``S``, exactly as ``transform_sample`` scales them."""
         key = (task_id, split)
         if key not in self._truth:
-            if task_id not in self.task_ids:
-                raise RecorderError(
-                    f"Recorder: task {task_id!r} is not in the order ({', '.join(self.task_ids)})"
-                )
-            reader = self._reader(task_id, split)
-            grasps = reader.all_grasps()
-            if self.size != self.image_size:
-                grasps = [_scaled(g, self.size / self.image_size) for g in grasps]
-            self._truth[key] = {
-                "n": len(reader),
-                "labels": reader.labels,
-                "sample_ids": list(reader.sample_ids),
-                "grasps": grasps,
-                "classes": len(reader.classes),
-                "split": split,
-            }
+            factor = self.size / self.image_size
+            self._truth[key] = [
+                g if factor == 1 else rectangles.scale(g, factor).astype(np.float32)
+                for g in self._split_truth(task_id, split).grasps
+            ]
         return self._truth[key]
 
     def _reader(self, task_id: str, split: str) -> data.Split:
@@ -440,49 +425,33 @@ class Recorder:
             reader = self._readers[key] = data.load(self.build_file, task_id, split)
         return reader
 
-    def _outputs(self, predict: PredictFn, inputs: np.ndarray, task_id: str, split: str):
-        """(decoded rows per image, class logits or None) of one call of ``predict``."""
-        return decoded_output(
-            predict(inputs),
-            len(inputs),
-            self.size,
-            self.decode_config,
-            f"predict on {task_id}/{split}",
-        )
+    def _predicted(self, predict: PredictFn, task_id: str, split: str) -> tuple:
+        """(rows in the build's pixels per sample, class logits or None) of ``predict`` on a split."""
+        rows, logits = [], []
+        for batch in self.batches(task_id, split):
+            got_rows, got_logits, frame = decoded_output(
+                predict(batch["input"]),
+                len(batch["input"]),
+                self.size,
+                self.decode_config,
+                f"predict on {task_id}/{split}",
+            )
+            rows.extend(evaluation.to_build_frame(got_rows, frame, self.image_size))
+            logits.append(got_logits)
+        together = None if any(part is None for part in logits) else np.concatenate(logits)
+        return rows, together
 
     def _joint_scores(self, predict: PredictFn, split: str) -> dict:
-        rows, logits, truth = [], [], {"n": 0, "labels": [], "grasps": []}
+        rows, logits, truths = [], [], []
         for task_id in self.task_ids:
-            part = self._split_truth(task_id, split)
-            for batch in self.batches(task_id, split):
-                got_rows, got_logits = self._outputs(predict, batch["input"], task_id, split)
-                rows.extend(got_rows)
-                logits.append(got_logits)
-            truth["n"] += part["n"]
-            truth["labels"].append(part["labels"])
-            truth["grasps"].extend(part["grasps"])
-        truth["labels"] = np.concatenate(truth["labels"])
-        return _scores(rows, logits, truth, self.image_size)
-
-
-def _scaled(rows: np.ndarray, factor: float) -> np.ndarray:
-    """Rows at the build's size -> at size S, exactly as ``transform_sample`` scales them."""
-    from ..grasp import rectangles
-
-    return rectangles.scale(rectangles.as_rows(rows), factor).astype(np.float32)
-
-
-def _scores(rows: list, logits: list, truth: dict, image_size: int) -> dict:
-    """1-GA, both 10-GA and Ac of one evaluation, by the functions ``jcl-gen score`` uses
-    (``image_size``: the build's, in whose pixels the rows are and 10-GA separates grasps)."""
-    scores = {
-        "n": truth["n"],
-        **score_grasps(rows, truth["grasps"], image_size=image_size),
-        "class_accuracy": None,
-    }
-    if logits and all(part is not None for part in logits):
-        scores["class_accuracy"] = class_accuracy(np.concatenate(logits), truth["labels"])
-    return scores
+            got_rows, got_logits = self._predicted(predict, task_id, split)
+            rows.extend(got_rows)
+            logits.append(got_logits)
+            truths.append(self._split_truth(task_id, split))
+        together = None if any(part is None for part in logits) else np.concatenate(logits)
+        return evaluation.score_rows(
+            evaluation.join_truths(truths), rows, frame_size=self.image_size, logits=together
+        )
 
 
 def _fraction(value) -> Optional[float]:
@@ -491,44 +460,3 @@ def _fraction(value) -> Optional[float]:
 
 def _any_none(matrix) -> bool:
     return any(v is None for row in matrix for v in row)
-
-
-def build_info(build_file) -> dict:
-    """The provenance of a build a result file records: ``build`` (name), ``build_version``,
-    ``recipe_sha256``, ``image_size``, ``width_scale``, ``classes``."""
-    info = data.info(build_file)  # the root attributes, checked and typed (buildfile.BuildInfo)
-    return {
-        "build": info.name,
-        "build_version": info.version,
-        "recipe_sha256": info.recipe_sha256,
-        "image_size": info.image_size,
-        "width_scale": info.width_scale,
-        "classes": list(info.classes),
-    }
-
-
-def _resolve_order(build_file, order, tasks: Optional[int]):
-    """(order index or None, task ids) of ``order`` (an index or a list of ids) cut to ``tasks``."""
-    orders = data.orders(build_file)
-    if isinstance(order, (int, np.integer)) and not isinstance(order, bool):
-        if not 0 <= int(order) < len(orders):
-            raise RecorderError(
-                f"{build_file}: order {order}: the build has {len(orders)} task "
-                f"orders (0..{len(orders) - 1})"
-            )
-        index, ids = int(order), list(orders[int(order)])
-    else:
-        ids = [str(t) for t in order]
-        known = data.tasks(build_file)
-        unknown = [t for t in ids if t not in known]
-        if unknown or not ids or len(set(ids)) != len(ids):
-            raise RecorderError(
-                f"{build_file}: order {ids}: needs distinct task ids of the build "
-                f"({', '.join(known)})"
-            )
-        index = next((k for k, o in enumerate(orders) if list(o[: len(ids)]) == ids), None)
-    if tasks is not None:
-        if not 1 <= tasks <= len(ids):
-            raise RecorderError(f"Recorder: tasks {tasks}: the order has {len(ids)} tasks")
-        ids = ids[:tasks]
-    return index, ids

@@ -1,34 +1,39 @@
-"""The result file of one continual-learning run: writing, reading, CL metrics. Torch-free.
+"""The result file of one continual-learning run: its one type, writer and reader. Torch-free.
 
-Every producer writes it (the trainer, :class:`~jacquard_cl_gen.score.recorder.Recorder`,
-Avalanche's result plugin, ``jcl-gen record``) and ``jcl-gen report`` reads it, so it lives
-here, below all of them.
+Every producer — the trainer, :class:`~jacquard_cl_gen.score.recorder.Recorder`, Avalanche's
+``ResultPlugin``, ``jcl-gen record`` — makes a :class:`RunResult` and writes it with
+:func:`write_result`; ``jcl-gen report`` reads it with :func:`read_result` (through
+:func:`collect_results`). The type is frozen and validated both ways, as HF's ``DatasetInfo``:
+:meth:`RunResult.from_dict` refuses what :meth:`RunResult.to_dict` could not have written, and
+constructing one checks the same rules, so no producer can write a file the reader refuses.
 
-Schema (``format = "jacquard-cl-train-result"``, ``format_version = 2``) is
-documented in ``docs/training.md``. Accuracies are fractions in [0, 1];
-``matrices[m][i][j]`` = accuracy on the test set of the task at position j
-after training positions 0..i (one row for ``offline`` and joint runs). The
-matrices are named as the score file names them (:data:`METRIC_NAMES`);
-version 1 files (``class`` for ``class_accuracy``, no ``ten_grasp_any``) are
-read and upgraded in memory, so older results still report.
+Schema (``format = "jacquard-cl-train-result"``, ``format_version = 2``) is documented in
+``docs/training.md``. Accuracies are fractions in [0, 1]; ``matrices[m][i][j]`` = accuracy on
+the test set of the task at position j after training positions 0..i (one row for ``offline``
+and joint runs). The matrices are named by the evaluation core's vocabulary
+(:data:`METRIC_NAMES`, :mod:`.evaluation`); version 1 files (``class`` for ``class_accuracy``,
+no ``ten_grasp_any``) are read and upgraded in memory, so older results still report.
 """
 
+import dataclasses
 import json
 from pathlib import Path
-from typing import Callable, Dict, List
+from types import MappingProxyType
+from typing import Any, Callable, Dict, List, Mapping, Optional
 
 import numpy as np
 
-from .. import fileio
+from .. import data, fileio
 from ..errors import ResultError
+from .evaluation import METRIC_NAMES
 
 FORMAT = "jacquard-cl-train-result"
 FORMAT_VERSION = 2
-#: Accuracy matrices of a result, the score file's names (``jcl-gen score -o``).
-METRIC_NAMES = ("one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy")
 #: Matrices a result may leave ``null``: a method without a class head, a version 1 file.
 OPTIONAL_METRICS = ("ten_grasp_any", "class_accuracy")
 READ_VERSIONS = (1, 2)
+#: What wrote a result file (its ``producer`` field; None in files older than the field).
+PRODUCERS = ("jcl-gen train", "recorder", "jcl-gen record", "avalanche")
 
 
 def _clean(value):
@@ -94,7 +99,8 @@ def atomic_write(path, write: Callable[[Path], None], what: str = "file") -> Pat
 
 
 def write_json(path, data: dict, what: str = "result JSON") -> Path:
-    """Write ``data`` as indented, key-sorted, strict JSON through :func:`atomic_write`."""
+    """Write ``data`` as indented, key-sorted, strict JSON through :func:`atomic_write`
+    (timing, sweep status and plan files; a result file goes through :func:`write_result`)."""
     text = json.dumps(_clean_tree(data), indent=2, sort_keys=True, allow_nan=False) + "\n"
     return atomic_write(path, lambda tmp: tmp.write_text(text), what)
 
@@ -109,110 +115,349 @@ def _clean_tree(value):
     return _clean(value)
 
 
-def _upgrade_v1(data: dict) -> dict:
+def build_provenance(build) -> dict:
+    """The provenance of a build that a result records (``build`` field): ``build`` (name),
+    ``build_version``, ``recipe_sha256``, ``image_size``, ``width_scale``, ``classes``.
+
+    ``build`` is a build folder or ``.h5``, or its :class:`~jacquard_cl_gen.buildfile.BuildInfo`.
+    The one builder of this record: the trainer, the recorder and every adapter call it.
+    """
+    info = build if hasattr(build, "recipe_sha256") else data.info(build)
+    return {
+        "build": info.name,
+        "build_version": info.version,
+        "recipe_sha256": info.recipe_sha256,
+        "image_size": int(info.image_size),
+        "width_scale": float(info.width_scale),
+        "classes": list(info.classes),
+    }
+
+
+def _freeze(value):
+    """JSON-like values made immutable: dicts -> read-only mappings, lists -> tuples."""
+    if isinstance(value, Mapping):
+        return MappingProxyType({str(k): _freeze(v) for k, v in value.items()})
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return tuple(
+            _freeze(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)
+        )
+    return _clean(value)
+
+
+def _thaw(value):
+    """The inverse of :func:`_freeze`: plain dicts and lists, ready for JSON."""
+    if isinstance(value, Mapping):
+        return {k: _thaw(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [_thaw(v) for v in value]
+    return value
+
+
+def _accuracy(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value <= 1
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """One continual-learning run's result: what every producer writes and the report reads.
+
+    Attributes
+    ----------
+    method : str
+        The method's name; Table 1 groups runs by it (one run per method and order).
+    order : int or None
+        Index of the build's task order trained (None: explicit task ids none of the
+        build's orders begins with).
+    tasks : tuple of str or None
+        Task ids in training order (the matrix columns); None only in files that lack them.
+    matrices : mapping metric -> tuple of rows, or None
+        One ``(R, T)`` accuracy matrix per :data:`METRIC_NAMES` (fractions in [0, 1]);
+        ``R = T`` for a continual run, 1 for offline / joint ones. ``ten_grasp_any`` and
+        ``class_accuracy`` may be None (a version 1 file; no class head).
+    validation : mapping metric -> tuple
+        The selected checkpoint's current-task validation accuracy after each row
+        (Figure 6), None where not measured.
+    name, label, producer, joint, memory, quick, profile, epochs_per_task, protocol, config,
+    decode, build, size, tool_version, python
+        Provenance (``docs/training.md``); ``producer`` one of :data:`PRODUCERS`, ``build``
+        a :func:`build_provenance` record, ``decode`` a ``DecodeConfig.to_dict()``.
+    extra : mapping
+        What a producer records beyond the shared fields (the trainer's epoch log and
+        device, ``record``'s predictions files, ...), written at the top level as given.
+    upgraded_from : int or None
+        1 when read from a version 1 file.
+
+    Examples
+    --------
+    >>> result = RunResult(method="mine", order=0, tasks=("T0",),
+    ...                    matrices={"one_grasp": [[0.5]], "ten_grasp": [[0.2]]},
+    ...                    validation={"one_grasp": [0.4], "ten_grasp": [0.1]})
+    >>> RunResult.from_dict(result.to_dict()) == result
+    True
+    """
+
+    method: str
+    order: Optional[int]
+    tasks: Optional[tuple]
+    matrices: Mapping[str, Any]
+    validation: Mapping[str, Any]
+    name: Optional[str] = None
+    label: Optional[str] = None
+    producer: Optional[str] = None
+    joint: bool = False
+    memory: Optional[bool] = None
+    quick: bool = False
+    profile: Optional[str] = None
+    epochs_per_task: Optional[int] = None
+    protocol: Optional[str] = None
+    config: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    decode: Optional[Mapping[str, Any]] = None
+    build: Optional[Mapping[str, Any]] = None
+    size: Optional[int] = None
+    tool_version: Optional[str] = None
+    python: Optional[str] = None
+    extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    upgraded_from: Optional[int] = None
+
+    def __post_init__(self):
+        if not isinstance(self.matrices, Mapping):
+            raise ResultError("result: matrices must map metric names to matrices")
+        matrices, validation = _filled(
+            "result", {"matrices": self.matrices, "validation": self.validation}
+        )
+        object.__setattr__(self, "matrices", matrices)
+        object.__setattr__(self, "validation", validation)
+        for field in dataclasses.fields(self):
+            object.__setattr__(self, field.name, _freeze(getattr(self, field.name)))
+        _check(self, "result")
+
+    @property
+    def rows(self) -> int:
+        """Matrix rows (training positions recorded)."""
+        return len(self.matrices[METRIC_NAMES[0]])
+
+    def summaries(self) -> dict:
+        """:func:`summarize_matrices` of the matrices (``metrics`` in the file)."""
+        return summarize_matrices(_thaw(self.matrices))
+
+    def to_dict(self) -> dict:
+        """The file's content: plain JSON-ready values, ``metrics`` derived from the matrices."""
+        out = {"format": FORMAT, "format_version": FORMAT_VERSION}
+        for field in dataclasses.fields(self):
+            if field.name not in ("extra", "upgraded_from"):
+                out[field.name] = _thaw(getattr(self, field.name))
+        out["metrics"] = self.summaries()
+        if self.upgraded_from is not None:
+            out["upgraded_from"] = self.upgraded_from
+        out.update(_thaw(self.extra))
+        return out
+
+    @classmethod
+    def from_dict(cls, content: Mapping, where: str = "result") -> "RunResult":
+        """A result from a file's content (format version 1 or 2), checked.
+
+        Raises
+        ------
+        ResultError
+            One line starting with ``where`` (the file) naming the first key that is wrong.
+        """
+        if not isinstance(content, Mapping) or content.get("format") != FORMAT:
+            raise ResultError(f"{where}: not a jcl-gen training result (format != {FORMAT!r})")
+        version = content.get("format_version")
+        if isinstance(version, bool) or version not in READ_VERSIONS:
+            raise ResultError(
+                f"{where}: result format_version {version} "
+                f"is not one of {', '.join(map(str, READ_VERSIONS))}"
+            )
+        content = _upgrade_v1(json.loads(json.dumps(content))) if version == 1 else content
+        for key in ("method", "order", "matrices", "validation"):
+            if key not in content:
+                raise ResultError(f"{where}: result lacks the key {key!r}")
+        names = {f.name for f in dataclasses.fields(cls)} - {"extra"}
+        fields = {k: v for k, v in content.items() if k in names}
+        extra = {
+            k: v
+            for k, v in content.items()
+            if k not in names and k not in ("format", "format_version", "metrics", "extra", "_path")
+        }
+        fields["matrices"], fields["validation"] = _filled(where, content)
+        _check_fields(fields, where)
+        return cls(**fields, extra=extra)
+
+
+def _upgrade_v1(content: dict) -> dict:
     """A version 1 result in the version 2 vocabulary: ``class`` -> ``class_accuracy``,
     ``ten_grasp_any`` null (v1 did not measure it)."""
     for key in ("matrices", "validation", "final_validation", "metrics"):
-        part = data.get(key)
+        part = content.get(key)
         if isinstance(part, dict) and "class" in part:
             part["class_accuracy"] = part.pop("class")
             part.setdefault("ten_grasp_any", None)
-    data["format_version"] = FORMAT_VERSION
-    data["upgraded_from"] = 1
-    return data
+    content["upgraded_from"] = 1
+    return content
 
 
-def read_result(path) -> dict:
-    """Load one result JSON (version 1 or 2); one-line error naming the file when it is not one."""
-    path = Path(path)
-    text = fileio.read_regular_text(path, "result JSON", ResultError)  # a FIFO or device: refused
-    try:
-        data = json.loads(text)
-    except RecursionError:  # [[[[...]]]] nested deeper than Python's stack
-        raise ResultError(f"{path}: not a result JSON (nested too deeply)") from None
-    except ValueError as exc:
-        raise ResultError(
-            f"{path}: not a readable result JSON ({exc.__class__.__name__})"
-        ) from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ResultError(f"{path}: not a jcl-gen training result (format != {FORMAT!r})")
-    if data.get("format_version") not in READ_VERSIONS:
-        raise ResultError(
-            f"{path}: result format_version {data.get('format_version')} "
-            f"is not one of {', '.join(map(str, READ_VERSIONS))}"
-        )
-    if data["format_version"] == 1:
-        data = _upgrade_v1(data)
-    for key in ("method", "order", "matrices", "validation"):
-        if key not in data:
-            raise ResultError(f"{path}: result lacks the key {key!r}")
-    if not isinstance(data["method"], str) or not data["method"]:
-        raise ResultError(f"{path}: method must be a non-empty string")
-    if data["order"] is not None and (
-        not isinstance(data["order"], int) or isinstance(data["order"], bool)
-    ):
-        raise ResultError(f"{path}: order must be an order index or null")
-    if not isinstance(data["matrices"], dict):
-        raise ResultError(f"{path}: matrices must map metric names to matrices")
+def _filled(where: str, content: Mapping) -> tuple:
+    """(matrices, validation) with an optional metric's absent or null curve filled with nulls."""
+    matrices, validation = content["matrices"], content["validation"]
+    if not isinstance(matrices, Mapping):
+        raise ResultError(f"{where}: matrices must map metric names to matrices")
+    if not isinstance(validation, Mapping):
+        validation = {}
+    rows = matrices.get(METRIC_NAMES[0])
+    rows = len(rows) if isinstance(rows, (list, tuple)) else 0
+    curves = {}
+    for metric in METRIC_NAMES:
+        curve = validation.get(metric)
+        curves[metric] = [None] * rows if curve is None and metric in OPTIONAL_METRICS else curve
+    return {m: matrices.get(m) for m in METRIC_NAMES}, curves
+
+
+# (field, accepted types, what the error says) of the provenance a reader relies on
+_FIELD_TYPES = (
+    ("tasks", (list, tuple), "a list of task ids"),
+    ("name", (str,), "a string"),
+    ("label", (str,), "a string"),
+    ("profile", (str,), "a string"),
+    ("protocol", (str,), "a string"),
+    ("tool_version", (str,), "a string"),
+    ("python", (str,), "a string"),
+    ("joint", (bool,), "true or false"),
+    ("quick", (bool,), "true or false"),
+    ("memory", (bool,), "true or false"),
+    ("size", (int,), "a number of pixels"),
+    ("epochs_per_task", (int,), "a number of epochs"),
+    ("config", (Mapping,), "a mapping"),
+    ("decode", (Mapping,), "a mapping"),
+    ("build", (Mapping,), "a mapping"),
+)
+
+
+def _check(result: RunResult, where: str) -> None:
+    """The rules every result obeys, on a constructed (frozen) one."""
+    _check_fields({f.name: getattr(result, f.name) for f in dataclasses.fields(result)}, where)
+
+
+def _check_fields(fields: Mapping, where: str) -> None:
+    method, order = fields.get("method"), fields.get("order")
+    if not isinstance(method, str) or not method:
+        raise ResultError(f"{where}: method must be a non-empty string")
+    if order is not None and (not isinstance(order, int) or isinstance(order, bool)):
+        raise ResultError(f"{where}: order must be an order index or null")
+    producer = fields.get("producer")
+    if producer is not None and producer not in PRODUCERS:
+        raise ResultError(f"{where}: producer {producer!r} is not one of {', '.join(PRODUCERS)}")
+    for key, kinds, what in _FIELD_TYPES:
+        value = fields.get(key)
+        if value is not None and (
+            not isinstance(value, kinds) or isinstance(value, bool) != (bool in kinds)
+        ):
+            raise ResultError(f"{where}: {key} must be {what} or null, got {type(value).__name__}")
+    tasks = fields.get("tasks")
+    if tasks is not None and not all(isinstance(t, str) for t in tasks):
+        raise ResultError(f"{where}: tasks must list task ids (strings)")
+    matrices = fields["matrices"]
     shapes = {}
     for metric in METRIC_NAMES:
-        matrix = data["matrices"].get(metric)
+        matrix = matrices.get(metric)
         if matrix is None and metric in OPTIONAL_METRICS:
-            data["matrices"][metric] = None
             continue
-        try:
-            a = np.asarray(matrix, dtype=np.float64)
-        except (TypeError, ValueError):
-            a = np.zeros(0)
-        if a.ndim != 2 or not 1 <= a.shape[0] <= a.shape[1] or not np.all((a >= 0) & (a <= 1)):
+        ok = isinstance(matrix, (list, tuple)) and all(
+            isinstance(row, (list, tuple)) and all(_accuracy(v) for v in row) for row in matrix
+        )
+        widths = {len(row) for row in matrix} if ok else set()
+        if not ok or len(widths) != 1 or not 1 <= len(matrix) <= min(widths) or 0 in widths:
             raise ResultError(
-                f"{path}: matrices.{metric} is not an (R, T) matrix of "
+                f"{where}: matrices.{metric} is not an (R, T) matrix of "
                 f"accuracies in [0, 1] with R <= T"
             )
-        shapes[metric] = a.shape
-    _check_shapes(path, data, shapes)
-    return data
+        shapes[metric] = (len(matrix), widths.pop())
+    _check_shapes(where, fields, shapes)
 
 
-def _check_shapes(path, data: dict, shapes: Dict[str, tuple]) -> None:
+def _is_joint(fields: Mapping) -> bool:
+    """A run with one matrix row: marked ``joint``, or the built-in ``offline`` (files written
+    before the ``joint`` field). The only place the result file knows a method by name."""
+    return fields.get("joint") is True or fields["method"] == "offline"
+
+
+def _check_shapes(where: str, fields: Mapping, shapes: Dict[str, tuple]) -> None:
     """The matrices, the task list and the validation curves describe one run."""
     first = METRIC_NAMES[0]
     rows, tasks = shapes[first]
     for metric in shapes:
         if shapes[metric] != shapes[first]:
             raise ResultError(
-                f"{path}: matrices.{metric} is {shapes[metric][0]}x{shapes[metric][1]} "
+                f"{where}: matrices.{metric} is {shapes[metric][0]}x{shapes[metric][1]} "
                 f"but matrices.{first} is {rows}x{tasks}; the matrices of one run "
                 f"must agree"
             )
-    joint = data["method"] == "offline" or data.get("joint") is True
-    expected_rows = 1 if joint else tasks
+    expected_rows = 1 if _is_joint(fields) else tasks
     if rows != expected_rows:
         raise ResultError(
-            f"{path}: method {data['method']} must have {expected_rows} matrix "
+            f"{where}: method {fields['method']} must have {expected_rows} matrix "
             f"row(s) for {tasks} tasks, has {rows}"
         )
-    if isinstance(data.get("tasks"), list) and len(data["tasks"]) != tasks:
-        raise ResultError(f"{path}: {len(data['tasks'])} task ids but {tasks} matrix columns")
-    validation = data["validation"] if isinstance(data["validation"], dict) else {}
+    listed = fields.get("tasks")
+    if isinstance(listed, (list, tuple)) and len(listed) != tasks:
+        raise ResultError(f"{where}: {len(listed)} task ids but {tasks} matrix columns")
+    validation = fields["validation"]
     for metric in METRIC_NAMES:
         curve = validation.get(metric)
-        if curve is None and metric in OPTIONAL_METRICS:
-            validation[metric] = [None] * rows
-            continue
         if (
-            not isinstance(curve, list)
+            not isinstance(curve, (list, tuple))
             or len(curve) != rows
-            or not all(v is None or (isinstance(v, (int, float)) and 0 <= v <= 1) for v in curve)
+            or not all(v is None or _accuracy(v) for v in curve)
         ):
             raise ResultError(
-                f"{path}: validation.{metric} must list {rows} value(s) "
+                f"{where}: validation.{metric} must list {rows} value(s) "
                 f"(accuracies in [0, 1] or null), one per matrix row"
             )
 
 
-def collect_results(paths) -> List[dict]:
-    """Result JSONs from files and folders (``*.json`` directly inside each folder), sorted."""
+def write_result(path, result: RunResult) -> Path:
+    """Write ``result`` to ``path``: indented, key-sorted, strict JSON, through
+    :func:`atomic_write` (temporary name, fsync, rename; never over a non-regular file).
+    The one writer of result files."""
+    if not isinstance(result, RunResult):
+        raise TypeError(f"write_result takes a RunResult, got {type(result).__name__}")
+    return write_json(path, result.to_dict())
+
+
+def read_result(path) -> RunResult:
+    """The result file at ``path`` (version 1 or 2), checked; one-line error naming the file.
+
+    Raises
+    ------
+    ResultError
+        Not a regular file, not JSON, not a result, or a key that breaks the schema.
+    """
+    path = Path(path)
+    text = fileio.read_regular_text(path, "result JSON", ResultError)  # a FIFO or device: refused
+    try:
+        content = json.loads(text)
+    except RecursionError:  # [[[[...]]]] nested deeper than Python's stack
+        raise ResultError(f"{path}: not a result JSON (nested too deeply)") from None
+    except ValueError as exc:
+        raise ResultError(
+            f"{path}: not a readable result JSON ({exc.__class__.__name__})"
+        ) from None
+    return RunResult.from_dict(content, str(path))
+
+
+def collect_runs(paths) -> List[tuple]:
+    """``(path, RunResult)`` of every result file in ``paths`` (files, and ``*.json`` directly
+    inside each folder), each read by :func:`read_result`, sorted by method, order, path.
+
+    The reader ``jcl-gen report`` calls (through :func:`collect_results`); one table compares
+    runs over the same number of tasks, so files over different numbers are refused here.
+
+    Raises
+    ------
+    ResultError
+        No such file or folder, no result in them, a file that is not a result, or runs over
+        different numbers of tasks (one line naming the files).
+    """
     files: List[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
@@ -223,12 +468,10 @@ def collect_results(paths) -> List[dict]:
             raise ResultError(f"{p}: no such result file or folder")
     if not files:
         raise ResultError(f"no result JSONs in {', '.join(map(str, paths))}")
-    results = [read_result(f) for f in files]
-    for r, f in zip(results, files):
-        r.setdefault("_path", str(f))
+    runs = [(f, read_result(f)) for f in files]
     widths = {}
-    for r in results:  # one table compares runs over the same number of tasks
-        widths.setdefault(len(r["matrices"]["one_grasp"][0]), r["_path"])
+    for f, run in runs:
+        widths.setdefault(len(run.matrices[METRIC_NAMES[0]][0]), str(f))
     if len(widths) > 1:
         (n1, f1), (n2, f2) = sorted(widths.items())[:2]
         raise ResultError(
@@ -236,8 +479,14 @@ def collect_results(paths) -> List[dict]:
         )
     # an order given as a task list that is none of the build's has order null: first
     return sorted(
-        results, key=lambda r: (r["method"], -1 if r["order"] is None else r["order"], r["_path"])
+        runs, key=lambda fr: (fr[1].method, -1 if fr[1].order is None else fr[1].order, str(fr[0]))
     )
+
+
+def collect_results(paths) -> List[dict]:
+    """:func:`collect_runs` as the report's dicts: each :meth:`RunResult.to_dict` with
+    ``_path``, the file it came from."""
+    return [{**run.to_dict(), "_path": str(path)} for path, run in collect_runs(paths)]
 
 
 def summarize_matrices(matrices: Dict[str, list]) -> dict:

@@ -24,16 +24,10 @@ import numpy as np
 
 from .. import data
 from ..fileio import write_text
-from . import cl_metrics
+from . import cl_metrics, evaluation
 from ..errors import JclError, PredictionError
-from ..grasp.decode import DecodeConfig, decode_batch, decode_preset
-from ..grasp.metric import (
-    ANGLE_THRESHOLD_DEG,
-    IOU_THRESHOLD,
-    TEN_GRASP_K,
-    class_accuracy,
-    score_grasps,
-)
+from ..grasp.decode import DecodeConfig, decode_preset
+from ..grasp.metric import ANGLE_THRESHOLD_DEG, IOU_THRESHOLD, TEN_GRASP_K
 from .predictions import MAP_NAMES, open_predictions, write_predictions
 from ..progress import progress
 
@@ -46,7 +40,7 @@ __all__ = [
 ]
 
 SCORES_FORMAT = "jacquard-cl-scores"
-GRASP_METRICS = ("one_grasp", "ten_grasp", "ten_grasp_any")
+GRASP_METRICS = evaluation.GRASP_METRICS
 
 
 class ScoresWriteError(JclError):
@@ -72,15 +66,15 @@ class _Truth:
     def task(self, task_id: str) -> dict:
         if task_id not in self._cache:
             with data.load(self.build_file, task_id, self.split) as split:
+                truth = evaluation.truth_of_split(split)
                 self._cache[task_id] = {
-                    "n": len(split),
+                    "n": truth.n,
                     "split": self.split,
-                    "size": split.image_size,
+                    "size": truth.image_size,
                     "width_scale": split.width_scale,
-                    "classes": len(split.classes),
-                    "labels": split.labels,
-                    "sample_ids": split.sample_ids,
-                    "grasps": split.all_grasps(),
+                    "classes": truth.n_classes,
+                    "sample_ids": truth.sample_ids,
+                    "truth": truth,
                 }
         return self._cache[task_id]
 
@@ -178,7 +172,7 @@ def _decoded_rows(
                 f"{n} {truth['split']} samples at image_size {size}",
             )
             maps.append(values)
-        return decode_batch(*maps, k=TEN_GRASP_K, config=config), "maps"
+        return evaluation.decode_maps(maps, config), "maps"
     if "grasps" not in arrays:
         raise PredictionError(
             f"{source}: {prefix}: holds neither maps ({', '.join(MAP_NAMES)}) nor grasps"
@@ -220,12 +214,7 @@ def _score_set(
                     f"{source}: {prefix}/sample_id: sample {n} is {got!r}, the build's is {want!r}"
                 )
     rows, kind = _decoded_rows(source, prefix, arrays, truth, config)
-    result = {
-        "n": truth["n"],
-        "predicted": kind,
-        **score_grasps(rows, truth["grasps"], image_size=truth["size"]),
-        "class_accuracy": None,
-    }
+    logits = None
     if "class_logits" in arrays:
         logits = _check_finite(source, f"{prefix}/class_logits", arrays["class_logits"])
         _check_shape(
@@ -235,8 +224,9 @@ def _score_set(
             (truth["n"], truth["classes"]),
             f"{truth['n']} samples x {truth['classes']} classes",
         )
-        result["class_accuracy"] = class_accuracy(logits, truth["labels"])
-    return result
+    # maps and rows of a predictions file are at the build's image size
+    scores = evaluation.score_rows(truth["truth"], rows, frame_size=truth["size"], logits=logits)
+    return {"n": scores["n"], "predicted": kind, **{m: scores[m] for m in evaluation.METRIC_NAMES}}
 
 
 def _matrices(after_scores: list, order: list) -> dict:

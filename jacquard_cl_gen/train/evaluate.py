@@ -1,8 +1,10 @@
-"""Test / validation accuracies of a model on one dataset: 1-GA, 10-GA, Ac.
+"""Test / validation accuracies of a model on one dataset: 1-GA, 10-GA, 10-GA-any, Ac.
 
-Predicted maps are decoded and scored by ``jacquard_cl_gen.grasp`` with the
-canonical decoding config (its ``width_scale`` set to the dataset's, so the
-width map is read back with the W it was trained with).
+The model runs here (torch); its maps are scored by the evaluation core
+(:mod:`jacquard_cl_gen.score.evaluation`), as every other door scores them: decoded at the
+network size with the canonical config (its ``width_scale`` the dataset's, so the width map
+is read back with the W it was trained with), scored in the build's pixels against the
+build's stored rectangles of the dataset's samples.
 """
 
 import dataclasses
@@ -11,6 +13,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from ..score import evaluation
 from .methods.base import to_device
 
 
@@ -57,18 +60,27 @@ def predict(model, dataset, collate, device, batch_size: int = 16, workers: int 
     return np.concatenate(maps), np.concatenate(logits), np.concatenate(labels), grasps
 
 
-def evaluate(model, dataset, collate, device, batch_size: int = 16, workers: int = 0) -> dict:
-    """Accuracies of ``model`` on ``dataset`` in [0, 1], named as the score file names them:
-    ``{"one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"}``."""
-    from ..grasp.metric import class_accuracy, score_maps
+def truth_of(dataset) -> evaluation.SplitTruth:
+    """The ground truth of a dataset's samples in its order, in the build's pixels.
 
-    maps, logits, labels, grasps = predict(model, dataset, collate, device, batch_size, workers)
-    scores = score_maps(
-        maps[:, 0], maps[:, 1], maps[:, 2], maps[:, 3], grasps, config=decode_config_for(dataset)
-    )
-    return {
-        "one_grasp": float(scores["one_grasp"]),
-        "ten_grasp": float(scores["ten_grasp"]),
-        "ten_grasp_any": float(scores["ten_grasp_any"]),
-        "class_accuracy": float(class_accuracy(logits, labels)),
-    }
+    A ``GraspDataset`` (read once and kept on it), a seeded subset of one (``--max-eval``) or
+    a ``JointDataset`` of several (a joint run's validation).
+    """
+    parts = getattr(dataset, "datasets", None)
+    if parts is not None:
+        return evaluation.join_truths([truth_of(part) for part in parts])
+    if hasattr(dataset, "indices") and hasattr(dataset, "dataset"):
+        return truth_of(dataset.dataset).subset(dataset.indices)
+    truth = getattr(dataset, "_evaluation_truth", None)
+    if truth is None:
+        truth = evaluation.read_truth(dataset.path, dataset.task, dataset.split)
+        dataset._evaluation_truth = truth
+    return truth
+
+
+def evaluate(model, dataset, collate, device, batch_size: int = 16, workers: int = 0) -> dict:
+    """Accuracies of ``model`` on ``dataset`` in [0, 1], named by the evaluation core:
+    ``{"one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"}``."""
+    maps, logits, _, _ = predict(model, dataset, collate, device, batch_size, workers)
+    scores = evaluation.score_maps(truth_of(dataset), maps, decode_config_for(dataset), logits)
+    return {m: scores[m] for m in evaluation.METRIC_NAMES}

@@ -107,7 +107,7 @@ def _finished(path: Path, config: TrainConfig, init):
     if not path.is_file():
         return None
     try:
-        result = read_result(path)
+        result = read_result(path).to_dict()
     except JclError:  # not a readable result of ours: retrained
         return None
     same_init = (result.get("init") or {}).get("sha256") == (

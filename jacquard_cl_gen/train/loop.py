@@ -38,7 +38,7 @@ from .loss import config_loss
 from .methods import make_method
 from .methods.base import TaskContext, to_device
 from .model import GraspNet
-from ..score.results import FORMAT, FORMAT_VERSION, METRIC_NAMES, summarize_matrices, write_json
+from ..score.results import METRIC_NAMES, RunResult, write_json, write_result
 from .source import BuildSource
 from .speed import SpeedSettings, check_precision
 from .weights import init_identity, load_init, save_weights, weights_path
@@ -494,36 +494,15 @@ def train_run(
         evaluate(model, source.dataset(t, "val"), collate, dev, workers=workers)
         for t in source.task_ids
     ]
-    result = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "producer": "jcl-gen train",
-        "name": name,
-        "method": config.method,
-        "order": config.order,
-        "quick": config.quick,
-        "joint": method.joint,
-        "profile": config.profile,
-        "epochs_per_task": config.epochs,
-        "protocol": describe_profile(config),
-        "config": config.to_dict(),
-        "decode": _decode_dict(tests[0]),
-        "build": {k: v for k, v in source.info.items() if k != "orders"},
-        "size": source.size,
-        "tasks": source.task_ids,
-        "matrices": partial["rows"],
-        "metrics": summarize_matrices(partial["rows"]),
-        "validation": partial["validation"],
+    recorded = {
         "final_validation": {m: [v[m] for v in final_val] for m in METRIC_NAMES},
         "epochs": partial["epochs"],
         "timing": f"timing/{name}.json",
         "device": _device_name(dev),
         "torch_version": torch.__version__,
-        "tool_version": __version__,
-        "python": platform.python_version(),
     }
     if init is not None:
-        result["init"] = identity["init"]
+        recorded["init"] = identity["init"]
     if weights != "none":
         saved = save_weights(
             weights_path(out_dir, name),
@@ -534,16 +513,37 @@ def train_run(
             after=len(stages) - 1,
             width_scale=width_scale,
         )
-        result["weights"] = saved.name
-    result.update(extra or {})
+        recorded["weights"] = saved.name
+    recorded.update(extra or {})
+    result = RunResult(
+        producer="jcl-gen train",
+        name=name,
+        method=config.method,
+        order=config.order,
+        quick=config.quick,
+        joint=method.joint,
+        profile=config.profile,
+        epochs_per_task=config.epochs,
+        protocol=describe_profile(config),
+        config=config.to_dict(),
+        decode=_decode_dict(tests[0]),
+        build={k: v for k, v in source.info.items() if k != "orders"},
+        size=source.size,
+        tasks=tuple(source.task_ids),
+        matrices=partial["rows"],
+        validation=partial["validation"],
+        tool_version=__version__,
+        python=platform.python_version(),
+        extra=recorded,
+    )
     timing["sessions"].append(time.perf_counter() - run_started)
     timing.update(
         name=name, device=_device_name(dev), total_seconds=float(sum(timing["task_seconds"]))
     )
     write_json(timing_path(out_dir, name), timing, "timing JSON")
-    write_json(out_dir / f"{name}.json", result)
+    write_result(out_dir / f"{name}.json", result)
     ckpt.unlink(missing_ok=True)
-    return {**result, "total_seconds": timing["total_seconds"]}
+    return {**result.to_dict(), "total_seconds": timing["total_seconds"]}
 
 
 def timing_path(out_dir, name: str) -> Path:

@@ -20,8 +20,6 @@ written too. ``score`` of this file gives the numbers of the trainer's last test
 from pathlib import Path
 from typing import Optional, Sequence
 
-import numpy as np
-
 from ..progress import echo, progress
 from .config import TrainError
 
@@ -104,8 +102,7 @@ def predict_build(
 
 def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, with_logits):
     """Prediction sets (task id -> arrays for ``write_predictions``) of one model, and their kind."""
-    from ..grasp.decode import decode_batch
-    from ..grasp.metric import TEN_GRASP_K
+    from ..score.evaluation import decode_maps, to_build_frame
     from ..torch import GraspDataset, collate
     from .evaluate import decode_config_for, predict
 
@@ -119,22 +116,9 @@ def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, w
             kind = "maps"
             arrays.update(quality=maps[:, 0], cos=maps[:, 1], sin=maps[:, 2], width=maps[:, 3])
         else:
-            kind = "grasps"
-            rows = decode_batch(
-                maps[:, 0],
-                maps[:, 1],
-                maps[:, 2],
-                maps[:, 3],
-                k=TEN_GRASP_K,
-                config=decode_config_for(dataset),
-            )
-            factor = dataset.source_size / size
-            scaled = []
-            for r in rows:
-                r = np.array(r, dtype=np.float64).reshape(-1, 5)
-                r[:, [0, 1, 3, 4]] *= factor  # pixels at S -> pixels of the build; angle unchanged
-                scaled.append(r)
-            arrays["grasps"] = scaled
+            kind = "grasps"  # decoded at S by the evaluation core, then in the build's pixels
+            rows = decode_maps(maps, decode_config_for(dataset))
+            arrays["grasps"] = to_build_frame(rows, size, dataset.source_size)
         if with_logits:
             arrays["class_logits"] = logits
         dataset.close()

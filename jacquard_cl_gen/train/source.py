@@ -75,26 +75,18 @@ class BuildSource:
 
         self.path = path
         self.config = config
+        from ..score.results import build_provenance
+
         build = data.info(path)  # the root attributes, checked once (LoadError if damaged)
-        all_orders = [list(order) for order in build.orders]
-        if not 0 <= config.order < len(all_orders):
-            raise TrainError(
-                f"--order {config.order}: the build {path} has "
-                f"{len(all_orders)} task orders (0..{len(all_orders) - 1})"
-            )
-        order = list(all_orders[config.order])
-        self.task_ids: List[str] = order[: config.tasks] if config.tasks else order
+        try:
+            _, order = data.resolve_order(path, config.order, config.tasks or None)
+        except data.OrderError as exc:  # the option's name, for the command line
+            where = f"--order {config.order}" + (f" --tasks {config.tasks}" if config.tasks else "")
+            raise TrainError(f"{where}: {exc}") from None
+        self.task_ids: List[str] = order
         self.classes = list(build.classes)
         self.image_size = build.image_size
-        self.info = {
-            "build": build.name,
-            "build_version": build.version,
-            "recipe_sha256": build.recipe_sha256,
-            "image_size": self.image_size,
-            "width_scale": build.width_scale,
-            "classes": self.classes,
-            "orders": all_orders,
-        }
+        self.info = {**build_provenance(build), "orders": [list(o) for o in build.orders]}
         self.size = config.size or self.image_size
 
     @property

@@ -91,7 +91,7 @@ def _check(plan: SweepPlan):
             )
     for run in runs:
         if run.result_path.exists():
-            check_result(run, read_result(run.result_path), source.info)
+            check_result(run, read_result(run.result_path).to_dict(), source.info)
     return runs, source.info, now
 
 
