@@ -61,6 +61,7 @@ COMMANDS = {
     "sweep": ("sweep", "Run every training run of Table 1 locally or on Slurm (submitit)."),
     "report": ("report", "Turn training results into Table 1 and Figure 6."),
     "predict": ("predict", "Run trained weights on a build: the predictions file score reads."),
+    "weights": ("weights", "Import a state dict of the reference network as a weights file."),
     "record": ("record", "Turn predictions files of your own run into a result file for report."),
 }
 

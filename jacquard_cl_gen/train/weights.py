@@ -14,6 +14,10 @@ loadable with ``torch.load(weights_only=True)``::
 
 ``jcl-gen predict BUILD WEIGHTS`` runs such a file on any build with the same classes.
 
+A bare state dict of the reference network (``torch.save(model.state_dict(), "a0.pt")``
+from your own loop, Avalanche's ``GraspModel`` or GR-ConvNet's names) becomes such a file
+with :func:`import_weights` or ``jcl-gen weights import a0.pt BUILD -o a0.weights.pt``.
+
 ``jcl-gen train --init FILE`` starts a run from a state dict instead of the seeded
 initialisation: a GR-ConvNet ``state_dict()`` (its tensor names are mapped 1:1 onto ours by
 :data:`GRCONVNET_NAMES`), a GraspNet state dict or such a weights file (:func:`load_init`).
@@ -65,17 +69,119 @@ def save_weights(
     return write_hashed(path, content, "weights")
 
 
+def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
+    """A state dict of the reference network -> a weights file ``jcl-gen predict`` takes.
+
+    Parameters
+    ----------
+    state : str, Path or dict of tensors
+        A :class:`~.model.GraspNet` ``state_dict()`` (class head included), in memory or as a
+        file written by ``torch.save``: GraspNet's names, Avalanche's ``GraspModel`` wrapper
+        (``model.`` prefix), DataParallel's ``module.`` prefix, GR-ConvNet's names, or nested
+        under ``state_dict`` / ``model``. Files are read with ``torch.load(weights_only=True)``.
+    build : str or Path
+        The build the network was trained on (folder or ``.h5``): its classes, width scale and
+        provenance go into the file.
+    output : str or Path
+        The weights file to write (``.weights.pt``; temporary name, then renamed).
+    size : int, optional
+        Network input size ``S`` the network was trained at (default the build's image size);
+        the width maps are read back with the build's W at ``S``, as the trainer trains them.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    TrainError
+        One line: not a state dict, a tensor that does not fit the network, a class head
+        for another number of classes than the build's, or a size the trainer does not take.
+
+    Examples
+    --------
+    >>> torch.save(model.state_dict(), "a0.pt")                        # doctest: +SKIP
+    >>> import_weights("a0.pt", "out/", "a0.weights.pt", size=32)     # doctest: +SKIP
+    PosixPath('a0.weights.pt')
+    """
+    from .. import data
+    from ..score.results import build_provenance
+    from .model import GraspNet
+
+    where = f"weights import {state if isinstance(state, (str, Path)) else 'state dict'}"
+    if isinstance(state, (str, Path)) and not Path(state).is_file():
+        raise TrainError(f"{where}: not a regular file")
+    names, layout = (
+        read_init(state, where) if isinstance(state, (str, Path)) else _named(state, where)
+    )
+    head = names.get("classifier.weight")
+    info = data.info(build)
+    classes = list(info.classes)
+    if not torch.is_tensor(head) or head.ndim != 2 or head.shape[0] != len(classes):
+        rows = head.shape[0] if torch.is_tensor(head) and head.ndim == 2 else "no"
+        raise TrainError(
+            f"{where}: the class head has {rows} rows, the build {info.name} has "
+            f"{len(classes)} classes (a GraspNet state dict with its classifier is needed)"
+        )
+    try:
+        config = TrainConfig(size=size)  # every other field its default: the network's shape
+    except TrainError as exc:
+        raise TrainError(f"{where}: {exc}") from None
+    network = GraspNet(n_classes=len(classes), in_channels=4, dropout=config.dropout)
+    _fit(network, names, layout, where)
+    size = int(size) if size is not None else int(info.image_size)
+    provenance = build_provenance(info)
+    content = {
+        "format": WEIGHTS_FORMAT,
+        "format_version": WEIGHTS_FORMAT_VERSION,
+        "config": config.to_dict(),
+        "model": network.state_dict(),
+        "n_classes": len(classes),
+        "in_channels": 4,
+        "size": size,
+        "width_scale": float(info.width_scale) * size / int(info.image_size),
+        "classes": classes,
+        "build": {k: provenance[k] for k in ("build", "build_version", "recipe_sha256")},
+        "tasks": [],
+        "after": -1,
+        "imported": {"layout": layout},
+        "tool_version": str(__version__),
+        "torch_version": str(torch.__version__),
+    }
+    _check_content(output, content)
+    return write_hashed(output, content, "weights")
+
+
+def _fit(network: torch.nn.Module, names: Dict[str, torch.Tensor], layout: str, where: str):
+    """Load ``names`` into ``network``: every tensor of both, with the same shapes (one line)."""
+    expected = network.state_dict()
+    for name in sorted(set(expected) | set(names)):
+        if name not in names:
+            raise TrainError(f"{where}: tensor {name} of the network is not in it ({layout})")
+        if name not in expected:
+            raise TrainError(f"{where}: tensor {name} ({layout}) is not one of the network's")
+        if tuple(names[name].shape) != tuple(expected[name].shape):
+            raise TrainError(
+                f"{where}: tensor {name}: expected shape {tuple(expected[name].shape)}, "
+                f"found {tuple(names[name].shape)}"
+            )
+    network.load_state_dict({k: v.to(expected[k].dtype) for k, v in names.items()})
+
+
 def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
     """The model of a weights file (eval mode, its precision switch applied) and the file's content.
 
     Raises
     ------
     TrainError
-        Damaged, not a weights file, or of an unknown format version (one line).
+        Damaged, not a weights file (a bare state dict: how to import it), or of an unknown
+        format version (one line).
     """
     from .model import GraspNet
     from .speed import SpeedSettings
 
+    _refuse_bare_torch_file(path)
     content = read_hashed(path, "weights", device)
     if not isinstance(content, dict) or content.get("format") != WEIGHTS_FORMAT:
         raise TrainError(f"{path}: not a jcl-gen weights file (format != {WEIGHTS_FORMAT!r})")
@@ -100,6 +206,21 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
     )
     model.to(device or "cpu").eval()
     return model, {**content, "config": config}
+
+
+def _refuse_bare_torch_file(path) -> None:
+    """A file ``torch.save`` wrote (a zip or a pickle) is refused with how to import it."""
+    try:
+        with open(path, "rb") as stream:
+            head = stream.read(4)
+    except OSError:
+        return  # read_hashed says why
+    if head[:4] == b"PK\x03\x04" or head[:1] == b"\x80":
+        raise TrainError(
+            f"{path}: a bare torch file (a state dict?), not a jcl-gen weights file; "
+            f"make one with: jcl-gen weights import {path} BUILD -o model.weights.pt "
+            f"[--size S] (docs/training.md)"
+        )
 
 
 def _check_content(path, content: dict) -> None:
@@ -194,7 +315,7 @@ def init_identity(path) -> dict:
         raise TrainError(f"--init {path}: cannot read it ({exc.strerror or exc})") from None
 
 
-def read_init(path) -> Tuple[Dict[str, torch.Tensor], str]:
+def read_init(path, where: Optional[str] = None) -> Tuple[Dict[str, torch.Tensor], str]:
     """The state dict in an ``--init`` file, in our names, and the layout it was in.
 
     Accepted: a GR-ConvNet ``state_dict()`` saved with ``torch.save`` (its names, or with a
@@ -204,11 +325,12 @@ def read_init(path) -> Tuple[Dict[str, torch.Tensor], str]:
     ``torch.save(net)`` files) is refused; convert it where you trust it, see docs/training.md.
     """
     path = Path(path)
+    where = where or f"--init {path}"
     try:
         with open(path, "rb") as stream:
             head = stream.read(len(MAGIC))
     except OSError as exc:
-        raise TrainError(f"--init {path}: cannot read it ({exc.strerror or exc})") from None
+        raise TrainError(f"{where}: cannot read it ({exc.strerror or exc})") from None
     if head == MAGIC:
         content = read_hashed(path, "weights")
     else:
@@ -216,14 +338,19 @@ def read_init(path) -> Tuple[Dict[str, torch.Tensor], str]:
             content = torch.load(path, map_location="cpu", weights_only=True)
         except pickle.UnpicklingError as exc:
             raise TrainError(
-                f"--init {path}: refused: holds {unsafe_global(exc)}, not a state "
+                f"{where}: refused: holds {unsafe_global(exc)}, not a state "
                 f"dict of tensors (a whole pickled model? save its state_dict() where you "
                 f"trust it)"
             ) from None
         except Exception as exc:
             raise TrainError(
-                f"--init {path}: not a torch state dict file ({type(exc).__name__})"
+                f"{where}: not a torch state dict file ({type(exc).__name__})"
             ) from None
+    return _named(content, where)
+
+
+def _named(content, where: str) -> Tuple[Dict[str, torch.Tensor], str]:
+    """A loaded state dict in our names, and its layout (``"jcl-gen"`` or ``"GR-ConvNet"``)."""
     for key in ("state_dict", "model"):
         if isinstance(content, dict) and isinstance(content.get(key), dict):
             content = content[key]
@@ -232,8 +359,10 @@ def read_init(path) -> Tuple[Dict[str, torch.Tensor], str]:
         or not content
         or not all(isinstance(k, str) and torch.is_tensor(v) for k, v in content.items())
     ):
-        raise TrainError(f"--init {path}: not a state dict (a dict of named tensors)")
+        raise TrainError(f"{where}: not a state dict (a dict of named tensors)")
     names = {k[len("module.") :] if k.startswith("module.") else k: v for k, v in content.items()}
+    if all(k.startswith("model.") for k in names):  # Avalanche's GraspModel wraps the network
+        names = {k[len("model.") :]: v for k, v in names.items()}
     if any(k.split(".")[0] in ("pos_output", "bn1", "res1") for k in names):
         mapped = {}
         for key, tensor in names.items():
