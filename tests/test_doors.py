@@ -258,3 +258,42 @@ def test_a_perfect_oracle_has_one_ten_grasp_at_every_size(
     )
     recorder.close()
     assert scores["ten_grasp"] == oracle_ten_grasp[oracle.order[0]]
+
+
+def test_a_trained_model_gives_the_trainers_numbers_through_every_door(
+    build_dir, quick_run, tmp_path
+):
+    """``train --quick`` (32 px on the 64 px build): its result, the Recorder running its
+    per-task weights, and ``predict`` -> ``score`` -> ``record`` of the same weights."""
+    from jacquard_cl_gen.train.predict import predict_build, predict_run
+    from jacquard_cl_gen.train.weights import load_weights
+
+    out, trained = quick_run
+    order = list(trained["tasks"])
+    weights = [out / f"finetune-order0.after{i}.weights.pt" for i in range(len(order))]
+    recorder = Recorder(build_dir, method="finetune", order=0, tasks=len(order), size=32)
+    for path in weights:
+        model, _ = load_weights(path)
+
+        def predict(inputs, _model=model):
+            with torch.no_grad():
+                got = _model(torch.from_numpy(inputs))
+            return got["maps"].numpy(), got["logits"].numpy()
+
+        recorder.after_task(predict)
+    recorder.close()
+    predict_run(build_dir, weights, tmp_path / "run.h5")
+    vals = []
+    for i, path in enumerate(weights):
+        vals.append(tmp_path / f"val{i}.h5")
+        predict_build(build_dir, path, vals[-1], split="val", tasks=[order[i]])
+    recorded = record_predictions(
+        build_dir, [tmp_path / "run.h5"], tmp_path / "r.json", method="finetune", validation=vals
+    )
+    doors = {
+        "trainer": _result_numbers(trained),
+        "recorder": _result_numbers(recorder.result()),
+        "record": _result_numbers(recorded),
+    }
+    assert doors["recorder"] == doors["trainer"]
+    assert doors["record"] == doors["trainer"]
