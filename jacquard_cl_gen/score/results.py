@@ -335,6 +335,10 @@ _FIELD_TYPES = (
 
 def _check(result: RunResult, where: str) -> None:
     """The rules every result obeys, on a constructed (frozen) one."""
+    names = {f.name for f in dataclasses.fields(result)}
+    taken = sorted(set(result.extra) & (names | {"format", "format_version", "metrics"}))
+    if taken:  # to_dict writes extra last: it must not replace what the fields say
+        raise ResultError(f"{where}: extra key {taken[0]!r} is a field of the result")
     _check_fields({f.name: getattr(result, f.name) for f in dataclasses.fields(result)}, where)
 
 
