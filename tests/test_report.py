@@ -165,7 +165,7 @@ def test_a_method_of_ones_own_is_labelled_from_its_file(tmp_path):
 def test_figure6_layout(tmp_path):
     """All-zero quick curves on one order: a sane y-range, no ± over one order, distinct curves."""
     pytest.importorskip("matplotlib")
-    from jacquard_cl_gen.train.report import _y_range, plot_curves
+    from jacquard_cl_gen.train.figure6 import _y_range, plot_curves
 
     curves = {
         m: {
