@@ -296,7 +296,8 @@ def test_report_puts_recorder_record_and_trainer_side_by_side(quick_run, build_d
     assert sha in csv_text
     assert "My method (ours)" in (tmp_path / "rep" / "figure6.csv").read_text()
 
-    # a result of another build (its recipe and task list differ) is refused in one line
+    # a result of another build (its recipe differs) is refused in one line; its task list
+    # alone would not be another build (an order of the same build)
     other = json.loads((results / "my-method-order0.json").read_text())
     other["build"]["recipe_sha256"] = "9" * 64
     other["tasks"] = ["T0", "T2"]
@@ -307,7 +308,7 @@ def test_report_puts_recorder_record_and_trainer_side_by_side(quick_run, build_d
     line = done.stderr.strip()
     assert len(line.splitlines()) == 1 and "come from different builds" in line
     assert f"recipe sha256 {sha[:12]} vs 999999999999" in line
-    assert "task list [T0, T1] vs [T0, T2]" in line and "other-order0.json" in line
+    assert "task list" not in line and "other-order0.json" in line
     assert not (tmp_path / "rep2" / "table1.md").exists()
     done = jcl("report", results, "--mix-builds", "-o", tmp_path / "rep3")
     assert done.returncode == 0, done.stderr

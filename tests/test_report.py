@@ -27,21 +27,23 @@ DATA = Path(__file__).parent / "data" / "report"
 
 # Computed by hand from the fixture matrices (last row; population std over orders).
 EXPECTED_MARKDOWN = """\
-| Methods without memory | orders | A1 (%) | A10 (%) | Ac (%) | BF1 (%) | BF10 (%) | BFc (%) |
-| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
-| Offline (upper bound) | 1 | 80.0 | 40.0 | 90.0 |  |  |  |
-| Fine-tuning | 3 | 58.3 ± 2.4 | 29.2 ± 1.2 | 100.0 ± 0.0 | 20.0 ± 8.2 | 10.0 ± 4.1 | 0.0 ± 0.0 |
+| Methods without memory | N (orders × seeds) | A1 (%) | A10 (%) | Ac (%) | BF1 (%) | BF10 (%) | BFc (%) | build | smoke test |
+| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |
+| Offline (upper bound) | 1 (1 × 1) | 80.0 | 40.0 | 90.0 |  |  |  | (not recorded) | no |
+| Fine-tuning | 3 (3 × 1) | 58.3 ± 2.4 | 29.2 ± 1.2 | 100.0 ± 0.0 | 20.0 ± 8.2 | 10.0 ± 4.1 | 0.0 ± 0.0 | (not recorded) | no |
 
-| Methods with memory | orders | A1 (%) | A10 (%) | Ac (%) | BF1 (%) | BF10 (%) | BFc (%) |
-| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
-| Memory Replay | 2 | 75.0 ± 5.0 | 37.5 ± 2.5 | 50.0 ± 0.0 | -5.0 ± 5.0 | -2.5 ± 2.5 | 0.0 ± 0.0 |
+| Methods with memory | N (orders × seeds) | A1 (%) | A10 (%) | Ac (%) | BF1 (%) | BF10 (%) | BFc (%) | build | smoke test |
+| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |
+| Memory Replay | 2 (2 × 1) | 75.0 ± 5.0 | 37.5 ± 2.5 | 50.0 ± 0.0 | -5.0 ± 5.0 | -2.5 ± 2.5 | 0.0 ± 0.0 | (not recorded) | no |
+
+N: the runs of a row, its orders × seeds; values: their mean ± population std, the mean alone for N = 1.
 """
 
 EXPECTED_CSV = """\
-section,method,label,orders,quick,A1_mean,A1_std,A10_mean,A10_std,Ac_mean,Ac_std,BF1_mean,BF1_std,BF10_mean,BF10_std,BFc_mean,BFc_std,build,recipe_sha256,tool_version,profile,size,epochs
-without memory,offline,Offline (upper bound),1,0,80.0000,0.0000,40.0000,0.0000,90.0000,0.0000,,,,,,,,,,,,
-without memory,finetune,Fine-tuning,3,0,58.3333,2.3570,29.1667,1.1785,100.0000,0.0000,20.0000,8.1650,10.0000,4.0825,0.0000,0.0000,,,,,,
-with memory,replay,Memory Replay,2,0,75.0000,5.0000,37.5000,2.5000,50.0000,0.0000,-5.0000,5.0000,-2.5000,2.5000,0.0000,0.0000,,,,,,
+section,method,label,quick,runs,orders,seeds,A1_mean,A1_std,A10_mean,A10_std,Ac_mean,Ac_std,BF1_mean,BF1_std,BF10_mean,BF10_std,BFc_mean,BFc_std,build,recipe_sha256,tool_version,profile,size,epochs
+without memory,offline,Offline (upper bound),0,1,1,1,80.0000,0.0000,40.0000,0.0000,90.0000,0.0000,,,,,,,,,,,,
+without memory,finetune,Fine-tuning,0,3,3,1,58.3333,2.3570,29.1667,1.1785,100.0000,0.0000,20.0000,8.1650,10.0000,4.0825,0.0000,0.0000,,,,,,
+with memory,replay,Memory Replay,0,2,2,1,75.0000,5.0000,37.5000,2.5000,50.0000,0.0000,-5.0000,5.0000,-2.5000,2.5000,0.0000,0.0000,,,,,,
 """
 # the v1 fixtures record no build, tool version or protocol: the stamp says so
 STAMP = "build ? · recipe sha256 ? · jcl-gen ? · profile ? · size ? px · ? epochs/task"
@@ -50,18 +52,19 @@ STAMP = "build ? · recipe sha256 ? · jcl-gen ? · profile ? · size ? px · ? 
 def test_table_reproduces_the_hand_computed_table():
     rows = table_rows(collect_results([DATA]))
     assert [r["method"] for r in rows] == ["offline", "finetune", "replay"]
-    assert rows[1]["orders"] == [0, 1, 2]
+    assert rows[1]["orders"] == [0, 1, 2] and rows[1]["seeds"] == [None]  # v1: no seed
+    assert rows[1]["runs"] == 3 and rows[1]["build"] == "(not recorded)"
     assert markdown_table(rows) == EXPECTED_MARKDOWN
     assert csv_table(rows) == EXPECTED_CSV
 
 
 def test_figure6_curves_average_over_orders():
-    curves = validation_curves(collect_results([DATA]))
-    assert list(curves) == ["offline", "finetune", "replay"]
-    assert curves["finetune"]["mean"] == pytest.approx([50.0, 70.0])
-    assert curves["replay"]["mean"] == pytest.approx([70.0, 80.0])
-    assert curves["replay"]["std"] == pytest.approx([10.0, 10.0])
-    assert curves["offline"]["mean"] == pytest.approx([90.0])
+    offline, finetune, replay = validation_curves(collect_results([DATA]))
+    assert [c["method"] for c in (offline, finetune, replay)] == ["offline", "finetune", "replay"]
+    assert finetune["mean"] == pytest.approx([50.0, 70.0]) and finetune["runs"] == 3
+    assert replay["mean"] == pytest.approx([70.0, 80.0])
+    assert replay["std"] == pytest.approx([10.0, 10.0])
+    assert offline["mean"] == pytest.approx([90.0])
 
 
 def test_cli_report_writes_table_and_figure(tmp_path):
@@ -91,7 +94,11 @@ def test_report_runs_without_torch(tmp_path):
 def test_duplicate_and_bad_results_are_one_line_errors(tmp_path):
     (tmp_path / "a.json").write_text((DATA / "replay-order0.json").read_text())
     (tmp_path / "b.json").write_text((DATA / "replay-order0.json").read_text())
-    with pytest.raises(JclError, match="second result for method replay order 0"):
+    with pytest.raises(
+        JclError,
+        match=r"b.json: a second result for method replay order 0 seed "
+        r"\(not recorded\) \(the first: .*a.json\)",
+    ):
         make_report([tmp_path], tmp_path / "out")
     bad = json.loads((DATA / "replay-order0.json").read_text())
     bad["matrices"]["class"] = [[1.5, 0.2], [0.1, 0.1]]
@@ -130,9 +137,10 @@ def test_version_1_and_2_files_give_the_same_table(tmp_path):
     for name in names:
         (tmp_path / name).write_text(json.dumps(_v2(name)))
     old, new = table_rows(collect_results([DATA])), table_rows(collect_results([tmp_path]))
-    assert [{k: v for k, v in r.items() if k != "provenance"} for r in old] == [
-        {k: v for k, v in r.items() if k != "provenance"} for r in new
+    assert [{k: v for k, v in r.items() if k not in ("provenance", "build")} for r in old] == [
+        {k: v for k, v in r.items() if k not in ("provenance", "build")} for r in new
     ]
+    assert {r["build"] for r in new} == {"jacquard-cl-tiny 2.0.0 abababababab"}
     report = make_report([tmp_path], tmp_path / "rep")
     assert report["stamp"] == (
         "build jacquard-cl-tiny 2.0.0 · recipe sha256 abababababab · "
@@ -163,21 +171,23 @@ def test_a_method_of_ones_own_is_labelled_from_its_file(tmp_path):
 
 
 def test_figure6_layout(tmp_path):
-    """All-zero quick curves on one order: a sane y-range, no ± over one order, distinct curves."""
+    """All-zero quick curves of one run: a sane y-range, no ± over one run, distinct curves."""
     pytest.importorskip("matplotlib")
     from jacquard_cl_gen.train.figure6 import _y_range, plot_curves
 
-    curves = {
-        m: {
+    curves = [
+        {
+            "method": m,
             "mean": [0.0, 0.0, 0.0],
             "std": [0.0] * 3,
-            "orders": 1,
+            "runs": 1,
             "quick": True,
             "label": m,
+            "build": "b 1.0 abababababab",
             "memory": False,
         }
         for m in ("finetune", "ewc", "mine")
-    }
+    ]
     low, high = _y_range(curves)
     assert low <= 0.0 < high and high - low >= 10.0
     import matplotlib.pyplot as plt
@@ -189,8 +199,124 @@ def test_figure6_layout(tmp_path):
     )
     try:
         plot_curves(curves, tmp_path / "f.png", stamp="build x")
+        curves[0]["runs"] = 4
+        plot_curves(curves, tmp_path / "f.png", stamp="build x")
     finally:
         plt.Axes.set_title = original
-    assert titles == ["Validation accuracy after each task (one order)"]
-    curves["finetune"]["orders"] = 3
-    assert _y_range({"a": {"mean": [40.0, 41.0]}}) == (35.5, 45.5)
+    assert titles == [
+        "Validation accuracy after each task (one run)",
+        "Validation accuracy after each task (mean ± std over 1-4 runs, orders × seeds)",
+    ]
+    assert _y_range([{"mean": [40.0, 41.0]}]) == (35.5, 45.5)
+
+
+def _run(source: str, method: str, order: int, seed, **changes) -> dict:
+    """A version 2 run of ``method`` with ``source``'s matrices, at ``order`` and ``seed``."""
+    result = _v2(source, method=method, order=order, name=f"{method}-order{order}", **changes)
+    result["config"] = {"seed": seed, "epochs": 1}
+    return result
+
+
+def _write(folder: Path, result: dict) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{result['name']}.json"
+    path.write_text(json.dumps(result))
+    return path
+
+
+def test_seeds_and_orders_are_averaged_in_one_row(tmp_path):
+    """Final A1 of the four runs: 60, 60 (seed 0, orders 0 and 1), 80, 70 (seed 1), read from
+    two seed folders as a sweep with --seeds 0,1 writes them: 67.5 ± 8.3 over N = 4."""
+    _write(tmp_path / "seed0", _run("finetune-order0.json", "finetune", 0, 0))
+    _write(tmp_path / "seed0", _run("finetune-order1.json", "finetune", 1, 0))
+    _write(tmp_path / "seed1", _run("replay-order0.json", "finetune", 0, 1))
+    _write(tmp_path / "seed1", _run("replay-order1.json", "finetune", 1, 1))
+    result = CliRunner().invoke(
+        main,
+        ["report", str(tmp_path / "seed0"), str(tmp_path / "seed1"), "-o", str(tmp_path / "r")],
+    )
+    assert result.exit_code == 0, result.output
+    line = next(
+        ln for ln in (tmp_path / "r" / "table1.md").read_text().splitlines() if "Fine" in ln
+    )
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[:3] == ["Fine-tuning", "4 (2 × 2)", "67.5 ± 8.3"]
+    assert cells[-2:] == ["jacquard-cl-tiny 2.0.0 abababababab", "no"]
+    csv_row = (tmp_path / "r" / "table1.csv").read_text().splitlines()[1].split(",")
+    assert csv_row[3:9] == ["0", "4", "2", "2", "67.5000", "8.2916"]
+    figure = (tmp_path / "r" / "figure6.csv").read_text().splitlines()
+    # validation 1-GA after task 1: 50, 60, 80, 60 -> 62.5 ± 10.9
+    assert figure[1].split(",")[4:] == ["1", "62.5000", "10.8972", "4"]
+
+    # one seed short of the grid: said in the row; the same (order, seed) twice: refused
+    (tmp_path / "seed1" / "finetune-order1.json").unlink()
+    rows = table_rows(collect_results([tmp_path / "seed0", tmp_path / "seed1"]))
+    assert rows[0]["runs"] == 3 and rows[0]["seeds"] == [0, 1] and rows[0]["orders"] == [0, 1]
+    assert "| 3 (2 × 2, 1 missing) |" in markdown_table(rows)
+    _write(tmp_path / "again", _run("replay-order1.json", "finetune", 1, 0))
+    result = CliRunner().invoke(
+        main,
+        ["report", str(tmp_path / "seed0"), str(tmp_path / "again"), "-o", str(tmp_path / "x")],
+    )
+    assert result.exit_code == 2 and len(result.output.splitlines()) == 1
+    assert "a second result for method finetune order 1 seed 0" in result.output
+    assert "again/finetune-order1.json" in result.output and not (tmp_path / "x").exists()
+
+
+def test_a_sweep_with_tasks_k_over_two_orders_is_one_build(tmp_path):
+    """--tasks 2 on orders [T0, T1, ...] and [T0, T2, ...]: other task lists, the same build."""
+    _write(tmp_path, _run("finetune-order0.json", "finetune", 0, 0, tasks=["T0", "T1"]))
+    _write(tmp_path, _run("finetune-order1.json", "finetune", 1, 0, tasks=["T0", "T2"]))
+    report = make_report([tmp_path], tmp_path / "r")
+    (row,) = report["rows"]
+    assert row["runs"] == 2 and row["orders"] == [0, 1] and row["A1"][0] == pytest.approx(60.0)
+    # what was built still decides: another recipe is another build
+    _write(tmp_path, _run("replay-order0.json", "replay", 0, 0, tasks=["T0", "T1"]))
+    other = json.loads((tmp_path / "replay-order0.json").read_text())
+    other["build"]["recipe_sha256"] = "cd" * 32
+    (tmp_path / "replay-order0.json").write_text(json.dumps(other))
+    with pytest.raises(JclError, match="recipe sha256 abababababab vs cdcdcdcdcdcd\\); report"):
+        make_report([tmp_path], tmp_path / "r2")
+
+
+def test_mix_builds_puts_one_method_of_two_builds_side_by_side(tmp_path):
+    pytest.importorskip("matplotlib")
+    _write(tmp_path / "a", _run("finetune-order0.json", "finetune", 0, 0))
+    other = _run("finetune-order1.json", "finetune", 0, 0, quick=True)
+    other["build"].update(recipe_sha256="cd" * 32, build_version="2.1.0")
+    _write(tmp_path / "b", other)
+    paths = [tmp_path / "a", tmp_path / "b"]
+    with pytest.raises(JclError, match="different builds \\(build name jacquard-cl-tiny 2.0.0 vs "):
+        make_report(paths, tmp_path / "r")
+    report = make_report(paths, tmp_path / "r", mix_builds=True)
+    assert [(r["label"], r["build"], r["quick"]) for r in report["rows"]] == [
+        ("Fine-tuning", "jacquard-cl-tiny 2.0.0 abababababab", False),
+        ("Fine-tuning", "jacquard-cl-tiny 2.1.0 cdcdcdcdcdcd", True),
+    ]
+    table = (tmp_path / "r" / "table1.md").read_text()
+    assert "| jacquard-cl-tiny 2.0.0 abababababab | no |" in table
+    assert "| jacquard-cl-tiny 2.1.0 cdcdcdcdcdcd | yes |" in table
+    figure = (tmp_path / "r" / "figure6.csv").read_text()
+    assert "finetune,Fine-tuning,jacquard-cl-tiny 2.1.0 cdcdcdcdcdcd,1,2,80.0000" in figure
+    from jacquard_cl_gen.train.figure6 import _label
+
+    assert [_label(c, several_builds=True) for c in report["curves"]] == [
+        "Fine-tuning [jacquard-cl-tiny 2.0.0 abababababab]",
+        "Fine-tuning [jacquard-cl-tiny 2.1.0 cdcdcdcdcdcd] (--quick)",
+    ]
+
+
+def test_a_trainers_seeds_report_as_one_row(quick_run, tmp_path):
+    """The real `train --quick` file as seed 0 and again as seed 1 (the seed it records)."""
+    out, result = quick_run
+    for seed in (0, 1):
+        again = dict(result, config={**result["config"], "seed": seed})
+        _write(tmp_path / f"seed{seed}", again)
+    done = CliRunner().invoke(
+        main,
+        ["report", str(tmp_path / "seed0"), str(tmp_path / "seed1"), "-o", str(tmp_path / "r")],
+    )
+    assert done.exit_code == 0, done.output
+    line = next(ln for ln in done.output.splitlines() if ln.startswith("| Fine-tuning |"))
+    sha = result["build"]["recipe_sha256"][:12]
+    assert "| 2 (1 × 2) |" in line and line.endswith(f"| jacquard-cl-tiny 2.0.0 {sha} | yes |")

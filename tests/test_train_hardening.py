@@ -142,7 +142,7 @@ def test_quick_says_smoke_test_and_prints_a_clean_path(build_dir, tmp_path):
     from jacquard_cl_gen.score.results import collect_results
 
     curves = validation_curves(collect_results([tmp_path / "results"]))
-    assert curves["finetune"]["quick"] is True
+    assert [(c["method"], c["quick"]) for c in curves] == [("finetune", True)]
     report = make_report([tmp_path / "results"], tmp_path / "rep")
     assert "smoke tests" in (tmp_path / "rep" / "table1.md").read_text()
     assert report["note"] is None  # the PNG was drawn

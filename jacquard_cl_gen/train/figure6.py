@@ -4,7 +4,7 @@ PNG (matplotlib optional) and written as CSV. Torch-free."""
 import csv
 import io
 from pathlib import Path
-from typing import Dict, Optional
+from typing import List, Optional
 
 import numpy as np
 
@@ -13,9 +13,9 @@ from ..score.results import atomic_write
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h")
 
 
-def _y_range(curves: Dict[str, dict]) -> tuple:
+def _y_range(curves: List[dict]) -> tuple:
     """A y-range that shows every point, at least 10 points of % tall, within [0, 100]."""
-    values = np.asarray([v for c in curves.values() for v in c["mean"]], dtype=np.float64)
+    values = np.asarray([v for c in curves for v in c["mean"]], dtype=np.float64)
     values = values[np.isfinite(values)]
     if not values.size:
         return 0.0, 100.0
@@ -28,13 +28,15 @@ def _y_range(curves: Dict[str, dict]) -> tuple:
     return low, high
 
 
-def plot_curves(curves: Dict[str, dict], path, stamp: Optional[str] = None) -> Optional[Path]:
+def plot_curves(curves: List[dict], path, stamp: Optional[str] = None) -> Optional[Path]:
     """Draw Figure 6 to ``path`` (PNG); None when matplotlib is not installed.
 
-    Overlapping curves stay apart: each method has its own marker and a small sideways
-    offset. The title says "mean ± std over N orders" (and a band shows the std) only
-    when some method has N > 1 orders; a ``--quick`` run adds a red SMOKE TEST line above
-    it; ``stamp`` (the provenance) is written under the axes.
+    ``curves`` are :func:`.report.validation_curves`'s. Overlapping curves stay apart: each
+    has its own marker and a small sideways offset. The title says "mean ± std over N runs"
+    (and a band shows the std) only when some curve has N > 1 runs (orders × seeds); a
+    ``--quick`` run adds a red SMOKE TEST line above it; the legend names a curve's build
+    when the figure holds several; ``stamp`` (the provenance) is written under the axes.
+    Every text is drawn as it is: a ``$`` in a label is a dollar sign, not mathtext.
     """
     try:
         import matplotlib
@@ -44,28 +46,54 @@ def plot_curves(curves: Dict[str, dict], path, stamp: Optional[str] = None) -> O
     except ImportError:
         return None
     path = Path(path)
-    fig, ax = plt.subplots(figsize=(7.5, 5), dpi=120, layout="constrained")
-    n_tasks = max((len(c["mean"]) for c in curves.values()), default=1)
-    drawn = [m for m, c in curves.items() if len(c["mean"]) > 1]
-    many = max((c["orders"] for c in curves.values()), default=1) > 1
-    for method, curve in curves.items():
-        label = _label(method, curve)
+    with plt.rc_context({"text.parse_math": False}):  # labels come from shared files
+        fig, ax = plt.subplots(figsize=(7.5, 5), dpi=120, layout="constrained")
+        try:
+            _draw(ax, curves)
+            ax.set_title(f"Validation accuracy after each task ({_spread(curves)})", fontsize=11)
+            if any(c["quick"] for c in curves):
+                # a --quick curve must not pass for a result when the PNG travels alone
+                fig.suptitle(
+                    "SMOKE TEST (--quick runs): not benchmark results",
+                    color="red",
+                    fontsize=10,
+                    fontweight="bold",
+                )
+            if stamp:
+                fig.supxlabel(stamp, fontsize=6.5, color="0.3")
+            atomic_write(
+                path,
+                lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}),
+                "figure",
+            )
+        finally:
+            plt.close(fig)
+    return path
+
+
+def _draw(ax, curves: List[dict]) -> None:
+    """The curves, their std bands, the axes and the legend."""
+    n_tasks = max((len(c["mean"]) for c in curves), default=1)
+    drawn = [c for c in curves if len(c["mean"]) > 1]
+    several_builds = len({c["build"] for c in curves}) > 1
+    for curve in curves:
+        label = _label(curve, several_builds)
         if len(curve["mean"]) == 1:  # offline: one joint stage, drawn as a reference line
             ax.axhline(curve["mean"][0], color="black", linestyle=":", label=label)
             continue
-        rank = drawn.index(method)
+        rank = next(i for i, c in enumerate(drawn) if c is curve)
         x = np.arange(1, len(curve["mean"]) + 1) + 0.05 * (rank - (len(drawn) - 1) / 2)
         (line,) = ax.plot(
             x,
             curve["mean"],
-            "--" if curve.get("memory") else "-",
+            "--" if curve["memory"] else "-",
             marker=_MARKERS[rank % len(_MARKERS)],
             markersize=5,
             linewidth=1.4,
             alpha=0.85,
             label=label,
         )
-        if curve["orders"] > 1:
+        if curve["runs"] > 1:
             mean, std = np.asarray(curve["mean"]), np.asarray(curve["std"])
             ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.12)
     low, high = _y_range(curves)
@@ -74,60 +102,52 @@ def plot_curves(curves: Dict[str, dict], path, stamp: Optional[str] = None) -> O
     ax.set_xlabel("task (position in the training order)")
     ax.set_ylabel("validation 1-GA of the current task (%)")
     ax.set_xticks(np.arange(1, n_tasks + 1))
-    orders = sorted({c["orders"] for c in curves.values()})
-    spread = (
-        (
-            f"mean ± std over {orders[0]} orders"
-            if len(orders) == 1
-            else f"mean ± std over {orders[0]}-{orders[-1]} orders"
-        )
-        if many
-        else "one order"
-    )
-    ax.set_title(f"Validation accuracy after each task ({spread})", fontsize=11)
-    if any(c.get("quick") for c in curves.values()):
-        # a --quick curve must not pass for a result when the PNG travels without its table
-        fig.suptitle(
-            "SMOKE TEST (--quick runs): not benchmark results",
-            color="red",
-            fontsize=10,
-            fontweight="bold",
-        )
-    if stamp:
-        fig.supxlabel(stamp, fontsize=6.5, color="0.3")
     ax.grid(alpha=0.3)
     if curves:
         ax.legend(fontsize=7, ncol=2)
-    try:
-        atomic_write(
-            path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}), "figure"
-        )
-    finally:
-        plt.close(fig)
-    return path
 
 
-def _label(method: str, curve: dict) -> str:
-    name = curve.get("label") or method
-    orders = f" ({curve['orders']} orders)" if curve["orders"] > 1 else ""
-    return name + orders + (" (--quick)" if curve.get("quick") else "")
+def _spread(curves: List[dict]) -> str:
+    """``mean ± std over 4 runs`` (``2-4 runs`` when curves differ), ``one run`` when none has more."""
+    runs = sorted({c["runs"] for c in curves}) or [1]
+    if runs[-1] == 1:
+        return "one run"
+    many = f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}"
+    return f"mean ± std over {many} runs, orders × seeds"
 
 
-def curves_csv(curves: Dict[str, dict]) -> str:
-    """Figure 6 data as CSV: method, task position (1-based), mean and std in %, orders."""
+#: Characters of a method's label in the legend (the table and the CSV have it whole).
+LEGEND_LABEL = 40
+
+
+def _label(curve: dict, several_builds: bool) -> str:
+    """The legend entry: the method's label (cut to :data:`LEGEND_LABEL` characters), its build
+    when the figure has several, N, --quick."""
+    label = curve["label"]
+    name = label if len(label) <= LEGEND_LABEL else label[: LEGEND_LABEL - 1] + "…"
+    name += f" [{curve['build']}]" if several_builds else ""
+    runs = f" ({curve['runs']} runs)" if curve["runs"] > 1 else ""
+    return name + runs + (" (--quick)" if curve["quick"] else "")
+
+
+def curves_csv(curves: List[dict]) -> str:
+    """Figure 6 data as CSV: method, label, build, quick, task position (1-based), mean and std
+    in %, runs (N)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["method", "label", "task", "mean", "std", "orders"])
-    for method, c in curves.items():
+    writer.writerow(["method", "label", "build", "quick", "task", "mean", "std", "runs"])
+    for c in curves:
         for i, (m, s) in enumerate(zip(c["mean"], c["std"])):
             writer.writerow(
                 [
-                    method,
-                    c.get("label", method),
+                    c["method"],
+                    c["label"],
+                    c["build"],
+                    int(c["quick"]),
                     i + 1,
                     "" if not np.isfinite(m) else f"{m:.4f}",
                     "" if not np.isfinite(s) else f"{s:.4f}",
-                    c["orders"],
+                    c["runs"],
                 ]
             )
     return buffer.getvalue()

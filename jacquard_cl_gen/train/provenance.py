@@ -1,9 +1,11 @@
 """Where a result comes from: the build check of ``jcl-gen report`` and the stamp of its outputs.
 
 Torch-free. A result file records its build (``build``: name, version, recipe sha256,
-image size, classes), the task list of its order, the tool version and the protocol
-(profile, network size, epochs per task). Runs of different builds measure different
-things; :func:`check_same_build` refuses to put them in one table, naming what differs.
+image size, width scale, classes), the task list of its order, the tool version and the
+protocol (profile, network size, epochs per task). Runs of different builds measure different
+things; :func:`check_same_build` refuses to put them in one table, naming what differs. A
+build is what was built, not which of its tasks a run trained: the runs of one sweep with
+``--tasks K`` over several orders (``[T0, T1, T2]`` and ``[T0, T1, T4]``) are one build.
 """
 
 from __future__ import annotations
@@ -22,21 +24,36 @@ def _build(result: dict) -> dict:
 
 
 def build_identity(result: dict) -> Dict[str, object]:
-    """What must agree between results in one table: build name and version, recipe sha256,
-    image size, classes, the set of tasks and the matrix width (None where a file, e.g.
-    one of format version 1, does not say)."""
+    """What was built, which must agree between results in one table: build name and version,
+    recipe sha256, image size, width scale and classes (None where a file, e.g. one of format
+    version 1, does not say). Not the task list: a run's order picks tasks of the build."""
     build = _build(result)
     name = build.get("build")
     version = build.get("build_version")
-    tasks = result.get("tasks")
+    classes = build.get("classes")
     return {
         "build name": None if name is None else f"{name} {version}".strip() if version else name,
         "recipe sha256": build.get("recipe_sha256"),
         "image size": build.get("image_size"),
-        "classes": None if build.get("classes") is None else ", ".join(build["classes"]),
-        "task list": None if not isinstance(tasks, list) else ", ".join(sorted(map(str, tasks))),
-        "matrix width": len(result["matrices"]["one_grasp"][0]),
+        "width scale": build.get("width_scale"),
+        "classes": None if classes is None else ", ".join(map(str, classes)),
     }
+
+
+def build_key(result: dict) -> tuple:
+    """:func:`build_identity` as a hashable key: equal keys, one build."""
+    return tuple(build_identity(result).values())
+
+
+def build_label(result: dict) -> str:
+    """A build as Table 1's rows name it: ``jacquard-cl-tiny 2.0.0 08441f8f9012`` (name,
+    version, the recipe sha256's first 12 digits); ``?`` for what a file does not record,
+    ``(not recorded)`` when it records neither (format version 1)."""
+    identity = build_identity(result)
+    name, sha = identity["build name"], identity["recipe sha256"]
+    if name is None and sha is None:
+        return "(not recorded)"
+    return f"{name or '?'} {sha[:12] if sha else '?'}"
 
 
 def check_same_build(results: Sequence[dict]) -> None:
@@ -46,7 +63,7 @@ def check_same_build(results: Sequence[dict]) -> None:
     ------
     TrainError
         ``a.json and b.json come from different builds (recipe sha256 1f2e… vs 9a0b…;
-        task list …); report them apart, or pass --mix-builds``.
+        image size 64 vs 224); report them apart, or pass --mix-builds``.
     """
     if not results:
         return
@@ -73,7 +90,7 @@ def _short(key: str, value) -> str:
         return "(not recorded)"
     if key == "recipe sha256":
         return str(value)[:12]
-    return str(value) if key not in ("task list", "classes") else f"[{value}]"
+    return str(value) if key != "classes" else f"[{value}]"
 
 
 def provenance(results: Sequence[dict]) -> Dict[str, List]:

@@ -7,22 +7,27 @@ Pure functions: :func:`table_rows` (numbers), :func:`markdown_table` and
 Any result file enters: the trainer's, the recorder's (``jacquard_cl_gen.score.recorder``),
 ``jcl-gen record``'s, Avalanche's. A method that is not one of the paper's is named by
 the file's ``label`` and placed by its ``memory`` flag (``other methods`` when unknown).
-Results of different builds are refused (:func:`provenance.check_same_build`) unless
-mixing is asked for; every output is stamped with the build, recipe sha256, tool
+
+A row of Table 1 is one method on one build, smoke tests (``--quick``) apart: its values are
+the mean ± population std over its N runs, every order and seed (``config.seed``) there is, one
+run per (order, seed). Results of different builds are refused
+(:func:`provenance.check_same_build`) unless mixing is asked for; then a method gets a row per
+build, each labelled by its build. Every output is stamped with the build, recipe sha256, tool
 version, profile, size and epochs it comes from.
 """
 
 import csv
 import io
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .catalogue import CATALOGUE
 from .config import METHODS_WITH_MEMORY, METHODS_WITHOUT_MEMORY, TrainError
 from .figure6 import curves_csv, plot_curves
-from .provenance import check_same_build, provenance, stamp_line
+from .provenance import build_key, build_label, check_same_build, provenance, stamp_line
+from ..score.result_fields import check_result_fields
 from ..score.results import METRIC_NAMES, atomic_write, cl_summary, collect_results
 
 # Table 1's labels and sections, from the method catalogue; methods outside it (a user's own,
@@ -69,17 +74,74 @@ def _section(method: str, runs: Sequence[dict]) -> str:
     return "other"
 
 
-def _methods_in_order(groups: Dict[str, List[dict]]):
-    """(section, method) in the paper's order; other methods after the paper's, by name."""
-    placed = []
-    for section, methods in SECTIONS:
-        placed += [(section, m) for m in methods if m in groups]
-        placed += [
-            (section, m)
-            for m in sorted(groups)
-            if m not in LABELS and _section(m, groups[m]) == section
-        ]
-    return placed
+def _seed(result: dict) -> Optional[int]:
+    """The run's seed (``config.seed``: the trainer's, Avalanche's; None where not recorded)."""
+    config = result.get("config")
+    return config.get("seed") if isinstance(config, dict) else None
+
+
+def _order(result: dict):
+    """The run's order: its index, or for an order the build does not have, its task list."""
+    return result["order"] if result["order"] is not None else tuple(result.get("tasks") or ())
+
+
+def _sort_key(value):
+    """Orders and seeds sorted: indices first, then task lists; None (not recorded) last."""
+    return (value is None, isinstance(value, tuple), value if value is not None else 0)
+
+
+def _order_words(order) -> str:
+    return f"order {order}" if not isinstance(order, tuple) else f"order [{', '.join(order)}]"
+
+
+#: A row of Table 1: (section, method, its runs), all of one build and one kind (quick or not).
+Group = Tuple[str, str, List[dict]]
+
+
+def _groups(results: Sequence[dict]) -> List[Group]:
+    """The rows of Table 1 in the paper's order: per section its methods (the paper's first,
+    then others by name), per method one row for each build (by label) and kind.
+
+    Raises
+    ------
+    TrainError
+        Two results of one method, build and kind for the same order and seed.
+    """
+    runs: Dict[tuple, List[dict]] = {}
+    first: Dict[tuple, str] = {}
+    for r in results:
+        key = (r["method"], build_key(r), bool(r.get("quick")))
+        run = key + (_order(r), _seed(r))
+        where = r.get("_path", r["method"])
+        if run in first:
+            seed = _seed(r)
+            raise TrainError(
+                f"{where}: a second result for method {r['method']} {_order_words(_order(r))} "
+                f"seed {'(not recorded)' if seed is None else seed} (the first: {first[run]}); "
+                f"report one run per order and seed"
+            )
+        first[run] = where
+        runs.setdefault(key, []).append(r)
+    groups = [
+        (_section(method, group), method, sorted(group, key=_run_key))
+        for (method, _, _), group in runs.items()
+    ]
+    rank = {m: i for _, methods in SECTIONS for i, m in enumerate(methods)}
+    sections = [s for s, _ in SECTIONS]
+    groups.sort(
+        key=lambda g: (
+            sections.index(g[0]),
+            rank.get(g[1], len(rank)),
+            g[1],
+            build_label(g[2][0]),
+            bool(g[2][0].get("quick")),
+        )
+    )
+    return groups
+
+
+def _run_key(result: dict):
+    return (_sort_key(_order(result)), _sort_key(_seed(result)), result.get("_path", ""))
 
 
 def _mean_std(values: Sequence[Optional[float]]):
@@ -90,41 +152,34 @@ def _mean_std(values: Sequence[Optional[float]]):
     return float(a.mean()), float(a.std())
 
 
-def _by_method(results: List[dict]) -> Dict[str, List[dict]]:
-    groups: Dict[str, List[dict]] = {}
-    seen = set()
-    for r in results:
-        key = (r["method"], r["order"], tuple(r.get("tasks") or ()))
-        if key in seen:
-            raise TrainError(
-                f"{r.get('_path', r['method'])}: a second result for method "
-                f"{r['method']} order {r['order']}; report one run per order"
-            )
-        seen.add(key)
-        groups.setdefault(r["method"], []).append(r)
-    return groups
+def _distinct(values) -> list:
+    return sorted(set(values), key=_sort_key)
 
 
 def table_rows(results: List[dict]) -> List[dict]:
-    """One row per method present, in the paper's order.
+    """One row per method, build and kind present, in the paper's order.
 
     Returns
     -------
     list of dict
-        ``section``, ``method``, ``label``, ``orders`` (list of order indices),
-        ``quick`` (any quick run), and for each of :data:`COLUMNS` a
-        ``(mean, std)`` pair in % (``(None, None)`` where undefined, e.g. BF of offline).
+        ``section``, ``method``, ``label``, ``build`` (:func:`~.provenance.build_label`),
+        ``quick`` (the row's runs are ``--quick`` smoke tests), ``runs`` (N), ``orders`` and
+        ``seeds`` (the distinct orders and seeds of its runs; an order the build does not
+        have is its task list, a seed not recorded None), ``provenance``, and for each of
+        :data:`COLUMNS` a ``(mean, std)`` pair in % over the N runs (``(None, None)`` where
+        undefined, e.g. BF of offline).
     """
-    groups = _by_method(results)
     rows = []
-    for section, method in _methods_in_order(groups):
-        runs = sorted(groups[method], key=_order_key)
+    for section, method, runs in _groups(results):
         row = {
             "section": section,
             "method": method,
             "label": method_label(method, runs),
-            "orders": [r["order"] for r in runs],
-            "quick": any(r.get("quick") for r in runs),
+            "build": build_label(runs[0]),
+            "quick": bool(runs[0].get("quick")),
+            "runs": len(runs),
+            "orders": _distinct(_order(r) for r in runs),
+            "seeds": _distinct(_seed(r) for r in runs),
             "provenance": provenance(runs),
         }
         # recomputed from the matrices: the table never trusts stored summaries
@@ -143,36 +198,54 @@ def table_rows(results: List[dict]) -> List[dict]:
     return rows
 
 
-def _order_key(result: dict):
-    return (-1 if result["order"] is None else result["order"], result.get("_path", ""))
-
-
-def _cell(pair, n_orders: int) -> str:
+def _cell(pair, runs: int) -> str:
     mean, std = pair
     if mean is None:
         return ""
-    # one order has no spread to report (the paper's offline row has none either)
-    return f"{mean:.1f}" if n_orders == 1 else f"{mean:.1f} ± {std:.1f}"
+    # one run has no spread to report (the paper's offline row has none either)
+    return f"{mean:.1f}" if runs == 1 else f"{mean:.1f} ± {std:.1f}"
+
+
+def _count_cell(row: dict) -> str:
+    """``4 (2 × 2)``: N runs over orders × seeds, saying how many of that grid are missing."""
+    grid = len(row["orders"]) * len(row["seeds"])
+    missing = "" if grid == row["runs"] else f", {grid - row['runs']} missing"
+    return f"{row['runs']} ({len(row['orders'])} × {len(row['seeds'])}{missing})"
+
+
+def _markdown_text(text: str) -> str:
+    """A file's text in a table cell: a ``|`` would end the cell."""
+    return text.replace("|", "\\|")
 
 
 def markdown_table(rows: List[dict], stamp: Optional[str] = None) -> str:
-    """Table 1 as markdown: a header per section, values ``mean ± std`` in % (the mean alone
-    for a single order); ``stamp`` (:func:`~.provenance.stamp_line`) first, in italics."""
-    lines = [f"_{stamp}_", ""] if stamp else []
+    """Table 1 as markdown: a header per section, values ``mean ± std`` in % over each row's N
+    runs (the mean alone for N = 1), N as orders × seeds, then the row's build and whether it is
+    a smoke test; ``stamp`` (:func:`~.provenance.stamp_line`) first, in italics."""
+    lines = [f"_{_markdown_text(stamp)}_", ""] if stamp else []
     for section, _ in SECTIONS:
         part = [r for r in rows if r["section"] == section]
         if not part:
             continue
         title = SECTION_TITLES[section]
-        lines.append(f"| {title} | orders | " + " | ".join(f"{c} (%)" for c in COLUMNS) + " |")
-        lines.append("| --- | ---: | " + " | ".join("---:" for _ in COLUMNS) + " |")
+        lines.append(
+            f"| {title} | N (orders × seeds) | "
+            + " | ".join(f"{c} (%)" for c in COLUMNS)
+            + " | build | smoke test |"
+        )
+        lines.append("| --- | ---: | " + " | ".join("---:" for _ in COLUMNS) + " | --- | --- |")
         for r in part:
             lines.append(
-                f"| {r['label']} | {len(r['orders'])} | "
-                + " | ".join(_cell(r[c], len(r["orders"])) for c in COLUMNS)
-                + " |"
+                f"| {_markdown_text(r['label'])} | {_count_cell(r)} | "
+                + " | ".join(_cell(r[c], r["runs"]) for c in COLUMNS)
+                + f" | {_markdown_text(r['build'])} | {'yes' if r['quick'] else 'no'} |"
             )
         lines.append("")
+    lines.append(
+        "N: the runs of a row, its orders × seeds; values: their mean ± population std, "
+        "the mean alone for N = 1."
+    )
+    lines.append("")
     if any(r["quick"] for r in rows):
         lines.append("Rows from `--quick` runs are smoke tests, not benchmark results.")
         lines.append("")
@@ -180,18 +253,20 @@ def markdown_table(rows: List[dict], stamp: Optional[str] = None) -> str:
 
 
 def csv_table(rows: List[dict]) -> str:
-    """Table 1 as CSV: one row per method, mean and std columns in % (empty = undefined), then
+    """Table 1 as CSV: one row per method, build and kind; ``runs``, ``orders`` and ``seeds``
+    (N and its distinct orders and seeds), mean and std columns in % (empty = undefined), then
     the row's provenance (:data:`~.provenance.STAMP_FIELDS`; several values joined by ``;``)."""
     from .provenance import STAMP_FIELDS
 
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    header = ["section", "method", "label", "orders", "quick"]
+    header = ["section", "method", "label", "quick", "runs", "orders", "seeds"]
     for c in COLUMNS:
         header += [f"{c}_mean", f"{c}_std"]
     writer.writerow(header + list(STAMP_FIELDS))
     for r in rows:
-        line = [r["section"], r["method"], r["label"], len(r["orders"]), int(r["quick"])]
+        line = [r["section"], r["method"], r["label"], int(r["quick"])]
+        line += [r["runs"], len(r["orders"]), len(r["seeds"])]
         for c in COLUMNS:
             line += ["" if v is None else f"{v:.4f}" for v in r[c]]
         stamp = r.get("provenance", {})
@@ -200,20 +275,19 @@ def csv_table(rows: List[dict]) -> str:
     return buffer.getvalue()
 
 
-def validation_curves(results: List[dict], metric: str = "one_grasp") -> Dict[str, dict]:
-    """Figure 6 data: per method, the selected checkpoint's current-task validation accuracy
-    after each task, in %, averaged over orders (NaN where a run recorded none).
+def validation_curves(results: List[dict], metric: str = "one_grasp") -> List[dict]:
+    """Figure 6 data, one curve per row of Table 1: the selected checkpoint's current-task
+    validation accuracy after each task, in %, averaged over the row's runs (NaN where a run
+    recorded none).
 
     Returns
     -------
-    dict
-        method → ``{"mean": [...], "std": [...], "orders": n, "quick", "label", "memory"}``;
-        lists have one entry per task position (a single entry for offline / joint runs).
+    list of dict
+        ``method``, ``label``, ``build``, ``quick``, ``memory``, ``runs`` (N), ``mean`` and
+        ``std``; the lists have one entry per task position (one for offline / joint runs).
     """
-    curves = {}
-    groups = _by_method(results)
-    for section, method in _methods_in_order(groups):
-        runs = groups[method]
+    curves = []
+    for section, method, runs in _groups(results):
         lengths = {len(r["validation"][metric]) for r in runs}
         if len(lengths) != 1:
             raise TrainError(
@@ -226,15 +300,35 @@ def validation_curves(results: List[dict], metric: str = "one_grasp") -> Dict[st
         )
         with np.errstate(invalid="ignore"):
             mean, std = a.mean(axis=0), a.std(axis=0)
-        curves[method] = {
-            "mean": mean.tolist(),
-            "std": std.tolist(),
-            "orders": len(runs),
-            "quick": any(r.get("quick") for r in runs),
-            "label": method_label(method, runs),
-            "memory": section == "with memory",
-        }
+        curves.append(
+            {
+                "method": method,
+                "label": method_label(method, runs),
+                "build": build_label(runs[0]),
+                "quick": bool(runs[0].get("quick")),
+                "memory": section == "with memory",
+                "runs": len(runs),
+                "mean": mean.tolist(),
+                "std": std.tolist(),
+            }
+        )
     return curves
+
+
+def read_report_results(paths) -> List[dict]:
+    """The result files under ``paths`` (:func:`~jacquard_cl_gen.score.results.collect_results`),
+    each with the fields the report prints or compares checked
+    (:func:`~jacquard_cl_gen.score.result_fields.check_result_fields`).
+
+    Raises
+    ------
+    ResultError
+        One line naming the file and the first field of the wrong type or size.
+    """
+    results = collect_results(paths)
+    for r in results:
+        check_result_fields(r, r["_path"])
+    return results
 
 
 def _write_text(path: Path, text: str) -> Path:
@@ -247,11 +341,13 @@ def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
     Parameters
     ----------
     paths : sequence of path
-        Result files or folders of them (any producer: trainer, recorder, record, Avalanche).
+        Result files or folders of them (any producer: trainer, recorder, record, Avalanche),
+        e.g. a sweep's ``seed<S>/`` folders: the runs of every seed enter the same rows.
     out_dir : path
     mix_builds : bool
-        Put results of different builds (name, recipe sha256, image size, task list,
-        matrix shape) into one table; refused otherwise, naming what differs.
+        Put results of different builds (name and version, recipe sha256, image size, width
+        scale, classes) into one table, a row per method and build; refused otherwise,
+        naming what differs.
 
     Returns
     -------
@@ -259,7 +355,7 @@ def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
         ``rows``, ``curves``, ``files`` (list of written paths), ``note`` (why
         no PNG, or None), ``stamp`` (the provenance line).
     """
-    results = collect_results(paths)
+    results = read_report_results(paths)
     if not mix_builds:
         check_same_build(results)
     stamp = stamp_line(provenance(results))
