@@ -248,6 +248,15 @@ def test_seeds_and_orders_are_averaged_in_one_row(tmp_path):
     # validation 1-GA after task 1: 50, 60, 80, 60 -> 62.5 ± 10.9
     assert figure[1].split(",")[4:] == ["1", "62.5000", "10.8972", "4"]
 
+    # the sweep's folder itself: its seed<S>/ folders are read (a link there is not followed)
+    (tmp_path / "elsewhere").mkdir()
+    _write(tmp_path / "elsewhere", _run("offline-order0.json", "offline", 0, 2))
+    (tmp_path / "seed2").symlink_to(tmp_path / "elsewhere")
+    report = make_report([tmp_path, tmp_path / "seed1"], tmp_path / "r2")
+    assert [(r["method"], r["runs"], r["seeds"]) for r in report["rows"]] == [
+        ("finetune", 4, [0, 1])
+    ]
+
     # one seed short of the grid: said in the row; the same (order, seed) twice: refused
     (tmp_path / "seed1" / "finetune-order1.json").unlink()
     rows = table_rows(collect_results([tmp_path / "seed0", tmp_path / "seed1"]))

@@ -17,16 +17,19 @@ import click
 @click.option(
     "--mix-builds",
     is_flag=True,
-    help="Put results of different builds (name, recipe sha256, image size, task list) "
-    "into one table; refused by default, naming what differs.",
+    help="Put results of different builds (name and version, recipe sha256, image size, "
+    "width scale, classes) into one table, a row per method and build; refused by default, "
+    "naming what differs.",
 )
 def command(results, out_dir, mix_builds):
     """Make the paper's Table 1 and Figure 6 from RESULTS (result files or folders).
 
     Any result file enters: `jcl-gen train`'s, the recorder's of your own training loop
     (jacquard_cl_gen.score.recorder), `jcl-gen record`'s (predictions files). Your method is
-    named by its file's label. Outputs are stamped with build, recipe sha256, tool version,
-    profile, size and epochs.
+    named by its file's label. A row is one method on one build: the mean ± std over every
+    order and seed given (e.g. a sweep's results/seed0 results/seed1), N shown as orders x
+    seeds, then its build and whether it is a smoke test (--quick). Outputs are stamped with
+    build, recipe sha256, tool version, profile, size and epochs.
     """
     from ..fileio import check_output_folder
     from ..progress import echo

@@ -18,6 +18,7 @@ version, profile, size and epochs it comes from.
 
 import csv
 import io
+import re
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -43,6 +44,8 @@ SECTION_TITLES = {
     "with memory": "Methods with memory",
     "other": "Other methods",
 }
+#: The folders a sweep with several seeds writes (``jcl-gen sweep --seeds 0,1``), read with theirs.
+SEED_FOLDER = re.compile(r"seed[0-9]{1,18}")
 # column -> (metric in the result JSON, summary key)
 COLUMNS = {
     "A1": ("one_grasp", "final_A"),
@@ -315,17 +318,33 @@ def validation_curves(results: List[dict], metric: str = "one_grasp") -> List[di
     return curves
 
 
+def _with_seed_folders(paths) -> list:
+    """``paths``, each folder followed by its ``seed<S>/`` folders (a sweep with several seeds
+    writes there), by seed; a link is not followed, as nothing outside a folder is read."""
+    expanded = []
+    for path in map(Path, paths):
+        expanded.append(path)
+        if path.is_dir():
+            seeds = [
+                q
+                for q in path.iterdir()
+                if SEED_FOLDER.fullmatch(q.name) and q.is_dir() and not q.is_symlink()
+            ]
+            expanded += sorted(seeds, key=lambda q: int(q.name[4:]))
+    return list(dict.fromkeys(expanded))  # results/ and results/seed0 given: read once
+
+
 def read_report_results(paths) -> List[dict]:
-    """The result files under ``paths`` (:func:`~jacquard_cl_gen.score.results.collect_results`),
-    each with the fields the report prints or compares checked
-    (:func:`~jacquard_cl_gen.score.result_fields.check_result_fields`).
+    """The result files under ``paths`` and their ``seed<S>/`` folders
+    (:func:`~jacquard_cl_gen.score.results.collect_results`), each with the fields the report
+    prints or compares checked (:func:`~jacquard_cl_gen.score.result_fields.check_result_fields`).
 
     Raises
     ------
     ResultError
         One line naming the file and the first field of the wrong type or size.
     """
-    results = collect_results(paths)
+    results = collect_results(_with_seed_folders(paths))
     for r in results:
         check_result_fields(r, r["_path"])
     return results
@@ -341,8 +360,9 @@ def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
     Parameters
     ----------
     paths : sequence of path
-        Result files or folders of them (any producer: trainer, recorder, record, Avalanche),
-        e.g. a sweep's ``seed<S>/`` folders: the runs of every seed enter the same rows.
+        Result files or folders of them (any producer: trainer, recorder, record, Avalanche);
+        a folder's ``seed<S>/`` folders too (a sweep's with several seeds): the runs of every
+        seed enter the same rows.
     out_dir : path
     mix_builds : bool
         Put results of different builds (name and version, recipe sha256, image size, width
