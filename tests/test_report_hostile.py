@@ -64,7 +64,7 @@ def _report(tmp_path: Path, result: dict):
 @pytest.mark.parametrize(
     "field, value, said",
     [
-        ("label", 5, "got a number"),
+        ("label", 5, "got 5"),
         ("label", "a\n| b |", "got a string with a line break or control character"),
         ("label", "x" * TEN_MB, f"got a string of {TEN_MB} characters"),
         ("method", "m" * TEN_MB, f"got a string of {TEN_MB} characters"),
@@ -74,9 +74,12 @@ def _report(tmp_path: Path, result: dict):
         ("quick", [1], "must be true or false, got a list"),
         ("tasks", 5, "got"),
         ("size", "32", "got a string"),
+        ("epochs_per_task", -5, ">= 0), got -5"),
+        ("build.image_size", 0, "got 0"),
+        ("build.image_size", 1e20, "got a number"),
         ("config", [1], "got a list"),
         ("config.seed", [0], "must be a whole number, got a list"),
-        ("config.seed", 1.5, "must be a whole number, got a number"),
+        ("config.seed", 1.5, "must be a whole number, got 1.5"),
         ("build", "x", "got a string"),
         ("build.classes", [1, 2, 3], "build.classes[0] must be one line"),
         ("build.classes", "ab", "got a string"),

@@ -108,7 +108,7 @@ def _got(value) -> str:
             else "a string"
         )
     if isinstance(value, (int, float)):
-        return "a number"
+        return f"{value!r}" if abs(value) < 1e15 else "a number"  # -5, 1.5; not 10**4000
     if isinstance(value, Mapping):
         return "an object"
     if isinstance(value, list):
