@@ -329,3 +329,20 @@ def test_a_trainers_seeds_report_as_one_row(quick_run, tmp_path):
     line = next(ln for ln in done.output.splitlines() if ln.startswith("| Fine-tuning |"))
     sha = result["build"]["recipe_sha256"][:12]
     assert "| 2 (1 × 2) |" in line and line.endswith(f"| jacquard-cl-tiny 2.0.0 {sha} | yes |")
+
+
+def test_a_smoke_test_is_a_row_of_its_own(tmp_path):
+    """A --quick run of the same method, order and seed is not averaged with the real run."""
+    _write(tmp_path / "a", _run("finetune-order0.json", "finetune", 0, 0))
+    _write(tmp_path / "b", _run("finetune-order1.json", "finetune", 0, 0, quick=True))
+    rows = table_rows(collect_results([tmp_path / "a", tmp_path / "b"]))
+    assert [(r["quick"], r["runs"], r["A1"][0]) for r in rows] == [
+        (False, 1, pytest.approx(60.0)),
+        (True, 1, pytest.approx(60.0)),
+    ]
+    table = markdown_table(rows)
+    assert [ln.rsplit("|", 2)[-2].strip() for ln in table.splitlines() if "Fine" in ln] == [
+        "no",
+        "yes",
+    ]
+    assert "Rows from `--quick` runs are smoke tests" in table
