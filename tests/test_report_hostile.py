@@ -4,6 +4,9 @@ are drawn as plain text (issue 32, classes 3 and 5)."""
 
 import doctest
 import json
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -124,3 +127,26 @@ def test_the_longest_text_still_reports(tmp_path):
 def test_field_examples():
     outcome = doctest.testmod(result_fields)
     assert outcome.attempted == 2 and outcome.failed == 0
+
+
+def test_a_report_stopped_by_sigterm_leaves_no_temporary(tmp_path):
+    """SIGTERM while Figure 6 is being written (sent from inside savefig): the report unwinds as
+    Ctrl-C does, exits 128 + 15 and leaves no ``.figure6.png.tmp-<pid>``."""
+    pytest.importorskip("matplotlib")
+    code = (
+        "import os, signal\n"
+        "import matplotlib.figure\n"
+        "def savefig(self, *args, **kwargs):\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "matplotlib.figure.Figure.savefig = savefig\n"
+        "from jacquard_cl_gen.cli import main\n"
+        f"main(['-q', 'report', {str(DATA)!r}, '-o', {str(tmp_path / 'rep')!r}])\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 128 + signal.SIGTERM, done.stderr
+    assert "Traceback" not in done.stderr and "interrupted" in done.stderr
+    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == [
+        "figure6.csv",
+        "table1.csv",
+        "table1.md",
+    ]
