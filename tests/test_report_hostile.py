@@ -4,9 +4,12 @@ are drawn as plain text (issue 32, classes 3 and 5)."""
 
 import doctest
 import json
+import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -150,3 +153,41 @@ def test_a_report_stopped_by_sigterm_leaves_no_temporary(tmp_path):
         "table1.csv",
         "table1.md",
     ]
+
+
+def test_an_unprivileged_user_gets_the_same_lines(request):
+    """As ``nobody`` (setpriv, from root): the same one-line refusals, and a math label drawn."""
+    if os.geteuid() != 0 or shutil.which("setpriv") is None:
+        pytest.skip("needs root and setpriv to run a command as an unprivileged user")
+    prefix = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", "--"]
+    root = Path(tempfile.mkdtemp(prefix="jcl-report-"))  # not below pytest's root-only folder
+    request.addfinalizer(lambda: shutil.rmtree(root, ignore_errors=True))
+    root.chmod(0o777)
+    env = {**os.environ, "MPLCONFIGDIR": str(root), "HOME": str(root)}
+    probe = subprocess.run([*prefix, sys.executable, "-c", "import jacquard_cl_gen"], env=env)
+    if probe.returncode != 0:
+        pytest.skip("the package is not readable by an unprivileged user here")
+    cases = {
+        "memory": (_result(memory=[True]), "memory must be true or false, got a list"),
+        "label": (_result(label="x" * TEN_MB), f"got a string of {TEN_MB} characters"),
+        "math": (_result(label=r"$\frac{1}{$"), None),
+    }
+    for name, (result, said) in cases.items():
+        (root / name).mkdir()
+        (root / name / "r.json").write_text(json.dumps(result))
+        (root / name).chmod(0o755)
+        (root / name / "r.json").chmod(0o644)
+        cmd = [sys.executable, "-c", "from jacquard_cl_gen.cli import main; main()"]
+        done = subprocess.run(
+            [*prefix, *cmd, "-q", "report", str(root / name), "-o", str(root / f"{name}-rep")],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
+        if said is None:
+            assert done.returncode == 0, done.stderr
+            assert (root / f"{name}-rep" / "figure6.png").stat().st_uid == 65534
+        else:
+            assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+            assert done.stderr.startswith(f"jcl-gen: error: {root / name / 'r.json'}: {name}")
+            assert said in done.stderr and not (root / f"{name}-rep").exists()
