@@ -11,7 +11,8 @@ What is compared (``docs/benchmark.md``, "What verify covers"):
 - **output files**: the sha256 of the ``.h5`` (a difference alone, with everything above equal,
   is a note: another HDF5 or zlib version lays out the same arrays differently), and the files
   made from the manifest (``selection.csv``, ``croissant.json``), byte for byte.
-- with ``--sources``: every source file the build read.
+- with ``--sources``: every source file the build read; the metadata file under the root or
+  where ``--metadata`` says.
 """
 
 import json
@@ -399,7 +400,7 @@ def _diagnose(report, reference, own) -> None:
     )
 
 
-def verify(target, manifest=None, sources=None) -> VerifyReport:
+def verify(target, manifest=None, sources=None, metadata=None) -> VerifyReport:
     """Re-hash a build (and optionally its sources) against a manifest.
 
     Parameters
@@ -410,6 +411,9 @@ def verify(target, manifest=None, sources=None) -> VerifyReport:
         A reference manifest to check against instead of the build's own.
     sources : path, optional
         A Jacquard root: re-hash every source file the manifest lists.
+    metadata : path, optional
+        The category metadata file the build read, wherever it lies (as ``build --metadata``);
+        without it, ``sources`` looks for it under the root. Given alone, only it is checked.
 
     Returns
     -------
@@ -441,8 +445,16 @@ def verify(target, manifest=None, sources=None) -> VerifyReport:
             f"({type(exc).__name__}: {buildfile.one_line(exc)})"
         ) from None
     verify_outputs(h5_path, data, objects_ok and arrays_ok, report)
-    if sources is not None:
-        verify_sources(Path(sources), data.get("sources", {}), report)
+    if sources is not None or metadata is not None:
+        recorded = data.get("sources", {})
+        if metadata is not None and not recorded.get("metadata"):
+            report.notes.append(f"{metadata}: the build read no metadata file; not compared")
+        verify_sources(
+            None if sources is None else Path(sources),
+            recorded,
+            report,
+            None if metadata is None else Path(metadata),
+        )
     own_path = h5_path.parent / MANIFEST_NAME
     reference = not own_path.exists() or own_path.resolve() != Path(manifest_path).resolve()
     if reference and not report.ok:

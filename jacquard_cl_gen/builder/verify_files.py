@@ -9,9 +9,13 @@ or a 200 GB sparse file.
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 from .. import buildfile
 from ..errors import VerifyError
 from ..fileio import not_regular
+from .inputs import METADATA_ENV
 from .manifest import bounded_record, file_record
 
 
@@ -73,26 +77,55 @@ def verify_outputs(h5_path, data, content_ok, report) -> None:
     report.mismatches.extend(lines)
 
 
-def verify_sources(root, recorded, report) -> None:
-    """Every source file and metadata file the build read, under ``root``.
+def verify_sources(root, recorded, report, metadata=None) -> None:
+    """Every source file the build read, under ``root``, and the metadata file it read.
 
-    A metadata file that is missing fails like a missing source file: the build read it, so
-    ``--sources`` cannot say the sources are the ones of the build without it.
+    ``metadata`` is the metadata file itself, wherever it lies (``--metadata``, as ``build``
+    takes it): the real release's ShapeNet ``metadata.csv`` is not under the Jacquard root, so the
+    manifest records it by its bare name. Without it, the metadata is looked for under ``root``.
+    A metadata file that is found nowhere fails like a missing source file: the build read it,
+    so ``--sources`` cannot say the sources are the ones of the build without it.
+
+    ``root`` may be ``None`` (``verify --metadata`` alone): then only the metadata is checked.
     """
-    if not root.is_dir():
+    if root is not None and not root.is_dir():
         raise VerifyError(f"{root}: --sources is not a folder")
-    for part, what in (("files", "source"), ("metadata", "metadata")):
-        for rel, expected in sorted(recorded.get(part, {}).items()):
-            report.checked_sources += 1
-            found = _problem(root / rel, expected)
-            if found is None:
-                continue
-            kind, words = found
-            if kind == "missing":
-                report.mismatches.append(f"{what} {rel}: missing under {root}")
-            elif kind == "kind":
-                report.mismatches.append(f"{what} {rel}: {words} under {root}, not a regular file")
-            else:
-                report.mismatches.append(
-                    f"{what} {rel}: sha256/size differ from the manifest ({words})"
-                )
+    if metadata is not None and not_regular(metadata) == "missing":
+        raise VerifyError(f"{metadata}: --metadata does not exist")
+    if root is not None:
+        for rel, expected in sorted(recorded.get("files", {}).items()):
+            _check_source(f"source {rel}", root / rel, f"under {root}", expected, report)
+    for rel, expected in sorted(recorded.get("metadata", {}).items()):
+        path, where = _metadata_path(root, rel, metadata)
+        if path is not None:
+            _check_source(f"metadata {rel}", path, where, expected, report)
+
+
+def _metadata_path(root, rel, given) -> tuple:
+    """Where to find the metadata the manifest records as ``rel``, and those words for a message.
+
+    ``--metadata`` first; then ``rel`` under the root (the synthetic sample keeps its
+    ``metadata.csv`` there); then ``$SHAPENET_METADATA``, as ``build`` reads it.
+    """
+    if given is not None:
+        return given, f"at {given} (--metadata)"
+    if root is None:
+        return None, ""
+    if not_regular(root / rel) != "missing" or not os.environ.get(METADATA_ENV):
+        return root / rel, f"under {root} (give it with --metadata or ${METADATA_ENV})"
+    path = Path(os.environ[METADATA_ENV]).expanduser()
+    return path, f"at {path} (${METADATA_ENV})"
+
+
+def _check_source(what, path, where, expected, report) -> None:
+    report.checked_sources += 1
+    found = _problem(path, expected)
+    if found is None:
+        return
+    kind, words = found
+    if kind == "missing":
+        report.mismatches.append(f"{what}: missing {where}")
+    elif kind == "kind":
+        report.mismatches.append(f"{what}: {words} {where}, not a regular file")
+    else:
+        report.mismatches.append(f"{what}: sha256/size differ from the manifest ({words})")

@@ -21,7 +21,15 @@ import click
     default=None,
     help="Jacquard root: also re-hash every source file the manifest lists.",
 )
-def command(target, manifest, sources):
+@click.option(
+    "--metadata",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="The metadata file the build read, where it lies (as `build --metadata`; the real "
+    "release's metadata.csv is not under the Jacquard root). Default with --sources: the file "
+    "under the root, else $SHAPENET_METADATA. Given alone, only it is re-hashed.",
+)
+def command(target, manifest, sources, metadata):
     """Re-hash the build in TARGET (folder or .h5) against a manifest; exit 0 only if all match.
 
     Compares every group, dataset and attribute of the file, every array's content, the
@@ -30,6 +38,7 @@ def command(target, manifest, sources):
     
       jcl-gen verify out/ --manifest jacquard-cl-sample   # a build of: jcl-gen build default --sample
       jcl-gen verify out/ --sources DIR                   # also re-hash the Jacquard files
+      jcl-gen verify out/ --sources DIR --metadata ../metadata.csv
     """
     from ..builder.verify import verify
     from ..resources import resolve
@@ -38,6 +47,7 @@ def command(target, manifest, sources):
         target,
         manifest=None if manifest is None else resolve(manifest, "manifest"),
         sources=sources,
+        metadata=metadata,
     )
     for line in report.notes:
         click.echo(f"note: {line}")
@@ -47,7 +57,11 @@ def command(target, manifest, sources):
         click.echo(f"diagnosis: {line}")
     checked = (
         f"{report.checked_objects} objects with their attributes, {report.checked_arrays} arrays"
-        + (f", {report.checked_sources} source files" if sources is not None else "")
+        + (
+            f", {report.checked_sources} source files"
+            if sources is not None or metadata is not None
+            else ""
+        )
     )
     if report.ok:
         click.echo(f"OK: {report.h5_path} matches {report.manifest_path} ({checked})")
