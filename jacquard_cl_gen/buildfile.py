@@ -17,9 +17,18 @@ What a valid build may contain (``docs/benchmark.md``, "What a valid build may c
   ``image_size`` and with each other;
 - strings of fixed types: ``sample_id`` and ``/classes`` fixed-length UTF-8 datasets, text
   attributes variable-length UTF-8, numbers as numbers;
-- ``classes``, ``orders`` and ``task_ids`` as JSON lists, orders naming known tasks;
-- when a split is read: ``grasp_offsets`` rising from 0 to the number of grasp rows, labels
-  within the classes, sample ids that decode as UTF-8; depth and grasp rows finite when read.
+- ``classes``, ``orders`` and ``task_ids`` as JSON lists, every order a permutation of the
+  tasks (two orders may be equal: seeded orders of few tasks coincide);
+- ``width_scale`` equal to ``image_size / 2``, as the writer stores it;
+- nothing else: every group, dataset and attribute is one of the layout's (no ``/payload``,
+  no ``/tasks/T99`` beside the task ids, no attribute the writer does not write);
+- when a split is read: ``grasp_offsets`` rising strictly from 0 to the number of grasp rows
+  (every sample has a grasp: the build leaves out scenes without one), labels within the
+  classes, sample ids that decode as UTF-8 and are distinct within the task (a scene is in one
+  split); depth and grasp rows finite when a sample is read, every value by ``verify``
+  (:func:`check_values`).
+
+Masks are object coverage 0..255 (edges are partial), so any ``uint8`` mask value is valid.
 
 Anything else is refused with one line naming the object, as the caller's error class
 (:class:`LoadError` for the loaders, ``VerifyError`` for ``verify``, ``info`` and ``preview``).
@@ -486,6 +495,14 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
     orders = tuple(
         _strings(o, path, f"order {i}", error, known=task_ids) for i, o in enumerate(orders)
     )
+    for i, order in enumerate(orders):
+        missing = [t for t in task_ids if t not in order]
+        if missing:
+            raise damaged(
+                path,
+                f"order {i} misses task {missing[0]!r}; an order is a permutation of the tasks",
+                error,
+            )
     size = values["image_size"]
     tasks = []
     for task_id in task_ids:
@@ -506,6 +523,17 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
         for split in SPLITS:
             if splits is None or (task_id, split) in splits:
                 _check_split(handle, split_group(task_id, split), size, path, error)
+    first = (task_ids[0], SPLITS[0])
+    if splits is not None and first not in splits:  # image_size against the arrays, then the scale
+        _check_split(handle, split_group(*first), size, path, error)
+    if float(width_scale) != values["image_size"] / 2:
+        raise damaged(
+            path,
+            f"root attribute 'width_scale' is {float(width_scale)!r}; a build stores "
+            f"image_size / 2 = {values['image_size'] / 2!r}",
+            error,
+        )
+    _check_members(handle, task_ids, path, error)
     plain = {k: v for k, v in values.items() if k not in ("classes", "orders")}
     return BuildInfo(
         path=path,
@@ -515,6 +543,32 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
         orders=orders,
         tasks=tuple(tasks),
     )
+
+
+def _not_in_layout(path, what, error) -> JclError:
+    return error(
+        f"{path}: {what}, which the layout does not have; a build holds nothing else "
+        "(docs/benchmark.md, 'What a valid build may contain')"
+    )
+
+
+def _check_members(handle, task_ids, path, error) -> None:
+    """Every group, dataset and attribute above the arrays is one of the layout's (the split
+    groups' and arrays' own are checked with the split)."""
+    expected = {"/": ((CLASSES, TASKS), ROOT_ATTRS), f"/{TASKS}": (task_ids, (TASK_IDS_ATTR,))}
+    expected.update({task_group(t): (SPLITS, (DESCRIPTION_ATTR, OPS_ATTR)) for t in task_ids})
+    for where, (members, attributes) in expected.items():
+        group = handle[where]
+        extra = sorted(set(group.keys()) - set(members))
+        if extra:
+            name = where.rstrip("/") + "/" + extra[0]
+            raise _not_in_layout(path, f"{name} is in the file", error)
+        extra = sorted(set(group.attrs.keys()) - set(attributes))
+        if extra:
+            raise _not_in_layout(path, f"{where} has an attribute {extra[0]!r}", error)
+    classes_attrs = h5py.h5a.get_num_attrs(handle[CLASSES].id)
+    if classes_attrs:
+        raise _not_in_layout(path, f"/{CLASSES} has {classes_attrs} attributes", error)
 
 
 def _open(parent_id, name: str):
@@ -529,11 +583,18 @@ def _check_split(handle, where, size, path, error) -> None:
     group = _open(handle.id, where)
     if not isinstance(group, h5py.h5g.GroupID):
         raise damaged(path, f"{where} missing", error)
+    extra = sorted({bytes(n).decode("utf-8", "backslashreplace") for n in group} - set(ARRAYS))
+    if extra:
+        raise _not_in_layout(path, f"{where}/{extra[0]} is in the file", error)
+    if h5py.h5a.get_num_attrs(group):
+        raise _not_in_layout(path, f"{where} has attributes", error)
     counts = {}
     for name in ARRAYS:
         dataset = _open(group, name)
         if not isinstance(dataset, h5py.h5d.DatasetID):
             raise damaged(path, f"{where}/{name} missing", error)
+        if h5py.h5a.get_num_attrs(dataset):
+            raise _not_in_layout(path, f"{where}/{name} has attributes", error)
         tail = TRAILING_SHAPES[name](size)
         shape = dataset.shape or ()
         if len(shape) != 1 + len(tail) or tuple(shape[1:]) != tail:
@@ -653,15 +714,66 @@ def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) 
             + (", decreasing" if np.any(np.diff(offsets) < 0) else ""),
             error,
         )
+    empty = np.flatnonzero(np.diff(offsets) == 0)
+    if empty.size:
+        raise damaged(
+            path,
+            f"{where}/{GRASP_OFFSETS} gives sample {empty[0]} no grasp rows (offsets "
+            f"{offsets[empty[0]]}, {offsets[empty[0] + 1]}); every sample of a build has a grasp",
+            error,
+        )
+    sample_ids = read_strings(group[SAMPLE_ID], error)
+    _check_distinct_ids(handle, task, split, sample_ids, path, error)
     return SplitArrays(
         rgb=group[RGB],
         depth=group[DEPTH],
         mask=group[MASK],
         grasps=group[GRASPS],
         labels=labels,
-        sample_ids=read_strings(group[SAMPLE_ID], error),
+        sample_ids=sample_ids,
         grasp_offsets=offsets,
     )
+
+
+def _check_distinct_ids(handle, task, split, sample_ids, path, error) -> None:
+    """A scene is in one split of a task, once: no sample id repeats across the task's splits."""
+    seen = {}
+    for other in SPLITS:
+        if other == split:
+            ids = sample_ids
+        else:
+            dataset = handle.get(f"{split_group(task, other)}/{SAMPLE_ID}")
+            if not isinstance(dataset, h5py.Dataset):  # missing: refused when that split is read
+                continue
+            ids = read_strings(dataset, error)
+        for n, sample_id in enumerate(ids):
+            if sample_id in seen:
+                raise damaged(
+                    path,
+                    f"{task_group(task)}: sample id {sample_id!r} is {seen[sample_id]} and "
+                    f"{other}[{n}]; a scene is in one split, once",
+                    error,
+                )
+            seen[sample_id] = f"{other}[{n}]"
+
+
+def check_values(arrays: SplitArrays, error=LoadError, seen=None, block=64) -> None:
+    """Every depth value and grasp row of a split is finite (``verify``; a loader checks the
+    sample it reads with :func:`check_finite`). Reads ``block`` samples (or rows) at a time.
+
+    ``seen``: ids of datasets already checked (hard-linked copies are read once), updated.
+    """
+    seen = set() if seen is None else seen
+    for dataset, per in ((arrays.depth, block), (arrays.grasps, block * 256)):
+        if dataset.id in seen:
+            continue
+        for start in range(0, dataset.shape[0], per):
+            index = slice(start, min(start + per, dataset.shape[0]))
+            values = read_array(dataset, index, error)
+            bad = np.flatnonzero(~np.isfinite(values.reshape(len(values), -1)).all(axis=1))
+            if bad.size:
+                check_finite(values[bad[0]], dataset, start + int(bad[0]), error)
+        seen.add(dataset.id)
 
 
 def check_finite(values: np.ndarray, dataset, index, error=LoadError) -> np.ndarray:

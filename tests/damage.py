@@ -35,9 +35,12 @@ def replace_everywhere(h5, split, name, make):
     return made
 
 
-def reseal(h5_path) -> None:
+def reseal(h5_path, statistics=True) -> None:
     """Make the manifest, ``selection.csv`` and ``croissant.json`` agree with the edited file again,
-    with the functions the build uses (``hash_dataset``, ``object_records``, ``add_derived``)."""
+    with the functions the build uses (``hash_dataset``, ``object_records``, ``add_derived``).
+
+    ``statistics=False``: record whole-array hashes only, without the per-sample digests and
+    min/max/mean (a NaN there could not be written, and ``verify`` would see it)."""
     h5_path = Path(h5_path)
     path = h5_path.with_name(manifest.MANIFEST_NAME)
     data = json.loads(path.read_text())
@@ -47,7 +50,9 @@ def reseal(h5_path) -> None:
             offsets = None
             if name.endswith("/" + buildfile.GRASPS):
                 offsets = handle[name.rsplit("/", 1)[0] + "/" + buildfile.GRASP_OFFSETS][()]
-            fresh = manifest.hash_dataset(handle[name], offsets, per_sample="samples" in record)
+            fresh = manifest.hash_dataset(
+                handle[name], offsets, per_sample=statistics and "samples" in record
+            )
             if "links" in record:
                 fresh["links"] = record["links"]
             arrays[name] = fresh

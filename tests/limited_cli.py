@@ -1,9 +1,12 @@
 """Running ``jcl-gen`` in a subprocess under memory, time and file-size limits, and checking that it
 failed the way the CLI promises: one line ``jcl-gen: error: ...``, exit 2."""
 
+import os
 import resource
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -17,10 +20,34 @@ def _limits(memory, file_size):
     return apply
 
 
-def run_jcl(args, *, memory, timeout, file_size=None, quiet=True, **popen):
+def unprivileged_prefix() -> list:
+    """``setpriv`` words that run a command as the unprivileged user 65534 (skips the test where
+    that cannot be done: not root, no ``setpriv``, or a package that user cannot read)."""
+    if os.geteuid() != 0 or shutil.which("setpriv") is None:
+        pytest.skip("needs root and setpriv to run a command as an unprivileged user")
+    prefix = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", "--"]
+    probe = subprocess.run(
+        [*prefix, sys.executable, "-c", "import jacquard_cl_gen.cli"],
+        capture_output=True,
+        env={**os.environ, "HOME": "/tmp"},
+    )
+    if probe.returncode != 0:
+        pytest.skip("the package is not readable by an unprivileged user here")
+    return prefix
+
+
+def open_to_all(root) -> None:
+    """Make ``root`` and everything under it readable and writable by an unprivileged user."""
+    for path in [Path(root), *Path(root).rglob("*")]:
+        path.chmod(0o777 if path.is_dir() else 0o666)
+
+
+def run_jcl(args, *, memory, timeout, file_size=None, quiet=True, prefix=(), **popen):
     """``jcl-gen [-q] ARGS`` in a subprocess limited to ``memory`` bytes of address space and
-    ``timeout`` seconds (a hang fails the test); ``popen`` goes to :func:`subprocess.run`."""
+    ``timeout`` seconds (a hang fails the test); ``popen`` goes to :func:`subprocess.run`;
+    ``prefix``: words before the command (:func:`unprivileged_prefix`)."""
     cmd = [
+        *prefix,
         sys.executable,
         "-c",
         "from jacquard_cl_gen.cli import main; main()",

@@ -134,7 +134,7 @@ DAMAGES = {
     "image-size-disagrees": (
         _image_size_disagrees,
         "T0",
-        "rgb has shape (8, 64, 64, 3), expected (n, 32, 32, 3)",
+        "64, 64, 3), expected (n, 32, 32, 3)",  # the split read, or the first at info
     ),
     "image-size-string": (
         _image_size_string,

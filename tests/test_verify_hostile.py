@@ -8,12 +8,18 @@ outside the folders, or of the wrong shape, is one line, exit 2; nothing is read
 
 import json
 import os
+import shutil
+import tempfile
+from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from damage import copy_build, reseal
-from limited_cli import assert_one_line, run_jcl
+from jacquard_cl_gen import data
+from jacquard_cl_gen.buildfile import LoadError
+from limited_cli import assert_one_line, open_to_all, run_jcl, unprivileged_prefix
 from test_buildfile import DAMAGES, damaged_copy
 
 MEMORY = 1 << 31
@@ -236,3 +242,116 @@ def test_repacked_build_keeps_its_croissant(tiny_build, tmp_path):
     assert proc.returncode == 1
     line = next(x for x in proc.stdout.splitlines() if "croissant.json" in x and "MISMATCH" in x)
     assert "it was edited after the build" in line and "another tool version" not in line
+
+
+# -- values and members a build cannot hold, with a manifest that holds no per-sample statistics --
+
+
+def _set(path, index, value):
+    def change(h5):
+        values = h5[path][()]
+        values[index] = value
+        h5[path][...] = values
+
+    return change
+
+
+def _add_payload(h5):
+    h5["payload"] = np.arange(10)
+
+
+def _add_task_group(h5):
+    h5.copy(h5["tasks/T0"], "tasks/T99")
+
+
+def _repeat_sample_id(h5):
+    _set("tasks/T0/test/sample_id", 1, h5["tasks/T0/test/sample_id"][0])(h5)
+
+
+def _sample_id_of_train(h5):
+    _set("tasks/T0/test/sample_id", 0, h5["tasks/T0/train/sample_id"][0])(h5)
+
+
+def _tiny_width_scale(h5):
+    h5.attrs["width_scale"] = 1e-300
+
+
+def _all_rows_to_one_sample(h5):
+    offsets = h5["tasks/T0/test/grasp_offsets"][()]
+    _set("tasks/T0/test/grasp_offsets", slice(1, None), offsets[-1])(h5)
+
+
+def _graded_mask(h5):
+    _set("tasks/T0/test/mask", (0, 0, slice(0, 4)), np.array([1, 77, 128, 254], np.uint8))(h5)
+
+
+def _repeat_order(h5):
+    orders = json.loads(h5.attrs["orders"])
+    h5.attrs["orders"] = json.dumps(orders + [orders[0]])
+
+
+#: name -> (edit, needle of the MISMATCH line; None: a valid build may hold it)
+RESEALED = {
+    "nan-depth": (_set("tasks/T0/test/depth", (2, 3, 3), np.nan), "test/depth[2] holds NaN"),
+    "infinite-grasp": (_set("tasks/T3/val/grasps", (4, 2), -np.inf), "val/grasps[4] holds NaN"),
+    "payload-dataset": (_add_payload, "/payload is in the file, which the layout does not have"),
+    "extra-task-group": (_add_task_group, "/tasks/T99 is in the file"),
+    "extra-attribute": (
+        lambda h5: h5["tasks/T0/test/rgb"].attrs.create("note", 1),
+        "/tasks/T0/test/rgb has attributes",
+    ),
+    "repeated-sample-id": (_repeat_sample_id, "is test[0] and test[1]; a scene is in one split"),
+    "sample-id-in-two-splits": (_sample_id_of_train, "is train[0] and test[0]"),
+    "width-scale-1e-300": (_tiny_width_scale, "'width_scale' is 1e-300; a build stores"),
+    "every-row-to-one-sample": (_all_rows_to_one_sample, "gives sample 1 no grasp rows"),
+    "graded-mask": (_graded_mask, None),
+    "repeated-order": (_repeat_order, None),
+}
+
+
+def _resealed_copy(tiny_build, tmp_path, name):
+    h5 = copy_build(tiny_build, tmp_path, name)
+    with h5py.File(h5, "a") as handle:
+        RESEALED[name][0](handle)
+    reseal(h5, statistics=False)
+    return h5
+
+
+@pytest.mark.parametrize("name", sorted(RESEALED))
+def test_values_and_members_a_build_cannot_hold_do_not_verify(tiny_build, tmp_path, name):
+    """Issue 32, class 4: the manifest agrees (whole-array hashes only), so only the rules of
+    ``buildfile`` can tell; what a build can hold still verifies and loads."""
+    h5 = _resealed_copy(tiny_build, tmp_path, name)
+    needle = RESEALED[name][1]
+    proc = jcl("verify", h5.parent)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    if needle is None:
+        assert proc.returncode == 0 and proc.stdout.startswith("OK:"), proc.stdout + proc.stderr
+        with data.load(h5.parent, "T0", "test") as split:
+            assert len([split[n] for n in range(len(split))]) == len(split)
+        return
+    assert proc.returncode == 1, (proc.returncode, proc.stdout, proc.stderr)
+    (line,) = [x for x in proc.stdout.splitlines() if x.startswith("MISMATCH")]
+    assert line.startswith("MISMATCH not a valid build: ") and needle in line, proc.stdout
+    # and the loaders refuse the same file in one line (the split that holds the edit)
+    task, split = ("T3", "val") if name == "infinite-grasp" else ("T0", "test")
+    with pytest.raises(LoadError, match="damaged|layout does not have") as caught:
+        with data.load(h5.parent, task, split) as loaded:
+            [loaded[n] for n in range(len(loaded))]
+    assert "\n" not in str(caught.value)
+
+
+def test_an_unprivileged_user_gets_the_same_verdict(tiny_build, request):
+    prefix = unprivileged_prefix()
+    root = Path(tempfile.mkdtemp(prefix="jcl-verify-"))  # not below pytest's root-only folder
+    request.addfinalizer(lambda: shutil.rmtree(root, ignore_errors=True))
+    for name in ("nan-depth", "payload-dataset", "graded-mask"):
+        _resealed_copy(tiny_build, root, name)
+    open_to_all(root)
+    env = {**os.environ, "HOME": str(root)}
+    bad = jcl("verify", root / "nan-depth", prefix=prefix, env=env)
+    assert bad.returncode == 1 and "depth[2] holds NaN" in bad.stdout, bad.stdout + bad.stderr
+    bad = jcl("verify", root / "payload-dataset", prefix=prefix, env=env)
+    assert bad.returncode == 1 and "/payload is in the file" in bad.stdout, bad.stdout
+    good = jcl("verify", root / "graded-mask", prefix=prefix, env=env)
+    assert good.returncode == 0, good.stdout + good.stderr

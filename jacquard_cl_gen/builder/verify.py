@@ -340,10 +340,12 @@ def _check_readers(handle, report) -> None:
     """What the loaders refuse (``buildfile``), for a file whose manifest agrees with it: a manifest
     regenerated after an edit records the edit, so the layout rules are checked on their own."""
     try:
-        handle_info = buildfile.check_layout(handle, VerifyError)
+        handle_info, seen = buildfile.check_layout(handle, VerifyError), set()
         for task_id in handle_info.task_ids:
             for split in buildfile.SPLITS:
-                buildfile.read_split(handle, handle_info, task_id, split, VerifyError)
+                arrays = buildfile.read_split(handle, handle_info, task_id, split, VerifyError)
+                # every value, whether or not the manifest holds per-sample statistics
+                buildfile.check_values(arrays, VerifyError, seen)
     except VerifyError as exc:
         report.fail(f"not a valid build: {exc}")
 
