@@ -1,9 +1,9 @@
-# Jacquard-CL on the free Jacquard sample archive: the ten tasks on 10 real objects x 5 views.
+# Jacquard-CL on the free Jacquard sample archive: the ten tasks on 10 real objects, up to 5 views each.
 # The archive (Jacquard_Samples.zip from the Jacquard site) unpacks as Jacquard_Samples/Samples/<object>/.
 # Build it with:  jcl-gen build jacquard-samples --jacquard-root Jacquard_Samples
 # No metadata file is needed: every category names its object by id. Every key: docs/recipes.md.
 name: jacquard-cl-samples
-version: 1.0.0
+version: 1.1.0
 
 source:
   root: null          # the unpacked archive: --jacquard-root or $JACQUARD_ROOT
@@ -12,7 +12,7 @@ source:
 
 # The archive's objects are not in the paper's five categories and have no ShapeNet labels, so
 # each object is its own category (label order = this list), named by the start of its id.
-# Ten classes of five views each keep every object in every split (image-wise, as the paper).
+# Image-wise splits, as the paper: with five views of an object, it is in every split.
 categories:
   - {name: 1a9fa4c2, objects: [1a9fa4c269cfcc1b738e43095496b061]}
   - {name: 1d7830c5, objects: [1d7830c5d0322518d95aa859a460a9ec]}
@@ -25,11 +25,13 @@ categories:
   - {name: e35c7e8c, objects: [e35c7e8c9f85cac42a2f0bc2931a19e]}
   - {name: ffe702c0, objects: [ffe702c059d0fe5e6617a7fd9720002b]}
 
-# All five views of every object (50 scenes).
-select: {per_category: 5, seed: 0}
+# Every view there is: 5 per object in the archive (50 scenes), fewer in copies that miss some
+# (one circulating copy has 48 scenes: an object with 3 views). The build says what it took.
+select: {per_category: all, seed: 0}
 
-# 30 / 10 / 10: three views of each object for training, one for validation, one for test.
-splits: {train: 30, val: 10, test: 10, group_by: image, seed: 0}
+# Shares of the scenes selected: 30 / 10 / 10 of 50 (three views of each object for training,
+# one for validation, one for test); 29 / 10 / 9 of 48, 6 / 2 / 2 of 10 (one view per object).
+splits: {train: 0.6, val: 0.2, test: 0.2, group_by: image, seed: 0}
 
 image_size: 224       # the network input of the paper
 

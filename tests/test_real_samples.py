@@ -85,15 +85,19 @@ def test_build_and_verify_sources_on_real_files(tmp_path):
     assert (tmp_path / "sheet.png").stat().st_size > 1000
 
 
-def as_archive(release: Path, ids, target: Path) -> Path:
-    """Objects of a synthetic release renamed and laid out as the sample archive unpacks."""
+def as_archive(release: Path, ids, target: Path, views=None) -> Path:
+    """Objects of a synthetic release renamed and laid out as the sample archive unpacks.
+
+    ``views``: ``{object id: n}`` keeps only the views ``0..n-1`` of those objects (a copy of
+    the archive that misses some)."""
     objects = sorted({s.object_id: s for s in scan(release)}.items())
     samples = target / "Jacquard_Samples" / "Samples"
     for (old, scene), new in zip(objects, ids):
         folder = samples / new
         folder.mkdir(parents=True)
         for path in scene.grasps.parent.iterdir():
-            shutil.copyfile(path, folder / path.name.replace(f"_{old}_", f"_{new}_"))
+            if int(path.name.split("_")[0]) < (views or {}).get(new, 5):
+                shutil.copyfile(path, folder / path.name.replace(f"_{old}_", f"_{new}_"))
     return target / "Jacquard_Samples"
 
 
@@ -118,6 +122,45 @@ def test_shipped_recipe_builds_from_the_archive_layout(archive, tmp_path):
         } == {"train": 30, "val": 10, "test": 10}
         labels = h5["tasks/T0/test/label"][()]
     assert sorted(labels.tolist()) == list(range(10))  # one view of every object in test
+    result = run("verify", out, "--sources", archive)
+    assert result.exit_code == 0, result.output
+
+
+@pytest.mark.parametrize(
+    "views, totals",
+    [
+        # the copy circulating in a public repository: 48 scenes, one object with 3 views
+        ({"1d7830c5d0322518d95aa859a460a9ec": 3}, (29, 10, 9)),
+        ("all 3", (18, 6, 6)),
+        ("all 1", (6, 2, 2)),
+    ],
+)
+def test_shipped_recipe_builds_copies_of_the_archive_that_miss_views(
+    tiny_sample, tmp_path, views, totals
+):
+    """Issue 32, class 7: the shipped recipe takes every view there is and splits by shares;
+    one line says what was taken and how it was split."""
+    if isinstance(views, str):
+        views = dict.fromkeys(archive_ids(), int(views.split()[1]))
+    archive = as_archive(tiny_sample, archive_ids(), tmp_path / "copy", views)
+    scenes = sum(len(list(p.glob("*_grasps.txt"))) for p in (archive / "Samples").iterdir())
+    assert scenes == sum(totals)
+    out = tmp_path / "out"
+    result = run("build", "jacquard-samples", "--jacquard-root", archive, "--out", out)
+    assert result.exit_code == 0, result.output
+    (line,) = [x for x in result.output.splitlines() if x.startswith("select: ")]
+    assert f"every scene of each category: {scenes} (" in line
+    train, val, test = totals
+    assert (
+        f"of the {scenes} scenes selected: train {train}, val {val}, test {test}" in result.output
+    )
+    with h5py.File(out / "jacquard-cl-samples.h5", "r") as h5:
+        counts = tuple(h5[f"tasks/T9/{split}/label"].shape[0] for split in ("train", "val", "test"))
+        labels = {split: h5[f"tasks/T0/{split}/label"][()].tolist() for split in ("train", "test")}
+    assert counts == totals
+    if totals == (29, 10, 9):  # the short object: two views to train, one to val, none to test
+        short = archive_ids().index("1d7830c5d0322518d95aa859a460a9ec")
+        assert labels["train"].count(short) == 2 and short not in labels["test"]
     result = run("verify", out, "--sources", archive)
     assert result.exit_code == 0, result.output
 

@@ -65,6 +65,28 @@ def error_of(text: str, path="demo.yaml") -> str:
 
 
 # -- the shipped recipes -------------------------------------------------------------------------
+def test_selection_all_or_at_most_and_splits_by_shares():
+    from fractions import Fraction
+
+    recipe = parse_recipe(
+        BASE.replace("per_category: 10", "per_category: all").replace(
+            "train: 12, val: 4, test: 4", "train: 0.6, val: 0, test: 0.25"
+        ),
+        "demo.yaml",
+    )
+    assert (recipe.select.per_category, recipe.select.exactly) == (None, False)
+    assert recipe.splits.proportional
+    assert (recipe.splits.train, recipe.splits.val, recipe.splits.test) == (
+        Fraction(3, 5),
+        0,
+        Fraction(1, 4),
+    )
+    recipe = parse_recipe(BASE.replace("per_category: 10", "per_category: {at_most: 12}"), "x")
+    assert (recipe.select.per_category, recipe.select.exactly) == (12, False)
+    assert not recipe.splits.proportional and recipe.splits.train == 12
+    assert parse_recipe(BASE, "x").select.exactly  # a number: exactly that many
+
+
 def test_default_recipe_is_the_papers_benchmark():
     recipe = load_recipe(RECIPES / "default.yaml")
     assert (recipe.name, recipe.version) == (
@@ -360,6 +382,49 @@ CASES = [
         "splits: missing required key 'val'",
     ),
     ("per_category: 10", "per_category: 0", "select:", "select.per_category: must be >= 1, got 0"),
+    (
+        "per_category: 10",
+        "per_category: al",
+        "select:",
+        "select.per_category: must be a number of scenes (exactly that many per category), "
+        "all, or {at_most: N}; got a string 'al'",
+    ),
+    (
+        "per_category: 10",
+        "per_category: {at_most: 0}",
+        "select:",
+        "select.per_category.at_most: must be >= 1, got 0",
+    ),
+    (
+        "per_category: 10",
+        "per_category: {atmost: 5}",
+        "select:",
+        "select.per_category.atmost: unknown key 'atmost' (did you mean 'at_most'?)",
+    ),
+    (
+        "train: 12, val: 4, test: 4",
+        "train: 0.6, val: 4, test: 0.2",
+        "splits:",
+        "splits.val: is the count 4, but the other sizes are shares of the selection",
+    ),
+    (
+        "train: 12, val: 4, test: 4",
+        "train: 0.7, val: 0.2, test: 0.2",
+        "splits:",
+        "splits: train + val + test = 1.1: shares add up to at most 1",
+    ),
+    (
+        "train: 12, val: 4, test: 4",
+        "train: 0.8, val: 0.2, test: 0.0",
+        "splits:",
+        "splits.test: must be > 0 and <= 1, got 0.0",
+    ),
+    (
+        "per_category: 10",
+        "per_category: {at_most: 5}",
+        "splits:",
+        "splits: train + val + test = 20 exceeds the at most 10 scenes selected",
+    ),
     (
         'synsets: ["02880940"]',
         'synsets: ["bowl"]',

@@ -1,12 +1,19 @@
 """Selection and splits: sha256 ordering, stratified largest-remainder counts, object grouping."""
 
 import random
+from fractions import Fraction
 
 import pytest
 
 from jacquard_cl_gen.errors import BuildError
 from jacquard_cl_gen.recipe import SplitSpec
-from jacquard_cl_gen.builder.select import hash_order, make_splits, select_scenes, split_quotas
+from jacquard_cl_gen.builder.select import (
+    hash_order,
+    make_splits,
+    select_scenes,
+    split_quotas,
+    split_totals,
+)
 
 CLASSES = ("airplane", "desk lamp", "bowl", "soda can", "pencil")
 
@@ -47,9 +54,11 @@ def test_select_errors():
     with pytest.raises(
         BuildError,
         match=r"^category 'pencil': found 37 scenes, "
-        r"select.per_category asks for 150$",
+        r"select.per_category asks for 150 \(per_category: \{at_most: 150\} or all takes",
     ):
         select_scenes(scenes((150, 150, 150, 150, 37)), 150, 0, CLASSES)
+    with pytest.raises(BuildError, match="^category 'bowl': found no scenes$"):
+        select_scenes(scenes((3, 3, 0, 3, 3)), None, 0, CLASSES, exactly=False)
     with pytest.raises(BuildError, match="label 7"):
         select_scenes([("a/0", "a", 7)], 1, 0, CLASSES)
     with pytest.raises(BuildError, match="listed twice"):
@@ -129,3 +138,61 @@ def test_split_errors():
     mixed = [("a/0", "a", 0), ("a/1", "a", 1), ("b/0", "b", 0), ("b/1", "b", 1)]
     with pytest.raises(BuildError, match="object 'a' has scenes of 2 categories"):
         make_splits(mixed, SplitSpec(2, 1, 1, group_by="object"))
+
+
+def test_select_at_most_and_all_take_what_there_is():
+    candidates = scenes((12, 9, 10, 11, 10))
+    at_most = select_scenes(candidates, 10, 0, CLASSES, exactly=False)
+    assert [sum(lab == c for _, _, lab in at_most) for c in range(5)] == [10, 9, 10, 10, 10]
+    # the first 10 in hash order where there are more: the exact rule's choice
+    exact = select_scenes(scenes((12, 10, 10, 11, 10)), 10, 0, CLASSES)
+    assert [s for s in at_most if s[2] == 0] == [s for s in exact if s[2] == 0]
+    assert select_scenes(candidates, None, 0, CLASSES, exactly=False) == sorted(candidates)
+
+
+SHARES = SplitSpec(Fraction(3, 5), Fraction(1, 5), Fraction(1, 5))
+
+
+@pytest.mark.parametrize(
+    "spec, selected, totals",
+    [
+        (SHARES, 50, (30, 10, 10)),
+        (SHARES, 48, (29, 10, 9)),  # 28.8, 9.6, 9.6: the two leftovers to train, then val
+        (SHARES, 10, (6, 2, 2)),
+        (SplitSpec(Fraction(1, 2), Fraction(1, 10), Fraction(1, 5)), 48, (24, 5, 10)),
+        (SplitSpec(416, 104, 130), 750, (416, 104, 130)),  # counts stay counts
+    ],
+)
+def test_split_totals_apportion_shares_by_largest_remainder(spec, selected, totals):
+    assert spec.proportional == (totals != (416, 104, 130))
+    assert split_totals(spec, selected) == totals
+
+
+def test_shares_that_leave_train_or_test_empty_are_one_line():
+    spec = SplitSpec(Fraction(1, 10), Fraction(1, 10), Fraction(4, 5))
+    with pytest.raises(BuildError, match=r"^splits: train 0.1 of the 3 scenes selected is no"):
+        split_totals(spec, 3)
+
+
+def test_shares_split_a_short_class_stratified():
+    rows = scenes((5,) * 4 + (3,), scenes_per_object=5)
+    splits = make_splits(rows, SHARES)
+    assert [len(splits[name]) for name in ("train", "val", "test")] == [14, 5, 4]
+    short = {s for s, _, lab in rows if lab == 4}
+    assert [len(short & set(splits[name])) for name in ("train", "val", "test")] == [2, 1, 0]
+
+
+def test_the_selection_line_names_short_categories():
+    from jacquard_cl_gen.builder.inputs import _selection_line
+    from jacquard_cl_gen.recipe import SelectSpec
+
+    chosen = select_scenes(scenes((5, 3, 5, 5, 1)), 5, 0, CLASSES, exactly=False)
+    line = _selection_line(SelectSpec(5, 0, exactly=False), chosen, CLASSES)
+    assert line == (
+        "select: at most 5 scenes per category; fewer in 2 of 5 categories, all taken "
+        "('desk lamp' 3, 'pencil' 1): 19 scenes in all"
+    )
+    line = _selection_line(SelectSpec(None, 0, exactly=False), chosen, CLASSES)
+    assert (
+        line == "select: every scene of each category: 19 (1 to 5 per category, fewest in 'pencil')"
+    )

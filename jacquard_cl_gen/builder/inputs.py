@@ -237,9 +237,21 @@ def select_and_split(recipe, candidates: Candidates) -> dict:
     from . import select
     from .store import SPLITS
 
+    spec = recipe.select
     chosen = select.select_scenes(
-        candidates.rows, recipe.select.per_category, recipe.select.seed, candidates.class_names
+        candidates.rows, spec.per_category, spec.seed, candidates.class_names, spec.exactly
     )
+    if not spec.exactly:
+        echo(_selection_line(spec, chosen, candidates.class_names))
+    if recipe.splits.proportional:
+        counts = select.split_totals(recipe.splits, len(chosen))
+        shares = " / ".join(
+            f"{float(v):g}" for v in (recipe.splits.train, recipe.splits.val, recipe.splits.test)
+        )
+        echo(
+            f"splits: {shares} of the {len(chosen)} scenes selected: "
+            + ", ".join(f"{name} {n}" for name, n in zip(SPLITS, counts))
+        )
     splits = select.make_splits(chosen, recipe.splits)
     label = {row[0]: row[2] for row in candidates.rows}
     out = {}
@@ -247,6 +259,30 @@ def select_and_split(recipe, candidates: Candidates) -> dict:
         ids = sorted(str(s if isinstance(s, str) else s[0]) for s in splits.get(split, ()))
         out[split] = [(sample_id, label[sample_id]) for sample_id in ids]
     return out
+
+
+def _selection_line(spec, chosen, class_names) -> str:
+    """What ``per_category: all`` or ``{at_most: N}`` took: one line, naming short categories."""
+    per_class = Counter(label for _, _, label in chosen)
+    counts = [per_class[label] for label in range(len(class_names))]
+    if spec.per_category is None:
+        fewest = min(range(len(counts)), key=lambda label: (counts[label], label))
+        spread = (
+            f"{counts[0]} each"
+            if len(set(counts)) == 1
+            else f"{min(counts)} to {max(counts)} per category, fewest in '{class_names[fewest]}'"
+        )
+        return f"select: every scene of each category: {len(chosen)} ({spread})"
+    short = [(class_names[c], n) for c, n in enumerate(counts) if n < spec.per_category]
+    if not short:
+        return f"select: {spec.per_category} scenes of each category, {len(chosen)} in all"
+    listed = ", ".join(f"'{name}' {n}" for name, n in short[:5]) + (
+        ", ..." if len(short) > 5 else ""
+    )
+    return (
+        f"select: at most {spec.per_category} scenes per category; fewer in {len(short)} of "
+        f"{len(counts)} categories, all taken ({listed}): {len(chosen)} scenes in all"
+    )
 
 
 def relative_name(path, root) -> str:

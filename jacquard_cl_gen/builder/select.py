@@ -7,7 +7,9 @@ found in.
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
+from fractions import Fraction
 
 from jacquard_cl_gen.errors import BuildError
 from jacquard_cl_gen.seeds import hash_order
@@ -15,20 +17,23 @@ from jacquard_cl_gen.seeds import hash_order
 SPLIT_NAMES = ("train", "val", "test")
 
 
-def select_scenes(candidates, per_category: int, seed: int, class_names) -> list:
+def select_scenes(candidates, per_category, seed: int, class_names, exactly: bool = True) -> list:
     """Pick ``per_category`` scenes of every class.
 
     Parameters
     ----------
     candidates : iterable of (str, str, int)
         ``(sample_id, object_id, label)`` of every usable scene; label indexes ``class_names``.
-    per_category : int
-        Scenes to keep per class (``select.per_category``).
+    per_category : int or None
+        Scenes to keep per class (``select.per_category``); ``None``: every scene.
     seed : int
         ``select.seed``: per class the first ``per_category`` scenes in :func:`hash_order` of the
         sample ids are kept.
     class_names : sequence of str
         Class names in label order (for messages, and the number of classes).
+    exactly : bool
+        A class with fewer than ``per_category`` scenes is an error; when false it gives all it
+        has (``per_category: {at_most: N}`` and ``all``). A class with none is always an error.
 
     Returns
     -------
@@ -38,7 +43,8 @@ def select_scenes(candidates, per_category: int, seed: int, class_names) -> list
     Raises
     ------
     BuildError
-        A class has fewer scenes than asked, a label is out of range, a sample id repeats.
+        A class has fewer scenes than asked (or none), a label is out of range, a sample id
+        repeats.
     """
     by_label = defaultdict(dict)
     seen = set()
@@ -56,11 +62,14 @@ def select_scenes(candidates, per_category: int, seed: int, class_names) -> list
     selected = []
     for label, name in enumerate(class_names):
         scenes = by_label.get(label, {})
-        if len(scenes) < per_category:
+        if exactly and len(scenes) < per_category:
             raise BuildError(
                 f"category '{name}': found {len(scenes)} scenes, "
-                f"select.per_category asks for {per_category}"
+                f"select.per_category asks for {per_category} (per_category: "
+                f"{{at_most: {per_category}}} or all takes what there is)"
             )
+        if not scenes:
+            raise BuildError(f"category '{name}': found no scenes")
         selected.extend(scenes[s] for s in hash_order(seed, scenes)[:per_category])
     return sorted(selected)
 
@@ -105,6 +114,38 @@ def split_quotas(class_counts: dict, totals) -> dict:
     return quotas
 
 
+def split_totals(spec, n_selected: int) -> tuple:
+    """``(train, val, test)`` scene counts of ``spec`` for ``n_selected`` scenes.
+
+    Counts are returned as given. Shares (``train: 0.6``) are apportioned by largest remainder:
+    ``share x n_selected`` for train, val, test and what is left out, integer floors, one more
+    for the largest remainders (ties to the earlier split), so the counts add up to
+    ``n_selected`` with the left-out part. Exact rational arithmetic: the same counts anywhere.
+
+    Raises
+    ------
+    BuildError
+        Shares that leave train or test without a scene.
+    """
+    sizes = (spec.train, spec.val, spec.test)
+    if not spec.proportional:
+        return tuple(int(v) for v in sizes)
+    shares = [Fraction(v) for v in sizes]
+    shares.append(1 - sum(shares))
+    exact = [share * n_selected for share in shares]
+    counts = [math.floor(x) for x in exact]
+    leftover = n_selected - sum(counts)
+    for i in sorted(range(len(exact)), key=lambda i: (-(exact[i] - counts[i]), i))[:leftover]:
+        counts[i] += 1
+    for name, share, count in zip(SPLIT_NAMES, shares, counts):
+        if count == 0 and name != "val":
+            raise BuildError(
+                f"splits: {name} {float(share)!r} of the {n_selected} scenes selected is no "
+                "scene; a build needs a train and a test scene"
+            )
+    return tuple(counts[:3])
+
+
 def make_splits(selected, spec) -> dict:
     """Split the selected scenes into train / val / test, stratified by class.
 
@@ -113,8 +154,8 @@ def make_splits(selected, spec) -> dict:
     selected : iterable of (str, str, int)
         ``(sample_id, object_id, label)``, e.g. from :func:`select_scenes`.
     spec : SplitSpec
-        ``train``, ``val``, ``test`` scene counts; ``group_by`` ``"image"`` or ``"object"``;
-        ``seed``. Scenes beyond ``train + val + test`` are left out of every split (the paper
+        ``train``, ``val``, ``test`` scene counts or shares (:func:`split_totals`);
+        ``group_by`` ``"image"`` or ``"object"``; ``seed``. Scenes beyond ``train + val + test`` are left out of every split (the paper
         selects 750 scenes and splits 416 / 104 / 130).
 
     Returns
@@ -131,11 +172,11 @@ def make_splits(selected, spec) -> dict:
     counts and each class stays within about two objects of its share.
     """
     selected = sorted(tuple(s) for s in selected)
-    requested = [int(spec.train), int(spec.val), int(spec.test)]
+    requested = list(split_totals(spec, len(selected)))
     if sum(requested) > len(selected):
         raise BuildError(
             f"splits: train + val + test = {sum(requested)} exceeds the "
-            f"{len(selected)} scenes selected"
+            f"{len(selected)} scenes selected (or give shares: train: 0.6, val: 0.2, test: 0.2)"
         )
     if spec.group_by == "object":
         _check_objects(selected)

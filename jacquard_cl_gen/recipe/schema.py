@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
+from jacquard_cl_gen.errors import RecipeError
 from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json, type_name
 from jacquard_cl_gen.recipe import ops as table  # read at call time: the table is the one place
 from jacquard_cl_gen.recipe.yamltree import Tree, format_path
@@ -38,21 +40,37 @@ class SourceSpec:
 
 @dataclass(frozen=True)
 class SelectSpec:
-    """How many scenes per category, and the seed of the sha256 ordering that picks them."""
+    """How many scenes per category, and the seed of the sha256 ordering that picks them.
 
-    per_category: int = 150
+    ``per_category``: scenes kept per category, ``None`` for all there are (``per_category:
+    all``). ``exactly``: a category with fewer scenes is an error (``per_category: 150``); when
+    false (``all``, ``{at_most: N}``) such a category gives all it has.
+    """
+
+    per_category: int | None = 150
     seed: int = 0
+    exactly: bool = True
 
 
 @dataclass(frozen=True)
 class SplitSpec:
-    """Scene counts per split (stratified by category, largest remainder) and how scenes group."""
+    """Scenes per split (stratified by category, largest remainder) and how scenes group.
 
-    train: int
-    val: int
-    test: int
+    ``train``, ``val``, ``test``: scene counts (``int``), or shares of the scenes selected
+    (``fractions.Fraction``, from ``train: 0.6``; :attr:`proportional`), turned into counts by
+    :func:`jacquard_cl_gen.builder.select.split_totals`.
+    """
+
+    train: int | Fraction
+    val: int | Fraction
+    test: int | Fraction
     group_by: str = "image"
     seed: int = 0
+
+    @property
+    def proportional(self) -> bool:
+        """Whether the sizes are shares of the selection rather than counts."""
+        return any(isinstance(v, Fraction) for v in (self.train, self.val, self.test))
 
 
 @dataclass(frozen=True)
@@ -167,7 +185,8 @@ def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Rec
     categories, top = _categories(ctx, doc["categories"])
     select = _select(ctx, doc.get("select"))
     n_classes = top if top is not None else len(categories)
-    splits = _splits(ctx, doc["splits"], select.per_category * n_classes)
+    most = None if select.per_category is None else select.per_category * n_classes
+    splits = _splits(ctx, doc["splits"], most, select.exactly)
     image_size = ctx.number(doc.get("image_size", 224), ("image_size",), 8, 1024, integer=True)
     tasks = _tasks(ctx, doc["tasks"], base_dir)
     ids = [task.id for task in tasks]
@@ -267,31 +286,68 @@ def _category_objects(ctx, value, where, owner: dict) -> tuple:
 
 def _select(ctx, value) -> SelectSpec:
     value = ctx.mapping({} if value is None else value, ("select",), ("per_category", "seed"))
-    return SelectSpec(
-        per_category=ctx.number(
-            value.get("per_category", 150), ("select", "per_category"), 1, integer=True
-        ),
-        seed=ctx.number(value.get("seed", 0), ("select", "seed"), 0, integer=True),
-    )
+    seed = ctx.number(value.get("seed", 0), ("select", "seed"), 0, integer=True)
+    path, raw = ("select", "per_category"), value.get("per_category", 150)
+    if raw == "all":
+        return SelectSpec(per_category=None, seed=seed, exactly=False)
+    if isinstance(raw, dict):
+        ctx.mapping(raw, path, ("at_most",), required=("at_most",))
+        most = ctx.number(raw["at_most"], path + ("at_most",), 1, integer=True)
+        return SelectSpec(per_category=most, seed=seed, exactly=False)
+    try:
+        return SelectSpec(per_category=ctx.number(raw, path, 1, integer=True), seed=seed)
+    except RecipeError as exc:
+        if isinstance(raw, (int, float)) or "in quotes" in str(exc):  # a number: its own words
+            raise
+        raise ctx.error(
+            path,
+            "must be a number of scenes (exactly that many per category), all, or "
+            f"{{at_most: N}}; got {type_name(raw)} {raw!r}",
+        ) from None
 
 
-def _splits(ctx, value, n_selected: int) -> SplitSpec:
+def _split_sizes(ctx, value, path) -> dict:
+    """``train``, ``val``, ``test`` as counts (integers) or as shares (any written with a
+    decimal point: all three are then shares, 0 may be written 0)."""
+    keys = ("train", "val", "test")
+    shares = any(isinstance(value[k], float) for k in keys)
+    if not shares:
+        return {
+            k: ctx.number(value[k], path + (k,), 1 if k != "val" else 0, integer=True) for k in keys
+        }
+    sizes = {}
+    for key in keys:
+        given = value[key]
+        if isinstance(given, int) and not isinstance(given, bool) and given != 0:
+            raise ctx.error(
+                path + (key,),
+                f"is the count {given}, but the other sizes are shares of the selection "
+                f"(0.6): give all three as counts or all three as shares",
+            )
+        share = ctx.number(given, path + (key,), 0, 1, lo_open=key != "val")
+        sizes[key] = Fraction(repr(float(share)))  # the decimal written, exactly
+    total = sum(sizes.values())
+    if total > 1:
+        raise ctx.error(path, f"train + val + test = {float(total)!r}: shares add up to at most 1")
+    return sizes
+
+
+def _splits(ctx, value, most, exactly) -> SplitSpec:
     path = ("splits",)
     value = ctx.mapping(
         value, path, ("train", "val", "test", "group_by", "seed"), required=("train", "val", "test")
     )
-    counts = {
-        key: ctx.number(value[key], path + (key,), 1 if key != "val" else 0, integer=True)
-        for key in ("train", "val", "test")
-    }
-    if sum(counts.values()) > n_selected:
+    sizes = _split_sizes(ctx, value, path)
+    counted = sum(v for v in sizes.values() if not isinstance(v, Fraction))
+    if most is not None and counted > most:
+        what = "" if exactly else "at most "
         raise ctx.error(
             path,
-            f"train + val + test = {sum(counts.values())} exceeds the "
-            f"{n_selected} scenes selected (select.per_category x categories)",
+            f"train + val + test = {counted} exceeds the {what}{most} scenes selected "
+            "(select.per_category x categories)",
         )
     return SplitSpec(
-        **counts,
+        **sizes,
         group_by=ctx.choice(value.get("group_by", "image"), path + ("group_by",), GROUP_BY),
         seed=ctx.number(value.get("seed", 0), path + ("seed",), 0, integer=True),
     )
