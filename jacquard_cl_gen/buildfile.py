@@ -276,6 +276,24 @@ def open_build(target, error=LoadError, splits=None) -> tuple:
         raise
 
 
+def empty_splits(target, tasks, splits, error=LoadError) -> list:
+    """The ``(task_id, split)`` pairs among ``tasks`` x ``splits`` whose split holds no sample.
+
+    A build may hold an empty split (a recipe's ``val: 0``); a reader that needs samples in
+    it says so in one line instead of failing on an empty batch.
+    """
+    handle, info = open_build(target, error, splits=())
+    with handle:
+        empty = []
+        for task in tasks:
+            for split in splits:
+                labels = handle.get(f"{split_group(task, split)}/{LABEL}")
+                if task in info.task_ids and isinstance(labels, h5py.Dataset):
+                    if labels.shape and labels.shape[0] == 0:
+                        empty.append((task, split))
+        return empty
+
+
 def read_info(target, error=LoadError) -> BuildInfo:
     """:class:`BuildInfo` of a build (opened, its root and storage checked, closed)."""
     handle, info = open_build(target, error, splits=())

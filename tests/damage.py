@@ -68,3 +68,16 @@ def write_in_place(h5, path, change):
     """``h5[path][...] = change(h5[path][()])`` (same dtype and shape)."""
     values = h5[path][()]
     h5[path][...] = change(np.array(values))
+
+
+def empty_split(h5, split) -> None:
+    """Every task's ``split`` holds no sample, with a valid layout (a recipe's ``val: 0``)."""
+    for task in task_ids(h5):
+        group = h5[f"tasks/{task}/{split}"]
+        for name in list(group):
+            shape, dtype = group[name].shape, group[name].dtype
+            del group[name]
+            if name == buildfile.GRASP_OFFSETS:
+                group.create_dataset(name, data=np.zeros(1, np.int64))
+            else:
+                group.create_dataset(name, shape=(0,) + shape[1:], dtype=dtype)

@@ -358,3 +358,24 @@ def test_sample_ids_are_str_whatever_the_writer_gave(quick_run, build_dir, tmp_p
     from jacquard_cl_gen.torch import GraspDataset
 
     assert isinstance(GraspDataset(build_dir, "T0", "test")[0]["sample_id"], str)
+
+
+@pytest.mark.parametrize("split", ["train", "val", "test"])
+def test_recorder_refuses_a_build_with_an_empty_split_in_one_line(build_dir, tmp_path, split):
+    """Issue 32, class 5: an empty val or test split was a ValueError at the first score; an
+    empty train split is no concern of the recorder's (it never reads one)."""
+    import shutil
+
+    from damage import empty_split
+
+    build = tmp_path / "build"
+    shutil.copytree(build_dir, build)
+    with h5py.File(next(build.glob("*.h5")), "a") as h5:
+        empty_split(h5, split)
+    if split == "train":
+        recorder = Recorder(build, method="mine", order=0, tasks=1, size=32)
+        recorder.after_task(lambda x: np.zeros((len(x), 4) + x.shape[2:], np.float32))
+        assert json.loads(recorder.write(tmp_path / "mine.json").read_text())["matrices"]
+        return
+    with pytest.raises(RecorderError, match=f"^[^\n]*/tasks/T0/{split} holds no samples"):
+        Recorder(build, method="mine", order=0, tasks=2, size=32)

@@ -242,3 +242,23 @@ def test_a_checkpoint_of_another_layout_is_one_line(build_dir, tmp_path, change,
     ckpt = out / ".finetune-order0.ckpt"
     _resave(ckpt, change)
     assert_one_line(jcl("train", build_dir, *QUICK, "-o", out), str(ckpt), needle)
+
+
+@pytest.mark.parametrize("split", ["train", "val", "test"])
+def test_a_build_with_an_empty_split_is_one_line(build_dir, tmp_path, split):
+    """Issue 32, class 5: a layout-valid build whose split holds no sample (val: 0 in a recipe,
+    or an edited file) was a ValueError or TypeError traceback at the first empty batch."""
+    import h5py
+
+    from damage import empty_split
+
+    build = tmp_path / "build"
+    shutil.copytree(build_dir, build)
+    with h5py.File(next(build.glob("*.h5")), "a") as h5:
+        empty_split(h5, split)
+    out = tmp_path / "r"
+    assert_one_line(
+        jcl("train", build, *QUICK, "--weights", "none", "-o", out),
+        f"/tasks/T0/{split} holds no samples; training fits on train",
+    )
+    assert not out.exists() or not list(out.glob("*.json"))

@@ -2,6 +2,7 @@
 and hashed checkpoints / weights (a damaged file is refused in one line)."""
 
 import json
+import re
 import os
 import subprocess
 import sys
@@ -219,3 +220,62 @@ def test_cache_and_workers_do_not_change_the_result(build_dir, tmp_path):
         [e["loss"] for e in t] for t in plain["epochs"]
     ]
     assert "weights" not in plain and not list((tmp_path / "a").glob("*.pt"))
+
+
+def _set_config(key, value):
+    return lambda content: content["config"].__setitem__(key, value)
+
+
+#: issue 32, class 5: fields of the wrong type in a weights file with a valid hash
+WRONG_TYPES = {
+    "epochs-x": (_set_config("epochs", "x"), "config.epochs must be an integer, got str 'x'"),
+    "lr-text": (_set_config("lr", "0.1"), "config.lr must be a number, got str '0.1'"),
+    "augment-1": (_set_config("augment", 1), "config.augment must be true or false"),
+    "size-text": (_set_config("size", "64"), "config.size must be an integer or null"),
+    "classes-ints": (
+        lambda c: c.__setitem__("classes", [1, 2, 3, 4, 5]),
+        "classes must be a list of 5 class names (n_classes), got list [1, 2, 3, 4, 5]",
+    ),
+    "classes-short": (lambda c: c.__setitem__("classes", ["a"]), "list of 5 class names"),
+    "after-missing": (lambda c: c.pop("after"), "weights file lacks after"),
+    "after-beyond": (lambda c: c.__setitem__("after", 7), "after must be a position 0..1"),
+    "after-text": (lambda c: c.__setitem__("after", "1"), "got str '1'"),
+    "tasks-int": (lambda c: c.__setitem__("tasks", 5), "tasks must be a list of task ids"),
+    "build-text": (lambda c: c.__setitem__("build", "x"), "build must be a dict"),
+}
+
+
+def _tampered(source, path, change):
+    from jacquard_cl_gen.train.checkpoint import read_hashed, write_hashed
+
+    content = read_hashed(source, "weights")
+    content["config"] = dict(content["config"])
+    change(content)
+    return write_hashed(path, content, "weights")
+
+
+@pytest.mark.parametrize("name", sorted(WRONG_TYPES))
+def test_weights_fields_of_the_wrong_type_are_one_line(quick_run, tmp_path, name):
+    from jacquard_cl_gen.train.weights import load_weights
+
+    out, result = quick_run
+    change, needle = WRONG_TYPES[name]
+    path = _tampered(out / result["weights"], tmp_path / f"{name}.weights.pt", change)
+    with pytest.raises(JclError, match="^[^\n]*" + re.escape(needle)) as caught:
+        load_weights(path)
+    assert str(path) in str(caught.value)
+
+
+def test_predict_refuses_a_tampered_weights_file_in_one_line(quick_run, build_dir, tmp_path):
+    """Through the CLI, alone and as a run's last file (the files were a traceback before)."""
+    out, result = quick_run
+    for name in ("epochs-x", "after-missing"):
+        path = _tampered(
+            out / result["weights"], tmp_path / f"{name}.weights.pt", WRONG_TYPES[name][0]
+        )
+        for files in ([path], [out / "finetune-order0.after0.weights.pt", path]):
+            done = jcl("predict", build_dir, *files, "-o", tmp_path / "p.h5")
+            lines = done.stderr.strip().splitlines()
+            assert done.returncode == 2 and len(lines) == 1, done.stderr
+            assert lines[0].startswith("jcl-gen: error: ") and WRONG_TYPES[name][1] in lines[0]
+            assert not list(tmp_path.glob("p.h5*"))

@@ -44,7 +44,7 @@ from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Seque
 
 import numpy as np
 
-from .. import __version__, data
+from .. import __version__, buildfile, data
 from ..grasp.decode import DecodeConfig, decode_preset
 from ..grasp.metric import class_accuracy, score_grasps
 from ..items import network_input, transform_sample
@@ -148,6 +148,15 @@ class Recorder:
         self.method, self.label = method, label or method
         self.order_index, self.task_ids = _resolve_order(self.build_file, order, tasks)
         self.info = build_info(self.build_file)
+        empty = buildfile.empty_splits(
+            self.build_file, self.task_ids, ("val", "test"), RecorderError
+        )
+        if empty:
+            raise RecorderError(
+                f"{self.build_file}: {buildfile.split_group(*empty[0])} holds no samples; the "
+                "recorder scores the test split of every task of the order and the val split "
+                "of each task after it is trained"
+            )
         self.image_size = int(self.info["image_size"])
         self.size = int(size) if size is not None else self.image_size
         if self.size <= 0:

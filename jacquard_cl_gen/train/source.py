@@ -10,6 +10,7 @@ from typing import List, Optional
 import numpy as np
 from torch.utils.data import Dataset
 
+from .. import buildfile
 from .config import TrainConfig, TrainError, derive_seed
 
 
@@ -84,6 +85,14 @@ class BuildSource:
             )
         order = list(all_orders[config.order])
         self.task_ids: List[str] = order[: config.tasks] if config.tasks else order
+        empty = buildfile.empty_splits(path, self.task_ids, buildfile.SPLITS, TrainError)
+        if empty:
+            task, split = empty[0]
+            raise TrainError(
+                f"{path}: {buildfile.split_group(task, split)} holds no samples; training "
+                "fits on train, selects on val and scores on test of every task it runs, so "
+                "each needs scenes (a recipe with val: 0 builds a set for scoring only)"
+            )
         self.classes = list(build.classes)
         self.image_size = build.image_size
         self.info = {

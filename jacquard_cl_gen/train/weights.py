@@ -22,6 +22,7 @@ initialisation: a GR-ConvNet ``state_dict()`` (its tensor names are mapped 1:1 o
 import hashlib
 import math
 import pickle
+import typing
 from pathlib import Path
 from typing import Dict, Optional, Tuple
 
@@ -33,6 +34,22 @@ from .config import MAX_SIZE, TrainConfig, TrainError
 
 WEIGHTS_FORMAT = "jacquard-cl-weights"
 WEIGHTS_FORMAT_VERSION = 1
+#: keys every weights file holds (``save_weights`` writes each)
+REQUIRED = (
+    "config",
+    "model",
+    "n_classes",
+    "in_channels",
+    "size",
+    "width_scale",
+    "classes",
+    "build",
+    "tasks",
+    "after",
+)
+#: the type of each TrainConfig field, to check a stored config before it is built
+CONFIG_TYPES = typing.get_type_hints(TrainConfig)
+OPTIONAL_INT = Optional[int]
 
 
 def weights_path(out_dir, name: str, after: Optional[int] = None) -> Path:
@@ -110,15 +127,12 @@ def _check_content(path, content: dict) -> None:
     size the trainer accepts (a multiple of 4, at most ``MAX_SIZE``); ``width_scale`` a positive
     number of pixels.
     """
-    missing = [
-        k
-        for k in ("config", "model", "n_classes", "in_channels", "size", "width_scale")
-        if k not in content
-    ]
+    missing = [k for k in REQUIRED if k not in content]
     if missing:
         raise TrainError(f"{path}: weights file lacks {', '.join(missing)}")
     if not isinstance(content["config"], dict) or not isinstance(content["model"], dict):
         raise TrainError(f"{path}: weights 'config' and 'model' must be dicts")
+    _check_config_types(path, content["config"])
     for key in ("n_classes", "in_channels", "size"):
         value = content[key]
         if isinstance(value, bool) or not isinstance(value, int):
@@ -151,6 +165,61 @@ def _check_content(path, content: dict) -> None:
         raise TrainError(
             f"{path}: weights width_scale must be a positive number of pixels, got {scale!r}"
         )
+    _check_run(path, content)
+
+
+def _names(value) -> bool:
+    return isinstance(value, list) and all(isinstance(v, str) and v for v in value)
+
+
+def _check_run(path, content: dict) -> None:
+    """The run's classes, tasks and position (what ``predict`` prints and orders files by)."""
+    classes, tasks, after = content["classes"], content["tasks"], content["after"]
+    if not _names(classes) or len(classes) != content["n_classes"]:
+        raise TrainError(
+            f"{path}: weights classes must be a list of {content['n_classes']} class names "
+            f"(n_classes), got {_shown(classes)}"
+        )
+    if not _names(tasks) or not tasks:
+        raise TrainError(f"{path}: weights tasks must be a list of task ids, got {_shown(tasks)}")
+    if isinstance(after, bool) or not isinstance(after, int) or not 0 <= after < len(tasks):
+        raise TrainError(
+            f"{path}: weights after must be a position 0..{len(tasks) - 1} in its tasks, "
+            f"got {_shown(after)}"
+        )
+    if not isinstance(content["build"], dict):
+        raise TrainError(f"{path}: weights build must be a dict, got {_shown(content['build'])}")
+
+
+def _shown(value) -> str:
+    if isinstance(value, (list, tuple, dict)) and len(value) > 8:
+        return f"a {type(value).__name__} of {len(value)} items"
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
+
+
+def _check_config_types(path, config: dict) -> None:
+    """Every known field of a stored config has its field's type (``TrainConfig`` checks the
+    values, and names an unknown field)."""
+    wanted = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+    for name, kind in CONFIG_TYPES.items():
+        if name not in config:
+            continue
+        value = config[name]
+        integer = isinstance(value, int) and not isinstance(value, bool)
+        if kind == OPTIONAL_INT:
+            ok = value is None or integer
+        elif kind is float:
+            ok = integer or isinstance(value, float)
+        elif kind is int:
+            ok = integer
+        else:
+            ok = isinstance(value, kind)
+        if not ok:
+            raise TrainError(
+                f"{path}: weights config.{name} must be "
+                f"{wanted.get(kind, 'an integer or null')}, got {_shown(value)}"
+            )
 
 
 # GR-ConvNet (skumra/robotic-grasping, inference/models/grconvnet3.py) module names → ours; the
