@@ -44,7 +44,7 @@ from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Seque
 
 import numpy as np
 
-from .. import __version__, data
+from .. import __version__, buildfile, data
 from ..grasp import rectangles
 from ..grasp.decode import DecodeConfig
 from ..items import network_input, transform_sample
@@ -149,6 +149,15 @@ class Recorder:
         self.method, self.label = method, label or method
         self.order_index, self.task_ids = data.resolve_order(self.build_file, order, tasks)
         self.info = build_provenance(self.build_file)
+        empty = buildfile.empty_splits(
+            self.build_file, self.task_ids, ("val", "test"), RecorderError
+        )
+        if empty:
+            raise RecorderError(
+                f"{self.build_file}: {buildfile.split_group(*empty[0])} holds no samples; the "
+                "recorder scores the test split of every task of the order and the val split "
+                "of each task after it is trained"
+            )
         self.image_size = int(self.info["image_size"])
         if size is not None and (isinstance(size, bool) or int(size) <= 0):
             raise RecorderError(f"Recorder: size must be positive, got {size}")
