@@ -71,6 +71,35 @@ def test_grasp_loss_is_map_smooth_l1_plus_weighted_cross_entropy():
     assert float(grasp_loss(off, maps, labels, class_weight=0.0)) == pytest.approx(4 * 0.125)
 
 
+def test_grasp_loss_per_sample():
+    """reduction="none": one loss per sample; their mean is the batch loss without the
+    grasp-pixel terms; with them each sample's terms are over its own grasp pixels."""
+    torch.manual_seed(2)
+    maps = torch.rand(3, 4, 8, 8)
+    maps[:, 0] = (maps[:, 0] > 0.7).float()
+    labels = torch.tensor([0, 2, 4])
+    outputs = {"maps": torch.rand(3, 4, 8, 8), "logits": torch.randn(3, 5)}
+    each = grasp_loss(outputs, maps, labels, class_weight=0.5, reduction="none")
+    assert each.shape == (3,)
+    assert float(each.mean()) == pytest.approx(float(grasp_loss(outputs, maps, labels, 0.5)))
+    alone = [
+        float(
+            grasp_loss(
+                {k: v[i : i + 1] for k, v in outputs.items()},
+                maps[i : i + 1],
+                labels[i : i + 1],
+                0.5,
+                2.0,
+            )
+        )
+        for i in range(3)
+    ]
+    weighted = grasp_loss(outputs, maps, labels, 0.5, 2.0, reduction="none")
+    assert weighted.tolist() == pytest.approx(alone)
+    with pytest.raises(ValueError, match="reduction must be 'mean' or 'none'"):
+        grasp_loss(outputs, maps, labels, reduction="sum")
+
+
 def test_distillation_terms_vanish_for_identical_outputs():
     torch.manual_seed(1)
     model = GraspNet().eval()

@@ -13,6 +13,7 @@ def grasp_loss(
     labels: torch.Tensor,
     class_weight: float = 1.0,
     positive_weight: float = 0.0,
+    reduction: str = "mean",
 ) -> torch.Tensor:
     """Map smooth-L1 losses + ``positive_weight`` × grasp-pixel terms + ``class_weight`` × CE.
 
@@ -35,7 +36,15 @@ def grasp_loss(
         Weight of the class cross-entropy (the paper's class head).
     positive_weight : float
         Weight of the grasp-pixel angle and width terms; 0 = the public loss alone.
+    reduction : {"mean", "none"}
+        ``"mean"``: the scalar above. ``"none"``: one loss per sample, ``(B,)``, each term a
+        mean over that sample's pixels (its own grasp pixels for ``mean_pos``); their mean is
+        the scalar when ``positive_weight`` is 0 (Avalanche's MIR ranks samples by it).
     """
+    if reduction == "none":
+        return _per_sample_grasp_loss(outputs, maps, labels, class_weight, positive_weight)
+    if reduction != "mean":
+        raise ValueError(f"grasp_loss: reduction must be 'mean' or 'none', got {reduction!r}")
     per_pixel = F.smooth_l1_loss(outputs["maps"], maps, reduction="none")
     loss = per_pixel.mean(dim=(0, 2, 3)).sum()
     if positive_weight:
@@ -43,6 +52,16 @@ def grasp_loss(
         count = positive.sum().clamp(min=1.0)
         loss = loss + positive_weight * (per_pixel[:, 1:] * positive).sum() / count
     return loss + class_weight * F.cross_entropy(outputs["logits"], labels)
+
+
+def _per_sample_grasp_loss(outputs, maps, labels, class_weight, positive_weight) -> torch.Tensor:
+    per_pixel = F.smooth_l1_loss(outputs["maps"], maps, reduction="none")
+    loss = per_pixel.mean(dim=(2, 3)).sum(dim=1)
+    if positive_weight:
+        positive = (maps[:, :1] > 0).to(per_pixel.dtype)
+        count = positive.sum(dim=(1, 2, 3)).clamp(min=1.0)
+        loss = loss + positive_weight * (per_pixel[:, 1:] * positive).sum(dim=(1, 2, 3)) / count
+    return loss + class_weight * F.cross_entropy(outputs["logits"], labels, reduction="none")
 
 
 def config_loss(outputs: dict, maps: torch.Tensor, labels: torch.Tensor, config) -> torch.Tensor:
