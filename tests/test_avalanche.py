@@ -21,14 +21,16 @@ from click.testing import CliRunner  # noqa: E402
 from torch.utils.data import DataLoader  # noqa: E402
 
 from jacquard_cl_gen import data  # noqa: E402
-from jacquard_cl_gen.avalanche import (
+from jacquard_cl_gen.avalanche import (  # noqa: E402
     GraspCriterion,
     GraspModel,
     GraspPlugin,
-    grasp_benchmark,  # noqa: E402
+    GraspTarget,
+    grasp_benchmark,
     grasp_evaluator,
     split_output,
     split_target,
+    target_indices,
 )
 from jacquard_cl_gen.cli import main  # noqa: E402
 from jacquard_cl_gen.torch import GraspDataset, collate  # noqa: E402
@@ -42,8 +44,30 @@ def h5(tiny_build) -> Path:
     return Path(tiny_build.h5_path)
 
 
+#: every stock strategy of avalanche.training 0.6 that trains a fixed-architecture model, with
+#: tiny hyper-parameters (24 training images a task, batches of 8), and whether it keeps a memory
+STRATEGIES = {
+    "Naive": ({}, False),
+    "Replay": ({"mem_size": 6}, True),
+    "EWC": ({"ewc_lambda": 10.0}, False),
+    "LwF": ({"alpha": 1.0, "temperature": 2.0}, False),
+    "AGEM": ({"patterns_per_exp": 4, "sample_size": 4}, True),
+    "GEM": ({"patterns_per_exp": 4, "memory_strength": 0.5}, True),
+    "SynapticIntelligence": ({"si_lambda": 1.0}, False),
+    "Cumulative": ({}, True),
+    "GDumb": ({"mem_size": 6}, True),
+    "FromScratchTraining": ({}, False),
+    "JointTraining": ({}, None),
+    "MAS": ({"lambda_reg": 1.0, "alpha": 0.5}, False),
+    "ER_ACE": ({"mem_size": 6, "batch_size_mem": 4}, True),
+    "DER": ({"mem_size": 6, "batch_size_mem": 4, "alpha": 0.1, "beta": 0.5}, True),
+    "MIR": ({"mem_size": 8, "subsample": 6, "batch_size_mem": 2}, True),
+    "LFL": ({"lambda_e": 0.1}, False),
+}
+
+
 def _strategy(name, model, benchmark, evaluator, plugins=()):
-    from avalanche.training import AGEM, EWC, LwF, Naive, Replay
+    import avalanche.training
 
     common = dict(
         criterion=GraspCriterion(),
@@ -55,16 +79,8 @@ def _strategy(name, model, benchmark, evaluator, plugins=()):
         evaluator=evaluator,
     )
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
-    extra = {
-        "Naive": {},
-        "Replay": {"mem_size": 6},
-        "EWC": {"ewc_lambda": 10.0},
-        "LwF": {"alpha": 1.0, "temperature": 2.0},
-        "AGEM": {"patterns_per_exp": 4, "sample_size": 4},
-    }[name]
-    return {"Naive": Naive, "Replay": Replay, "EWC": EWC, "LwF": LwF, "AGEM": AGEM}[name](
-        model=model, optimizer=optimizer, **extra, **common
-    )
+    extra, _ = STRATEGIES[name]
+    return getattr(avalanche.training, name)(model=model, optimizer=optimizer, **extra, **common)
 
 
 def _predictions(net, h5, order, size):
@@ -108,38 +124,44 @@ def _score_cli(h5, predictions, out) -> dict:
     return json.loads(Path(out).read_text())
 
 
-@pytest.mark.parametrize("name", ["Naive", "Replay", "EWC", "LwF", "AGEM"])
-def test_stock_strategy_trains_and_its_matrices_equal_jcl_gen_score(
-    name, h5, tmp_path, torch_one_thread
+@pytest.mark.parametrize("name", list(STRATEGIES))
+def test_stock_strategy_writes_a_result_that_equals_jcl_gen_score(
+    name, h5, tmp_path, quick_run, torch_one_thread
 ):
-    """Stock strategy, two tasks, evaluated by ResultPlugin after each: the evaluator's matrices
-    and the result file's equal jcl-gen score of the same model's predictions."""
+    """Each stock strategy, unmodified, on two tiny tasks of order 0 with ResultPlugin: the
+    evaluator's matrices and the result file's equal jcl-gen score of the same model's
+    predictions after each train call, and jcl-gen report puts the result beside the trainer's
+    --quick baseline. JointTraining trains once on both tasks and gives a joint row."""
     from jacquard_cl_gen.avalanche import ResultPlugin
     from jacquard_cl_gen.score.predictions import write_predictions
 
     torch.manual_seed(0)
-    # Naive at the build's size (maps are scored); the others at 32 px (rows in the build's pixels), 4x cheaper
+    order = data.orders(h5)[0][:2]  # the --quick baseline's tasks
+    # Naive at the build's size (maps are scored); the others at 32 px (rows in the build's pixels)
     size = None if name == "Naive" else 32
-    task_labels = name in (
-        "LwF",
-        "AGEM",
-    )  # Avalanche's task-balanced loaders and task-aware forward
-    benchmark = grasp_benchmark(h5, ORDER, size=size, task_labels=task_labels)
+    task_labels = name in ("LwF", "AGEM")  # Avalanche's task-balanced loaders, task-aware forward
+    benchmark = grasp_benchmark(h5, order, size=size, task_labels=task_labels)
     info = benchmark.grasp_info
     net = GraspNet(n_classes=info.n_classes)
     evaluator = grasp_evaluator(benchmark, loggers=[])
+    _, memory = STRATEGIES[name]
     recording = ResultPlugin(
-        benchmark, tmp_path / "results" / f"{name}.json", memory=name in ("Replay", "AGEM")
+        benchmark, tmp_path / "results" / f"{name}.json", label=f"{name} (Avalanche)", memory=memory
     )
     strategy = _strategy(name, GraspModel(net), benchmark, evaluator, [recording])
+    joint = name == "JointTraining"
     after = []
-    for experience in benchmark.train_stream:
+    for experience in [benchmark.train_stream] if joint else benchmark.train_stream:
+        assert recording.written is None
         strategy.train(experience)
-        after.append(_predictions(net, h5, ORDER, info.size))
-    predictions = write_predictions(tmp_path / "run.h5", after=after, order=ORDER)
+        # GDumb trains a copy of its initial model: strategy.model, not net, is the one trained
+        after.append(_predictions(strategy.model.model, h5, order, info.size))
+    assert recording.written is not None, "no result file"
+    predictions = write_predictions(tmp_path / "run.h5", after=after, order=order)
     scores = _score_cli(h5, predictions, tmp_path / "scores.json")
     result = json.loads(recording.written.read_text())
     metric = evaluator.grasp_metrics
+    rows = 1 if joint else 2
     for ours, theirs in [
         ("one_grasp", "one_grasp"),
         ("ten_grasp", "ten_grasp"),
@@ -148,19 +170,34 @@ def test_stock_strategy_trains_and_its_matrices_equal_jcl_gen_score(
     ]:
         assert metric.matrix(ours) == scores["run"]["matrices"][theirs], ours
         assert result["matrices"][theirs] == scores["run"]["matrices"][theirs], theirs
-    assert np.asarray(metric.matrix()).shape == (2, 2)
+    assert np.asarray(result["matrices"]["one_grasp"]).shape == (rows, 2)
     assert result["producer"] == "avalanche" and result["method"] == f"avalanche-{name.lower()}"
-    assert result["tasks"] == ORDER and result["size"] == info.size
+    assert result["tasks"] == order and result["size"] == info.size
+    assert result["joint"] is joint and result["memory"] is memory
     assert result["config"]["strategy"] == name and result["epochs_per_task"] == 1
     valid = [r for r in metric.records if r["stream"] == "valid"]
-    assert [(r["task"], r["trained"]) for r in valid] == [(ORDER[0], 1), (ORDER[1], 2)]
-    assert result["validation"]["one_grasp"] == [r["one_grasp"] for r in valid]
-    if name == "Naive":  # report reads it as it reads the trainer's
-        report = CliRunner().invoke(
-            main, ["-q", "report", str(recording.written), "-o", str(tmp_path / "report")]
-        )
-        assert report.exit_code == 0, report.output
-        assert "avalanche-naive" in (tmp_path / "report" / "table1.md").read_text()
+    if joint:  # both tasks' validation sets, pooled as one
+        assert [(r["task"], r["trained"]) for r in valid] == [(order[0], 1), (order[1], 1)]
+        pooled = (valid[0]["one_grasp"] * 8 + valid[1]["one_grasp"] * 8) / 16
+        assert result["validation"]["one_grasp"] == [pytest.approx(pooled)]
+    else:
+        assert [(r["task"], r["trained"]) for r in valid] == [(order[0], 1), (order[1], 2)]
+        assert result["validation"]["one_grasp"] == [r["one_grasp"] for r in valid]
+    baseline, _ = quick_run
+    report = CliRunner().invoke(
+        main,
+        [
+            "-q",
+            "report",
+            str(recording.written),
+            str(baseline / "finetune-order0.json"),
+            "-o",
+            str(tmp_path / "report"),
+        ],
+    )
+    assert report.exit_code == 0, report.output
+    table = (tmp_path / "report" / "table1.md").read_text()
+    assert f"{name} (Avalanche)" in table and "Fine-tuning" in table, table
 
 
 def test_streams_follow_the_order_with_and_without_task_labels(h5):
@@ -205,11 +242,13 @@ def test_items_are_the_grasp_dataset_items_packed(h5, size):
     reference.set_epoch(2)
     side = reference.size
     for index in (0, len(dataset) - 1):
-        x, target, position, task = dataset[index]
+        x, target, task = dataset[index]  # the (x, y, t) of every stock strategy
         item = reference[index]
         maps, label = split_target(target[None], side)
+        assert isinstance(target, GraspTarget) and target.shape == (2 + 4 * side * side,)
         assert torch.equal(x, item["input"]) and torch.equal(maps[0], item["maps"])
-        assert int(label) == int(item["label"]) and position == index and task == 0
+        assert int(label) == int(item["label"]) and task == 0
+        assert target_indices(target[None]).tolist() == [index]
 
 
 def test_batches_of_plain_and_avalanche_loaders_are_the_item_batches(h5):
@@ -225,7 +264,7 @@ def test_batches_of_plain_and_avalanche_loaders_are_the_item_batches(h5):
     fetched = mixed.__getitems__(list(range(len(mixed))))
     one_by_one = [mixed[i] for i in range(len(mixed))]
     for a, b in zip(fetched, one_by_one):
-        assert len(a) == len(b) == 4
+        assert len(a) == len(b) == 3
         assert all(torch.equal(torch.as_tensor(u), torch.as_tensor(v)) for u, v in zip(a, b))
     plain = next(iter(DataLoader(mixed, batch_size=len(mixed))))
     balanced = next(iter(TaskBalancedDataLoader(mixed, batch_size=len(mixed))))
@@ -278,7 +317,7 @@ def test_avalanche_loaders_fetch_whole_batches_once_batched(h5, kind, monkeypatc
     assert max(sizes) > 1 and len(sizes) < sum(len(b[0]) for b in batched)
     assert len(batched) == len(item_by_item)
     for a, b in zip(batched, item_by_item):
-        assert len(a) == len(b) == 4
+        assert len(a) == len(b) == 3
         assert all(torch.equal(u, v) for u, v in zip(a, b))
     plain = DataLoader(current, batch_size=5)
     assert batched_loader(plain) is plain and "_make_pytorch_loader" not in vars(plain)
@@ -293,11 +332,12 @@ def test_default_collate_hands_on_a_batch_fetch_whole(h5):
     experience = grasp_benchmark(h5, ORDER, task_labels=True).train_stream[1].dataset
     items = experience.__getitems__([4, 1, 7])
     batch = default_collate(items)
-    assert isinstance(batch, list) and len(batch) == 4
+    assert isinstance(batch, list) and len(batch) == 3
     for column, values in zip(batch[:2], zip(*items)):
         assert column.data_ptr() == values[0].data_ptr()
         assert torch.equal(column, torch.stack(values))
-    assert batch[2].tolist() == [4, 1, 7] and batch[3].tolist() == [1, 1, 1]
+    assert isinstance(batch[1], GraspTarget)
+    assert target_indices(batch[1]).tolist() == [4, 1, 7] and batch[2].tolist() == [1, 1, 1]
     mixed = default_collate([items[0], items[2]])  # not one whole fetch: stacked
     assert mixed[1].data_ptr() != items[0][1].data_ptr()
     assert torch.equal(mixed[1], torch.stack([items[0][1], items[2][1]]))
@@ -352,7 +392,8 @@ def test_criterion_is_the_trainer_loss(h5):
     batch = collate([GraspDataset(h5, "T0", "val")[i] for i in range(3)])
     with torch.no_grad():
         reference = grasp_loss(net(batch["input"]), batch["maps"], batch["label"], 0.5, 2.0)
-        target = torch.cat([batch["label"].float()[:, None], batch["maps"].flatten(1)], 1)
+        index = torch.arange(3, dtype=torch.float32)[:, None]
+        target = torch.cat([batch["label"].float()[:, None], index, batch["maps"].flatten(1)], 1)
         packed = GraspModel(net)(batch["input"])
         assert torch.equal(split_output(packed, 64)["maps"], net(batch["input"])["maps"])
         assert torch.equal(GraspCriterion(0.5, 2.0)(packed, target), reference)
@@ -393,3 +434,99 @@ def test_result_plugin_refuses_experiences_out_of_order(h5, tmp_path, torch_one_
     with pytest.raises(RuntimeError, match="expected train experience 0"):
         strategy.train(benchmark.train_stream[1])
     assert not (tmp_path / "run.json").exists()
+
+
+def test_result_plugin_refuses_a_stream_in_one_train_call(h5, tmp_path, torch_one_thread):
+    """It evaluates after each train call: two experiences in one call would leave the first
+    unrecorded, so the second is refused at once, and no file is written."""
+    from jacquard_cl_gen.avalanche import ResultPlugin
+
+    benchmark = grasp_benchmark(h5, ORDER, size=32)
+    recording = ResultPlugin(benchmark, tmp_path / "run.json")
+    strategy = _strategy(
+        "Naive",
+        GraspModel(GraspNet(n_classes=5)),
+        benchmark,
+        grasp_evaluator(benchmark, loggers=[]),
+        [recording],
+    )
+    with pytest.raises(RuntimeError, match="one experience per strategy.train call"):
+        strategy.train(benchmark.train_stream)
+    assert not (tmp_path / "run.json").exists()
+
+
+def test_packed_target_reads_as_labels_to_classifier_code():
+    """What DER, ER_ACE and MIR do with mb_y: F.cross_entropy is the grasp loss, unique and
+    one_hot see the class labels; rows, batches and concatenations stay targets."""
+    import torch.nn.functional as F
+
+    from jacquard_cl_gen.avalanche.packing import empty_targets, packed_grasp_loss
+
+    torch.manual_seed(0)
+    size = 4
+    target = empty_targets(3, size)
+    target[:, 0] = torch.tensor([3.0, 1.0, 3.0])
+    target[:, 1] = torch.tensor([5.0, 0.0, 2.0])
+    target[:, 2:] = torch.rand(3, 4 * size * size)
+    output = torch.randn(3, 5 + 4 * size * size)
+    assert torch.unique(target).tolist() == [1, 3] and target.unique().tolist() == [1, 3]
+    assert F.one_hot(target, num_classes=6).argmax(1).tolist() == [3, 1, 3]
+    assert target_indices(target).tolist() == [5, 0, 2]
+    maps, labels = split_target(target, size)
+    reference = GraspCriterion()(output, target)
+    assert torch.equal(F.cross_entropy(output, target), reference)
+    by_hand = torch.nn.functional.smooth_l1_loss(split_output(output, size)["maps"], maps)
+    by_hand = 4 * by_hand + F.cross_entropy(output[:, :5], labels)
+    assert float(reference) == pytest.approx(float(by_hand))
+    each = F.cross_entropy(output, target, reduction="none")
+    assert each.shape == (3,) and float(each.mean()) == pytest.approx(float(reference))
+    assert torch.equal(each, packed_grasp_loss(output, target, reduction="none"))
+    for kept in (target[1], target[1:], torch.cat([target, target]), torch.stack([target[0]])):
+        assert isinstance(kept, GraspTarget)
+    for plain in (target[:, 0], target * 2, target.sum(), reference):
+        assert not isinstance(plain, GraspTarget)
+    with pytest.raises(ValueError, match="not a label, an index and 4 square maps"):
+        GraspCriterion()(output, target[:, :-1])
+
+
+def test_grasp_model_features_are_the_last_residual_block():
+    """LFL's get_features: GraspNet's res5 features flattened (an Avalanche BaseModel)."""
+    from avalanche.models.base_model import BaseModel
+
+    torch.manual_seed(0)
+    net = GraspNet(n_classes=5).eval()
+    model = GraspModel(net)
+    x = torch.randn(2, 4, 32, 32)
+    with torch.no_grad():
+        features = model.get_features(x)
+        expected = net(x, return_features=True)["features"][5]
+    assert isinstance(model, BaseModel) and features.shape == (2, 128 * 8 * 8)
+    assert torch.equal(features, expected.flatten(1))
+
+
+def test_evaluator_logs_to_the_terminal_by_default(h5, torch_one_thread, capfd):
+    """grasp_evaluator(benchmark) logs with Avalanche's InteractiveLogger (no 'No loggers
+    specified' warning); loggers=[] logs nothing."""
+    import warnings
+
+    from avalanche.logging import InteractiveLogger
+
+    benchmark = grasp_benchmark(h5, ORDER, size=32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        evaluator = grasp_evaluator(benchmark, metrics=("one_grasp",))
+    assert [type(logger) for logger in evaluator.loggers] == [InteractiveLogger]
+    strategy = _strategy("Naive", GraspModel(GraspNet(n_classes=5)), benchmark, evaluator)
+    capfd.readouterr()
+    strategy.eval(benchmark.valid_stream[:1])
+    logged = capfd.readouterr().out
+    score = evaluator.grasp_metrics.records[-1]["one_grasp"]
+    assert f"1-GA_Exp/eval_phase/valid_stream/Exp000 = {score:.4f}" in logged, logged
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # none asked for: no "No loggers" warning
+        quiet = grasp_evaluator(benchmark, metrics=("one_grasp",), loggers=[])
+    assert quiet.loggers == []
+    strategy = _strategy("Naive", GraspModel(GraspNet(n_classes=5)), benchmark, quiet)
+    capfd.readouterr()
+    strategy.eval(benchmark.valid_stream[:1])
+    assert "1-GA" not in capfd.readouterr().out

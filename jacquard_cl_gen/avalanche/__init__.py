@@ -21,18 +21,18 @@ except ImportError as exc:  # pragma: no cover - the message is the point
         "'jacquard-cl-gen[avalanche]' (docs/your-method.md, 'With Avalanche')"
     ) from exc
 
-from .benchmark import (
+from .benchmark import (  # noqa: E402
     GraspAvalancheDataset,
     GraspBenchmarkInfo,
     GraspItems,
-    GraspTuple,  # noqa: E402
+    GraspTuple,
     batched_loader,
     grasp_benchmark,
-    split_target,
 )
 from .metrics import METRICS, GraspMetrics, grasp_evaluator, grasp_metrics, score_task  # noqa: E402
+from .packing import GraspTarget, split_output, split_target, target_indices  # noqa: E402
 from .results import ResultPlugin  # noqa: E402
-from .training import GraspCriterion, GraspModel, GraspPlugin, split_output  # noqa: E402
+from .training import GraspCriterion, GraspModel, GraspPlugin  # noqa: E402
 
 __all__ = [
     "grasp_benchmark",
@@ -42,6 +42,8 @@ __all__ = [
     "GraspTuple",
     "batched_loader",
     "split_target",
+    "target_indices",
+    "GraspTarget",
     "GraspModel",
     "GraspCriterion",
     "GraspPlugin",

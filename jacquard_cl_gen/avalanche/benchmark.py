@@ -2,20 +2,22 @@
 
 Each experience is one task of the order; its dataset is an :class:`GraspAvalancheDataset`
 over a :class:`jacquard_cl_gen.torch.GraspDataset` (the same items, augmentation and maps as
-``jcl-gen train``), whose items are the tuples every stock Avalanche strategy unpacks::
+``jcl-gen train``), whose items are the ``(x, y, task label)`` triples every stock Avalanche
+strategy unpacks (``x, y, t = batch``: DER, ER_ACE, MIR, MAS, GEM)::
 
     input        float32 (C, S, S)      depth, R, G, B (data.network_input)
-    target       float32 (1 + 4·S·S,)   class label, then the four maps flattened
-                                        (quality, cos 2φ, sin 2φ, width / W), see split_target
-    index        int64   ()             position of the sample in its task's split
+    target       float32 (2 + 4·S·S,)   class label, the sample's index in its split, then the
+                                        four maps flattened (quality, cos 2φ, sin 2φ, width / W):
+                                        a GraspTarget, see packing.py
     task label   int64   ()             appended by Avalanche: the position in the order with
                                         task_labels=True, 0 without
 
 Why one flat target: Avalanche 0.6 moves every element of a mini-batch with ``.to(device)``
 (a dict fails) and hands ``batch[1]`` alone to the criterion (the strategy's, and EWC's and
-AGEM's own passes), so the maps and the class label travel as one tensor. All elements have
-fixed shapes, so Avalanche's plain ``DataLoader`` (no task labels, no ``collate_fn``) batches
-them with PyTorch's default collate as well as its own loaders do with ours.
+AGEM's own passes), so the maps, the class label and the index by which the evaluation places
+each prediction travel as one tensor. All elements have fixed shapes, so Avalanche's plain
+``DataLoader`` (no task labels, no ``collate_fn``) batches them with PyTorch's default collate
+as well as its own loaders do with ours.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from avalanche.benchmarks.utils.flat_data import FlatData
 from .. import data as _data
 from ..batching import tiled_base
 from ..torch import GraspDataset, batch_items, concat_parts, continual_stream
+from .packing import HEAD, empty_targets
 
 #: Avalanche stream names (``benchmark.train_stream``, ``.valid_stream``, ``.test_stream``) by split
 STREAMS = {"train": "train", "valid": "val", "test": "test"}
@@ -93,7 +96,7 @@ class _EpochClock:
 
 
 class GraspItems(Dataset):
-    """A :class:`GraspDataset` whose items are ``(input, target, index)`` tuples.
+    """A :class:`GraspDataset` whose items are ``(input, target)`` pairs (the packed target).
 
     The maps are drawn straight into the target tensor (no copy); ``dataset``'s
     epoch follows ``clock`` so that the augmentation is the one of the strategy's epoch.
@@ -115,11 +118,11 @@ class GraspItems(Dataset):
 
 
 class GraspTuple(tuple):
-    """An item ``(input, target, index[, task label])`` of a batch fetch: a plain tuple that
+    """An item ``(input, target[, task label, ...])`` of a batch fetch: a plain tuple that
     torch's ``default_collate`` batches without copying the batch tensors the fetch wrote.
 
     The inputs and targets of one fetch are consecutive slices of one ``(B, C, S, S)`` and one
-    ``(B, 1 + 4·S·S)`` tensor, which the collate hands on whole; any other column is collated
+    ``(B, 2 + 4·S·S)`` tensor, which the collate hands on whole; any other column is collated
     as torch does. The batch is the list ``default_collate`` gives for tuples, equal to it.
     """
 
@@ -140,21 +143,21 @@ default_collate_fn_map.setdefault(GraspTuple, _collate_tuples)
 
 
 def _grasp_tuples(leaves: Sequence[tuple]) -> list:
-    """``(input, target, index)`` of ``(GraspItems, index)`` pairs of one size and input depth,
-    fetched as one batch: one map drawing, straight into the rows of one target tensor."""
+    """``(input, target)`` of ``(GraspItems, index)`` pairs of one size and input depth, fetched
+    as one batch: one map drawing, straight into the rows of one target tensor."""
     if not leaves:
         return []
     for items, _ in leaves:
         items.dataset.epoch = items.clock.epoch
     count, side = len(leaves), leaves[0][0].dataset.size
-    target = torch.empty((count, 1 + 4 * side * side), dtype=torch.float32)
-    maps = target.numpy()[:, 1:]
+    target = empty_targets(count, side)
+    maps = target.numpy()[:, HEAD:]
     maps.shape = (count, 4, side, side)  # a view (raises rather than copy)
     entries = batch_items([(items.dataset, index) for items, index in leaves], maps=maps)
-    target[:, 0] = torch.tensor([float(items.dataset.labels[index]) for items, index in leaves])
-    return [
-        (entry["input"], target[position], entry["index"]) for position, entry in enumerate(entries)
-    ]
+    head = target.numpy()[:, :HEAD]
+    head[:, 0] = [items.dataset.labels[index] for items, index in leaves]
+    head[:, 1] = [entry["index"] for entry in entries]
+    return [(entry["input"], target[position]) for position, entry in enumerate(entries)]
 
 
 def _fetch(pairs: Sequence[tuple]) -> list | None:
@@ -174,11 +177,6 @@ def _fetch(pairs: Sequence[tuple]) -> list | None:
         extras = tuple(da[index] for da in dataset._data_attributes.values() if da.use_in_getitem)
         out.append(GraspTuple(item + extras))
     return out
-
-
-def split_target(target: torch.Tensor, size: int) -> tuple:
-    """``(maps (B, 4, S, S) float32, labels (B,) int64)`` of a batch of targets ``(B, 1 + 4·S·S)``."""
-    return target[:, 1:].reshape(-1, 4, size, size), target[:, 0].round().long()
 
 
 class GraspAvalancheDataset(TaskAwareSupervisedClassificationDataset):

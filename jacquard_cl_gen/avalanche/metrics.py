@@ -11,6 +11,7 @@ the grasp rows scaled to the build's pixels (tested to give the same numbers).
 
 from __future__ import annotations
 
+import warnings
 from typing import Optional, Sequence
 
 import numpy as np
@@ -23,7 +24,7 @@ from .. import data as _data
 from ..grasp.decode import decode_batch, decode_preset
 from ..grasp.metric import TEN_GRASP_K, class_accuracy, score_grasps
 from .benchmark import STREAMS, GraspBenchmarkInfo
-from .training import split_output
+from .packing import split_output, target_indices
 
 #: metric key -> name in Avalanche's logs (``1-GA_Exp/eval_phase/test_stream/Exp001``)
 METRICS = {"one_grasp": "1-GA", "ten_grasp": "10-GA", "ten_grasp_any": "10-GA-any", "class": "Ac"}
@@ -148,7 +149,7 @@ class GraspMetrics(PluginMetric):
     def after_eval_iteration(self, strategy) -> None:
         super().after_eval_iteration(strategy)
         out = split_output(strategy.mb_output.detach(), self.info.size)
-        index = strategy.mbatch[2].cpu().numpy()
+        index = target_indices(strategy.mb_y).cpu().numpy()
         self._maps[index] = out["maps"].float().cpu().numpy()
         self._logits[index] = out["logits"].float().cpu().numpy()
         self._seen[index] = True
@@ -227,13 +228,20 @@ def grasp_evaluator(
     ``evaluator.grasp_metrics`` is the :class:`GraspMetrics` (its :meth:`~GraspMetrics.matrix`).
     Pass it as ``evaluator=`` to a strategy: the default evaluator's accuracy is a classifier's
     (an argmax of the output against the target) and means nothing on grasp outputs.
-    ``loggers`` default to Avalanche's (``InteractiveLogger``); ``[]`` for none.
+    ``loggers``: None (the default) logs to the terminal with Avalanche's ``InteractiveLogger``,
+    as a strategy's default evaluator does; a list of Avalanche loggers instead; ``[]`` for none.
     """
     from avalanche.evaluation.metrics import loss_metrics
+    from avalanche.logging import InteractiveLogger
     from avalanche.training.plugins import EvaluationPlugin
 
-    kwargs = {} if loggers is None else {"loggers": loggers}
+    loggers = [InteractiveLogger()] if loggers is None else list(loggers)
     metric = GraspMetrics(benchmark, metrics, decode)
-    evaluator = EvaluationPlugin(metric, loss_metrics(epoch=True, experience=True), **kwargs)
+    with warnings.catch_warnings():
+        # "No loggers specified": with loggers=[] none were asked for
+        warnings.filterwarnings("ignore", "No loggers specified", UserWarning)
+        evaluator = EvaluationPlugin(
+            metric, loss_metrics(epoch=True, experience=True), loggers=loggers
+        )
     evaluator.grasp_metrics = metric  # its records and matrix(), e.g. for the result file
     return evaluator

@@ -8,6 +8,12 @@ does, so the strategy's evaluator logs those evaluations too), hands the row to 
 recorder's result file (``producer: "avalanche"``): the ``one_grasp``, ``ten_grasp``,
 ``ten_grasp_any`` and ``class_accuracy`` matrices, the validation curve and the provenance.
 The scores are :class:`~.metrics.GraspMetrics`' (``jcl-gen score``'s).
+
+The evaluation runs in the plugin's ``after_training`` hook, once ``strategy.train(experience)``
+has run every plugin's ``after_training_exp``: an evaluation clears the strategy's mini-batch,
+loader and dataset, which other plugins still read there (MIR updates its buffer from
+``strategy.mb_y``). ``JointTraining`` (one training stage over every experience it is given)
+gives a joint result, a single row, as ``jcl-gen train --method offline`` does.
 """
 
 from __future__ import annotations
@@ -83,6 +89,7 @@ class ResultPlugin(SupervisedPlugin):
         self.recorder: Optional[Recorder] = None
         self.written: Optional[Path] = None
         self._recording = False
+        self._trained: Optional[int] = None  # the experience trained, not yet recorded
 
     # -- our evaluations: scored by our own GraspMetrics, whatever the strategy's evaluator ----------
     def before_eval_exp(self, strategy, **kwargs):
@@ -97,34 +104,64 @@ class ResultPlugin(SupervisedPlugin):
         if self._recording:
             self.scores.after_eval_exp(strategy)
 
-    # -- one row per training experience -------------------------------------------------------
-    def before_training_exp(self, strategy, **kwargs):
-        self.scores.before_training_exp(strategy)
+    # -- one row per training experience, recorded once the strategy's train() has run its hooks -
+    def before_training(self, strategy, **kwargs):
         if self.recorder is None:
             self.recorder = self._make_recorder(strategy)
+
+    def before_training_exp(self, strategy, **kwargs):
+        self.scores.before_training_exp(strategy)
         position = strategy.experience.current_experience
-        if position != self.recorder.done or strategy.experience.origin_stream.name != "train":
+        stream = strategy.experience.origin_stream.name
+        if self._trained is not None:
+            raise RuntimeError(
+                "ResultPlugin: train one experience per strategy.train call (the plugin "
+                "evaluates after each call): for experience in benchmark.train_stream: "
+                "strategy.train(experience)"
+            )
+        expected = 0 if self.recorder.joint else self.recorder.done
+        if position != expected or stream != "train":
             raise RuntimeError(
                 f"ResultPlugin: train on benchmark.train_stream in order, one experience at "
-                f"a time: got {strategy.experience.origin_stream.name} experience {position}, "
-                f"expected train experience {self.recorder.done}"
+                f"a time: got {stream} experience {position}, expected train experience {expected}"
             )
 
     def after_training_exp(self, strategy, **kwargs):
-        position = strategy.experience.current_experience
+        # noted only: an evaluation here would clear what the other plugins' after_training_exp
+        # still reads of the strategy (its mini-batch, loader and dataset)
+        self._trained = strategy.experience.current_experience
+
+    def after_training(self, strategy, **kwargs):
+        if self._trained is None:
+            return
+        position, self._trained = self._trained, None
+        tasks = len(self.recorder.task_ids)
+        valid = (
+            self.benchmark.valid_stream[:tasks]  # a joint run: every task it trained on
+            if self.recorder.joint
+            else self.benchmark.valid_stream[position : position + 1]
+        )
+        row, validation = self._evaluate(strategy, valid, self.benchmark.test_stream[:tasks])
+        self.recorder.add_row(row, validation)
+        if self.recorder.done == self.recorder.positions:
+            self.written = self.recorder.write(self.path)
+
+    def _evaluate(self, strategy, valid, test) -> tuple:
+        """``(test row, validation scores)``: every experience of ``test``, and those of
+        ``valid`` pooled as one split."""
         self._recording = True
         try:
             start = len(self.scores.records)
-            strategy.eval(self.benchmark.valid_stream[position : position + 1])
-            strategy.eval(self.benchmark.test_stream)
+            strategy.eval(valid)
+            strategy.eval(test)
         finally:
             self._recording = False
         records = self.scores.records[start:]
-        validation = next(r for r in records if r["stream"] == "valid")
-        row = {r["task"]: _renamed(r) for r in records if r["stream"] == "test"}
-        self.recorder.add_row(row, _renamed(validation))
-        if self.recorder.done == self.recorder.positions:
-            self.written = self.recorder.write(self.path)
+        validation = _pooled(
+            [_renamed(r) for r in records if r["stream"] == "valid"],
+            [len(e.dataset) for e in valid],
+        )
+        return {r["task"]: _renamed(r) for r in records if r["stream"] == "test"}, validation
 
     def _make_recorder(self, strategy) -> Recorder:
         name = type(strategy).__name__
@@ -142,11 +179,14 @@ class ResultPlugin(SupervisedPlugin):
             "seed": self.info.seed,
             **self.config,
         }
+        joint = _joint_positions(strategy)
+        order = list(self.info.order) if joint is None else [self.info.order[p] for p in joint]
         recorder = Recorder(
             self.info.build,
             method=self.method or f"avalanche-{name.lower()}",
             label=self.label,
-            order=list(self.info.order),
+            order=order,
+            joint=joint is not None,
             size=self.info.size,
             decode=self.decode,
             width_scale=self.info.width_scale,
@@ -162,3 +202,37 @@ class ResultPlugin(SupervisedPlugin):
 
 def _renamed(record: Mapping) -> dict:
     return {theirs: record[ours] for ours, theirs in _NAMES.items()}
+
+
+def _pooled(scores: list, counts: list) -> dict:
+    """The scores of several splits as those of their concatenation (each score is a mean over
+    images: the count-weighted mean; None where any is None)."""
+    if len(scores) == 1:
+        return scores[0]
+    total = sum(counts)
+    return {
+        name: None
+        if any(s[name] is None for s in scores)
+        else sum(s[name] * n for s, n in zip(scores, counts)) / total
+        for name in scores[0]
+    }
+
+
+def _joint_positions(strategy) -> Optional[list]:
+    """The train-stream positions a ``JointTraining`` trains on together (None for any other
+    strategy): the first K experiences of the stream, in order."""
+    from avalanche.training import JointTraining
+
+    if not isinstance(strategy, JointTraining):
+        return None
+    # JointTraining.train keeps the experiences it was given here (avalanche-lib 0.6)
+    experiences = list(getattr(strategy, "_experiences", []))
+    positions = [e.current_experience for e in experiences]
+    names = {e.origin_stream.name for e in experiences}
+    if not positions or positions != list(range(len(positions))) or names != {"train"}:
+        raise RuntimeError(
+            f"ResultPlugin: JointTraining records a joint run of the first K experiences of "
+            f"benchmark.train_stream (strategy.train(benchmark.train_stream[:K])): got "
+            f"{sorted(names)} experiences {positions}"
+        )
+    return positions
