@@ -7,7 +7,12 @@ environment sees this environment's dependencies (numpy, h5py, ...) through a ``
 nothing is downloaded; jacquard_cl_gen itself comes from the wheel only.
 """
 
+import ast
+import importlib.util
+import json
 import os
+import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -73,10 +78,10 @@ def test_wheel_holds_the_shipped_files_once(wheel):
     assert not any(n.startswith(("recipes/", "manifests/", "tests/")) for n in names)
 
 
-def test_readme_commands_run_from_an_installed_wheel(wheel, tmp_path):
-    readme = (ROOT / "README.md").read_text()
-    for line in COMMANDS:
-        assert line in readme, line
+@pytest.fixture(scope="module")
+def installed(wheel, tmp_path_factory) -> tuple:
+    """A fresh virtual environment with the wheel installed: ``(python, site folder, env)``."""
+    tmp_path = tmp_path_factory.mktemp("installed")
     env_dir = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True)
     python = env_dir / "bin" / "python"
@@ -108,8 +113,6 @@ def test_readme_commands_run_from_an_installed_wheel(wheel, tmp_path):
     # jacquard_cl_gen) are not run from there, so the package comes from the wheel alone
     deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
     (site / "zz_test_dependencies.pth").write_text("\n".join(sorted(deps)) + "\n")
-    work = tmp_path / "empty"
-    work.mkdir()
     env = {
         k: v
         for k, v in os.environ.items()
@@ -119,6 +122,16 @@ def test_readme_commands_run_from_an_installed_wheel(wheel, tmp_path):
         JCL_CACHE=str(tmp_path / "cache"),
         PATH=f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}",
     )
+    return python, site, env
+
+
+def test_readme_commands_run_from_an_installed_wheel(installed, tmp_path):
+    python, site, env = installed
+    readme = (ROOT / "README.md").read_text()
+    for line in COMMANDS:
+        assert line in readme, line
+    work = tmp_path / "empty"
+    work.mkdir()
     where = subprocess.run(
         [str(python), "-c", "import jacquard_cl_gen; print(jacquard_cl_gen.__file__)"],
         cwd=work,
@@ -138,3 +151,92 @@ def test_readme_commands_run_from_an_installed_wheel(wheel, tmp_path):
     assert outputs[1].startswith("OK: ") and "tiny-sample.json" in outputs[1]
     assert (work / "my.yaml").read_bytes() == (ROOT / "recipes" / "default.yaml").read_bytes()
     assert sorted(p.name for p in work.iterdir()) == ["check", "my.yaml"]
+
+
+def _torch_pairs() -> dict:
+    """``TORCH_PAIRS`` of jacquard_cl_gen/avalanche/__init__.py, read without importing it."""
+    tree = ast.parse((ROOT / "jacquard_cl_gen" / "avalanche" / "__init__.py").read_text())
+    (value,) = [
+        node.value
+        for node in tree.body
+        if isinstance(node, (ast.Assign, ast.AnnAssign))
+        and any(getattr(t, "id", None) == "TORCH_PAIRS" for t in getattr(node, "targets", []))
+    ]
+    return ast.literal_eval(value)
+
+
+def test_avalanche_install_line_of_the_wheel_is_the_docs(installed, tmp_path):
+    """Without avalanche-lib, the installed wheel's import error gives one pip command, the
+    one docs/your-method.md gives for this CPU; the docs give one per CPU the package knows,
+    with the pairs .ci/run installs."""
+    if importlib.util.find_spec("avalanche") is not None:
+        pytest.skip("avalanche-lib is installed here: the import error cannot be seen")
+    python, _, env = installed
+    done = subprocess.run(
+        [str(python), "-c", "import jacquard_cl_gen.avalanche"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 1 and "ImportError: " in done.stderr, done.stderr
+    message = done.stderr.strip().splitlines()[-1]
+    found = re.search(r"install it with: (python -m pip install [^(]+?) \(", message)
+    assert found, message
+    line = found.group(1)
+    docs = (ROOT / "docs" / "your-method.md").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
+    pairs = _torch_pairs()
+    lines = {
+        machine: f'python -m pip install "jacquard-cl-gen[avalanche]" avalanche-lib==0.6.0 {pair}'
+        for machine, pair in pairs.items()
+    }
+    assert line == lines.get(platform.machine(), lines["x86_64"])
+    for machine, expected in lines.items():
+        assert f"\n{expected}\n" in docs, machine
+        case = r"\*" if machine == "x86_64" else machine  # .ci/run's default case is x86_64's
+        assert re.search(rf'{case}\)\s+pair="{re.escape(pairs[machine])}"', ci), machine
+
+
+@pytest.mark.skipif(
+    os.environ.get("JCL_TEST_PIP_RESOLVE") != "1",
+    reason="asks the package index (pip --dry-run); set JCL_TEST_PIP_RESOLVE=1 to run",
+)
+@pytest.mark.parametrize("beside", ["fresh", "this environment's packages"])
+def test_avalanche_install_line_resolves_to_its_pair(wheel, beside, tmp_path):
+    """pip's resolver, given the install line with the built wheel in place of the name, picks
+    exactly the line's torch / torchvision pair and avalanche-lib: in a fresh environment, and
+    in one that sees this environment's packages (its CPU-only torch, where it has one)."""
+    env_dir = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True)
+    python = env_dir / "bin" / "python"
+    if beside != "fresh":
+        site = subprocess.run(
+            [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
+        (Path(site) / "zz_test_dependencies.pth").write_text("\n".join(sorted(deps)) + "\n")
+    pair = _torch_pairs().get(platform.machine(), _torch_pairs()["x86_64"])
+    line = f'python -m pip install "{wheel}[avalanche]" avalanche-lib==0.6.0 {pair}'
+    report = tmp_path / "report.json"
+    arguments = [a.strip('"') for a in line.split()[4:]]
+    done = subprocess.run(
+        [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--dry-run"]
+        + ["--report", str(report), *arguments],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    chosen = {
+        item["metadata"]["name"].lower(): item["metadata"]["version"]
+        for item in json.loads(report.read_text())["install"]
+    }
+    expected = dict(requirement.split("==") for requirement in pair.split())
+    assert {name: chosen.get(name) for name in expected} == expected, chosen
+    assert (
+        chosen.get("avalanche-lib") == "0.6.0"
+        and chosen.get("jacquard-cl-gen") == wheel.name.split("-")[1]
+    )
