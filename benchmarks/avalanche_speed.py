@@ -28,6 +28,7 @@ import argparse
 import importlib.util
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -194,9 +195,9 @@ def evaluation_times(build, batch_size: int, repeats: int, tmp: Path) -> dict:
     def eval_seconds(evaluator) -> float:
         model = _Oracle(outputs)
         strategy = Naive(
-            model,
-            torch.optim.SGD(model.parameters(), lr=0.1),
-            GraspCriterion(),
+            model=model,
+            optimizer=torch.optim.SGD(model.parameters(), lr=0.1),
+            criterion=GraspCriterion(),
             eval_mb_size=batch_size,
             device="cpu",
             evaluator=evaluator,
@@ -209,7 +210,10 @@ def evaluation_times(build, batch_size: int, repeats: int, tmp: Path) -> dict:
     times = {"with": [], "without": [], "score": []}
     check = None
     for _ in range(repeats):
-        times["without"].append(eval_seconds(EvaluationPlugin(loggers=[])))
+        with warnings.catch_warnings():  # "No loggers specified": none are wanted here
+            warnings.simplefilter("ignore", UserWarning)
+            bare = EvaluationPlugin(loggers=[])
+        times["without"].append(eval_seconds(bare))
         evaluator = grasp_evaluator(benchmark, loggers=[])
         times["with"].append(eval_seconds(evaluator))
         started = time.perf_counter()
