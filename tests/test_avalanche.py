@@ -530,3 +530,52 @@ def test_evaluator_logs_to_the_terminal_by_default(h5, torch_one_thread, capfd):
     capfd.readouterr()
     strategy.eval(benchmark.valid_stream[:1])
     assert "1-GA" not in capfd.readouterr().out
+
+
+@pytest.mark.parametrize("size", [None, 32])
+def test_evaluator_scores_an_oracle_as_score_predictions_does(h5, size, tmp_path):
+    """A model that outputs each test image's own ground-truth maps (and its class as one-hot
+    logits): the evaluator's 1-GA, 10-GA, 10-GA-any and Ac per task are score_predictions' of
+    the same maps (at the build's size) or of their decoded rows (at 32 px), and far from 0."""
+    from jacquard_cl_gen.score import score_predictions, write_predictions
+
+    benchmark = grasp_benchmark(h5, ORDER, size=size)
+    info = benchmark.grasp_info
+    outputs = []
+    for task_id in ORDER:
+        dataset = GraspDataset(h5, task_id, "test", size=size)
+        for batch in DataLoader(dataset, batch_size=16, collate_fn=collate):
+            logits = torch.nn.functional.one_hot(batch["label"], info.n_classes).float()
+            outputs.append(torch.cat([logits, batch["maps"].flatten(1)], 1))
+
+    class Oracle(torch.nn.Module):  # the eval loaders keep the split's order
+        def __init__(self):
+            super().__init__()
+            self.weight = torch.nn.Parameter(torch.zeros(1))
+            self.calls = 0
+
+        def forward(self, x):
+            self.calls += 1
+            return outputs[self.calls - 1] + 0 * self.weight
+
+    class Net(torch.nn.Module):  # what _predictions runs: the same outputs, unpacked
+        def __init__(self):
+            super().__init__()
+            self.calls = 0
+
+        def forward(self, x):
+            self.calls += 1
+            return split_output(outputs[self.calls - 1], info.size)
+
+    evaluator = grasp_evaluator(benchmark, loggers=[])
+    strategy = _strategy("Naive", Oracle(), benchmark, evaluator)
+    strategy.eval(benchmark.test_stream)
+    records = {r["task"]: r for r in evaluator.grasp_metrics.records}
+    sets = _predictions(Net().eval(), h5, ORDER, info.size)
+    scores = score_predictions(h5, write_predictions(tmp_path / "oracle.h5", sets))["tasks"]
+    for task_id in ORDER:
+        ours, theirs = records[task_id], scores[task_id]
+        assert ours["one_grasp"] == theirs["one_grasp"] and ours["one_grasp"] > 0.5, task_id
+        assert ours["ten_grasp"] == theirs["ten_grasp"], task_id
+        assert ours["ten_grasp_any"] == theirs["ten_grasp_any"], task_id
+        assert ours["class"] == theirs["class_accuracy"] == 1.0, task_id
