@@ -36,7 +36,8 @@ QUICK = ("--method", "finetune", "--quick", "--tasks", "1", "--threads", "1")
         (("--workers", "-1"), "--workers must be >= 0, got -1"),
         (("--size", "100000"), "option size must be <= 1024"),
         (("--threads", "0"), "--threads must be >= 1"),
-        (("--ewc-lambda", "-5"), "option ewc_lambda must be >= 0"),
+        (("--method", "ewc", "--ewc-lambda", "-5"), "option ewc_lambda must be >= 0"),
+        (("--ewc-lambda", "1"), "option ewc_lambda (--ewc-lambda) is a hyperparameter of ewc, not"),
     ],
 )
 def test_bad_numbers_are_one_line(build_dir, tmp_path, option, needle):

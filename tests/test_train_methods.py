@@ -11,6 +11,7 @@ torch = pytest.importorskip("torch")
 from jacquard_cl_gen.errors import JclError  # noqa: E402
 from jacquard_cl_gen.torch import collate  # noqa: E402
 from jacquard_cl_gen.train.buffer import ReplayBuffer  # noqa: E402
+from jacquard_cl_gen.train.catalogue import method_entry  # noqa: E402
 from jacquard_cl_gen.train.config import METHODS, TrainConfig  # noqa: E402
 from jacquard_cl_gen.train.loop import train_run  # noqa: E402
 from jacquard_cl_gen.train.methods import make_method  # noqa: E402
@@ -28,9 +29,16 @@ TINY = dict(
     max_train=8,
     max_eval=4,
     batch_size=4,
-    buffer_per_task=3,
-    ewc_fisher_samples=4,
 )
+# the hyperparameters the tiny runs change, for the methods that have them
+TINY_VALUES = dict(buffer_per_task=3, ewc_fisher_samples=4)
+
+
+def tiny_config(method: str) -> TrainConfig:
+    """A tiny run of ``method``: TINY and the TINY_VALUES of its own hyperparameters."""
+    own = {k: v for k, v in TINY_VALUES.items() if method_entry(method).hyperparameter(k)}
+    return TrainConfig(method=method, **TINY, hyperparameters=own)
+
 
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
@@ -85,7 +93,7 @@ def sgd_steps(model, method, ctx, n=2):
 def test_ewc_penalty_zero_at_anchor_and_quadratic_away_from_it():
     torch.manual_seed(0)
     model = GraspNet()
-    ewc = make_method(TrainConfig(method="ewc", ewc_fisher_samples=4))
+    ewc = make_method(TrainConfig(method="ewc", hyperparameters={"ewc_fisher_samples": 4}))
     ewc.after_task(context(model, ewc.config))
     assert all(float(f.min()) >= 0 for f in ewc.fisher.values())
     assert sum(float(f.sum()) for f in ewc.fisher.values()) > 0
@@ -140,7 +148,9 @@ def test_agem_projection():
 def test_agem_hook_leaves_gradients_not_opposing_the_buffer():
     torch.manual_seed(0)
     model = GraspNet()
-    agem = make_method(TrainConfig(method="agem", batch_size=4, buffer_per_task=4))
+    agem = make_method(
+        TrainConfig(method="agem", batch_size=4, hyperparameters={"buffer_per_task": 4})
+    )
     old_items, new_items = random_items(8, 0), random_items(8, 1)
     agem.buffer.add_task("T0", len(old_items))
     ctx = context(model, agem.config, 1, "T1", new_items, {"T0": old_items, "T1": new_items})
@@ -201,7 +211,7 @@ def build_path(tiny_build):
 def runs(build_path, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
     return (
-        {m: train_run(build_path, TrainConfig(method=m, **TINY), out) for m in METHODS},
+        {m: train_run(build_path, tiny_config(m), out) for m in METHODS},
         out,
         build_path,
     )
@@ -242,7 +252,7 @@ def test_memory_methods_fill_the_buffer_and_regularisers_add_their_terms(build_p
     from jacquard_cl_gen.train.source import BuildSource
 
     for method, key in (("replay", "memory_loss"), ("lwf-mem", "distill"), ("ewc", "ewc_penalty")):
-        config = TrainConfig(method=method, **TINY)
+        config = tiny_config(method)
         source = BuildSource(build_path, config)
         plugin = make_method(config)
         model = GraspNet()
@@ -261,7 +271,7 @@ def test_memory_methods_fill_the_buffer_and_regularisers_add_their_terms(build_p
 
 def test_two_runs_are_identical(build_path, runs, tmp_path):
     results, _, _ = runs
-    again = train_run(build_path, TrainConfig(method="replay", **TINY), tmp_path)
+    again = train_run(build_path, tiny_config("replay"), tmp_path)
     first = results["replay"]
     assert again["matrices"] == first["matrices"]
     assert again["validation"] == first["validation"]
@@ -272,7 +282,7 @@ def test_two_runs_are_identical(build_path, runs, tmp_path):
 
 def test_resume_after_an_interruption_equals_an_uninterrupted_run(build_path, runs, tmp_path):
     results, _, _ = runs
-    config = TrainConfig(method="si", **TINY)
+    config = tiny_config("si")
 
     def stop(position):
         raise KeyboardInterrupt

@@ -88,7 +88,8 @@ def test_distillation_terms_vanish_for_identical_outputs():
 def test_config_defaults_validation_and_quick():
     config = TrainConfig()
     assert (config.epochs, config.lr, config.lr_decay, config.batch_size) == (20, 5e-5, 0.9, 8)
-    assert config.buffer_per_task == 20 and not config.quick
+    assert config.hyperparameters == {} and not config.quick
+    assert TrainConfig(method="replay").hyperparameters == {"buffer_per_task": 20}
     quick = quick_config(TrainConfig(method="replay"))
     assert quick.quick and quick.size == 32 and quick.epochs == 1 and quick.method == "replay"
     assert TrainConfig.from_dict(quick.to_dict()) == quick

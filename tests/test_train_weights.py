@@ -208,7 +208,7 @@ def test_cache_and_workers_do_not_change_the_result(build_dir, tmp_path):
         max_train=8,
         max_eval=4,
         batch_size=4,
-        buffer_per_task=3,
+        hyperparameters={"buffer_per_task": 3},
     )
     plain = train_run(build_dir, config, tmp_path / "a", device="cpu", weights="none")
     cached = train_run(

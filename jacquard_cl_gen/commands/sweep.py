@@ -58,7 +58,7 @@ def _number(value: float) -> str:
     type=click.Path(file_okay=False),
     help="Results folder (what report reads).",
 )
-@click.option("--methods", help="Comma-separated methods [all ten of Table 1].")
+@click.option("--methods", help="Comma-separated methods [every method of the catalogue: Table 1].")
 @click.option("--orders", help="Comma-separated task orders [every order of the build].")
 @click.option(
     "--seeds",

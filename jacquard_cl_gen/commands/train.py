@@ -1,13 +1,11 @@
 """``jcl-gen train``: one method, one task order → ``<out>/<method>-order<N>.json``."""
 
-import dataclasses
 from pathlib import Path
 
 import click
 
 from ..errors import JclError
 from ..train.catalogue import CATALOGUE, grid_parameters, hyperparameters
-from ..train.config import TrainConfig
 
 
 def one_line(exc: JclError) -> JclError:
@@ -45,14 +43,12 @@ def _method_help() -> str:
 
 
 def _hyperparameter_options(command):
-    """One option per method hyperparameter of the catalogue, default shown from TrainConfig."""
-    defaults = TrainConfig()
+    """One option per method hyperparameter of the catalogue, its default shown."""
     for spec in reversed(hyperparameters()):
-        default = getattr(defaults, spec.field)
-        shown = "unset" if default is None else f"{default:g}"
+        shown = "unset" if spec.default is None else f"{spec.default:g}"
         command = click.option(
-            spec.option,
-            spec.field,
+            spec.flag,
+            spec.name,
             type=float if spec.kind == "float" else int,
             help=f"{spec.help} [{shown}]",
         )(command)
@@ -219,7 +215,7 @@ def command(
         channels_last=channels_last,
         **method_options,
     )
-    config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
+    config = config.replace(**{k: v for k, v in given.items() if v is not None})
     from ..fileio import check_output_folder, check_outputs, output_folder
     from ..signals import StopSignals
     from ..train.checkpoint import checkpoint_path

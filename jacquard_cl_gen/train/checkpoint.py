@@ -40,7 +40,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from .config import TrainError
+from .config import TrainError, recorded_config
 from .. import fileio
 
 MAGIC = b"jacquard-cl-torch"
@@ -264,6 +264,10 @@ def load_checkpoint(path, identity: dict, device=None) -> Optional[dict]:
     if state["task"] is not None:
         _check_entries(path, state["task"], TASK_KEYS, "task.")
     saved = state["identity"]
+    if isinstance(saved, dict) and "config" in saved:
+        # jcl-gen up to 0.2.0 recorded every method's hyperparameters in every run's config:
+        # the others' values are no part of this run
+        saved = {**saved, "config": recorded_config(saved["config"])}
     for key in sorted(set(saved) | set(identity), key=str):
         if saved.get(key) != identity.get(key):
             detail = ""

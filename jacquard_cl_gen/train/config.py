@@ -6,8 +6,8 @@ configs without torch installed.
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Optional, Tuple
+from dataclasses import dataclass, field
+from typing import Mapping, Optional, Tuple
 
 from ..errors import JclError
 from ..seeds import train_seed
@@ -32,7 +32,9 @@ class TrainConfig:
     """Hyperparameters of one training run (one method, one task order).
 
     A run is a pure function of (build, this config). Every field is recorded
-    in the result JSON; resuming requires an identical config.
+    in the result JSON (:meth:`to_dict`); resuming requires an identical config. The method's
+    own hyperparameters are part of it, no other method's: a method added to the catalogue
+    changes no other method's config.
 
     Attributes
     ----------
@@ -67,16 +69,11 @@ class TrainConfig:
     max_train, max_eval : int or None
         Use a seeded random subset of at most this many images per task for
         training / for validation and test (None = all).
-    buffer_per_task : int
-        Images stored per finished task by the memory methods.
-    ewc_lambda, ewc_gamma : float
-        Online EWC strength λ and Fisher decay γ.
-    ewc_fisher_samples : int or None
-        Training images used for the empirical Fisher (None = the whole train set).
-    si_c, si_xi : float
-        SI strength c and damping ξ.
-    temperature : float
-        Softmax temperature of the class-logit distillation (LwF, PodNet).
+    hyperparameters : mapping
+        The values of the method's own hyperparameters by name, and no other method's: those its
+        catalogue entry declares (:mod:`.catalogue`, with their defaults and ranges). Give the
+        ones to change (``TrainConfig(method="ewc", hyperparameters={"ewc_lambda": 1e2})``); the
+        others take their defaults. Recorded flat in :meth:`to_dict`, beside the common fields.
     quick : bool
         Set by :func:`quick_config`; recorded so quick results are never mistaken
         for the benchmark.
@@ -105,13 +102,7 @@ class TrainConfig:
     tasks: Optional[int] = None
     max_train: Optional[int] = None
     max_eval: Optional[int] = None
-    buffer_per_task: int = 20
-    ewc_lambda: float = 1e4
-    ewc_gamma: float = 1.0
-    ewc_fisher_samples: Optional[int] = None
-    si_c: float = 1.0
-    si_xi: float = 0.1
-    temperature: float = 2.0
+    hyperparameters: Mapping[str, object] = field(default=None, hash=False)
     quick: bool = False
     profile: str = "paper"
     precision: str = "fp32"
@@ -120,6 +111,7 @@ class TrainConfig:
     def __post_init__(self):
         if self.method not in METHODS:
             raise TrainError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        object.__setattr__(self, "hyperparameters", _own_values(self.method, self.hyperparameters))
         positive = ("epochs", "batch_size")
         for name in positive:
             if getattr(self, name) < 1:
@@ -147,36 +139,113 @@ class TrainConfig:
             raise TrainError(
                 f"option size must be <= {MAX_SIZE} (Jacquard's resolution), got {self.size}"
             )
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
+        for name, value in self.to_dict().items():
             if isinstance(value, float) and not math.isfinite(value):
-                raise TrainError(f"option {field.name} must be a finite number, got {value}")
-        # every method's hyperparameters are checked, whichever method runs: all are recorded
-        for spec in catalogue.hyperparameters():
-            reason = spec.check(getattr(self, spec.field))
-            if reason:
-                raise TrainError(f"option {spec.field} {reason}")
+                raise TrainError(f"option {name} must be a finite number, got {value}")
         if not 0.0 <= self.dropout < 1.0:
             raise TrainError(f"option dropout must be in [0, 1), got {self.dropout}")
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """Every field by name, the method's hyperparameters flat in the place of the
+        ``hyperparameters`` field (the form results, checkpoints and weights record)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            if f.name == "hyperparameters":
+                out.update(self.hyperparameters)
+            else:
+                out[f.name] = getattr(self, f.name)
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
+        """The config :meth:`to_dict` recorded; also one recorded before a run kept only its
+        own method's hyperparameters (the other methods' values are dropped)."""
+        data = recorded_config(data)
+        method = data.get("method", cls.method)
+        entry = catalogue.method_entry(method) if isinstance(method, str) else None
+        own = {h.name for h in entry.hyperparameters} if entry else set()
+        names = _COMMON
+        unknown = sorted(set(data) - names - own, key=str)
         if unknown:
             raise TrainError(f"unknown training option {unknown[0]!r} in config")
-        return cls(**data)
+        values = {k: v for k, v in data.items() if k in own}
+        return cls(**{k: v for k, v in data.items() if k in names}, hyperparameters=values)
+
+    def replace(self, **changes) -> "TrainConfig":
+        """A copy with ``changes``: common fields and the method's hyperparameters by name.
+
+        A new ``method`` starts from its own defaults. A hyperparameter of another method is
+        refused in one line naming the methods it belongs to.
+        """
+        method = changes.get("method", self.method)
+        values = {} if method != self.method else dict(self.hyperparameters)
+        for name in [k for k in changes if k not in _COMMON]:
+            values[name] = changes.pop(name)
+        if "hyperparameters" in changes:
+            values.update(changes.pop("hyperparameters") or {})
+        return dataclasses.replace(self, **changes, hyperparameters=values)
+
+    @property
+    def entry(self) -> catalogue.MethodEntry:
+        """The method's catalogue entry."""
+        return catalogue.method_entry(self.method)
 
     @property
     def uses_memory(self) -> bool:
-        return catalogue.method_entry(self.method).memory
+        return self.entry.memory
 
     def run_name(self) -> str:
         """File stem of this run's result: ``<method>-order<N>``."""
         return f"{self.method}-order{self.order}"
+
+
+# The fields every method shares (the hyperparameters are the method's, by name).
+_COMMON = frozenset(f.name for f in dataclasses.fields(TrainConfig)) - {"hyperparameters"}
+for _spec in catalogue.hyperparameters():
+    if _spec.name in _COMMON:
+        raise JclError(
+            f"train/catalogue.py: hyperparameter {_spec.name!r} of "
+            f"{', '.join(catalogue.methods_with(_spec.name))} is a common TrainConfig field; "
+            f"rename it"
+        )
+
+
+def _own_values(method: str, given) -> dict:
+    """The hyperparameters of ``method``: ``given`` checked, the rest its defaults, in the
+    entry's order; a value the method does not have is refused in one line."""
+    entry = catalogue.method_entry(method)
+    given = dict(given or {})
+    for name in given:
+        if entry.hyperparameter(name) is None:
+            owners = catalogue.methods_with(name)
+            spec = next((h for h in catalogue.hyperparameters() if h.name == name), None)
+            if spec is None:
+                raise TrainError(f"unknown training option {name!r}")
+            raise TrainError(
+                f"option {name} ({spec.flag}) is a hyperparameter of "
+                f"{', '.join(owners)}, not of method {method}"
+            )
+    values = {}
+    for spec in entry.hyperparameters:
+        value = spec.coerce(given.get(spec.name, spec.default))
+        reason = spec.check(value)
+        if reason:
+            raise TrainError(f"option {spec.name} {reason}")
+        values[spec.name] = value
+    return values
+
+
+def recorded_config(data: dict) -> dict:
+    """A recorded config (a result's, a checkpoint's, a weights file's) as this version
+    records it: the values of other methods' hyperparameters dropped, which jcl-gen up to
+    0.2.0 recorded in every run's config (``ewc_lambda`` in a fine-tuning run). A record of a
+    method outside the catalogue, or not a dict, comes back unchanged."""
+    entry = catalogue.method_entry(data.get("method")) if isinstance(data, dict) else None
+    if entry is None:
+        return data
+    own = {h.name for h in entry.hyperparameters}
+    foreign = {h.name for h in catalogue.hyperparameters()} - own
+    return {k: v for k, v in data.items() if k not in foreign}
 
 
 # Training profiles (``--profile``): what each one sets over the TrainConfig defaults, in one
@@ -211,13 +280,16 @@ def describe_profile(config: TrainConfig) -> str:
     )
 
 
-# What --quick changes, in one place (documented in docs/training.md).
-QUICK = dict(size=32, epochs=1, max_train=16, max_eval=20, ewc_fisher_samples=16, quick=True)
+# What --quick changes, in one place (documented in docs/training.md); a method's own
+# hyperparameters declare their --quick value in the catalogue (``Hyperparameter.quick``).
+QUICK = dict(size=32, epochs=1, max_train=16, max_eval=20, quick=True)
 
 
 def quick_config(config: TrainConfig) -> TrainConfig:
-    """The CPU smoke profile: 32 px, 1 epoch, 16 training and 20 val/test images per task."""
-    return dataclasses.replace(config, **QUICK)
+    """The CPU smoke profile: 32 px, 1 epoch, 16 training and 20 val/test images per task, and
+    the method's hyperparameters at their ``quick`` values (EWC: a 16-image Fisher)."""
+    quick = {h.name: h.quick for h in config.entry.hyperparameters if h.quick is not None}
+    return config.replace(**QUICK, **quick)
 
 
 def derive_seed(*parts) -> int:

@@ -1,4 +1,5 @@
-"""λ grid search for Online EWC (``ewc_lambda``) and SI (``si_c``).
+"""λ grid search for the methods whose catalogue entry gives a hyperparameter grid values
+(Online EWC's ``ewc_lambda``, SI's ``si_c``).
 
 Each value is trained on a short schedule (``grid_epochs`` epochs per task,
 everything else as the final run), scored by the mean 1-GA of the final model
@@ -9,7 +10,6 @@ already there with the same config is not trained again (a requeued sweep job re
 grid where it stopped).
 """
 
-import dataclasses
 from pathlib import Path
 from typing import Sequence
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from .catalogue import grid_parameters
 from ..errors import JclError
-from .config import TrainConfig, TrainError
+from .config import TrainConfig, TrainError, recorded_config
 from .loop import train_run
 
 # method -> the hyperparameter its grid searches (the catalogue's ``grid`` entries)
@@ -55,9 +55,7 @@ def grid_search(
     parameter = GRID_PARAMETER[config.method]
     scores = []
     for value in values:
-        short = dataclasses.replace(
-            config, **{parameter: float(value)}, epochs=min(config.epochs, grid_epochs)
-        )
+        short = config.replace(**{parameter: float(value)}, epochs=min(config.epochs, grid_epochs))
         name = f"{config.run_name()}-{parameter}-{value:g}"
         result = _finished(Path(out_dir) / "grid" / f"{name}.json", short, init)
         if result is None:
@@ -75,7 +73,7 @@ def grid_search(
             )
         scores.append(float(np.mean(result["final_validation"]["one_grasp"])))
     chosen = float(values[int(np.argmax(scores))])
-    final = dataclasses.replace(config, **{parameter: chosen})
+    final = config.replace(**{parameter: chosen})
     grid = {
         "parameter": parameter,
         "values": [float(v) for v in values],
@@ -113,4 +111,5 @@ def _finished(path: Path, config: TrainConfig, init):
     same_init = (result.get("init") or {}).get("sha256") == (
         init_identity(init)["sha256"] if init is not None else None
     )
-    return result if result.get("config") == config.to_dict() and same_init else None
+    same_config = recorded_config(result.get("config")) == config.to_dict()
+    return result if same_config and same_init else None

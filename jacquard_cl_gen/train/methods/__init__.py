@@ -5,6 +5,7 @@ Which methods exist, and which class is each one's plugin, is the catalogue's
 """
 
 import importlib
+import inspect
 
 from ..catalogue import CATALOGUE, method_entry
 from ..config import TrainConfig, TrainError
@@ -23,12 +24,19 @@ def plugin_class(name: str) -> type:
             f"catalogue entry {entry.name!r} names plugin {entry.plugin}, "
             f"whose name is {plugin.name!r}"
         )
+    try:
+        inspect.signature(plugin).bind(None, **entry.defaults())
+    except TypeError as exc:
+        raise TrainError(
+            f"plugin {entry.plugin} of method {entry.name!r} must take the config and its "
+            f"hyperparameters {', '.join(entry.defaults()) or '(none)'} as keywords ({exc})"
+        ) from None
     return plugin
 
 
 def make_method(config: TrainConfig) -> Method:
-    """The plugin for ``config.method``."""
-    return plugin_class(config.method)(config)
+    """The plugin for ``config.method``, given the config and the method's hyperparameters."""
+    return plugin_class(config.method)(config, **config.hyperparameters)
 
 
 # every plugin imported once, so that a catalogue entry naming a missing class fails at import

@@ -28,7 +28,6 @@ def _flat_grad(params) -> torch.Tensor:
 
 class AGEM(Method):
     name = "agem"
-    uses_buffer = True
 
     def after_backward(self, ctx):
         memory = self.memory_batch(ctx)

@@ -82,17 +82,25 @@ def quadratic_penalty(
 
 
 class Method:
-    """Fine-tuning: every hook does nothing. Subclasses override the hooks they need."""
+    """Fine-tuning: every hook does nothing. Subclasses override the hooks they need.
+
+    A plugin is built as ``Plugin(config, **hyperparameters)``: the run's config and the values
+    of the hyperparameters its catalogue entry declares, as keywords (a memory method's
+    ``buffer_per_task`` reaches this constructor, which makes the replay buffer).
+    """
 
     name = "finetune"
-    joint = False  # offline: one joint "task" made of all tasks
-    uses_buffer = False
 
-    def __init__(self, config: TrainConfig):
+    def __init__(self, config: TrainConfig, buffer_per_task: Optional[int] = None):
         self.config = config
         self.buffer: Optional[ReplayBuffer] = (
-            ReplayBuffer(config.buffer_per_task, config.seed) if self.uses_buffer else None
+            ReplayBuffer(buffer_per_task, config.seed) if buffer_per_task is not None else None
         )
+
+    @property
+    def joint(self) -> bool:
+        """One training stage over all tasks at once (the catalogue entry's ``joint``)."""
+        return self.config.entry.joint
 
     # hooks --------------------------------------------------------------
     def before_task(self, ctx: TaskContext) -> None:
@@ -139,8 +147,6 @@ class Method:
 
 class DistillOnMemory:
     """Mixin for the *with memory* variants: the old model labels buffer samples (old data)."""
-
-    uses_buffer = True
 
     def distill_inputs(self, ctx: TaskContext, batch: dict):
         memory = self.memory_batch(ctx)

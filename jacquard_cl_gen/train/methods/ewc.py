@@ -37,10 +37,15 @@ def empirical_fisher(
 
 
 class EWC(Method):
+    """Online EWC with strength ``ewc_lambda`` (λ), Fisher decay ``ewc_gamma`` (γ) and
+    ``ewc_fisher_samples`` training images per Fisher (None: all)."""
+
     name = "ewc"
 
-    def __init__(self, config):
+    def __init__(self, config, ewc_lambda: float, ewc_gamma: float, ewc_fisher_samples=None):
         super().__init__(config)
+        self.ewc_lambda, self.ewc_gamma = ewc_lambda, ewc_gamma
+        self.fisher_samples = ewc_fisher_samples
         self.fisher = {}
         self.anchor = {}
 
@@ -53,12 +58,12 @@ class EWC(Method):
             return loss
         penalty = self.penalty(ctx.model)
         ctx.extra["ewc_penalty"] = float(penalty.detach())
-        return loss + self.config.ewc_lambda * penalty
+        return loss + self.ewc_lambda * penalty
 
     def after_task(self, ctx):
         super().after_task(ctx)
         n = len(ctx.train)
-        limit = self.config.ewc_fisher_samples
+        limit = self.fisher_samples
         if limit is None or limit >= n:
             indices = np.arange(n)
         else:
@@ -73,7 +78,7 @@ class EWC(Method):
             indices,
             self.config.positive_weight,
         )
-        gamma = self.config.ewc_gamma
+        gamma = self.ewc_gamma
         self.fisher = {
             k: (gamma * self.fisher[k] + v if k in self.fisher else v) for k, v in new.items()
         }

@@ -13,8 +13,7 @@ class Offline(Method):
     """Joint training on all tasks' training sets at once; evaluated once at the end.
 
     The loop trains a single "task" whose train / val sets are the union of
-    every task's; its accuracy matrices have one row.
+    every task's (its catalogue entry says ``joint=True``); its accuracy matrices have one row.
     """
 
     name = "offline"
-    joint = True

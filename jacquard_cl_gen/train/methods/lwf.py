@@ -26,10 +26,14 @@ def frozen_copy(model: torch.nn.Module) -> torch.nn.Module:
 
 
 class LwF(Method):
+    """LwF with the class distillation at softmax ``temperature`` (T); with memory,
+    ``buffer_per_task`` images kept per finished task."""
+
     name = "lwf"
 
-    def __init__(self, config):
-        super().__init__(config)
+    def __init__(self, config, temperature: float, buffer_per_task=None):
+        super().__init__(config, buffer_per_task)
+        self.temperature = temperature
         self.old_model = None
 
     def before_task(self, ctx):
@@ -40,7 +44,7 @@ class LwF(Method):
         new = model(inputs)
         with torch.no_grad():
             old = old_model(inputs)
-        return distill_outputs(new, old, self.config.temperature, self.config.class_weight)
+        return distill_outputs(new, old, self.temperature, self.config.class_weight)
 
     def distill_inputs(self, ctx, batch):
         return batch["input"]
@@ -51,7 +55,7 @@ class LwF(Method):
             # reuse the forward pass already made on the current batch
             with torch.no_grad():
                 old = self.old_model(inputs)
-            return distill_outputs(outputs, old, self.config.temperature, self.config.class_weight)
+            return distill_outputs(outputs, old, self.temperature, self.config.class_weight)
         return self.distillation(ctx.model, self.old_model, inputs)
 
     def batch_loss(self, ctx, batch, outputs, loss):

@@ -28,7 +28,13 @@ def pod_distillation(model, old_model, inputs) -> torch.Tensor:
 
 
 class PodNet(LwF):
+    """LwF's frozen previous model, with PodNet's pooled-feature term instead of LwF's (no
+    temperature)."""
+
     name = "podnet"
+
+    def __init__(self, config, buffer_per_task=None):
+        super().__init__(config, temperature=None, buffer_per_task=buffer_per_task)
 
     def distillation_term(self, ctx, batch, outputs, inputs) -> torch.Tensor:
         # needs the intermediate features, so it always runs its own forward pass

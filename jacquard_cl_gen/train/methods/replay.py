@@ -11,7 +11,6 @@ from .base import Method, mix
 
 class Replay(Method):
     name = "replay"
-    uses_buffer = True
 
     def batch_loss(self, ctx, batch, outputs, loss):
         memory = self.memory_batch(ctx)

@@ -14,10 +14,13 @@ from .base import Method, quadratic_penalty, snapshot
 
 
 class SI(Method):
+    """SI with strength ``si_c`` (c) and damping ``si_xi`` (ξ)."""
+
     name = "si"
 
-    def __init__(self, config):
+    def __init__(self, config, si_c: float, si_xi: float):
         super().__init__(config)
+        self.si_c, self.si_xi = si_c, si_xi
         self.omega = {}  # Ω: importances, updated only at task ends
         self.anchor = {}  # θ*
         self._path = {}  # ω: running path integral within the task
@@ -37,7 +40,7 @@ class SI(Method):
             return loss
         penalty = self.penalty(ctx.model)
         ctx.extra["si_penalty"] = float(penalty.detach())
-        return loss + self.config.si_c * penalty
+        return loss + self.si_c * penalty
 
     def after_backward(self, ctx):
         self._before = snapshot(ctx.model)
@@ -54,7 +57,7 @@ class SI(Method):
 
     def after_task(self, ctx):
         super().after_task(ctx)
-        xi = self.config.si_xi
+        xi = self.si_xi
         for name, p in ctx.model.named_parameters():
             if name not in self._path:
                 continue

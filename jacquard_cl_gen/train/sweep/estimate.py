@@ -4,9 +4,10 @@ A training step (forward, backward, Adam) and an evaluation batch (forward only)
 run's batch size and input size are timed on the device the runs would use (after one
 warm-up step, best of three). A run's cost is then counted, not guessed: its steps and
 evaluation batches from the build's split sizes and the config (epochs, tasks, subsets,
-the λ grid's short runs), times a per-method factor for the extra passes a method makes
-per step (memory batch: x2; distillation forward: x1.3; EWC's Fisher: one single-image
-backward per training image per task). Data loading and checkpoints are not counted,
+the λ grid's short runs), times the method's factor for the extra passes it makes per step
+(its catalogue entry's ``step_cost``: memory batch x2, distillation forward x1.3), plus the
+passes it makes after each task (``task_end_pass``: EWC's Fisher, one single-image backward
+per training image). Data loading and checkpoints are not counted,
 so a data-bound run takes longer than estimated.
 """
 
@@ -18,15 +19,6 @@ from typing import Dict, List, Tuple
 
 from ..config import TrainConfig
 from .plan import Run
-
-
-# extra passes per training step, relative to fine-tuning
-def _step_cost(method: str) -> float:
-    """A training step's cost relative to fine-tuning's (the catalogue's ``step_cost``)."""
-    from ..catalogue import method_entry
-
-    entry = method_entry(method)
-    return entry.step_cost if entry is not None else 1.0
 
 
 def measure(config: TrainConfig, n_classes: int, size: int, device) -> Tuple[float, float]:
@@ -99,18 +91,18 @@ def run_seconds(
     """Estimated seconds of one training run (no grid) from step / forward times."""
     b = config.batch_size
     batches = {t: {s: math.ceil(n / b) for s, n in v.items()} for t, v in sizes.items()}
-    joint = config.method == "offline"
-    stages = [list(sizes)] if joint else [[t] for t in sizes]
+    entry = config.entry
+    stages = [list(sizes)] if entry.joint else [[t] for t in sizes]
     total = 0.0
-    factor = _step_cost(config.method)
+    factor = entry.step_cost
     for stage in stages:
         train = sum(batches[t]["train"] for t in stage)
         val = sum(batches[t]["val"] for t in stage)
         total += config.epochs * (train * step * factor + val * forward)
         total += sum(batches[t]["test"] for t in sizes) * forward
-        if config.method == "ewc":
+        if entry.task_end_pass is not None:
             n = sum(sizes[t]["train"] for t in stage)
-            total += min(n, config.ewc_fisher_samples or n) * step / b
+            total += entry.task_end_pass.images(config.hyperparameters, n) * step / b
     total += sum(batches[t]["val"] for t in sizes) * forward
     return total
 

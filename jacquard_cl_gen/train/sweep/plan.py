@@ -16,7 +16,14 @@ from pathlib import Path
 from typing import List, Optional, Tuple
 
 from ..catalogue import table1_grids
-from ..config import METHODS, TrainConfig, TrainError, profile_config, quick_config
+from ..config import (
+    METHODS,
+    TrainConfig,
+    TrainError,
+    profile_config,
+    quick_config,
+    recorded_config,
+)
 
 # The paper's λ grids (§4.2 "grid search"; docs/training.md, Reproducing Table 1).
 TABLE1_GRIDS = table1_grids()  # method -> λ values searched by default (the catalogue's)
@@ -124,7 +131,7 @@ def make_config(
     )
     if quick:
         config = quick_config(config)
-    return dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
+    return config.replace(**{k: v for k, v in given.items() if v is not None})
 
 
 def expand(plan: SweepPlan, n_orders: int) -> List[Run]:
@@ -177,7 +184,7 @@ def check_result(run: Run, result: dict, build_info: dict) -> None:
     """Refuse (one line) a result already at ``run.result_path`` made with another config or
     build than ``run``'s; with a grid, the λ it chose may differ, the grid values may not."""
     config = run.config.to_dict()
-    found = dict(result.get("config") or {})
+    found = dict(recorded_config(result.get("config") or {}))
     if run.grid is not None:
         from ..grid import GRID_PARAMETER
 
