@@ -193,3 +193,21 @@ def test_train_help_lists_every_method():
     out = CliRunner().invoke(cli, ["train", "--help"], terminal_width=400).output
     for entry in catalogue.CATALOGUE:
         assert f"{entry.name}: {entry.summary}" in " ".join(out.split())
+
+
+@pytest.mark.parametrize("method", ["finetune", "ewc", "lwf-mem"])
+def test_a_checkpoint_written_by_0_2_0_resumes(method, tmp_path):
+    pytest.importorskip("torch")
+    from jacquard_cl_gen.train.checkpoint import load_checkpoint, save_checkpoint
+
+    run = quick_config(TrainConfig(method=method))
+    old = {**run.to_dict(), **RECORDED_BY_0_2_0, **run.hyperparameters}
+    path = tmp_path / "run.ckpt"
+    partial = {"rows": {}, "validation": {}, "epochs": []}
+    save_checkpoint(path, identity={"config": old, "build": "b"}, done=1, model_state={},
+                    method_state={}, partial=partial)  # fmt: skip
+    assert load_checkpoint(path, {"config": run.to_dict(), "build": "b"})["done"] == 1
+    # the run's own values still decide
+    other = run.replace(lr=1e-3).to_dict()
+    with pytest.raises(TrainError, match=r"config differs \(option lr: "):
+        load_checkpoint(path, {"config": other, "build": "b"})
