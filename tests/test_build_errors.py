@@ -211,11 +211,11 @@ def test_interrupt_half_way_leaves_nothing(tiny_sample, tmp_path, monkeypatch):
 
     real, calls = worker.render_prepared, []
 
-    def interrupted(job, prepared):
+    def interrupted(job, prepared, settings):
         calls.append(job.sample_id)
         if len(calls) == 5:
             raise KeyboardInterrupt
-        return real(job, prepared)
+        return real(job, prepared, settings)
 
     monkeypatch.setattr(
         worker, "render_prepared", interrupted
@@ -230,9 +230,9 @@ SLOW_BUILD = textwrap.dedent("""
     import sys, time
     from jacquard_cl_gen.builder import worker
     real = worker.render_prepared
-    def slow(job, prepared):
+    def slow(job, prepared, settings):
         time.sleep(0.25)
-        return real(job, prepared)
+        return real(job, prepared, settings)
     worker.render_prepared = slow
     from jacquard_cl_gen.cli import main
     sys.exit(main(sys.argv[1:]))

@@ -70,7 +70,7 @@ def _root_attrs(recipe, classes) -> dict:
     }
 
 
-def _results_in_process(jobs, tasks, depth_kind, size, hashes):
+def _results_in_process(jobs, settings, hashes):
     """Rendered scenes in job order, from this process, each already added to ``hashes``.
 
     This thread resizes, renders and summarises each scene (:func:`~.worker.prepare_loaded`,
@@ -90,15 +90,16 @@ def _results_in_process(jobs, tasks, depth_kind, size, hashes):
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    worker.init(tasks, depth_kind, size, in_worker=False)
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jcl-helper") as helper:
         ready, encoded = deque(), deque()
         try:
             for position, job in enumerate(jobs):
                 while len(ready) <= PREPARE_AHEAD and position + len(ready) < len(jobs):
-                    ready.append(helper.submit(worker.read_job, jobs[position + len(ready)]))
-                prepared = worker.prepare_loaded(job, ready.popleft().result())
-                rendered = worker.render_prepared(job, prepared)
+                    ready.append(
+                        helper.submit(worker.read_job, jobs[position + len(ready)], settings)
+                    )
+                prepared = worker.prepare_loaded(job, ready.popleft().result(), settings)
+                rendered = worker.render_prepared(job, prepared, settings)
                 rendered.summaries = worker.summarise(rendered.arrays)
                 encoded.append(helper.submit(_encode_and_hash, rendered, hashes))
                 if len(encoded) > ENCODE_AHEAD:
@@ -117,20 +118,22 @@ def _encode_and_hash(rendered, hashes):
     return result
 
 
-def _results(jobs, tasks, depth_kind, size, workers, hashes):
-    """Rendered scenes in job order, each added to ``hashes`` (in that order); at most
+def _results(jobs, settings, workers, hashes):
+    """Rendered scenes in job order (rendered with ``settings``, a
+    :class:`~.worker.RenderSettings`), each added to ``hashes`` (in that order); at most
     ``workers * BATCHES_PER_WORKER`` batches in flight."""
     if workers <= 1:
-        yield from _results_in_process(jobs, tasks, depth_kind, size, hashes)
+        yield from _results_in_process(jobs, settings, hashes)
         return
+    from functools import partial
+
     from .pool import WorkerPool
 
     batches = [jobs[i : i + BATCH_SCENES] for i in range(0, len(jobs), BATCH_SCENES)]
     pool = WorkerPool(
         workers,
-        worker.render_batch,
-        worker.init,
-        (tasks, depth_kind, size),
+        partial(worker.render_batch, settings=settings),
+        worker.start_worker_process,
         in_flight=BATCHES_PER_WORKER,
     )
     try:
@@ -333,9 +336,8 @@ def build(
                     image_size=size,
                 )
             hashes, files = _Hashes(tasks, plan, size), dict(candidates.files)
-            results = _results(
-                jobs, tasks, recipe.source.depth, size, min(workers, max(1, len(jobs))), hashes
-            )
+            settings = worker.RenderSettings(tuple(tasks), recipe.source.depth, size)
+            results = _results(jobs, settings, min(workers, max(1, len(jobs))), hashes)
             try:
                 for result in progress(results, desc="build", total=len(jobs), unit="scene"):
                     with _writing(h5_path):

@@ -7,8 +7,10 @@ bytes hashed (:func:`encode_scene`), so that the single writer only copies bytes
 The stages are separate so that a one-process build can run the decode and the compression,
 which spend their time in PNG decode, inflate, deflate and hashlib (C code that releases the
 GIL for long stretches), in a helper thread while the main thread resizes and renders.
-Everything a worker needs
-arrives through :func:`init`, so the module works under the ``spawn`` start method.
+Every stage takes what it renders with as an argument (:class:`RenderSettings`, the recipe's
+tasks, depth kind and output size); the module keeps no state, so it works the same in-process
+and under the ``spawn`` start method (a pool's function is :func:`render_batch` with the
+settings bound, pickled once per worker).
 """
 
 from __future__ import annotations
@@ -22,7 +24,25 @@ from . import store
 from .manifest import bytes_record, sample_summary
 
 SOURCE_SIZE = 1024
-_state = {}
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """What every scene of a build is rendered with (the recipe's), given to each stage.
+
+    Attributes
+    ----------
+    tasks : tuple of jacquard_cl_gen.recipe.TaskSpec
+        The tasks, in recipe order.
+    depth : str
+        The depth kind read from the release (``"perfect"`` or ``"stereo"``).
+    size : int
+        Output size in pixels (square).
+    """
+
+    tasks: tuple
+    depth: str
+    size: int
 
 
 @dataclass
@@ -84,15 +104,14 @@ class SceneResult:
     files: dict
 
 
-def init(tasks, depth_kind, image_size, in_worker=True):
-    """Set the per-process state: the recipe's tasks, the depth kind, the output size."""
-    if in_worker:
-        # Ctrl-C goes to the whole process group; only the main process handles it.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        import cv2
+def start_worker_process():
+    """Set up a worker process of the pool (its initializer): Ctrl-C ignored, OpenCV on one
+    thread (the pool already runs one process per core)."""
+    # Ctrl-C goes to the whole process group; only the main process handles it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import cv2
 
-        cv2.setNumThreads(1)
-    _state.update(tasks=tuple(tasks), depth=depth_kind, size=int(image_size))
+    cv2.setNumThreads(1)
 
 
 def _relative(path, root):
@@ -117,7 +136,7 @@ class PreparedJob:
     raw_files: dict
 
 
-def read_job(job: SceneJob):
+def read_job(job: SceneJob, settings: RenderSettings):
     """Read and decode one scene's files (the first stage): ``(SceneData, {path: bytes})``.
 
     Almost all of it is file reads, PNG/TIFF decode and inflate, which release the GIL: a
@@ -125,10 +144,10 @@ def read_job(job: SceneJob):
     """
     from ..source import load_scene_with_bytes
 
-    return load_scene_with_bytes(job.scene, depth=_state["depth"])
+    return load_scene_with_bytes(job.scene, depth=settings.depth)
 
 
-def prepare_loaded(job: SceneJob, loaded) -> PreparedJob:
+def prepare_loaded(job: SceneJob, loaded, settings: RenderSettings) -> PreparedJob:
     """Resize a decoded scene once to the output size (the start of the second stage).
 
     Many numpy steps that hold the GIL between them: a one-process build runs it in the
@@ -138,7 +157,7 @@ def prepare_loaded(job: SceneJob, loaded) -> PreparedJob:
     from ..render import prepare_scene
 
     data, raw = loaded
-    size = _state["size"]
+    size = settings.size
     prepared = prepare_scene(data.rgb, data.depth, data.mask, size)
     grasps = scale(data.grasps, size / SOURCE_SIZE).astype(np.float32)
     return PreparedJob(
@@ -146,31 +165,31 @@ def prepare_loaded(job: SceneJob, loaded) -> PreparedJob:
     )
 
 
-def prepare_job(job: SceneJob) -> PreparedJob:
+def prepare_job(job: SceneJob, settings: RenderSettings) -> PreparedJob:
     """:func:`read_job`, then :func:`prepare_loaded`."""
-    return prepare_loaded(job, read_job(job))
+    return prepare_loaded(job, read_job(job, settings), settings)
 
 
-def render_prepared(job: SceneJob, ready: PreparedJob) -> RenderedScene:
+def render_prepared(job: SceneJob, ready: PreparedJob, settings: RenderSettings) -> RenderedScene:
     """Render every task of a prepared scene (the second stage)."""
     from ..render import render_task
 
     prepared = ready.prepared
     arrays = {(store.DEPTH, None): prepared.depth, (store.MASK, None): prepared.mask}
-    for task in _state["tasks"]:
+    for task in settings.tasks:
         rgb, depth = render_task(task, prepared, job.sample_id)
         arrays[store.RGB, task.id] = rgb
         if task.changes_depth:
             arrays[store.DEPTH, task.id] = depth
-    if all(task.changes_depth for task in _state["tasks"]):
+    if all(task.changes_depth for task in settings.tasks):
         del arrays[store.DEPTH, None]
     arrays[store.GRASPS, None] = ready.grasps
     return RenderedScene(job, arrays, ready.raw_files)
 
 
-def render_arrays(job: SceneJob) -> RenderedScene:
+def render_arrays(job: SceneJob, settings: RenderSettings) -> RenderedScene:
     """Decode, resize and render one scene (the first two stages of :func:`render_scene`)."""
-    return render_prepared(job, prepare_job(job))
+    return render_prepared(job, prepare_job(job, settings), settings)
 
 
 def encode_scene(rendered: RenderedScene) -> SceneResult:
@@ -197,11 +216,11 @@ def summarise(arrays: dict) -> dict:
     return {key: sample_summary(value) for key, value in arrays.items()}
 
 
-def render_scene(job: SceneJob) -> SceneResult:
+def render_scene(job: SceneJob, settings: RenderSettings) -> SceneResult:
     """Decode, render, hash and compress one scene (see :class:`SceneResult`)."""
-    return encode_scene(render_arrays(job))
+    return encode_scene(render_arrays(job, settings))
 
 
-def render_batch(jobs):
+def render_batch(jobs, settings: RenderSettings):
     """:func:`render_scene` over a list of jobs (one pool task, to amortise the IPC)."""
-    return [render_scene(job) for job in jobs]
+    return [render_scene(job, settings) for job in jobs]
