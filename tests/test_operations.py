@@ -68,7 +68,7 @@ def scene():
 def test_a_new_operation_flows_through_schema_render_and_descriptions(with_swap, scene):
     # schema: the key is known, read into its spec, held by the task and stored by ops()
     task = parse_recipe(recipe_text("light: {gain: 0.5}, swap: {shift: 2}")).tasks[0]
-    assert task.swap == SwapSpec(order="bgr", shift=2)
+    assert task.operation("swap") == SwapSpec(order="bgr", shift=2)
     assert task.ops()["swap"] == {"order": "bgr", "shift": 2}
     assert not task.changes_depth
     with pytest.raises(
@@ -78,7 +78,7 @@ def test_a_new_operation_flows_through_schema_render_and_descriptions(with_swap,
         parse_recipe(recipe_text("swap: {shfit: 2}"))
     # dispatch: a light alone used to return early (one lookup); the swap after it must still run
     rgb, depth = render_task(task, scene, "obj/0")
-    relit = light.relight_levels(scene.rgb, scene.alpha, task.light)
+    relit = light.relight_levels(scene.rgb, scene.alpha, task.operation("light"))
     np.testing.assert_array_equal(rgb, to_uint8(np.roll(relit[:, :, ::-1], 2, axis=1)))
     assert depth is scene.depth
     # both descriptions in words, with the unit the spec declares
@@ -135,8 +135,14 @@ def test_background_families_are_registered_once(scene):
 
 def test_task_without_operations_is_the_source(scene):
     task = parse_recipe(recipe_text("description: none")).tasks[0]
-    assert task.operations == () and task.background is None and task.light is None
+    assert (
+        task.operations == ()
+        and task.operation("background") is None
+        and task.operation("light") is None
+    )
     rgb, depth = render_task(task, scene, "obj/0")
     assert rgb is scene.rgb and depth is scene.depth
-    with pytest.raises(AttributeError):
-        _ = task.no_such_operation
+    with pytest.raises(KeyError, match="'no_such_operation' is not a task operation"):
+        task.operation("no_such_operation")
+    with pytest.raises(AttributeError):  # an operation is asked for by its key, not an attribute
+        _ = task.light

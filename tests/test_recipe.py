@@ -92,8 +92,12 @@ def test_default_recipe_is_the_papers_benchmark():
     assert recipe.source.root is None and recipe.source.depth == "perfect"
     assert recipe.task_ids == TASK_IDS
     t5 = recipe.task("T5")
-    assert t5.background is None and t5.light is None and t5.blur is None
-    assert [recipe.task(t).background.family for t in ("T0", "T2", "T3", "T4", "T6", "T8")] == [
+    assert t5.operations == () and all(
+        t5.operation(k) is None for k in ("background", "light", "blur")
+    )
+    assert [
+        recipe.task(t).operation("background").family for t in ("T0", "T2", "T3", "T4", "T6", "T8")
+    ] == [
         "wood",
         "tiles",
         "marble",
@@ -101,11 +105,16 @@ def test_default_recipe_is_the_papers_benchmark():
         "fabric",
         "plain",
     ]
-    assert recipe.task("T1").light.temperature < 6500 < recipe.task("T7").light.temperature
     assert (
-        recipe.task("T7").light.shadow is not None and recipe.task("T7").light.gradient is not None
+        recipe.task("T1").operation("light").temperature
+        < 6500
+        < recipe.task("T7").operation("light").temperature
     )
-    assert recipe.task("T9").blur.sigma > 0 and not recipe.task("T9").changes_depth
+    assert (
+        recipe.task("T7").operation("light").shadow is not None
+        and recipe.task("T7").operation("light").gradient is not None
+    )
+    assert recipe.task("T9").operation("blur").sigma > 0 and not recipe.task("T9").changes_depth
     assert len(recipe.orders) == 3 and recipe.orders[0] == TASK_IDS
     assert all(sorted(order) == sorted(TASK_IDS) for order in recipe.orders)
     assert len(set(recipe.orders)) == 3
@@ -144,7 +153,10 @@ def test_defaults_are_filled_and_round_trip_through_ops():
     assert (recipe.splits.group_by, recipe.splits.seed, recipe.image_size) == ("image", 0, 224)
     assert recipe.source.depth == "perfect" and recipe.orders == (("A",),)
     task = recipe.tasks[0]
-    assert isinstance(task.background, WoodBackground) and task.background == WoodBackground()
+    assert (
+        isinstance(task.operation("background"), WoodBackground)
+        and task.operation("background") == WoodBackground()
+    )
     ops = task.ops()
     assert ops["background"] == {
         "family": "wood",
@@ -186,7 +198,7 @@ def test_synsets_are_read_as_written_and_merge_keys_work():
     text = text.replace("orders:", "  - {<<: *d, id: E}\norders:")
     recipe = parse_recipe(text)
     assert recipe.categories[0].synsets == ("01234567", "02691156")  # not YAML's octal 342391
-    assert recipe.task("E").background == recipe.task("D").background
+    assert recipe.task("E").operation("background") == recipe.task("D").operation("background")
 
 
 def test_image_background_resolves_against_the_recipe_folder(tmp_path):
@@ -196,8 +208,8 @@ def test_image_background_resolves_against_the_recipe_folder(tmp_path):
     path = tmp_path / "mine.yaml"
     path.write_text(BASE.replace("{family: wood}", "{image: cloth.png, fit: tile}"))
     task = load_recipe(path).task("B")
-    assert isinstance(task.background, ImageBackground)
-    assert task.background.path == tmp_path / "cloth.png"
+    assert isinstance(task.operation("background"), ImageBackground)
+    assert task.operation("background").path == tmp_path / "cloth.png"
     ops = task.ops()["background"]
     assert ops["image"] == "cloth.png" and ops["fit"] == "tile" and "path" not in ops
     assert len(ops["sha256"]) == 64

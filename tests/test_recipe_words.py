@@ -35,7 +35,10 @@ def error(text) -> str:
 )
 def test_exponent_numbers_are_numbers(written, value):
     """YAML 1.1 (PyYAML) reads 1e9 as a string; a recipe reads it as the number it writes."""
-    assert parse_recipe(recipe(f"blur: {{sigma: {written}}}")).tasks[0].blur.sigma == value
+    assert (
+        parse_recipe(recipe(f"blur: {{sigma: {written}}}")).tasks[0].operation("blur").sigma
+        == value
+    )
 
 
 def test_exponent_numbers_for_integers_and_ranges():
@@ -75,7 +78,10 @@ def test_yaml11_boolean_words_are_refused_naming_the_key(word):
     "word, value", [("true", True), ("false", False), ("True", True), ("FALSE", False)]
 )
 def test_true_and_false_are_accepted(word, value):
-    assert parse_recipe(recipe(f"blur: {{sigma: 1, depth: {word}}}")).tasks[0].blur.depth is value
+    assert (
+        parse_recipe(recipe(f"blur: {{sigma: 1, depth: {word}}}")).tasks[0].operation("blur").depth
+        is value
+    )
 
 
 def test_names_and_task_ids_are_bounded():

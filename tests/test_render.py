@@ -60,7 +60,7 @@ def test_prepare_scene_resizes_once_by_area(scene):
 
 @pytest.mark.parametrize("family", FAMILIES)
 def test_backgrounds_are_deterministic_per_sample_and_vary_across_samples(family):
-    spec = task(f"background: {{family: {family}}}").background
+    spec = task(f"background: {{family: {family}}}").operation("background")
     a = render_background(spec, SIZE, task_rng(0, "obj/0"))
     again = render_background(spec, SIZE, task_rng(0, "obj/0"))
     other = render_background(spec, SIZE, task_rng(0, "obj/1"))
@@ -78,7 +78,7 @@ def spectrum_peak(profile: np.ndarray) -> int:
 
 
 def test_tiles_repeat_with_the_tile_period():
-    spec = task("background: {family: tiles, count: 4, tint: 0.1}").background
+    spec = task("background: {family: tiles, count: 4, tint: 0.1}").operation("background")
     image = render_background(spec, SIZE, task_rng(0, "x/0"))
     assert spectrum_peak(image.mean(axis=(0, 2))) % 4 == 0  # grout every 32 px
     assert spectrum_peak(image.mean(axis=(1, 2))) % 4 == 0
@@ -87,7 +87,9 @@ def test_tiles_repeat_with_the_tile_period():
 
 
 def test_plain_is_flat_and_vignetted():
-    spec = task("background: {family: plain, color: [80, 90, 100], vignette: 0.5}").background
+    spec = task("background: {family: plain, color: [80, 90, 100], vignette: 0.5}").operation(
+        "background"
+    )
     image = render_background(spec, SIZE, task_rng(0, "x/0"))
     centre = image[48:80, 48:80].mean()
     corners = np.mean(
@@ -96,21 +98,23 @@ def test_plain_is_flat_and_vignetted():
     assert corners < 0.75 * centre
     assert image[48:80, 48:80].std(axis=(0, 1)).max() < 0.03
     flat = render_background(
-        task("background: {family: plain, vignette: 0}").background, SIZE, task_rng(0, "x/0")
+        task("background: {family: plain, vignette: 0}").operation("background"),
+        SIZE,
+        task_rng(0, "x/0"),
     )
     assert flat.std(axis=(0, 1)).max() < 0.005
 
 
 def test_wood_grain_runs_along_x():
     image = render_background(
-        task("background: {family: wood}").background, SIZE, task_rng(0, "x/0")
+        task("background: {family: wood}").operation("background"), SIZE, task_rng(0, "x/0")
     )
     luma = image.mean(axis=2)
     assert np.abs(np.diff(luma, axis=0)).mean() > 2 * np.abs(np.diff(luma, axis=1)).mean()
 
 
 def test_fabric_weave_repeats_every_four_threads():
-    spec = task("background: {family: fabric, threads: 32, weave: twill}").background
+    spec = task("background: {family: fabric, threads: 32, weave: twill}").operation("background")
     image = render_background(spec, SIZE, task_rng(0, "x/0"))  # 4 px per thread
     repeat = np.abs(image[:, 16:] - image[:, :-16]).mean()  # same weave phase
     opposite = np.abs(image[:, 8:] - image[:, :-8]).mean()  # warp <-> weft
@@ -119,7 +123,7 @@ def test_fabric_weave_repeats_every_four_threads():
 
 def test_marble_is_light_with_few_dark_veins():
     image = render_background(
-        task("background: {family: marble}").background, SIZE, task_rng(0, "x/0")
+        task("background: {family: marble}").operation("background"), SIZE, task_rng(0, "x/0")
     )
     luma = image.mean(axis=2)
     assert np.median(luma) > 0.8
@@ -128,7 +132,9 @@ def test_marble_is_light_with_few_dark_veins():
 
 
 def test_noise_spans_its_palette():
-    spec = task("background: {family: noise, colors: [[0, 0, 255], [255, 0, 0]]}").background
+    spec = task("background: {family: noise, colors: [[0, 0, 255], [255, 0, 0]]}").operation(
+        "background"
+    )
     image = render_background(spec, SIZE, task_rng(0, "x/0"))
     assert image[..., 1].max() == 0
     assert image[..., 0].max() > 0.99 and image[..., 2].max() > 0.99
@@ -140,11 +146,15 @@ def test_image_background_cover_and_tile(tmp_path):
     picture[:25] = (0, 0, 255)  # BGR red top half
     picture[25:, :40] = (0, 255, 0)
     cv2.imwrite(str(tmp_path / "bg.png"), picture)
-    cover = task("background: {image: bg.png, fit: cover}", base_dir=tmp_path).background
+    cover = task("background: {image: bg.png, fit: cover}", base_dir=tmp_path).operation(
+        "background"
+    )
     a = render_background(cover, SIZE, task_rng(0, "x/0"))
     np.testing.assert_array_equal(a, render_background(cover, SIZE, task_rng(0, "x/1")))
     assert a[5, SIZE // 2, 0] > 0.95 and a[-5, 5, 1] > 0.95  # red top, green bottom-left
-    tile = task("background: {image: bg.png, fit: tile, repeats: 4}", base_dir=tmp_path).background
+    tile = task("background: {image: bg.png, fit: tile, repeats: 4}", base_dir=tmp_path).operation(
+        "background"
+    )
     b = render_background(tile, SIZE, task_rng(0, "x/0"))
     c = render_background(tile, SIZE, task_rng(0, "x/1"))
     assert b.shape == (SIZE, SIZE, 3) and not np.array_equal(b, c)
@@ -438,14 +448,16 @@ def test_pointwise_light_is_one_lookup_of_the_level_table(scene):
         "light: {gain: 0.3, brightness: 0.2}",
         "light: {gain: 1.7, temperature: 30000, gamma: 3.0}",
     ):
-        spec = task(ops).light
+        spec = task(ops).operation("light")
         assert light.pointwise(spec)
         rgb, _ = render_task(task(ops), scene, "obj/0")
         assert (
             rgb.tobytes()
             == to_uint8(light.apply_light(unit(scene.rgb), scene.alpha, spec)).tobytes()
         )
-    spec = task("light: {gain: 1.2, shadow: {offset: [3, 3], blur: 2, opacity: 0.5}}").light
+    spec = task("light: {gain: 1.2, shadow: {offset: [3, 3], blur: 2, opacity: 0.5}}").operation(
+        "light"
+    )
     assert not light.pointwise(spec)
     with pytest.raises(ValueError, match="position"):
         light.level_table(spec)

@@ -60,9 +60,8 @@ class TaskSpec:
     """One task: an id, a description, a seed and its (optional) operations.
 
     ``operations`` holds ``(key, spec)`` pairs in the order of
-    :data:`~jacquard_cl_gen.recipe.ops.OPERATIONS`; each operation is also an attribute named by
-    its key (``task.background``, ``task.light``, ``task.blur``), ``None`` when the task does not
-    have it.
+    :data:`~jacquard_cl_gen.recipe.ops.OPERATIONS`; :meth:`operation` gives one by its key
+    (``task.operation("light")``), ``None`` when the task does not have it.
     """
 
     id: str
@@ -70,11 +69,18 @@ class TaskSpec:
     seed: int
     operations: tuple = ()
 
-    def __getattr__(self, name):
-        # only reached for names that are not fields: the operations of the table
-        if name in table.OPERATION:
-            return dict(self.__dict__.get("operations", ())).get(name)
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+    def operation(self, key: str):
+        """The spec of the task's operation ``key`` (a key of the operation table), or None
+        when the task does not have that operation.
+
+        Raises
+        ------
+        KeyError
+            ``key`` is not an operation of the table.
+        """
+        if key not in table.OPERATION:
+            raise KeyError(f"{key!r} is not a task operation ({', '.join(table.OPERATION)})")
+        return dict(self.operations).get(key)
 
     def ops(self) -> dict:
         """The resolved operations with every parameter (defaults filled), JSON-ready.
