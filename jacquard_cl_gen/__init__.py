@@ -19,6 +19,9 @@ the Avalanche benchmark (:mod:`jacquard_cl_gen.avalanche`) need their optional e
 imported from their modules.
 """
 
+import sys as _sys
+import types as _types
+
 __version__ = "0.2.0"
 
 # The public API is re-exported lazily so that `import jacquard_cl_gen` stays
@@ -73,3 +76,20 @@ def __getattr__(name):
 
 def __dir__():
     return sorted(set(globals()) | set(_EXPORTS))
+
+
+class _Package(_types.ModuleType):
+    """This package's module object: its ``build`` is always the pipeline function.
+
+    Importing the deprecated module ``jacquard_cl_gen.build`` (``build.py``) would bind that
+    module as the package's ``build`` attribute, so that ``jacquard_cl_gen.build`` would change
+    with what happened to be imported; the package keeps the function instead.
+    """
+
+    def __setattr__(self, name, value):
+        if name == "build" and isinstance(value, _types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+_sys.modules[__name__].__class__ = _Package

@@ -1,24 +1,22 @@
-"""The old import path of the build pipeline, kept so that existing scripts still run.
+"""The old import path of the build pipeline (0.1.0's ``jacquard_cl_gen/build/``), kept so that
+existing scripts still run; importing it warns.
 
 The pipeline package is :mod:`jacquard_cl_gen.builder` (a folder named ``build/`` is skipped by
-formatters and structure tools as build output). ``from jacquard_cl_gen.build import build`` and
-``jacquard_cl_gen.build(...)`` both still work: importing this module binds it as the package's
-``build`` attribute, so the module itself is callable and runs :func:`jacquard_cl_gen.builder.build`.
+formatters and structure tools as build output). ``from jacquard_cl_gen.build import build,
+BuildResult`` still works. The package's attribute ``jacquard_cl_gen.build`` is the pipeline
+function whether or not this module was imported (the package does not let the import bind this
+module in its place).
 """
 
-import sys
-import types
+import warnings
 
-from .builder import BuildResult, build as _build
+from .builder import BuildResult, build
 
 __all__ = ["build", "BuildResult"]
 
-build = _build
-
-
-class _CallableModule(types.ModuleType):
-    def __call__(self, *args, **kwargs):
-        return _build(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+warnings.warn(
+    "the module jacquard_cl_gen.build is deprecated: write 'from jacquard_cl_gen import build' "
+    "(or 'from jacquard_cl_gen.builder import build, BuildResult')",
+    FutureWarning,
+    stacklevel=2,
+)

@@ -38,11 +38,13 @@ def test_import_is_cheap_and_torch_free():
     assert out.stdout.strip() == "[]"
 
 
-def test_old_pipeline_import_still_works():
+def test_old_pipeline_import_still_works_warns_and_leaves_build_the_function():
     code = (
-        "from jacquard_cl_gen.build import build, BuildResult; import jacquard_cl_gen as j; "
-        "from jacquard_cl_gen.builder import build as b; "
-        "assert build is b and callable(j.build); print('ok')"
+        "import jacquard_cl_gen as j; from jacquard_cl_gen.builder import build as b; "
+        "assert j.build is b; "
+        "from jacquard_cl_gen.build import build, BuildResult; import jacquard_cl_gen.build; "
+        "assert build is b and j.build is b, j.build; print('ok')"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "ok"
+    assert "FutureWarning: the module jacquard_cl_gen.build is deprecated" in out.stderr
