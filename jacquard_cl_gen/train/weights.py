@@ -301,9 +301,11 @@ def _check_run(path, content: dict) -> None:
             f"{path}: weights classes must be a list of {content['n_classes']} class names "
             f"(n_classes), got {_shown(classes)}"
         )
-    if not _names(tasks) or not tasks:
+    if "imported" in content and tasks == [] and after == -1:
+        pass  # a state dict made into a weights file (import_weights): trained elsewhere
+    elif not _names(tasks) or not tasks:
         raise TrainError(f"{path}: weights tasks must be a list of task ids, got {_shown(tasks)}")
-    if isinstance(after, bool) or not isinstance(after, int) or not 0 <= after < len(tasks):
+    elif isinstance(after, bool) or not isinstance(after, int) or not 0 <= after < len(tasks):
         raise TrainError(
             f"{path}: weights after must be a position 0..{len(tasks) - 1} in its tasks, "
             f"got {_shown(after)}"
