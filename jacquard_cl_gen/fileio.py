@@ -20,6 +20,7 @@ import contextlib
 import errno
 import os
 import re
+import secrets
 import stat
 from pathlib import Path
 from typing import Callable
@@ -49,8 +50,11 @@ _O_FLAGS = (
     | getattr(os, "O_BINARY", 0)
 )
 _O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
-#: ``.<name>.tmp-<pid>``: the temporary of an output ``<name>`` written by process ``pid``
-TMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>[0-9]+)$")
+#: a new file of ours: created here or not at all, never through a link
+_O_CREATE = os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+#: ``.<name>.tmp-<pid>-<random>``: the temporary of an output ``<name>`` written by process
+#: ``pid`` (``.<name>.tmp-<pid>``: as earlier versions named it)
+TMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>[0-9]+)(?:-[0-9a-f]+)?$")
 
 
 # -- what a path is ------------------------------------------------------------------------------
@@ -363,6 +367,34 @@ def output_folder(path, what: str, error=JclError):
         raise
 
 
+def make_own_folder(path, what: str, error=JclError) -> Path:
+    """Create folder ``path`` inside a folder of ours (its parent exists), or accept the real
+    folder already there: a symbolic link at the name (to a folder elsewhere) or anything but
+    a folder is refused, so that nothing is written through it.
+
+    Raises
+    ------
+    error
+        ``"<path>: is a symbolic link, not a folder of ours; the <what> is not written through
+        it (move it away)"``.
+    """
+    path = Path(path)
+    try:
+        os.mkdir(path, 0o777)
+        return path
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise error(f"{path}: cannot create the {what} folder ({os_reason(exc)})") from None
+    mode = os.lstat(path).st_mode
+    if not stat.S_ISDIR(mode):
+        raise error(
+            f"{path}: is {file_kind(mode)}, not a folder of ours; the {what} is not written "
+            f"through it (move it away)"
+        )
+    return path
+
+
 def check_outputs(paths, what: str, error=JclError) -> None:
     """:func:`check_output` of each path: refused before any work if one holds a non-regular file."""
     for path in paths:
@@ -371,7 +403,8 @@ def check_outputs(paths, what: str, error=JclError) -> None:
 
 def remove_stale_temporaries(path) -> list:
     """Remove ``.<name>.tmp-<pid>`` files beside ``path`` whose process no longer exists
-    (left by a ``kill -9``); folders and other names are left alone. Returns what was removed."""
+    (left by a ``kill -9``); links, folders, other nodes and other names are left alone (a
+    temporary of ours is always a regular file). Returns what was removed."""
     path = Path(path)
     removed = []
     try:
@@ -386,12 +419,111 @@ def remove_stale_temporaries(path) -> list:
         if pid == os.getpid() or pid_alive(pid):
             continue
         try:
-            if not entry.is_dir(follow_symlinks=False):
+            if entry.is_file(follow_symlinks=False):  # a link or a node there was never ours
                 os.unlink(entry.path)
                 removed.append(Path(entry.path))
         except OSError:
             pass
     return removed
+
+
+def temporary_name(target, prefix: str = ".") -> Path:
+    """A fresh temporary name beside ``target``: ``<prefix><name>.tmp-<pid>-<random>``.
+
+    The pid tells a later run whose temporary it is (removed once that process is gone); the
+    random part makes the name impossible to guess, so nothing can be planted there ahead of
+    us (a pid is reused predictably: links planted for the coming pids were written through).
+    """
+    target = Path(target)
+    return target.with_name(f"{prefix}{target.name}.tmp-{os.getpid()}-{secrets.token_hex(6)}")
+
+
+def create_temporary(target, what: str = "file", error=JclError, *, prefix: str = "."):
+    """Create a new, empty regular file of ours beside ``target``, never through a planted link.
+
+    The file gets a :func:`temporary_name` and is created exclusively (``O_CREAT | O_EXCL |
+    O_NOFOLLOW``): whatever is at a name already (a link, a device, a file of someone else) is
+    neither followed nor removed; the creation just takes another name.
+
+    Parameters
+    ----------
+    target : str or Path
+        The output the temporary stands for (its folder exists).
+    what, error
+        For the message, as in :func:`atomic_write`.
+    prefix : str
+        Put before the name (``"."`` hides it; a build folder's temporaries have none).
+
+    Returns
+    -------
+    (Path, os.stat_result)
+        The temporary and its ``fstat``: :func:`check_temporary` compares it before the rename.
+
+    Raises
+    ------
+    error
+        ``"<tmp>: cannot create the temporary <what> (<reason>); nothing was written"``.
+    """
+    for _ in range(8):  # a random name taken: only by a chance of 2**-48 or by someone listing
+        tmp = temporary_name(target, prefix)
+        try:
+            fd = os.open(tmp, _O_CREATE, 0o644)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise error(
+                f"{tmp}: cannot create the temporary {what} ({os_reason(exc)}); nothing was written"
+            ) from None
+        try:
+            return tmp, os.fstat(fd)
+        finally:
+            os.close(fd)
+    raise error(f"{target}: cannot create a temporary {what} beside it (every name taken)")
+
+
+def open_temporary(tmp, created: os.stat_result, what: str = "file", error=JclError):
+    """Open the temporary :func:`create_temporary` made for writing (binary, ``"wb"``), refused
+    if the name now holds anything else: never written through a link put there meanwhile."""
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | _O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise error(
+            f"{tmp}: cannot write the temporary {what} ({os_reason(exc)}); nothing was written"
+        ) from None
+    info = os.fstat(fd)
+    if (info.st_dev, info.st_ino) != (created.st_dev, created.st_ino):
+        os.close(fd)
+        raise error(
+            f"{tmp}: the temporary {what} was replaced by something else; nothing was written"
+        )
+    return os.fdopen(fd, "wb")
+
+
+def check_temporary(tmp, created: os.stat_result, what: str = "file", error=JclError) -> None:
+    """Refuse ``tmp`` if it is no longer the regular file :func:`create_temporary` made
+    (replaced by a link or another file while it was written): it is never renamed into place."""
+    try:
+        info = os.lstat(tmp)
+    except OSError as exc:
+        raise error(
+            f"{tmp}: the temporary {what} is gone ({os_reason(exc)}); nothing was written"
+        ) from None
+    if not stat.S_ISREG(info.st_mode) or (info.st_dev, info.st_ino) != (
+        created.st_dev,
+        created.st_ino,
+    ):
+        raise error(
+            f"{tmp}: the temporary {what} was replaced by something else; nothing was written"
+        )
+
+
+def fsync_file(path) -> None:
+    """``fsync`` the regular file at ``path`` (a link is not followed: ``ELOOP``)."""
+    fd = os.open(path, os.O_RDONLY | _O_NOFOLLOW | getattr(os, "O_NONBLOCK", 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def atomic_write(path, write: Callable[[Path], None], what: str = "file", error=JclError) -> Path:
@@ -403,7 +535,7 @@ def atomic_write(path, write: Callable[[Path], None], what: str = "file", error=
         The output. Missing parent folders are created.
     write : callable
         ``write(tmp)`` writes the whole content to the path ``tmp`` (created empty, mode 0644
-        less the umask, before the call: any link placed at that name is gone).
+        less the umask, under a name nobody could guess: :func:`create_temporary`).
     what : str
         What the file is, for the messages ("scores", "predictions file", ...).
     error : type
@@ -425,43 +557,23 @@ def atomic_write(path, write: Callable[[Path], None], what: str = "file", error=
     """
     path = Path(path)
     check_output(path, what, error)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    created = False
+    tmp, created = None, None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(path)
-        if os.path.lexists(
-            tmp
-        ):  # ours, from an earlier write of this process: never written through
-            os.unlink(tmp)
-        os.close(
-            os.open(
-                tmp,
-                os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
-                0o644,
-            )
-        )
-        created = True
+        tmp, created = create_temporary(path, what, error)
         write(tmp)
-        fd = os.open(tmp, os.O_RDONLY | _O_NOFOLLOW)
-        try:
-            if not stat.S_ISREG(os.fstat(fd).st_mode):
-                raise error(
-                    f"{tmp}: the temporary {what} was replaced by something else; "
-                    f"nothing was written"
-                )
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        check_temporary(tmp, created, what, error)
+        fsync_file(tmp)
         check_output(path, what, error)  # again: the name may have changed meanwhile
         os.replace(tmp, path)
-        created = False
+        created = None
     except OSError as exc:
         raise error(
             f"{path}: cannot write the {what} ({os_reason(exc)}); nothing was written there"
         ) from None
     finally:
-        if created:
+        if created is not None:
             try:
                 os.unlink(tmp)
             except OSError:
@@ -490,9 +602,15 @@ __all__ = [
     "check_output_folder",
     "check_outputs",
     "make_folders",
+    "make_own_folder",
     "remove_empty_folders",
     "output_folder",
     "remove_stale_temporaries",
+    "temporary_name",
+    "create_temporary",
+    "open_temporary",
+    "check_temporary",
+    "fsync_file",
     "atomic_write",
     "write_text",
 ]

@@ -22,6 +22,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import JclError
+from .fileio import atomic_write
 
 #: kind -> (folder name, file suffix)
 KINDS = {"recipe": ("recipes", ".yaml"), "manifest": ("manifests", ".json")}
@@ -162,21 +163,10 @@ def copy_out(name: str, destination, *, force: bool = False) -> Path:
     target = Path(destination)
     if target.is_dir():
         target = target / source.name
-    if (target.exists() or target.is_symlink()) and not force:
+    if os.path.lexists(target) and not force:
         raise ResourceError(f"{target}: already exists; use --force to replace it")
-    if target.is_symlink() or (target.exists() and not target.is_file()):
-        raise ResourceError(f"{target}: not a regular file; not replaced")
-    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    try:
-        tmp.write_bytes(source.read_bytes())
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise ResourceError(
-            f"{target}: cannot write ({exc.strerror or exc}); nothing was written"
-        ) from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return target
+    content = source.read_bytes()
+    return atomic_write(target, lambda tmp: tmp.write_bytes(content), kind, ResourceError)
 
 
 def _recipe_line(path: Path) -> str:

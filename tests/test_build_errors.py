@@ -262,7 +262,7 @@ def test_killed_build_leaves_nothing(tiny_sample, tmp_path, sig):
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     deadline = time.monotonic() + 60
-    while not (out.is_dir() and any(p.name.endswith(f"tmp-{proc.pid}") for p in out.iterdir())):
+    while not (out.is_dir() and any(f".tmp-{proc.pid}-" in p.name for p in out.iterdir())):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.05)
     time.sleep(0.5)

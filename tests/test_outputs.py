@@ -276,10 +276,15 @@ def test_atomic_write_never_writes_through_a_link_at_its_temporary_name(tmp_path
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
     target = tmp_path / "out.json"
-    (tmp_path / f".out.json.tmp-{os.getpid()}").symlink_to(victim)  # planted at our temporary
+    planted = [f".out.json.tmp-{os.getpid()}", f".out.json.tmp-{os.getpid() + 1}"]
+    for name in planted:  # at our temporary's name of earlier versions, and a coming pid's
+        (tmp_path / name).symlink_to(victim)
     atomic_write(target, lambda tmp: tmp.write_bytes(b"{}\n"), "scores")
     assert victim.read_text() == "precious\n" and target.read_bytes() == b"{}\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json", "victim.txt"]
+    # the planted links are not ours: neither followed nor removed
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["out.json", "victim.txt", *planted]
+    )
 
 
 def test_atomic_write_removes_a_dead_processs_temporary_and_its_own_on_failure(tmp_path):

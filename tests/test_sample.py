@@ -15,6 +15,7 @@ from jacquard_cl_gen.cli import main
 from jacquard_cl_gen.errors import BuildError
 from jacquard_cl_gen.grasp import rectangles
 from jacquard_cl_gen.sample import catalog, generate_sample, write_sample
+from jacquard_cl_gen.sample import generate
 from jacquard_cl_gen.sample import scene as scene_module
 from jacquard_cl_gen.source import (
     PAPER_CATEGORIES,
@@ -86,7 +87,10 @@ def loaded(scenes):
 def test_layout_and_names(tiny_sample):
     parts = sorted(p.name for p in tiny_sample.iterdir() if p.is_dir())
     assert len(parts) >= 2 and all(re.fullmatch(r"Jacquard_Dataset_\d+", p) for p in parts)
-    assert sorted(p.name for p in tiny_sample.iterdir() if p.is_file()) == ["metadata.csv"]
+    assert sorted(p.name for p in tiny_sample.iterdir() if p.is_file()) == [
+        ".jcl-sample",
+        "metadata.csv",
+    ]
     ids = []
     for part in parts:
         for folder in (tiny_sample / part).iterdir():
@@ -284,7 +288,7 @@ def test_same_seed_same_bytes_whatever_the_workers(tmp_path, monkeypatch):
     one = write_sample(tmp_path / "one", "tiny", seed=3, workers=1, objects_per_category=1)
     two = generate_sample(tmp_path / "two", "tiny", seed=3, workers=2, objects_per_category=1)
     digest = tree_digest(one.path)
-    assert len(digest) == 4 * 25 + 1
+    assert len(digest) == 4 * 25 + 2  # the scenes, metadata.csv, the mark
     assert digest == tree_digest(two)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["one", "two"]
     assert one.scenes == 20 and one.objects == 4
@@ -318,8 +322,15 @@ def test_refuses_non_empty_folder_unless_forced(tmp_path, monkeypatch):
     assert result.exit_code == 2 and "--force only replaces an earlier sample" in result.output
     assert (target / "keep.txt").exists()
     (target / "keep.txt").unlink()
-    (target / "metadata.csv").write_text("an earlier sample's\n")
+    # a user's own release looks the same, but has no generator's mark: never removed (issue 32)
+    (target / "metadata.csv").write_text("a user's release\n")
     (target / "Jacquard_Dataset_7").mkdir()
+    result = runner.invoke(
+        main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"]
+    )
+    assert result.exit_code == 2 and "no .jcl-sample mark" in result.output, result.output
+    assert (target / "metadata.csv").read_text() == "a user's release\n"
+    (target / ".jcl-sample").write_text(generate.MARK_TEXT)  # as an earlier sample holds it
     result = runner.invoke(
         main, ["sample", str(target), "--scale", "tiny", "--workers", "1", "--force"]
     )

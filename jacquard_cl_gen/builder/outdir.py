@@ -1,7 +1,7 @@
 """The output folder of a build: one build at a time, temporary names, the final renames.
 
-A build writes every output under a temporary name ``<name>.tmp-<pid>`` in the output
-folder and renames them into place only once all are complete (:meth:`OutputFolder.commit`),
+A build writes every output under a temporary name ``<name>.tmp-<pid>-<random>`` in the output
+folder (created exclusively under a name nobody can guess: never through a link planted there) and renames them into place only once all are complete (:meth:`OutputFolder.commit`),
 so an interrupted or failed build leaves nothing at the final paths. For the whole build,
 renames included, it holds an exclusive lock (``flock``) on ``<out>/.jcl-build.lock``: a
 second build into the same folder fails at once instead of interleaving its renames with the
@@ -14,14 +14,26 @@ import errno
 import fcntl
 import os
 import re
+import stat
 from pathlib import Path
 
 from ..errors import BuildError
-from ..fileio import make_folders, os_reason, pid_alive, remove_empty_folders
+from ..fileio import (
+    check_temporary,
+    create_temporary,
+    file_kind,
+    make_folders,
+    open_temporary,
+    os_reason,
+    pid_alive,
+    remove_empty_folders,
+    replaceable,
+)
 
 LOCK_NAME = ".jcl-build.lock"
-#: ``<name>.tmp-<pid>``: the temporary of an output ``<name>`` written by process ``pid``
-TMP_PATTERN = re.compile(r"^(?P<name>.+)\.tmp-(?P<pid>[0-9]+)$")
+#: ``<name>.tmp-<pid>-<random>``: the temporary of an output ``<name>`` written by process ``pid``
+#: (``<name>.tmp-<pid>``: as earlier versions named it)
+TMP_PATTERN = re.compile(r"^(?P<name>.+)\.tmp-(?P<pid>[0-9]+)(?:-[0-9a-f]+)?$")
 
 
 class OutputFolder:
@@ -45,6 +57,7 @@ class OutputFolder:
         self.created = []
         self._fd = None
         self._temporaries = {}
+        self._created = {}
 
     # -- lock ---------------------------------------------------------------------------
     def acquire(self) -> "OutputFolder":
@@ -65,12 +78,7 @@ class OutputFolder:
     def _lock(self):
         lock = self.path / LOCK_NAME
         while True:
-            try:
-                fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-            except OSError as exc:
-                raise BuildError(
-                    f"{self.path}: cannot write in the output folder ({os_reason(exc)})"
-                ) from None
+            fd = _open_lock(lock)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:
@@ -86,12 +94,8 @@ class OutputFolder:
                     f"{self.path}: cannot lock the output folder ({os_reason(exc)})"
                 ) from None
             # The previous holder unlinks the lock file before releasing it: if the name now
-            # points elsewhere (or nowhere), this lock guards a dead file; take a fresh one.
-            try:
-                same = os.stat(lock).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
+            # holds another file (or nothing), this lock guards a dead file; take a fresh one.
+            if _same_file(lock, fd):
                 break
             os.close(fd)
         self._fd = fd
@@ -102,10 +106,14 @@ class OutputFolder:
             pass
 
     def release(self) -> None:
-        """Remove the lock file and release the lock (the folder itself stays, as the user named it)."""
+        """Remove the lock file and release the lock (the folder itself stays, as the user named it).
+
+        Only the file this build locked is removed: whatever took its name meanwhile stays."""
         if self._fd is not None:
+            lock = self.path / LOCK_NAME
             try:
-                os.unlink(self.path / LOCK_NAME)
+                if _same_file(lock, self._fd):
+                    os.unlink(lock)
             except OSError:
                 pass
             os.close(self._fd)
@@ -131,16 +139,16 @@ class OutputFolder:
     def _check_targets(self):
         for name in self.outputs:
             path = self.final(name)
-            if path.is_symlink() or path.exists():
-                if path.is_dir():
-                    raise BuildError(
-                        f"{path}: is a folder, not a build output; move it away "
-                        f"(--force only replaces files)"
-                    )
-                if not path.is_file():
-                    raise BuildError(f"{path}: is not a regular file; move it away")
-                if not self.force:
-                    raise BuildError(f"{path}: already exists (use --force to replace it)")
+            kind = replaceable(path)
+            if kind == "a folder":
+                raise BuildError(
+                    f"{path}: is a folder, not a build output; move it away "
+                    f"(--force only replaces files)"
+                )
+            if kind is not None:  # a link too: --force replaces only regular files of ours
+                raise BuildError(f"{path}: is {kind}, not a regular file; move it away")
+            if os.path.lexists(path) and not self.force:
+                raise BuildError(f"{path}: already exists (use --force to replace it)")
 
     def _remove_stale(self):
         names = set(self.outputs)
@@ -149,8 +157,8 @@ class OutputFolder:
             if not found or found.group("name") not in names:
                 continue
             pid = int(found.group("pid"))
-            if pid == os.getpid() or pid_alive(pid):
-                continue
+            if pid == os.getpid() or pid_alive(pid) or not _regular(entry):
+                continue  # a link or a node at such a name was never ours: left alone
             try:
                 entry.unlink()
                 self.removed_stale.append(entry)
@@ -158,28 +166,36 @@ class OutputFolder:
                 pass
 
     def temporary(self, name) -> Path:
-        """The temporary path of output ``name`` (one of ``outputs``), removed by :meth:`abort`."""
+        """The temporary path of output ``name`` (one of ``outputs``), created empty and
+        exclusively (:func:`~jacquard_cl_gen.fileio.create_temporary`: never through a link
+        planted at the name), removed by :meth:`abort`."""
         if name not in self.outputs:
             raise ValueError(f"{name} is not an output of this build")
-        path = self.path / f"{name}.tmp-{os.getpid()}"
-        self._temporaries[name] = path
+        path, created = create_temporary(self.final(name), "build output", BuildError, prefix="")
+        self._temporaries[name], self._created[name] = path, created
         return path
 
     def write_bytes(self, name, data: bytes) -> Path:
         """Write a small output's bytes to its temporary (renamed by :meth:`commit`)."""
         path = self.temporary(name)
-        with open(path, "wb") as handle:
+        with open_temporary(path, self._created[name], "build output", BuildError) as handle:
             handle.write(data)
         return path
 
     def commit(self) -> None:
-        """Rename every temporary to its final name, in ``outputs`` order (the manifest last)."""
+        """Rename every temporary to its final name, in ``outputs`` order (the manifest last).
+
+        Each temporary must still be the file :meth:`temporary` created (never a link or
+        another file put there meanwhile), and each final name a regular file or nothing."""
         if set(self._temporaries) != set(self.outputs):
             raise RuntimeError(
                 f"not every output was written: {sorted(set(self.outputs) - set(self._temporaries))}"
             )
-        if not self.force:
-            self._check_targets()  # the lock keeps other builds out; this catches anything else
+        for name in self.outputs:
+            check_temporary(
+                self._temporaries[name], self._created[name], "build output", BuildError
+            )
+        self._check_targets()  # the lock keeps other builds out; this catches anything else
         for name in self.outputs:
             os.replace(self._temporaries[name], self.final(name))
         self._temporaries = {}
@@ -196,9 +212,57 @@ class OutputFolder:
         self._temporaries = {}
 
 
+def _regular(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
 def _read_pid(fd) -> int:
     try:
         text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
         return int(text) if text.isdigit() else 0
     except OSError:
         return 0
+
+
+def _open_lock(lock: Path) -> int:
+    """Open (or create) the lock file, never through a link and never a FIFO or a device: what is
+    at the name is looked at before it is opened (opening some devices has effects), the open
+    does not follow a link nor block, and the open file is checked again."""
+    kind = replaceable(lock)
+    if kind is None:
+        try:
+            fd = os.open(
+                lock,
+                os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK,
+                0o644,
+            )
+        except OSError as exc:
+            if exc.errno != errno.ELOOP:
+                raise BuildError(
+                    f"{lock.parent}: cannot write in the output folder ({os_reason(exc)})"
+                ) from None
+            kind = "a symbolic link"
+        else:
+            info = os.fstat(fd)
+            if stat.S_ISREG(info.st_mode) and info.st_nlink <= 1:
+                return fd
+            os.close(fd)
+            kind = file_kind(info.st_mode)
+            if stat.S_ISREG(info.st_mode):  # truncating it would truncate its other names
+                kind = f"a file with {info.st_nlink - 1} other name(s) (a hard link)"
+    raise BuildError(
+        f"{lock}: is {kind}, not a regular file; the build lock is never opened through it "
+        f"(move it away)"
+    )
+
+
+def _same_file(lock: Path, fd: int) -> bool:
+    """Whether the name ``lock`` (not followed) is the file open as ``fd``."""
+    try:
+        named, held = os.lstat(lock), os.fstat(fd)
+    except OSError:
+        return False
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)

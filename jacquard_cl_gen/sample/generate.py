@@ -1,6 +1,8 @@
 """Writing a whole synthetic release: temp folder, process pool, rename, summary.
 
-The release is written into ``.<name>.tmp-<pid>`` beside the target and renamed at the end.
+The release is written into ``.<name>.tmp-<pid>-<random>`` beside the target (a new folder, marked
+as the generator's with a ``.jcl-sample`` file) and renamed at the end. ``--force`` replaces only a
+folder holding that mark: a user's own release that looks the same is refused.
 SIGINT, SIGTERM and SIGHUP unwind the same way (:class:`~jacquard_cl_gen.signals.StopSignals`):
 the pool's workers ignore them (the parent stops them: pending scenes cancelled, running ones
 finished, every worker joined), and the temporary folder is removed. A temporary left by a
@@ -11,6 +13,7 @@ process no longer exists.
 import multiprocessing
 import os
 import re
+import secrets
 import shutil
 import stat
 import time
@@ -93,31 +96,61 @@ def _check_target(out: Path, force: bool):
     entries = list(out.iterdir())
     if entries and not force:
         raise BuildError(f"{out}: folder exists and is not empty (use --force to replace it)")
-    if entries and not _is_sample(entries):
+    if entries and not _is_sample(out):
         raise BuildError(
-            f"{out}: folder holds files that are not a sample's (a sample is metadata.csv "
-            f"and Jacquard_Dataset_<n> folders); --force only replaces an earlier sample"
+            f"{out}: folder is not a sample written by jcl-gen sample (no {MARKER} mark, or "
+            f"files other than metadata.csv and Jacquard_Dataset_<n> folders); --force only "
+            f"replaces an earlier sample"
         )
 
 
 _PART = re.compile(r"^Jacquard_Dataset_[0-9]+$")
+#: The generator's mark in every release it writes: ``--force`` and the cleanup of temporaries
+#: remove only folders holding it, never a release of the user's that looks the same.
+MARKER = ".jcl-sample"
+MARK_TEXT = "written by jcl-gen sample; jcl-gen sample --force replaces this folder\n"
 
 
-def _is_sample(entries) -> bool:
-    """Whether a folder's entries are a sample's: ``metadata.csv`` and ``Jacquard_Dataset_<n>`` folders."""
-    names = {e.name for e in entries}
-    return "metadata.csv" in names and all(
-        e.name == "metadata.csv" or (_PART.match(e.name) and e.is_dir() and not e.is_symlink())
+def _mark(folder: Path) -> None:
+    """Write the generator's mark into a folder it has just created."""
+    fd = os.open(folder / MARKER, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)
+    with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        handle.write(MARK_TEXT)
+
+
+def _is_sample(folder: Path) -> bool:
+    """Whether ``folder`` (not a link) is a release we wrote: our mark, ``metadata.csv`` and
+    ``Jacquard_Dataset_<n>`` folders, nothing else."""
+    try:
+        if not stat.S_ISDIR(os.lstat(folder).st_mode):
+            return False
+        mark = os.lstat(folder / MARKER)
+        entries = list(os.scandir(folder))
+    except OSError:
+        return False
+    if not stat.S_ISREG(mark.st_mode) or mark.st_size != len(MARK_TEXT):
+        return False
+    return all(
+        e.name in (MARKER, "metadata.csv")
+        or (_PART.match(e.name) and e.is_dir(follow_symlinks=False))
         for e in entries
     )
 
 
-_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?:tmp|old)-(?P<pid>[0-9]+)$")
+def _holds_mark(folder: Path) -> bool:
+    """Whether ``folder`` holds the generator's mark (a regular file, not a link)."""
+    try:
+        return stat.S_ISREG(os.lstat(folder / MARKER).st_mode)
+    except OSError:
+        return False
+
+
+_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?:tmp|old)-(?P<pid>[0-9]+)(?:-[0-9a-f]+)?$")
 
 
 def _remove_stale(out: Path) -> list:
     """Remove ``.<name>.tmp-<pid>`` / ``.<name>.old-<pid>`` folders beside ``out`` left by runs
-    that were killed (their process no longer exists)."""
+    that were killed (their process no longer exists); only folders holding our mark."""
     removed = []
     for entry in sorted(out.parent.iterdir()):
         found = _TEMPORARY.match(entry.name)
@@ -126,9 +159,38 @@ def _remove_stale(out: Path) -> list:
         pid = int(found.group("pid"))
         if pid == os.getpid() or pid_alive(pid) or entry.is_symlink() or not entry.is_dir():
             continue
+        if not _holds_mark(entry):  # not a temporary of ours (a folder a user named so): stays
+            continue
         shutil.rmtree(entry, ignore_errors=True)
         removed.append(entry)
     return removed
+
+
+def _new_name(out: Path, kind: str) -> Path:
+    """``.<name>.<kind>-<pid>-<random>`` beside ``out``: a name nobody could plant anything at."""
+    return out.parent / f".{out.name}.{kind}-{os.getpid()}-{secrets.token_hex(6)}"
+
+
+def _new_folder(out: Path) -> Path:
+    """Create the sample's temporary folder beside ``out`` (``mkdir`` is exclusive: nothing at
+    the name is followed or removed), marked as ours."""
+    for _ in range(8):
+        temp = _new_name(out, "tmp")
+        try:
+            temp.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise BuildError(
+                f"{temp}: cannot create the sample's temporary folder ({exc.strerror or exc})"
+            ) from None
+        try:
+            _mark(temp)
+        except BaseException:
+            shutil.rmtree(temp, ignore_errors=True)
+            raise
+        return temp
+    raise BuildError(f"{out}: cannot create a temporary folder beside it (every name taken)")
 
 
 def write_sample(
@@ -177,11 +239,8 @@ def write_sample(
     objects = catalog.plan_objects(scale, int(seed), objects_per_category)
     for path in _remove_stale(out):
         echo(f"removed {path}: left by a sample run that was killed")
-    temp = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    if temp.exists():
-        shutil.rmtree(temp)
     with StopSignals() as stop:
-        temp.mkdir()
+        temp = _new_folder(out)
         try:
             counts = _write_objects(objects, temp, workers, stop)
             text = metadata.format_metadata(metadata.metadata_rows(objects, scale, int(seed)))
@@ -190,7 +249,7 @@ def write_sample(
             with stop.deferred():
                 _replace(temp, out)
         except BaseException:
-            shutil.rmtree(temp, ignore_errors=True)
+            shutil.rmtree(temp, ignore_errors=True)  # created by the mkdir above: ours
             raise
     per_category = {}
     for spec in objects:
@@ -247,11 +306,13 @@ def _write_objects(objects, root: Path, workers, stop):
 
 def _replace(temp: Path, out: Path):
     """Move the finished ``temp`` folder to ``out``, replacing what is there."""
-    if out.is_dir():
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        out.rename(old)
+    if os.path.lexists(out):
+        if not _is_sample(out):  # checked at the start; the folder may have changed since
+            _check_target(out, True)
+        old = _new_name(out, "old")
+        out.rename(old)  # onto a new name: rename never replaces a non-empty folder nor a file
         temp.rename(out)
-        shutil.rmtree(old)
+        shutil.rmtree(old)  # the release we checked and moved aside: ours
     else:
         temp.rename(out)
 

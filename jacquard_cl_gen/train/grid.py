@@ -16,6 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from .catalogue import grid_parameters
+from .. import fileio
 from ..errors import JclError
 from .config import TrainConfig, TrainError
 from .loop import train_run
@@ -59,6 +60,8 @@ def grid_search(
             config, **{parameter: float(value)}, epochs=min(config.epochs, grid_epochs)
         )
         name = f"{config.run_name()}-{parameter}-{value:g}"
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        fileio.make_own_folder(Path(out_dir) / "grid", "grid search", TrainError)
         result = _finished(Path(out_dir) / "grid" / f"{name}.json", short, init)
         if result is None:
             result = train_run(

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from .. import __version__
+from .. import __version__, fileio
 from ..progress import echo, progress
 from .checkpoint import check_state_dict, checkpoint_path, load_checkpoint, save_checkpoint
 from .config import TrainConfig, TrainError, derive_seed, describe_profile
@@ -321,6 +321,7 @@ def train_run(
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    fileio.make_own_folder(out_dir / "timing", "timing JSON", TrainError)  # before any work
     name = name or config.run_name()
     dev = resolve_device(device)
     _deterministic(dev)
@@ -540,6 +541,7 @@ def train_run(
     timing.update(
         name=name, device=_device_name(dev), total_seconds=float(sum(timing["task_seconds"]))
     )
+    fileio.make_own_folder(out_dir / "timing", "timing JSON", TrainError)  # still ours
     write_json(timing_path(out_dir, name), timing, "timing JSON")
     write_json(out_dir / f"{name}.json", result)
     ckpt.unlink(missing_ok=True)
