@@ -14,7 +14,7 @@ from pathlib import Path, PurePosixPath
 
 from .. import __version__
 from ..errors import VerifyError
-from ..fileio import check_regular
+from ..fileio import check_regular, read_regular_file
 from .manifest import MANIFEST_VERSION
 
 #: a full 10-task build at 224 px records ~10 MB; far above, far below memory trouble
@@ -111,13 +111,18 @@ def load_manifest(path) -> dict:
     path = Path(path)
     if not path.exists():
         raise VerifyError(f"{path}: no manifest (give one with --manifest)")
-    check_regular(path, "manifest", VerifyError, MANIFEST_LIMIT)
+    size = check_regular(path, "manifest", VerifyError, MANIFEST_LIMIT).st_size
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(read_regular_file(path, "manifest", VerifyError, MANIFEST_LIMIT))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise VerifyError(f"{path}: not a JSON manifest ({exc})") from None
     except RecursionError:
         raise VerifyError(f"{path}: not a manifest (JSON nested too deeply)") from None
+    except MemoryError:  # a manifest of many small records takes ~10 times its size in memory
+        raise VerifyError(
+            f"{path}: the manifest ({size / 2**20:.0f} MiB) does not fit in memory; "
+            f"verify it on a machine with more memory"
+        ) from None
     if not isinstance(data, dict) or "arrays" not in data or "outputs" not in data:
         raise VerifyError(f"{path}: not a jacquard-cl manifest (no 'arrays' / 'outputs')")
     version = data.get("manifest_version")

@@ -58,14 +58,22 @@ def command(build, predictions, output, split, decode, width_scale):
     with a hit among 10) and Ac per task, and the decoding used; with after/<i> rows also
     A_i and BF_i. The file format is described in docs/metrics.md.
     """
+    from ..errors import PredictionError
     from ..fileio import check_output
     from ..score import format_table, score_predictions, write_scores
 
     if output:  # before the work: -o over a device node, FIFO, link or folder is refused
         check_output(output, "scores")
-    scores = score_predictions(
-        build, predictions, split=split, decode=decode, width_scale=width_scale
-    )
+    try:
+        scores = score_predictions(
+            build, predictions, split=split, decode=decode, width_scale=width_scale
+        )
+    except MemoryError as exc:  # e.g. a hand-made build of 2 M ground-truth rows per sample
+        raise PredictionError(
+            f"{predictions}: scoring against {build} ran out of memory "
+            f"({' '.join(str(exc).split()) or 'MemoryError'}); its ground-truth grasps or the "
+            f"predictions are far larger than a real build's"
+        ) from None
     if output:
         write_scores(scores, output)
     click.echo(format_table(scores))

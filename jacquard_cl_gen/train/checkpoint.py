@@ -45,6 +45,13 @@ from .. import fileio
 
 MAGIC = b"jacquard-cl-torch"
 CONTAINER_VERSION = 1
+#: Largest checkpoint or weights file read. A paper-profile checkpoint (the model, Adam's two
+#: moments, the best and the task-start weights, a method's Fisher / Ω and anchors) is about
+#: 60 MB and a weights file 8 MB: far below, while a wrong file (a device, a 5 GB image) fails
+#: at once instead of filling memory.
+FILE_LIMIT = 1 << 30
+#: A header line is far shorter; a file without a newline in its first bytes is not ours.
+HEADER_LIMIT = 256
 
 
 def checkpoint_path(out_dir, name: str) -> Path:
@@ -88,12 +95,12 @@ def read_hashed(path, kind: str, device=None) -> dict:
     """
     path = Path(path)
     hint = "delete it to start over" if kind == "checkpoint" else "get an intact copy"
-    try:
-        blob = path.read_bytes()
-    except OSError as exc:
-        raise TrainError(f"{path}: cannot read the {kind} file ({exc.strerror or exc})") from None
-    head, sep, rest = blob.partition(b"\n")
-    parts = head.split(b" ")
+    try:  # a FIFO, a device or a file past the limit: one line, nothing read
+        blob = memoryview(fileio.read_regular_file(path, f"{kind} file", TrainError, FILE_LIMIT))
+    except MemoryError:
+        raise TrainError(f"{path}: the {kind} file does not fit in memory") from None
+    head, sep, rest = _split_line(blob)
+    parts = bytes(head).split(b" ")
     if not sep or len(parts) != 3 or parts[0] != MAGIC:
         raise TrainError(f"{path}: not a jcl-gen {kind} file (no jacquard-cl-torch header); {hint}")
     if parts[1].decode(errors="replace") != kind:
@@ -105,8 +112,8 @@ def read_hashed(path, kind: str, device=None) -> dict:
             f"{path}: {kind} container version {parts[2].decode(errors='replace')} "
             f"is not {CONTAINER_VERSION}"
         )
-    digest, sep, payload = rest.partition(b"\n")
-    if not sep or hashlib.sha256(payload).hexdigest().encode() != digest:
+    digest, sep, payload = _split_line(rest)
+    if not sep or hashlib.sha256(payload).hexdigest().encode() != bytes(digest):
         raise TrainError(
             f"{path}: damaged {kind} (sha256 of its content does not match the "
             f"recorded hash); {hint}"
@@ -121,6 +128,15 @@ def read_hashed(path, kind: str, device=None) -> dict:
         ) from None
     except Exception as exc:  # an intact hash over content torch cannot read: a foreign writer
         raise TrainError(f"{path}: unreadable {kind} ({exc.__class__.__name__}); {hint}") from None
+
+
+def _split_line(data: memoryview) -> tuple:
+    """``bytes.partition(b"\\n")`` of a memoryview, without copying the rest (a payload of
+    hundreds of MB is not held twice)."""
+    end = bytes(data[:HEADER_LIMIT]).find(b"\n")
+    if end < 0:
+        return data, b"", data[len(data) :]
+    return data[:end], b"\n", data[end + 1 :]
 
 
 def unsafe_global(exc: Exception) -> str:
