@@ -8,6 +8,7 @@ data commands never import torch.
 
 import importlib
 import os
+import re
 import signal
 import sys
 import traceback
@@ -72,9 +73,20 @@ def _warning_line(message, category, filename, lineno, line=None) -> str:
     return f"jcl-gen: warning: {text}\n"
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def _one_line(text: str) -> str:
+    """``text`` as one printable line: control characters (a newline in a file name the user
+    gave) as escapes (``\\n``), undecodable bytes of a name as ``\\x..``; so an error stays
+    one line and says exactly which name it means."""
+    text = _CONTROL.sub(lambda found: repr(found.group())[1:-1], text)
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def _usage_line(exc: click.UsageError) -> str:
     """A click usage error in one line (click prints usage, a hint and the error on three)."""
-    text = " ".join(exc.format_message().split()).rstrip(".")
+    text = _one_line(exc.format_message()).rstrip(".")
     where = exc.ctx.command_path if exc.ctx is not None else "jcl-gen"
     return f"jcl-gen: error: {text} (see '{where} --help')"
 
@@ -92,7 +104,7 @@ class LazyGroup(click.Group):
             click.echo(_usage_line(exc), err=True)
             sys.exit(exc.exit_code)
         except click.ClickException as exc:  # e.g. a file option click could not open
-            click.echo(f"jcl-gen: error: {' '.join(exc.format_message().split())}", err=True)
+            click.echo(f"jcl-gen: error: {_one_line(exc.format_message())}", err=True)
             sys.exit(exc.exit_code)
         except click.Abort:  # Ctrl-C or end of input while click parsed or prompted
             click.echo("jcl-gen: interrupted", err=True)
@@ -123,7 +135,7 @@ class LazyGroup(click.Group):
         except JclError as exc:
             if ctx.obj and ctx.obj.get("debug"):
                 traceback.print_exc()
-            click.echo(f"jcl-gen: error: {exc}", err=True)
+            click.echo(f"jcl-gen: error: {_one_line(str(exc))}", err=True)
             sys.exit(2)
         except KeyboardInterrupt as exc:
             # a build stopped by SIGTERM/SIGHUP carries the signal: exit 128 + its number, as a shell does

@@ -9,14 +9,22 @@ or a 200 GB sparse file.
 
 from __future__ import annotations
 
+import os
+
 from .. import buildfile
 from ..errors import VerifyError
 from ..fileio import not_regular
 from .manifest import bounded_record, file_record
 
 
-def _problem(path, expected):
-    """``None`` when ``path`` holds what ``expected`` records; else ``(kind, words)``."""
+def _problem(path, expected, links: bool = True):
+    """``None`` when ``path`` holds what ``expected`` records; else ``(kind, words)``.
+
+    ``links=False``: a symbolic link is refused, not followed (an output of the build folder
+    is a file of its own; a link there may point at any file of the machine, whose size and
+    hash ``verify`` would otherwise read and print)."""
+    if not links and os.path.islink(path):
+        return "kind", "a symbolic link"
     problem = not_regular(path)
     if problem == "missing":
         return "missing", "missing"
@@ -40,7 +48,7 @@ def verify_outputs(h5_path, data, content_ok, report) -> None:
         path = h5_path.parent / name  # a plain file name: load_manifest refuses any other
         if name in derived or path == h5_path:
             continue  # made again from the manifest below; the build file: next
-        found = _problem(path, expected)
+        found = _problem(path, expected, links=False)
         if found and found[0] == "missing":
             report.fail(f"{path}: output file missing", [], "files")
         elif found and found[0] == "kind":

@@ -54,7 +54,11 @@ from .score import DECODE_PRESETS, _width_scale
     help="W the width maps were trained with (as jcl-gen score).",
 )
 @click.option("--profile", default="custom", show_default=True, help="Name of your protocol.")
-@click.option("--epochs", type=int, help="Epochs per task (stamped on Table 1 and Figure 6).")
+@click.option(
+    "--epochs",
+    type=click.IntRange(min=1),
+    help="Epochs per task, at least 1 (stamped on Table 1 and Figure 6).",
+)
 @click.option("--quick", is_flag=True, help="Mark the run a smoke test, not a benchmark result.")
 def command(
     build,

@@ -326,6 +326,13 @@ def train_run(
     dev = resolve_device(device)
     _deterministic(dev)
     source = BuildSource(build, config, cache=cache)
+    order = source.info["orders"][config.order]
+    if config.tasks is not None and config.tasks > len(order):
+        # it would train all of them and record the K asked for (issue 32)
+        raise TrainError(
+            f"--tasks {config.tasks}: order {config.order} of the build {build} has "
+            f"{len(order)} tasks (give 1..{len(order)})"
+        )
     method = make_method(config)
     stages = _stages(source, method.joint)
     tests = [source.dataset(t, "test") for t in source.task_ids]
