@@ -367,10 +367,11 @@ def output_folder(path, what: str, error=JclError):
         raise
 
 
-def make_own_folder(path, what: str, error=JclError) -> Path:
+def make_own_folder(path, what: str, error=JclError, create: bool = True) -> Path:
     """Create folder ``path`` inside a folder of ours (its parent exists), or accept the real
     folder already there: a symbolic link at the name (to a folder elsewhere) or anything but
-    a folder is refused, so that nothing is written through it.
+    a folder is refused, so that nothing is written through it. ``create=False`` only checks
+    (before the work: a run that fails leaves no empty folder behind).
 
     Raises
     ------
@@ -379,9 +380,12 @@ def make_own_folder(path, what: str, error=JclError) -> Path:
         it (move it away)"``.
     """
     path = Path(path)
-    try:
-        os.mkdir(path, 0o777)
+    if not create and not os.path.lexists(path):
         return path
+    try:
+        if create:
+            os.mkdir(path, 0o777)
+            return path
     except FileExistsError:
         pass
     except OSError as exc:

@@ -321,7 +321,7 @@ def train_run(
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fileio.make_own_folder(out_dir / "timing", "timing JSON", TrainError)  # before any work
+    fileio.make_own_folder(out_dir / "timing", "timing JSON", TrainError, create=False)
     name = name or config.run_name()
     dev = resolve_device(device)
     _deterministic(dev)
