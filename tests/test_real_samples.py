@@ -69,7 +69,7 @@ def test_build_and_verify_sources_on_real_files(tmp_path):
         if "objects: [" not in line or any(o in line for o in present)
     ]
     text = "\n".join(keep).replace("image_size: 224", "image_size: 32")
-    text = text.replace("{train: 30, val: 10, test: 10", "{train: 6, val: 2, test: 2")
+    # the shipped shares, 0.6 / 0.2 / 0.2, of the 10 scenes: 6 / 2 / 2
     recipe = tmp_path / "two.yaml"
     recipe.write_text(text)
     out = tmp_path / "out"
