@@ -36,6 +36,14 @@ def unprivileged_prefix() -> list:
     return prefix
 
 
+def package_pythonpath() -> str:
+    """``PYTHONPATH`` for a subprocess with a fresh environment: the tested package first."""
+    import jacquard_cl_gen
+
+    here = str(Path(jacquard_cl_gen.__file__).resolve().parent.parent)
+    return os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)
+
+
 def open_to_all(root) -> None:
     """Make ``root`` and everything under it readable and writable by an unprivileged user."""
     for path in [Path(root), *Path(root).rglob("*")]:

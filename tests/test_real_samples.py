@@ -171,3 +171,32 @@ def test_objects_of_no_category_say_so(archive, tmp_path):
     result = run("build", recipe, "--jacquard-root", archive, "--out", tmp_path / "out")
     assert result.exit_code == 2
     assert "found 0 scenes" in result.output or "1a9fa4c2" in result.output, result.output
+
+
+def test_an_unprivileged_user_builds_a_copy_with_one_view_per_object(tiny_sample, request):
+    import os
+    import tempfile
+
+    from limited_cli import open_to_all, run_jcl, unprivileged_prefix
+
+    prefix = unprivileged_prefix()
+    base = Path(tempfile.mkdtemp(prefix="jcl-archive-"))  # not below pytest's root-only folder
+    request.addfinalizer(lambda: shutil.rmtree(base, ignore_errors=True))
+    archive = as_archive(tiny_sample, archive_ids(), base, dict.fromkeys(archive_ids(), 1))
+    open_to_all(base)
+    proc = run_jcl(
+        # one worker: in-process (a worker process re-executes the interpreter, which may lie
+        # where that user cannot reach it, as under root's home)
+        ["build", "jacquard-samples", "--jacquard-root", archive, "--out", base / "out"]
+        + ["--workers", "1"],
+        memory=4 << 30,
+        timeout=300,
+        quiet=False,
+        prefix=prefix,
+        env={**os.environ, "HOME": str(base), "OMP_NUM_THREADS": "1"},
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "splits: 0.6 / 0.2 / 0.2 of the 10 scenes selected: train 6, val 2, test 2" in (
+        proc.stdout + proc.stderr
+    )
+    assert (base / "out" / "jacquard-cl-samples.h5").stat().st_uid == 65534

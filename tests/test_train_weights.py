@@ -279,3 +279,30 @@ def test_predict_refuses_a_tampered_weights_file_in_one_line(quick_run, build_di
             assert done.returncode == 2 and len(lines) == 1, done.stderr
             assert lines[0].startswith("jcl-gen: error: ") and WRONG_TYPES[name][1] in lines[0]
             assert not list(tmp_path.glob("p.h5*"))
+
+
+def test_an_unprivileged_user_gets_the_same_line(quick_run, build_dir, request):
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from limited_cli import open_to_all, run_jcl, unprivileged_prefix
+
+    prefix = unprivileged_prefix()
+    out, result = quick_run
+    base = Path(tempfile.mkdtemp(prefix="jcl-weights-"))  # not below pytest's root-only folder
+    request.addfinalizer(lambda: shutil.rmtree(base, ignore_errors=True))
+    shutil.copytree(build_dir, base / "build")
+    change, needle = WRONG_TYPES["classes-ints"]
+    weights = _tampered(out / result["weights"], base / "w.weights.pt", change)
+    open_to_all(base)
+    proc = run_jcl(
+        ["predict", base / "build", weights, "-o", base / "p.h5"],
+        memory=6 << 30,
+        timeout=240,
+        prefix=prefix,
+        env={**ENV, "HOME": str(base)},
+    )
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and needle in lines[0], proc.stderr
+    assert not list(base.glob("p.h5*"))

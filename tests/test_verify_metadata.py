@@ -6,6 +6,7 @@ root, else ``$SHAPENET_METADATA``.
 """
 
 import shutil
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -27,9 +28,17 @@ def apart(tiny_sample, tmp_path_factory):
     shutil.move(root / "metadata.csv", metadata)
     out = base / "out"
     result = run(
-        "build", "tiny", "--jacquard-root", root, "--metadata", metadata, "--out", out,
-        "--workers", "1",
-    )  # fmt: skip
+        "build",
+        "tiny",
+        "--jacquard-root",
+        root,
+        "--metadata",
+        metadata,
+        "--out",
+        out,
+        "--workers",
+        "1",
+    )
     assert result.exit_code == 0, result.output
     return out, root, metadata
 
@@ -70,3 +79,35 @@ def test_another_metadata_file_is_a_mismatch(apart, tmp_path):
     assert result.exit_code == 2 and "--metadata does not exist" in result.output, result.output
     result = run("verify", out, "--sources", root, "--metadata", tmp_path)
     assert result.exit_code == 2, result.output  # a folder: click refuses it in one line
+
+
+def test_an_unprivileged_user_verifies_with_the_metadata_apart(apart, request):
+    import tempfile
+
+    from limited_cli import open_to_all, package_pythonpath, run_jcl, unprivileged_prefix
+
+    prefix = unprivileged_prefix()
+    out, root, metadata = apart
+    base = Path(tempfile.mkdtemp(prefix="jcl-verify-"))  # not below pytest's root-only folder
+    request.addfinalizer(lambda: shutil.rmtree(base, ignore_errors=True))
+    for path in (out, root, metadata.parent):
+        shutil.copytree(path, base / path.name)
+    open_to_all(base)
+    env = {"HOME": str(base), "PATH": "/usr/bin:/bin", "SHAPENET_METADATA": ""}
+    args = ["verify", base / "out", "--sources", base / root.name]
+    proc = run_jcl(
+        [*args, "--metadata", base / "shapenet" / "metadata.csv"],
+        memory=1 << 31,
+        timeout=120,
+        prefix=prefix,
+        env={**env, "PYTHONPATH": package_pythonpath()},
+    )
+    assert proc.returncode == 0 and proc.stdout.startswith("OK:"), proc.stdout + proc.stderr
+    proc = run_jcl(
+        args,
+        memory=1 << 31,
+        timeout=120,
+        prefix=prefix,
+        env={**env, "PYTHONPATH": package_pythonpath()},
+    )
+    assert proc.returncode == 1 and "give it with --metadata" in proc.stdout, proc.stdout
