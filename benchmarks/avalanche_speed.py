@@ -36,7 +36,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from jacquard_cl_gen import data
-from jacquard_cl_gen.torch import GraspDataset, collate
+from jacquard_cl_gen.torch_data import GraspDataset, collate
 
 
 def _loader_module():

@@ -30,7 +30,7 @@ def item_hashes(build) -> dict:
     """``{"load T0/train": hex, "torch T0/train": hex, "torch-augmented T0/train": hex, ...}``."""
     import torch
     import jacquard_cl_gen as jcl
-    from jacquard_cl_gen.torch import GraspDataset
+    from jacquard_cl_gen.torch_data import GraspDataset
 
     out = {}
     for task in jcl.tasks(build):

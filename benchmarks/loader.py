@@ -117,7 +117,7 @@ def loader_rate(dataset, workers: int, passes: int, batch_size: int, repeats: in
     workers per epoch), ``passes`` passes over the split per epoch so that the workers' start-up
     is counted once per epoch."""
     from torch.utils.data import DataLoader
-    from jacquard_cl_gen.torch import collate
+    from jacquard_cl_gen.torch_data import collate
 
     order = list(range(len(dataset))) * passes
     best = 0.0
@@ -277,7 +277,7 @@ def main(argv=None) -> None:
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.cv2_threads)
-    from jacquard_cl_gen.torch import GraspDataset, collate, retain_freed_memory
+    from jacquard_cl_gen.torch_data import GraspDataset, collate, retain_freed_memory
 
     retained = False if args.no_retain else retain_freed_memory()
 

@@ -39,7 +39,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 def real_batch(build, size: int, batch_size: int, task: str = "T0"):
     """``batch_size`` augmented training items of ``task`` at ``size`` px, collated."""
-    from jacquard_cl_gen.torch import GraspDataset, collate
+    from jacquard_cl_gen.torch_data import GraspDataset, collate
 
     dataset = GraspDataset(build, task, "train", augment=True, size=size)
     items = [dataset[i % len(dataset)] for i in range(batch_size)]

@@ -33,7 +33,7 @@ from jacquard_cl_gen.avalanche import (  # noqa: E402
     target_indices,
 )
 from jacquard_cl_gen.cli import main  # noqa: E402
-from jacquard_cl_gen.torch import GraspDataset, collate  # noqa: E402
+from jacquard_cl_gen.torch_data import GraspDataset, collate  # noqa: E402
 from jacquard_cl_gen.train.model import GraspNet  # noqa: E402
 
 ORDER = ["T3", "T1"]  # two tasks, not in the recipe's order

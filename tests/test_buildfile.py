@@ -210,7 +210,7 @@ def test_load_refuses_damage_in_one_line(tiny_build, tmp_path, name, monkeypatch
 def test_every_reader_raises_load_error(tiny_build, tmp_path, name):
     pytest.importorskip("torch", reason="GraspDataset and the trainer need the [train] extra")
     from jacquard_cl_gen.score import score_predictions, write_predictions
-    from jacquard_cl_gen.torch import GraspDataset
+    from jacquard_cl_gen.torch_data import GraspDataset
     from jacquard_cl_gen.train.config import TrainConfig
     from jacquard_cl_gen.train.source import BuildSource
 
@@ -249,7 +249,7 @@ def test_nan_depth_is_refused_when_read(tiny_build, tmp_path):
             LoadError, match=r"/tasks/T0/test/depth\[1\] holds NaN or infinite values"
         ):
             split[1]
-    from jacquard_cl_gen.torch import GraspDataset
+    from jacquard_cl_gen.torch_data import GraspDataset
 
     with pytest.raises(LoadError, match="holds NaN"):
         GraspDataset(h5, "T0", "test")[1]

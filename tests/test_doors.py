@@ -34,7 +34,7 @@ class Oracle:
     for a task it has not been trained on yet, flat maps and a wrong class."""
 
     def __init__(self, build, size):
-        from jacquard_cl_gen.torch import GraspDataset
+        from jacquard_cl_gen.torch_data import GraspDataset
 
         self.size, self.table = size, {}
         self.order = data.resolve_order(build, 0, TASKS)[1]
@@ -91,7 +91,7 @@ def _result_numbers(result) -> tuple:
 
 
 def _through_trainer(build, oracle):
-    from jacquard_cl_gen.torch import GraspDataset, collate
+    from jacquard_cl_gen.torch_data import GraspDataset, collate
     from jacquard_cl_gen.train.evaluate import evaluate
 
     matrices = {m: [] for m in METRIC_NAMES}
@@ -157,7 +157,7 @@ def _through_recorder(build, oracle, decode, kind):
 
 def _prediction_sets(build, oracle, trained, split, decode, kind):
     """One predictions file's tasks, in the build's pixels, written without the core."""
-    from jacquard_cl_gen.torch import GraspDataset
+    from jacquard_cl_gen.torch_data import GraspDataset
 
     sets = {}
     image_size = data.info(build).image_size

@@ -356,7 +356,7 @@ def test_sample_ids_are_str_whatever_the_writer_gave(quick_run, build_dir, tmp_p
         assert predictions.arrays(None, "T0")["sample_id"].tolist() == expected
     finally:
         predictions.close()
-    from jacquard_cl_gen.torch import GraspDataset
+    from jacquard_cl_gen.torch_data import GraspDataset
 
     assert isinstance(GraspDataset(build_dir, "T0", "test")[0]["sample_id"], str)
 

@@ -126,7 +126,7 @@ def test_predict_has_threads():
 def test_default_collate_batches_items(tiny_build):
     torch = pytest.importorskip("torch")
     from torch.utils.data import DataLoader
-    from jacquard_cl_gen.torch import GraspDataset, collate
+    from jacquard_cl_gen.torch_data import GraspDataset, collate
 
     dataset = GraspDataset(tiny_build.h5_path, "T0", "train")
     counts = {len(dataset[i]["grasps"]) for i in range(len(dataset))}

@@ -14,7 +14,7 @@ from torch.utils.data import ConcatDataset, DataLoader, Subset  # noqa: E402
 
 from jacquard_cl_gen import data  # noqa: E402
 from jacquard_cl_gen.grasp import draw_maps, rectangles, transforms  # noqa: E402
-from jacquard_cl_gen.torch import (
+from jacquard_cl_gen.torch_data import (
     GraspDataset,
     JointDataset,
     WorkerBatch,
@@ -421,7 +421,7 @@ def test_joint_dataset_batches_across_tasks(h5):
 _FAULTS_CHILD = """
 import resource, sys
 import numpy as np
-from jacquard_cl_gen.torch import retain_freed_memory
+from jacquard_cl_gen.torch_data import retain_freed_memory
 if sys.argv[1] == "retain":
     assert retain_freed_memory()
 def batch():   # what one batch of 8 at 224 px allocates and fills: two 6.4 MB blocks
@@ -449,7 +449,7 @@ def test_retain_freed_memory_lets_batches_reuse_their_pages():
     except (AttributeError, ValueError, OSError):
         glibc = False
     if not glibc:
-        from jacquard_cl_gen.torch import retain_freed_memory
+        from jacquard_cl_gen.torch_data import retain_freed_memory
 
         assert retain_freed_memory() is False
         pytest.skip("glibc only")

@@ -9,7 +9,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from jacquard_cl_gen.errors import JclError  # noqa: E402
-from jacquard_cl_gen.torch import collate  # noqa: E402
+from jacquard_cl_gen.torch_data import collate  # noqa: E402
 from jacquard_cl_gen.train.buffer import ReplayBuffer  # noqa: E402
 from jacquard_cl_gen.train.catalogue import method_entry  # noqa: E402
 from jacquard_cl_gen.train.config import METHODS, TrainConfig  # noqa: E402

@@ -82,7 +82,7 @@ def test_predict_then_score_equals_the_trainers_test_row(quick_run, build_dir, t
     assert_same_as_last_row(result, scores)
     # the rows are exactly the trainer's decoding at 32 px, scaled to the build's 64 px
     from jacquard_cl_gen.grasp.decode import decode_batch
-    from jacquard_cl_gen.torch import GraspDataset, collate
+    from jacquard_cl_gen.torch_data import GraspDataset, collate
     from jacquard_cl_gen.train.evaluate import decode_config_for, predict
     from jacquard_cl_gen.train.weights import load_weights
 

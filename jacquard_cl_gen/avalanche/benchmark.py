@@ -42,7 +42,7 @@ from avalanche.benchmarks.utils.flat_data import FlatData
 
 from .. import data as _data
 from ..batching import tiled_base
-from ..torch import GraspDataset, batch_items, concat_parts, continual_stream
+from ..torch_data import GraspDataset, batch_items, concat_parts, continual_stream
 from .packing import HEAD, empty_targets
 
 #: Avalanche stream names (``benchmark.train_stream``, ``.valid_stream``, ``.test_stream``) by split

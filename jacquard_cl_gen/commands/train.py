@@ -196,7 +196,7 @@ def command(
     from ..train.speed import set_threads
 
     echo(set_threads(threads))
-    from ..torch import retain_freed_memory
+    from ..torch_data import retain_freed_memory
 
     retain_freed_memory()  # batches reuse freed memory instead of faulting in new pages
     from ..train.config import TrainConfig, TrainError, profile_config, quick_config

@@ -251,7 +251,7 @@ def _stages(source: BuildSource, joint: bool):
     """(stage id, train dataset, val dataset) per training stage; one joint stage for offline."""
     if not joint:
         return [(t, source.dataset(t, "train"), source.dataset(t, "val")) for t in source.task_ids]
-    from ..torch import JointDataset
+    from ..torch_data import JointDataset
 
     return [
         (
@@ -317,7 +317,7 @@ def train_run(
     dict
         The result, as written, plus ``total_seconds`` (from the timing file).
     """
-    from ..torch import collate
+    from ..torch_data import collate
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -103,7 +103,7 @@ def predict_build(
 def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, with_logits):
     """Prediction sets (task id -> arrays for ``write_predictions``) of one model, and their kind."""
     from ..score.evaluation import decode_maps, to_build_frame
-    from ..torch import GraspDataset, collate
+    from ..torch_data import GraspDataset, collate
     from .evaluate import decode_config_for, predict
 
     size = int(meta["size"])

@@ -104,7 +104,7 @@ class BuildSource:
 
     def dataset(self, task_id: str, split: str):
         """The dataset of one task's split (train augmented when the config says so)."""
-        from ..torch import GraspDataset
+        from ..torch_data import GraspDataset
 
         augment = self.config.augment and split == "train"
         full = GraspDataset(
