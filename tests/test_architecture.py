@@ -26,7 +26,7 @@ FLOORS = (
     ("recipe", "sample"),  # recipe specs + the table of task operations (they
     # name render's steps); the synthetic generator
     ("builder", "build"),  # the pipeline (builder.inputs can generate a sample)
-    ("data", "items", "torch_data", "batching"),  # loaders and framework adapters
+    ("data", "items", "torch_data", "torch", "batching"),  # loaders and framework adapters
     ("score",),  # predictions files, scoring, CL metrics
     ("train", "avalanche"),  # the reference trainer; Avalanche's plugins use its loss
     ("commands", "cli", "__main__", ""),  # the CLI and the lazy public API (the root package)

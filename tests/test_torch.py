@@ -2,6 +2,8 @@
 
 import pickle
 import re
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -513,3 +515,29 @@ def test_items_made_in_threads_at_once_equal_items_made_in_turn(h5):
         )
     for item, want in zip(got + [x for batch in batches for x in batch], expected + expected):
         _assert_items_identical(item, want)
+
+
+def test_the_old_import_path_still_works_and_warns():
+    # a fresh interpreter: the warning is given when the old module is first imported
+    code = (
+        "import warnings\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    from jacquard_cl_gen.torch import GraspDataset, collate, continual_stream\n"
+        "import jacquard_cl_gen.torch_data as new\n"
+        "assert (GraspDataset, collate, continual_stream) == "
+        "(new.GraspDataset, new.collate, new.continual_stream)\n"
+        "for w in caught:\n"
+        "    print(w.category.__name__, w.filename.rsplit('/', 1)[-1], w.message)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    lines = out.stdout.strip().splitlines()
+    assert len(lines) == 1, out.stdout
+    # FutureWarning (shown by default, unlike DeprecationWarning), blamed on the importing line
+    assert lines[0].startswith("FutureWarning <string> the module jacquard_cl_gen.torch is ")
+    assert "jacquard_cl_gen.torch_data" in lines[0]
+    # and a default interpreter shows it
+    shown = subprocess.run(
+        [sys.executable, "-c", "import jacquard_cl_gen.torch"], capture_output=True, text=True
+    )
+    assert shown.returncode == 0 and "FutureWarning" in shown.stderr, shown.stderr
