@@ -268,7 +268,7 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--no-retain",
         action="store_true",
-        help="keep glibc's malloc defaults instead of jacquard_cl_gen.torch."
+        help="keep glibc's malloc defaults instead of jacquard_cl_gen.torch_data."
         "retain_freed_memory() (which jcl-gen train calls): every batch then "
         "faults in fresh pages",
     )

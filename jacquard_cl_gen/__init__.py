@@ -14,7 +14,7 @@ The public API, by the job it does (each name is importable from here):
   :func:`average_accuracy`, :func:`backward_transfer`, :func:`lopez_paz_bwt`, :func:`forgetting`;
 - errors: :class:`JclError`.
 
-The PyTorch dataset (:mod:`jacquard_cl_gen.torch`), the trainer (:mod:`jacquard_cl_gen.train`) and
+The PyTorch dataset (:mod:`jacquard_cl_gen.torch_data`), the trainer (:mod:`jacquard_cl_gen.train`) and
 the Avalanche benchmark (:mod:`jacquard_cl_gen.avalanche`) need their optional extras and are
 imported from their modules.
 """

@@ -1,7 +1,7 @@
 """Batches of the PyTorch datasets: ``collate``, a worker's hand-over, the batches' memory.
 
-What a ``DataLoader`` does with :class:`jacquard_cl_gen.torch.GraspDataset` items once they are
-made: :func:`collate` (re-exported by :mod:`jacquard_cl_gen.torch`) hands on the batch tensors a
+What a ``DataLoader`` does with :class:`jacquard_cl_gen.torch_data.GraspDataset` items once they are
+made: :func:`collate` (re-exported by :mod:`jacquard_cl_gen.torch_data`) hands on the batch tensors a
 batch fetch wrote, :class:`WorkerBatch` carries a worker's batch to the main process, and
 :func:`retain_freed_memory` lets each batch reuse the memory of the ones before it. Imports torch.
 """
@@ -48,7 +48,7 @@ def collate(batch: Sequence[dict]) -> dict:
 
 
 class GraspItem(dict):
-    """One item of a :class:`~jacquard_cl_gen.torch.GraspDataset`: a plain dict (the same keys,
+    """One item of a :class:`~jacquard_cl_gen.torch_data.GraspDataset`: a plain dict (the same keys,
     tensors and bytes) that torch's ``default_collate`` batches with :func:`collate`.
 
     ``DataLoader(dataset, batch_size=8)`` without ``collate_fn`` therefore gives the batches

@@ -1,7 +1,7 @@
 """An Avalanche benchmark of a build: train / valid / test streams in a training order.
 
 Each experience is one task of the order; its dataset is an :class:`GraspAvalancheDataset`
-over a :class:`jacquard_cl_gen.torch.GraspDataset` (the same items, augmentation and maps as
+over a :class:`jacquard_cl_gen.torch_data.GraspDataset` (the same items, augmentation and maps as
 ``jcl-gen train``), whose items are the ``(x, y, task label)`` triples every stock Avalanche
 strategy unpacks (``x, y, t = batch``: DER, ER_ACE, MIR, MAS, GEM)::
 

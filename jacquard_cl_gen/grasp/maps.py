@@ -97,7 +97,7 @@ def draw_map_batch(
     Every image's rectangles go through one pass of the drawing, so its fixed cost (a few
     dozen numpy calls: about a quarter of an image's drawing at 224 px with ~110 rectangles)
     is paid once per batch rather than once per image. A DataLoader's batch fetch
-    (:meth:`jacquard_cl_gen.torch.GraspDataset.__getitems__`) draws its maps this way.
+    (:meth:`jacquard_cl_gen.torch_data.GraspDataset.__getitems__`) draws its maps this way.
 
     Parameters
     ----------

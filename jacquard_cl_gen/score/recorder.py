@@ -19,7 +19,7 @@ makes them, ``C = 1`` with ``depth_only``; ``S`` the recorder's ``size``), exact
 what the trainer's model sees at test time. It returns one of:
 
 - an array ``(B, 4, S, S)``: the maps quality, cos 2φ, sin 2φ, width (width =
-  opening / ``width_scale``, as the training maps of :class:`~jacquard_cl_gen.torch.GraspDataset`);
+  opening / ``width_scale``, as the training maps of :class:`~jacquard_cl_gen.torch_data.GraspDataset`);
 - a tuple ``(maps, class_logits)`` with ``class_logits`` ``(B, C)``;
 - a dict with ``"maps"`` ``(B, 4, S, S)`` or ``"quality"``, ``"cos"``, ``"sin"``,
   ``"width"`` ``(B, S, S)`` each, or ``"grasps"`` (a sequence of ``B`` arrays
