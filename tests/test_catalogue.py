@@ -156,7 +156,7 @@ def test_task_end_pass_counts_the_capped_images():
 
 def test_report_labels_and_memory_come_from_the_catalogue():
     for entry in catalogue.CATALOGUE:
-        assert report.LABELS[entry.name] == entry.label
+        assert report.method_label(entry.name, (), catalogue.CATALOGUE) == entry.label
         assert TrainConfig(method=entry.name).uses_memory is entry.memory
     assert catalogue.method_entry("my-own-method") is None
 

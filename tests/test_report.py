@@ -14,6 +14,7 @@ from click.testing import CliRunner
 
 from jacquard_cl_gen.cli import main
 from jacquard_cl_gen.errors import JclError
+from jacquard_cl_gen.train.catalogue import CATALOGUE
 from jacquard_cl_gen.train.report import (
     csv_table,
     make_report,
@@ -50,7 +51,7 @@ STAMP = "build ? · recipe sha256 ? · jcl-gen ? · profile ? · size ? px · ? 
 
 
 def test_table_reproduces_the_hand_computed_table():
-    rows = table_rows(collect_results([DATA]))
+    rows = table_rows(collect_results([DATA]), CATALOGUE)
     assert [r["method"] for r in rows] == ["offline", "finetune", "replay"]
     assert rows[1]["orders"] == [0, 1, 2] and rows[1]["seeds"] == [None]  # v1: no seed
     assert rows[1]["runs"] == 3 and rows[1]["build"] == "(not recorded)"
@@ -58,8 +59,31 @@ def test_table_reproduces_the_hand_computed_table():
     assert csv_table(rows) == EXPECTED_CSV
 
 
+def test_without_known_methods_rows_are_named_and_placed_by_their_files():
+    # the v1 fixtures record no label and no memory flag: every method is an "other" one, by name
+    results = collect_results([DATA])
+    rows = table_rows(results)
+    assert [(r["section"], r["method"], r["label"]) for r in rows] == [
+        ("other", "finetune", "finetune"),
+        ("other", "offline", "offline"),
+        ("other", "replay", "replay"),
+    ]
+    for r in results:
+        r["label"], r["memory"] = f"My {r['method']}", r["method"] == "replay"
+    rows = table_rows(results)
+    assert [(r["section"], r["label"]) for r in rows] == [
+        ("without memory", "My finetune"),
+        ("without memory", "My offline"),
+        ("with memory", "My replay"),
+    ]
+    # a method the table knows keeps its catalogue label and place; the numbers are the same
+    known = table_rows(results, CATALOGUE)
+    assert [r["label"] for r in known] == ["Offline (upper bound)", "Fine-tuning", "Memory Replay"]
+    assert {r["method"]: r["A1"] for r in known} == {r["method"]: r["A1"] for r in rows}
+
+
 def test_figure6_curves_average_over_orders():
-    offline, finetune, replay = validation_curves(collect_results([DATA]))
+    offline, finetune, replay = validation_curves(collect_results([DATA]), methods=CATALOGUE)
     assert [c["method"] for c in (offline, finetune, replay)] == ["offline", "finetune", "replay"]
     assert finetune["mean"] == pytest.approx([50.0, 70.0]) and finetune["runs"] == 3
     assert replay["mean"] == pytest.approx([70.0, 80.0])
@@ -99,7 +123,7 @@ def test_duplicate_and_bad_results_are_one_line_errors(tmp_path):
         match=r"b.json: a second result for method replay order 0 seed "
         r"\(not recorded\) \(the first: .*a.json\)",
     ):
-        make_report([tmp_path], tmp_path / "out")
+        make_report([tmp_path], tmp_path / "out", methods=CATALOGUE)
     bad = json.loads((DATA / "replay-order0.json").read_text())
     bad["matrices"]["class"] = [[1.5, 0.2], [0.1, 0.1]]
     (tmp_path / "b.json").write_text(json.dumps(bad))
@@ -136,12 +160,15 @@ def test_version_1_and_2_files_give_the_same_table(tmp_path):
     assert all(json.loads((DATA / n).read_text())["format_version"] == 1 for n in names)
     for name in names:
         (tmp_path / name).write_text(json.dumps(_v2(name)))
-    old, new = table_rows(collect_results([DATA])), table_rows(collect_results([tmp_path]))
+    old, new = (
+        table_rows(collect_results([DATA]), CATALOGUE),
+        table_rows(collect_results([tmp_path]), CATALOGUE),
+    )
     assert [{k: v for k, v in r.items() if k not in ("provenance", "build")} for r in old] == [
         {k: v for k, v in r.items() if k not in ("provenance", "build")} for r in new
     ]
     assert {r["build"] for r in new} == {"jacquard-cl-tiny 2.0.0 abababababab"}
-    report = make_report([tmp_path], tmp_path / "rep")
+    report = make_report([tmp_path], tmp_path / "rep", methods=CATALOGUE)
     assert report["stamp"] == (
         "build jacquard-cl-tiny 2.0.0 · recipe sha256 abababababab · "
         "jcl-gen 9.9.9 · profile cpu · size 32 px · 1 epochs/task"
@@ -252,14 +279,14 @@ def test_seeds_and_orders_are_averaged_in_one_row(tmp_path):
     (tmp_path / "elsewhere").mkdir()
     _write(tmp_path / "elsewhere", _run("offline-order0.json", "offline", 0, 2))
     (tmp_path / "seed2").symlink_to(tmp_path / "elsewhere")
-    report = make_report([tmp_path, tmp_path / "seed1"], tmp_path / "r2")
+    report = make_report([tmp_path, tmp_path / "seed1"], tmp_path / "r2", methods=CATALOGUE)
     assert [(r["method"], r["runs"], r["seeds"]) for r in report["rows"]] == [
         ("finetune", 4, [0, 1])
     ]
 
     # one seed short of the grid: said in the row; the same (order, seed) twice: refused
     (tmp_path / "seed1" / "finetune-order1.json").unlink()
-    rows = table_rows(collect_results([tmp_path / "seed0", tmp_path / "seed1"]))
+    rows = table_rows(collect_results([tmp_path / "seed0", tmp_path / "seed1"]), CATALOGUE)
     assert rows[0]["runs"] == 3 and rows[0]["seeds"] == [0, 1] and rows[0]["orders"] == [0, 1]
     assert "| 3 (2 × 2, 1 missing) |" in markdown_table(rows)
     _write(tmp_path / "again", _run("replay-order1.json", "finetune", 1, 0))
@@ -276,7 +303,7 @@ def test_a_sweep_with_tasks_k_over_two_orders_is_one_build(tmp_path):
     """--tasks 2 on orders [T0, T1, ...] and [T0, T2, ...]: other task lists, the same build."""
     _write(tmp_path, _run("finetune-order0.json", "finetune", 0, 0, tasks=["T0", "T1"]))
     _write(tmp_path, _run("finetune-order1.json", "finetune", 1, 0, tasks=["T0", "T2"]))
-    report = make_report([tmp_path], tmp_path / "r")
+    report = make_report([tmp_path], tmp_path / "r", methods=CATALOGUE)
     (row,) = report["rows"]
     assert row["runs"] == 2 and row["orders"] == [0, 1] and row["A1"][0] == pytest.approx(60.0)
     # what was built still decides: another recipe is another build
@@ -285,7 +312,7 @@ def test_a_sweep_with_tasks_k_over_two_orders_is_one_build(tmp_path):
     other["build"]["recipe_sha256"] = "cd" * 32
     (tmp_path / "replay-order0.json").write_text(json.dumps(other))
     with pytest.raises(JclError, match="recipe sha256 abababababab vs cdcdcdcdcdcd\\); report"):
-        make_report([tmp_path], tmp_path / "r2")
+        make_report([tmp_path], tmp_path / "r2", methods=CATALOGUE)
 
 
 def test_mix_builds_puts_one_method_of_two_builds_side_by_side(tmp_path):
@@ -296,8 +323,8 @@ def test_mix_builds_puts_one_method_of_two_builds_side_by_side(tmp_path):
     _write(tmp_path / "b", other)
     paths = [tmp_path / "a", tmp_path / "b"]
     with pytest.raises(JclError, match="different builds \\(build name jacquard-cl-tiny 2.0.0 vs "):
-        make_report(paths, tmp_path / "r")
-    report = make_report(paths, tmp_path / "r", mix_builds=True)
+        make_report(paths, tmp_path / "r", methods=CATALOGUE)
+    report = make_report(paths, tmp_path / "r", mix_builds=True, methods=CATALOGUE)
     assert [(r["label"], r["build"], r["quick"]) for r in report["rows"]] == [
         ("Fine-tuning", "jacquard-cl-tiny 2.0.0 abababababab", False),
         ("Fine-tuning", "jacquard-cl-tiny 2.1.0 cdcdcdcdcdcd", True),
@@ -335,7 +362,7 @@ def test_a_smoke_test_is_a_row_of_its_own(tmp_path):
     """A --quick run of the same method, order and seed is not averaged with the real run."""
     _write(tmp_path / "a", _run("finetune-order0.json", "finetune", 0, 0))
     _write(tmp_path / "b", _run("finetune-order1.json", "finetune", 0, 0, quick=True))
-    rows = table_rows(collect_results([tmp_path / "a", tmp_path / "b"]))
+    rows = table_rows(collect_results([tmp_path / "a", tmp_path / "b"]), CATALOGUE)
     assert [(r["quick"], r["runs"], r["A1"][0]) for r in rows] == [
         (False, 1, pytest.approx(60.0)),
         (True, 1, pytest.approx(60.0)),

@@ -140,11 +140,12 @@ def test_quick_says_smoke_test_and_prints_a_clean_path(build_dir, tmp_path):
     assert "smoke test" in proc.stderr and "not benchmark results" in proc.stderr
     # and Figure 6 of a quick result says so (legend and title), as Table 1 does
     from jacquard_cl_gen.train.report import make_report, validation_curves
+    from jacquard_cl_gen.train.catalogue import CATALOGUE
     from jacquard_cl_gen.score.results import collect_results
 
-    curves = validation_curves(collect_results([tmp_path / "results"]))
+    curves = validation_curves(collect_results([tmp_path / "results"]), methods=CATALOGUE)
     assert [(c["method"], c["quick"]) for c in curves] == [("finetune", True)]
-    report = make_report([tmp_path / "results"], tmp_path / "rep")
+    report = make_report([tmp_path / "results"], tmp_path / "rep", methods=CATALOGUE)
     assert "smoke tests" in (tmp_path / "rep" / "table1.md").read_text()
     assert report["note"] is None  # the PNG was drawn
 

@@ -34,11 +34,12 @@ def command(results, out_dir, mix_builds):
     from ..fileio import check_output_folder
     from ..progress import echo
     from ..signals import StopSignals
+    from ..train.catalogue import CATALOGUE
     from ..train.report import make_report
 
     check_output_folder(out_dir, "report")
     with StopSignals():  # SIGTERM/SIGHUP unwind as Ctrl-C does: no temporary left behind
-        report = make_report(results, out_dir, mix_builds=mix_builds)
+        report = make_report(results, out_dir, mix_builds=mix_builds, methods=CATALOGUE)
     click.echo((report["files"][0]).read_text(), nl=False)
     if report["note"]:
         echo(report["note"])

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Dict, List, Sequence
 
-from .config import TrainError
+from ..errors import ResultError
 
 #: The provenance stamped on Table 1 (markdown and CSV) and Figure 6, in this order.
 STAMP_FIELDS = ("build", "recipe_sha256", "tool_version", "profile", "size", "epochs")
@@ -61,7 +61,7 @@ def check_same_build(results: Sequence[dict]) -> None:
 
     Raises
     ------
-    TrainError
+    ResultError
         ``a.json and b.json come from different builds (recipe sha256 1f2e… vs 9a0b…;
         image size 64 vs 224); report them apart, or pass --mix-builds``.
     """
@@ -77,7 +77,7 @@ def check_same_build(results: Sequence[dict]) -> None:
             if reference[key] != identity[key]
         ]
         if differs:
-            raise TrainError(
+            raise ResultError(
                 f"{first.get('_path', first['method'])} and "
                 f"{other.get('_path', other['method'])} come from different builds "
                 f"({'; '.join(differs)}); report them apart, or pass --mix-builds "

@@ -5,8 +5,10 @@ Pure functions: :func:`table_rows` (numbers), :func:`markdown_table` and
 :func:`~.figure6.plot_curves` (PNG, in :mod:`.figure6`); :func:`make_report` writes all of them.
 
 Any result file enters: the trainer's, the recorder's (``jacquard_cl_gen.score.recorder``),
-``jcl-gen record``'s, Avalanche's. A method that is not one of the paper's is named by
-the file's ``label`` and placed by its ``memory`` flag (``other methods`` when unknown).
+``jcl-gen record``'s, Avalanche's. The methods the table knows by name (``methods``: the
+reference trainer's catalogue, :data:`jacquard_cl_gen.train.catalogue.CATALOGUE`, for
+``jcl-gen report``) are labelled and placed in their order; any other method is named by the
+file's ``label`` and placed by its ``memory`` flag (``other methods`` when unknown).
 
 A row of Table 1 is one method on one build, smoke tests (``--quick``) apart: its values are
 the mean ± population std over its N runs, every order and seed (``config.seed``) there is, one
@@ -24,21 +26,15 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .catalogue import CATALOGUE
-from .config import METHODS_WITH_MEMORY, METHODS_WITHOUT_MEMORY, TrainError
+from ..errors import ResultError
 from .figure6 import curves_csv, plot_curves
 from .provenance import build_key, build_label, check_same_build, provenance, stamp_line
 from ..score.result_fields import check_result_fields
 from ..score.results import METRIC_NAMES, atomic_write, cl_summary, collect_results
 
-# Table 1's labels and sections, from the method catalogue; methods outside it (a user's own,
-# recorded by the recorder or Avalanche) are labelled and placed from their result files
-LABELS = {entry.name: entry.label for entry in CATALOGUE}
-SECTIONS = (
-    ("without memory", METHODS_WITHOUT_MEMORY),
-    ("with memory", METHODS_WITH_MEMORY),
-    ("other", ()),
-)
+#: Table 1's sections, in its order. A method the table knows (``methods``) is placed by its
+#: ``memory``; any other (a user's own, recorded by the recorder or Avalanche) by its result files.
+SECTIONS = ("without memory", "with memory", "other")
 SECTION_TITLES = {
     "without memory": "Methods without memory",
     "with memory": "Methods with memory",
@@ -57,18 +53,20 @@ COLUMNS = {
 }
 
 
-def method_label(method: str, results: Sequence[dict] = ()) -> str:
-    """The paper's name of a built-in method, else the results' own ``label`` (else the name)."""
-    if method in LABELS:
-        return LABELS[method]
+def method_label(method: str, results: Sequence[dict] = (), methods: Sequence = ()) -> str:
+    """The label of a method the table knows (``methods``: objects with ``name`` and ``label``,
+    e.g. the trainer's catalogue), else the results' own ``label`` (else the name)."""
+    for known in methods:
+        if known.name == method:
+            return known.label
     labels = [r.get("label") for r in results if isinstance(r.get("label"), str) and r.get("label")]
     return labels[0] if labels else method
 
 
-def _section(method: str, runs: Sequence[dict]) -> str:
-    for section, methods in SECTIONS:
-        if method in methods:
-            return section
+def _section(method: str, runs: Sequence[dict], methods: Sequence) -> str:
+    for known in methods:
+        if known.name == method:
+            return "with memory" if known.memory else "without memory"
     memory = {r.get("memory") for r in runs}
     if memory == {True}:
         return "with memory"
@@ -101,13 +99,14 @@ def _order_words(order) -> str:
 Group = Tuple[str, str, List[dict]]
 
 
-def _groups(results: Sequence[dict]) -> List[Group]:
-    """The rows of Table 1 in the paper's order: per section its methods (the paper's first,
-    then others by name), per method one row for each build (by label) and kind.
+def _groups(results: Sequence[dict], methods: Sequence = ()) -> List[Group]:
+    """The rows of Table 1 in the paper's order: per section its methods (those of ``methods``
+    first, in its order, then others by name), per method one row for each build (by label)
+    and kind.
 
     Raises
     ------
-    TrainError
+    ResultError
         Two results of one method, build and kind for the same order and seed.
     """
     runs: Dict[tuple, List[dict]] = {}
@@ -118,7 +117,7 @@ def _groups(results: Sequence[dict]) -> List[Group]:
         where = r.get("_path", r["method"])
         if run in first:
             seed = _seed(r)
-            raise TrainError(
+            raise ResultError(
                 f"{where}: a second result for method {r['method']} {_order_words(_order(r))} "
                 f"seed {'(not recorded)' if seed is None else seed} (the first: {first[run]}); "
                 f"report one run per order and seed"
@@ -126,14 +125,13 @@ def _groups(results: Sequence[dict]) -> List[Group]:
         first[run] = where
         runs.setdefault(key, []).append(r)
     groups = [
-        (_section(method, group), method, sorted(group, key=_run_key))
+        (_section(method, group, methods), method, sorted(group, key=_run_key))
         for (method, _, _), group in runs.items()
     ]
-    rank = {m: i for _, methods in SECTIONS for i, m in enumerate(methods)}
-    sections = [s for s, _ in SECTIONS]
+    rank = {known.name: i for i, known in enumerate(methods)}
     groups.sort(
         key=lambda g: (
-            sections.index(g[0]),
+            SECTIONS.index(g[0]),
             rank.get(g[1], len(rank)),
             g[1],
             build_label(g[2][0]),
@@ -159,8 +157,11 @@ def _distinct(values) -> list:
     return sorted(set(values), key=_sort_key)
 
 
-def table_rows(results: List[dict]) -> List[dict]:
+def table_rows(results: List[dict], methods: Sequence = ()) -> List[dict]:
     """One row per method, build and kind present, in the paper's order.
+
+    ``methods``: the methods the table knows by name, in its order (objects with ``name``,
+    ``label`` and ``memory``, e.g. :data:`jacquard_cl_gen.train.catalogue.CATALOGUE`).
 
     Returns
     -------
@@ -173,11 +174,11 @@ def table_rows(results: List[dict]) -> List[dict]:
         undefined, e.g. BF of offline).
     """
     rows = []
-    for section, method, runs in _groups(results):
+    for section, method, runs in _groups(results, methods):
         row = {
             "section": section,
             "method": method,
-            "label": method_label(method, runs),
+            "label": method_label(method, runs, methods),
             "build": build_label(runs[0]),
             "quick": bool(runs[0].get("quick")),
             "runs": len(runs),
@@ -226,7 +227,7 @@ def markdown_table(rows: List[dict], stamp: Optional[str] = None) -> str:
     runs (the mean alone for N = 1), N as orders × seeds, then the row's build and whether it is
     a smoke test; ``stamp`` (:func:`~.provenance.stamp_line`) first, in italics."""
     lines = [f"_{_markdown_text(stamp)}_", ""] if stamp else []
-    for section, _ in SECTIONS:
+    for section in SECTIONS:
         part = [r for r in rows if r["section"] == section]
         if not part:
             continue
@@ -278,10 +279,12 @@ def csv_table(rows: List[dict]) -> str:
     return buffer.getvalue()
 
 
-def validation_curves(results: List[dict], metric: str = "one_grasp") -> List[dict]:
-    """Figure 6 data, one curve per row of Table 1: the selected checkpoint's current-task
-    validation accuracy after each task, in %, averaged over the row's runs (NaN where a run
-    recorded none).
+def validation_curves(
+    results: List[dict], metric: str = "one_grasp", methods: Sequence = ()
+) -> List[dict]:
+    """Figure 6 data, one curve per row of Table 1 (``methods`` as for :func:`table_rows`):
+    the selected checkpoint's current-task validation accuracy after each task, in %, averaged
+    over the row's runs (NaN where a run recorded none).
 
     Returns
     -------
@@ -290,10 +293,10 @@ def validation_curves(results: List[dict], metric: str = "one_grasp") -> List[di
         ``std``; the lists have one entry per task position (one for offline / joint runs).
     """
     curves = []
-    for section, method, runs in _groups(results):
+    for section, method, runs in _groups(results, methods):
         lengths = {len(r["validation"][metric]) for r in runs}
         if len(lengths) != 1:
-            raise TrainError(
+            raise ResultError(
                 f"method {method}: runs have different numbers of tasks "
                 f"({sorted(lengths)}); report comparable runs only"
             )
@@ -306,7 +309,7 @@ def validation_curves(results: List[dict], metric: str = "one_grasp") -> List[di
         curves.append(
             {
                 "method": method,
-                "label": method_label(method, runs),
+                "label": method_label(method, runs, methods),
                 "build": build_label(runs[0]),
                 "quick": bool(runs[0].get("quick")),
                 "memory": section == "with memory",
@@ -354,7 +357,7 @@ def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_text(text), "report")
 
 
-def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
+def make_report(paths, out_dir, *, mix_builds: bool = False, methods: Sequence = ()) -> dict:
     """Write ``table1.md``, ``table1.csv``, ``figure6.csv`` and ``figure6.png`` (if matplotlib).
 
     Parameters
@@ -368,6 +371,11 @@ def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
         Put results of different builds (name and version, recipe sha256, image size, width
         scale, classes) into one table, a row per method and build; refused otherwise,
         naming what differs.
+    methods : sequence
+        The methods Table 1 knows by name, in its order: objects with ``name``, ``label`` and
+        ``memory`` (``jcl-gen report`` passes the trainer's
+        :data:`~jacquard_cl_gen.train.catalogue.CATALOGUE`). Others are named by their files'
+        ``label`` and placed by their ``memory`` flag.
 
     Returns
     -------
@@ -379,13 +387,13 @@ def make_report(paths, out_dir, *, mix_builds: bool = False) -> dict:
     if not mix_builds:
         check_same_build(results)
     stamp = stamp_line(provenance(results))
-    rows = table_rows(results)
-    curves = validation_curves(results)
+    rows = table_rows(results, methods)
+    curves = validation_curves(results, methods=methods)
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise TrainError(
+        raise ResultError(
             f"{out}: cannot create the report folder ({exc.strerror or exc})"
         ) from None
     files = [
