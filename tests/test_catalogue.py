@@ -8,7 +8,8 @@ from click.testing import CliRunner
 
 from jacquard_cl_gen.errors import JclError
 from jacquard_cl_gen.cli import main as cli
-from jacquard_cl_gen.train import catalogue, config, report
+from jacquard_cl_gen.score import report
+from jacquard_cl_gen.train import catalogue, config
 from jacquard_cl_gen.train.catalogue import BUFFER, Hyperparameter, MethodEntry, method_entry
 from jacquard_cl_gen.train.config import TrainConfig, TrainError, quick_config, recorded_config
 

@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from jacquard_cl_gen.cli import main
 from jacquard_cl_gen.errors import JclError
 from jacquard_cl_gen.train.catalogue import CATALOGUE
-from jacquard_cl_gen.train.report import (
+from jacquard_cl_gen.score.report import (
     csv_table,
     make_report,
     markdown_table,
@@ -200,7 +200,7 @@ def test_a_method_of_ones_own_is_labelled_from_its_file(tmp_path):
 def test_figure6_layout(tmp_path):
     """All-zero quick curves of one run: a sane y-range, no ± over one run, distinct curves."""
     pytest.importorskip("matplotlib")
-    from jacquard_cl_gen.train.figure6 import _y_range, plot_curves
+    from jacquard_cl_gen.score.figure6 import _y_range, plot_curves
 
     curves = [
         {
@@ -334,7 +334,7 @@ def test_mix_builds_puts_one_method_of_two_builds_side_by_side(tmp_path):
     assert "| jacquard-cl-tiny 2.1.0 cdcdcdcdcdcd | yes |" in table
     figure = (tmp_path / "r" / "figure6.csv").read_text()
     assert "finetune,Fine-tuning,jacquard-cl-tiny 2.1.0 cdcdcdcdcdcd,1,2,80.0000" in figure
-    from jacquard_cl_gen.train.figure6 import _label
+    from jacquard_cl_gen.score.figure6 import _label
 
     assert [_label(c, several_builds=True) for c in report["curves"]] == [
         "Fine-tuning [jacquard-cl-tiny 2.0.0 abababababab]",

@@ -139,7 +139,7 @@ def test_quick_says_smoke_test_and_prints_a_clean_path(build_dir, tmp_path):
     assert "//" not in proc.stdout
     assert "smoke test" in proc.stderr and "not benchmark results" in proc.stderr
     # and Figure 6 of a quick result says so (legend and title), as Table 1 does
-    from jacquard_cl_gen.train.report import make_report, validation_curves
+    from jacquard_cl_gen.score.report import make_report, validation_curves
     from jacquard_cl_gen.train.catalogue import CATALOGUE
     from jacquard_cl_gen.score.results import collect_results
 

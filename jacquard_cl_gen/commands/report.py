@@ -35,7 +35,7 @@ def command(results, out_dir, mix_builds):
     from ..progress import echo
     from ..signals import StopSignals
     from ..train.catalogue import CATALOGUE
-    from ..train.report import make_report
+    from ..score.report import make_report
 
     check_output_folder(out_dir, "report")
     with StopSignals():  # SIGTERM/SIGHUP unwind as Ctrl-C does: no temporary left behind

@@ -29,8 +29,8 @@ import numpy as np
 from ..errors import ResultError
 from .figure6 import curves_csv, plot_curves
 from .provenance import build_key, build_label, check_same_build, provenance, stamp_line
-from ..score.result_fields import check_result_fields
-from ..score.results import METRIC_NAMES, atomic_write, cl_summary, collect_results
+from .result_fields import check_result_fields
+from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results
 
 #: Table 1's sections, in its order. A method the table knows (``methods``) is placed by its
 #: ``memory``; any other (a user's own, recorded by the recorder or Avalanche) by its result files.

@@ -8,7 +8,7 @@ from typing import List, Optional
 
 import numpy as np
 
-from ..score.results import atomic_write
+from .results import atomic_write
 
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h")
 
