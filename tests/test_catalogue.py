@@ -8,8 +8,7 @@ from click.testing import CliRunner
 
 from jacquard_cl_gen.errors import JclError
 from jacquard_cl_gen.cli import main as cli
-from jacquard_cl_gen.score import report
-from jacquard_cl_gen.train import catalogue, config
+from jacquard_cl_gen.train import catalogue, config, report
 from jacquard_cl_gen.train.catalogue import BUFFER, Hyperparameter, MethodEntry, method_entry
 from jacquard_cl_gen.train.config import TrainConfig, TrainError, quick_config, recorded_config
 
@@ -157,7 +156,7 @@ def test_task_end_pass_counts_the_capped_images():
 
 def test_report_labels_and_memory_come_from_the_catalogue():
     for entry in catalogue.CATALOGUE:
-        assert report.method_label(entry.name, (), catalogue.CATALOGUE) == entry.label
+        assert report.method_label(entry.name) == entry.label
         assert TrainConfig(method=entry.name).uses_memory is entry.memory
     assert catalogue.method_entry("my-own-method") is None
 

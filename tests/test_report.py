@@ -82,6 +82,21 @@ def test_without_known_methods_rows_are_named_and_placed_by_their_files():
     assert {r["method"]: r["A1"] for r in known} == {r["method"]: r["A1"] for r in rows}
 
 
+def test_the_trainers_report_module_knows_the_catalogue(tmp_path):
+    # jacquard_cl_gen.train.report (the report's module until 0.2.0): the same functions, the
+    # trainer's catalogue bound, so old scripts get the paper's labels without passing it
+    from jacquard_cl_gen.train import report as trainer_report
+
+    results = collect_results([DATA])
+    assert trainer_report.table_rows(results) == table_rows(results, CATALOGUE)
+    assert trainer_report.validation_curves(results) == validation_curves(
+        results, methods=CATALOGUE
+    )
+    assert trainer_report.method_label("replay") == "Memory Replay"
+    made = trainer_report.make_report([DATA], tmp_path / "rep")
+    assert made["files"][0].read_text() == f"_{STAMP}_\n\n" + EXPECTED_MARKDOWN
+
+
 def test_figure6_curves_average_over_orders():
     offline, finetune, replay = validation_curves(collect_results([DATA]), methods=CATALOGUE)
     assert [c["method"] for c in (offline, finetune, replay)] == ["offline", "finetune", "replay"]
