@@ -52,9 +52,19 @@ _O_FLAGS = (
 _O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 #: a new file of ours: created here or not at all, never through a link
 _O_CREATE = os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
-#: ``.<name>.tmp-<pid>-<random>``: the temporary of an output ``<name>`` written by process
-#: ``pid`` (``.<name>.tmp-<pid>``: as earlier versions named it)
-TMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>[0-9]+)(?:-[0-9a-f]+)?$")
+
+
+def temporary_pattern(prefix: str = ".") -> re.Pattern:
+    """The names :func:`temporary_name` gives with ``prefix``: ``<prefix><name>.tmp-<pid>-<random>``,
+    the temporary of an output ``<name>`` written by process ``pid`` (``<prefix><name>.tmp-<pid>``:
+    as earlier versions named it)."""
+    return re.compile(
+        "^" + re.escape(prefix) + r"(?P<name>.+)\.tmp-(?P<pid>[0-9]+)(?:-[0-9a-f]+)?$"
+    )
+
+
+#: ``.<name>.tmp-<pid>-<random>``: the hidden temporaries of :func:`atomic_write`
+TMP_PATTERN = temporary_pattern(".")
 
 
 # -- what a path is ------------------------------------------------------------------------------
@@ -407,17 +417,30 @@ def check_outputs(paths, what: str, error=JclError) -> None:
 
 def remove_stale_temporaries(path) -> list:
     """Remove ``.<name>.tmp-<pid>`` files beside ``path`` whose process no longer exists
-    (left by a ``kill -9``); links, folders, other nodes and other names are left alone (a
-    temporary of ours is always a regular file). Returns what was removed."""
+    (left by a ``kill -9``): :func:`remove_stale_temporaries_in` of ``path``'s folder and name.
+    Returns what was removed."""
     path = Path(path)
+    return remove_stale_temporaries_in(path.parent, [path.name])
+
+
+def remove_stale_temporaries_in(folder, names, prefix: str = ".") -> list:
+    """Remove the temporaries in ``folder`` of the outputs ``names`` (named as
+    :func:`temporary_name` names them with ``prefix``) whose process no longer exists, left by
+    a run that was killed (``kill -9``, power loss: no cleanup ran).
+
+    Links, folders, other nodes and other names are left alone (a temporary of ours is always
+    a regular file), and so are the temporaries of this process and of processes still alive.
+    Returns the removed paths, by name; a folder that cannot be listed removes nothing.
+    """
+    pattern, names = temporary_pattern(prefix), set(names)
     removed = []
     try:
-        entries = list(os.scandir(path.parent if str(path.parent) else "."))
+        entries = sorted(os.scandir(folder), key=lambda entry: entry.name)
     except OSError:
         return removed
     for entry in entries:
-        found = TMP_PATTERN.match(entry.name)
-        if not found or found.group("name") != path.name:
+        found = pattern.match(entry.name)
+        if not found or found.group("name") not in names:
             continue
         pid = int(found.group("pid"))
         if pid == os.getpid() or pid_alive(pid):
@@ -610,6 +633,8 @@ __all__ = [
     "remove_empty_folders",
     "output_folder",
     "remove_stale_temporaries",
+    "remove_stale_temporaries_in",
+    "temporary_pattern",
     "temporary_name",
     "create_temporary",
     "open_temporary",

@@ -287,6 +287,34 @@ def test_atomic_write_never_writes_through_a_link_at_its_temporary_name(tmp_path
     )
 
 
+def test_stale_temporaries_are_removed_by_one_rule_for_files_and_builds(tmp_path):
+    # fileio's hidden temporaries (atomic_write) and a build folder's (no prefix): the same rule
+    from jacquard_cl_gen.builder.outdir import OutputFolder
+    from jacquard_cl_gen.fileio import remove_stale_temporaries_in
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
+    stale = [f".a.h5.tmp-{dead}-0123456789ab", f".a.h5.tmp-{dead}"]  # new and old naming
+    kept = [
+        f".a.h5.tmp-{os.getpid()}-0123456789ab",  # this process's own
+        f".b.txt.tmp-{dead}",  # another output's
+        f"a.h5.tmp-{dead}-0123456789ab",  # a build's (no prefix): not a hidden temporary
+    ]
+    for name in stale + kept:
+        (tmp_path / name).write_text("half")
+    (tmp_path / f".a.h5.tmp-{dead}-ffffffffffff").symlink_to(tmp_path / "victim")
+    (tmp_path / f".a.h5.tmp-{dead}-eeeeeeeeeeee").mkdir()  # never ours: a folder, a link
+    removed = remove_stale_temporaries_in(tmp_path, ["a.h5"])
+    assert removed == sorted(tmp_path / name for name in stale)
+    folder = OutputFolder(tmp_path, ["a.h5"]).acquire()
+    folder.release()
+    assert folder.removed_stale == [tmp_path / f"a.h5.tmp-{dead}-0123456789ab"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        kept[:2] + [f".a.h5.tmp-{dead}-ffffffffffff", f".a.h5.tmp-{dead}-eeeeeeeeeeee"]
+    )
+
+
 def test_atomic_write_removes_a_dead_processs_temporary_and_its_own_on_failure(tmp_path):
     dead = subprocess.run(
         [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True

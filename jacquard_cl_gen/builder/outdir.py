@@ -13,7 +13,6 @@ is stopped removes the folder again if it created it and nothing else was writte
 import errno
 import fcntl
 import os
-import re
 import stat
 from pathlib import Path
 
@@ -25,15 +24,16 @@ from ..fileio import (
     make_folders,
     open_temporary,
     os_reason,
-    pid_alive,
     remove_empty_folders,
+    remove_stale_temporaries_in,
     replaceable,
+    temporary_pattern,
 )
 
 LOCK_NAME = ".jcl-build.lock"
 #: ``<name>.tmp-<pid>-<random>``: the temporary of an output ``<name>`` written by process ``pid``
 #: (``<name>.tmp-<pid>``: as earlier versions named it)
-TMP_PATTERN = re.compile(r"^(?P<name>.+)\.tmp-(?P<pid>[0-9]+)(?:-[0-9a-f]+)?$")
+TMP_PATTERN = temporary_pattern(prefix="")
 
 
 class OutputFolder:
@@ -151,19 +151,8 @@ class OutputFolder:
                 raise BuildError(f"{path}: already exists (use --force to replace it)")
 
     def _remove_stale(self):
-        names = set(self.outputs)
-        for entry in sorted(self.path.iterdir()):
-            found = TMP_PATTERN.match(entry.name)
-            if not found or found.group("name") not in names:
-                continue
-            pid = int(found.group("pid"))
-            if pid == os.getpid() or pid_alive(pid) or not _regular(entry):
-                continue  # a link or a node at such a name was never ours: left alone
-            try:
-                entry.unlink()
-                self.removed_stale.append(entry)
-            except OSError:
-                pass
+        # the temporaries of a killed build (no prefix: see temporary); links and nodes stay
+        self.removed_stale = remove_stale_temporaries_in(self.path, self.outputs, prefix="")
 
     def temporary(self, name) -> Path:
         """The temporary path of output ``name`` (one of ``outputs``), created empty and
@@ -210,13 +199,6 @@ class OutputFolder:
             except OSError:
                 pass
         self._temporaries = {}
-
-
-def _regular(path: Path) -> bool:
-    try:
-        return stat.S_ISREG(os.lstat(path).st_mode)
-    except OSError:
-        return False
 
 
 def _read_pid(fd) -> int:
