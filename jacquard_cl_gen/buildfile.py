@@ -337,14 +337,36 @@ def _name(raw) -> str:
     return "/" + (raw.decode("utf-8", "backslashreplace") if isinstance(raw, bytes) else str(raw))
 
 
-def check_storage(handle, error=LoadError) -> None:
-    """Refuse links and storage that make the file read bytes from elsewhere (or none at all).
+@dataclass(frozen=True)
+class StorageProblem:
+    """A link or dataset through which an HDF5 file would read bytes from elsewhere, or none.
 
-    Visits every link and every object of the file (HDF5's own walk, each object once): a soft
-    or external link, a virtual dataset, a dataset with external raw storage, or a dataset whose
-    chunks are not all allocated is refused.
+    Attributes
+    ----------
+    where : str
+        The object's path from the root (``/tasks/T5/test/rgb``).
+    kind : {"link", "outside", "unallocated"}
+        A soft, external or user-defined link; a virtual dataset or external raw storage; chunks
+        or storage never written (they read as the fill value).
+    text : str
+        What is wrong, in a build's words: ``/tasks/T5/test/rgb is a virtual dataset (its
+        bytes are in other files); a build stores every array in itself``.
     """
-    path, links = Path(handle.filename), handle.id.links
+
+    where: str
+    kind: str
+    text: str
+
+
+def storage_problem(handle, allocation: bool = True) -> StorageProblem | None:
+    """The hostile-storage rules of every HDF5 file the package reads (a build, a predictions
+    file): hard links only, every dataset's bytes in the file (no virtual dataset, no external
+    raw storage) and, with ``allocation``, every chunk of a dataset allocated.
+
+    Visits every link and every object of the file (HDF5's own walk, links first, each object
+    once) and returns the first problem, or None. Nothing is read but the objects' headers.
+    """
+    links = handle.id.links
 
     def link(raw, info):
         if info.type == h5py.h5l.TYPE_HARD:
@@ -352,20 +374,30 @@ def check_storage(handle, error=LoadError) -> None:
         where = _name(raw)
         if info.type == h5py.h5l.TYPE_SOFT:
             target = links.get_val(raw).decode("utf-8", "backslashreplace")
-            return f"{path}: {where} is a soft link to {target}; a build holds hard links only"
-        if info.type == h5py.h5l.TYPE_EXTERNAL:
+            text = f"{where} is a soft link to {target}; a build holds hard links only"
+        elif info.type == h5py.h5l.TYPE_EXTERNAL:
             file_name, target = (v.decode("utf-8", "backslashreplace") for v in links.get_val(raw))
-            return (
-                f"{path}: {where} is an external link to {file_name}:{target}; "
+            text = (
+                f"{where} is an external link to {file_name}:{target}; "
                 "a build holds no links to other files"
             )
-        return f"{path}: {where} is a user-defined link; a build holds hard links only"
+        else:
+            text = f"{where} is a user-defined link; a build holds hard links only"
+        return StorageProblem(where, "link", text)
 
     def dataset(raw, info):
         if info.type == h5py.h5o.TYPE_DATASET:
-            return _storage_problem(h5py.h5o.open(handle.id, raw), _name(raw), path)
+            return _dataset_problem(h5py.h5o.open(handle.id, raw), _name(raw), allocation)
         return None
 
+    # a callback's return value other than None stops the walk and is returned
+    return links.visit(link, info=True) or h5py.h5o.visit(handle.id, dataset, info=True)
+
+
+def check_storage(handle, error=LoadError) -> None:
+    """Refuse links and storage that make the build file read bytes from elsewhere (or none at
+    all): the first :func:`storage_problem`, chunk allocation included, in one line."""
+    path = Path(handle.filename)
     try:  # the walk is most of the open cost: skipped for a file seen unchanged in this process
         stat = os.stat(path)
         key = (str(path.resolve()), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns)
@@ -373,42 +405,53 @@ def check_storage(handle, error=LoadError) -> None:
         key = None
     if key is not None and key in _STORAGE_CHECKED:
         return
-    # a callback's return value other than None stops the walk and is returned
-    problem = links.visit(link, info=True) or h5py.h5o.visit(handle.id, dataset, info=True)
+    problem = storage_problem(handle)
     if problem:
-        raise error(problem)
+        raise error(f"{path}: {problem.text}")
     if key is not None:
         _STORAGE_CHECKED.add(key)
 
 
-def _storage_problem(dsid, where, path):
+def _dataset_problem(dsid, where: str, allocation: bool) -> StorageProblem | None:
     """Why a dataset's bytes are not (all) in the file, or ``None``."""
     plist = dsid.get_create_plist()
     layout = plist.get_layout()
     if layout == h5py.h5d.VIRTUAL:
-        return f"{path}: {where} is a virtual dataset (its bytes are in other files); a build stores every array in itself"
+        return StorageProblem(
+            where,
+            "outside",
+            f"{where} is a virtual dataset (its bytes are in other files); a build stores every array in itself",
+        )
     if plist.get_external_count():
         name = plist.get_external(0)[0].decode("utf-8", "backslashreplace")
-        return f"{path}: {where} has external raw storage ({name}); a build stores every array in itself"
+        return StorageProblem(
+            where,
+            "outside",
+            f"{where} has external raw storage ({name}); a build stores every array in itself",
+        )
     shape = dsid.shape or ()
     size = math.prod(shape)
-    if size == 0:
+    if size == 0 or not allocation:
         return None
     if layout == h5py.h5d.CHUNKED:
         expected = math.prod(-(-int(n) // int(c)) for n, c in zip(shape, plist.get_chunk()))
         stored = dsid.get_num_chunks()
         if stored != expected:
-            return (
-                f"{path}: {where} has {stored} of its {expected} chunks stored (unwritten samples "
-                "read as zeros) (damaged or incomplete build; `jcl-gen verify` lists every difference)"
+            return StorageProblem(
+                where,
+                "unallocated",
+                f"{where} has {stored} of its {expected} chunks stored (unwritten samples "
+                "read as zeros) (damaged or incomplete build; `jcl-gen verify` lists every difference)",
             )
     elif (
         layout == h5py.h5d.CONTIGUOUS
         and dsid.get_storage_size() < dsid.get_type().get_size() * size
     ):
-        return (
-            f"{path}: {where} has no storage allocated (it would read as zeros) (damaged or "
-            "incomplete build; `jcl-gen verify` lists every difference)"
+        return StorageProblem(
+            where,
+            "unallocated",
+            f"{where} has no storage allocated (it would read as zeros) (damaged or "
+            "incomplete build; `jcl-gen verify` lists every difference)",
         )
     return None
 

@@ -266,6 +266,33 @@ def test_virtual_and_external_hdf5_datasets_are_refused(build, truth, tmp_path):
             score_predictions(build, path)
 
 
+def test_predictions_follow_the_build_files_storage_rules_but_unwritten_chunks(
+    build, truth, tmp_path
+):
+    # one rule set (buildfile.storage_problem), walked over the whole file when it is opened: a
+    # virtual dataset is refused before anything else is looked at, even outside the prediction
+    # sets; an unwritten chunk (refused in a build) is a prediction of zeros
+    from jacquard_cl_gen.buildfile import storage_problem
+
+    task = data.tasks(build)[0]
+    n, size = truth[task]["n"], truth[task]["size"]
+    path = write_predictions(tmp_path / "p.h5", {task: perfect_maps(truth, task)})
+    with h5py.File(path, "a") as handle:
+        del handle[f"tasks/{task}/quality"]
+        handle.create_dataset(
+            f"tasks/{task}/quality", (n, size, size), "f4", chunks=(1, size, size)
+        )
+        assert storage_problem(handle).kind == "unallocated"
+        assert storage_problem(handle, allocation=False) is None
+    assert score_predictions(build, path)["tasks"][task]["one_grasp"] == 0.0  # no quality peak
+    with h5py.File(path, "a") as handle:
+        layout = h5py.VirtualLayout(shape=(n, size, size), dtype="f4")
+        layout[:] = h5py.VirtualSource(str(tmp_path / "other.h5"), "q", shape=(n, size, size))
+        handle.create_virtual_dataset("extra/virtual", layout)
+    with pytest.raises(PredictionError, match="extra/virtual: stored outside the file"):
+        score_predictions(build, path)
+
+
 # --- damaged files: one line, never a traceback ----------------------------------------------------
 
 _FUZZ = """

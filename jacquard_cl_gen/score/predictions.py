@@ -18,7 +18,8 @@ build's ``image_size``. Reference: ``docs/metrics.md``.
 
 The file is hostile input: NPZ members are opened with ``allow_pickle=False`` and
 their ``.npy`` headers read before any data is inflated; HDF5 datasets with
-external or virtual storage and soft or external links are refused; :meth:`Predictions.declared` gives each
+external or virtual storage and soft or external links are refused when the file is opened (the
+build file's rules, :func:`jacquard_cl_gen.buildfile.storage_problem`); :meth:`Predictions.declared` gives each
 array's shape and dtype without reading it, so the scorer checks them against
 the build before anything the file declares is allocated.
 """
@@ -34,6 +35,7 @@ from typing import Mapping, Optional, Sequence
 import h5py
 import numpy as np
 
+from ..buildfile import storage_problem
 from ..errors import PredictionError
 from ..fileio import atomic_write, not_regular
 
@@ -208,8 +210,8 @@ class Predictions:
         """Shape and dtype of each array of one prediction set, nothing read: name -> (shape, dtype).
 
         HDF5: the dataset's header; NPZ: the member's ``.npy`` header (a few hundred bytes
-        inflated). Object arrays (which would need pickle), external and virtual HDF5 storage
-        are refused here.
+        inflated). Object arrays (which would need pickle) are refused here (external and
+        virtual HDF5 storage when the file was opened).
         """
         return {name: self._declared(key) for name, key in self._sets[position][task_id].items()}
 
@@ -219,11 +221,6 @@ class Predictions:
                 shape, dtype = _npz_header(self._handle, key)
             else:
                 dataset = self._handle[key]
-                if dataset.is_virtual or dataset.external:
-                    raise PredictionError(
-                        f"{self.name}: {key}: stored outside the file (virtual or external "
-                        "dataset); predictions must hold their own data"
-                    )
                 shape, dtype = tuple(dataset.shape or ()), dataset.dtype
         except _READ_ERRORS as exc:
             raise PredictionError(
@@ -347,10 +344,9 @@ def _open(path: Path):
     except _READ_ERRORS:
         raise PredictionError(f"{path.name}: not a readable HDF5 or NPZ predictions file") from None
     try:
-        links = []
-        handle.visititems_links(
-            lambda name, link: None if isinstance(link, h5py.HardLink) else links.append(name)
-        )
+        # links and storage first: a soft or external link is invisible to the walk below and
+        # may point into another file; an unwritten chunk is the writer's business, not ours
+        problem = storage_problem(handle, allocation=False)
         keys = []
         handle.visititems(
             lambda name, obj: keys.append(name) if isinstance(obj, h5py.Dataset) else None
@@ -361,12 +357,17 @@ def _open(path: Path):
         raise PredictionError(
             f"{path.name}: damaged HDF5 predictions file ({_first_line(exc)})"
         ) from None
-    if links:
+    if problem:
         handle.close()
-        # a soft or external link is invisible to the walk above and may point into another file
+        where = problem.where.lstrip("/")
+        if problem.kind == "link":
+            raise PredictionError(
+                f"{path.name}: {where}: a soft or external link; predictions must hold "
+                "their own datasets"
+            )
         raise PredictionError(
-            f"{path.name}: {links[0]}: a soft or external link; predictions must hold "
-            "their own datasets"
+            f"{path.name}: {where}: stored outside the file (virtual or external dataset); "
+            "predictions must hold their own data"
         )
     try:
         return handle, sorted(keys), {k: _attribute(handle, path, k) for k in names}
