@@ -578,4 +578,4 @@ def test_evaluator_scores_an_oracle_as_score_predictions_does(h5, size, tmp_path
         assert ours["one_grasp"] == theirs["one_grasp"] and ours["one_grasp"] > 0.5, task_id
         assert ours["ten_grasp"] == theirs["ten_grasp"], task_id
         assert ours["ten_grasp_any"] == theirs["ten_grasp_any"], task_id
-        assert ours["class"] == theirs["class_accuracy"] == 1.0, task_id
+        assert ours["class_accuracy"] == theirs["class_accuracy"] == 1.0, task_id
