@@ -3,6 +3,11 @@
 A library stays quiet unless asked: ``build``, ``score_predictions``, ``train_run`` and the
 rest print nothing by default. The CLI turns the output on for the command it runs (``jcl-gen
 -q`` keeps it off); from Python, ``with show_progress():`` (or ``set_quiet(False)``) turns it on.
+
+Bars are drawn only on a terminal: written to a file or a pipe (a sweep's run log, a Slurm job's
+output, CI) they would be carriage-return redraws, kilobytes per line that ``tail`` cannot show.
+There the status lines alone remain, which the long loops print once per step (the trainer: one
+line per epoch and per task test).
 """
 
 import contextlib
@@ -39,8 +44,15 @@ def show_progress(enabled: bool = True):
         set_quiet(before)
 
 
+def _terminal(stream) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):  # a replaced or closed stream
+        return False
+
+
 def progress(iterable=None, *, desc: str, total=None, unit: str = "it", leave: bool = True):
-    """A tqdm bar on stderr, disabled when quiet."""
+    """A tqdm bar on stderr, disabled when quiet or when stderr is not a terminal."""
     return tqdm(
         iterable,
         desc=desc,
@@ -48,7 +60,7 @@ def progress(iterable=None, *, desc: str, total=None, unit: str = "it", leave: b
         unit=unit,
         leave=leave,
         file=sys.stderr,
-        disable=_quiet,
+        disable=_quiet or not _terminal(sys.stderr),
         dynamic_ncols=True,
     )
 

@@ -5,6 +5,7 @@ refusals, and `train --init`."""
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -79,6 +80,12 @@ def test_status_and_a_second_start_skip_finished_runs(swept, build_dir):
     lines = status.stdout.splitlines()
     assert len(lines) == 4 and all(line.split()[1] == "done" for line in lines)
     assert "0 pending, 0 running, 4 done, 0 failed" in status.stderr
+    # as the docs show it, without the sweep's options: the folder's saved plan, not the default
+    bare = jcl("sweep", build_dir, "-o", out, "--status", quiet=False)
+    assert bare.returncode == 0, bare.stderr
+    assert bare.stdout == status.stdout and "4 done" in bare.stderr
+    one = jcl("sweep", build_dir, "-o", out, "--methods", "ewc", "--status")
+    assert [line.split()[0] for line in one.stdout.splitlines()] == ["ewc-order0", "ewc-order1"]
     before = {p: p.stat().st_mtime_ns for p in out.glob("*.json")}
     again = jcl("sweep", build_dir, "-o", out, "--methods", "finetune,ewc", *QUICK, quiet=False)
     assert again.returncode == 0, again.stderr
@@ -183,6 +190,80 @@ def test_an_interrupted_and_killed_job_ends_with_the_same_result_file(build_dir,
     assert not ckpt.exists()
 
 
+def _group(pgid: int) -> list:
+    """The processes of process group ``pgid`` still there (``/proc``)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        try:
+            fields = Path(f"/proc/{entry}/stat").read_bytes().rsplit(b")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if entry.isdigit() and int(fields[2]) == pgid and fields[0] != b"Z":
+            found.append(int(entry))
+    return found
+
+
+def _default_stop_signals():
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_to_the_group_stops_every_process_of_a_local_sweep(
+    build_dir, tmp_path, signum
+):
+    """``timeout -s TERM`` and Ctrl-C signal the whole process group: the sweep stops its jobs
+    and their runs (none left, not even under PID 1), prints no traceback, and exits 128 + the
+    signal; the next start resumes from the last epoch checkpoint. Meanwhile it shows each
+    run's epoch lines (plain lines: the logs are files)."""
+    out = tmp_path / "r"
+    args = [*("sweep", build_dir, "-o", out, "--methods", "finetune,lwf", "--orders", "0"),
+            *("--quick", "--tasks", "1", "--epochs", "30", "--weights", "none"),
+            *("--parallel", "2", "--cores", "2")]  # fmt: skip
+    command = [
+        sys.executable,
+        "-c",
+        "from jacquard_cl_gen.cli import main; main()",
+        *map(str, args),
+    ]
+    sweep = subprocess.Popen(
+        command,
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=open(tmp_path / "stderr", "w"),
+        start_new_session=True,  # its own group, as a terminal's foreground job
+        preexec_fn=_default_stop_signals,
+    )
+    try:
+        _wait_for(lambda: list(out.glob(".*.ckpt")), "a first epoch checkpoint")
+        os.killpg(sweep.pid, signum)
+        assert sweep.wait(timeout=TIMEOUT) == 128 + signum
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+    _wait_for(lambda: not _group(sweep.pid), "the sweep's processes to end", timeout=30)
+    stderr = (tmp_path / "stderr").read_text()
+    assert "Traceback" not in stderr and stderr.splitlines()[-1].startswith(
+        "jcl-gen: interrupted"
+    ), stderr
+    assert re.search(r"^(\w+)-order0: \[\1\] task 1/1 \(T0\) epoch 1/30: loss", stderr, re.M), (
+        stderr
+    )
+    assert not list(out.glob("*-order0.json"))
+    for log in (out / ".sweep" / "logs").iterdir():
+        text = log.read_text()
+        assert "\r" not in text and "stopped (" in text, text[-2000:]
+    if signum == signal.SIGTERM:
+        again = jcl(*args, quiet=False)
+        assert again.returncode == 0, again.stderr[-3000:]
+        assert re.search(r"resuming \w+-order0 after epoch", again.stderr), again.stderr[-3000:]
+        assert sorted(p.name for p in out.glob("*-order0.json")) == [
+            "finetune-order0.json",
+            "lwf-order0.json",
+        ]
+
+
 def _fake_slurm(folder: Path) -> dict:
     """sbatch that records the script and answers as Slurm; srun so that submitit starts."""
     bin_dir = folder / "bin"
@@ -194,6 +275,7 @@ def _fake_slurm(folder: Path) -> dict:
         "echo 'Submitted batch job 4242'\n"
     )
     (bin_dir / "srun").write_text("#!/bin/sh\nexit 0\n")
+    (bin_dir / "squeue").write_text("#!/bin/sh\necho PENDING\n")  # -h -j JOB -o %T
     for tool in bin_dir.iterdir():
         tool.chmod(0o755)
     return {**ENV, "PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}"}
@@ -252,7 +334,7 @@ def test_slurm_gets_one_array_task_per_run_with_a_requeue_signal(build_dir, tmp_
         "sweep", build_dir, "-o", out, "--methods", "finetune,ewc", *QUICK, "--status", env=env
     )
     assert [line.split()[1] for line in status.stdout.splitlines()] == ["pending"] * 4
-    assert "slurm job 4242_0" in status.stdout
+    assert "slurm job 4242_0, pending" in status.stdout
 
 
 def test_an_array_task_run_as_slurm_would_writes_its_result(build_dir, tmp_path):
@@ -372,6 +454,7 @@ def test_dry_run_prices_each_run_from_a_measured_step(build_dir, tmp_path):
     assert [line.split()[0] for line in lines] == ["finetune-order0", "ewc-order0"]
     assert "grid 1,100,10000,1e+06" in lines[1] and "steps" in lines[0]
     assert "2 runs" in proc.stderr and "ms per training step" in proc.stderr
+    assert "timing a training step on cpu (batch 8, 32x32, fp32)" in proc.stderr
     assert not out.exists()
 
 

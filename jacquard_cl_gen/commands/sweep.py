@@ -125,6 +125,18 @@ def _number(value: float) -> str:
     "[D-]HH:MM:SS [240]; a job signalled before it checkpoints and is requeued.",
 )
 @click.option("--array-parallelism", type=int, help="slurm: array tasks at once [32].")
+@click.option(
+    "--signal-delay",
+    type=int,
+    help="slurm: seconds before the time limit at which a job is signalled "
+    "to checkpoint and requeue itself [120].",
+)
+@click.option(
+    "--max-requeues",
+    type=int,
+    help="slurm: times a job may reach its time limit and be requeued; then "
+    "its run is failed (a preemption does not count) [10].",
+)
 @click.option("--workers", default=0, show_default=True, help="DataLoader workers per run.")
 @click.option("--cache", is_flag=True, help="Keep decoded images in memory (see jcl-gen train).")
 @click.option(
@@ -169,6 +181,8 @@ def command(
     cpus,
     time_limit,
     array_parallelism,
+    signal_delay,
+    max_requeues,
     workers,
     cache,
     device,
@@ -213,8 +227,15 @@ def command(
         weights=weights,
     )
     if show_status:
-        from ..train.sweep.start import status_lines, sweep_status
+        from ..train.sweep.start import status_lines, status_plan, sweep_status
 
+        given = click.get_current_context().get_parameter_source("seeds")
+        plan = status_plan(
+            plan,
+            methods=plan.methods if methods else None,
+            orders=plan.orders,
+            seeds=plan.seeds if given == click.core.ParameterSource.COMMANDLINE else None,
+        )
         lines, summary = status_lines(sweep_status(plan))
         click.echo("\n".join(lines))
         echo(summary)
@@ -231,6 +252,7 @@ def command(
         click.echo("\n".join(lines))
         echo(summary)
         return
+    from ..signals import StopSignals
     from ..train.sweep.executors import load_slurm_settings
     from ..train.sweep.start import LocalSettings, start_sweep
 
@@ -243,11 +265,15 @@ def command(
             cpus=cpus,
             time=time_limit,
             array_parallelism=array_parallelism,
+            signal_delay=signal_delay,
+            max_requeues=max_requeues,
         )
     local = LocalSettings(parallel=parallel, devices=_ints(devices, "--devices") or (), cores=cores)
-    outcome = start_sweep(
-        plan, executor=executor, local=local, slurm=slurm, workers=workers, cache=cache
-    )
+    # SIGTERM / SIGHUP unwind as Ctrl-C does: a local sweep stops its jobs before it exits
+    with StopSignals():
+        outcome = start_sweep(
+            plan, executor=executor, local=local, slurm=slurm, workers=workers, cache=cache
+        )
     for run_id, why in outcome["skipped"]:
         echo(f"{run_id}: skipped, {why}")
     ids = sorted({str(job.job_id) for job in outcome["jobs"]})

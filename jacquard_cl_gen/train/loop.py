@@ -462,6 +462,9 @@ def train_run(
             evaluate(model, test, collate, dev, workers=workers)
             for test in progress(tests, desc=f"{label} test", unit="task", leave=False)
         ]
+        echo(
+            f"{label} test 1-GA per task: " + ", ".join(f"{100 * r['one_grasp']:.1f}%" for r in row)
+        )
         for metric in METRIC_NAMES:
             partial["rows"][metric].append([r[metric] for r in row])
             partial["validation"][metric].append(best[metric])

@@ -75,19 +75,23 @@ def measure(config: TrainConfig, n_classes: int, size: int, device) -> Tuple[flo
     return times[0], times[1]
 
 
-def split_sizes(build, config: TrainConfig) -> Dict[str, Dict[str, int]]:
-    """Images per task and split that ``config`` trains / evaluates on."""
+def split_sizes(build, config: TrainConfig, lengths=None) -> Dict[str, Dict[str, int]]:
+    """Images per task and split that ``config`` trains / evaluates on; ``lengths`` (a dict)
+    keeps the build's split lengths between calls, so that each split is opened once."""
     from ... import data
     from ..source import subset_indices
 
+    lengths = {} if lengths is None else lengths
     order = data.orders(build)[config.order]
     tasks = order[: config.tasks] if config.tasks else order
     sizes = {}
     for task in tasks:
         sizes[task] = {}
         for split in ("train", "val", "test"):
-            with data.load(build, task, split) as part:
-                n = len(part)
+            if (task, split) not in lengths:
+                with data.load(build, task, split) as part:
+                    lengths[task, split] = len(part)
+            n = lengths[task, split]
             limit = config.max_train if split == "train" else config.max_eval
             sizes[task][split] = len(subset_indices(n, limit, config.seed, "subset", task, split))
     return sizes
@@ -121,19 +125,26 @@ def estimate(build, runs: List[Run], device: str = "auto") -> List[dict]:
     from ... import data
     from ..loop import resolve_device
 
+    from ...progress import echo, progress
+
     dev = resolve_device(device)
     n_classes = len(data.classes(build))
     image_size = data.info(build).image_size
     measured: Dict[tuple, Tuple[float, float]] = {}
+    lengths: dict = {}
     rows = []
-    for run in runs:
+    for run in progress(runs, desc="estimating", unit="run", leave=False):
         config = run.config
         size = config.size or image_size
         key = (size, config.batch_size, config.precision, config.channels_last)
         if key not in measured:
+            echo(
+                f"timing a training step on {dev} (batch {config.batch_size}, "
+                f"{size}x{size}, {config.precision})"
+            )
             measured[key] = measure(config, n_classes, size, dev)
         step, forward = measured[key]
-        sizes = split_sizes(build, config)
+        sizes = split_sizes(build, config, lengths)
         seconds = run_seconds(config, sizes, step, forward)
         if run.grid is not None:
             short = dataclasses.replace(config, epochs=min(config.epochs, run.grid_epochs))

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os
 import re
+import signal
+import time
 from dataclasses import dataclass, field, fields
 from typing import Optional, Tuple
 
@@ -79,8 +81,10 @@ class SlurmSettings:
                 raise TrainError(
                     f"slurm {name} must be an integer >= 1, got {getattr(self, name)!r}"
                 )
-        if not isinstance(self.gpus, int) or self.gpus < 0:
-            raise TrainError(f"slurm gpus must be an integer >= 0, got {self.gpus!r}")
+        for name in ("gpus", "max_requeues"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise TrainError(f"slurm {name} must be an integer >= 0, got {value!r}")
         if self.signal_delay >= self.time * 60:
             raise TrainError(
                 f"slurm signal_delay {self.signal_delay} s is not below the time "
@@ -218,3 +222,75 @@ def local_split(
     if not devices:
         return [(None, threads) for _ in range(parallel)]
     return [(devices[k % len(devices)], threads) for k in range(parallel)]
+
+
+def stop_local_jobs(jobs, grace: float = 30.0, poll: float = 0.2) -> None:
+    """Stop submitit local jobs and every process they started, and wait for them.
+
+    Each job's run process is asked with SIGINT (again every second: one that is still starting
+    has it ignored), stops after its cleanup (:class:`~.job.SweepJob`) and its controller then
+    ends; whatever is still there after ``grace`` seconds is killed (SIGKILL), the process tree
+    first read from ``/proc``. The last epoch checkpoint of each run stays: the next start
+    resumes it.
+    """
+    controllers = [job._process for job in jobs if getattr(job, "_process", None) is not None]
+    deadline, asked = time.monotonic() + grace, {}
+    while time.monotonic() < deadline:
+        alive = [p for p in controllers if p.poll() is None]
+        if not alive:
+            return
+        now = time.monotonic()
+        for controller in alive:
+            for pid in children(controller.pid):
+                if now - asked.get(pid, -1.0) >= 1.0:
+                    _signal(pid, signal.SIGINT)
+                    asked[pid] = now
+        time.sleep(poll)
+    for controller in controllers:
+        tree = descendants(controller.pid)
+        controller.kill()
+        for pid in tree:
+            _signal(pid, signal.SIGKILL)
+        controller.wait()
+
+
+def _signal(pid: int, signum: int) -> None:
+    try:
+        os.kill(pid, signum)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _parents() -> dict:
+    """pid -> parent pid of every process ``/proc`` shows (empty without ``/proc``)."""
+    table = {}
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return table
+    for entry in entries:
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as stream:
+                fields_after_name = stream.read().rsplit(b")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        table[int(entry)] = int(fields_after_name[1])
+    return table
+
+
+def children(pid: int) -> list:
+    """The processes whose parent is ``pid``."""
+    return [child for child, parent in _parents().items() if parent == pid]
+
+
+def descendants(pid: int) -> list:
+    """Every process below ``pid`` (children first, then theirs)."""
+    table, found, queue = _parents(), [], [pid]
+    while queue:
+        parent = queue.pop(0)
+        below = [child for child, p in table.items() if p == parent]
+        found.extend(below)
+        queue.extend(below)
+    return found

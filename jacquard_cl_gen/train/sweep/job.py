@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import socket
 import stat
 import sys
@@ -25,13 +26,32 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 from ...errors import JclError
+from ...signals import STOP_SIGNALS, Interrupted, StopSignals
 from ..config import TrainError
 from .plan import STATE_DIR, Run
 
 try:  # submitit is the optional [cluster] extra; without it a job is a plain callable
+    from submitit.core.utils import UncompletedJobError
     from submitit.helpers import Checkpointable, DelayedSubmission
 except ImportError:  # pragma: no cover - exercised where submitit is absent
     Checkpointable, DelayedSubmission = object, None
+
+    class UncompletedJobError(Exception):
+        pass
+
+
+class _StopOnInterrupt(StopSignals):
+    """SIGINT stops a job's run after its cleanup (how a local sweep stops its jobs). SIGTERM
+    stays submitit's: ignored, as Slurm sends it alongside the USR2 of a preemption."""
+
+    SIGNALS = (signal.SIGINT,)
+
+    def __enter__(self):
+        super().__enter__()
+        # a local job inherits the stop signals blocked from the sweep that started it
+        # (signals.starting_workers; a signal mask survives fork and exec)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        return self
 
 
 def state_dir(sweep_out) -> Path:
@@ -184,11 +204,12 @@ class SweepJob(Checkpointable):
 
         set_threads(self.threads)
         failed = []
-        for run in self.runs:
-            if run.result_path.exists():
-                continue
-            if not self._run(run):
-                failed.append(run.id)
+        with _StopOnInterrupt():
+            for run in self.runs:
+                if run.result_path.exists():
+                    continue
+                if not self._run(run):
+                    failed.append(run.id)
         if failed:
             raise JclError(
                 f"{len(failed)} run(s) failed: {', '.join(failed)} "
@@ -241,6 +262,19 @@ class SweepJob(Checkpointable):
                     cache=self.cache,
                     on_epoch_end=heartbeat,
                 )
+            except Interrupted as exc:  # the sweep is stopping: the next start resumes
+                echo(f"== {run.id} stopped ({exc}); the next start resumes it")
+                raise SystemExit(128 + exc.signum) from None
+            except UncompletedJobError as exc:  # out of time max_requeues times: not requeued
+                reason = str(exc).strip().removeprefix("Job not requeued because: ").rstrip(".")
+                if "too many" in reason:
+                    reason += " (max_requeues)"
+                message = f"not requeued: {reason}; starting the sweep again resumes it"
+                print(f"jcl-gen: error: {message}", file=sys.stderr)
+                write_status(
+                    self.sweep_out, run, state="failed", log=str(log), error=message, **where
+                )
+                raise
             except JclError as exc:
                 message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
                 print(f"jcl-gen: error: {message}", file=sys.stderr)

@@ -82,9 +82,69 @@ class SweepPlan:
         data["grids"] = {m: list(v) for m, v in self.grids}
         return data
 
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "sweep plan") -> "SweepPlan":
+        """The plan :meth:`to_dict` wrote (``.sweep/plan.json``); one line naming the first
+        field that is missing or of the wrong type."""
+        if not isinstance(data, dict):
+            raise TrainError(f"{where}: not a sweep plan (a JSON object)")
+        values = {}
+        for spec in dataclasses.fields(cls):
+            if spec.name not in data:
+                raise TrainError(f"{where}: no {spec.name!r}")
+            values[spec.name] = _plan_field(spec.name, data[spec.name], where)
+        return cls(**values)
+
     @property
     def state_dir(self) -> Path:
         return Path(self.out) / STATE_DIR
+
+
+def _plan_field(name: str, value, where: str):
+    """One field of a recorded plan, as the dataclass holds it (lists back to tuples)."""
+
+    def wrong(expected):
+        return TrainError(f"{where}: {name} is {json.dumps(value)[:80]}, expected {expected}")
+
+    def ints(items):
+        if not isinstance(items, list) or not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in items
+        ):
+            raise wrong("a list of integers")
+        return tuple(items)
+
+    if name in ("build", "out", "profile", "weights"):
+        if not isinstance(value, str):
+            raise wrong("a string")
+        return value
+    if name == "methods":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise wrong("a list of method names")
+        return tuple(value)
+    if name == "seeds" or (name == "orders" and value is not None):
+        return ints(value)
+    if name == "grids":
+        if not isinstance(value, dict) or not all(
+            isinstance(v, list) and all(isinstance(x, (int, float)) for x in v)
+            for v in value.values()
+        ):
+            raise wrong("a mapping of method to a list of numbers")
+        return tuple((m, tuple(float(x) for x in v)) for m, v in value.items())
+    if name == "quick":
+        if not isinstance(value, bool):
+            raise wrong("true or false")
+        return value
+    if name in ("grid_epochs", "tasks", "epochs"):
+        if value is None and name != "grid_epochs":
+            return None
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise wrong("an integer")
+        return value
+    if name == "init":
+        if value is not None and not isinstance(value, str):
+            raise wrong("a path or null")
+        return value
+    return value
 
 
 @dataclass(frozen=True)

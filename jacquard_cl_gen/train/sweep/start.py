@@ -7,17 +7,21 @@ of another config or build is refused with one line naming what differs.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import socket
+import stat
 import subprocess
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import List, Optional, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 from ..config import TrainError
 from ...score.results import read_result, write_json
-from .executors import local_executor, local_split, slurm_executor
+from ...signals import starting_workers
+from .executors import local_executor, local_split, slurm_executor, stop_local_jobs
 from .job import (
     SweepJob,
     fresh_jobs_folder,
@@ -73,7 +77,6 @@ def check_folder(plan: SweepPlan) -> Tuple[List[Run], dict]:
 def _check(plan: SweepPlan):
     source, n_orders = _source(plan)
     runs = expand(plan, n_orders)
-    recorded = plan.state_dir / "plan.json"
     now = json.loads(
         json.dumps(
             {
@@ -82,10 +85,8 @@ def _check(plan: SweepPlan):
             }
         )
     )
-    if os.path.lexists(recorded):
-        there = read_state_json(recorded, "sweep plan")
-        if there is None:
-            raise TrainError(f"{recorded}: not a readable sweep plan; delete it to start over")
+    there = read_recorded_plan(plan)
+    if there is not None:
         # methods, orders and seeds select runs (a sweep may grow); these change every run
         diff = first_difference(
             {k: there.get(k) for k in SAME_IN_A_SWEEP}, {k: now.get(k) for k in SAME_IN_A_SWEEP}
@@ -99,6 +100,30 @@ def _check(plan: SweepPlan):
         if run.result_path.exists():
             check_result(run, read_result(run.result_path), source.info)
     return runs, source.info, now
+
+
+def read_recorded_plan(plan: SweepPlan) -> Optional[dict]:
+    """The plan the last start recorded in ``<out>/.sweep/plan.json`` (a dict), None if none."""
+    recorded = plan.state_dir / "plan.json"
+    if not os.path.lexists(recorded):
+        return None
+    there = read_state_json(recorded, "sweep plan")
+    if there is None:
+        raise TrainError(f"{recorded}: not a readable sweep plan; delete it to start over")
+    return there
+
+
+def status_plan(plan: SweepPlan, **given) -> SweepPlan:
+    """What ``--status`` reports on: the plan the folder's last start recorded (its methods,
+    orders, seeds and options), narrowed to ``given`` methods / orders / seeds that are not
+    None; ``plan`` itself where the folder holds no sweep yet."""
+    there = read_recorded_plan(plan)
+    if there is None:
+        return plan
+    where = str(plan.state_dir / "plan.json")
+    recorded = SweepPlan.from_dict({k: there.get(k) for k in plan.to_dict()}, where)
+    chosen = {k: v for k, v in given.items() if v is not None}
+    return dataclasses.replace(recorded, build=plan.build, out=plan.out, **chosen)
 
 
 @dataclass(frozen=True)
@@ -170,23 +195,11 @@ def start_sweep(
     elif todo:
         if executor != "local":
             raise TrainError(f"--executor {executor}: choose local or slurm")
-        split = local_split(min(local.parallel, len(todo)), local.devices, local.cores)
-        for k, (gpu, threads) in enumerate(split):
-            share = todo[k :: len(split)]
-            ex = local_executor(folder, gpu=gpu, timeout_min=local.timeout_min)
-            jobs.append(
-                ex.submit(
-                    SweepJob(
-                        share,
-                        plan.out,
-                        plan.build,
-                        device="cpu" if gpu is None else "cuda",
-                        threads=threads,
-                        workers=workers,
-                        cache=cache,
-                    )
-                )
-            )
+        try:
+            _submit_local(plan, todo, local, folder, jobs, workers=workers, cache=cache)
+        except KeyboardInterrupt:  # a stop signal while submitting: stop what started
+            stop_local_jobs(jobs)
+            raise
     for job, share in zip(jobs, _job_runs(todo, executor, len(jobs))):
         for run in share:
             if read_status(status_path(plan.out, run)).get("state") == "queued":
@@ -201,8 +214,31 @@ def start_sweep(
                 )
     outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped, "runs": runs}
     if wait if wait is not None else executor == "local":
-        outcome["failed"] = wait_for(jobs)
+        outcome["failed"] = wait_for(jobs, todo, plan.out)
     return outcome
+
+
+def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> None:
+    """N local jobs over ``todo``, appended to ``jobs`` as each starts.
+
+    They start with the stop signals ignored (``signals.starting_workers``): a Ctrl-C or a
+    ``timeout`` that signals the whole process group reaches only this process, which then
+    stops them (:func:`~.executors.stop_local_jobs`); submitit's controller would print a
+    traceback, and its jobs keep training after a SIGTERM (submitit ignores it)."""
+    split = local_split(min(local.parallel, len(todo)), local.devices, local.cores)
+    for k, (gpu, threads) in enumerate(split):
+        job = SweepJob(
+            todo[k :: len(split)],
+            plan.out,
+            plan.build,
+            device="cpu" if gpu is None else "cuda",
+            threads=threads,
+            workers=workers,
+            cache=cache,
+        )
+        ex = local_executor(folder, gpu=gpu, timeout_min=local.timeout_min)
+        with starting_workers():
+            jobs.append(ex.submit(job))
 
 
 def _job_runs(todo: List[Run], executor: str, n_jobs: int):
@@ -211,21 +247,58 @@ def _job_runs(todo: List[Run], executor: str, n_jobs: int):
     return [todo[k::n_jobs] for k in range(n_jobs)]
 
 
-def wait_for(jobs) -> List[str]:
-    """Wait for every job; the one-line errors of those that failed."""
-    failed = []
+def wait_for(jobs, runs: Sequence[Run] = (), sweep_out=None, poll: float = 1.0) -> List[str]:
+    """Wait for every job, printing each run's new log lines (its epochs, tests, end) as a
+    status line ``<run id>: <line>``; the one-line errors of the jobs that failed.
+
+    A stop signal (Ctrl-C, or SIGTERM / SIGHUP inside ``signals.StopSignals``) stops the
+    jobs and every process they started (they resume at the next start), then goes on."""
+    shown: dict = {}
     try:
+        while not all(job.done() for job in jobs):
+            _show_progress(runs, sweep_out, shown)
+            time.sleep(poll)
+        _show_progress(runs, sweep_out, shown)
+        failed = []
         for job in jobs:
             try:
                 job.result()
             except Exception as exc:  # submitit re-raises the job's error with its traceback
                 lines = [line for line in str(exc).splitlines() if line.strip()]
                 failed.append(lines[-1] if lines else type(exc).__name__)
-    except KeyboardInterrupt:  # stopping the sweep stops its local jobs (they resume later)
-        for job in jobs:
-            job.cancel(check=False)
+    except KeyboardInterrupt:
+        stop_local_jobs(jobs)
         raise
     return failed
+
+
+def _show_progress(runs: Sequence[Run], sweep_out, shown: dict) -> None:
+    """Echo the lines each run's log gained since the last call (read from where it was)."""
+    from ...progress import echo
+
+    for run in runs:
+        log = log_path(sweep_out, run)
+        start = shown.get(run.id, 0)
+        text = _read_from(log, start)
+        complete = text[: text.rfind(b"\n") + 1]
+        shown[run.id] = start + len(complete)
+        for line in complete.decode("utf-8", "replace").splitlines():
+            if line.strip():
+                echo(f"{run.id}: {line.strip()}")
+
+
+def _read_from(path: Path, start: int, limit: int = 1 << 20) -> bytes:
+    """Up to ``limit`` bytes of a run log from ``start``; nothing from a link or a file that is
+    not regular (a planted FIFO would block, a link would show another file)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return b""
+    with os.fdopen(fd, "rb") as stream:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return b""
+        stream.seek(start)
+        return stream.read(limit)
 
 
 def _alive(status: dict) -> Optional[str]:
@@ -246,6 +319,11 @@ def _alive(status: dict) -> Optional[str]:
             )
         except (OSError, subprocess.TimeoutExpired):
             return f"slurm job {job} (squeue unavailable)"
+        if out.returncode != 0 and "invalid job id" not in out.stderr.lower():
+            # the controller is down or unreachable: the job may still be there, so the run is
+            # not started again (a second copy would race the first for its files)
+            why = (out.stderr.strip().splitlines() or [f"exit {out.returncode}"])[-1][:120]
+            return f"slurm job {job} (squeue failed: {why})"
         return f"slurm job {job}, {out.stdout.split()[0].lower()}" if out.stdout.strip() else None
     return None
 
@@ -279,7 +357,9 @@ def run_state(plan: SweepPlan, run: Run) -> dict:
             where = _alive({**status, "pid": _local_job_pid(status)})
         if where:
             detail = where
-            if status.get("task"):
+            if kind == "running" and last_line(log):
+                detail += f": {last_line(log)}"
+            elif status.get("task"):
                 detail += f", task {status['task']} epoch {status.get('epoch')} done"
             return {
                 "state": "running" if kind == "running" else "pending",
