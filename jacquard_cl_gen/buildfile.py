@@ -45,7 +45,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .errors import JclError
+from .errors import JclError, LoadError
 
 FORMAT = "jacquard-cl"
 FORMAT_VERSION = 1
@@ -115,10 +115,6 @@ _TEXT_ATTRS = (
 _INT_ATTRS = ("format_version", "image_size", "source_size")
 #: what h5py raises for a damaged file's metadata (a flipped byte in an object header or a B-tree)
 H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
-
-
-class LoadError(JclError):
-    """A build file cannot be read as a Jacquard-CL build (or the task/split does not exist)."""
 
 
 def split_group(task_id: str, split: str) -> str:

@@ -29,7 +29,7 @@ from typing import Iterator
 import numpy as np
 
 from . import buildfile
-from .buildfile import LoadError  # noqa: F401  (public here: ``jacquard_cl_gen.data.LoadError``)
+from .errors import LoadError, OrderError  # noqa: F401  (public here: ``jacquard_cl_gen.data.LoadError``)
 
 
 def build_file(path) -> Path:
@@ -62,11 +62,6 @@ def tasks(path) -> list[str]:
 def orders(path) -> list[list[str]]:
     """The build's task orders for evaluation: one list of task ids per order."""
     return [list(order) for order in info(path).orders]
-
-
-class OrderError(LoadError):
-    """A task order that is none of the build's: an index out of range, an unknown or repeated
-    task id, a cut longer than the order. One class for every door that takes an order."""
 
 
 def resolve_order(path, order, tasks: int | None = None) -> tuple[int | None, list[str]]:

@@ -1,9 +1,31 @@
-"""User-facing errors.
+"""Every error class of the package, in one place.
 
 Every error a user can cause (bad input files, bad recipes, mismatching
-predictions) is raised as a :class:`JclError` whose message is one line
-saying what is wrong and where (file, line, recipe key). The CLI prints that
-line and exits non-zero; library users can catch the class.
+predictions, a bad option or argument) is raised as a :class:`JclError` whose
+message is one line saying what is wrong and where (file, line, recipe key,
+argument). The CLI prints that line and exits non-zero; library users can
+catch the class, or one of its subclasses below.
+
+The hierarchy (documented in ``docs/architecture.md``, "Errors")::
+
+    JclError
+    ├── SourceError        a Jacquard release cannot be read          (scan, build)
+    ├── RecipeError        a recipe is invalid                        (build, recipe)
+    ├── BuildError         a build cannot proceed                     (build)
+    ├── VerifyError        a build does not match its manifest        (verify, preview)
+    ├── LoadError          a build file cannot be read                (loaders, score, train)
+    │   └── OrderError     a task order that is none of the build's
+    ├── PredictionError    predictions do not match the build         (score)
+    ├── ResultError        a result file cannot be read or written    (report, record)
+    ├── ScoresWriteError   the scores JSON cannot be written          (score)
+    ├── RecorderError      the recorder is used wrongly               (record, Recorder)
+    ├── TrainError         a training run cannot start or resume      (train, sweep)
+    ├── ResourceError      no shipped recipe or manifest of that name (recipe, verify)
+    └── ArgumentError      a library function got an invalid value    (also a ValueError)
+
+Modules that defined a class before keep it importable under the old name
+(``jacquard_cl_gen.train.config.TrainError``, ``jacquard_cl_gen.data.LoadError``,
+...): they import it from here.
 """
 
 
@@ -27,12 +49,45 @@ class VerifyError(JclError):
     """A build does not match its manifest."""
 
 
+class LoadError(JclError):
+    """A build file cannot be read as a Jacquard-CL build (or the task/split does not exist)."""
+
+
+class OrderError(LoadError):
+    """A task order that is none of the build's: an index out of range, an unknown or repeated
+    task id, a cut longer than the order. One class for every door that takes an order."""
+
+
 class ResultError(JclError):
     """A result file (the one ``jcl-gen report`` reads) cannot be read, written or combined."""
 
 
 class PredictionError(JclError):
     """A predictions file does not match the build it is scored against."""
+
+
+class ScoresWriteError(JclError):
+    """The scores JSON cannot be written (full disk, no permission, a folder in the way)."""
+
+
+class RecorderError(JclError):
+    """A recorder used out of turn, a predict callable's output of the wrong shape, a bad option."""
+
+
+class TrainError(JclError):
+    """A training run cannot start or resume (bad option, missing torch, config mismatch)."""
+
+
+class ResourceError(JclError):
+    """A name that names no shipped recipe or manifest."""
+
+
+class ArgumentError(JclError, ValueError):
+    """A library function got a value it cannot take: a shape, a range, an option word, a name.
+
+    Also a :class:`ValueError`, which these checks raised before, so ``except ValueError``
+    callers keep working.
+    """
 
 
 class JacquardWarning(UserWarning):

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .errors import JclError
+from .errors import ResourceError
 from .fileio import atomic_write
 
 #: kind -> (folder name, file suffix)
@@ -29,10 +29,6 @@ KINDS = {"recipe": ("recipes", ".yaml"), "manifest": ("manifests", ".json")}
 #: suffixes that make an argument a path
 PATH_SUFFIXES = (".yaml", ".yml", ".json")
 _SHIPPED = "_shipped"
-
-
-class ResourceError(JclError):
-    """A name that names no shipped recipe or manifest."""
 
 
 @dataclass(frozen=True)

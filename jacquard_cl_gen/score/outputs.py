@@ -16,15 +16,11 @@ from typing import Any, Optional
 
 import numpy as np
 
-from ..errors import JclError
+from ..errors import RecorderError
 from ..grasp.decode import DecodeConfig
 from .evaluation import decode_maps
 
 MAP_NAMES = ("quality", "cos", "sin", "width")
-
-
-class RecorderError(JclError):
-    """A recorder used out of turn, a predict callable's output of the wrong shape, a bad option."""
 
 
 def _numpy(value) -> np.ndarray:

@@ -25,7 +25,7 @@ import numpy as np
 from .. import data
 from ..fileio import write_text
 from . import cl_metrics, evaluation
-from ..errors import JclError, PredictionError
+from ..errors import PredictionError, ScoresWriteError
 from ..grasp.decode import DecodeConfig, decode_preset
 from ..grasp.metric import ANGLE_THRESHOLD_DEG, IOU_THRESHOLD, TEN_GRASP_K
 from .predictions import MAP_NAMES, open_predictions, write_predictions
@@ -41,10 +41,6 @@ __all__ = [
 
 SCORES_FORMAT = "jacquard-cl-scores"
 GRASP_METRICS = evaluation.GRASP_METRICS
-
-
-class ScoresWriteError(JclError):
-    """The scores JSON cannot be written (full disk, no permission, a folder in the way)."""
 
 
 class _Truth:

@@ -9,13 +9,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Mapping, Optional, Tuple
 
-from ..errors import JclError
+from ..errors import JclError, TrainError
 from ..seeds import train_seed
 from . import catalogue
-
-
-class TrainError(JclError):
-    """A training run cannot start or resume (bad option, missing torch, config mismatch)."""
 
 
 # Largest network input size accepted (pixels).
