@@ -15,6 +15,8 @@ import numpy as np
 import torch
 from torch.utils.data import get_worker_info
 
+from .errors import ArgumentError
+
 
 def collate(batch: Sequence[dict]) -> dict:
     """Batch items of :class:`GraspDataset`.
@@ -29,7 +31,7 @@ def collate(batch: Sequence[dict]) -> dict:
     instead of one shared-memory segment each.
     """
     if not batch:
-        raise ValueError("cannot collate an empty batch")
+        raise ArgumentError("cannot collate an empty batch")
     out = WorkerBatch() if get_worker_info() is not None else {}
     for key in batch[0]:
         values = [item[key] for item in batch]

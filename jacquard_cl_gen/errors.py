@@ -23,6 +23,9 @@ The hierarchy (documented in ``docs/architecture.md``, "Errors")::
     ├── ResourceError      no shipped recipe or manifest of that name (recipe, verify)
     └── ArgumentError      a library function got an invalid value    (also a ValueError)
 
+    RemoteTraceback        a build worker's traceback, attached as the cause of its error
+    JacquardWarning        a warning: something in the input was skipped
+
 Modules that defined a class before keep it importable under the old name
 (``jacquard_cl_gen.train.config.TrainError``, ``jacquard_cl_gen.data.LoadError``,
 ...): they import it from here.
@@ -87,6 +90,14 @@ class ArgumentError(JclError, ValueError):
 
     Also a :class:`ValueError`, which these checks raised before, so ``except ValueError``
     callers keep working.
+    """
+
+
+class RemoteTraceback(Exception):
+    """The traceback of an exception raised in a build worker (shown as its cause with ``--debug``).
+
+    Not a :class:`JclError`: it is never raised on its own, only attached as the ``__cause__``
+    of the error the worker raised, so that ``--debug`` shows where in the worker it happened.
     """
 
 

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from .errors import ArgumentError
 from .grasp import rectangles, transforms
 from .seeds import augmentation_words
 
@@ -75,9 +76,9 @@ def augmentation(
     """
     lo, hi = (float(v) for v in zoom_range)
     if not 0.0 < lo <= hi <= 1.0:
-        raise ValueError(f"zoom_range must satisfy 0 < lo <= hi <= 1, got {tuple(zoom_range)}")
+        raise ArgumentError(f"zoom_range must satisfy 0 < lo <= hi <= 1, got {tuple(zoom_range)}")
     if len(rotations) == 0:
-        raise ValueError("rotations must hold at least one quarter-turn count")
+        raise ArgumentError("rotations must hold at least one quarter-turn count")
     turn_word, zoom_word = augmentation_words(seed, epoch, key)
     k = int(rotations[turn_word % len(rotations)]) % 4
     z = lo + (hi - lo) * (zoom_word / 2.0**64)
@@ -241,7 +242,7 @@ def network_input(
     if out is None:
         out = np.empty(shape, dtype=np.float32)
     elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
-        raise ValueError(
+        raise ArgumentError(
             f"out must be a C-contiguous {shape} float32 array, not {out.dtype} {out.shape}"
         )
     np.subtract(depth, np.float32(_mean(depth)), out=out[0])

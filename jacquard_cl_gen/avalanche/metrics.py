@@ -19,6 +19,7 @@ from avalanche.evaluation import PluginMetric
 from avalanche.evaluation.metric_results import MetricValue
 from avalanche.evaluation.metric_utils import get_metric_name
 
+from ..errors import ArgumentError
 from ..grasp.decode import decode_preset
 from ..score import evaluation
 from ..score.evaluation import METRIC_NAMES
@@ -98,7 +99,7 @@ class GraspMetrics(PluginMetric):
         super().__init__()
         unknown = [m for m in metrics if m not in METRICS]
         if unknown:
-            raise ValueError(
+            raise ArgumentError(
                 f"unknown grasp metric {unknown[0]!r} (choose from {', '.join(METRICS)})"
             )
         decode_preset(decode)  # an unknown preset fails here, not after the first experience

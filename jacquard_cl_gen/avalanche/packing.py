@@ -30,6 +30,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from ..errors import ArgumentError
 from ..train.loss import grasp_loss
 
 #: columns before the maps: the class label, the sample's index
@@ -46,13 +47,15 @@ def target_size(target: torch.Tensor) -> int:
 
     Raises
     ------
-    ValueError
+    ArgumentError
         The width is not two columns and four square maps.
     """
     columns = target.shape[-1]
     size = int(round(((columns - HEAD) / 4) ** 0.5))
     if size < 1 or target_width(size) != columns:
-        raise ValueError(f"target of {columns} columns is not a label, an index and 4 square maps")
+        raise ArgumentError(
+            f"target of {columns} columns is not a label, an index and 4 square maps"
+        )
     return size
 
 
@@ -68,7 +71,7 @@ def split_output(output: torch.Tensor, size: int) -> dict:
     output = _plain(output)
     classes = output.shape[1] - 4 * size * size
     if classes < 1:
-        raise ValueError(
+        raise ArgumentError(
             f"output of {output.shape[1]} columns holds no logits besides 4 maps of {size}²"
         )
     return {"maps": output[:, classes:].reshape(-1, 4, size, size), "logits": output[:, :classes]}
@@ -171,7 +174,7 @@ def _grasp_cross_entropy(
     :class:`~jacquard_cl_gen.avalanche.GraspCriterion`'s default weights (class weight 1, no
     grasp-pixel terms). Class weights and label smoothing are refused (not silently dropped)."""
     if weight is not None or label_smoothing:
-        raise ValueError(
+        raise ArgumentError(
             "F.cross_entropy of a GraspTarget is the grasp loss: it takes no class weight or "
             "label smoothing (use GraspCriterion(class_weight=...))"
         )

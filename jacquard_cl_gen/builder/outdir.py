@@ -17,7 +17,7 @@ import re
 import stat
 from pathlib import Path
 
-from ..errors import BuildError
+from ..errors import ArgumentError, BuildError
 from ..fileio import (
     check_temporary,
     create_temporary,
@@ -170,7 +170,7 @@ class OutputFolder:
         exclusively (:func:`~jacquard_cl_gen.fileio.create_temporary`: never through a link
         planted at the name), removed by :meth:`abort`."""
         if name not in self.outputs:
-            raise ValueError(f"{name} is not an output of this build")
+            raise ArgumentError(f"{name} is not an output of this build")
         path, created = create_temporary(self.final(name), "build output", BuildError, prefix="")
         self._temporaries[name], self._created[name] = path, created
         return path

@@ -20,12 +20,8 @@ import signal
 import traceback
 from multiprocessing.connection import wait
 
-from ..errors import BuildError
+from ..errors import BuildError, RemoteTraceback
 from ..signals import ignore_in_worker, starting_workers
-
-
-class RemoteTraceback(Exception):
-    """The traceback of an exception raised in a worker (shown as its cause with ``--debug``)."""
 
 
 def _serve(conn, function, initializer, initargs):

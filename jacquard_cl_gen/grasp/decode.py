@@ -20,6 +20,8 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from ..errors import ArgumentError
+
 
 @dataclass(frozen=True)
 class DecodeConfig:
@@ -80,25 +82,27 @@ class DecodeConfig:
     def __post_init__(self):
         for name in ("quality_sigma", "angle_sigma", "width_sigma", "truncate"):
             if not getattr(self, name) >= 0:
-                raise ValueError(f"DecodeConfig.{name} must be >= 0, got {getattr(self, name)}")
+                raise ArgumentError(f"DecodeConfig.{name} must be >= 0, got {getattr(self, name)}")
         if int(self.min_distance) != self.min_distance or self.min_distance < 0:
-            raise ValueError(
+            raise ArgumentError(
                 f"DecodeConfig.min_distance must be an integer >= 0, got {self.min_distance}"
             )
         if self.width_scale is not None and not self.width_scale > 0:
-            raise ValueError(f"DecodeConfig.width_scale must be positive, got {self.width_scale}")
+            raise ArgumentError(
+                f"DecodeConfig.width_scale must be positive, got {self.width_scale}"
+            )
         if not self.reference_size > 0 or not self.jaw_ratio > 0:
-            raise ValueError("DecodeConfig.reference_size and jaw_ratio must be positive")
+            raise ArgumentError("DecodeConfig.reference_size and jaw_ratio must be positive")
         if self.angle_smoothing not in ("vectors", "angle"):
-            raise ValueError(
+            raise ArgumentError(
                 f"DecodeConfig.angle_smoothing must be 'vectors' or 'angle', got {self.angle_smoothing!r}"
             )
         if self.plateau not in ("centre", "skimage"):
-            raise ValueError(
+            raise ArgumentError(
                 f"DecodeConfig.plateau must be 'centre' or 'skimage', got {self.plateau!r}"
             )
         if not isinstance(self.exclude_border, bool):
-            raise ValueError(
+            raise ArgumentError(
                 f"DecodeConfig.exclude_border must be True or False, got {self.exclude_border!r}"
             )
 
@@ -120,7 +124,7 @@ class DecodeConfig:
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - names - {"preset"})
         if unknown:
-            raise ValueError(f"unknown DecodeConfig field {unknown[0]!r}")
+            raise ArgumentError(f"unknown DecodeConfig field {unknown[0]!r}")
         return cls(**{k: v for k, v in values.items() if k in names})
 
     def with_width_scale(self, width_scale: float) -> "DecodeConfig":
@@ -152,7 +156,7 @@ PRESETS = {
 
 
 def decode_preset(name: str) -> DecodeConfig:
-    """The :data:`PRESETS` entry called ``name`` (``ValueError`` naming the choices otherwise).
+    """The :data:`PRESETS` entry called ``name`` (an ``ArgumentError`` naming the choices otherwise).
 
     Examples
     --------
@@ -162,7 +166,7 @@ def decode_preset(name: str) -> DecodeConfig:
     True
     """
     if name not in PRESETS:
-        raise ValueError(f"unknown decode preset {name!r} (choose from {', '.join(PRESETS)})")
+        raise ArgumentError(f"unknown decode preset {name!r} (choose from {', '.join(PRESETS)})")
     return PRESETS[name]
 
 
@@ -298,7 +302,7 @@ def find_peaks(
         first = order[np.r_[True, group[order][1:] != group[order][:-1]]]
         rows, columns = rows[first], columns[first]
     elif plateau != "skimage":
-        raise ValueError(f"plateau must be 'centre' or 'skimage', got {plateau!r}")
+        raise ArgumentError(f"plateau must be 'centre' or 'skimage', got {plateau!r}")
     order = np.lexsort((columns, rows, -quality[rows, columns]))
     rows, columns = rows[order], columns[order]
     peaks = []
@@ -345,7 +349,7 @@ def decode_grasps(
     maps = [np.asarray(m) for m in (quality, cos, sin, width)]
     shape = maps[0].shape
     if len(shape) != 2 or shape[0] != shape[1] or any(m.shape != shape for m in maps):
-        raise ValueError(f"maps must be four (S, S) arrays, got {[m.shape for m in maps]}")
+        raise ArgumentError(f"maps must be four (S, S) arrays, got {[m.shape for m in maps]}")
     size = shape[0]
     quality_s = gaussian(maps[0], config.sigma_at(config.quality_sigma, size), config.truncate)
     peaks = find_peaks(
@@ -392,7 +396,7 @@ def decode_batch(
     """
     quality, cos, sin, width = (np.asarray(m) for m in (quality, cos, sin, width))
     if quality.ndim != 3:
-        raise ValueError(f"map batches must be (N, S, S), got {quality.shape}")
+        raise ArgumentError(f"map batches must be (N, S, S), got {quality.shape}")
     return [
         decode_grasps(quality[n], cos[n], sin[n], width[n], k=k, config=config)
         for n in range(len(quality))

@@ -20,6 +20,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
+from ..errors import ArgumentError
 from .raster import last_covering, per_image
 from .rectangles import JAW, OPENING, as_rows, compact, phi
 
@@ -82,7 +83,7 @@ def draw_maps(
     if out is None:
         out = np.empty((4, size, size), dtype=np.float32)
     elif out.shape != (4, size, size) or out.dtype != np.float32:
-        raise ValueError(
+        raise ArgumentError(
             f"out must be a (4, {size}, {size}) float32 array, not {out.dtype} {out.shape}"
         )
     draw_map_batch([grasps], size, width_scale, out=out[None])
@@ -128,15 +129,15 @@ def draw_map_batch(
     if width_scale is None or np.ndim(width_scale) == 0:
         scale = size / 2.0 if width_scale is None else float(width_scale)
         if not scale > 0:
-            raise ValueError(f"width_scale must be positive, got {width_scale}")
+            raise ArgumentError(f"width_scale must be positive, got {width_scale}")
     else:
         scale = np.asarray(width_scale, dtype=np.float64)
         if scale.shape != (count,) or not (scale > 0).all():
-            raise ValueError(f"width_scale must be positive, one per image, got {width_scale}")
+            raise ArgumentError(f"width_scale must be positive, one per image, got {width_scale}")
     if out is None:
         out = np.empty((count, 4, size, size), dtype=np.float32)
     elif out.shape != (count, 4, size, size) or out.dtype != np.float32:
-        raise ValueError(
+        raise ArgumentError(
             f"out must be a ({count}, 4, {size}, {size}) float32 array, not {out.dtype} {out.shape}"
         )
     parts = [as_rows(g) for g in grasps]
@@ -144,7 +145,7 @@ def draw_map_batch(
         parts[0] if count == 1 else np.concatenate(parts) if count else np.zeros((0, 5))
     )
     if not np.all(np.isfinite(rows)):
-        raise ValueError("grasp rows must be finite")
+        raise ArgumentError("grasp rows must be finite")
     # rectangles that a later one paints over entirely are left out: they never show
     lengths = np.array([len(p) for p in parts], dtype=np.int64)
     hidden = _overdrawn(rows, lengths)

@@ -20,6 +20,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..errors import ArgumentError
 from .polygon import intersection_area
 from .rectangles import JAW, OPENING, THETA, X, Y, as_rows, corners
 from .separation import SEPARATION_FRACTION, different_grasps, grasp_separation  # noqa: F401 (re-exported)
@@ -171,9 +172,9 @@ def _ten_grasp_flags(
 
 def _check_lengths(predictions: Sequence, ground_truths: Sequence) -> int:
     if len(predictions) != len(ground_truths):
-        raise ValueError(f"{len(predictions)} prediction sets for {len(ground_truths)} images")
+        raise ArgumentError(f"{len(predictions)} prediction sets for {len(ground_truths)} images")
     if len(predictions) == 0:
-        raise ValueError("no images to score")
+        raise ArgumentError("no images to score")
     return len(predictions)
 
 
@@ -318,9 +319,9 @@ def class_accuracy(logits_or_labels, labels) -> float:
     labels = np.asarray(labels).reshape(-1)
     predicted = scores.argmax(axis=1) if scores.ndim == 2 else scores.reshape(-1)
     if len(predicted) != len(labels):
-        raise ValueError(f"{len(predicted)} class predictions for {len(labels)} labels")
+        raise ArgumentError(f"{len(predicted)} class predictions for {len(labels)} labels")
     if len(labels) == 0:
-        raise ValueError("no labels to score")
+        raise ArgumentError("no labels to score")
     return float(np.mean(predicted.astype(np.int64) == labels.astype(np.int64)))
 
 
@@ -441,7 +442,7 @@ def score_maps(
     from .decode import DEFAULT_DECODE, decode_batch, decode_preset
 
     if decode is not None and config is not None:
-        raise ValueError("score_maps: give config or decode, not both")
+        raise ArgumentError("score_maps: give config or decode, not both")
     config = (
         decode_preset(decode)
         if decode is not None

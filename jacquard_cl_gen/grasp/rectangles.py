@@ -12,6 +12,8 @@ in :mod:`jacquard_cl_gen.grasp.transforms` moves pixels.
 
 import numpy as np
 
+from ..errors import ArgumentError
+
 FIELDS = ("x", "y", "theta_deg", "opening", "jaw")
 X, Y, THETA, OPENING, JAW = range(5)
 
@@ -32,7 +34,7 @@ def as_rows(grasps) -> np.ndarray:
     if rows.size == 0:
         return np.zeros((0, 5), dtype=np.float64)
     if rows.ndim != 2 or rows.shape[1] != 5:
-        raise ValueError(f"grasp rows must have shape (N, 5), got {rows.shape}")
+        raise ArgumentError(f"grasp rows must have shape (N, 5), got {rows.shape}")
     return rows
 
 

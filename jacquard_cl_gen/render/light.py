@@ -11,6 +11,7 @@ import functools
 
 import numpy as np
 
+from jacquard_cl_gen.errors import ArgumentError
 from jacquard_cl_gen.render import exact, resample
 from jacquard_cl_gen.render.pixels import (
     curve,
@@ -136,7 +137,7 @@ def level_table(spec) -> np.ndarray:
     lookup, whose result does not depend on the array it is part of, so ``lookup(rgb, table)``
     is exactly the relit and rounded image."""
     if not pointwise(spec):
-        raise ValueError("a light with a shadow or a gradient depends on the pixel's position")
+        raise ArgumentError("a light with a shadow or a gradient depends on the pixel's position")
     table = to_uint8(apply_light(unit(level_image()), None, spec))
     table.setflags(write=False)
     return table

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ArgumentError
+
 TIFF_NONE, TIFF_DEFLATE = 1, 8  # TIFF Compression tag values (8: Adobe deflate, zlib stream)
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -58,7 +60,9 @@ def tiff_bytes(image: np.ndarray, compression: int = TIFF_DEFLATE, level: int = 
     ``compression`` is :data:`TIFF_NONE` or :data:`TIFF_DEFLATE` (no predictor).
     """
     if compression not in (TIFF_NONE, TIFF_DEFLATE):
-        raise ValueError(f"TIFF compression {compression}: expected {TIFF_NONE} or {TIFF_DEFLATE}")
+        raise ArgumentError(
+            f"TIFF compression {compression}: expected {TIFF_NONE} or {TIFF_DEFLATE}"
+        )
     image = np.ascontiguousarray(image, dtype="<f4")
     height, width = image.shape
     raw = image.tobytes()

@@ -17,13 +17,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ArgumentError
+
 
 def _matrix(a, square: bool = False) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
     if a.ndim != 2 or a.shape[0] == 0 or a.shape[0] > a.shape[1]:
-        raise ValueError(f"accuracy matrix must be (R, T) with 1 <= R <= T, got shape {a.shape}")
+        raise ArgumentError(f"accuracy matrix must be (R, T) with 1 <= R <= T, got shape {a.shape}")
     if square and a.shape[0] != a.shape[1]:
-        raise ValueError(f"this metric needs every row of the run: (T, T), got shape {a.shape}")
+        raise ArgumentError(f"this metric needs every row of the run: (T, T), got shape {a.shape}")
     return a
 
 
@@ -93,7 +95,7 @@ def lopez_paz_bwt(a) -> float:
     a = _matrix(a, square=True)
     t = a.shape[0]
     if t < 2:
-        raise ValueError("backward transfer needs at least two tasks")
+        raise ArgumentError("backward transfer needs at least two tasks")
     return float(np.mean(a[t - 1, : t - 1] - np.diagonal(a)[: t - 1]))
 
 
@@ -113,7 +115,7 @@ def forgetting(a) -> float:
     a = _matrix(a, square=True)
     t = a.shape[0]
     if t < 2:
-        raise ValueError("forgetting needs at least two tasks")
+        raise ArgumentError("forgetting needs at least two tasks")
     best_before = a[: t - 1, : t - 1].max(axis=0)
     return float(np.mean(best_before - a[t - 1, : t - 1]))
 

@@ -28,6 +28,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from ..errors import ArgumentError
 from .. import data
 from ..grasp import rectangles
 from ..grasp.decode import DecodeConfig, decode_batch, decode_preset
@@ -144,7 +145,7 @@ def decoder(preset, width_scale: float) -> DecodeConfig:
 
     Raises
     ------
-    ValueError
+    ArgumentError
         An unknown preset name or a width scale that is not positive.
     """
     config = decode_preset(preset) if isinstance(preset, str) else preset
@@ -210,11 +211,11 @@ def score_rows(truth: SplitTruth, rows: Sequence, *, frame_size: float, logits=N
 
     Raises
     ------
-    ValueError
+    ArgumentError
         As many row sets or logits as samples are needed.
     """
     if len(rows) != truth.n:
-        raise ValueError(
+        raise ArgumentError(
             f"{truth.task_id}/{truth.split}: {len(rows)} predictions for {truth.n} samples"
         )
     scored = to_build_frame(rows, frame_size, truth.image_size)
@@ -223,7 +224,7 @@ def score_rows(truth: SplitTruth, rows: Sequence, *, frame_size: float, logits=N
     if logits is not None:
         logits = np.asarray(logits)
         if logits.ndim != 2 or len(logits) != truth.n:
-            raise ValueError(
+            raise ArgumentError(
                 f"{truth.task_id}/{truth.split}: class logits of shape {logits.shape} "
                 f"for {truth.n} samples"
             )
@@ -287,7 +288,7 @@ class Evaluator:
         self.image_size = int(info.image_size)
         self.size = int(size) if size is not None else self.image_size
         if self.size <= 0:
-            raise ValueError(f"network size must be positive, got {size}")
+            raise ArgumentError(f"network size must be positive, got {size}")
         if width_scale is None:
             width_scale = float(info.width_scale) * self.size / self.image_size
         self.config = decoder(decode, float(width_scale))

@@ -34,7 +34,7 @@ from typing import Mapping, Optional, Sequence
 import h5py
 import numpy as np
 
-from ..errors import PredictionError
+from ..errors import ArgumentError, PredictionError
 from ..fileio import atomic_write, not_regular
 
 PREDICTIONS_FORMAT = "jacquard-cl-predictions"
@@ -66,7 +66,7 @@ def _text(value) -> str:
 def text_ids(values, where: str) -> np.ndarray:
     """Sample ids as a ``(N,)`` str array: bytes (as h5py and ``S`` arrays give them) are UTF-8.
 
-    Raises ``ValueError`` naming ``where`` for ids that are not UTF-8.
+    Raises ``ArgumentError`` (a ``ValueError``) naming ``where`` for ids that are not UTF-8.
     """
     ids = []
     for value in np.asarray(values, dtype=object).reshape(-1):
@@ -74,7 +74,7 @@ def text_ids(values, where: str) -> np.ndarray:
             try:
                 value = value.decode("utf-8")
             except UnicodeDecodeError:
-                raise ValueError(f"{where}: sample id {value[:40]!r} is not UTF-8") from None
+                raise ArgumentError(f"{where}: sample id {value[:40]!r} is not UTF-8") from None
         ids.append(str(value))
     return np.asarray(ids, dtype=str)
 
@@ -276,7 +276,7 @@ def _npz_header(handle, key: str) -> tuple:
         elif version == (2, 0):
             shape, _, dtype = np.lib.format.read_array_header_2_0(stream)
         else:
-            raise ValueError(f".npy format version {version[0]}.{version[1]} is not 1.0 or 2.0")
+            raise ArgumentError(f".npy format version {version[0]}.{version[1]} is not 1.0 or 2.0")
     return tuple(shape), dtype
 
 
@@ -384,7 +384,7 @@ def _set_arrays(task_id: str, arrays: Mapping) -> dict:
     """One prediction set as name -> ndarray in the file's dtypes."""
     unknown = [k for k in arrays if k not in ARRAY_NAMES]
     if unknown:
-        raise ValueError(
+        raise ArgumentError(
             f"task {task_id}: unknown prediction array {unknown[0]!r}; expected {ARRAY_NAMES}"
         )
     out = {}
@@ -438,7 +438,7 @@ def write_predictions(
     """
     path = Path(path)
     if after and not order:
-        raise ValueError("write_predictions: after= needs order=")
+        raise ArgumentError("write_predictions: after= needs order=")
     arrays = {}
     for task_id, values in sorted((tasks or {}).items()):
         arrays.update({f"tasks/{task_id}/{k}": v for k, v in _set_arrays(task_id, values).items()})

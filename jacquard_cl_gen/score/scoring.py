@@ -25,7 +25,7 @@ import numpy as np
 from .. import data
 from ..fileio import write_text
 from . import cl_metrics, evaluation
-from ..errors import PredictionError, ScoresWriteError
+from ..errors import ArgumentError, PredictionError, ScoresWriteError
 from ..grasp.decode import DecodeConfig, decode_preset
 from ..grasp.metric import ANGLE_THRESHOLD_DEG, IOU_THRESHOLD, TEN_GRASP_K
 from .predictions import MAP_NAMES, open_predictions, write_predictions
@@ -337,7 +337,7 @@ def score_predictions(
         width scale that is missing (``grconvnet``), invalid or stated twice differently.
     """
     if config is not None and decode is not None:
-        raise ValueError("score_predictions: give config or decode, not both")
+        raise ArgumentError("score_predictions: give config or decode, not both")
     if config is None:
         try:
             config = decode_preset("canonical" if decode is None else decode)

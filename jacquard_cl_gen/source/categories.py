@@ -12,6 +12,7 @@ import re
 from collections import Counter, defaultdict
 from dataclasses import dataclass
 
+from ..errors import ArgumentError
 from .metadata import ObjectLabels, normalize_synset
 
 
@@ -50,7 +51,7 @@ class CategorySpec:
 
     def __post_init__(self):
         if not str(self.name).strip():
-            raise ValueError("a category needs a non-empty name")
+            raise ArgumentError("a category needs a non-empty name")
         object.__setattr__(self, "synsets", tuple(normalize_synset(s) for s in self.synsets))
         object.__setattr__(self, "labels", tuple(str(label) for label in self.labels))
         object.__setattr__(self, "objects", tuple(str(o) for o in self.objects))
@@ -134,13 +135,13 @@ def resolve_categories(specs, object_labels: dict, object_ids) -> CategoryAssign
     specs = tuple(specs)
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
-        raise ValueError(f"category names repeat: {names}")
+        raise ArgumentError(f"category names repeat: {names}")
     index = _id_index(object_labels)
     listed = {}
     for i, spec in enumerate(specs):
         for object_id in spec.objects:
             if listed.setdefault(object_key(object_id), i) != i:
-                raise ValueError(f"object {object_id} is listed in two categories")
+                raise ArgumentError(f"object {object_id} is listed in two categories")
     label, ambiguous, unlabelled = {}, {}, []
     for object_id in sorted(set(object_ids)):
         if object_key(object_id) in listed:  # named by id: the recipe's word beats metadata

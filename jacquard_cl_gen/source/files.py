@@ -18,7 +18,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from ..errors import SourceError
+from ..errors import ArgumentError, SourceError
 from .grasps import GRASP_FIELDS, MAX_ABS_THETA, MIN_SIDE, read_grasps  # noqa: F401  (public here too)
 from ..fileio import read_regular_file
 from .images import check_image_header
@@ -213,7 +213,7 @@ def read_depth(
         ``invalid="error"`` (the message gives their count and the first one's position).
     """
     if invalid not in ("error", "zero"):
-        raise ValueError(f"invalid must be 'error' or 'zero', not {invalid!r}")
+        raise ArgumentError(f"invalid must be 'error' or 'zero', not {invalid!r}")
     image = _decode(path, "depth image", data, expected_size)
     _check_size(path, image, expected_size)
     if _channels(image) != 1:
@@ -318,7 +318,7 @@ def load_scene_with_bytes(
         count or type; the mask is empty; a grasp line is invalid.
     """
     if depth not in ("perfect", "stereo"):
-        raise ValueError(f"depth must be 'perfect' or 'stereo', not {depth!r}")
+        raise ArgumentError(f"depth must be 'perfect' or 'stereo', not {depth!r}")
     files = {}
 
     def read(path, what):

@@ -15,7 +15,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import SourceError
+from ..errors import ArgumentError, SourceError
 from ..fileio import read_regular_text
 
 _SYNSET_RE = re.compile(r"^n?0*(\d{1,8})$")
@@ -26,12 +26,12 @@ def normalize_synset(text: str) -> str:
 
     Raises
     ------
-    ValueError
+    ArgumentError
         ``text`` is not an offset (optionally ``n``-prefixed) of at most 8 digits.
     """
     match = _SYNSET_RE.match(str(text).strip().lower())
     if match is None:
-        raise ValueError(f"not a WordNet synset offset: {text!r}")
+        raise ArgumentError(f"not a WordNet synset offset: {text!r}")
     return match.group(1).zfill(8)
 
 
@@ -272,7 +272,7 @@ def read_object_labels(*paths) -> dict[str, ObjectLabels]:
         file and, where relevant, the line.
     """
     if not paths:
-        raise ValueError("read_object_labels needs at least one path")
+        raise ArgumentError("read_object_labels needs at least one path")
     candidates: dict[str, list] = defaultdict(list)
     for order, path in enumerate(paths):
         kind, table = _read_source(path)

@@ -15,7 +15,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import JacquardWarning, SourceError
+from ..errors import ArgumentError, JacquardWarning, SourceError
 
 #: Scene file kinds, in the order :meth:`Scene.files` returns them, and the
 #: file-name suffix of each (after ``<scene>_<object_id>_``).
@@ -182,7 +182,7 @@ def scan(root, on_incomplete: str = "warn") -> list[Scene]:
         ``on_incomplete="error"``.
     """
     if on_incomplete not in ("warn", "error"):
-        raise ValueError(f"on_incomplete must be 'warn' or 'error', not {on_incomplete!r}")
+        raise ArgumentError(f"on_incomplete must be 'warn' or 'error', not {on_incomplete!r}")
     root_path = Path(root)
     if not root_path.exists():
         raise SourceError(f"{root_path}: Jacquard root does not exist")

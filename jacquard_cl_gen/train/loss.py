@@ -6,6 +6,8 @@ All losses are means over pixels (maps) or samples (logits): scalar tensors.
 import torch
 import torch.nn.functional as F
 
+from ..errors import ArgumentError
+
 
 def grasp_loss(
     outputs: dict,
@@ -44,7 +46,7 @@ def grasp_loss(
     if reduction == "none":
         return _per_sample_grasp_loss(outputs, maps, labels, class_weight, positive_weight)
     if reduction != "mean":
-        raise ValueError(f"grasp_loss: reduction must be 'mean' or 'none', got {reduction!r}")
+        raise ArgumentError(f"grasp_loss: reduction must be 'mean' or 'none', got {reduction!r}")
     per_pixel = F.smooth_l1_loss(outputs["maps"], maps, reduction="none")
     loss = per_pixel.mean(dim=(0, 2, 3)).sum()
     if positive_weight:
