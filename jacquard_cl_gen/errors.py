@@ -9,18 +9,18 @@ catch the class, or one of its subclasses below.
 The hierarchy (documented in ``docs/architecture.md``, "Errors")::
 
     JclError
-    ├── SourceError        a Jacquard release cannot be read          (scan, build)
-    ├── RecipeError        a recipe is invalid                        (build, recipe)
-    ├── BuildError         a build cannot proceed                     (build)
-    ├── VerifyError        a build does not match its manifest        (verify, preview)
-    ├── LoadError          a build file cannot be read                (loaders, score, train)
+    ├── SourceError        a Jacquard release cannot be read          (build)
+    ├── RecipeError        a recipe is invalid                        (build)
+    ├── BuildError         a build cannot proceed                     (build, sample)
+    ├── VerifyError        a build does not match its manifest        (verify, info, preview)
+    ├── LoadError          a build file cannot be read                (data.load, score, train)
     │   └── OrderError     a task order that is none of the build's
     ├── PredictionError    predictions do not match the build         (score)
-    ├── ResultError        a result file cannot be read or written    (report, record)
+    ├── ResultError        a result file cannot be read or written    (report, record, train)
     ├── ScoresWriteError   the scores JSON cannot be written          (score)
     ├── RecorderError      the recorder is used wrongly               (record, Recorder)
-    ├── TrainError         a training run cannot start or resume      (train, sweep)
-    ├── ResourceError      no shipped recipe or manifest of that name (recipe, verify)
+    ├── TrainError         a training run cannot start or resume      (train, sweep, predict)
+    ├── ResourceError      no shipped recipe or manifest of that name (recipes, build, verify)
     └── ArgumentError      a library function got an invalid value    (also a ValueError)
 
     RemoteTraceback        a build worker's traceback, attached as the cause of its error
