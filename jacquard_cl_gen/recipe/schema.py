@@ -303,7 +303,8 @@ def _select(ctx, value) -> SelectSpec:
     try:
         return SelectSpec(per_category=ctx.number(raw, path, 1, integer=True), seed=seed)
     except RecipeError as exc:
-        if isinstance(raw, (int, float)) or "in quotes" in str(exc):  # a number: its own words
+        # a number (1.5, or 1.5e0 read as one): its own words
+        if isinstance(raw, (int, float)) or any(w in str(exc) for w in ("in quotes", "a number")):
             raise
         raise ctx.error(
             path,

@@ -26,6 +26,7 @@ import numpy as np
 from .. import data, fileio
 from ..errors import ResultError
 from .evaluation import METRIC_NAMES
+from .result_fields import check_result_fields
 
 FORMAT = "jacquard-cl-train-result"
 FORMAT_VERSION = 2
@@ -446,6 +447,8 @@ def read_result(path) -> RunResult:
         raise ResultError(
             f"{path}: not a readable result JSON ({exc.__class__.__name__})"
         ) from None
+    if isinstance(content, dict):  # the fields report prints or compares, named one by one
+        check_result_fields(content, str(path))
     return RunResult.from_dict(content, str(path))
 
 

@@ -23,9 +23,12 @@ initialisation: a GR-ConvNet ``state_dict()`` (its tensor names are mapped 1:1 o
 :data:`GRCONVNET_NAMES`), a GraspNet state dict or such a weights file (:func:`load_init`).
 """
 
+import errno
 import hashlib
 import math
+import os
 import pickle
+import stat
 import typing
 from pathlib import Path
 from typing import Dict, Optional, Tuple
@@ -225,11 +228,20 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
     return model, {**content, "config": config}
 
 
+def _head(path, size: int) -> bytes:
+    """The first ``size`` bytes of the regular file ``path``: a FIFO is not waited on, a device
+    not read (OSError, as for a missing file)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    with os.fdopen(fd, "rb") as stream:
+        if not stat.S_ISREG(os.fstat(stream.fileno()).st_mode):
+            raise OSError(errno.EINVAL, "not a regular file")
+        return stream.read(size)
+
+
 def _refuse_bare_torch_file(path) -> None:
     """A file ``torch.save`` wrote (a zip or a pickle) is refused with how to import it."""
     try:
-        with open(path, "rb") as stream:
-            head = stream.read(4)
+        head = _head(path, 4)
     except OSError:
         return  # read_hashed says why
     if head[:4] == b"PK\x03\x04" or head[:1] == b"\x80":
@@ -398,8 +410,7 @@ def read_init(path, where: Optional[str] = None) -> Tuple[Dict[str, torch.Tensor
     path = Path(path)
     where = where or f"--init {path}"
     try:
-        with open(path, "rb") as stream:
-            head = stream.read(len(MAGIC))
+        head = _head(path, len(MAGIC))
     except OSError as exc:
         raise TrainError(f"{where}: cannot read it ({exc.strerror or exc})") from None
     if head == MAGIC:
