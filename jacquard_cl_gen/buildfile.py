@@ -76,6 +76,9 @@ ROOT_ATTRS = (
     "classes",
     "orders",
 )
+#: the optional root attribute of a scenario build: the recipe's scenario as JSON
+#: (:func:`jacquard_cl_gen.builder.scenario.scenario_record`); absent without ``scenario:``
+SCENARIO_ATTR = "scenario"
 #: the root dataset of class names in label order, and the group of the tasks
 CLASSES, TASKS = "classes", "tasks"
 #: attribute of ``/tasks`` listing the task ids in recipe order (JSON)
@@ -175,6 +178,10 @@ class BuildInfo:
         The task orders for evaluation, as task ids.
     tasks : tuple of TaskInfo
         In recipe order.
+    scenario : dict or None
+        The scenario of a build whose recipe names one (``docs/scenarios.md``): type, task
+        labels, class head and per task its restriction, classes and scenes per split; None for
+        the paper's domain-incremental build, whose every task holds every scene.
     """
 
     path: Path
@@ -191,6 +198,7 @@ class BuildInfo:
     classes: tuple
     orders: tuple
     tasks: tuple
+    scenario: dict | None = None
 
     @property
     def task_ids(self) -> list:
@@ -560,7 +568,25 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
         classes=classes,
         orders=orders,
         tasks=tuple(tasks),
+        scenario=_scenario(handle, path, task_ids, error),
     )
+
+
+def _scenario(handle, path, task_ids, error) -> dict | None:
+    """The optional root attribute ``scenario``: a JSON object naming every task."""
+    if SCENARIO_ATTR not in handle.attrs:
+        return None
+    text = _text_attr(handle, SCENARIO_ATTR, path, "root", error)
+    try:
+        value = json.loads(text)
+    except ValueError:
+        value = None
+    tasks = value.get("tasks") if isinstance(value, dict) else None
+    if not isinstance(tasks, dict) or sorted(tasks) != sorted(task_ids):
+        raise damaged(
+            path, "root attribute 'scenario' is not a JSON object naming every task", error
+        )
+    return value
 
 
 def _not_in_layout(path, what, error) -> JclError:
@@ -573,7 +599,10 @@ def _not_in_layout(path, what, error) -> JclError:
 def _check_members(handle, task_ids, path, error) -> None:
     """Every group, dataset and attribute above the arrays is one of the layout's (the split
     groups' and arrays' own are checked with the split)."""
-    expected = {"/": ((CLASSES, TASKS), ROOT_ATTRS), f"/{TASKS}": (task_ids, (TASK_IDS_ATTR,))}
+    expected = {
+        "/": ((CLASSES, TASKS), ROOT_ATTRS + (SCENARIO_ATTR,)),
+        f"/{TASKS}": (task_ids, (TASK_IDS_ATTR,)),
+    }
     expected.update({task_group(t): (SPLITS, (DESCRIPTION_ATTR, OPS_ATTR)) for t in task_ids})
     for where, (members, attributes) in expected.items():
         group = handle[where]

@@ -329,6 +329,10 @@ def croissant_dict(data: dict, h5_name: str) -> dict:
             "field": _array_fields(data, h5_id),
         },
     ]
+    keyword = "domain-incremental"
+    if "scenario" in build:
+        description, keyword = _scenario_description(build, h5_name), build["scenario"]["type"]
+        _add_scenario(record_sets, build["scenario"])
     return {
         "@context": CONTEXT,
         "@type": "sc:Dataset",
@@ -344,13 +348,84 @@ def croissant_dict(data: dict, h5_name: str) -> dict:
             "robotic grasp detection",
             "Jacquard",
             "benchmark",
-            "domain-incremental",
+            keyword,
         ],
         "isBasedOn": JACQUARD_URL,
         "creator": {"@type": "sc:Organization", "name": "The jacquard-cl-gen contributors"},
         "distribution": distribution,
         "recordSet": record_sets,
     }
+
+
+def _scenario_description(build, h5_name) -> str:
+    """The dataset's description for a scenario build: what each task holds."""
+    scenario, classes = build["scenario"], build["classes"]
+    labels = scenario["task_labels"]
+
+    def holds(task):
+        spec = scenario["tasks"][task["id"]]
+        names = ", ".join(classes[label] for label in spec["classes"])
+        counts = "/".join(str(spec["scenes"][split]) for split in store.SPLITS)
+        return f"{task['id']} ({task['description']}): classes {names}, scenes {counts}"
+
+    return (
+        f"Jacquard-CL continual grasp detection benchmark, {scenario['type']} scenario: "
+        f"{len(build['tasks'])} tasks at {build['image_size']}x{build['image_size']} px, each "
+        f"holding its own scenes (train/val/test): "
+        + "; ".join(holds(t) for t in build["tasks"])
+        + f". Task labels at training: {str(labels['train']).lower()}, at test: "
+        f"{str(labels['test']).lower()}; class head: {scenario['class_head']}. A scene keeps its "
+        f"split in every task that holds it. Arrays are in one HDF5 file ({h5_name}: "
+        f"/tasks/<task_id>/<split>/..., root attribute 'scenario'); {SELECTION_NAME} lists the "
+        "scenes; manifest.json records every source file and array hash (jcl-gen verify)."
+    )
+
+
+def _add_scenario(record_sets, scenario) -> None:
+    """The scenario's own record set, and per task its classes and scenes."""
+    tasks = next(r for r in record_sets if r["@id"] == "tasks")
+    tasks["description"] = (
+        "the tasks in recipe order, each with its own scenes; "
+        + (tasks["description"].split("; ", 1)[1])
+    )
+    tasks["field"] += [
+        _field("tasks", "classes", "sc:Text", "the task's class labels (JSON list)"),
+        _field("tasks", "scenes", "sc:Text", "the task's scene restriction and counts (JSON)"),
+    ]
+    for row in tasks["data"]:
+        spec = scenario["tasks"][row["tasks/id"]]
+        row["tasks/classes"] = json.dumps(spec["classes"])
+        row["tasks/scenes"] = json.dumps(
+            {k: v for k, v in spec.items() if k != "classes"}, sort_keys=True
+        )
+    next(r for r in record_sets if r["@id"] == "splits")["description"] = (
+        "the splits over the whole selection; a task holds part of each (tasks/scenes)"
+    )
+    record_sets.append(
+        {
+            "@type": "cr:RecordSet",
+            "@id": "scenario",
+            "name": "scenario",
+            "description": "the continual-learning scenario (root attribute 'scenario' of the "
+            "HDF5 file; docs/scenarios.md)",
+            "field": [
+                _field("scenario", "type", "sc:Text", "scenario name"),
+                _field("scenario", "task_labels_train", "sc:Boolean", "task id given in training"),
+                _field("scenario", "task_labels_test", "sc:Boolean", "task id given at test"),
+                _field("scenario", "class_head", "sc:Text", "all, seen or per-task"),
+                _field("scenario", "shared_scenes", "sc:Boolean", "a scene may be in two tasks"),
+            ],
+            "data": [
+                {
+                    "scenario/type": scenario["type"],
+                    "scenario/task_labels_train": scenario["task_labels"]["train"],
+                    "scenario/task_labels_test": scenario["task_labels"]["test"],
+                    "scenario/class_head": scenario["class_head"],
+                    "scenario/shared_scenes": scenario["shared_scenes"],
+                }
+            ],
+        }
+    )
 
 
 def croissant_bytes(data: dict, h5_name: str) -> bytes:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
-from . import croissant, manifest, store
+from . import croissant, manifest, scenario, store
 from . import worker
 from ..fileio import os_reason
 from ..signals import Interrupted, StopSignals
@@ -53,8 +53,9 @@ class BuildResult:
     bytes: int
 
 
-def _root_attrs(recipe, classes) -> dict:
-    return {
+def _root_attrs(recipe, classes, scenario=None) -> dict:
+    extra = {} if scenario is None else {store.SCENARIO_ATTR: _scenario_json(scenario)}
+    return extra | {
         "format": store.FORMAT,
         "format_version": store.FORMAT_VERSION,
         "name": recipe.name,
@@ -68,6 +69,10 @@ def _root_attrs(recipe, classes) -> dict:
         "classes": json.dumps(list(classes), allow_nan=False),
         "orders": json.dumps([list(order) for order in recipe.orders], allow_nan=False),
     }
+
+
+def _scenario_json(scenario: dict) -> str:
+    return json.dumps(scenario, sort_keys=True, allow_nan=False)
 
 
 def _results_in_process(jobs, settings, hashes):
@@ -147,13 +152,19 @@ def _results(jobs, settings, workers, hashes):
 
 
 class _Hashes:
-    """Streaming manifest records of the image arrays (rgb, depth, mask), fed in write order."""
+    """Streaming manifest records of the image arrays (rgb, depth, mask), fed in write order.
 
-    def __init__(self, tasks, plan, size):
-        self.hashers = {}
-        for split, rows in plan.items():
-            n = len(rows)
+    Depth and mask are hashed per scene set (``sets[split][task_id]``: the set's name, None
+    without a scenario, and its sample indices; see :class:`~.store.BuildWriter`): keys
+    ``(split, name, set)``; rgb and a task's own depth ``(split, name, task_id)``.
+    """
+
+    def __init__(self, tasks, sets, size):
+        self.hashers, self.sets = {}, sets
+        for split, by_task in sets.items():
             for task in tasks:
+                key, indices = by_task[task.id]
+                n = len(indices)
                 self.hashers[split, store.RGB, task.id] = manifest.ArrayHasher(
                     "u1", (n, size, size, 3)
                 )
@@ -161,15 +172,34 @@ class _Hashes:
                     self.hashers[split, store.DEPTH, task.id] = manifest.ArrayHasher(
                         "<f4", (n, size, size)
                     )
-            if not all(task.changes_depth for task in tasks):
-                self.hashers[split, store.DEPTH, None] = manifest.ArrayHasher(
-                    "<f4", (n, size, size)
-                )
-            self.hashers[split, store.MASK, None] = manifest.ArrayHasher("u1", (n, size, size))
+                elif (split, store.DEPTH, key) not in self.hashers:
+                    self.hashers[split, store.DEPTH, key] = manifest.ArrayHasher(
+                        "<f4", (n, size, size)
+                    )
+                if (split, store.MASK, key) not in self.hashers:
+                    self.hashers[split, store.MASK, key] = manifest.ArrayHasher(
+                        "u1", (n, size, size)
+                    )
+        self._holders = {
+            (split, index): {key for key, indices in by_task.values() if index in indices}
+            for split, by_task in sets.items()
+            for index in {i for _, indices in by_task.values() for i in indices}
+        }
 
     def add(self, result):
-        for key in result.chunks:
-            self.hashers[(result.split,) + key].add(result.arrays[key], result.summaries[key])
+        for name, owner in result.chunks:
+            value, summary = result.arrays[name, owner], result.summaries[name, owner]
+            if owner is not None:
+                self.hashers[result.split, name, owner].add(value, summary)
+                continue
+            for key in sorted(self._holders[result.split, result.index], key=str):
+                hasher = self.hashers.get((result.split, name, key))
+                if hasher is not None:
+                    hasher.add(value, summary)
+
+    def set_of(self, split, task_id):
+        """The scene set that holds ``task_id``'s depth and mask in ``split``."""
+        return self.sets[split][task_id][0]
 
 
 def _array_records(handle, hashes):
@@ -181,9 +211,10 @@ def _array_records(handle, hashes):
             record = hashes.hashers[split, name, task_id].record()
         elif name == store.DEPTH:
             own = (split, name, task_id)
-            record = hashes.hashers[own if own in hashes.hashers else (split, name, None)].record()
+            shared = (split, name, hashes.set_of(split, task_id))
+            record = hashes.hashers[own if own in hashes.hashers else shared].record()
         elif name == store.MASK:
-            record = hashes.hashers[split, name, None].record()
+            record = hashes.hashers[split, name, hashes.set_of(split, task_id)].record()
         else:
             offsets = handle[f"tasks/{task_id}/{split}/{store.GRASP_OFFSETS}"][()]
             record = manifest.hash_dataset(
@@ -303,10 +334,18 @@ def build(
         plan = _select(recipe, candidates, sample_scale(sample))
         tasks = list(recipe.tasks)
         size = int(recipe.image_size)
+        members = scenario.task_members(recipe, candidates, plan)
+        record = (
+            None if members is None else scenario.scenario_record(recipe, candidates, plan, members)
+        )
         jobs = [
-            worker.SceneJob(split, i, sample_id, candidates.scenes[sample_id], str(sources.root))
+            worker.SceneJob(
+                split, i, sample_id, candidates.scenes[sample_id], str(sources.root), holders
+            )
             for split in store.SPLITS
             for i, (sample_id, _) in enumerate(plan[split])
+            for holders in [_holders(members, split, i)]
+            if holders is None or holders
         ]
         tmp_h5 = folder.temporary(h5_path.name)
         writer = None
@@ -314,7 +353,7 @@ def build(
             with _writing(h5_path):
                 writer = store.BuildWriter(
                     tmp_h5,
-                    attrs=_root_attrs(recipe, candidates.class_names),
+                    attrs=_root_attrs(recipe, candidates.class_names, record),
                     classes=candidates.class_names,
                     tasks=[
                         (
@@ -334,8 +373,9 @@ def build(
                         for split, rows in plan.items()
                     },
                     image_size=size,
+                    members=members,
                 )
-            hashes, files = _Hashes(tasks, plan, size), dict(candidates.files)
+            hashes, files = _Hashes(tasks, writer.scene_sets, size), dict(candidates.files)
             settings = worker.RenderSettings(tuple(tasks), recipe.source.depth, size)
             results = _results(jobs, settings, min(workers, max(1, len(jobs))), hashes)
             try:
@@ -366,7 +406,7 @@ def build(
             raise
         data = manifest.make_manifest(
             recipe=recipe,
-            build_info=_build_info(recipe, candidates, plan, tasks),
+            build_info=_build_info(recipe, candidates, plan, tasks, record),
             sources={
                 "depth": recipe.source.depth,
                 "files": dict(sorted(files.items())),
@@ -413,8 +453,16 @@ def build(
     return result
 
 
-def _build_info(recipe, candidates, plan, tasks) -> dict:
-    return {
+def _holders(members, split, index):
+    """The ids of the tasks that hold scene ``index`` of ``split`` (None: every task)."""
+    if members is None:
+        return None
+    return tuple(t for t, by_split in members.items() if index in by_split[split])
+
+
+def _build_info(recipe, candidates, plan, tasks, scenario_record=None) -> dict:
+    extra = {} if scenario_record is None else {"scenario": scenario_record}
+    return extra | {
         "image_size": int(recipe.image_size),
         "source_size": worker.SOURCE_SIZE,
         "classes": candidates.class_names,

@@ -27,6 +27,7 @@ from ..buildfile import (  # noqa: F401  (re-exported: store.FORMAT, store.read_
     RGB,
     ROOT_ATTRS,
     SAMPLE_ID,
+    SCENARIO_ATTR,
     SPLITS,
     TASK_IDS_ATTR,
     TASKS,
@@ -161,16 +162,19 @@ class BuildWriter:
     equal bytes.
     """
 
-    def __init__(self, path, *, attrs, classes, tasks, splits, image_size):
+    def __init__(self, path, *, attrs, classes, tasks, splits, image_size, members=None):
         self.path = Path(path)
         self.size = int(image_size)
         self.tasks = [(t[0], bool(t[3])) for t in tasks]
         self._file = h5py.File(self.path, "w")
         self._rgb, self._depth, self._mask, self._grasps = {}, {}, {}, {}
         self._grasp_buffer, self._written, self._grasp_rows, self._offsets = {}, {}, {}, {}
+        self._local, self._sets = {}, {}
         f = self._file
         for key in ROOT_ATTRS:
             f.attrs[key] = attrs[key]
+        if SCENARIO_ATTR in attrs:
+            f.attrs[SCENARIO_ATTR] = attrs[SCENARIO_ATTR]
         write_strings(f, CLASSES, classes)
         root = f.create_group(TASKS)
         root.attrs[TASK_IDS_ATTR] = json.dumps([t[0] for t in tasks], allow_nan=False)
@@ -181,7 +185,12 @@ class BuildWriter:
             group.attrs[OPS_ATTR] = ops_json
             groups[task_id] = group
         for split in SPLITS:
-            self._create_split(groups, split, *splits[split])
+            self._create_split(groups, split, *splits[split], members)
+
+    @property
+    def scene_sets(self) -> dict:
+        """``{split: {task_id: (scene set, sample indices)}}`` (see :meth:`_scene_sets`)."""
+        return self._sets
 
     def _dataset(self, group, name, shape, dtype, chunks=None, data=None):
         if chunks and shape[0] == 0:
@@ -193,81 +202,116 @@ class BuildWriter:
             name, shape=shape, dtype=dtype, data=data, chunks=chunks, track_times=False, **options
         )
 
-    def _create_split(self, groups, split, sample_ids, labels, grasp_counts):
+    def _scene_sets(self, split, n, members) -> dict:
+        """``{task_id: scene set}``: tasks holding the same scenes share a set (named by its
+        first task; ``None`` when every task holds the whole split), whose arrays other than
+        ``rgb`` are stored once. Also fills ``self._local``: per task, the global index of a
+        split's sample to its index in the task (absent: the task does not hold it)."""
+        sets, first = {}, {}
+        for task_id, _ in self.tasks:
+            indices = tuple(range(n)) if members is None else tuple(members[task_id][split])
+            key = None if members is None else first.setdefault(indices, task_id)
+            sets[task_id] = (key, indices)
+            self._local[task_id, split] = {g: i for i, g in enumerate(indices)}
+        return sets
+
+    def _create_split(self, groups, split, sample_ids, labels, grasp_counts, members=None):
         n, s = len(sample_ids), self.size
-        offsets = np.concatenate([[0], np.cumsum(np.asarray(grasp_counts, dtype=np.int64))])
-        m = int(offsets[-1])
+        counts = np.asarray(grasp_counts, dtype=np.int64)
+        sets = self._scene_sets(split, n, members)
+        self._sets[split] = sets
         shared = {}
-        depth_owner = next((t for t, changes in self.tasks if not changes), None)
         self._written[split] = np.zeros(n, dtype=bool)
-        self._grasp_buffer[split] = []
         for task_id, changes_depth in self.tasks:
+            key, indices = sets[task_id]
+            depth_owner = next(
+                (t for t, changes in self.tasks if not changes and sets[t][0] == key), None
+            )
+            k = len(indices)
+            offsets = np.concatenate([[0], np.cumsum(counts[list(indices)])]).astype(np.int64)
+            m = int(offsets[-1])
+            self._grasp_buffer.setdefault((split, key), [])
+            self._offsets[split, key] = offsets
             group = groups[task_id].create_group(split)
             for name in ARRAYS:
-                if name in shared and not (name == DEPTH and changes_depth):
-                    group[name] = shared[name]
+                if (key, name) in shared and not (name == DEPTH and changes_depth):
+                    group[name] = shared[key, name]
                     continue
                 if name == RGB:
                     self._rgb[task_id, split] = self._dataset(
-                        group, RGB, (n, s, s, 3), np.uint8, (1, s, s, 3)
+                        group, RGB, (k, s, s, 3), np.uint8, (1, s, s, 3)
                     )
                     continue
                 if name == DEPTH:
-                    ds = self._dataset(group, DEPTH, (n, s, s), np.float32, (1, s, s))
+                    ds = self._dataset(group, DEPTH, (k, s, s), np.float32, (1, s, s))
                     self._depth[task_id, split] = ds
                 elif name == MASK:
-                    ds = self._mask[split] = self._dataset(
-                        group, MASK, (n, s, s), np.uint8, (1, s, s)
+                    ds = self._mask[split, key] = self._dataset(
+                        group, MASK, (k, s, s), np.uint8, (1, s, s)
                     )
                 elif name == LABEL:
+                    chosen = np.asarray(labels, dtype=np.int64)[list(indices)] if k else []
                     ds = self._dataset(
-                        group, LABEL, None, None, data=np.asarray(labels, dtype=np.int64)
+                        group, LABEL, None, None, data=np.asarray(chosen, dtype=np.int64)
                     )
                 elif name == SAMPLE_ID:
-                    ds = write_strings(group, SAMPLE_ID, sample_ids)
+                    ds = write_strings(group, SAMPLE_ID, [sample_ids[i] for i in indices])
                 elif name == GRASPS:
                     rows = min(m, GRASP_CHUNK_ROWS)
-                    ds = self._grasps[split] = self._dataset(
+                    ds = self._grasps[split, key] = self._dataset(
                         group, GRASPS, (m, 5), np.float32, (rows, 5)
                     )
                 else:
                     ds = self._dataset(group, GRASP_OFFSETS, None, None, data=offsets)
                 if name != DEPTH or task_id == depth_owner:
-                    shared[name] = ds
-        self._offsets[split] = offsets
+                    shared[key, name] = ds
 
     def write_sample(self, split, index, chunks, grasps):
-        """Store sample ``index`` of ``split``.
+        """Store sample ``index`` of ``split`` (its index in the whole split) in every task
+        that holds it.
 
         Parameters
         ----------
         chunks : dict
             ``{(RGB, task_id): bytes, (DEPTH, task_id): bytes, (DEPTH, None): bytes,
-            (MASK, None): bytes}`` from :func:`encode_chunk`; ``(DEPTH, task_id)``
-            only for tasks that change depth.
+            (MASK, None): bytes}`` from :func:`encode_chunk`; ``(RGB, task_id)`` for the tasks
+            that hold the sample, ``(DEPTH, task_id)`` only for those that change depth.
         grasps : ndarray, (k, 5) float32
             This sample's grasp rows at the output size.
         """
-        offsets = self._offsets[split]
-        if len(grasps) != offsets[index + 1] - offsets[index]:
-            raise BuildError(
-                f"sample {index} of {split}: {len(grasps)} grasps, expected "
-                f"{offsets[index + 1] - offsets[index]} (source changed during the build?)"
-            )
-        at = (index, 0, 0, 0)
+        grasps = np.asarray(grasps, dtype=np.float32)
+        holding = []  # chunks in the order of the file without a scenario: rgb first
         for task_id, changes_depth in self.tasks:
+            local = self._local[task_id, split].get(index)
+            if local is None:
+                continue
+            at = (local, 0, 0, 0)
             self._rgb[task_id, split].id.write_direct_chunk(at, chunks[RGB, task_id])
             if changes_depth:
                 self._depth[task_id, split].id.write_direct_chunk(at[:3], chunks[DEPTH, task_id])
-        if (DEPTH, None) in chunks:
-            owner = next(t for t, changes in self.tasks if not changes)
-            self._depth[owner, split].id.write_direct_chunk(at[:3], chunks[DEPTH, None])
-        self._mask[split].id.write_direct_chunk(at[:3], chunks[MASK, None])
+            key = self._sets[split][task_id][0]
+            if key not in (k for k, _ in holding):
+                holding.append((key, local))
+        for key, local in holding:
+            offsets = self._offsets[split, key]
+            if len(grasps) != offsets[local + 1] - offsets[local]:
+                raise BuildError(
+                    f"sample {index} of {split}: {len(grasps)} grasps, expected "
+                    f"{offsets[local + 1] - offsets[local]} (source changed during the build?)"
+                )
+            at = (local, 0, 0)
+            owner = next(
+                (t for t, c in self.tasks if not c and self._sets[split][t][0] == key), None
+            )
+            if owner is not None and (DEPTH, None) in chunks:
+                self._depth[owner, split].id.write_direct_chunk(at, chunks[DEPTH, None])
+            self._mask[split, key].id.write_direct_chunk(at, chunks[MASK, None])
+            self._push_grasps((split, key), grasps)
         self._written[split][index] = True
-        self._push_grasps(split, np.asarray(grasps, dtype=np.float32))
 
     def _push_grasps(self, split, rows, final=False):
-        # Whole chunks only, so each grasp chunk is compressed exactly once.
+        # Whole chunks only, so each grasp chunk is compressed exactly once. ``split``: the
+        # (split, scene set) whose grasp table the rows go to.
         buffer = self._grasp_buffer[split]
         buffer.append(rows)
         pending = sum(len(b) for b in buffer)
@@ -284,8 +328,9 @@ class BuildWriter:
 
     def finish(self):
         """Flush the grasp tables, check every sample arrived, close the file."""
+        for key in self._grasps:
+            self._push_grasps(key, np.zeros((0, 5), np.float32), final=True)
         for split in SPLITS:
-            self._push_grasps(split, np.zeros((0, 5), np.float32), final=True)
             missing = np.flatnonzero(~self._written[split])
             if missing.size:
                 raise BuildError(

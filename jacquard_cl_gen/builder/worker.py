@@ -54,6 +54,7 @@ class SceneJob:
     sample_id: str
     scene: object  # jacquard_cl_gen.source.Scene
     root: str  # Jacquard root, for relative source paths
+    tasks: tuple | None = None  # ids of the tasks that hold the scene (None: every task)
 
 
 @dataclass
@@ -171,12 +172,14 @@ def prepare_job(job: SceneJob, settings: RenderSettings) -> PreparedJob:
 
 
 def render_prepared(job: SceneJob, ready: PreparedJob, settings: RenderSettings) -> RenderedScene:
-    """Render every task of a prepared scene (the second stage)."""
+    """Render every task of a prepared scene that holds it (the second stage)."""
     from ..render import render_task
 
     prepared = ready.prepared
     arrays = {(store.DEPTH, None): prepared.depth, (store.MASK, None): prepared.mask}
     for task in settings.tasks:
+        if job.tasks is not None and task.id not in job.tasks:
+            continue
         rgb, depth = render_task(task, prepared, job.sample_id)
         arrays[store.RGB, task.id] = rgb
         if task.changes_depth:

@@ -10,6 +10,7 @@ from pathlib import Path
 from jacquard_cl_gen.errors import RecipeError
 from jacquard_cl_gen.recipe.fields import Context, suggestion, to_json, type_name
 from jacquard_cl_gen.recipe import ops as table  # read at call time: the table is the one place
+from jacquard_cl_gen.recipe.scenario import ScenarioSpec, read_scenario
 from jacquard_cl_gen.recipe.yamltree import Tree, format_path
 from jacquard_cl_gen.seeds import hash_order, task_seed
 from jacquard_cl_gen.source.categories import CategorySpec, normalize_synset, object_key
@@ -139,6 +140,9 @@ class Recipe:
     image_size: int
     tasks: tuple
     orders: tuple
+    #: the ``scenario:`` section (:class:`~jacquard_cl_gen.recipe.scenario.ScenarioSpec`), None
+    #: for the paper's domain-incremental recipe without one
+    scenario: ScenarioSpec | None = None
 
     @property
     def task_ids(self) -> tuple:
@@ -161,6 +165,7 @@ TOP_KEYS = (
     "image_size",
     "tasks",
     "orders",
+    "scenario",
 )
 
 
@@ -194,9 +199,12 @@ def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Rec
     most = None if select.per_category is None else select.per_category * n_classes
     splits = _splits(ctx, doc["splits"], most, select.exactly)
     image_size = ctx.number(doc.get("image_size", 224), ("image_size",), 8, 1024, integer=True)
-    tasks = _tasks(ctx, doc["tasks"], base_dir)
+    raw_scenes = {}
+    tasks = _tasks(ctx, doc["tasks"], base_dir, raw_scenes)
     ids = [task.id for task in tasks]
     orders = _orders(ctx, doc.get("orders"), ids, hash_order)
+    names = None if categories is None else tuple(c.name for c in categories)
+    scenario = read_scenario(ctx, doc.get("scenario"), tasks, raw_scenes, names)
     return Recipe(
         path=path,
         text=text,
@@ -211,6 +219,7 @@ def build_recipe(tree: Tree, text: str, path: Path | None, filename: str) -> Rec
         image_size=image_size,
         tasks=tuple(tasks),
         orders=orders,
+        scenario=scenario,
     )
 
 
@@ -359,14 +368,17 @@ def _splits(ctx, value, most, exactly) -> SplitSpec:
     )
 
 
-def _tasks(ctx, value, base_dir) -> list:
+def _tasks(ctx, value, base_dir, raw_scenes) -> list:
+    """The tasks; each task's raw ``scenes:`` (read with the scenario) into ``raw_scenes``."""
     items = ctx.sequence(value, ("tasks",), min_length=1)
     tasks, seen = [], {}
     for index, item in enumerate(items):
         where = ("tasks", index)
         item = ctx.mapping(
-            item, where, ("id", "description", "seed", *table.OPERATION), required=("id",)
+            item, where, ("id", "description", "seed", "scenes", *table.OPERATION), required=("id",)
         )
+        if item.get("scenes") is not None:
+            raw_scenes[index] = item["scenes"]
         task_id = ctx.string(
             item["id"],
             where + ("id",),

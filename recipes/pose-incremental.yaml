@@ -1,0 +1,36 @@
+# Jacquard-CL, pose-incremental: the same objects, new poses over the tasks: the release's scene
+# numbers 0-4 of an object are five views of it, dealt 2 / 2 / 1 to three tasks (the paper's
+# section 6: "the poses may also increase incrementally").
+# Made for the tiny synthetic sample: jcl-gen build pose-incremental --sample tiny
+name: jacquard-cl-pose-incremental
+# Every key is described in docs/recipes.md; the scenarios in docs/scenarios.md.
+version: 1.0.0
+
+source:
+  root: null          # the Jacquard release: --jacquard-root or $JACQUARD_ROOT
+  metadata: null      # ShapeNetSem metadata.csv: --metadata or $SHAPENET_METADATA
+  depth: perfect
+
+# The paper's five categories, in label order (label 0 = airplane).
+categories:
+  - {name: airplane,  synsets: ["02691156"],             labels: [Airplane]}
+  - {name: desk lamp, synsets: ["03636649", "04380533"], labels: [DeskLamp]}
+  - {name: bowl,      synsets: ["02880940"],             labels: [Bowl]}
+  - {name: soda can,  synsets: ["04255586"],             labels: [SodaCan]}
+  - {name: pencil,    synsets: ["03908204"],             labels: [Pencil]}
+
+# All 10 scenes of each category of the tiny sample (2 objects x 5 views), split 6 / 2 / 2 per
+# category over the whole selection: a scene keeps its split in whichever task holds it.
+select: {per_category: 10, seed: 0}
+splits: {train: 30, val: 10, test: 10, group_by: image, seed: 2}  # seed 2: every task has val and test scenes
+
+image_size: 64
+
+scenario:
+  type: pose-incremental
+  task_labels: {train: false, test: false}
+
+tasks:
+  - {id: views-0-1, description: "views 0 and 1, original rendering", seed: 0, scenes: {views: [0, 1]}}
+  - {id: views-2-3, description: "views 2 and 3, original rendering", seed: 1, scenes: {views: [2, 3]}}
+  - {id: view-4, description: "view 4, original rendering", seed: 2, scenes: {views: [4]}}
