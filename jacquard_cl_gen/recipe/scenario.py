@@ -239,10 +239,12 @@ def _check_disjoint(ctx, kind, scenes) -> None:
 def _check_cover(ctx, scenes, categories, groups, shared) -> None:
     """Every selected scene is in a task, and in one only unless ``shared_scenes``.
 
-    Checked over the cells category x object group x view that the restrictions can name.
+    Checked over the cells category x object group x view that the restrictions can name
+    (categories only when a task names some).
     """
+    by_category = categories is not None and any(s.categories for _, s in scenes)
     axes = (
-        tuple(categories) if categories is not None else (None,),
+        tuple(categories) if by_category else (None,),
         tuple(range(groups)) if groups else (None,),
         VIEWS,
     )
