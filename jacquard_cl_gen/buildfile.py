@@ -205,6 +205,13 @@ class BuildInfo:
         """Task ids in recipe order."""
         return [t.id for t in self.tasks]
 
+    def task_classes(self, task_id: str) -> list:
+        """The labels (in label order) of the classes task ``task_id`` holds: those its scenario
+        records, every class of a build without a scenario (each task holds every scene)."""
+        if self.scenario is None:
+            return list(range(len(self.classes)))
+        return list(self.scenario["tasks"][task_id]["classes"])
+
     def root_attrs(self) -> dict:
         """The root attributes as plain Python values (``classes`` and ``orders`` as lists)."""
         out = {key: getattr(self, key) for key in ROOT_ATTRS}
@@ -568,11 +575,11 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
         classes=classes,
         orders=orders,
         tasks=tuple(tasks),
-        scenario=_scenario(handle, path, task_ids, error),
+        scenario=_scenario(handle, path, task_ids, len(classes), error),
     )
 
 
-def _scenario(handle, path, task_ids, error) -> dict | None:
+def _scenario(handle, path, task_ids, n_classes, error) -> dict | None:
     """The optional root attribute ``scenario``: a JSON object naming every task."""
     if SCENARIO_ATTR not in handle.attrs:
         return None
@@ -586,6 +593,17 @@ def _scenario(handle, path, task_ids, error) -> dict | None:
         raise damaged(
             path, "root attribute 'scenario' is not a JSON object naming every task", error
         )
+    for task_id, spec in tasks.items():
+        labels = spec.get("classes") if isinstance(spec, dict) else None
+        if not (
+            isinstance(labels, list)
+            and all(type(label) is int and 0 <= label < n_classes for label in labels)
+        ):
+            raise damaged(
+                path,
+                f"root attribute 'scenario': task {task_id!r} has no list of class labels",
+                error,
+            )
     return value
 
 

@@ -131,6 +131,29 @@ def classes(path) -> list[str]:
     return list(info(path).classes)
 
 
+def scenario(path) -> dict | None:
+    """The build's continual-learning scenario (``docs/scenarios.md``), None for the paper's
+    domain-incremental build: ``{"type", "task_labels", "class_head", "tasks": {...}, ...}``."""
+    return info(path).scenario
+
+
+def task_classes(path, task: str) -> list[int]:
+    """Labels of the classes task ``task`` holds, in label order: one class per task in a
+    class-incremental build, every class in a build without a scenario.
+
+    Raises
+    ------
+    LoadError
+        Unknown task (the message lists the valid ones), or not a build file.
+    """
+    built = info(path)
+    if task not in built.task_ids:
+        raise LoadError(
+            f"{built.path}: unknown task {task!r}; valid tasks: {', '.join(built.task_ids)}"
+        )
+    return built.task_classes(task)
+
+
 class Split:
     """One task's split of a build, read lazily from the HDF5 file.
 
@@ -138,7 +161,9 @@ class Split:
     :class:`Sample`; the image arrays :attr:`rgb` ``(N, S, S, 3) uint8``,
     :attr:`depth` ``(N, S, S) float32`` and :attr:`mask` ``(N, S, S) uint8``
     are h5py datasets (slice them to read: ``split.rgb[2:4]``). Close the
-    file with :meth:`close` or use the split as a context manager.
+    file with :meth:`close` or use the split as a context manager. :attr:`classes` are all the
+    build's class names, :attr:`task_classes` the labels this task holds (a class-incremental
+    task: its own), :attr:`scenario` the build's scenario or None.
     """
 
     def __init__(self, path, task: str, split: str):
@@ -154,6 +179,9 @@ class Split:
         self.image_size = self.info.image_size
         self.width_scale = self.info.width_scale
         self.classes = list(self.info.classes)
+        #: labels of the classes this task holds (docs/scenarios.md); every label without a scenario
+        self.task_classes = self.info.task_classes(task)
+        self.scenario = self.info.scenario
         self.rgb, self.depth, self.mask, self._grasps = (
             arrays.rgb,
             arrays.depth,

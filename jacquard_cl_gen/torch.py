@@ -45,6 +45,10 @@ _SCRATCH = _items.Scratch()
 class GraspDataset(Dataset):
     """One task's split as a map-style PyTorch dataset.
 
+    ``classes`` are the build's class names (label order), ``task_classes`` the labels of the
+    classes this task holds (``docs/scenarios.md``: a class-incremental task's own category;
+    every label in a build without a scenario).
+
     Parameters
     ----------
     path : str or Path
@@ -97,6 +101,7 @@ class GraspDataset(Dataset):
             self.labels = split_data.labels.copy()
             self.sample_ids = list(split_data.sample_ids)
             self.classes = list(split_data.classes)
+            self.task_classes = list(split_data.task_classes)
             source_size = split_data.image_size
             source_width_scale = split_data.width_scale
         self.task, self.split = task, split

@@ -238,3 +238,38 @@ def test_the_cli_refuses_a_broken_scenario_in_one_line(tmp_path):
     assert result.exit_code != 0 and not (tmp_path / "out").exists()
     (line,) = result.output.strip().splitlines()
     assert "tasks[2].scenes.categories[0]: 'airplane' is already in tasks[0]" in line
+
+
+def test_load_and_the_torch_dataset_expose_the_task_classes(scenario_builds, tiny_build):
+    from jacquard_cl_gen import data
+
+    folder = scenario_builds["class-incremental"].h5_path.parent
+    assert data.task_classes(folder, "bowl") == [2]
+    assert data.scenario(folder)["type"] == "class-incremental"
+    with data.load(folder, "soda-can", "test") as split:
+        assert split.task_classes == [3] and set(split.labels.tolist()) == {3}
+        assert split.scenario["class_head"] == "seen"
+    assert data.task_classes(tiny_build.h5_path, "T3") == [0, 1, 2, 3, 4]
+    assert data.scenario(tiny_build.h5_path) is None
+    with pytest.raises(data.LoadError, match="unknown task 'T3'; valid tasks: airplane, desk-lamp"):
+        data.task_classes(folder, "T3")
+    pytest.importorskip("torch")
+    from jacquard_cl_gen.torch import GraspDataset
+
+    assert GraspDataset(folder, "pencil", "train").task_classes == [4]
+
+
+def test_a_scenario_attribute_without_class_lists_is_refused(scenario_builds, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy.h5"
+    shutil.copy(scenario_builds["nic"].h5_path, copy)
+    with h5py.File(copy, "r+") as handle:
+        scenario = json.loads(handle.attrs["scenario"])
+        scenario["tasks"]["pencil-fabric"]["classes"] = [9]
+        handle.attrs["scenario"] = json.dumps(scenario)
+    with pytest.raises(buildfile.LoadError) as caught:
+        buildfile.read_info(copy)
+    assert "root attribute 'scenario': task 'pencil-fabric' has no list of class labels" in str(
+        caught.value
+    )
