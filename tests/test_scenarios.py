@@ -273,3 +273,14 @@ def test_a_scenario_attribute_without_class_lists_is_refused(scenario_builds, tm
     assert "root attribute 'scenario': task 'pencil-fabric' has no list of class labels" in str(
         caught.value
     )
+
+
+def test_info_prints_the_scenario_and_each_task_s_scenes(scenario_builds):
+    result = CliRunner().invoke(main, ["info", str(scenario_builds["class-incremental"].h5_path)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert (
+        "scenario   class-incremental: task labels at training no, at test no; class head seen"
+        in lines
+    )
+    assert "         classes soda can; scenes train 6, val 2, test 2" in lines

@@ -38,7 +38,9 @@ def describe(target) -> dict:
     dict
         ``path``, ``bytes``, ``attrs`` (decoded root attributes), ``tasks``
         (``[{id, description, ops}]`` in recipe order), ``counts``
-        (``{split: {"samples", "grasps"}}``), ``libraries`` (from the manifest, if any).
+        (``{split: {"samples", "grasps"}}`` of the first task), ``libraries`` (from the
+        manifest, if any), and ``scenario`` (:attr:`BuildInfo.scenario`) for a build whose
+        recipe names one.
     """
     handle, build = open_build(target)
     path = build.path
@@ -68,7 +70,7 @@ def describe(target) -> dict:
         except (ValueError, RecursionError, OSError):
             libraries = {}
         libraries = libraries if isinstance(libraries, dict) else {}
-    return {
+    described = {
         "path": str(path),
         "bytes": path.stat().st_size,
         "attrs": build.root_attrs(),
@@ -76,6 +78,13 @@ def describe(target) -> dict:
         "counts": counts,
         "libraries": libraries,
     }
+    if build.scenario is not None:
+        described["scenario"] = build.scenario
+    return described
+
+
+def _yes(flag) -> str:
+    return "yes" if flag else "no"
 
 
 def format_description(info: dict) -> str:
@@ -89,14 +98,34 @@ def format_description(info: dict) -> str:
         f"width_scale {a.get('width_scale')}",
         f"recipe     sha256 {a.get('recipe_sha256')}",
         "classes    " + ", ".join(f"{i}={c}" for i, c in enumerate(a.get("classes", []))),
-        "splits     "
-        + ", ".join(
-            f"{s} {c['samples']} scenes / {c['grasps']} grasps" for s, c in info["counts"].items()
-        ),
-        f"tasks      {len(info['tasks'])}",
     ]
+    scenario = info.get("scenario")
+    if scenario is None:
+        lines.append(
+            "splits     "
+            + ", ".join(
+                f"{s} {c['samples']} scenes / {c['grasps']} grasps"
+                for s, c in info["counts"].items()
+            )
+        )
+    else:
+        labels = scenario["task_labels"]
+        lines.append(
+            f"scenario   {scenario['type']}: task labels at training {_yes(labels['train'])}, "
+            f"at test {_yes(labels['test'])}; class head {scenario['class_head']}"
+        )
+    lines.append(f"tasks      {len(info['tasks'])}")
     for task in info["tasks"]:
         lines.append(f"  {task['id']:<6} {task['description']}  [{summarize_ops(task['ops'])}]")
+        if scenario is not None:
+            spec = scenario["tasks"][task["id"]]
+            names = a.get("classes", [])
+            lines.append(
+                "         classes "
+                + ", ".join(names[label] for label in spec["classes"])
+                + "; scenes "
+                + ", ".join(f"{split} {spec['scenes'][split]}" for split in SPLITS)
+            )
     lines.append("orders")
     for i, order in enumerate(a.get("orders", [])):
         lines.append(f"  {i}: " + " ".join(order))
