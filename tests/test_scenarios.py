@@ -284,3 +284,28 @@ def test_info_prints_the_scenario_and_each_task_s_scenes(scenario_builds):
         in lines
     )
     assert "         classes soda can; scenes train 6, val 2, test 2" in lines
+
+
+@pytest.mark.parametrize("name", ["class-incremental", "pose-incremental"])
+def test_a_task_holds_the_same_samples_as_the_paper_s_build(scenario_builds, tiny_build, name):
+    """Original rendering: every array of a scene in a scenario task equals the same scene in
+    tiny's T5 (the original rendering of every scene), grasps and labels included."""
+    from jacquard_cl_gen import data
+
+    reference = {}
+    for split in buildfile.SPLITS:
+        with data.load(tiny_build.h5_path, "T5", split) as part:
+            for n, sample_id in enumerate(part.sample_ids):
+                reference[sample_id] = part[n]
+    folder, compared = scenario_builds[name].h5_path, 0
+    for task in data.tasks(folder):
+        for split in buildfile.SPLITS:
+            with data.load(folder, task, split) as part:
+                for n, sample_id in enumerate(part.sample_ids):
+                    if sample_id in reference:
+                        ours, theirs = part[n], reference[sample_id]
+                        for field in ("image", "depth", "mask", "grasps"):
+                            assert (getattr(ours, field) == getattr(theirs, field)).all()
+                        assert ours.label == theirs.label
+                        compared += 1
+    assert compared >= 30  # tiny selects 40 of the 50 scenes
