@@ -50,13 +50,15 @@ import click
 def command(recipe, jacquard_root, metadata, out_dir, workers, sample, force):
     """Select, split and render the tasks of RECIPE; write HDF5 + manifest.
 
-    RECIPE is the name of a shipped recipe (default, object-wise, tiny, jacquard-samples;
-    `jcl-gen recipes` lists them) or a path: an argument with a '/' or ending in .yaml/.yml
+    RECIPE is the name of a shipped recipe (default, object-wise, tiny, jacquard-samples, and
+    the scenarios class-incremental, object-incremental, pose-incremental, nic of
+    docs/scenarios.md; `jcl-gen recipes` lists them) or a path: an argument with a '/' or ending in .yaml/.yml
     is a path, anything else a name (a file called 'default' here is ./default).
 
     \b
       jcl-gen build default --sample                 # the paper's benchmark on the demo sample
       jcl-gen build tiny --sample tiny               # seconds: the whole pipeline, small
+      jcl-gen build class-incremental --sample tiny  # a category per task (docs/scenarios.md)
       jcl-gen build default --jacquard-root DIR --metadata metadata.csv
       jcl-gen build jacquard-samples --jacquard-root Jacquard_Samples
 
