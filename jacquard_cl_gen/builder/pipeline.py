@@ -180,11 +180,11 @@ class _Hashes:
                     self.hashers[split, store.MASK, key] = manifest.ArrayHasher(
                         "u1", (n, size, size)
                     )
-        self._holders = {
-            (split, index): {key for key, indices in by_task.values() if index in indices}
-            for split, by_task in sets.items()
-            for index in {i for _, indices in by_task.values() for i in indices}
-        }
+        self._holders = {}  # (split, index) -> the scene sets holding that sample
+        for split, by_task in sets.items():
+            for key, indices in by_task.values():
+                for index in indices:
+                    self._holders.setdefault((split, index), set()).add(key)
 
     def add(self, result):
         for name, owner in result.chunks:
@@ -338,13 +338,14 @@ def build(
         record = (
             None if members is None else scenario.scenario_record(recipe, candidates, plan, members)
         )
+        holding = _holders(members)
         jobs = [
             worker.SceneJob(
                 split, i, sample_id, candidates.scenes[sample_id], str(sources.root), holders
             )
             for split in store.SPLITS
             for i, (sample_id, _) in enumerate(plan[split])
-            for holders in [_holders(members, split, i)]
+            for holders in [None if members is None else holding.get((split, i), ())]
             if holders is None or holders
         ]
         tmp_h5 = folder.temporary(h5_path.name)
@@ -453,11 +454,15 @@ def build(
     return result
 
 
-def _holders(members, split, index):
-    """The ids of the tasks that hold scene ``index`` of ``split`` (None: every task)."""
-    if members is None:
-        return None
-    return tuple(t for t, by_split in members.items() if index in by_split[split])
+def _holders(members) -> dict:
+    """``{(split, index): (task id, ...)}``: the tasks that hold each scene of a scenario
+    build, in recipe order (empty without a scenario: every task holds every scene)."""
+    holding = {}
+    for task_id, by_split in (members or {}).items():
+        for split, indices in by_split.items():
+            for index in indices:
+                holding[split, index] = holding.get((split, index), ()) + (task_id,)
+    return holding
 
 
 def _build_info(recipe, candidates, plan, tasks, scenario_record=None) -> dict:
