@@ -309,3 +309,19 @@ def test_a_task_holds_the_same_samples_as_the_paper_s_build(scenario_builds, tin
                         assert ours.label == theirs.label
                         compared += 1
     assert compared >= 30  # tiny selects 40 of the 50 scenes
+
+
+def test_mlcroissant_validates_a_scenario_build_s_croissant(scenario_builds):
+    mlc = pytest.importorskip("mlcroissant")
+    folder = scenario_builds["class-incremental"].h5_path.parent
+    dataset = mlc.Dataset(jsonld=str(folder / "croissant.json"))
+    issues = dataset.metadata.ctx.issues
+    assert not issues.errors, issues.report()
+    (row,) = list(dataset.records("scenario"))
+    assert row["scenario/class_head"] in ("seen", b"seen")
+    tasks = {
+        (t["tasks/id"].decode() if isinstance(t["tasks/id"], bytes) else t["tasks/id"]): t
+        for t in dataset.records("tasks")
+    }
+    assert json.loads(tasks["bowl"]["tasks/classes"]) == [2]
+    assert json.loads(tasks["bowl"]["tasks/scenes"])["scenes"] == {"train": 6, "val": 2, "test": 2}
