@@ -34,6 +34,7 @@ import torch
 from torch.utils.data import ConcatDataset, Dataset
 
 from jacquard_cl_gen import data as _data
+from jacquard_cl_gen.errors import ArgumentError
 from jacquard_cl_gen import items as _items
 from jacquard_cl_gen.batching import GraspItem, WorkerBatch, collate, retain_freed_memory  # noqa: F401
 
@@ -108,7 +109,7 @@ class GraspDataset(Dataset):
         self.augment = bool(augment)
         self.size = int(size) if size is not None else source_size
         if self.size <= 0:
-            raise ValueError(f"size must be positive, got {size}")
+            raise ArgumentError(f"size must be positive, got {size}")
         self.source_size = source_size
         self.width_scale = source_width_scale * self.size / source_size
         self.seed = int(seed)

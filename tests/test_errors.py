@@ -19,10 +19,9 @@ from jacquard_cl_gen import errors
 PACKAGE = Path(__file__).resolve().parents[1] / "jacquard_cl_gen"
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "architecture.md"
 
-#: ``raise ValueError(...)`` sites left on purpose, by the qualified name of their function.
-#: ``GraspDataset.__init__`` (``torch.py``): the torch adapter is being renamed (issue 33 item 6) while this
-#: lands; its one argument check moves to ArgumentError after the rename.
-ALLOWED_VALUE_ERRORS = {"GraspDataset.__init__"}
+#: ``raise ValueError(...)`` sites left on purpose, by the qualified name of their function: none
+#: (the torch adapter's size check became an ArgumentError once torch.py was renamed torch_data.py).
+ALLOWED_VALUE_ERRORS: set = set()
 
 #: Class names of the old homes, which must keep importing the moved classes.
 OLD_HOMES = {

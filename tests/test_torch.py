@@ -541,3 +541,12 @@ def test_the_old_import_path_still_works_and_warns():
         [sys.executable, "-c", "import jacquard_cl_gen.torch"], capture_output=True, text=True
     )
     assert shown.returncode == 0 and "FutureWarning" in shown.stderr, shown.stderr
+
+
+def test_a_size_below_one_is_an_argument_error(h5):
+    from jacquard_cl_gen.errors import ArgumentError
+
+    with pytest.raises(ArgumentError, match="size must be positive, got 0"):
+        GraspDataset(h5, "T0", "train", size=0)
+    with pytest.raises(ValueError):  # what it raised before: callers catching it still do
+        GraspDataset(h5, "T0", "train", size=-4)
