@@ -35,9 +35,7 @@ try:  # submitit is the optional [cluster] extra; without it a job is a plain ca
     from submitit.helpers import Checkpointable, DelayedSubmission
 except ImportError:  # pragma: no cover - exercised where submitit is absent
     Checkpointable, DelayedSubmission = object, None
-
-    class UncompletedJobError(Exception):
-        pass
+    UncompletedJobError = ()  # an empty tuple of classes: `except` catches nothing
 
 
 class _StopOnInterrupt(StopSignals):
