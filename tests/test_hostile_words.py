@@ -31,11 +31,11 @@ def test_train_refuses_more_tasks_than_the_order_has(build_dir, tmp_path, tasks)
     assert not list(out.glob("*.json")) and not list(out.glob("*.pt"))
 
 
-@pytest.mark.parametrize("epochs", ["-5", "0"])
-def test_record_refuses_epochs_below_one(build_dir, tmp_path, epochs):
+@pytest.mark.parametrize("epochs", ["-5", "-1"])
+def test_record_refuses_negative_epochs(build_dir, tmp_path, epochs):
     out = tmp_path / "mine.json"
     proc = jcl("record", build_dir, tmp_path / "p.h5", "-o", out, "-m", "mine", "--epochs", epochs)
-    assert_one_line(proc, "--epochs", f"{epochs} is not in the range x>=1")
+    assert_one_line(proc, "--epochs", f"{epochs} is not in the range x>=0")
     assert not out.exists()
 
 

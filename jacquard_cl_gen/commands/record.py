@@ -56,8 +56,8 @@ from .score import DECODE_PRESETS, _width_scale
 @click.option("--profile", default="custom", show_default=True, help="Name of your protocol.")
 @click.option(
     "--epochs",
-    type=click.IntRange(min=1),
-    help="Epochs per task, at least 1 (stamped on Table 1 and Figure 6).",
+    type=click.IntRange(min=0),
+    help="Epochs per task, 0 for a method that does not train (stamped on Table 1 and Figure 6).",
 )
 @click.option("--quick", is_flag=True, help="Mark the run a smoke test, not a benchmark result.")
 def command(
