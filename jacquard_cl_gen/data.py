@@ -92,6 +92,7 @@ def resolve_order(path, order, tasks: int | None = None) -> tuple[int | None, li
     """
     file, built = build_file(path), info(path)
     stored = [list(o) for o in built.orders]
+    index: int | None  # None: explicit ids that begin no stored order
     if isinstance(order, (int, np.integer)) and not isinstance(order, bool):
         if not 0 <= int(order) < len(stored):
             raise OrderError(

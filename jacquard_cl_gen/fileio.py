@@ -530,7 +530,7 @@ def fsync_file(path) -> None:
         os.close(fd)
 
 
-def atomic_write(path, write: Callable[[Path], None], what: str = "file", error=JclError) -> Path:
+def atomic_write(path, write: Callable[[Path], object], what: str = "file", error=JclError) -> Path:
     """Call ``write(tmp)`` for a temporary name beside ``path``, fsync it, rename it to ``path``.
 
     Parameters

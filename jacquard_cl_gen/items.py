@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import NamedTuple
+from typing import NamedTuple, Optional
 
 import cv2
 import numpy as np
@@ -47,7 +47,7 @@ class Sample(NamedTuple):
 
     image: np.ndarray
     depth: np.ndarray
-    mask: np.ndarray
+    mask: Optional[np.ndarray]
     label: int
     grasps: np.ndarray
     sample_id: str

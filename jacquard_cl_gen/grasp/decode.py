@@ -295,7 +295,7 @@ def find_peaks(
         _, labels, _, centroids = cv2.connectedComponentsWithStats(
             candidate.astype(np.uint8), connectivity=8
         )
-        group = labels[rows, columns]
+        group: np.ndarray = labels[rows, columns]
         off_centre = (columns - centroids[group, 0]) ** 2 + (rows - centroids[group, 1]) ** 2
         # one candidate per plateau: nearest its centroid, then row-major
         order = np.lexsort((columns, rows, off_centre, group))
@@ -305,7 +305,7 @@ def find_peaks(
         raise ArgumentError(f"plateau must be 'centre' or 'skimage', got {plateau!r}")
     order = np.lexsort((columns, rows, -quality[rows, columns]))
     rows, columns = rows[order], columns[order]
-    peaks = []
+    peaks: list[tuple[np.intp, np.intp]] = []
     alive = np.ones(len(rows), dtype=bool)
     while len(peaks) < k and alive.any():
         best = int(np.argmax(alive))

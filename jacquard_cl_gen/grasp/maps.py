@@ -126,6 +126,7 @@ def draw_map_batch(
     True
     """
     size, count = int(size), len(grasps)
+    scale: float | np.ndarray  # one for the batch, or one per image
     if width_scale is None or np.ndim(width_scale) == 0:
         scale = size / 2.0 if width_scale is None else float(width_scale)
         if not scale > 0:

@@ -23,11 +23,11 @@ from .rectangles import JAW, OPENING, THETA, X, Y
 BATCH_PIXELS = 1 << 22
 
 
-def per_image(function, values: np.ndarray, spans: np.ndarray) -> np.ndarray:
+def per_image(function, values: np.ndarray, spans: Optional[np.ndarray]) -> np.ndarray:
     """``function`` (a numpy transcendental) applied to each image's slice of ``values`` on its
     own, as a one-image call would: a batch then gives every image the values it gets alone,
-    whatever a SIMD loop does with the start or the end of an array."""
-    if len(spans) <= 1:
+    whatever a SIMD loop does with the start or the end of an array. ``spans`` None: one image."""
+    if spans is None or len(spans) <= 1:
         return function(values)
     result = np.empty_like(values)
     for start, stop in zip(np.concatenate(([0], spans[:-1])), spans):

@@ -247,7 +247,7 @@ def pooled(parts: Sequence[Mapping]) -> dict:
     pooled numbers equal those of scoring the joined splits, bit for bit.
     """
     total = sum(int(p["n"]) for p in parts)
-    out = {"n": total}
+    out: dict[str, Optional[float]] = {"n": total}
     for metric in METRIC_NAMES:
         values = [p.get(metric) for p in parts]
         if any(v is None for v in values) or not total:

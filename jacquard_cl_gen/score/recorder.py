@@ -169,6 +169,8 @@ class Recorder:
             raise RecorderError(f"Recorder: decode: {exc}") from None
         self.size = self.evaluator.size
         self.decode_config: DecodeConfig = self.evaluator.config
+        # evaluation.decoder always sets the width scale (the build's, or the one given)
+        assert self.decode_config.width_scale is not None
         self.width_scale = float(self.decode_config.width_scale)
         self.batch_size, self.depth_only = int(batch_size), bool(depth_only)
         self.joint, self.memory = bool(joint), memory

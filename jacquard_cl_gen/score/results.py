@@ -93,7 +93,7 @@ def cl_summary(matrix) -> dict:
     }
 
 
-def atomic_write(path, write: Callable[[Path], None], what: str = "file") -> Path:
+def atomic_write(path, write: Callable[[Path], object], what: str = "file") -> Path:
     """:func:`jacquard_cl_gen.fileio.atomic_write` raising :class:`ResultError`: ``write(tmp)``
     for a temporary name beside ``path``, fsync, rename; a failed write leaves nothing behind."""
     return fileio.atomic_write(path, write, what, ResultError)
@@ -476,7 +476,7 @@ def collect_runs(paths) -> List[tuple]:
     if not files:
         raise ResultError(f"no result JSONs in {', '.join(map(str, paths))}")
     runs = [(f, read_result(f)) for f in files]
-    widths = {}
+    widths: Dict[int, str] = {}
     for f, run in runs:
         widths.setdefault(len(run.matrices[METRIC_NAMES[0]][0]), str(f))
     if len(widths) > 1:

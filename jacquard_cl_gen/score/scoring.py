@@ -51,7 +51,7 @@ class _Truth:
         self.build_file = build.path
         self.split = split
         self.task_ids = build.task_ids
-        self._cache = {}
+        self._cache: dict[str, dict] = {}
         self.build_info = {
             "file": build.path.name,
             "name": build.name,
@@ -402,7 +402,7 @@ def _cell(value) -> str:
     return "-" if value is None else f"{100 * value:6.2f}"
 
 
-_SCALE_FROM = {
+_SCALE_FROM: dict[Optional[str], str] = {
     "build": "the build's width_scale",
     "option": "--width-scale",
     "predictions": "the predictions file's width_scale",
