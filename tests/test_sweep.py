@@ -235,8 +235,13 @@ def test_a_stop_signal_to_the_group_stops_every_process_of_a_local_sweep(
         start_new_session=True,  # its own group, as a terminal's foreground job
         preexec_fn=_default_stop_signals,
     )
+    epoch_line = re.compile(r"^(\w+)-order0: \[\1\] task 1/1 \(T0\) epoch 1/30: loss", re.M)
     try:
         _wait_for(lambda: list(out.glob(".*.ckpt")), "a first epoch checkpoint")
+        # the sweep echoes its runs' log lines as it polls them: the first one shown, then stop
+        _wait_for(
+            lambda: epoch_line.search((tmp_path / "stderr").read_text()), "an epoch line shown"
+        )
         os.killpg(sweep.pid, signum)
         assert sweep.wait(timeout=TIMEOUT) == 128 + signum
     finally:
@@ -247,9 +252,7 @@ def test_a_stop_signal_to_the_group_stops_every_process_of_a_local_sweep(
     assert "Traceback" not in stderr and stderr.splitlines()[-1].startswith(
         "jcl-gen: interrupted"
     ), stderr
-    assert re.search(r"^(\w+)-order0: \[\1\] task 1/1 \(T0\) epoch 1/30: loss", stderr, re.M), (
-        stderr
-    )
+    assert epoch_line.search(stderr), stderr
     assert not list(out.glob("*-order0.json"))
     for log in (out / ".sweep" / "logs").iterdir():
         text = log.read_text()
