@@ -114,3 +114,90 @@ def test_version_1_files_keep_reading():
 
 def _tuples(matrix):
     return None if matrix is None else tuple(tuple(row) for row in matrix)
+
+
+SCENARIO = {
+    "type": "class-incremental",
+    "task_labels": {"train": False, "test": False},
+    "class_head": "seen",
+    "tasks": {"T0": {"classes": [0]}, "T1": {"classes": [1]}},
+}
+
+
+def _point(samples, task, values):
+    return {
+        "samples": samples,
+        "task": task,
+        "accuracy": {"one_grasp": values, "ten_grasp": values},
+    }
+
+
+ANYTIME = {
+    "eval_every": 4,
+    "batch_size": 2,
+    "points": [_point(4, 0, [0.5, None]), _point(8, 1, [0.25, 0.75])],
+}
+
+
+def test_scenario_anytime_and_reference_read_back_and_are_left_out_when_none(tmp_path):
+    plain = write_result(tmp_path / "plain.json", _result())
+    content = json.loads(plain.read_text())
+    assert not {"scenario", "anytime", "reference"} & set(content)  # old files keep their bytes
+    reference = {"one_grasp": [0.0, 0.1], "ten_grasp": [0.0, 0.0], "ten_grasp_any": [0.1, 0.2]}
+    result = _result(scenario=SCENARIO, anytime=ANYTIME, reference=reference)
+    back = read_result(write_result(tmp_path / "r.json", result))
+    assert back == result
+    assert back.scenario["tasks"]["T1"]["classes"] == (1,)
+    assert back.anytime["points"][0]["accuracy"]["one_grasp"] == (0.5, None)
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (dict(scenario=[1]), "scenario must be an object"),
+        (dict(scenario={**SCENARIO, "type": 5}), "scenario.type must be one line"),
+        (dict(scenario={**SCENARIO, "type": "x" * 201}), "got a string of 201 characters"),
+        (dict(scenario={**SCENARIO, "class_head": "all of them"}), "scenario.class_head"),
+        (dict(scenario={**SCENARIO, "task_labels": {"test": "no"}}), "scenario.task_labels"),
+        (dict(scenario={**SCENARIO, "tasks": {"T0": {"classes": [-1]}}}), "scenario.tasks.T0"),
+        (
+            dict(scenario={**SCENARIO, "tasks": {f"T{i}": {} for i in range(10_001)}}),
+            "at most 10000 tasks",
+        ),
+        (dict(anytime=[ANYTIME]), "anytime must be an object"),
+        (dict(anytime={**ANYTIME, "eval_every": 0}), "anytime.eval_every must be a whole number"),
+        (dict(anytime={**ANYTIME, "batch_size": True}), "anytime.batch_size"),
+        (dict(anytime={**ANYTIME, "points": []}), "anytime.points must list 1 to 100000"),
+        (
+            dict(anytime={**ANYTIME, "points": [_point(4, 0, [0.5, None])] * 100_001}),
+            "anytime.points must list 1 to 100000",
+        ),
+        (
+            dict(
+                anytime={**ANYTIME, "points": [_point(8, 1, [0.2, 0.7]), _point(4, 1, [0.5, 0.6])]}
+            ),
+            r"points\[1\]: samples and task must never decrease",
+        ),
+        (dict(anytime={**ANYTIME, "points": [_point(4, 2, [0.5, 0.5])]}), "task a position"),
+        (
+            dict(anytime={**ANYTIME, "points": [_point(4, 0, [0.5, 0.5])]}),
+            r"points\[0\]: accuracy.one_grasp must list one value per task",
+        ),
+        (
+            dict(anytime={**ANYTIME, "points": [_point(4, 1, [0.5, None])]}),
+            "accuracies in \\[0, 1\\] for tasks 0..1",
+        ),
+        (dict(anytime={**ANYTIME, "points": [_point(4, 0, [1.5, None])]}), "accuracy.one_grasp"),
+        (dict(reference={"one_grasp": [0.1]}), "reference.one_grasp must list 2 accuracies"),
+        (dict(reference="none"), "reference must map metric names"),
+    ],
+)
+def test_hostile_scenario_anytime_and_reference_are_one_line(tmp_path, changes, message):
+    with pytest.raises(ResultError, match=message):
+        _result(**changes)
+    content = {**_result().to_dict(), **changes}
+    write_json(tmp_path / "bad.json", content)
+    with pytest.raises(ResultError, match=message) as caught:
+        read_result(tmp_path / "bad.json")
+    text = str(caught.value)
+    assert text.startswith(str(tmp_path / "bad.json")) and "\n" not in text and len(text) < 400

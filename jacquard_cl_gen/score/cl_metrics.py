@@ -8,12 +8,22 @@ the training order, after training on positions ``0..i``. ``a`` has shape
 Signs differ between papers, so every function says which way is forgetting:
 
 - :func:`average_accuracy` — the paper's ``A_i``: mean over **all** ``T`` tasks.
+- :func:`seen_average_accuracy` — ``ACC_i``: mean over the ``i + 1`` tasks **seen** so far.
 - :func:`backward_transfer` — the paper's ``BF_i``, **positive = forgetting**.
 - :func:`lopez_paz_bwt` — Lopez-Paz & Ranzato's BWT, **negative = forgetting**.
 - :func:`forgetting` — Chaudhry et al.'s average forgetting, **positive = forgetting**.
+- :func:`forward_transfer` — Lopez-Paz & Ranzato's FWT against a reference row ``b``
+  (the accuracy of the untrained model), **positive = earlier tasks helped**.
+- :func:`anytime_auc` — Koh et al.'s area under the accuracy-vs-samples curve of an online
+  run (:func:`anytime_curve`), normalised by the samples seen.
+
+Every scenario (``docs/scenarios.md``) is scored with these; ``docs/metrics.md`` has a worked
+example.
 """
 
 from __future__ import annotations
+
+from typing import Mapping, Sequence, Tuple
 
 import numpy as np
 
@@ -49,6 +59,32 @@ def average_accuracy(a) -> np.ndarray:
     [0.3333, 0.5333, 0.7]
     """
     return _matrix(a).mean(axis=1)
+
+
+def seen_average_accuracy(a) -> np.ndarray:
+    """Average accuracy over the tasks seen so far after each training position.
+
+    ``ACC_i = (1/(i+1)) Σ_{j<=i} a[i][j]``; after the last task it equals ``A_{T-1}``.
+    A one-row (joint / offline) matrix has seen every task: its ``ACC`` is its ``A``.
+
+    Parameters
+    ----------
+    a : array_like, (R, T)
+
+    Returns
+    -------
+    ndarray, (R,) float64
+
+    Examples
+    --------
+    >>> a = [[0.9, 0.1, 0.0], [0.6, 0.8, 0.2], [0.5, 0.7, 0.9]]
+    >>> seen_average_accuracy(a).round(4).tolist()
+    [0.9, 0.7, 0.7]
+    """
+    a = _matrix(a)
+    if a.shape[0] == 1:
+        return a.mean(axis=1)
+    return np.array([a[i, : i + 1].mean() for i in range(a.shape[0])])
 
 
 def backward_transfer(a) -> np.ndarray:
@@ -118,6 +154,103 @@ def forgetting(a) -> float:
         raise ArgumentError("forgetting needs at least two tasks")
     best_before = a[: t - 1, : t - 1].max(axis=0)
     return float(np.mean(best_before - a[t - 1, : t - 1]))
+
+
+def forward_transfer(a, reference) -> float:
+    """Lopez-Paz & Ranzato (2017) forward transfer, positive = earlier tasks helped.
+
+    ``FWT = (1/(T−1)) Σ_{j>=1} (a[j−1][j] − b_j)``: the accuracy on task ``j`` just before it
+    is trained, against ``b_j``, the accuracy on task ``j`` of the model at its
+    initialisation; needs ``(T, T)``, T >= 2.
+
+    Parameters
+    ----------
+    a : array_like, (T, T)
+    reference : array_like, (T,)
+        ``b``: the untrained model's accuracy on each task (``RunResult.reference``).
+
+    Examples
+    --------
+    >>> a = [[0.9, 0.1, 0.0], [0.6, 0.8, 0.2], [0.5, 0.7, 0.9]]
+    >>> round(forward_transfer(a, [0.0, 0.05, 0.1]), 4)
+    0.075
+    """
+    a = _matrix(a, square=True)
+    t = a.shape[0]
+    b = np.asarray(reference, dtype=np.float64)
+    if b.shape != (t,):
+        raise ArgumentError(f"forward transfer needs one reference per task: ({t},), got {b.shape}")
+    if t < 2:
+        raise ArgumentError("forward transfer needs at least two tasks")
+    return float(np.mean(np.diagonal(a, offset=1) - b[1:]))
+
+
+def anytime_curve(anytime: Mapping, metric: str) -> Tuple[np.ndarray, np.ndarray]:
+    """The accuracy-vs-samples curve of an online run: at each point, the mean accuracy over
+    the tasks seen so far (``j <= task``), as ``ACC_i`` mid-stream.
+
+    Parameters
+    ----------
+    anytime : mapping
+        ``RunResult.anytime``: ``points`` of ``{"samples", "task", "accuracy"}``.
+    metric : str
+        One of ``evaluation.METRIC_NAMES``.
+
+    Returns
+    -------
+    samples, accuracy : ndarray (K,) int64, ndarray (K,) float64
+        NaN accuracy at every point when the run did not measure ``metric``.
+
+    Examples
+    --------
+    >>> curve = {"points": [
+    ...     {"samples": 4, "task": 0, "accuracy": {"one_grasp": [0.5, None]}},
+    ...     {"samples": 8, "task": 1, "accuracy": {"one_grasp": [0.25, 0.75]}}]}
+    >>> samples, accuracy = anytime_curve(curve, "one_grasp")
+    >>> samples.tolist(), accuracy.tolist()
+    ([4, 8], [0.5, 0.5])
+    """
+    points = anytime["points"]
+    samples = np.array([p["samples"] for p in points], dtype=np.int64)
+    accuracy = np.full(len(points), np.nan)
+    for k, point in enumerate(points):
+        values = point["accuracy"].get(metric)
+        if values is not None:
+            accuracy[k] = np.mean(np.asarray(values[: point["task"] + 1], dtype=np.float64))
+    return samples, accuracy
+
+
+def anytime_auc(samples: Sequence[int], accuracy: Sequence[float]) -> float:
+    """Koh et al. (ICLR 2022) area under the accuracy-vs-samples curve, normalised.
+
+    ``A_AUC = (1/n_K) Σ_k acc_k · (n_k − n_{k−1})``, ``n_0 = 0`` before the first point: each
+    evaluation stands for the samples trained since the one before (a point at 0 samples, or
+    a second one at the same count, weighs nothing).
+    With evaluations every Δn samples this is ``(1/K) Σ_k acc(k·Δn)``: their
+    ``Σ_k acc(k·Δn) · Δn`` divided by the ``K·Δn`` samples seen.
+
+    Parameters
+    ----------
+    samples : sequence of int, (K,)
+        Training samples seen at each evaluation, never decreasing, the last > 0.
+    accuracy : sequence of float, (K,)
+        The accuracy there (:func:`anytime_curve`).
+
+    Examples
+    --------
+    >>> round(anytime_auc([4, 8, 10], [0.5, 0.25, 0.75]), 4)
+    0.45
+    """
+    n = np.asarray(samples, dtype=np.float64)
+    acc = np.asarray(accuracy, dtype=np.float64)
+    if n.ndim != 1 or n.shape != acc.shape or n.size == 0:
+        raise ArgumentError(
+            f"anytime_auc needs K samples and K accuracies, got {n.shape}, {acc.shape}"
+        )
+    steps = np.diff(n, prepend=0.0)
+    if np.any(steps < 0) or n[-1] <= 0:
+        raise ArgumentError("anytime_auc needs sample counts that never decrease and end above 0")
+    return float(np.sum(acc * steps) / n[-1])
 
 
 def summarize(a) -> dict:

@@ -153,3 +153,149 @@ def check_result_fields(content: Mapping, where: str) -> None:
                     f"{where}: {dotted}[{bad}] must be {TEXT}, got {_got(value[bad])}"
                 )
         raise ResultError(f"{where}: {dotted} must be {what}, got {_got(value)}")
+
+
+# -- the scenario and the anytime curve (checked on construction and on reading) ----------------
+
+#: The class heads a scenario record may name (``docs/scenarios.md``).
+CLASS_HEADS = ("all", "seen", "per-task")
+#: The most tasks a scenario record may list.
+MAX_TASKS = 10_000
+#: The most points an anytime curve may hold.
+MAX_POINTS = 100_000
+#: What report calls a result without a scenario (the paper's benchmark).
+DEFAULT_SCENARIO = "domain-incremental"
+
+
+def _sequence(value) -> bool:
+    return isinstance(value, (list, tuple))
+
+
+def _fraction(value) -> bool:
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and 0 <= value <= 1
+    )
+
+
+def check_scenario(scenario, where: str) -> None:
+    """Refuse a result's ``scenario`` (the build's record, ``data.scenario(build)``) that the
+    report could not group by: ``type`` one line of text, ``class_head`` one of
+    :data:`CLASS_HEADS`, ``task_labels`` two flags, ``tasks`` at most :data:`MAX_TASKS` task
+    records whose ``classes`` list at most :data:`MAX_CLASSES` labels. Null passes.
+
+    Examples
+    --------
+    >>> check_scenario({"type": "class-incremental", "class_head": "seen"}, "r.json")
+    >>> check_scenario({"type": "class-incremental", "class_head": "two"}, "r.json")
+    Traceback (most recent call last):
+    ...
+    jacquard_cl_gen.errors.ResultError: r.json: scenario.class_head must be one of all, seen, per-task, got a string
+    """
+    if scenario is None:
+        return
+    if not isinstance(scenario, Mapping):
+        raise ResultError(f"{where}: scenario must be an object (the build's scenario record)")
+    if not _text(scenario.get("type")):
+        raise ResultError(
+            f"{where}: scenario.type must be {TEXT}, got {_got(scenario.get('type'))}"
+        )
+    head = scenario.get("class_head")
+    if head is not None and head not in CLASS_HEADS:
+        raise ResultError(
+            f"{where}: scenario.class_head must be one of {', '.join(CLASS_HEADS)}, got {_got(head)}"
+        )
+    labels = scenario.get("task_labels")
+    if labels is not None and not (
+        isinstance(labels, Mapping) and all(isinstance(v, bool) for v in labels.values())
+    ):
+        raise ResultError(f"{where}: scenario.task_labels must map train and test to true or false")
+    tasks = scenario.get("tasks")
+    if tasks is None:
+        return
+    if not isinstance(tasks, Mapping) or len(tasks) > MAX_TASKS:
+        raise ResultError(
+            f"{where}: scenario.tasks must be an object of at most {MAX_TASKS} tasks, got {_got(tasks)}"
+        )
+    for task_id, task in tasks.items():
+        classes = task.get("classes") if isinstance(task, Mapping) else None
+        if (
+            not _text(task_id)
+            or not isinstance(task, Mapping)
+            or (
+                classes is not None
+                and not (
+                    _sequence(classes)
+                    and len(classes) <= MAX_CLASSES
+                    and all(_whole(0)(label) for label in classes)
+                )
+            )
+        ):
+            raise ResultError(
+                f"{where}: scenario.tasks.{str(task_id)[:MAX_TEXT]} must be an object whose "
+                f"classes list at most {MAX_CLASSES} class labels (whole numbers >= 0)"
+            )
+
+
+def check_anytime(
+    anytime, where: str, tasks: Optional[int], metrics: Tuple[str, ...], optional=()
+) -> None:
+    """Refuse a result's ``anytime`` curve (the online protocol's) that is not one the report
+    can draw and integrate.
+
+    ``{"eval_every": N, "batch_size": B, "points": [{"samples", "task", "accuracy"}, ...]}``:
+    ``N``, ``B`` whole numbers >= 1; at most :data:`MAX_POINTS` points, ``samples`` (training
+    samples seen, cumulative) and ``task`` (position in the order, ``0 <= task < tasks``) never
+    decreasing; ``accuracy`` maps each of ``metrics`` to ``tasks`` values, fractions in [0, 1]
+    for the tasks seen (``j <= task``) and null for the others (a metric of ``optional`` may be
+    null or absent as a whole). Null passes.
+    """
+    if anytime is None:
+        return
+    name = f"{where}: anytime"
+    if not isinstance(anytime, Mapping):
+        raise ResultError(f"{name} must be an object (eval_every, batch_size, points)")
+    for key in ("eval_every", "batch_size"):
+        if not _whole(1)(anytime.get(key)):
+            raise ResultError(
+                f"{name}.{key} must be a whole number >= 1, got {_got(anytime.get(key))}"
+            )
+    points = anytime.get("points")
+    if not _sequence(points) or not 1 <= len(points) <= MAX_POINTS:
+        raise ResultError(f"{name}.points must list 1 to {MAX_POINTS} points, got {_got(points)}")
+    last = (0, 0)
+    for k, point in enumerate(points):
+        here = f"{name}.points[{k}]"
+        if not isinstance(point, Mapping):
+            raise ResultError(f"{here} must be an object (samples, task, accuracy)")
+        samples, task = point.get("samples"), point.get("task")
+        if not _whole(0)(samples) or not _whole(0)(task) or (tasks is not None and task >= tasks):
+            raise ResultError(
+                f"{here}: samples must be a whole number >= 0 and task a position in the "
+                f"order (0 to {'T-1' if tasks is None else tasks - 1})"
+            )
+        if samples < last[0] or task < last[1]:
+            raise ResultError(f"{here}: samples and task must never decrease along the curve")
+        last = (samples, task)
+        _check_point_accuracy(point.get("accuracy"), here, task, tasks, metrics, optional)
+
+
+def _check_point_accuracy(accuracy, here: str, task: int, tasks, metrics, optional) -> None:
+    if not isinstance(accuracy, Mapping):
+        raise ResultError(f"{here}: accuracy must map metric names to per-task accuracies")
+    for metric in metrics:
+        values = accuracy.get(metric)
+        if values is None and metric in optional:
+            continue
+        ok = (
+            _sequence(values)
+            and (tasks is None or len(values) == tasks)
+            and all(_fraction(v) if j <= task else v is None for j, v in enumerate(values))
+        )
+        if not ok:
+            raise ResultError(
+                f"{here}: accuracy.{metric} must list one value per task of the order: "
+                f"accuracies in [0, 1] for tasks 0..{task} (seen), null after"
+            )

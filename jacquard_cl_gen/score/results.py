@@ -26,7 +26,7 @@ import numpy as np
 from .. import data, fileio
 from ..errors import ResultError
 from .evaluation import METRIC_NAMES
-from .result_fields import check_result_fields
+from .result_fields import check_anytime, check_result_fields, check_scenario
 
 FORMAT = "jacquard-cl-train-result"
 FORMAT_VERSION = 2
@@ -182,6 +182,18 @@ class RunResult:
     decode, build, size, tool_version, python
         Provenance (``docs/training.md``); ``producer`` one of :data:`PRODUCERS`, ``build``
         a :func:`build_provenance` record, ``decode`` a ``DecodeConfig.to_dict()``.
+    scenario : mapping or None
+        The build's scenario record as :func:`jacquard_cl_gen.data.scenario` returns it (type,
+        task labels, class head, tasks); None for the paper's domain-incremental builds.
+    anytime : mapping or None
+        The online protocol's curve: ``eval_every``, ``batch_size`` and ``points``, each
+        ``{"samples", "task", "accuracy": {metric: [fraction or None] * T}}`` (``samples``
+        training samples seen so far in the run, ``task`` the position being trained,
+        None for the tasks after it); None for epoch-wise runs.
+    reference : mapping or None
+        ``{metric: [fraction] * T}``: the test accuracy of each task of the order before any
+        training (the model at its initialisation), the ``b_j`` of forward transfer; None
+        where not measured.
     extra : mapping
         What a producer records beyond the shared fields (the trainer's epoch log and
         device, ``record``'s predictions files, ...), written at the top level as given.
@@ -217,6 +229,9 @@ class RunResult:
     size: Optional[int] = None
     tool_version: Optional[str] = None
     python: Optional[str] = None
+    scenario: Optional[Mapping[str, Any]] = None
+    anytime: Optional[Mapping[str, Any]] = None
+    reference: Optional[Mapping[str, Any]] = None
     extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     upgraded_from: Optional[int] = None
 
@@ -245,6 +260,8 @@ class RunResult:
         """The file's content: plain JSON-ready values, ``metrics`` derived from the matrices."""
         out = {"format": FORMAT, "format_version": FORMAT_VERSION}
         for field in dataclasses.fields(self):
+            if field.name in _WRITTEN_WHEN_SET and getattr(self, field.name) is None:
+                continue  # files without them read, and hash, as before the fields existed
             if field.name not in ("extra", "upgraded_from"):
                 out[field.name] = _thaw(getattr(self, field.name))
         out["metrics"] = self.summaries()
@@ -284,6 +301,10 @@ class RunResult:
         fields["matrices"], fields["validation"] = _filled(where, content)
         _check_fields(fields, where)
         return cls(**fields, extra=extra)
+
+
+#: Fields written only when not None (added after files existed that must keep their bytes).
+_WRITTEN_WHEN_SET = ("scenario", "anytime", "reference")
 
 
 def _upgrade_v1(content: dict) -> dict:
@@ -378,6 +399,31 @@ def _check_fields(fields: Mapping, where: str) -> None:
             )
         shapes[metric] = (len(matrix), widths.pop())
     _check_shapes(where, fields, shapes)
+    tasks = shapes[METRIC_NAMES[0]][1]
+    check_scenario(fields.get("scenario"), where)
+    check_anytime(fields.get("anytime"), where, tasks, METRIC_NAMES, OPTIONAL_METRICS)
+    _check_reference(fields.get("reference"), where, tasks)
+
+
+def _check_reference(reference, where: str, tasks: int) -> None:
+    """``reference`` maps each metric to one accuracy per task (optional metrics may be null)."""
+    if reference is None:
+        return
+    if not isinstance(reference, Mapping):
+        raise ResultError(f"{where}: reference must map metric names to per-task accuracies")
+    for metric in METRIC_NAMES:
+        values = reference.get(metric)
+        if values is None and metric in OPTIONAL_METRICS:
+            continue
+        if not (
+            isinstance(values, (list, tuple))
+            and len(values) == tasks
+            and all(_accuracy(v) for v in values)
+        ):
+            raise ResultError(
+                f"{where}: reference.{metric} must list {tasks} accuracies in [0, 1], "
+                "one per task of the order"
+            )
 
 
 def _is_joint(fields: Mapping) -> bool:
