@@ -380,3 +380,64 @@ def test_recorder_refuses_a_build_with_an_empty_split_in_one_line(build_dir, tmp
         return
     with pytest.raises(RecorderError, match=f"^[^\n]*/tasks/T0/{split} holds no samples"):
         Recorder(build, method="mine", order=0, tasks=2, size=32)
+
+
+@pytest.fixture(scope="module")
+def class_build(tiny_sample, tmp_path_factory):
+    from scenario_runs import build_scenario
+
+    return build_scenario("class-incremental", tiny_sample, tmp_path_factory.mktemp("ci") / "out")
+
+
+def test_recorder_stamps_the_scenario_and_records_anytime_points(class_build, tmp_path):
+    from scenario_runs import record_run
+
+    from jacquard_cl_gen import data
+    from jacquard_cl_gen.score import cl_metrics
+    from jacquard_cl_gen.score.results import read_result
+
+    path = record_run(class_build, tmp_path / "r.json", method="stub", forget=True, online=True)
+    result = read_result(path)
+    assert dict(result.scenario)["type"] == "class-incremental"
+    assert result.to_dict()["scenario"] == data.scenario(class_build)
+    # the stub knows the last task alone: 1-GA 1 on the diagonal, 0 elsewhere
+    one = np.asarray(result.matrices["one_grasp"])
+    assert one.tolist() == np.eye(5).tolist()
+    assert cl_metrics.seen_average_accuracy(one).tolist() == pytest.approx(
+        [1, 1 / 2, 1 / 3, 1 / 4, 1 / 5]
+    )
+    assert cl_metrics.lopez_paz_bwt(one) == -1.0
+    # before training it knows nothing: b = 0, and a[j-1][j] = 0: FWT 0
+    assert result.reference["one_grasp"] == (0.0,) * 5
+    assert cl_metrics.forward_transfer(one, result.reference["one_grasp"]) == 0.0
+    points = result.anytime["points"]
+    assert [(p["samples"], p["task"]) for p in points] == [
+        (s, t) for t in range(5) for s in (4 * t + 2, 4 * t + 4)
+    ]
+    # halfway through task t the stub knows task t-1 alone: accuracy 1 on it, 0 on task t
+    assert points[2]["accuracy"]["one_grasp"] == (1.0, 0.0, None, None, None)
+    assert points[3]["accuracy"]["one_grasp"] == (0.0, 1.0, None, None, None)
+    samples, accuracy = cl_metrics.anytime_curve(result.anytime, "one_grasp")
+    # per task t >= 1: (1/(t+1)) at both points; task 0: 0 then 1 (2 samples each)
+    expected = (0 + 1 + sum(2 / (t + 1) for t in range(1, 5))) * 2 / 20
+    assert cl_metrics.anytime_auc(samples, accuracy) == pytest.approx(expected)
+
+
+def test_recorder_online_calls_are_checked_in_one_line(class_build):
+    from scenario_runs import StubModel
+
+    recorder = Recorder(class_build, method="stub", size=32)
+    model = StubModel(recorder)
+    with pytest.raises(RecorderError, match=r"call online\(eval_every"):
+        recorder.anytime(model, samples=2)
+    with pytest.raises(RecorderError, match="eval_every must be a whole number >= 1"):
+        recorder.online(eval_every=0, batch_size=1)
+    recorder.online(eval_every=2, batch_size=1)
+    recorder.anytime(model, samples=4)
+    with pytest.raises(RecorderError, match="samples 2 is below the previous point's 4"):
+        recorder.anytime(model, samples=2)
+    recorder.after_task(model)
+    with pytest.raises(RecorderError, match="before the first after_task"):
+        recorder.before_training(model)
+    with pytest.raises(RecorderError, match="joint run has no task stream"):
+        Recorder(class_build, method="stub", size=32, joint=True).online(eval_every=2, batch_size=1)

@@ -31,6 +31,15 @@ Anything ``numpy.asarray`` converts works (CPU tensors; a torch tensor that need
 grad or lives on a GPU is detached and copied). Without class logits the
 ``class_accuracy`` matrix is ``null`` and Table 1 leaves Ac empty.
 
+Online runs and forward transfer
+--------------------------------
+An online loop (one pass over each task's stream in small batches, as ``jcl-gen train
+--online``) declares its protocol once with :meth:`Recorder.online` and calls
+:meth:`Recorder.anytime` every ``eval_every`` training samples and at each task's end: the
+test accuracy of every task seen so far goes into the result's ``anytime`` curve, which
+``jcl-gen report`` draws with its A_AUC. :meth:`Recorder.before_training` measures the model at
+its initialisation on every task (the result's ``reference``, the ``b_j`` of forward transfer).
+
 Predictions files (any framework, no callable): :func:`.record.record_predictions` turns
 ``jcl-gen score``-able files into the same result file (CLI: ``jcl-gen record``).
 """
@@ -51,7 +60,7 @@ from ..items import network_input, transform_sample
 from . import evaluation
 from .evaluation import METRIC_NAMES
 from .outputs import RecorderError, decoded_output
-from .results import PRODUCERS, RunResult, build_provenance, write_result
+from .results import OPTIONAL_METRICS, PRODUCERS, RunResult, build_provenance, write_result
 
 __all__ = ["Recorder", "RecorderError", "METRICS", "PRODUCERS"]
 
@@ -189,6 +198,9 @@ class Recorder:
         self.rows: Dict[str, List[list]] = {m: [] for m in METRICS}
         self.validation: Dict[str, list] = {m: [] for m in METRICS}
         self.task_seconds: List[Optional[float]] = []
+        self.scenario = data.scenario(self.build_file)
+        self._anytime: Optional[dict] = None
+        self._reference: Optional[Dict[str, list]] = None
         self._started = time.perf_counter()
         self._last = self._started
 
@@ -329,6 +341,84 @@ class Recorder:
             )
         self.task_seconds.append(None if seconds is None else float(seconds))
 
+    # -- online runs and the reference row (the anytime curve, forward transfer) -------------
+    def online(self, *, eval_every: int, batch_size: int) -> None:
+        """Declare the online protocol: :meth:`anytime` is called every ``eval_every``
+        training samples (and at each task's end) of a stream read in batches of ``batch_size``.
+
+        Raises
+        ------
+        RecorderError
+            A joint run (it has no stream of tasks), or values that are not whole numbers >= 1.
+        """
+        if self.joint:
+            raise RecorderError("Recorder: a joint run has no task stream to record online")
+        for key, value in (("eval_every", eval_every), ("batch_size", batch_size)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise RecorderError(f"Recorder: {key} must be a whole number >= 1, got {value!r}")
+        if self._anytime is not None and self._anytime["points"]:
+            raise RecorderError("Recorder: online() comes before the first anytime() point")
+        self._anytime = {"eval_every": eval_every, "batch_size": batch_size, "points": []}
+
+    def anytime(self, predict: PredictFn, samples: int) -> Dict[str, dict]:
+        """Record a point of the anytime curve: the test scores of ``predict`` on every task
+        seen so far (positions ``0..current``), mid-stream of the current task.
+
+        Parameters
+        ----------
+        predict : callable
+            The model now (see the module doc).
+        samples : int
+            Training samples seen so far in the run, over all tasks (never decreasing).
+
+        Returns
+        -------
+        dict
+            task id -> :meth:`evaluate` scores of the seen tasks.
+        """
+        if self._anytime is None:
+            raise RecorderError("Recorder: call online(eval_every=..., batch_size=...) first")
+        points = self._anytime["points"]
+        position = self.done
+        if position >= self.positions:
+            raise RecorderError("Recorder: every task is recorded; no stream is left to measure")
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+            raise RecorderError(f"Recorder: samples must be a whole number >= 0, got {samples!r}")
+        if points and samples < points[-1]["samples"]:
+            raise RecorderError(
+                f"Recorder: samples {samples} is below the previous point's "
+                f"{points[-1]['samples']}: count the samples seen over the whole run"
+            )
+        seen = self.task_ids[: position + 1]
+        scores = {t: self.evaluate(predict, t, "test") for t in seen}
+        accuracy = {
+            m: [_fraction(scores[t].get(m)) if t in scores else None for t in self.task_ids]
+            for m in METRICS
+        }
+        for m in OPTIONAL_METRICS:
+            if any(accuracy[m][j] is None for j in range(position + 1)):
+                accuracy[m] = None  # not measured (no class head): the whole metric is null
+        points.append({"samples": samples, "task": position, "accuracy": accuracy})
+        return scores
+
+    def before_training(self, predict: PredictFn) -> Dict[str, dict]:
+        """Measure the model at its initialisation on every task's test split: the result's
+        ``reference`` row (``b_j``), which makes forward transfer defined.
+
+        Returns
+        -------
+        dict
+            task id -> :meth:`evaluate` scores.
+        """
+        if self.done:
+            raise RecorderError("Recorder: before_training comes before the first after_task")
+        scores = {t: self.evaluate(predict, t, "test") for t in self.task_ids}
+        self._reference = {m: [_fraction(scores[t].get(m)) for t in self.task_ids] for m in METRICS}
+        for m in OPTIONAL_METRICS:
+            if any(v is None for v in self._reference[m]):
+                self._reference[m] = None
+        return scores
+
     # -- the result file -----------------------------------------------------------------------
     def result(self) -> RunResult:
         """The run's :class:`~.results.RunResult` (``docs/training.md``).
@@ -369,6 +459,9 @@ class Recorder:
             validation=self.validation,
             tool_version=__version__,
             python=platform.python_version(),
+            scenario=self.scenario,
+            anytime=self._anytime if self._anytime and self._anytime["points"] else None,
+            reference=self._reference,
             extra={"task_seconds": self.task_seconds, "total_seconds": float(sum(seconds))},
         )
 
