@@ -388,3 +388,73 @@ def test_a_smoke_test_is_a_row_of_its_own(tmp_path):
         "yes",
     ]
     assert "Rows from `--quick` runs are smoke tests" in table
+
+
+@pytest.fixture(scope="module")
+def scenario_results(tiny_sample, tmp_path_factory):
+    """Two recorded online runs on a tiny class-incremental build (tests/scenario_runs.py):
+    a stub that forgets every earlier task and one that remembers all."""
+    from scenario_runs import build_scenario, record_run
+
+    root = tmp_path_factory.mktemp("scenario-report")
+    build = build_scenario("class-incremental", tiny_sample, root / "build")
+    folder = root / "results"
+    folder.mkdir()
+    record_run(build, folder / "ft.json", method="finetune", forget=True, online=True)
+    record_run(
+        build,
+        folder / "all.json",
+        method="mine",
+        label="Remembers all",
+        forget=False,
+        online=True,
+        memory=True,
+    )
+    return folder
+
+
+def test_report_gives_each_scenario_its_own_table_and_keeps_table1(scenario_results, tmp_path):
+    # the paper's results alone, then beside a class-incremental run of 5 tasks (not 2)
+    alone = make_report([DATA], tmp_path / "alone", methods=CATALOGUE)
+    mixed = make_report([DATA, scenario_results], tmp_path / "mixed", methods=CATALOGUE)
+    for name in ("table1.md", "table1.csv", "figure6.csv"):
+        assert (tmp_path / "mixed" / name).read_bytes() == (tmp_path / "alone" / name).read_bytes()
+    assert (tmp_path / "alone" / "table1.md").read_text() == f"_{STAMP}_\n\n" + EXPECTED_MARKDOWN
+    assert [p.name for p in alone["tables"]] == ["table1.md"]
+    assert [p.name for p in mixed["tables"]] == ["table1.md", "class-incremental.md"]
+    rows = {r["method"]: r for r in mixed["scenarios"]["class-incremental"]["rows"]}
+    forgets, remembers = rows["finetune"], rows["mine"]
+    # by hand: the forgetting stub's 1-GA matrix is the identity (5 tasks)
+    assert forgets["ACC1"] == (pytest.approx(20.0), 0.0)
+    assert forgets["BWT1"][0] == pytest.approx(-100.0) and forgets["F1"][0] == pytest.approx(100.0)
+    assert forgets["FWT1"][0] == pytest.approx(0.0)  # b = 0 and a[j-1][j] = 0
+    # anytime: per task two points of 2 samples; task 0: 0 then 1, task t: 1/(t+1) twice
+    auc = (1 + 2 * (1 / 2 + 1 / 3 + 1 / 4 + 1 / 5)) * 2 / 20
+    assert forgets["A_AUC1"][0] == pytest.approx(100 * auc)
+    assert remembers["ACC1"][0] == pytest.approx(100.0) and remembers["F1"][0] == 0.0
+    table = (tmp_path / "mixed" / "class-incremental.md").read_text()
+    assert table.startswith("## Scenario: class-incremental (class head: seen; no task labels)")
+    assert "| Fine-tuning | 1 (1 × 1) | 20.0 | " in table and "| -100.0 | " in table
+    assert f"| {100 * auc:.1f} | jacquard-cl-class-incremental" in table
+    assert "| Fine-tuning | 0.0 / 100.0 | 0.0 / 0.0 |" in table  # airplane kept by class 0 logits
+    assert "over the classes seen so far" in table
+    assert "A1 (%)" not in table  # Table 1's columns stay in Table 1
+    csv_lines = (tmp_path / "mixed" / "class-incremental.csv").read_text().splitlines()
+    assert csv_lines[0].startswith("scenario,method,label,quick,runs,ACC1_mean")
+    assert csv_lines[1].startswith("class-incremental,finetune,Fine-tuning,0,1,20.0000")
+    curves = (tmp_path / "mixed" / "class-incremental-anytime.csv").read_text().splitlines()
+    assert len(curves) == 1 + 2 * 10 and curves[1] == "finetune,Fine-tuning,0,2,0,0.0000"
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "mixed" / "class-incremental-anytime.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_prints_every_scenarios_table(scenario_results, tmp_path):
+    result = CliRunner().invoke(
+        main, ["report", str(DATA), str(scenario_results), "-o", str(tmp_path / "rep")]
+    )
+    assert result.exit_code == 0, result.output
+    assert result.output.index("Methods without memory") < result.output.index(
+        "## Scenario: class-incremental"
+    )
+    assert "wrote " + str(tmp_path / "rep" / "class-incremental-anytime.csv") in result.output

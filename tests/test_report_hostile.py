@@ -129,7 +129,7 @@ def test_the_longest_text_still_reports(tmp_path):
 
 def test_field_examples():
     outcome = doctest.testmod(result_fields)
-    assert outcome.attempted == 2 and outcome.failed == 0
+    assert outcome.attempted == 4 and outcome.failed == 0  # check_result_fields, check_scenario
 
 
 def test_a_report_stopped_by_sigterm_leaves_no_temporary(tmp_path):

@@ -155,8 +155,10 @@ def test_scenario_anytime_and_reference_read_back_and_are_left_out_when_none(tmp
     "changes, message",
     [
         (dict(scenario=[1]), "scenario must be an object"),
-        (dict(scenario={**SCENARIO, "type": 5}), "scenario.type must be one line"),
+        (dict(scenario={**SCENARIO, "type": 5}), "scenario.type must be a scenario name"),
         (dict(scenario={**SCENARIO, "type": "x" * 201}), "got a string of 201 characters"),
+        (dict(scenario={**SCENARIO, "type": "../../up"}), "got a string$"),
+        (dict(scenario={**SCENARIO, "type": "x" * 65}), "at most 64"),
         (dict(scenario={**SCENARIO, "class_head": "all of them"}), "scenario.class_head"),
         (dict(scenario={**SCENARIO, "task_labels": {"test": "no"}}), "scenario.task_labels"),
         (dict(scenario={**SCENARIO, "tasks": {"T0": {"classes": [-1]}}}), "scenario.tasks.T0"),

@@ -29,8 +29,8 @@ import numpy as np
 from ..errors import ResultError
 from .figure6 import curves_csv, plot_curves
 from .provenance import build_key, build_label, check_same_build, provenance, stamp_line
-from .result_fields import check_result_fields
-from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results
+from .result_fields import DEFAULT_SCENARIO, check_result_fields
+from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results, scenario_type
 
 #: Table 1's sections, in its order. A method the table knows (``methods``) is placed by its
 #: ``memory``; any other (a user's own, recorded by the recorder or Avalanche) by its result files.
@@ -358,7 +358,14 @@ def _write_text(path: Path, text: str) -> Path:
 
 
 def make_report(paths, out_dir, *, mix_builds: bool = False, methods: Sequence = ()) -> dict:
-    """Write ``table1.md``, ``table1.csv``, ``figure6.csv`` and ``figure6.png`` (if matplotlib).
+    """Write the report of the results under ``paths``, one part per scenario.
+
+    The paper's domain-incremental results (those without a ``scenario``, or with one of that
+    type) give ``table1.md``, ``table1.csv``, ``figure6.csv`` and ``figure6.png`` (if
+    matplotlib); every other scenario ``<scenario>.md`` and ``<scenario>.csv``
+    (:mod:`.scenario_report`: its metrics, stamped with the scenario). Results of online runs
+    (``anytime``) add ``<scenario>-anytime.png`` (if matplotlib) and ``<scenario>-anytime.csv``.
+    Scenarios are never averaged together.
 
     Parameters
     ----------
@@ -369,8 +376,8 @@ def make_report(paths, out_dir, *, mix_builds: bool = False, methods: Sequence =
     out_dir : path
     mix_builds : bool
         Put results of different builds (name and version, recipe sha256, image size, width
-        scale, classes) into one table, a row per method and build; refused otherwise,
-        naming what differs.
+        scale, classes) of one scenario into one table, a row per method and build; refused
+        otherwise, naming what differs.
     methods : sequence
         The methods Table 1 knows by name, in its order: objects with ``name``, ``label`` and
         ``memory`` (``jcl-gen report`` passes the trainer's
@@ -380,15 +387,27 @@ def make_report(paths, out_dir, *, mix_builds: bool = False, methods: Sequence =
     Returns
     -------
     dict
-        ``rows``, ``curves``, ``files`` (list of written paths), ``note`` (why
-        no PNG, or None), ``stamp`` (the provenance line).
+        ``rows``, ``curves``, ``stamp`` (Table 1's; empty / None without domain-incremental
+        results), ``scenarios`` (scenario -> ``rows``, ``stamp``), ``tables`` (the markdown
+        files, in order), ``files`` (every written path), ``note`` (why no PNG, or None).
     """
-    results = read_report_results(paths)
+    from . import scenario_report
+
+    groups: Dict[str, List[dict]] = {}
+    for r in read_report_results(paths):
+        groups.setdefault(scenario_type(r.get("scenario")), []).append(r)
     if not mix_builds:
-        check_same_build(results)
-    stamp = stamp_line(provenance(results))
-    rows = table_rows(results, methods)
-    curves = validation_curves(results, methods=methods)
+        for group in groups.values():
+            check_same_build(group)
+    kinds = sorted(groups, key=lambda kind: (kind != DEFAULT_SCENARIO, kind))
+    # every table's rows before anything is written: a refused result leaves no folder behind
+    rows = {
+        kind: table_rows(groups[kind], methods)
+        if kind == DEFAULT_SCENARIO
+        else scenario_report.scenario_rows(groups[kind], methods)
+        for kind in kinds
+    }
+    curves = validation_curves(groups.get(DEFAULT_SCENARIO, []), methods=methods)
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -396,13 +415,59 @@ def make_report(paths, out_dir, *, mix_builds: bool = False, methods: Sequence =
         raise ResultError(
             f"{out}: cannot create the report folder ({exc.strerror or exc})"
         ) from None
-    files = [
+    report: dict = {"rows": [], "curves": [], "stamp": None, "scenarios": {}, "tables": []}
+    files: List[Path] = []
+    notes: List[str] = []
+    for kind in kinds:
+        results = groups[kind]
+        stamp = stamp_line(provenance(results))
+        if kind == DEFAULT_SCENARIO:
+            if not _paper_report(rows[kind], curves, out, stamp, report, files):
+                notes.append("figure6.png skipped (data in figure6.csv)")
+        else:
+            table = scenario_report.markdown_table(
+                rows[kind], kind, results[0].get("scenario"), stamp
+            )
+            files.append(_write_text(out / f"{kind}.md", table))
+            report["tables"].append(files[-1])
+            files.append(
+                _write_text(out / f"{kind}.csv", scenario_report.csv_table(rows[kind], kind))
+            )
+            report["scenarios"][kind] = {"rows": rows[kind], "stamp": stamp}
+        if not _anytime_report(results, kind, out, stamp, methods, files):
+            notes.append(f"{kind}-anytime.png skipped (data in {kind}-anytime.csv)")
+    report["files"] = files
+    report["note"] = f"matplotlib is not installed: {'; '.join(notes)}" if notes else None
+    return report
+
+
+def _paper_report(
+    rows: List[dict], curves: List[dict], out: Path, stamp: str, report: dict, files: list
+) -> bool:
+    """Table 1 and Figure 6 of the domain-incremental results; False when no PNG was drawn."""
+    files += [
         _write_text(out / "table1.md", markdown_table(rows, stamp)),
         _write_text(out / "table1.csv", csv_table(rows)),
         _write_text(out / "figure6.csv", curves_csv(curves)),
     ]
+    report["tables"].append(files[-3])
+    report.update(rows=rows, curves=curves, stamp=stamp)
     png = plot_curves(curves, out / "figure6.png", stamp)
-    note = None if png else "matplotlib is not installed: figure6.png skipped (data in figure6.csv)"
     if png:
         files.append(png)
-    return {"rows": rows, "curves": curves, "files": files, "note": note, "stamp": stamp}
+    return bool(png)
+
+
+def _anytime_report(results, kind: str, out: Path, stamp: str, methods, files: list) -> bool:
+    """The anytime curves of a scenario's online runs, if any; False when no PNG was drawn."""
+    from .anytime_plot import anytime_curves, curves_csv as anytime_csv, plot_anytime
+
+    labels = {r["method"]: method_label(r["method"], [r], methods) for r in results}
+    curves = anytime_curves(results, labels)
+    if not curves:
+        return True
+    files.append(_write_text(out / f"{kind}-anytime.csv", anytime_csv(curves)))
+    png = plot_anytime(curves, out / f"{kind}-anytime.png", f"Anytime accuracy: {kind}", stamp)
+    if png:
+        files.append(png)
+    return bool(png)

@@ -23,6 +23,7 @@ MAX_TEXT = 200
 MAX_CLASSES = 1000
 
 _SHA256 = re.compile(r"[0-9a-f]{64}")
+_SCENARIO_NAME = re.compile(r"[a-z0-9][a-z0-9-]{0,63}")
 
 
 def _text(value) -> bool:
@@ -182,7 +183,8 @@ def _fraction(value) -> bool:
 
 def check_scenario(scenario, where: str) -> None:
     """Refuse a result's ``scenario`` (the build's record, ``data.scenario(build)``) that the
-    report could not group by: ``type`` one line of text, ``class_head`` one of
+    report could not group by: ``type`` a scenario name (``[a-z0-9][a-z0-9-]*``, at most 64:
+    the report names its files after it), ``class_head`` one of
     :data:`CLASS_HEADS`, ``task_labels`` two flags, ``tasks`` at most :data:`MAX_TASKS` task
     records whose ``classes`` list at most :data:`MAX_CLASSES` labels. Null passes.
 
@@ -198,9 +200,12 @@ def check_scenario(scenario, where: str) -> None:
         return
     if not isinstance(scenario, Mapping):
         raise ResultError(f"{where}: scenario must be an object (the build's scenario record)")
-    if not _text(scenario.get("type")):
+    kind = scenario.get("type")
+    if not isinstance(kind, str) or not _SCENARIO_NAME.fullmatch(kind):
+        # the report names files after it: no path, no surprise characters
         raise ResultError(
-            f"{where}: scenario.type must be {TEXT}, got {_got(scenario.get('type'))}"
+            f"{where}: scenario.type must be a scenario name (lower-case letters, digits and "
+            f"'-', at most 64), got {_got(kind)}"
         )
     head = scenario.get("class_head")
     if head is not None and head not in CLASS_HEADS:

@@ -26,7 +26,7 @@ import numpy as np
 from .. import data, fileio
 from ..errors import ResultError
 from .evaluation import METRIC_NAMES
-from .result_fields import check_anytime, check_result_fields, check_scenario
+from .result_fields import DEFAULT_SCENARIO, check_anytime, check_result_fields, check_scenario
 
 FORMAT = "jacquard-cl-train-result"
 FORMAT_VERSION = 2
@@ -503,7 +503,8 @@ def collect_runs(paths) -> List[tuple]:
     inside each folder), each read by :func:`read_result`, sorted by method, order, path.
 
     The reader ``jcl-gen report`` calls (through :func:`collect_results`); one table compares
-    runs over the same number of tasks, so files over different numbers are refused here.
+    runs over the same number of tasks, so files of one scenario (:func:`scenario_type`) over
+    different numbers are refused here.
 
     Raises
     ------
@@ -522,18 +523,28 @@ def collect_runs(paths) -> List[tuple]:
     if not files:
         raise ResultError(f"no result JSONs in {', '.join(map(str, paths))}")
     runs = [(f, read_result(f)) for f in files]
-    widths: Dict[int, str] = {}
+    widths: Dict[str, Dict[int, str]] = {}  # per scenario: its tables are apart
     for f, run in runs:
-        widths.setdefault(len(run.matrices[METRIC_NAMES[0]][0]), str(f))
-    if len(widths) > 1:
-        (n1, f1), (n2, f2) = sorted(widths.items())[:2]
-        raise ResultError(
-            f"{f2}: {n2} tasks, but {f1} has {n1}; report runs over the same tasks only"
-        )
+        scenario = widths.setdefault(scenario_type(run.scenario), {})
+        scenario.setdefault(len(run.matrices[METRIC_NAMES[0]][0]), str(f))
+    for scenario in widths.values():
+        if len(scenario) > 1:
+            (n1, f1), (n2, f2) = sorted(scenario.items())[:2]
+            raise ResultError(
+                f"{f2}: {n2} tasks, but {f1} has {n1}; report runs over the same tasks only"
+            )
     # an order given as a task list that is none of the build's has order null: first
     return sorted(
         runs, key=lambda fr: (fr[1].method, -1 if fr[1].order is None else fr[1].order, str(fr[0]))
     )
+
+
+def scenario_type(scenario: Optional[Mapping]) -> str:
+    """The scenario a result belongs to in a report: its record's ``type``, or
+    ``"domain-incremental"`` (the paper's) for a result without one."""
+    if scenario is None:
+        return DEFAULT_SCENARIO
+    return str(scenario.get("type"))
 
 
 def collect_results(paths) -> List[dict]:
