@@ -3,6 +3,8 @@
 Pure functions: :func:`table_rows` (numbers), :func:`markdown_table` and
 :func:`csv_table` (text), :func:`validation_curves` (Figure 6 data),
 :func:`~.figure6.plot_curves` (PNG, in :mod:`.figure6`); :func:`make_report` writes all of them.
+Table 1 is the paper's domain-incremental benchmark: results of other scenarios get tables of
+their own (:mod:`.scenario_report`), online runs their anytime curves (:mod:`.anytime_plot`).
 
 Any result file enters: the trainer's, the recorder's (``jacquard_cl_gen.score.recorder``),
 ``jcl-gen record``'s, Avalanche's. The methods the table knows by name (``methods``: the
