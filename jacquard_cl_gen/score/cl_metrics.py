@@ -23,7 +23,9 @@ example.
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence, Tuple
+from typing import Mapping, Tuple
+
+from numpy.typing import ArrayLike
 
 import numpy as np
 
@@ -220,7 +222,7 @@ def anytime_curve(anytime: Mapping, metric: str) -> Tuple[np.ndarray, np.ndarray
     return samples, accuracy
 
 
-def anytime_auc(samples: Sequence[int], accuracy: Sequence[float]) -> float:
+def anytime_auc(samples: ArrayLike, accuracy: ArrayLike) -> float:
     """Koh et al. (ICLR 2022) area under the accuracy-vs-samples curve, normalised.
 
     ``A_AUC = (1/n_K) Σ_k acc_k · (n_k − n_{k−1})``, ``n_0 = 0`` before the first point: each
@@ -231,9 +233,9 @@ def anytime_auc(samples: Sequence[int], accuracy: Sequence[float]) -> float:
 
     Parameters
     ----------
-    samples : sequence of int, (K,)
+    samples : array_like of int, (K,)
         Training samples seen at each evaluation, never decreasing, the last > 0.
-    accuracy : sequence of float, (K,)
+    accuracy : array_like of float, (K,)
         The accuracy there (:func:`anytime_curve`).
 
     Examples

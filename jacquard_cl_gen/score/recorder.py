@@ -200,7 +200,7 @@ class Recorder:
         self.task_seconds: List[Optional[float]] = []
         self.scenario = data.scenario(self.build_file)
         self._anytime: Optional[dict] = None
-        self._reference: Optional[Dict[str, list]] = None
+        self._reference: Optional[Dict[str, Optional[list]]] = None
         self._started = time.perf_counter()
         self._last = self._started
 
@@ -391,12 +391,12 @@ class Recorder:
             )
         seen = self.task_ids[: position + 1]
         scores = {t: self.evaluate(predict, t, "test") for t in seen}
-        accuracy = {
+        accuracy: Dict[str, Optional[list]] = {
             m: [_fraction(scores[t].get(m)) if t in scores else None for t in self.task_ids]
             for m in METRICS
         }
         for m in OPTIONAL_METRICS:
-            if any(accuracy[m][j] is None for j in range(position + 1)):
+            if any(v is None for v in (accuracy[m] or [])[: position + 1]):
                 accuracy[m] = None  # not measured (no class head): the whole metric is null
         points.append({"samples": samples, "task": position, "accuracy": accuracy})
         return scores
@@ -413,10 +413,13 @@ class Recorder:
         if self.done:
             raise RecorderError("Recorder: before_training comes before the first after_task")
         scores = {t: self.evaluate(predict, t, "test") for t in self.task_ids}
-        self._reference = {m: [_fraction(scores[t].get(m)) for t in self.task_ids] for m in METRICS}
+        reference: Dict[str, Optional[list]] = {
+            m: [_fraction(scores[t].get(m)) for t in self.task_ids] for m in METRICS
+        }
         for m in OPTIONAL_METRICS:
-            if any(v is None for v in self._reference[m]):
-                self._reference[m] = None
+            if any(v is None for v in reference[m] or []):
+                reference[m] = None
+        self._reference = reference
         return scores
 
     # -- the result file -----------------------------------------------------------------------

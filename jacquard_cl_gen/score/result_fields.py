@@ -267,15 +267,16 @@ def check_anytime(
             raise ResultError(
                 f"{name}.{key} must be a whole number >= 1, got {_got(anytime.get(key))}"
             )
-    points = anytime.get("points")
+    points: Any = anytime.get("points")
     if not _sequence(points) or not 1 <= len(points) <= MAX_POINTS:
         raise ResultError(f"{name}.points must list 1 to {MAX_POINTS} points, got {_got(points)}")
-    last = (0, 0)
+    last: Tuple[int, int] = (0, 0)
     for k, point in enumerate(points):
         here = f"{name}.points[{k}]"
         if not isinstance(point, Mapping):
             raise ResultError(f"{here} must be an object (samples, task, accuracy)")
-        samples, task = point.get("samples"), point.get("task")
+        samples: Any = point.get("samples")
+        task: Any = point.get("task")
         if not _whole(0)(samples) or not _whole(0)(task) or (tasks is not None and task >= tasks):
             raise ResultError(
                 f"{here}: samples must be a whole number >= 0 and task a position in the "
@@ -291,7 +292,7 @@ def _check_point_accuracy(accuracy, here: str, task: int, tasks, metrics, option
     if not isinstance(accuracy, Mapping):
         raise ResultError(f"{here}: accuracy must map metric names to per-task accuracies")
     for metric in metrics:
-        values = accuracy.get(metric)
+        values: Any = accuracy.get(metric)
         if values is None and metric in optional:
             continue
         ok = (

@@ -167,7 +167,7 @@ def markdown_table(
             + f" | {_markdown_text(r['build'])} | {'yes' if r['quick'] else 'no'} |"
         )
     lines += ["", *_per_task_table(rows), ""]
-    head = CLASS_HEAD_WORDS.get((scenario or {}).get("class_head"), "as the run scored it")
+    head = CLASS_HEAD_WORDS.get(str((scenario or {}).get("class_head")), "as the run scored it")
     lines.append(
         "ACC: accuracy averaged over the tasks seen, after the last task (every task then: the "
         "paper's A); BWT: backward transfer, Lopez-Paz & Ranzato (negative = forgetting); F: "
