@@ -33,6 +33,7 @@ from .figure6 import curves_csv, plot_curves
 from .provenance import build_key, build_label, check_same_build, provenance, stamp_line
 from .result_fields import DEFAULT_SCENARIO, check_result_fields
 from .results import METRIC_NAMES, atomic_write, cl_summary, collect_results, scenario_type
+from .table_cells import cell, count_cell, markdown_text, mean_std
 
 #: Table 1's sections, in its order. A method the table knows (``methods``) is placed by its
 #: ``memory``; any other (a user's own, recorded by the recorder or Avalanche) by its result files.
@@ -147,14 +148,6 @@ def _run_key(result: dict):
     return (_sort_key(_order(result)), _sort_key(_seed(result)), result.get("_path", ""))
 
 
-def _mean_std(values: Sequence[Optional[float]]):
-    """Mean and population std (ddof = 0) in %, None when any value is undefined."""
-    if not values or any(v is None for v in values):
-        return None, None
-    a = 100.0 * np.asarray(values, dtype=np.float64)
-    return float(a.mean()), float(a.std())
-
-
 def _distinct(values) -> list:
     return sorted(set(values), key=_sort_key)
 
@@ -197,38 +190,18 @@ def table_rows(results: List[dict], methods: Sequence = ()) -> List[dict]:
             for r in runs
         ]
         for column, (metric, key) in COLUMNS.items():
-            row[column] = _mean_std(
+            row[column] = mean_std(
                 [None if s[metric] is None else s[metric][key] for s in summaries]
             )
         rows.append(row)
     return rows
 
 
-def _cell(pair, runs: int) -> str:
-    mean, std = pair
-    if mean is None:
-        return ""
-    # one run has no spread to report (the paper's offline row has none either)
-    return f"{mean:.1f}" if runs == 1 else f"{mean:.1f} ± {std:.1f}"
-
-
-def _count_cell(row: dict) -> str:
-    """``4 (2 × 2)``: N runs over orders × seeds, saying how many of that grid are missing."""
-    grid = len(row["orders"]) * len(row["seeds"])
-    missing = "" if grid == row["runs"] else f", {grid - row['runs']} missing"
-    return f"{row['runs']} ({len(row['orders'])} × {len(row['seeds'])}{missing})"
-
-
-def _markdown_text(text: str) -> str:
-    """A file's text in a table cell: a ``|`` would end the cell."""
-    return text.replace("|", "\\|")
-
-
 def markdown_table(rows: List[dict], stamp: Optional[str] = None) -> str:
     """Table 1 as markdown: a header per section, values ``mean ± std`` in % over each row's N
     runs (the mean alone for N = 1), N as orders × seeds, then the row's build and whether it is
     a smoke test; ``stamp`` (:func:`~.provenance.stamp_line`) first, in italics."""
-    lines = [f"_{_markdown_text(stamp)}_", ""] if stamp else []
+    lines = [f"_{markdown_text(stamp)}_", ""] if stamp else []
     for section in SECTIONS:
         part = [r for r in rows if r["section"] == section]
         if not part:
@@ -242,9 +215,9 @@ def markdown_table(rows: List[dict], stamp: Optional[str] = None) -> str:
         lines.append("| --- | ---: | " + " | ".join("---:" for _ in COLUMNS) + " | --- | --- |")
         for r in part:
             lines.append(
-                f"| {_markdown_text(r['label'])} | {_count_cell(r)} | "
-                + " | ".join(_cell(r[c], r["runs"]) for c in COLUMNS)
-                + f" | {_markdown_text(r['build'])} | {'yes' if r['quick'] else 'no'} |"
+                f"| {markdown_text(r['label'])} | {count_cell(r)} | "
+                + " | ".join(cell(r[c], r["runs"]) for c in COLUMNS)
+                + f" | {markdown_text(r['build'])} | {'yes' if r['quick'] else 'no'} |"
             )
         lines.append("")
     lines.append(

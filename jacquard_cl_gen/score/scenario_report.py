@@ -24,7 +24,8 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from . import cl_metrics
-from .report import _count_cell, _groups, _markdown_text, _mean_std, method_label
+from .report import _groups, method_label
+from .table_cells import count_cell, markdown_text, mean_std
 from .provenance import build_label, provenance
 
 #: column -> (metric, what it is), in table order
@@ -87,7 +88,7 @@ def _final_per_task(runs: Sequence[dict], metric: str) -> Dict[str, tuple]:
         matrix = r["matrices"].get(metric)
         for j, task in enumerate(r.get("tasks") or ()):
             values.setdefault(task, []).append(None if matrix is None else matrix[-1][j])
-    return {task: _mean_std(v) for task, v in values.items()}
+    return {task: mean_std(v) for task, v in values.items()}
 
 
 def scenario_rows(results: List[dict], methods: Sequence = ()) -> List[dict]:
@@ -110,7 +111,7 @@ def scenario_rows(results: List[dict], methods: Sequence = ()) -> List[dict]:
             "per_task": {m: _final_per_task(runs, m) for m in ("one_grasp", "class_accuracy")},
         }
         for column, (metric, key) in COLUMNS.items():
-            row[column] = _mean_std([s[key] for s in scores[metric]])
+            row[column] = mean_std([s[key] for s in scores[metric]])
         rows.append(row)
     return rows
 
@@ -152,9 +153,9 @@ def markdown_table(
 ) -> str:
     """The scenario's table as markdown: the caption, the stamp in italics, the metrics table,
     each task's final accuracy, and what the columns mean."""
-    lines = [f"## {_markdown_text(caption(scenario, kind))}", ""]
+    lines = [f"## {markdown_text(caption(scenario, kind))}", ""]
     if stamp:
-        lines += [f"_{_markdown_text(stamp)}_", ""]
+        lines += [f"_{markdown_text(stamp)}_", ""]
     columns = shown_columns(rows)
     lines.append(
         "| method | N | " + " | ".join(f"{c} (%)" for c in columns) + " | build | smoke test |"
@@ -162,9 +163,9 @@ def markdown_table(
     lines.append("| --- | ---: | " + " | ".join("---:" for _ in columns) + " | --- | --- |")
     for r in rows:
         lines.append(
-            f"| {_markdown_text(r['label'])} | {_count_cell(r)} | "
+            f"| {markdown_text(r['label'])} | {count_cell(r)} | "
             + " | ".join(_value(c, r[c], r["runs"]) for c in columns)
-            + f" | {_markdown_text(r['build'])} | {'yes' if r['quick'] else 'no'} |"
+            + f" | {markdown_text(r['build'])} | {'yes' if r['quick'] else 'no'} |"
         )
     lines += ["", *_per_task_table(rows), ""]
     head = CLASS_HEAD_WORDS.get(str((scenario or {}).get("class_head")), "as the run scored it")
@@ -190,7 +191,7 @@ def _per_task_table(rows: List[dict]) -> List[str]:
     lines = [
         "Accuracy on each task after the last task, 1-GA / class accuracy (%):",
         "",
-        "| method | " + " | ".join(_markdown_text(t) for t in tasks) + " |",
+        "| method | " + " | ".join(markdown_text(t) for t in tasks) + " |",
         "| --- | " + " | ".join("---:" for _ in tasks) + " |",
     ]
     for r in rows:
@@ -199,7 +200,7 @@ def _per_task_table(rows: List[dict]) -> List[str]:
             one = r["per_task"]["one_grasp"].get(t, (None, None))[0]
             cls = r["per_task"]["class_accuracy"].get(t, (None, None))[0]
             cells.append(" / ".join("-" if v is None else f"{v:.1f}" for v in (one, cls)))
-        lines.append(f"| {_markdown_text(r['label'])} | " + " | ".join(cells) + " |")
+        lines.append(f"| {markdown_text(r['label'])} | " + " | ".join(cells) + " |")
     return lines
 
 
