@@ -379,7 +379,9 @@ def make_report(paths, out_dir, *, mix_builds: bool = False, methods: Sequence =
     rows = {
         kind: table_rows(groups[kind], methods)
         if kind == DEFAULT_SCENARIO
-        else scenario_report.scenario_rows(groups[kind], methods)
+        else scenario_report.scenario_rows(
+            _groups(groups[kind], methods), lambda m, runs: method_label(m, runs, methods)
+        )
         for kind in kinds
     }
     curves = validation_curves(groups.get(DEFAULT_SCENARIO, []), methods=methods)

@@ -3,8 +3,8 @@ its columns the scenario's metrics (``docs/metrics.md``). Torch-free.
 
 Results are grouped by their ``scenario`` (:func:`.results.scenario_type`); the paper's
 domain-incremental results keep Table 1 (:mod:`.report`), every other scenario gets
-``<scenario>.md`` / ``<scenario>.csv``: per method (Table 1's rows, :func:`.report.table_rows`'
-grouping) the mean ± population std over its runs of
+``<scenario>.md`` / ``<scenario>.csv``: per method (Table 1's grouping, which
+:func:`.report.make_report` hands over) the mean ± population std over its runs of
 
 - ``ACC1``, ``ACC10``, ``ACCc``: accuracy averaged over the tasks seen, after the last task (then
   every task is seen: the paper's A), for 1-GA, 10-GA and class accuracy;
@@ -19,12 +19,11 @@ class accuracy is over in this scenario (the classes seen so far, the task's own
 
 import csv
 import io
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
 from . import cl_metrics
-from .report import _groups, method_label
 from .table_cells import count_cell, markdown_text, mean_std
 from .provenance import build_label, provenance
 
@@ -91,16 +90,24 @@ def _final_per_task(runs: Sequence[dict], metric: str) -> Dict[str, tuple]:
     return {task: mean_std(v) for task, v in values.items()}
 
 
-def scenario_rows(results: List[dict], methods: Sequence = ()) -> List[dict]:
-    """One row per method, build and kind (as Table 1's), with :data:`COLUMNS` as
-    ``(mean, std)`` in % and ``per_task``: metric -> task id -> ``(mean, std)``."""
+def scenario_rows(groups: Sequence[tuple], label: Callable[[str, list], str]) -> List[dict]:
+    """One row per group of runs, with :data:`COLUMNS` as ``(mean, std)`` in % and
+    ``per_task``: metric -> task id -> ``(mean, std)``.
+
+    Parameters
+    ----------
+    groups : sequence of (section, method, runs)
+        Table 1's grouping (one method on one build, of one kind), in its order.
+    label : callable
+        ``label(method, runs)``: how the table names the method.
+    """
     rows = []
-    for section, method, runs in _groups(results, methods):
+    for section, method, runs in groups:
         scores = {m: [run_metrics(r, m) for r in runs] for m in {m for m, _ in COLUMNS.values()}}
         row = {
             "section": section,
             "method": method,
-            "label": method_label(method, runs, methods),
+            "label": label(method, runs),
             "build": build_label(runs[0]),
             "quick": bool(runs[0].get("quick")),
             "runs": len(runs),
