@@ -458,3 +458,20 @@ def test_cli_prints_every_scenarios_table(scenario_results, tmp_path):
         "## Scenario: class-incremental"
     )
     assert "wrote " + str(tmp_path / "rep" / "class-incremental-anytime.csv") in result.output
+
+
+def test_scenario_texts_are_plain_text_and_cells_stay_cells(scenario_results, tmp_path):
+    from scenario_runs import record_run
+
+    folder = tmp_path / "results"
+    folder.mkdir()
+    label = r"$\frac{1}{$ | mine"
+    build = scenario_results.parent / "build"
+    record_run(build, folder / "m.json", method="m", label=label, forget=False, online=True)
+    make_report([folder], tmp_path / "rep")
+    table = (tmp_path / "rep" / "class-incremental.md").read_text()
+    assert r"| $\frac{1}{$ \| mine | 1 (1 × 1) |" in table
+    assert r"$\frac{1}{$ | mine" in (tmp_path / "rep" / "class-incremental-anytime.csv").read_text()
+    pytest.importorskip("matplotlib")  # mathtext would fail on the label: drawn as text
+    png = tmp_path / "rep" / "class-incremental-anytime.png"
+    assert png.read_bytes()[:4] == b"\x89PNG"
