@@ -475,3 +475,16 @@ def test_scenario_texts_are_plain_text_and_cells_stay_cells(scenario_results, tm
     pytest.importorskip("matplotlib")  # mathtext would fail on the label: drawn as text
     png = tmp_path / "rep" / "class-incremental-anytime.png"
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_scenario_report_runs_without_torch(scenario_results, tmp_path):
+    code = (
+        "import sys; sys.modules['torch'] = None\n"
+        "from jacquard_cl_gen.cli import main\n"
+        f"main(['-q', 'report', {str(scenario_results)!r}, '-o', {str(tmp_path)!r}])\n"
+    )
+    env = dict(os.environ, MPLBACKEND="Agg")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "class-incremental.md").read_text().startswith("## Scenario: class-inc")
+    assert not (tmp_path / "table1.md").exists()  # no domain-incremental result: no Table 1
