@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 import pytest
 
-from damage import copy_build, replace_everywhere, write_in_place
+from tests.support.damage import copy_build, replace_everywhere, write_in_place
 from jacquard_cl_gen import buildfile, data
 from jacquard_cl_gen.builder import store
 from jacquard_cl_gen.data import LoadError

@@ -323,7 +323,7 @@ def test_docs_numpy_snippets_run(h5):
     assert snippets, "docs/loading.md has no <!-- tested --> python block"
     for code in snippets:
         if "import torch" in code:
-            continue  # run by tests/test_torch.py
+            continue  # run by tests/test_torch_data.py
         assert 'build = "out/jacquard-cl.h5"' in code
         exec(
             compile(

@@ -14,7 +14,7 @@ evaluation does (``evaluate.predict``). Per task of the build:
 
 ``class_logits`` (when the build has the model's number of classes) and ``sample_id`` are
 written too. ``score`` of this file gives the numbers of the trainer's last test row
-(tested in ``tests/test_train_weights.py``).
+(tested in ``tests/e2e/test_train_weights.py``).
 """
 
 from pathlib import Path
