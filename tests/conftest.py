@@ -87,32 +87,3 @@ def torch_one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(old)
-
-
-#: Test files that run end to end: the CLI in subprocesses under limits, builds of their own,
-#: signals, training. They carry the ``e2e`` marker (registered in pyproject.toml), so that
-#: ``python -m pytest -q -m "not e2e"`` is the fast unit loop; the full suite runs them all.
-#: Paths relative to this folder.
-E2E_FILES = frozenset(
-    {
-        "e2e/test_determinism.py",
-        "e2e/test_hostile_input.py",
-        "e2e/test_signals.py",
-        "e2e/test_train_cli.py",
-        "e2e/test_train_hardening.py",
-        "e2e/test_learning.py",
-        "e2e/test_build_errors.py",
-        "e2e/test_croissant.py",
-        "e2e/test_train_methods.py",
-        "e2e/test_train_weights.py",
-        "e2e/test_report.py",
-        "e2e/test_build_outputs.py",
-    }
-)
-
-
-def pytest_collection_modifyitems(config, items):
-    here = Path(__file__).resolve().parent
-    for item in items:
-        if item.path.is_relative_to(here) and item.path.relative_to(here).as_posix() in E2E_FILES:
-            item.add_marker(pytest.mark.e2e)
