@@ -170,6 +170,7 @@ def test_build_force_refuses_a_link_at_an_output_name(build_dir, tiny_sample, tm
 
 @pytest.mark.parametrize("target", ["folder", "dangling"])
 def test_train_refuses_a_timing_folder_that_is_a_link(build_dir, tmp_path, target):
+    pytest.importorskip("torch", reason="jcl-gen train needs the [train] extra")
     elsewhere = tmp_path / "elsewhere"
     out = tmp_path / "run"
     out.mkdir()
