@@ -13,7 +13,7 @@ import pytest
 #: Folder (and marker) name -> what belongs there; the layout test and tests/README.md use this.
 SUITES = {
     "e2e": "end to end: the CLI in subprocesses under limits, builds of their own, signals, training",
-    "hostile": "hostile-input campaigns through the real CLI (links, special files, shared files)",
+    "hostile": "hostile-input campaigns through the real CLI: links, special files, shared files",
     "integration": "across packages: every door gives the same number, new methods, real samples, Slurm",
     "project": "the repository as a whole: import graph, test layout, public API, docs examples, wheel",
 }
