@@ -99,7 +99,7 @@ def test_invariants_of_each_shipped_scenario(scenario_builds, name):
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_shipped_scenario_matches_its_committed_manifest(scenario_builds, name):
     result = scenario_builds[name]
-    report = verify(result.h5_path.parent, manifest=ROOT / "manifests" / f"{name}-sample.json")
+    report = verify(result.h5_path.parent, manifest=ROOT / "manifests" / f"{name}-tiny-sample.json")
     assert report.ok, report.problems
     manifest = json.loads(result.manifest_path.read_text())
     info = buildfile.read_info(result.h5_path)
