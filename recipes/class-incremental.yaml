@@ -1,9 +1,10 @@
 # Jacquard-CL, class-incremental: the five categories arrive one per task, in the original
 # rendering; earlier categories do not come back, and no task id is given (van de Ven & Tolias
-# 2019; CORe50 NC). Made for the tiny synthetic sample: jcl-gen build class-incremental --sample tiny
+# 2019; CORe50 NC).
+# Paper scale: jcl-gen build class-incremental --sample (demo); --sample tiny in seconds
 name: jacquard-cl-class-incremental
 # Every key is described in docs/recipes.md; the scenarios in docs/scenarios.md.
-version: 1.0.0
+version: 2.0.0
 
 source:
   root: null          # the Jacquard release: --jacquard-root or $JACQUARD_ROOT
@@ -18,12 +19,14 @@ categories:
   - {name: soda can,  synsets: ["04255586"],             labels: [SodaCan]}
   - {name: pencil,    synsets: ["03908204"],             labels: [Pencil]}
 
-# All 10 scenes of each category of the tiny sample (2 objects x 5 views), split 6 / 2 / 2 per
-# category over the whole selection: a scene keeps its split in whichever task holds it.
-select: {per_category: 10, seed: 0}
-splits: {train: 30, val: 10, test: 10, group_by: image, seed: 0}
+# The paper's scale: 130 scenes per category (650 on the demo sample), or all a category has
+# (the 10 of the tiny sample: 50 in all), split 64 / 16 / 20 % over the whole selection (the
+# paper's 416 / 104 / 130 of 650; 32 / 8 / 10 of 50): a scene keeps its split in whichever task
+# holds it.
+select: {per_category: {at_most: 130}, seed: 0}
+splits: {train: 0.64, val: 0.16, test: 0.2, group_by: image, seed: 0}
 
-image_size: 64
+image_size: 224       # the network input of the paper (GR-ConvNet at 224 x 224)
 
 scenario:
   type: class-incremental

@@ -76,6 +76,8 @@ def test_invariants_of_each_shipped_scenario(scenario_builds, name):
     ]
     assert sorted(sid for sid, _ in held) == sorted(split_of)
     assert all(split_of[sid] == split for sid, split in held)
+    totals = {split: sum(len(t[split]) for t in tasks.values()) for split in buildfile.SPLITS}
+    assert totals == {"train": 32, "val": 8, "test": 10}  # 0.64 / 0.16 / 0.2 of all 50 scenes
     # what the scenario brings per task is disjoint between tasks
     seen = {}
     for task, by_split in tasks.items():
@@ -286,15 +288,28 @@ def test_info_prints_the_scenario_and_each_task_s_scenes(scenario_builds):
     assert "         classes soda can; scenes train 6, val 2, test 2" in lines
 
 
+@pytest.fixture(scope="module")
+def original_build(tiny_sample, tmp_path_factory):
+    """The scenario recipes' selection, splits and image size without a scenario: one task in
+    the original rendering holding every selected scene (as the paper's build does)."""
+    text = (RECIPES / "class-incremental.yaml").read_text()
+    head = text[: text.index("scenario:")]
+    assert "image_size: 224" in head and "at_most: 130" in head
+    folder = tmp_path_factory.mktemp("original")
+    recipe = folder / "original.yaml"
+    recipe.write_text(head + "tasks:\n  - {id: T5, description: original rendering, seed: 5}\n")
+    return _build(recipe, tiny_sample, folder / "out")
+
+
 @pytest.mark.parametrize("name", ["class-incremental", "pose-incremental"])
-def test_a_task_holds_the_same_samples_as_the_paper_s_build(scenario_builds, tiny_build, name):
+def test_a_task_holds_the_same_samples_as_the_paper_s_build(scenario_builds, original_build, name):
     """Original rendering: every array of a scene in a scenario task equals the same scene in
-    tiny's T5 (the original rendering of every scene), grasps and labels included."""
+    a build without a scenario (its one task T5 holds every scene), grasps and labels included."""
     from jacquard_cl_gen import data
 
     reference = {}
     for split in buildfile.SPLITS:
-        with data.load(tiny_build.h5_path, "T5", split) as part:
+        with data.load(original_build.h5_path, "T5", split) as part:
             for n, sample_id in enumerate(part.sample_ids):
                 reference[sample_id] = part[n]
     folder, compared = scenario_builds[name].h5_path, 0
@@ -302,13 +317,12 @@ def test_a_task_holds_the_same_samples_as_the_paper_s_build(scenario_builds, tin
         for split in buildfile.SPLITS:
             with data.load(folder, task, split) as part:
                 for n, sample_id in enumerate(part.sample_ids):
-                    if sample_id in reference:
-                        ours, theirs = part[n], reference[sample_id]
-                        for field in ("image", "depth", "mask", "grasps"):
-                            assert (getattr(ours, field) == getattr(theirs, field)).all()
-                        assert ours.label == theirs.label
-                        compared += 1
-    assert compared >= 30  # tiny selects 40 of the 50 scenes
+                    ours, theirs = part[n], reference[sample_id]
+                    for field in ("image", "depth", "mask", "grasps"):
+                        assert (getattr(ours, field) == getattr(theirs, field)).all()
+                    assert ours.label == theirs.label
+                    compared += 1
+    assert compared == len(reference) == 50  # every scene of the tiny sample, once
 
 
 def test_mlcroissant_validates_a_scenario_build_s_croissant(scenario_builds):
