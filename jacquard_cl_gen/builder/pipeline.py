@@ -330,128 +330,198 @@ def build(
         for path in folder.removed_stale:
             echo(f"removed {path}: left by a build that was killed")
         sources = sources or resolve_sources(recipe, jacquard_root, metadata, sample, workers)
-        candidates = find_candidates(recipe, sources)
-        plan = _select(recipe, candidates, sample_scale(sample))
-        tasks = list(recipe.tasks)
-        size = int(recipe.image_size)
-        members = scenario.task_members(recipe, candidates, plan)
-        record = (
-            None if members is None else scenario.scenario_record(recipe, candidates, plan, members)
-        )
-        holding = _holders(members)
-        jobs = [
-            worker.SceneJob(
-                split, i, sample_id, candidates.scenes[sample_id], str(sources.root), holders
-            )
-            for split in store.SPLITS
-            for i, (sample_id, _) in enumerate(plan[split])
-            for holders in [None if members is None else holding.get((split, i), ())]
-            if holders is None or holders
-        ]
+        plan = _plan(recipe, sources, sample)
         tmp_h5 = folder.temporary(h5_path.name)
-        writer = None
-        try:
-            with _writing(h5_path):
-                writer = store.BuildWriter(
-                    tmp_h5,
-                    attrs=_root_attrs(recipe, candidates.class_names, record),
-                    classes=candidates.class_names,
-                    tasks=[
-                        (
-                            t.id,
-                            t.description,
-                            json.dumps(t.ops(), sort_keys=True, allow_nan=False),
-                            t.changes_depth,
-                        )
-                        for t in tasks
-                    ],
-                    splits={
-                        split: (
-                            [r[0] for r in rows],
-                            [r[1] for r in rows],
-                            [candidates.grasp_counts[r[0]] for r in rows],
-                        )
-                        for split, rows in plan.items()
-                    },
-                    image_size=size,
-                    members=members,
-                )
-            hashes, files = _Hashes(tasks, writer.scene_sets, size), dict(candidates.files)
-            settings = worker.RenderSettings(tuple(tasks), recipe.source.depth, size)
-            results = _results(jobs, settings, min(workers, max(1, len(jobs))), hashes)
-            try:
-                for result in progress(results, desc="build", total=len(jobs), unit="scene"):
-                    with _writing(h5_path):
-                        writer.write_sample(
-                            result.split,
-                            result.index,
-                            result.chunks,
-                            result.arrays[store.GRASPS, None],
-                        )
-                    files.update(result.files)
-                    stop.check()
-            finally:
-                results.close()  # stops the worker pool now, not at garbage collection
-            with _writing(h5_path):
-                writer.finish()
-                import h5py
-
-                with h5py.File(tmp_h5, "r") as handle:
-                    arrays, objects = (
-                        _array_records(handle, hashes),
-                        manifest.object_records(handle),
-                    )
-        except BaseException:
-            if writer is not None:
-                writer.abort()
-            raise
-        data = manifest.make_manifest(
-            recipe=recipe,
-            build_info=_build_info(recipe, candidates, plan, tasks, record),
-            sources={
-                "depth": recipe.source.depth,
-                "files": dict(sorted(files.items())),
-                "metadata": {}
-                if sources.metadata is None
-                else {
-                    relative_name(sources.metadata, sources.root): manifest.file_record(
-                        sources.metadata
-                    )
-                },
-            },
-            selection=[
-                {
-                    "sample_id": sid,
-                    "label": label,
-                    "class": candidates.class_names[label],
-                    "split": split,
-                }
-                for split in store.SPLITS
-                for sid, label in plan[split]
-            ],
-            excluded=candidates.excluded,
-            arrays=arrays,
-            outputs={h5_path.name: manifest.file_record(tmp_h5)},
-            objects=objects,
-        )
-        # selection.csv and croissant.json: made from the manifest dict, recorded in its outputs
-        for name, content in croissant.add_derived(data, h5_path.name).items():
-            with _writing(folder.final(name)):
-                folder.write_bytes(name, content)
-        with _writing(folder.final(manifest_path.name)):
-            folder.write_bytes(manifest_path.name, manifest.dumps(data).encode("utf-8"))
+        written = _write_h5(plan, tmp_h5, h5_path, workers, stop)
+        data = _manifest(plan, written, tmp_h5, h5_path)
+        _write_manifest_and_derived(folder, data, h5_path, manifest_path)
         stop.check()
         with stop.deferred(), _writing(out_dir):
             folder.commit()
     seconds = time.perf_counter() - started
     result = BuildResult(
-        h5_path, manifest_path, len(jobs), len(tasks), seconds, h5_path.stat().st_size
+        h5_path, manifest_path, len(plan.jobs), len(plan.tasks), seconds, h5_path.stat().st_size
     )
     echo(
         f"built {h5_path}: {result.n_scenes} scenes x {result.n_tasks} tasks, "
         f"{result.bytes / 2**20:.1f} MiB, {seconds:.1f} s"
     )
     return result
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What a build renders and records, known before any scene is decoded.
+
+    Attributes
+    ----------
+    recipe : Recipe
+    sources : the resolved Jacquard root and metadata (:func:`~.inputs.resolve_sources`)
+    candidates : Candidates      the scenes found, their files, grasp counts and classes
+    splits : dict                ``{split: [(sample_id, label), ...]}`` of the whole selection
+    members : dict or None       ``{task id: {split: [index, ...]}}`` of a scenario build
+    record : dict or None        the scenario record (root attribute, manifest, croissant)
+    jobs : list of SceneJob      the scenes to render, in file order
+    """
+
+    recipe: object
+    sources: object
+    candidates: object
+    splits: dict
+    members: object
+    record: object
+    jobs: list
+
+    @property
+    def tasks(self) -> list:
+        return list(self.recipe.tasks)
+
+    @property
+    def size(self) -> int:
+        """``image_size``: pixels of every stored image's side."""
+        return int(self.recipe.image_size)
+
+
+def _plan(recipe, sources, sample) -> _Plan:
+    """Candidates, selection and splits, the scenario's task members and the jobs to render: a
+    scenario build renders each scene only for the tasks that hold it, and skips a scene no
+    task holds."""
+    candidates = find_candidates(recipe, sources)
+    splits = _select(recipe, candidates, sample_scale(sample))
+    members = scenario.task_members(recipe, candidates, splits)
+    record = (
+        None if members is None else scenario.scenario_record(recipe, candidates, splits, members)
+    )
+    holding = _holders(members)
+    jobs = [
+        worker.SceneJob(
+            split, i, sample_id, candidates.scenes[sample_id], str(sources.root), holders
+        )
+        for split in store.SPLITS
+        for i, (sample_id, _) in enumerate(splits[split])
+        for holders in [None if members is None else holding.get((split, i), ())]
+        if holders is None or holders
+    ]
+    return _Plan(recipe, sources, candidates, splits, members, record, jobs)
+
+
+@dataclass(frozen=True)
+class _Written:
+    """What writing the HDF5 file gave the manifest: array and object records, source files."""
+
+    arrays: dict
+    objects: dict
+    files: dict
+
+
+def _write_h5(plan, tmp_h5, h5_path, workers, stop) -> _Written:
+    """Render every job and write the HDF5 file at ``tmp_h5`` (errors name ``h5_path``); an
+    error or a stop aborts the writer, which removes what it wrote."""
+    writer = None
+    try:
+        with _writing(h5_path):
+            writer = _open_writer(plan, tmp_h5)
+        hashes, files = (
+            _Hashes(plan.tasks, writer.scene_sets, plan.size),
+            dict(plan.candidates.files),
+        )
+        settings = worker.RenderSettings(tuple(plan.tasks), plan.recipe.source.depth, plan.size)
+        results = _results(plan.jobs, settings, min(workers, max(1, len(plan.jobs))), hashes)
+        try:
+            for result in progress(results, desc="build", total=len(plan.jobs), unit="scene"):
+                with _writing(h5_path):
+                    writer.write_sample(
+                        result.split, result.index, result.chunks, result.arrays[store.GRASPS, None]
+                    )
+                files.update(result.files)
+                stop.check()
+        finally:
+            results.close()  # stops the worker pool now, not at garbage collection
+        with _writing(h5_path):
+            writer.finish()
+            import h5py
+
+            with h5py.File(tmp_h5, "r") as handle:
+                return _Written(
+                    _array_records(handle, hashes), manifest.object_records(handle), files
+                )
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+
+
+def _open_writer(plan, tmp_h5) -> store.BuildWriter:
+    """The HDF5 writer with the root attributes, the task list and every split's index arrays."""
+    candidates = plan.candidates
+    return store.BuildWriter(
+        tmp_h5,
+        attrs=_root_attrs(plan.recipe, candidates.class_names, plan.record),
+        classes=candidates.class_names,
+        tasks=[
+            (
+                t.id,
+                t.description,
+                json.dumps(t.ops(), sort_keys=True, allow_nan=False),
+                t.changes_depth,
+            )
+            for t in plan.tasks
+        ],
+        splits={
+            split: (
+                [r[0] for r in rows],
+                [r[1] for r in rows],
+                [candidates.grasp_counts[r[0]] for r in rows],
+            )
+            for split, rows in plan.splits.items()
+        },
+        image_size=plan.size,
+        members=plan.members,
+    )
+
+
+def _manifest(plan, written, tmp_h5, h5_path) -> dict:
+    """The manifest of the written file (``tmp_h5``, recorded under ``h5_path``'s name)."""
+    recipe, candidates, sources = plan.recipe, plan.candidates, plan.sources
+    return manifest.make_manifest(
+        recipe=recipe,
+        build_info=_build_info(recipe, candidates, plan.splits, plan.tasks, plan.record),
+        sources={
+            "depth": recipe.source.depth,
+            "files": dict(sorted(written.files.items())),
+            "metadata": {}
+            if sources.metadata is None
+            else {
+                relative_name(sources.metadata, sources.root): manifest.file_record(
+                    sources.metadata
+                )
+            },
+        },
+        selection=[
+            {
+                "sample_id": sid,
+                "label": label,
+                "class": candidates.class_names[label],
+                "split": split,
+            }
+            for split in store.SPLITS
+            for sid, label in plan.splits[split]
+        ],
+        excluded=candidates.excluded,
+        arrays=written.arrays,
+        outputs={h5_path.name: manifest.file_record(tmp_h5)},
+        objects=written.objects,
+    )
+
+
+def _write_manifest_and_derived(folder, data, h5_path, manifest_path) -> None:
+    """selection.csv and croissant.json (made from the manifest dict, recorded in its outputs),
+    then the manifest, all as temporaries of ``folder``."""
+    for name, content in croissant.add_derived(data, h5_path.name).items():
+        with _writing(folder.final(name)):
+            folder.write_bytes(name, content)
+    with _writing(folder.final(manifest_path.name)):
+        folder.write_bytes(manifest_path.name, manifest.dumps(data).encode("utf-8"))
 
 
 def _holders(members) -> dict:
