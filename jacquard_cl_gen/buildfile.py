@@ -30,12 +30,15 @@ What a valid build may contain (``docs/benchmark.md``, "What a valid build may c
 
 Masks are object coverage 0..255 (edges are partial), so any ``uint8`` mask value is valid.
 
-Anything else is refused with one line naming the object, as the caller's error class
-(:class:`LoadError` for the loaders, ``VerifyError`` for ``verify``, ``info`` and ``preview``).
+Anything else is refused with one line naming the object, as a :class:`BuildFileError` (a
+:class:`LoadError`, as the loaders show it); ``verify``, ``info`` and ``preview`` show it as a
+``VerifyError``, the trainer and the recorder as theirs, each converting at its own boundary with
+:func:`errors_as`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -45,7 +48,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .errors import JclError, LoadError
+from .errors import BuildFileError, JclError, LoadError  # noqa: F401  (LoadError re-exported)
 
 FORMAT = "jacquard-cl"
 FORMAT_VERSION = 1
@@ -135,9 +138,29 @@ def one_line(exc) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-def damaged(path, what: str, error=LoadError) -> JclError:
+@contextlib.contextmanager
+def errors_as(error):
+    """Within the block, a :class:`BuildFileError` is raised as ``error`` (a :class:`JclError`
+    class), with the same one-line message.
+
+    Examples
+    --------
+    >>> from jacquard_cl_gen.errors import VerifyError
+    >>> with errors_as(VerifyError):
+    ...     find("no-such-build")
+    Traceback (most recent call last):
+    ...
+    jacquard_cl_gen.errors.VerifyError: no-such-build: no such build file or folder
+    """
+    try:
+        yield
+    except BuildFileError as exc:
+        raise error(str(exc)) from None
+
+
+def damaged(path, what: str) -> JclError:
     """The one-line error for a build file that lacks or cannot read ``what``."""
-    return error(
+    return BuildFileError(
         f"{path}: {what} (damaged or incomplete build; `jcl-gen verify` lists every difference)"
     )
 
@@ -227,7 +250,7 @@ def not_a_file(path, what="build file") -> str:
     return f"is {file_kind(mode)}, not a {what}"
 
 
-def find(target, error=LoadError) -> Path:
+def find(target) -> Path:
     """The ``.h5`` file of a build given the build folder (holding exactly one) or the file itself."""
     path = Path(target)
     if path.is_dir():
@@ -238,35 +261,35 @@ def find(target, error=LoadError) -> Path:
                 if not found
                 else f"{len(found)} .h5 files ({', '.join(p.name for p in found)})"
             )
-            raise error(f"{path}: build folder holds {what}; pass the .h5 file itself")
+            raise BuildFileError(f"{path}: build folder holds {what}; pass the .h5 file itself")
         path = found[0]
     if not path.is_file():
-        raise error(f"{path}: {not_a_file(path, 'build file or folder')}")
+        raise BuildFileError(f"{path}: {not_a_file(path, 'build file or folder')}")
     return path
 
 
-def open_file(target, error=LoadError) -> h5py.File:
+def open_file(target) -> h5py.File:
     """Open a build read-only after checking its ``format`` attribute; no layout check (see
     :func:`open_build`). ``verify`` uses it to compare even a damaged file with its manifest."""
-    path = find(target, error)
+    path = find(target)
     try:
         handle = h5py.File(path, "r")
     except OSError as exc:
-        raise error(f"{path}: not a readable HDF5 file ({one_line(exc)})") from None
+        raise BuildFileError(f"{path}: not a readable HDF5 file ({one_line(exc)})") from None
     try:
         fmt = handle.attrs.get("format")
     except H5_ERRORS as exc:
         handle.close()
-        raise damaged(path, f"root attributes unreadable ({one_line(exc)})", error) from None
+        raise damaged(path, f"root attributes unreadable ({one_line(exc)})") from None
     if not isinstance(fmt, str) or fmt != FORMAT:
         handle.close()
-        raise error(
+        raise BuildFileError(
             f"{path}: not a {FORMAT} build (root attribute 'format' is {fmt!r}, expected {FORMAT!r})"
         )
     return handle
 
 
-def open_build(target, error=LoadError, splits=None) -> tuple:
+def open_build(target, splits=None) -> tuple:
     """Open a build read-only and check its layout (:func:`check_layout`, ``splits`` passed on).
 
     Returns
@@ -276,24 +299,24 @@ def open_build(target, error=LoadError, splits=None) -> tuple:
 
     Raises
     ------
-    error
+    BuildFileError
         One line naming the file and the object that is missing, of the wrong kind or refused.
     """
-    handle = open_file(target, error)
+    handle = open_file(target)
     try:
-        return handle, check_layout(handle, error, splits)
+        return handle, check_layout(handle, splits)
     except BaseException:
         handle.close()
         raise
 
 
-def empty_splits(target, tasks, splits, error=LoadError) -> list:
+def empty_splits(target, tasks, splits) -> list:
     """The ``(task_id, split)`` pairs among ``tasks`` x ``splits`` whose split holds no sample.
 
     A build may hold an empty split (a recipe's ``val: 0``); a reader that needs samples in
     it says so in one line instead of failing on an empty batch.
     """
-    handle, info = open_build(target, error, splits=())
+    handle, info = open_build(target, splits=())
     with handle:
         empty = []
         for task in tasks:
@@ -305,9 +328,9 @@ def empty_splits(target, tasks, splits, error=LoadError) -> list:
         return empty
 
 
-def read_info(target, error=LoadError) -> BuildInfo:
+def read_info(target) -> BuildInfo:
     """:class:`BuildInfo` of a build (opened, its root and storage checked, closed)."""
-    handle, info = open_build(target, error, splits=())
+    handle, info = open_build(target, splits=())
     handle.close()
     return info
 
@@ -315,7 +338,7 @@ def read_info(target, error=LoadError) -> BuildInfo:
 # -- the layout check ---------------------------------------------------------------------------
 
 
-def check_layout(handle, error=LoadError, splits=None) -> BuildInfo:
+def check_layout(handle, splits=None) -> BuildInfo:
     """Check what a reader relies on, from metadata only (no array is read but ``/classes``).
 
     See the module docstring for the rules. Costs HDF5's walk over the file's links and objects
@@ -326,18 +349,18 @@ def check_layout(handle, error=LoadError, splits=None) -> BuildInfo:
 
     Raises
     ------
-    error
+    BuildFileError
         ``"<file>: /tasks/T3 missing (damaged or incomplete build; ...)"`` or
         ``"<file>: /tasks/T5/test/rgb is a virtual dataset; ..."``: the first problem found.
     """
     path = Path(handle.filename)
     try:
-        check_storage(handle, error)
-        return _check_layout(handle, path, error, splits)
+        check_storage(handle)
+        return _check_layout(handle, path, splits)
     except JclError:
         raise
     except H5_ERRORS as exc:  # a damaged object header or B-tree below what the checks look at
-        raise damaged(path, f"cannot read its structure ({one_line(exc)})", error) from None
+        raise damaged(path, f"cannot read its structure ({one_line(exc)})") from None
 
 
 #: files (path, device, inode, size, mtime) whose storage passed :func:`check_storage`
@@ -405,7 +428,7 @@ def storage_problem(handle, allocation: bool = True) -> StorageProblem | None:
     return links.visit(link, info=True) or h5py.h5o.visit(handle.id, dataset, info=True)
 
 
-def check_storage(handle, error=LoadError) -> None:
+def check_storage(handle) -> None:
     """Refuse links and storage that make the build file read bytes from elsewhere (or none at
     all): the first :func:`storage_problem`, chunk allocation included, in one line."""
     path = Path(handle.filename)
@@ -418,7 +441,7 @@ def check_storage(handle, error=LoadError) -> None:
         return
     problem = storage_problem(handle)
     if problem:
-        raise error(f"{path}: {problem.text}")
+        raise BuildFileError(f"{path}: {problem.text}")
     if key is not None:
         _STORAGE_CHECKED.add(key)
 
@@ -467,58 +490,56 @@ def _dataset_problem(dsid, where: str, allocation: bool) -> StorageProblem | Non
     return None
 
 
-def _text_attr(obj, name, path, where, error) -> str:
+def _text_attr(obj, name, path, where) -> str:
     """A variable-length UTF-8 string attribute (what the writer stores), as ``str``."""
     if name not in obj.attrs:
-        raise damaged(path, f"{where} attribute {name!r} missing", error)
+        raise damaged(path, f"{where} attribute {name!r} missing")
     kind = obj.attrs.get_id(name).get_type()
     value = obj.attrs[name] if isinstance(kind, h5py.h5t.TypeStringID) else None
     if not (
         isinstance(value, str) and kind.is_variable_str() and kind.get_cset() == h5py.h5t.CSET_UTF8
     ):
-        raise damaged(
-            path, f"{where} attribute {name!r} is not a variable-length UTF-8 string", error
-        )
+        raise damaged(path, f"{where} attribute {name!r} is not a variable-length UTF-8 string")
     try:
         value.encode("utf-8")  # h5py keeps undecodable bytes as surrogates
     except UnicodeEncodeError:
-        raise damaged(path, f"{where} attribute {name!r} is not valid UTF-8", error) from None
+        raise damaged(path, f"{where} attribute {name!r} is not valid UTF-8") from None
     return value
 
 
-def _json_list(text, path, where, name, error) -> list:
+def _json_list(text, path, where, name) -> list:
     try:
         value = json.loads(text)
     except (ValueError, RecursionError):
         value = None
     if not isinstance(value, list):
-        raise damaged(path, f"{where} attribute {name!r} is not a JSON list", error)
+        raise damaged(path, f"{where} attribute {name!r} is not a JSON list")
     return value
 
 
-def _strings(values, path, what, error, *, known=None) -> tuple:
+def _strings(values, path, what, *, known=None) -> tuple:
     if (
         not values
         or not all(isinstance(v, str) and v for v in values)
         or len(set(values)) != len(values)
     ):
-        raise damaged(path, f"{what} must be distinct non-empty strings", error)
+        raise damaged(path, f"{what} must be distinct non-empty strings")
     unknown = [v for v in values if known is not None and v not in known]
     if unknown:
-        raise damaged(path, f"{what} names unknown task {unknown[0]!r}", error)
+        raise damaged(path, f"{what} names unknown task {unknown[0]!r}")
     return tuple(values)
 
 
-def _check_layout(handle, path, error, splits) -> BuildInfo:
+def _check_layout(handle, path, splits) -> BuildInfo:
     attrs = handle.attrs
-    values = {name: _text_attr(handle, name, path, "root", error) for name in _TEXT_ATTRS}
+    values = {name: _text_attr(handle, name, path, "root") for name in _TEXT_ATTRS}
     for name in _INT_ATTRS:
         value = attrs.get(name)
         if not (isinstance(value, np.integer) and value.ndim == 0):
-            raise damaged(path, f"root attribute {name!r} is {value!r}, not an integer", error)
+            raise damaged(path, f"root attribute {name!r} is {value!r}, not an integer")
         values[name] = int(value)
     if values["format_version"] != FORMAT_VERSION:
-        raise error(
+        raise BuildFileError(
             f"{path}: format_version {values['format_version']}; this jcl-gen reads {FORMAT_VERSION}"
         )
     for name in ("image_size", "source_size"):
@@ -526,86 +547,76 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
             raise damaged(
                 path,
                 f"root attribute {name!r} is {values[name]}, not an image side in pixels",
-                error,
             )
     width_scale = attrs.get("width_scale")
     if not (
         isinstance(width_scale, np.floating) and math.isfinite(width_scale) and width_scale > 0
     ):
         raise damaged(
-            path, f"root attribute 'width_scale' is {width_scale!r}, not a positive float", error
+            path, f"root attribute 'width_scale' is {width_scale!r}, not a positive float"
         )
     classes = _strings(
-        _json_list(values["classes"], path, "root", "classes", error),
+        _json_list(values["classes"], path, "root", "classes"),
         path,
         "root attribute 'classes'",
-        error,
     )
     stored = handle.get(CLASSES)
     if not isinstance(stored, h5py.Dataset):
-        raise damaged(path, f"/{CLASSES} missing", error)
-    if tuple(read_strings(stored, error)) != classes:
-        raise damaged(path, f"/{CLASSES} differs from the root attribute 'classes'", error)
+        raise damaged(path, f"/{CLASSES} missing")
+    if tuple(read_strings(stored)) != classes:
+        raise damaged(path, f"/{CLASSES} differs from the root attribute 'classes'")
     tasks_group = handle.get(TASKS)
     if not isinstance(tasks_group, h5py.Group):
-        raise damaged(path, f"group /{TASKS} missing", error)
+        raise damaged(path, f"group /{TASKS} missing")
     task_ids = _strings(
         _json_list(
-            _text_attr(tasks_group, TASK_IDS_ATTR, path, f"/{TASKS}", error),
+            _text_attr(tasks_group, TASK_IDS_ATTR, path, f"/{TASKS}"),
             path,
             f"/{TASKS}",
             TASK_IDS_ATTR,
-            error,
         ),
         path,
         f"/{TASKS} task_ids",
-        error,
     )
-    orders = _json_list(values["orders"], path, "root", "orders", error)
+    orders = _json_list(values["orders"], path, "root", "orders")
     if not orders or not all(isinstance(o, list) for o in orders):
-        raise damaged(path, "root attribute 'orders' must be a list of task id lists", error)
-    orders = tuple(
-        _strings(o, path, f"order {i}", error, known=task_ids) for i, o in enumerate(orders)
-    )
+        raise damaged(path, "root attribute 'orders' must be a list of task id lists")
+    orders = tuple(_strings(o, path, f"order {i}", known=task_ids) for i, o in enumerate(orders))
     for i, order in enumerate(orders):
         missing = [t for t in task_ids if t not in order]
         if missing:
             raise damaged(
                 path,
                 f"order {i} misses task {missing[0]!r}; an order is a permutation of the tasks",
-                error,
             )
     size = values["image_size"]
     tasks = []
     for task_id in task_ids:
         group = handle.get(task_group(task_id))
         if not isinstance(group, h5py.Group):
-            raise damaged(path, f"{task_group(task_id)} missing", error)
+            raise damaged(path, f"{task_group(task_id)} missing")
         if DESCRIPTION_ATTR not in group.attrs or OPS_ATTR not in group.attrs:
-            raise damaged(
-                path, f"{task_group(task_id)} lacks its description or ops attribute", error
-            )
+            raise damaged(path, f"{task_group(task_id)} lacks its description or ops attribute")
         tasks.append(
             TaskInfo(
                 task_id,
-                _text_attr(group, DESCRIPTION_ATTR, path, task_group(task_id), error),
-                _text_attr(group, OPS_ATTR, path, task_group(task_id), error),
+                _text_attr(group, DESCRIPTION_ATTR, path, task_group(task_id)),
+                _text_attr(group, OPS_ATTR, path, task_group(task_id)),
             )
         )
         for split in SPLITS:
             if splits is None or (task_id, split) in splits:
-                _check_split(handle, split_group(task_id, split), size, path, error)
+                _check_split(handle, split_group(task_id, split), size, path)
     first = (task_ids[0], SPLITS[0])
     if splits is not None and first not in splits:  # image_size against the arrays, then the scale
-        _check_split(handle, split_group(*first), size, path, error)
+        _check_split(handle, split_group(*first), size, path)
     if float(width_scale) != values["image_size"] / 2:
         raise damaged(
             path,
             f"root attribute 'width_scale' is {float(width_scale)!r}; a build stores "
             f"image_size / 2 = {values['image_size'] / 2!r}",
-            error,
         )
-    _check_members(handle, task_ids, path, error)
+    _check_members(handle, task_ids, path)
     plain = {k: v for k, v in values.items() if k not in ("classes", "orders")}
     return BuildInfo(
         path=path,
@@ -614,24 +625,22 @@ def _check_layout(handle, path, error, splits) -> BuildInfo:
         classes=classes,
         orders=orders,
         tasks=tuple(tasks),
-        scenario=_scenario(handle, path, task_ids, len(classes), error),
+        scenario=_scenario(handle, path, task_ids, len(classes)),
     )
 
 
-def _scenario(handle, path, task_ids, n_classes, error) -> dict | None:
+def _scenario(handle, path, task_ids, n_classes) -> dict | None:
     """The optional root attribute ``scenario``: a JSON object naming every task."""
     if SCENARIO_ATTR not in handle.attrs:
         return None
-    text = _text_attr(handle, SCENARIO_ATTR, path, "root", error)
+    text = _text_attr(handle, SCENARIO_ATTR, path, "root")
     try:
         value = json.loads(text)
     except ValueError:
         value = None
     tasks = value.get("tasks") if isinstance(value, dict) else None
     if not isinstance(tasks, dict) or sorted(tasks) != sorted(task_ids):
-        raise damaged(
-            path, "root attribute 'scenario' is not a JSON object naming every task", error
-        )
+        raise damaged(path, "root attribute 'scenario' is not a JSON object naming every task")
     for task_id, spec in tasks.items():
         labels = spec.get("classes") if isinstance(spec, dict) else None
         if not (
@@ -641,19 +650,18 @@ def _scenario(handle, path, task_ids, n_classes, error) -> dict | None:
             raise damaged(
                 path,
                 f"root attribute 'scenario': task {task_id!r} has no list of class labels",
-                error,
             )
     return value
 
 
-def _not_in_layout(path, what, error) -> JclError:
-    return error(
+def _not_in_layout(path, what) -> JclError:
+    return BuildFileError(
         f"{path}: {what}, which the layout does not have; a build holds nothing else "
         "(docs/benchmark.md, 'What a valid build may contain')"
     )
 
 
-def _check_members(handle, task_ids, path, error) -> None:
+def _check_members(handle, task_ids, path) -> None:
     """Every group, dataset and attribute above the arrays is one of the layout's (the split
     groups' and arrays' own are checked with the split)."""
     expected = {
@@ -666,13 +674,13 @@ def _check_members(handle, task_ids, path, error) -> None:
         extra = sorted(set(group.keys()) - set(members))
         if extra:
             name = where.rstrip("/") + "/" + extra[0]
-            raise _not_in_layout(path, f"{name} is in the file", error)
+            raise _not_in_layout(path, f"{name} is in the file")
         extra = sorted(set(group.attrs.keys()) - set(attributes))
         if extra:
-            raise _not_in_layout(path, f"{where} has an attribute {extra[0]!r}", error)
+            raise _not_in_layout(path, f"{where} has an attribute {extra[0]!r}")
     classes_attrs = h5py.h5a.get_num_attrs(handle[CLASSES].id)
     if classes_attrs:
-        raise _not_in_layout(path, f"/{CLASSES} has {classes_attrs} attributes", error)
+        raise _not_in_layout(path, f"/{CLASSES} has {classes_attrs} attributes")
 
 
 def _open(parent_id, name: str):
@@ -683,22 +691,22 @@ def _open(parent_id, name: str):
         return None
 
 
-def _check_split(handle, where, size, path, error) -> None:
+def _check_split(handle, where, size, path) -> None:
     group = _open(handle.id, where)
     if not isinstance(group, h5py.h5g.GroupID):
-        raise damaged(path, f"{where} missing", error)
+        raise damaged(path, f"{where} missing")
     extra = sorted({bytes(n).decode("utf-8", "backslashreplace") for n in group} - set(ARRAYS))
     if extra:
-        raise _not_in_layout(path, f"{where}/{extra[0]} is in the file", error)
+        raise _not_in_layout(path, f"{where}/{extra[0]} is in the file")
     if h5py.h5a.get_num_attrs(group):
-        raise _not_in_layout(path, f"{where} has attributes", error)
+        raise _not_in_layout(path, f"{where} has attributes")
     counts = {}
     for name in ARRAYS:
         dataset = _open(group, name)
         if not isinstance(dataset, h5py.h5d.DatasetID):
-            raise damaged(path, f"{where}/{name} missing", error)
+            raise damaged(path, f"{where}/{name} missing")
         if h5py.h5a.get_num_attrs(dataset):
-            raise _not_in_layout(path, f"{where}/{name} has attributes", error)
+            raise _not_in_layout(path, f"{where}/{name} has attributes")
         tail = TRAILING_SHAPES[name](size)
         shape = dataset.shape or ()
         if len(shape) != 1 + len(tail) or tuple(shape[1:]) != tail:
@@ -706,56 +714,52 @@ def _check_split(handle, where, size, path, error) -> None:
                 path,
                 f"{where}/{name} has shape {shape}, expected "
                 f"(n, {', '.join(map(str, tail))})".replace(", )", ")"),
-                error,
             )
         if name == SAMPLE_ID:
-            _check_string_type(dataset, f"{where}/{name}", path, error)
+            _check_string_type(dataset, f"{where}/{name}", path)
         elif dataset.dtype != DTYPES[name]:
-            raise damaged(
-                path, f"{where}/{name} is {dataset.dtype}, expected {DTYPES[name]}", error
-            )
+            raise damaged(path, f"{where}/{name} is {dataset.dtype}, expected {DTYPES[name]}")
         if name != GRASPS:  # (M, 5): M grasps, not samples
             counts[name] = shape[0] - (name == GRASP_OFFSETS)
     if len(set(counts.values())) != 1:
         shown = ", ".join(f"{k} {v}" for k, v in counts.items())
-        raise damaged(path, f"{where}: arrays disagree on the number of samples ({shown})", error)
+        raise damaged(path, f"{where}: arrays disagree on the number of samples ({shown})")
 
 
-def _check_string_type(dataset, where, path, error) -> None:
+def _check_string_type(dataset, where, path) -> None:
     kind = (dataset.id if isinstance(dataset, h5py.Dataset) else dataset).get_type()
     if not (
         isinstance(kind, h5py.h5t.TypeStringID)
         and not kind.is_variable_str()
         and kind.get_cset() == h5py.h5t.CSET_UTF8
     ):
-        raise damaged(path, f"{where} is not a fixed-length UTF-8 string dataset", error)
+        raise damaged(path, f"{where} is not a fixed-length UTF-8 string dataset")
 
 
 # -- reading ----------------------------------------------------------------------------------
 
 
-def read_array(dataset, index=(), error=LoadError):
+def read_array(dataset, index=()):
     """``dataset[index]``; a read failure (a corrupt chunk) as one line naming dataset and index."""
     try:
         return dataset[index]
     except H5_ERRORS as exc:
         where = "" if index == () else f" at {index!r}"
-        raise error(
+        raise BuildFileError(
             f"{dataset.file.filename}: cannot read {dataset.name}{where}: {one_line(exc)} "
             "(corrupt chunk? `jcl-gen verify` checks every array)"
         ) from None
 
 
-def read_strings(dataset, error=LoadError) -> list:
-    """A fixed-length UTF-8 string dataset as a list of ``str`` (one-line ``error`` if not UTF-8)."""
-    _check_string_type(dataset, dataset.name, dataset.file.filename, error)
+def read_strings(dataset) -> list:
+    """A fixed-length UTF-8 string dataset as a list of ``str`` (one-line :class:`BuildFileError` if not UTF-8)."""
+    _check_string_type(dataset, dataset.name, dataset.file.filename)
     try:
-        return [bytes(v).decode("utf-8") for v in read_array(dataset, (), error).reshape(-1)]
+        return [bytes(v).decode("utf-8") for v in read_array(dataset, ()).reshape(-1)]
     except UnicodeDecodeError as exc:
         raise damaged(
             dataset.file.filename,
             f"{dataset.name} is not UTF-8 ({exc.reason} at byte {exc.start})",
-            error,
         ) from None
 
 
@@ -783,32 +787,33 @@ class SplitArrays:
     grasp_offsets: np.ndarray
 
 
-def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) -> SplitArrays:
+def read_split(handle, info: BuildInfo, task: str, split: str) -> SplitArrays:
     """The checked arrays of one split of a build opened with :func:`open_build`.
 
     Raises
     ------
-    error
+    BuildFileError
         Unknown task or split (listing the valid ones); labels outside the classes, offsets that
         do not rise from 0 to the number of grasp rows, sample ids that are not UTF-8.
     """
     path = info.path
     if task not in info.task_ids:
-        raise error(f"{path}: unknown task {task!r}; valid tasks: {', '.join(info.task_ids)}")
+        raise BuildFileError(
+            f"{path}: unknown task {task!r}; valid tasks: {', '.join(info.task_ids)}"
+        )
     if split not in SPLITS:
-        raise error(f"{path}: unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
+        raise BuildFileError(f"{path}: unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
     group = handle[split_group(task, split)]
     where = split_group(task, split)
-    labels = np.asarray(read_array(group[LABEL], (), error), dtype=np.int64)
+    labels = np.asarray(read_array(group[LABEL], ()), dtype=np.int64)
     bad = np.flatnonzero((labels < 0) | (labels >= len(info.classes)))
     if bad.size:
         raise damaged(
             path,
             f"{where}/{LABEL}[{bad[0]}] is {labels[bad[0]]}, not a class index "
             f"0..{len(info.classes) - 1}",
-            error,
         )
-    offsets = np.asarray(read_array(group[GRASP_OFFSETS], (), error), dtype=np.int64)
+    offsets = np.asarray(read_array(group[GRASP_OFFSETS], ()), dtype=np.int64)
     rows = group[GRASPS].shape[0]
     if offsets[0] != 0 or offsets[-1] != rows or np.any(np.diff(offsets) < 0):
         raise damaged(
@@ -816,7 +821,6 @@ def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) 
             f"{where}/{GRASP_OFFSETS} must rise from 0 to {rows} (the rows of "
             f"{GRASPS}); it holds {offsets[0]}..{offsets[-1]}"
             + (", decreasing" if np.any(np.diff(offsets) < 0) else ""),
-            error,
         )
     empty = np.flatnonzero(np.diff(offsets) == 0)
     if empty.size:
@@ -824,10 +828,9 @@ def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) 
             path,
             f"{where}/{GRASP_OFFSETS} gives sample {empty[0]} no grasp rows (offsets "
             f"{offsets[empty[0]]}, {offsets[empty[0] + 1]}); every sample of a build has a grasp",
-            error,
         )
-    sample_ids = read_strings(group[SAMPLE_ID], error)
-    _check_distinct_ids(handle, task, split, sample_ids, path, error)
+    sample_ids = read_strings(group[SAMPLE_ID])
+    _check_distinct_ids(handle, task, split, sample_ids, path)
     return SplitArrays(
         rgb=group[RGB],
         depth=group[DEPTH],
@@ -839,7 +842,7 @@ def read_split(handle, info: BuildInfo, task: str, split: str, error=LoadError) 
     )
 
 
-def _check_distinct_ids(handle, task, split, sample_ids, path, error) -> None:
+def _check_distinct_ids(handle, task, split, sample_ids, path) -> None:
     """A scene is in one split of a task, once: no sample id repeats across the task's splits."""
     seen = {}
     for other in SPLITS:
@@ -849,19 +852,18 @@ def _check_distinct_ids(handle, task, split, sample_ids, path, error) -> None:
             dataset = handle.get(f"{split_group(task, other)}/{SAMPLE_ID}")
             if not isinstance(dataset, h5py.Dataset):  # missing: refused when that split is read
                 continue
-            ids = read_strings(dataset, error)
+            ids = read_strings(dataset)
         for n, sample_id in enumerate(ids):
             if sample_id in seen:
                 raise damaged(
                     path,
                     f"{task_group(task)}: sample id {sample_id!r} is {seen[sample_id]} and "
                     f"{other}[{n}]; a scene is in one split, once",
-                    error,
                 )
             seen[sample_id] = f"{other}[{n}]"
 
 
-def check_values(arrays: SplitArrays, error=LoadError, seen=None, block=64) -> None:
+def check_values(arrays: SplitArrays, seen=None, block=64) -> None:
     """Every depth value and grasp row of a split is finite (``verify``; a loader checks the
     sample it reads with :func:`check_finite`). Reads ``block`` samples (or rows) at a time.
 
@@ -873,17 +875,17 @@ def check_values(arrays: SplitArrays, error=LoadError, seen=None, block=64) -> N
             continue
         for start in range(0, dataset.shape[0], per):
             index = slice(start, min(start + per, dataset.shape[0]))
-            values = read_array(dataset, index, error)
+            values = read_array(dataset, index)
             bad = np.flatnonzero(~np.isfinite(values.reshape(len(values), -1)).all(axis=1))
             if bad.size:
-                check_finite(values[bad[0]], dataset, start + int(bad[0]), error)
+                check_finite(values[bad[0]], dataset, start + int(bad[0]))
         seen.add(dataset.id)
 
 
-def check_finite(values: np.ndarray, dataset, index, error=LoadError) -> np.ndarray:
+def check_finite(values: np.ndarray, dataset, index) -> np.ndarray:
     """``values`` (read from ``dataset[index]``) unless it holds NaN or infinity."""
     if not np.isfinite(values).all():
         raise damaged(
-            dataset.file.filename, f"{dataset.name}[{index}] holds NaN or infinite values", error
+            dataset.file.filename, f"{dataset.name}[{index}] holds NaN or infinite values"
         )
     return values

@@ -40,7 +40,7 @@ def build_file(path) -> Path:
     LoadError
         When the path does not exist, or a folder holds no or several ``.h5`` files.
     """
-    return buildfile.find(path, LoadError)
+    return buildfile.find(path)
 
 
 def info(path) -> buildfile.BuildInfo:
@@ -51,7 +51,7 @@ def info(path) -> buildfile.BuildInfo:
     LoadError
         Not a build file, or one whose layout is damaged (one line naming the object).
     """
-    return buildfile.read_info(path, LoadError)
+    return buildfile.read_info(path)
 
 
 def tasks(path) -> list[str]:
@@ -163,9 +163,9 @@ class Split:
     """
 
     def __init__(self, path, task: str, split: str):
-        self._file, self.info = buildfile.open_build(path, LoadError, splits=[(task, split)])
+        self._file, self.info = buildfile.open_build(path, splits=[(task, split)])
         try:
-            arrays = buildfile.read_split(self._file, self.info, task, split, LoadError)
+            arrays = buildfile.read_split(self._file, self.info, task, split)
         except BaseException:
             self._file.close()
             raise

@@ -56,6 +56,14 @@ class LoadError(JclError):
     """A build file cannot be read as a Jacquard-CL build (or the task/split does not exist)."""
 
 
+class BuildFileError(LoadError):
+    """A build file whose layout or contents ``buildfile`` refuses (one line naming the object).
+
+    A :class:`LoadError`, as the loaders show it; a caller that shows another class
+    (``verify``: :class:`VerifyError`) converts it at its boundary with
+    ``buildfile.errors_as(VerifyError)``, the message unchanged."""
+
+
 class OrderError(LoadError):
     """A task order that is none of the build's: an index out of range, an unknown or repeated
     task id, a cut longer than the order. One class for every door that takes an order."""

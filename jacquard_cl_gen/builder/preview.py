@@ -147,7 +147,8 @@ def render_sheet(
             )
         factor = tile / size
         interpolation = cv2.INTER_NEAREST if tile % size == 0 else cv2.INTER_AREA
-        offsets = buildfile.read_split(handle, build, task_ids[0], split, VerifyError).grasp_offsets
+        with buildfile.errors_as(VerifyError):
+            offsets = buildfile.read_split(handle, build, task_ids[0], split).grasp_offsets
         grasps = [
             reader.read_array(first[buildfile.GRASPS], np.s_[offsets[i] : offsets[i + 1]])
             for i in picks

@@ -17,17 +17,19 @@ from ..recipe.ops import summarize_ops
 
 def damaged(handle, what: str) -> VerifyError:
     """The one-line error for a build file that lacks or cannot read ``what``."""
-    return buildfile.damaged(handle.filename, what, VerifyError)
+    return VerifyError(str(buildfile.damaged(handle.filename, what)))
 
 
 def open_build(target):
     """``(h5py.File, BuildInfo)`` of a build, its layout checked; :class:`VerifyError` if refused."""
-    return buildfile.open_build(buildfile.find(target, VerifyError), VerifyError)
+    with buildfile.errors_as(VerifyError):
+        return buildfile.open_build(buildfile.find(target))
 
 
 def read_array(dataset, index=()):
     """``dataset[index]``, with a read failure (a corrupt chunk) as a one-line :class:`VerifyError`."""
-    return buildfile.read_array(dataset, index, VerifyError)
+    with buildfile.errors_as(VerifyError):
+        return buildfile.read_array(dataset, index)
 
 
 def describe(target) -> dict:

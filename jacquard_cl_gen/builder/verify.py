@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__, buildfile
-from ..errors import VerifyError
+from ..errors import BuildFileError, VerifyError
 from .manifest import MANIFEST_NAME, hash_dataset, library_versions, object_records
 from .manifest_file import load_manifest  # noqa: F401  (verify.load_manifest: used by tests and callers)
 from .verify_files import verify_outputs, verify_sources
@@ -80,7 +80,8 @@ def _locate(target, manifest):
     target = Path(target)
     if not target.exists():
         raise VerifyError(f"{target}: no such build folder or file")
-    h5_path = buildfile.find(target, VerifyError)
+    with buildfile.errors_as(VerifyError):
+        h5_path = buildfile.find(target)
     manifest_path = Path(manifest) if manifest else h5_path.with_name(MANIFEST_NAME)
     data = load_manifest(manifest_path)
     if h5_path.name not in data["outputs"]:
@@ -324,12 +325,8 @@ def _verify_arrays(handle, data, actual_objects, report) -> bool:
         elif actual["sha256"] != expected["sha256"]:
             ids_path = f"{split_path}/{buildfile.SAMPLE_ID}"
             try:
-                ids = (
-                    buildfile.read_strings(handle[ids_path], VerifyError)
-                    if ids_path in handle
-                    else []
-                )
-            except VerifyError:
+                ids = buildfile.read_strings(handle[ids_path]) if ids_path in handle else []
+            except BuildFileError:
                 ids = []
             report.fail(_explain(first, expected, actual, ids), names)
             ok = False
@@ -340,13 +337,13 @@ def _check_readers(handle, report) -> None:
     """What the loaders refuse (``buildfile``), for a file whose manifest agrees with it: a manifest
     regenerated after an edit records the edit, so the layout rules are checked on their own."""
     try:
-        handle_info, seen = buildfile.check_layout(handle, VerifyError), set()
+        handle_info, seen = buildfile.check_layout(handle), set()
         for task_id in handle_info.task_ids:
             for split in buildfile.SPLITS:
-                arrays = buildfile.read_split(handle, handle_info, task_id, split, VerifyError)
+                arrays = buildfile.read_split(handle, handle_info, task_id, split)
                 # every value, whether or not the manifest holds per-sample statistics
-                buildfile.check_values(arrays, VerifyError, seen)
-    except VerifyError as exc:
+                buildfile.check_values(arrays, seen=seen)
+    except BuildFileError as exc:
         report.fail(f"not a valid build: {exc}")
 
 
@@ -425,11 +422,13 @@ def verify(target, manifest=None, sources=None, metadata=None) -> VerifyReport:
     """
     h5_path, manifest_path, data = _locate(target, manifest)
     report = VerifyReport(h5_path, manifest_path)
-    handle = buildfile.open_file(h5_path, VerifyError)
+    with buildfile.errors_as(VerifyError):
+        handle = buildfile.open_file(h5_path)
     try:
         with handle:
             # links and storage that read bytes from elsewhere: refused before any array is read
-            buildfile.check_storage(handle, VerifyError)
+            with buildfile.errors_as(VerifyError):
+                buildfile.check_storage(handle)
             actual_objects = object_records(handle)
             texts = {}
             recipe_text = (data.get("recipe") or {}).get("text")

@@ -149,9 +149,8 @@ class Recorder:
         self.method, self.label = method, label or method
         self.order_index, self.task_ids = data.resolve_order(self.build_file, order, tasks)
         self.info = build_provenance(self.build_file)
-        empty = buildfile.empty_splits(
-            self.build_file, self.task_ids, ("val", "test"), RecorderError
-        )
+        with buildfile.errors_as(RecorderError):
+            empty = buildfile.empty_splits(self.build_file, self.task_ids, ("val", "test"))
         if empty:
             raise RecorderError(
                 f"{self.build_file}: {buildfile.split_group(*empty[0])} holds no samples; the "

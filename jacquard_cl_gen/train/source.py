@@ -85,7 +85,8 @@ class BuildSource:
             where = f"--order {config.order}" + (f" --tasks {config.tasks}" if config.tasks else "")
             raise TrainError(f"{where}: {exc}") from None
         self.task_ids: List[str] = order
-        empty = buildfile.empty_splits(path, self.task_ids, buildfile.SPLITS, TrainError)
+        with buildfile.errors_as(TrainError):
+            empty = buildfile.empty_splits(path, self.task_ids, buildfile.SPLITS)
         if empty:
             task, split = empty[0]
             raise TrainError(
