@@ -5,11 +5,17 @@ Run from the repository root::
     python benchmarks/build.py                 # default recipe on the synthetic demo sample
     python benchmarks/build.py --skip-rss      # timings only
     python benchmarks/build.py --repeats 3     # best of 3 interleaved rounds (noisy machines)
+    python benchmarks/build.py --scenarios     # no scenario recipes, the default recipe alone
 
 It measures, in one run on the same machine:
 
 * the floor: decoding every selected source scene once with ``load_scene`` (1 process);
 * the full default build with 1 worker and with 2 workers (HDF5 + manifest);
+* in the same rounds, the floor and the one-worker build of each scenario recipe
+  (``--scenarios``, default class-incremental and nic: docs/scenarios.md), and for every
+  recipe its cost per stored image: build / floor, milliseconds per stored image, and the
+  build's time above its floor per stored image (what rendering, hashing, compressing and
+  writing an image costs once its scene is decoded);
 * the same floor and the one-worker build each alone in a fresh subprocess, alternately
   (``--fresh`` pairs), as a user runs them: ``jcl-gen build`` is a new process, and so is a
   program that only decodes every scene once;
@@ -36,6 +42,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -141,6 +148,71 @@ def decode_floor(recipe, sources) -> tuple:
     )
 
 
+def stored_images(h5_path) -> int:
+    """Images (rgb samples) the build stores, every task and split together."""
+    import h5py
+
+    from jacquard_cl_gen import buildfile
+
+    with h5py.File(h5_path, "r") as handle:
+        return sum(
+            handle[f"{buildfile.split_group(task, split)}/{buildfile.RGB}"].shape[0]
+            for task in json.loads(handle[buildfile.TASKS].attrs[buildfile.TASK_IDS_ATTR])
+            for split in buildfile.SPLITS
+        )
+
+
+def measure_scenarios(paths, sources, tmp, rounds) -> None:
+    """Append to ``rounds[name]`` one :class:`Measured` per recipe: its floor (every scene it
+    renders decoded once) and its one-worker build, in this process."""
+    for path in paths:
+        cpu = cpu_seconds()
+        floor, n, _ = decode_floor(load_recipe(path), sources)
+        floor_cpu, cpu = cpu_seconds() - cpu, cpu_seconds()
+        result = build(
+            path,
+            tmp / path.stem,
+            jacquard_root=sources.root,
+            metadata=sources.metadata,
+            workers=1,
+            force=True,
+        )
+        measured = Measured(
+            floor, floor_cpu, result.seconds, cpu_seconds() - cpu, n, stored_images(result.h5_path)
+        )
+        rounds.setdefault(path.stem, []).append(measured)
+        print(
+            f"          {path.stem}: floor {floor:7.1f} s ({n} scenes), build workers=1 "
+            f"{result.seconds:7.1f} s = {result.seconds / floor:.2f}x  CPU {measured.build_cpu:.1f} "
+            f"s = {measured.build_cpu / floor_cpu:.2f}x the floor's  ({measured.images} images "
+            f"stored, {result.bytes / 2**20:.0f} MiB)"
+        )
+
+
+@dataclass(frozen=True)
+class Measured:
+    """One round of one recipe: floor and one-worker build, wall and CPU seconds."""
+
+    floor: float
+    floor_cpu: float
+    build: float
+    build_cpu: float
+    scenes: int  # decoded once by the floor, rendered by the build
+    images: int  # stored by the build, every task and split
+
+    def line(self, name) -> str:
+        """The recipe's cost per stored image (wall time; CPU time beside it)."""
+        above, cpu_above = self.build - self.floor, self.build_cpu - self.floor_cpu
+        return (
+            f"per stored image  {name:<18} build / floor {self.build / self.floor:.2f}x "
+            f"(CPU {self.build_cpu / self.floor_cpu:.2f}x); {1000 * self.build / self.images:.2f} "
+            f"ms per image ({self.images} images of {self.scenes} decoded scenes); above the "
+            f"floor {1000 * above / self.images:.2f} ms per image (CPU "
+            f"{1000 * cpu_above / self.images:.2f} ms) = {above / self.images / (self.floor / self.scenes):.3f}"
+            f" of one scene's decode"
+        )
+
+
 def scaled_recipe(recipe_path: Path, per_category: int, folder: Path) -> Path:
     """The recipe with ``select.per_category`` set and the splits scaled to match."""
     text = recipe_path.read_text()
@@ -205,15 +277,27 @@ def main():
         default=1,
         help="rounds of floor, 1 worker, 2 workers, interleaved; the best of each is compared",
     )
+    parser.add_argument(
+        "--scenarios",
+        nargs="*",
+        default=["class-incremental", "nic"],
+        metavar="NAME",
+        help="scenario recipes (recipes/NAME.yaml) measured in the same rounds, one worker "
+        "(default: class-incremental nic; none: the default recipe alone)",
+    )
     args = parser.parse_args()
     set_quiet(True)
     sources = ensure_sample()
     recipe = load_recipe(args.recipe)
+    scenario_paths = [ROOT / "recipes" / f"{name}.yaml" for name in args.scenarios]
     with tempfile.TemporaryDirectory(prefix="jcl-bench-") as tmp:
         tmp = Path(tmp)
         floors, runs, cpus = [], {1: [], 2: []}, {1: [], 2: []}
+        images, scenario_rounds, default_rounds = None, {}, []
         for round_ in range(args.repeats):  # interleaved, so that a change of load hits all three
+            floor_cpu = cpu_seconds()
             floor, n, faults = decode_floor(recipe, sources)
+            floor_cpu = cpu_seconds() - floor_cpu
             floors.append(floor)
             print(
                 f"round {round_ + 1}: floor   decode {n} scenes once (load_scene): {floor:7.1f} s "
@@ -236,6 +320,9 @@ def main():
                     f"round's floor {result.seconds / floor:.2f}x  CPU {cpus[workers][-1]:.1f} s"
                     f"  ({result.bytes / 2**20:.0f} MiB, {result.n_scenes} scenes x {result.n_tasks} tasks)"
                 )
+            images = images or stored_images(result.h5_path)
+            default_rounds.append(Measured(floor, floor_cpu, runs[1][-1], cpus[1][-1], n, images))
+            measure_scenarios(scenario_paths, sources, tmp / "scenarios", scenario_rounds)
         floor = min(floors)
         print(f"best of {args.repeats}: floor {floor:.1f} s", end="")
         for workers in (1, 2):
@@ -251,6 +338,8 @@ def main():
         print(
             f"speed-up 2 workers vs 1: {min(runs[1]) / min(runs[2]):.2f}x   byte-identical outputs: {same}"
         )
+        for name, measured in [(recipe.name, default_rounds), *scenario_rounds.items()]:
+            print(min(measured, key=lambda m: m.build / m.floor).line(name))  # its best round
         if args.fresh:
             ratios = []
             for number, (floor_run, build_run) in enumerate(
