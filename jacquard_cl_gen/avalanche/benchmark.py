@@ -9,8 +9,8 @@ strategy unpacks (``x, y, t = batch``: DER, ER_ACE, MIR, MAS, GEM)::
     target       float32 (2 + 4·S·S,)   class label, the sample's index in its split, then the
                                         four maps flattened (quality, cos 2φ, sin 2φ, width / W):
                                         a GraspTarget, see packing.py
-    task label   int64   ()             appended by Avalanche: the position in the order with
-                                        task_labels=True, 0 without
+    task label   int64   ()             appended by Avalanche: the position in the order in a
+                                        stream with task labels, 0 without
 
 Why one flat target: Avalanche 0.6 moves every element of a mini-batch with ``.to(device)``
 (a dict fails) and hands ``batch[1]`` alone to the criterion (the strategy's, and EWC's and
@@ -25,7 +25,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Optional, Sequence
 
 import torch
 from torch.utils.data import ConcatDataset, Dataset, default_collate
@@ -33,7 +33,6 @@ from torch.utils.data._utils.collate import default_collate_fn_map
 
 from avalanche.benchmarks.scenarios.dataset_scenario import benchmark_from_datasets
 from avalanche.benchmarks.utils import data_loader as _avalanche_loaders
-from avalanche.benchmarks.scenarios.task_aware import with_task_labels
 from avalanche.benchmarks.utils.classification_dataset import (
     TaskAwareSupervisedClassificationDataset,
 )
@@ -44,6 +43,7 @@ from .. import data as _data
 from ..batching import tiled_base
 from ..torch_data import GraspDataset, batch_items, concat_parts, continual_stream
 from .packing import HEAD, empty_targets
+from .scenario import stream_task_labels, with_classes, with_stream_task_labels
 
 #: Avalanche stream names (``benchmark.train_stream``, ``.valid_stream``, ``.test_stream``) by split
 STREAMS = {"train": "train", "valid": "val", "test": "test"}
@@ -60,7 +60,10 @@ class GraspBenchmarkInfo:
     order : tuple of str
         Task ids in training order (experience ``i`` of every stream is ``order[i]``).
     task_labels : bool
-        Whether experiences carry task labels (``exp.task_labels``) and items their position.
+        Whether the training stream's experiences carry task labels (``exp.task_labels``) and
+        its items their position.
+    test_task_labels : bool
+        The same for the validation and test streams.
     size : int
         Network input size ``S`` (pixels).
     source_size : int
@@ -71,6 +74,11 @@ class GraspBenchmarkInfo:
         Class names; ``n_classes`` of the model's class head is their number.
     augment, seed : bool, int
         The training streams' augmentation and its seed.
+    task_classes : tuple of tuple of int
+        The class labels of each task of the order (experience ``i``'s
+        ``classes_in_this_experience``): the build's scenario record, every label without one.
+    scenario : dict or None
+        The build's scenario record (``jacquard_cl_gen.data.scenario``), None without one.
     """
 
     build: Path
@@ -82,10 +90,19 @@ class GraspBenchmarkInfo:
     classes: tuple
     augment: bool
     seed: int
+    test_task_labels: bool = False
+    task_classes: tuple = ()
+    scenario: Optional[dict] = None
 
     @property
     def n_classes(self) -> int:
         return len(self.classes)
+
+    @property
+    def class_head(self) -> str:
+        """The build's class head (``all``, ``seen`` or ``per-task``; ``all`` without a
+        scenario): over which classes its class accuracy is scored."""
+        return "all" if self.scenario is None else self.scenario["class_head"]
 
 
 class _EpochClock:
@@ -277,13 +294,14 @@ def grasp_benchmark(
     build,
     order=0,
     *,
-    task_labels: bool = False,
+    task_labels: bool | None = None,
     size: int | None = None,
     augment: bool = True,
     seed: int = 0,
     **dataset_kwargs,
 ):
-    """An Avalanche benchmark of a build, one experience per task of a training order.
+    """An Avalanche benchmark of a build, one experience per task of a training order, set up
+    as the build's scenario says (``docs/scenarios.md``).
 
     Parameters
     ----------
@@ -292,11 +310,15 @@ def grasp_benchmark(
     order : int or sequence of str
         Index into the build's stored orders (``jacquard_cl_gen.data.orders``; 0 = the
         recipe's first) or explicit task ids.
-    task_labels : bool
-        True: experience ``i`` has ``task_label = i`` and ``task_labels = [i]`` (Avalanche then
-        trains with its task-balanced loader and task-aware forward) and items carry ``i``;
-        False: items carry 0 and experiences have no ``task_labels`` (domain-incremental,
-        the paper's setting: every task has the same classes).
+    task_labels : bool, optional
+        None (the default): as the build's scenario says, for the training stream
+        (``scenario.task_labels.train``) and for the validation and test streams (``.test``);
+        no task labels without a scenario (the paper's domain-incremental setting). In a stream
+        with task labels experience ``i`` has ``task_label = i`` and ``task_labels = [i]``
+        (Avalanche then trains with its task-balanced loader and task-aware forward) and its
+        items carry ``i``; without, items carry 0 and experiences have no ``task_labels``.
+        True on a build without a scenario gives every stream task labels; on a scenario
+        build an explicit value must agree with the scenario (else ``ArgumentError``).
     size : int, optional
         Network input size (default the build's ``image_size``).
     augment : bool
@@ -310,31 +332,43 @@ def grasp_benchmark(
     -------
     avalanche.benchmarks.CLScenario
         With ``train_stream``, ``valid_stream`` and ``test_stream`` (experience ``i`` = task
-        ``order[i]`` in each) and ``grasp_info`` (:class:`GraspBenchmarkInfo`).
+        ``order[i]`` in each, with ``classes_in_this_experience`` = that task's classes and
+        ``previous_classes``, ``classes_seen_so_far``, ``future_classes``) and ``grasp_info``
+        (:class:`GraspBenchmarkInfo`).
+
+    Raises
+    ------
+    ArgumentError
+        ``task_labels`` contradicting the build's scenario, in one line.
     """
+    scenario = _data.scenario(build)
+    labelled = stream_task_labels(_data.build_file(build), scenario, task_labels)
     stream = continual_stream(build, order, augment=augment, size=size, seed=seed, **dataset_kwargs)
     clock = _EpochClock()
     streams = {
         name: [
-            _experience_dataset(getattr(t, split), clock, t.position if task_labels else 0)
+            _experience_dataset(getattr(t, split), clock, t.position if labelled[name] else 0)
             for t in stream
         ]
         for name, split in STREAMS.items()
     }
-    benchmark = benchmark_from_datasets(**streams)
-    if task_labels:
-        benchmark = with_task_labels(benchmark)
+    task_classes = tuple(tuple(t.train.task_classes) for t in stream)
+    benchmark = with_stream_task_labels(benchmark_from_datasets(**streams), labelled)
+    benchmark = with_classes(benchmark, task_classes)
     first = stream[0].train
     benchmark.grasp_info = GraspBenchmarkInfo(
         build=_data.build_file(build),
         order=tuple(t.task_id for t in stream),
-        task_labels=bool(task_labels),
+        task_labels=labelled["train"],
         size=first.size,
         source_size=first.source_size,
         width_scale=first.width_scale,
         classes=tuple(first.classes),
         augment=bool(augment),
         seed=int(seed),
+        test_task_labels=labelled["test"],
+        task_classes=task_classes,
+        scenario=scenario,
     )
     benchmark._grasp_clock = clock
     return benchmark
