@@ -100,6 +100,14 @@ def test_experiences_hold_the_recipes_classes_without_task_labels(builds):
             assert experience.dataset[0][-1] == 0
 
 
+def test_the_classes_follow_the_training_order(builds):
+    benchmark = grasp_benchmark(builds["class"], ["pencil", "airplane", "bowl"], size=32)
+    assert benchmark.grasp_info.task_classes == ((4,), (0,), (2,))
+    second = benchmark.test_stream[1]
+    assert second.classes_in_this_experience == [0] and second.previous_classes == [4]
+    assert second.classes_seen_so_far == [0, 4] and second.future_classes == [2]
+
+
 def test_a_task_labelled_copy_gives_task_labels_0_to_T_minus_1(builds):
     benchmark = grasp_benchmark(builds["labelled"], size=32)
     assert benchmark.grasp_info.task_labels and benchmark.grasp_info.test_task_labels
