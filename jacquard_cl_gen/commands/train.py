@@ -111,6 +111,13 @@ def _hyperparameter_options(command):
     help="NHWC memory format for the network (a speed switch) [off].",
 )
 @click.option(
+    "--multi-head",
+    is_flag=True,
+    default=None,
+    help="One class head per task, picked by the task id at training and test (a build "
+    "whose scenario gives task labels at training and test, docs/training.md).",
+)
+@click.option(
     "--compile",
     "compile_model",
     is_flag=True,
@@ -175,6 +182,7 @@ def command(
     workers,
     precision,
     channels_last,
+    multi_head,
     compile_model,
     threads,
     cache,
@@ -215,6 +223,7 @@ def command(
         positive_weight=positive_weight,
         precision=precision,
         channels_last=channels_last,
+        multi_head=multi_head or None,
         **method_options,
     )
     config = config.replace(**{k: v for k, v in given.items() if v is not None})

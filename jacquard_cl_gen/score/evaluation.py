@@ -17,6 +17,13 @@ brought into the **build's pixel frame** (x, y, opening and jaw × ``image_size 
 10-GA separation of the build's image size. So a perfect oracle scores the same at every network
 size, and every door gives the same number for the same output.
 
+The class head: a scenario build (``docs/scenarios.md``) says which classes a prediction may
+name. :func:`allowed_classes` gives them for one cell of the result matrices (row ``i`` = after
+training task ``i`` of the order, column = the task tested): the classes of tasks ``0..i`` for
+the ``seen`` head (class-incremental, NIC), the tested task's own classes for ``per-task``
+(task labels at test), every class for ``all`` (and builds without a scenario). The class
+prediction is the argmax among the allowed classes only (:func:`restricted_class_accuracy`).
+
 The vocabulary: :data:`METRIC_NAMES`, the names of the scores, the result file's matrices and
 curves, Avalanche's records and the report's columns.
 """
@@ -46,6 +53,8 @@ __all__ = [
     "score_rows",
     "score_maps",
     "pooled",
+    "allowed_classes",
+    "restricted_class_accuracy",
     "Evaluator",
 ]
 
@@ -190,7 +199,91 @@ def to_build_frame(rows: Sequence, frame_size: float, image_size: int) -> list:
     return out
 
 
-def score_rows(truth: SplitTruth, rows: Sequence, *, frame_size: float, logits=None) -> dict:
+def allowed_classes(
+    scenario: Optional[Mapping], order: Sequence[str], row: int, task: Optional[str]
+) -> Optional[list]:
+    """The class labels a prediction may name in one cell of a run's matrices.
+
+    Parameters
+    ----------
+    scenario : mapping or None
+        The build's scenario record (:func:`jacquard_cl_gen.data.scenario`); None for the
+        paper's domain-incremental build.
+    order : sequence of str
+        The run's task ids in training order.
+    row : int
+        The matrix row: after training ``order[0..row]`` (0-based; a joint run's one stage is
+        its last row).
+    task : str or None
+        The task whose test (or validation) data is scored; None for data of every task of
+        the order at once (a joint run's validation): the union over the tasks.
+
+    Returns
+    -------
+    list of int or None
+        Labels in label order; None = every class (head ``all``, or no scenario).
+
+    Raises
+    ------
+    ArgumentError
+        A row outside the order, or a task the scenario does not record.
+
+    Examples
+    --------
+    >>> record = {"class_head": "seen", "tasks": {"a": {"classes": [3]}, "b": {"classes": [0]}}}
+    >>> allowed_classes(record, ["a", "b"], 0, "b"), allowed_classes(record, ["a", "b"], 1, "a")
+    ([3], [0, 3])
+    >>> allowed_classes({**record, "class_head": "per-task"}, ["a", "b"], 0, "b")
+    [0]
+    """
+    if scenario is None or scenario.get("class_head", "all") == "all":
+        return None
+    if not 0 <= int(row) < len(order):
+        raise ArgumentError(f"row {row} is outside the order {list(order)}")
+    tasks = scenario["tasks"]
+    head = scenario["class_head"]
+    if head == "per-task":
+        chosen = list(order) if task is None else [task]
+    elif head == "seen":
+        chosen = list(order[: int(row) + 1])
+    else:
+        raise ArgumentError(f"unknown class head {head!r} in the build's scenario")
+    unknown = [t for t in chosen if t not in tasks]
+    if unknown:
+        raise ArgumentError(f"task {unknown[0]!r} is not in the build's scenario")
+    return sorted({int(c) for t in chosen for c in tasks[t]["classes"]})
+
+
+def restricted_class_accuracy(logits, labels, allowed: Optional[Sequence[int]] = None) -> float:
+    """Class accuracy with the prediction the argmax among the ``allowed`` classes only.
+
+    ``allowed=None`` is exactly :func:`~jacquard_cl_gen.grasp.metric.class_accuracy` over every
+    class; ties go to the lowest allowed class.
+
+    Examples
+    --------
+    >>> restricted_class_accuracy([[5.0, 1.0, 2.0], [0.0, 3.0, 1.0]], [2, 2], [1, 2])
+    0.5
+    """
+    logits = np.asarray(logits)
+    if allowed is None:
+        return class_accuracy(logits, labels)
+    allowed = np.asarray(sorted(int(c) for c in allowed), dtype=np.int64)
+    if not len(allowed) or allowed[0] < 0 or allowed[-1] >= logits.shape[1]:
+        raise ArgumentError(
+            f"allowed classes {allowed.tolist()} do not fit {logits.shape[1]} class logits"
+        )
+    return class_accuracy(allowed[logits[:, allowed].argmax(axis=1)], labels)
+
+
+def score_rows(
+    truth: SplitTruth,
+    rows: Sequence,
+    *,
+    frame_size: float,
+    logits=None,
+    allowed: Optional[Sequence[int]] = None,
+) -> dict:
     """The scores of grasp rows (one array per sample, strongest first) on one split.
 
     Parameters
@@ -203,6 +296,8 @@ def score_rows(truth: SplitTruth, rows: Sequence, *, frame_size: float, logits=N
         the network's maps, the build's image size for rows a predictions file holds).
     logits : (N, C) array_like, optional
         Class logits; ``class_accuracy`` is None without them.
+    allowed : sequence of int, optional
+        The classes the prediction may name (:func:`allowed_classes`); None = all.
 
     Returns
     -------
@@ -228,15 +323,17 @@ def score_rows(truth: SplitTruth, rows: Sequence, *, frame_size: float, logits=N
                 f"{truth.task_id}/{truth.split}: class logits of shape {logits.shape} "
                 f"for {truth.n} samples"
             )
-        scores["class_accuracy"] = class_accuracy(logits, truth.labels)
+        scores["class_accuracy"] = restricted_class_accuracy(logits, truth.labels, allowed)
     return scores
 
 
-def score_maps(truth: SplitTruth, maps, config: DecodeConfig, logits=None) -> dict:
+def score_maps(truth: SplitTruth, maps, config: DecodeConfig, logits=None, allowed=None) -> dict:
     """The scores of predicted maps ``(N, 4, S, S)`` at the network size on one split:
     :func:`decode_maps` with ``config``, then :func:`score_rows` in the frame ``S``."""
     size = (maps if isinstance(maps, np.ndarray) else np.asarray(maps[0])).shape[-1]
-    return score_rows(truth, decode_maps(maps, config), frame_size=size, logits=logits)
+    return score_rows(
+        truth, decode_maps(maps, config), frame_size=size, logits=logits, allowed=allowed
+    )
 
 
 def pooled(parts: Sequence[Mapping]) -> dict:
@@ -292,7 +389,12 @@ class Evaluator:
         if width_scale is None:
             width_scale = float(info.width_scale) * self.size / self.image_size
         self.config = decoder(decode, float(width_scale))
+        self.scenario = info.scenario
         self._truths: dict = {}
+
+    def allowed(self, order: Sequence[str], row: int, task: str) -> Optional[list]:
+        """:func:`allowed_classes` of this build's scenario."""
+        return allowed_classes(self.scenario, order, row, task)
 
     def truth(self, task_id: str, split: str, stored: Optional[data.Split] = None) -> SplitTruth:
         """The ground truth of a task's split, read once (from ``stored`` when it is open)."""
@@ -305,13 +407,22 @@ class Evaluator:
             )
         return self._truths[key]
 
-    def score_maps(self, task_id: str, split: str, maps, logits=None) -> dict:
+    def score_maps(self, task_id: str, split: str, maps, logits=None, allowed=None) -> dict:
         """:func:`score_maps` of maps at the network size on a task's split."""
-        return score_maps(self.truth(task_id, split), maps, self.config, logits)
+        return score_maps(self.truth(task_id, split), maps, self.config, logits, allowed)
 
     def score_rows(
-        self, task_id: str, split: str, rows, logits=None, *, frame_size: Optional[float] = None
+        self,
+        task_id: str,
+        split: str,
+        rows,
+        logits=None,
+        *,
+        frame_size: Optional[float] = None,
+        allowed=None,
     ) -> dict:
         """:func:`score_rows` of rows in pixels of ``frame_size`` (default the network size)."""
         frame = self.size if frame_size is None else frame_size
-        return score_rows(self.truth(task_id, split), rows, frame_size=frame, logits=logits)
+        return score_rows(
+            self.truth(task_id, split), rows, frame_size=frame, logits=logits, allowed=allowed
+        )

@@ -68,8 +68,15 @@ def record_predictions(
     if not files:
         raise RecorderError("record: no predictions files given")
 
-    def score(path, split="test"):
-        return score_predictions(build, path, split=split, decode=decode, width_scale=width_scale)
+    def score(path, split="test", trained=None):
+        return score_predictions(
+            build, path, split=split, decode=decode, width_scale=width_scale, trained=trained
+        )
+
+    def trained_at(i):
+        """Position i's files were written after training the order's first i + 1 tasks (all
+        of them for a joint run): on a scenario build, what the class prediction may name."""
+        return ids if joint else ids[: i + 1]
 
     first = score(files[0])
     if "run" in first:  # one file with after/<i> rows: its order is the run's
@@ -95,11 +102,16 @@ def record_predictions(
             }
             for i in range(run["rows"])
         ]
-        order, tasks = order_ids, None
+        order, tasks, ids = order_ids, None, order_ids
     else:  # one file per training position (or one for a joint run)
-        rows = [first["tasks"]] + [score(p)["tasks"] for p in files[1:]]
         order = 0 if order is None else order
         ids = data.resolve_order(build, order)[1]
+
+        if data.scenario(build) is not None:
+            first = score(files[0], trained=trained_at(0))
+        rows = [first["tasks"]] + [
+            score(p, trained=trained_at(i))["tasks"] for i, p in enumerate(files[1:], 1)
+        ]
         if joint:  # the order's tasks the file holds
             order, tasks = [t for t in ids if t in rows[0]], None
         else:
@@ -127,7 +139,7 @@ def record_predictions(
     for i, row in enumerate(rows):
         val = None
         if vals:
-            tasks = score(vals[i], "val")["tasks"]
+            tasks = score(vals[i], "val", trained=trained_at(i))["tasks"]
             current = recorder.task_ids if joint else [recorder.task_ids[i]]
             lacking = [t for t in current if t not in tasks]
             if lacking:

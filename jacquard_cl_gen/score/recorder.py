@@ -31,6 +31,13 @@ Anything ``numpy.asarray`` converts works (CPU tensors; a torch tensor that need
 grad or lives on a GPU is detached and copied). Without class logits the
 ``class_accuracy`` matrix is ``null`` and Table 1 leaves Ac empty.
 
+The class head comes from the build's scenario (``docs/scenarios.md``): the class prediction
+is the argmax among the classes the evaluation core allows in each cell
+(:func:`~.evaluation.allowed_classes`: the classes of the tasks trained so far for a
+class-incremental build, the tested task's own with task labels at test, every class
+otherwise), and the result is stamped with the scenario. A task-aware (multi-head) predict
+callable reads the task it is being asked about from :attr:`Recorder.evaluating`.
+
 Predictions files (any framework, no callable): :func:`.record.record_predictions` turns
 ``jcl-gen score``-able files into the same result file (CLI: ``jcl-gen record``).
 """
@@ -186,6 +193,8 @@ class Recorder:
         self.producer = producer
         self._truth: Dict[tuple, list] = {}
         self._readers: Dict[tuple, data.Split] = {}
+        #: the task whose inputs the predict callable is given now (None between evaluations)
+        self.evaluating: Optional[str] = None
         self.rows: Dict[str, List[list]] = {m: [] for m in METRICS}
         self.validation: Dict[str, list] = {m: [] for m in METRICS}
         self.task_seconds: List[Optional[float]] = []
@@ -236,8 +245,13 @@ class Recorder:
                 "sample_id": list(truth.sample_ids[start:stop]),
             }
 
-    def evaluate(self, predict: PredictFn, task_id: str, split: str = "test") -> dict:
+    def evaluate(
+        self, predict: PredictFn, task_id: str, split: str = "test", *, row: Optional[int] = None
+    ) -> dict:
         """Scores of ``predict`` on one task's split.
+
+        ``row`` is the matrix row the scores belong to (default the row being recorded: after
+        training ``task_ids[0..done]``); it decides the classes the class prediction may name.
 
         Returns
         -------
@@ -247,8 +261,19 @@ class Recorder:
         """
         rows, logits = self._predicted(predict, task_id, split)
         return evaluation.score_rows(
-            self._split_truth(task_id, split), rows, frame_size=self.image_size, logits=logits
+            self._split_truth(task_id, split),
+            rows,
+            frame_size=self.image_size,
+            logits=logits,
+            allowed=self.allowed(task_id, row),
         )
+
+    def allowed(self, task_id: Optional[str], row: Optional[int] = None) -> Optional[list]:
+        """The classes a class prediction on ``task_id`` (None: every task) may name in matrix
+        ``row`` (default the row being recorded): :func:`~.evaluation.allowed_classes`."""
+        if row is None:
+            row = len(self.task_ids) - 1 if self.joint else min(self.done, len(self.task_ids) - 1)
+        return self.evaluator.allowed(self.task_ids, row, task_id)
 
     def validate(self, predict: PredictFn) -> dict:
         """Scores on the current task's validation split (all tasks' for a joint run): what the
@@ -370,6 +395,7 @@ class Recorder:
             tool_version=__version__,
             python=platform.python_version(),
             extra={"task_seconds": self.task_seconds, "total_seconds": float(sum(seconds))},
+            scenario=self.evaluator.scenario,
         )
 
     def write(self, path) -> Path:
@@ -439,16 +465,20 @@ class Recorder:
     def _predicted(self, predict: PredictFn, task_id: str, split: str) -> tuple:
         """(rows in the build's pixels per sample, class logits or None) of ``predict`` on a split."""
         rows, logits = [], []
-        for batch in self.batches(task_id, split):
-            got_rows, got_logits, frame = decoded_output(
-                predict(batch["input"]),
-                len(batch["input"]),
-                self.size,
-                self.decode_config,
-                f"predict on {task_id}/{split}",
-            )
-            rows.extend(evaluation.to_build_frame(got_rows, frame, self.image_size))
-            logits.append(got_logits)
+        self.evaluating = task_id
+        try:
+            for batch in self.batches(task_id, split):
+                got_rows, got_logits, frame = decoded_output(
+                    predict(batch["input"]),
+                    len(batch["input"]),
+                    self.size,
+                    self.decode_config,
+                    f"predict on {task_id}/{split}",
+                )
+                rows.extend(evaluation.to_build_frame(got_rows, frame, self.image_size))
+                logits.append(got_logits)
+        finally:
+            self.evaluating = None
         together = None if any(part is None for part in logits) else np.concatenate(logits)
         return rows, together
 
@@ -461,7 +491,11 @@ class Recorder:
             truths.append(self._split_truth(task_id, split))
         together = None if any(part is None for part in logits) else np.concatenate(logits)
         return evaluation.score_rows(
-            evaluation.join_truths(truths), rows, frame_size=self.image_size, logits=together
+            evaluation.join_truths(truths),
+            rows,
+            frame_size=self.image_size,
+            logits=together,
+            allowed=self.allowed(None),
         )
 
 

@@ -187,6 +187,9 @@ class RunResult:
         device, ``record``'s predictions files, ...), written at the top level as given.
     upgraded_from : int or None
         1 when read from a version 1 file.
+    scenario : mapping or None
+        The build's scenario record (:func:`jacquard_cl_gen.data.scenario`); None (and absent
+        from the file) for the paper's domain-incremental builds.
 
     Examples
     --------
@@ -219,6 +222,7 @@ class RunResult:
     python: Optional[str] = None
     extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     upgraded_from: Optional[int] = None
+    scenario: Optional[Mapping[str, Any]] = None
 
     def __post_init__(self):
         if not isinstance(self.matrices, Mapping):
@@ -245,9 +249,11 @@ class RunResult:
         """The file's content: plain JSON-ready values, ``metrics`` derived from the matrices."""
         out = {"format": FORMAT, "format_version": FORMAT_VERSION}
         for field in dataclasses.fields(self):
-            if field.name not in ("extra", "upgraded_from"):
+            if field.name not in ("extra", "upgraded_from", "scenario"):
                 out[field.name] = _thaw(getattr(self, field.name))
         out["metrics"] = self.summaries()
+        if self.scenario is not None:  # the build's scenario record; absent for the paper's
+            out["scenario"] = _thaw(self.scenario)
         if self.upgraded_from is not None:
             out["upgraded_from"] = self.upgraded_from
         out.update(_thaw(self.extra))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Mapping, Optional, Union
+from typing import Mapping, Optional, Sequence, Union
 
 import h5py
 import numpy as np
@@ -51,6 +51,8 @@ class _Truth:
         self.build_file = build.path
         self.split = split
         self.task_ids = build.task_ids
+        self.scenario = build.scenario
+        self.first_order = list(build.orders[0]) if build.orders else list(build.task_ids)
         self._cache: dict[str, dict] = {}
         self.build_info = {
             "file": build.path.name,
@@ -195,9 +197,9 @@ def _decoded_rows(
 
 
 def _score_set(
-    source: str, prefix: str, arrays: Mapping, truth: dict, config: DecodeConfig
+    source: str, prefix: str, arrays: Mapping, truth: dict, config: DecodeConfig, allowed=None
 ) -> dict:
-    """1-GA, 10-GA and Ac of one task's prediction set."""
+    """1-GA, 10-GA and Ac (among the ``allowed`` classes) of one task's prediction set."""
     if "sample_id" in arrays:
         ids = [str(s) for s in np.asarray(arrays["sample_id"]).reshape(-1)]
         if len(ids) != truth["n"]:
@@ -221,7 +223,9 @@ def _score_set(
             f"{truth['n']} samples x {truth['classes']} classes",
         )
     # maps and rows of a predictions file are at the build's image size
-    scores = evaluation.score_rows(truth["truth"], rows, frame_size=truth["size"], logits=logits)
+    scores = evaluation.score_rows(
+        truth["truth"], rows, frame_size=truth["size"], logits=logits, allowed=allowed
+    )
     return {"n": scores["n"], "predicted": kind, **{m: scores[m] for m in evaluation.METRIC_NAMES}}
 
 
@@ -295,6 +299,7 @@ def score_predictions(
     config: Optional[DecodeConfig] = None,
     decode: Optional[str] = None,
     width_scale: Union[None, str, float] = None,
+    trained: Optional[Sequence[str]] = None,
 ) -> dict:
     """Score a predictions file against a build.
 
@@ -317,6 +322,11 @@ def score_predictions(
         ``width_scale`` attribute, else the config's, else (canonical preset only) the
         build's; ``grconvnet`` maps with no stated scale are refused (150 px for maps
         from the public code's training, the build's for ours: a 1.34x difference at 224).
+    trained : sequence of str, optional
+        The tasks the model of the ``tasks/`` sets had been trained on, in order (default
+        the build's order 0, all of it): on a scenario build they decide the classes the
+        class prediction may name (:func:`~.evaluation.allowed_classes`). The ``after/<i>``
+        rows are after ``order[0..i]``.
 
     Returns
     -------
@@ -375,8 +385,15 @@ def score_predictions(
             _check_declared(
                 source, prefix, predictions.declared(position, task_id), truth.task(task_id)
             )
+            done = list(trained or truth.first_order) if position is None else predictions.order
+            row = len(done) - 1 if position is None else position
             results[position, task_id] = _score_set(
-                source, prefix, predictions.arrays(position, task_id), truth.task(task_id), config
+                source,
+                prefix,
+                predictions.arrays(position, task_id),
+                truth.task(task_id),
+                config,
+                evaluation.allowed_classes(truth.scenario, done, row, task_id),
             )
     finally:
         predictions.close()

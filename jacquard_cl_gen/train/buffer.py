@@ -5,7 +5,7 @@ images, so that it is tiny in a checkpoint and its samples are read (and
 augmented) exactly like training data.
 """
 
-from typing import Callable, Dict, List, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -43,14 +43,21 @@ class ReplayBuffer:
         return [(task, i) for task, indices in self.entries.items() for i in indices]
 
     def sample(
-        self, rng: np.random.Generator, batch_size: int, dataset_of: Callable[[str], object]
+        self,
+        rng: np.random.Generator,
+        batch_size: int,
+        dataset_of: Callable[[str], object],
+        tasks: Optional[list] = None,
     ):
-        """A mini-batch of buffer items (list of dataset item dicts), drawn without replacement."""
+        """A mini-batch of buffer items (list of dataset item dicts), drawn without replacement;
+        ``tasks``, when given, receives each item's task id (a multi-head model's heads)."""
         items = self.items()
         if not items:
             return []
-        picks = rng.choice(len(items), size=min(batch_size, len(items)), replace=False)
-        return [dataset_of(items[p][0])[items[p][1]] for p in sorted(picks)]
+        picks = sorted(rng.choice(len(items), size=min(batch_size, len(items)), replace=False))
+        if tasks is not None:
+            tasks.extend(items[p][0] for p in picks)
+        return [dataset_of(items[p][0])[items[p][1]] for p in picks]
 
     def state_dict(self) -> dict:
         return {

@@ -81,6 +81,10 @@ class TrainConfig:
         gradients and optimiser state are float32 either way.
     channels_last : bool
         NHWC memory format for the network (a speed switch; same maths, other kernels).
+    multi_head : bool
+        One class head per task, picked by the task id at training and test
+        (``docs/training.md``, *Class heads*); only for builds that give task labels at
+        training and test. Recorded only when on, so it is not in other runs' identity.
     """
 
     method: str = "finetune"
@@ -103,6 +107,7 @@ class TrainConfig:
     profile: str = "paper"
     precision: str = "fp32"
     channels_last: bool = False
+    multi_head: bool = False
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -148,6 +153,8 @@ class TrainConfig:
         for f in dataclasses.fields(self):
             if f.name == "hyperparameters":
                 out.update(self.hyperparameters)
+            elif f.name == "multi_head" and not self.multi_head:
+                continue  # off: the identity of every run from before the option
             else:
                 out[f.name] = getattr(self, f.name)
         return out

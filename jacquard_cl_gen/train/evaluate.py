@@ -78,9 +78,15 @@ def truth_of(dataset) -> evaluation.SplitTruth:
     return truth
 
 
-def evaluate(model, dataset, collate, device, batch_size: int = 16, workers: int = 0) -> dict:
+def evaluate(
+    model, dataset, collate, device, batch_size: int = 16, workers: int = 0, allowed=None
+) -> dict:
     """Accuracies of ``model`` on ``dataset`` in [0, 1], named by the evaluation core:
-    ``{"one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"}``."""
+    ``{"one_grasp", "ten_grasp", "ten_grasp_any", "class_accuracy"}``; the class prediction
+    among the ``allowed`` classes (:func:`~jacquard_cl_gen.score.evaluation.allowed_classes`;
+    None = all)."""
     maps, logits, _, _ = predict(model, dataset, collate, device, batch_size, workers)
-    scores = evaluation.score_maps(truth_of(dataset), maps, decode_config_for(dataset), logits)
+    scores = evaluation.score_maps(
+        truth_of(dataset), maps, decode_config_for(dataset), logits, allowed
+    )
     return {m: scores[m] for m in evaluation.METRIC_NAMES}

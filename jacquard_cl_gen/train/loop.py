@@ -34,6 +34,7 @@ from ..progress import echo, progress
 from .checkpoint import check_state_dict, checkpoint_path, load_checkpoint, save_checkpoint
 from .config import TrainConfig, TrainError, derive_seed, describe_profile
 from .evaluate import decode_config_for, evaluate
+from .heads import ClassHeads
 from .loss import config_loss
 from .methods import make_method
 from .methods.base import TaskContext, to_device
@@ -145,6 +146,7 @@ def fit_task(
     resume: Optional[dict] = None,
     save: Optional[Callable[[dict], None]] = None,
     clock: "RunClock | None" = None,
+    heads: Optional[ClassHeads] = None,
 ):
     """Train one task; restore its best-validation weights.
 
@@ -204,7 +206,11 @@ def fit_task(
         if ctx.device.type == "cuda":
             torch.cuda.synchronize(ctx.device)
         seconds = time.perf_counter() - started
-        scores = evaluate(model, val, collate, ctx.device, workers=workers)
+        scores = (
+            heads.evaluate(model, val, ctx.task_id, ctx.position, collate, ctx.device, workers)
+            if heads is not None
+            else evaluate(model, val, collate, ctx.device, workers=workers)
+        )
         entry = {
             "epoch": epoch,
             "lr": lr,
@@ -328,11 +334,14 @@ def train_run(
     source = BuildSource(build, config, cache=cache)
     method = make_method(config)
     stages = _stages(source, method.joint)
+    heads = ClassHeads(build, config, source.task_ids, method.joint)
     tests = [source.dataset(t, "test") for t in source.task_ids]
     train_of = {stage: train for stage, train, _ in stages}
 
     torch.manual_seed(derive_seed(config.seed, "init"))
-    model = GraspNet(n_classes=source.n_classes, dropout=config.dropout).to(dev)
+    model = GraspNet(
+        n_classes=source.n_classes, dropout=config.dropout, task_heads=heads.task_heads()
+    ).to(dev)
     check_precision(config.precision, dev)
     SpeedSettings(
         precision=config.precision, channels_last=config.channels_last, compile=compile
@@ -403,7 +412,9 @@ def train_run(
             rng=np.random.default_rng(derive_seed(config.seed, "memory", stage)),
             dataset_of=train_of.__getitem__,
             collate=collate,
+            order=tuple(source.task_ids),
         )
+        heads.begin_stage(model, position)
         try:
             if resume is not None:  # before_task sees the model the task started from
                 current = {k: v.clone() for k, v in model.state_dict().items()}
@@ -457,11 +468,14 @@ def train_run(
             resume=resume,
             save=save_epoch,
             clock=clock,
+            heads=heads,
         )
         method.after_task(ctx)
         row = [
-            evaluate(model, test, collate, dev, workers=workers)
-            for test in progress(tests, desc=f"{label} test", unit="task", leave=False)
+            heads.evaluate(model, test, task_id, position, collate, dev, workers)
+            for task_id, test in progress(
+                list(zip(source.task_ids, tests)), desc=f"{label} test", unit="task", leave=False
+            )
         ]
         echo(
             f"{label} test 1-GA per task: " + ", ".join(f"{100 * r['one_grasp']:.1f}%" for r in row)
@@ -495,7 +509,7 @@ def train_run(
             on_task_end(position)
 
     final_val = [
-        evaluate(model, source.dataset(t, "val"), collate, dev, workers=workers)
+        heads.evaluate(model, source.dataset(t, "val"), t, len(stages) - 1, collate, dev, workers)
         for t in source.task_ids
     ]
     recorded = {
@@ -539,6 +553,7 @@ def train_run(
         tool_version=__version__,
         python=platform.python_version(),
         extra=recorded,
+        scenario=heads.record(),
     )
     timing["sessions"].append(time.perf_counter() - run_started)
     timing.update(

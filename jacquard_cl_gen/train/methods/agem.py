@@ -36,7 +36,7 @@ class AGEM(Method):
         params = trainable(ctx.model)
         g = _flat_grad(params)
         ctx.model.zero_grad(set_to_none=True)
-        out = ctx.model(memory["input"])
+        out = ctx.model(memory["input"], task=memory.get("task"))
         config_loss(out, memory["maps"], memory["label"], self.config).backward()
         g_ref = _flat_grad(params)
         projected = agem_project(g, g_ref)

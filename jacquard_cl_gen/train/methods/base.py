@@ -43,6 +43,7 @@ class TaskContext:
     rng: np.random.Generator
     dataset_of: object  # task id -> that task's training dataset
     collate: object
+    order: tuple = ()  # the run's task ids in training order (a task's head is its position)
     step: int = 0
     extra: Dict[str, float] = field(default_factory=dict)
 
@@ -123,11 +124,16 @@ class Method:
 
     # helpers -------------------------------------------------------------
     def memory_batch(self, ctx: TaskContext) -> Optional[dict]:
-        """A collated mini-batch from the buffer on ``ctx.device``, or None when it is empty."""
+        """A collated mini-batch from the buffer on ``ctx.device``, or None when it is empty;
+        for a multi-head model with ``task``, each sample's head (``model(x, task=...)``)."""
         if self.buffer is None or len(self.buffer) == 0:
             return None
-        items = self.buffer.sample(ctx.rng, self.config.batch_size, ctx.dataset_of)
-        return to_device(ctx.collate(items), ctx.device)
+        tasks: list = []
+        items = self.buffer.sample(ctx.rng, self.config.batch_size, ctx.dataset_of, tasks=tasks)
+        batch = ctx.collate(items)
+        if getattr(ctx.model, "task_heads", None) is not None:  # each sample's own task head
+            batch["task"] = torch.tensor([ctx.order.index(t) for t in tasks], dtype=torch.int64)
+        return to_device(batch, ctx.device)
 
     # state ---------------------------------------------------------------
     def state_dict(self) -> dict:

@@ -16,7 +16,7 @@ class Replay(Method):
         memory = self.memory_batch(ctx)
         if memory is None:
             return loss
-        out = ctx.model(memory["input"])
+        out = ctx.model(memory["input"], task=memory.get("task"))
         memory_loss = config_loss(out, memory["maps"], memory["label"], self.config)
         ctx.extra["memory_loss"] = float(memory_loss.detach())
         return mix(ctx.seen, loss, memory_loss)
