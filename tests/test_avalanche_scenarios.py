@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 import pytest
 import yaml
 
@@ -256,3 +258,85 @@ def test_stock_naive_trains_task_aware_on_the_task_labelled_copy(
             _recipe_classes()[position]
         )
     assert result["config"]["task_labels"] is True
+
+
+class FavoursLastClass(torch.nn.Module):
+    """Flat maps, and class logits that know every test image's label (1) but favour the
+    class the order brings last (2): its class accuracy tells which classes were allowed."""
+
+    def __init__(self, folder, order, size):
+        from jacquard_cl_gen.torch_data import GraspDataset
+
+        super().__init__()
+        self.size, self.labels = size, {}
+        self.last = data.task_classes(folder, order[-1])[0]
+        self.count = len(data.classes(folder))
+        for task in order:
+            for split in ("val", "test"):
+                dataset = GraspDataset(folder, task, split, size=size)
+                for n in range(len(dataset)):
+                    self.labels[dataset[n]["input"].numpy().tobytes()] = int(dataset.labels[n])
+                dataset.close()
+        self.unused = torch.nn.Parameter(torch.zeros(()))  # something for the optimizer
+
+    def logits(self, inputs: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(inputs), self.count), dtype=np.float32)
+        out[:, self.last] = 2.0
+        for b, image in enumerate(inputs):
+            if image.tobytes() in self.labels:  # training inputs are augmented: not known
+                out[b, self.labels[image.tobytes()]] += 1.0
+        return out
+
+    def forward(self, x):
+        logits = torch.from_numpy(self.logits(x.detach().numpy()))
+        maps = torch.zeros(len(x), 4 * self.size * self.size)
+        return torch.cat([logits, maps], dim=1) + 0.0 * self.unused
+
+
+@pytest.mark.parametrize("name, head", [("class", "seen"), ("labelled", "per-task")])
+def test_class_accuracy_follows_the_class_head_as_the_recorder_scores_it(
+    name, head, builds, torch_one_thread
+):
+    """After training experience i, the class prediction is the argmax among the classes of
+    experiences 0..i (seen head) or the tested task's own (per-task head), as the Recorder
+    scores the same cell: the last class of the order wins only once it is allowed."""
+    from avalanche.training import Naive
+
+    from jacquard_cl_gen.score.recorder import Recorder
+
+    benchmark = grasp_benchmark(builds[name], size=32, augment=False)
+    order = list(benchmark.grasp_info.order)
+    assert benchmark.grasp_info.class_head == head
+    model = FavoursLastClass(builds[name], order, 32)
+    evaluator = grasp_evaluator(benchmark, loggers=[])
+    strategy = Naive(
+        model=model,
+        optimizer=torch.optim.SGD(model.parameters(), lr=0.0),
+        criterion=GraspCriterion(),
+        train_mb_size=6,
+        eval_mb_size=8,
+        device="cpu",
+        plugins=[GraspPlugin(benchmark)],
+        evaluator=evaluator,
+    )
+    for experience in benchmark.train_stream:
+        strategy.train(experience)
+        strategy.eval(benchmark.test_stream)
+    ours = evaluator.grasp_metrics.matrix("class_accuracy")
+    recorder = Recorder(builds[name], method="favours-last", order=order, size=32)
+    theirs = [
+        [
+            recorder.evaluate(lambda x: (np.zeros((len(x), 4, 32, 32)), model.logits(x)), t, row=i)[
+                "class_accuracy"
+            ]
+            for t in order
+        ]
+        for i in range(len(order))
+    ]
+    recorder.close()
+    assert ours == theirs
+    if head == "seen":  # task j is right once its class is allowed, until the last class is
+        expected = [[1.0 if j <= i < 4 or j == i == 4 else 0.0 for j in range(5)] for i in range(5)]
+    else:  # the task's own class only: always right
+        expected = [[1.0] * 5 for _ in range(5)]
+    assert ours == expected

@@ -6,6 +6,12 @@ The predicted maps of an evaluation experience are scored by the evaluation core
 the build's own ground truth — exactly as ``jcl-gen score`` scores the predictions file
 ``jcl-gen predict`` writes for the same model (tested to give the same numbers). The scores are
 named by the core's vocabulary (:data:`~jacquard_cl_gen.score.evaluation.METRIC_NAMES`).
+
+Class accuracy follows the build's class head (``docs/scenarios.md``): the class prediction is
+the argmax among the classes the core allows in the evaluation's matrix cell
+(:func:`~jacquard_cl_gen.score.evaluation.allowed_classes`): on a class-incremental build the
+classes of the tasks trained so far, with task labels at test the evaluated task's own, every
+class otherwise — as the Recorder and ``jcl-gen score`` score the same cell.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ def score_task(
     logits: Optional[np.ndarray],
     decode: str = "canonical",
     truth: Optional[evaluation.SplitTruth] = None,
+    row: int = 0,
 ) -> dict:
     """1-GA, 10-GA (both readings) and Ac of one task's predicted maps, by the evaluation core.
 
@@ -54,6 +61,10 @@ def score_task(
         Decoding preset; W is the one the maps were trained with (``info.width_scale``).
     truth : SplitTruth, optional
         The split's ground truth (:func:`read_truth`), read when None.
+    row : int
+        The matrix row the scores belong to: after training ``info.order[0..row]``. It decides
+        the classes the class prediction may name (the build's class head); it changes nothing
+        on a build whose head is ``all``.
 
     Returns
     -------
@@ -64,7 +75,8 @@ def score_task(
     if truth is None:
         truth = read_truth(info, task_id, split)
     config = evaluation.decoder(decode, info.width_scale)
-    return evaluation.score_maps(truth, maps, config, logits)
+    allowed = evaluation.allowed_classes(info.scenario, info.order, row, task_id)
+    return evaluation.score_maps(truth, maps, config, logits, allowed)
 
 
 def read_truth(info: GraspBenchmarkInfo, task_id: str, split: str) -> evaluation.SplitTruth:
@@ -81,7 +93,9 @@ class GraspMetrics(PluginMetric):
     Task<t>/Exp<e>`` (``Task<t>/`` with task labels only; ``1-GA``, ``10-GA`` (the paper's: successes / 10 × images),
     ``10-GA-any`` (GR-ConvNet's: images with a success among 10), ``Ac``), and keeps every
     score in :attr:`records` for :meth:`matrix`. Training-stream experiences (augmented, so
-    without stored ground truth) are not scored.
+    without stored ground truth) are not scored. The class accuracy of an evaluation is that of
+    its matrix row, the furthest training experience begun so far (``JointTraining``: the last
+    of those it trains together; before any training, the first).
 
     Parameters
     ----------
@@ -108,6 +122,7 @@ class GraspMetrics(PluginMetric):
         self.records: list = []
         self._truth: dict = {}
         self._begun = 0  # training experiences begun: the matrix row of what is evaluated now
+        self._row = 0  # the furthest training experience begun: the row whose classes are allowed
         self.reset()
 
     def reset(self) -> None:
@@ -121,6 +136,9 @@ class GraspMetrics(PluginMetric):
         # strategy.eval after strategy.train returned or from a plugin's after_training_exp, where
         # Avalanche's clock has not counted the experience yet
         self._begun += 1
+        together = getattr(strategy, "_experiences", None) if _joint(strategy) else None
+        positions = [e.current_experience for e in together or [strategy.experience]]
+        self._row = max(self._row, *positions)
 
     def before_eval_exp(self, strategy) -> None:
         self.reset()
@@ -155,7 +173,14 @@ class GraspMetrics(PluginMetric):
         if key not in self._truth:
             self._truth[key] = read_truth(self.info, task_id, split)
         scores = score_task(
-            self.info, task_id, split, self._maps, self._logits, self.decode, self._truth[key]
+            self.info,
+            task_id,
+            split,
+            self._maps,
+            self._logits,
+            self.decode,
+            self._truth[key],
+            row=self._row,
         )
         self.records.append(
             {
@@ -195,6 +220,12 @@ class GraspMetrics(PluginMetric):
 
     def __str__(self) -> str:
         return "GraspMetrics"
+
+
+def _joint(strategy) -> bool:
+    from avalanche.training import JointTraining
+
+    return isinstance(strategy, JointTraining)
 
 
 def grasp_metrics(
