@@ -199,6 +199,9 @@ class RunResult:
         device, ``record``'s predictions files, ...), written at the top level as given.
     upgraded_from : int or None
         1 when read from a version 1 file.
+    scenario : mapping or None
+        The build's scenario record (:func:`jacquard_cl_gen.data.scenario`); None (and absent
+        from the file) for the paper's domain-incremental builds.
 
     Examples
     --------
