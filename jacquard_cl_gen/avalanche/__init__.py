@@ -35,7 +35,7 @@ def install_line(machine=None) -> str:
 
 try:
     import avalanche  # noqa: F401
-except ImportError as exc:  # pragma: no cover - the message is the point (tests/project/test_wheel.py)
+except ImportError as exc:  # pragma: no cover - tests/project/test_wheel.py checks the message
     raise ImportError(
         f"jacquard_cl_gen.avalanche needs avalanche-lib; install it with: {install_line()} "
         f"(in a virtual environment of its own: it replaces a CPU-only torch; "
