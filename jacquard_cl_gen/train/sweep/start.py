@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
 
 from ..config import TrainError
+from ...fileio import pid_alive
 from ...score.results import read_result, write_json
 from ...signals import starting_workers
 from .executors import local_executor, local_split, slurm_executor, stop_local_jobs
@@ -305,7 +306,7 @@ def _alive(status: dict) -> Optional[str]:
     """Where the run is running now, or None when its process / job is gone."""
     if status.get("host") == socket.gethostname() and status.get("executor") != "slurm":
         pid = status.get("pid")
-        if isinstance(pid, int) and _pid_alive(pid):
+        if isinstance(pid, int) and pid_alive(pid):
             return f"pid {pid} on {status['host']}"
         return None
     job = status.get("job_id")
@@ -326,16 +327,6 @@ def _alive(status: dict) -> Optional[str]:
             return f"slurm job {job} (squeue failed: {why})"
         return f"slurm job {job}, {out.stdout.split()[0].lower()}" if out.stdout.strip() else None
     return None
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def run_state(plan: SweepPlan, run: Run) -> dict:
