@@ -138,9 +138,14 @@ def test_a_failed_run_shows_the_last_line_of_its_log(build_dir, tmp_path):
     assert f"(log: {log})" in line and log.exists()
 
 
-def _wait_for(predicate, what, timeout=TIMEOUT):
+def _wait_for(predicate, what, timeout=TIMEOUT, process=None, stderr=None):
+    """Poll ``predicate``; with ``process``, fail at once (with its ``stderr`` file) if it ends
+    first: a sweep that exits before what is awaited is never waited on for ``timeout``."""
     started = time.monotonic()
     while not predicate():
+        if process is not None and process.poll() is not None:
+            text = Path(stderr).read_text(errors="replace") if stderr else ""
+            pytest.fail(f"the sweep exited {process.returncode} before {what}:\n{text[-3000:]}")
         if time.monotonic() - started > timeout:
             pytest.fail(f"timed out waiting for {what}")
         time.sleep(0.05)
@@ -209,62 +214,128 @@ def _default_stop_signals():
     signal.pthread_sigmask(signal.SIG_SETMASK, [])
 
 
+def _as(user, request):
+    """(command words before ``-c``, a folder ``user`` may write into) for a sweep run as
+    ``root`` (this process's user) or ``nobody`` (uid 65534 through setpriv, with an
+    interpreter that user can execute: :func:`unprivileged.nobody_python`)."""
+    if user == "root":
+        return [sys.executable], None
+    from unprivileged import PREFIX, nobody_python, shared_folder
+
+    python = nobody_python()
+    return [*PREFIX, python], shared_folder(request)
+
+
+def _build_for(user_root, build_dir):
+    """``build_dir``, or a copy of it the unprivileged user may read in ``user_root``."""
+    if user_root is None:
+        return build_dir
+    import shutil
+
+    copy = user_root / "build"
+    shutil.copytree(build_dir, copy)
+    for path in [copy, *copy.rglob("*")]:
+        path.chmod(0o755 if path.is_dir() else 0o644)
+    return copy
+
+
+def _cli(words, args, **popen):
+    cli = [*words, "-c", "from jacquard_cl_gen.cli import main; main()", *map(str, args)]
+    return subprocess.Popen(cli, env=ENV, **popen)
+
+
+@pytest.mark.parametrize("user", ["root", "nobody"])
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_stop_signal_to_the_group_stops_every_process_of_a_local_sweep(
-    build_dir, tmp_path, signum
+    build_dir, tmp_path, signum, user, request
 ):
     """``timeout -s TERM`` and Ctrl-C signal the whole process group: the sweep stops its jobs
     and their runs (none left, not even under PID 1), prints no traceback, and exits 128 + the
     signal; the next start resumes from the last epoch checkpoint. Meanwhile it shows each
-    run's epoch lines (plain lines: the logs are files)."""
-    out = tmp_path / "r"
-    args = [*("sweep", build_dir, "-o", out, "--methods", "finetune,lwf", "--orders", "0"),
-            *("--quick", "--tasks", "1", "--epochs", "30", "--weights", "none"),
+    run's epoch lines (plain lines: the logs are files). The same as an unprivileged user."""
+    words, shared = _as(user, request)
+    out = (shared or tmp_path) / "r"
+    args = [*("sweep", _build_for(shared, build_dir), "-o", out, "--methods", "finetune,lwf"),
+            *("--orders", "0", "--quick", "--tasks", "1", "--epochs", "30", "--weights", "none"),
             *("--parallel", "2", "--cores", "2")]  # fmt: skip
-    command = [
-        sys.executable,
-        "-c",
-        "from jacquard_cl_gen.cli import main; main()",
-        *map(str, args),
-    ]
-    sweep = subprocess.Popen(
-        command,
-        env=ENV,
+    stderr = tmp_path / "stderr"
+    sweep = _cli(
+        words,
+        args,
         stdout=subprocess.PIPE,
-        stderr=open(tmp_path / "stderr", "w"),
+        stderr=open(stderr, "w"),
         start_new_session=True,  # its own group, as a terminal's foreground job
         preexec_fn=_default_stop_signals,
     )
     epoch_line = re.compile(r"^(\w+)-order0: \[\1\] task 1/1 \(T0\) epoch 1/30: loss", re.M)
     try:
-        _wait_for(lambda: list(out.glob(".*.ckpt")), "a first epoch checkpoint")
+        _wait_for(lambda: list(out.glob(".*.ckpt")), "a first epoch checkpoint", process=sweep,
+                  stderr=stderr)  # fmt: skip
         # the sweep echoes its runs' log lines as it polls them: the first one shown, then stop
-        _wait_for(
-            lambda: epoch_line.search((tmp_path / "stderr").read_text()), "an epoch line shown"
-        )
+        _wait_for(lambda: epoch_line.search(stderr.read_text()), "an epoch line shown",
+                  process=sweep, stderr=stderr)  # fmt: skip
         os.killpg(sweep.pid, signum)
         assert sweep.wait(timeout=TIMEOUT) == 128 + signum
     finally:
         if sweep.poll() is None:
             os.killpg(sweep.pid, signal.SIGKILL)
     _wait_for(lambda: not _group(sweep.pid), "the sweep's processes to end", timeout=30)
-    stderr = (tmp_path / "stderr").read_text()
-    assert "Traceback" not in stderr and stderr.splitlines()[-1].startswith(
-        "jcl-gen: interrupted"
-    ), stderr
-    assert epoch_line.search(stderr), stderr
+    text = stderr.read_text()
+    assert "Traceback" not in text and text.splitlines()[-1].startswith("jcl-gen: interrupted"), (
+        text
+    )
+    assert epoch_line.search(text), text
     assert not list(out.glob("*-order0.json"))
     for log in (out / ".sweep" / "logs").iterdir():
-        text = log.read_text()
-        assert "\r" not in text and "stopped (" in text, text[-2000:]
+        log_text = log.read_text()
+        assert "\r" not in log_text and "stopped (" in log_text, log_text[-2000:]
     if signum == signal.SIGTERM:
-        again = jcl(*args, quiet=False)
-        assert again.returncode == 0, again.stderr[-3000:]
-        assert re.search(r"resuming \w+-order0 after epoch", again.stderr), again.stderr[-3000:]
+        again = _cli(words, args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _, again_err = again.communicate(timeout=TIMEOUT)
+        assert again.returncode == 0, again_err[-3000:]
+        assert re.search(r"resuming \w+-order0 after epoch", again_err), again_err[-3000:]
         assert sorted(p.name for p in out.glob("*-order0.json")) == [
             "finetune-order0.json",
             "lwf-order0.json",
         ]
+
+
+@pytest.mark.parametrize("user", ["root", "nobody"])
+@pytest.mark.parametrize("interpreter", ["not executable", "ends at once"])
+def test_a_local_job_that_cannot_start_ends_the_sweep_in_one_line(
+    build_dir, tmp_path, interpreter, user, request
+):
+    """A job whose interpreter cannot be executed, or whose submitit process dies before our
+    code runs (here: the interpreter submitit starts the job with, ``sys.executable``, is a
+    file without execute permission, or a script that fails at once), ends the sweep in one
+    line naming the run and what failed, at once, with no traceback; ``--status`` says the
+    same."""
+    words, shared = _as(user, request)
+    root = shared or tmp_path
+    fake = root / "python"
+    fake.write_text("#!/bin/sh\necho 'fake python: cannot load its libraries' >&2\nexit 3\n")
+    fake.chmod(0o644 if interpreter == "not executable" else 0o755)
+    out = root / "r"
+    build = _build_for(shared, build_dir)
+    args = ["-q", "sweep", build, "-o", out, "--methods", "finetune", "--orders", "0", *QUICK]
+    # multiprocessing's resource tracker, which the sweep starts first, is started before: only
+    # submitit's processes get the fake
+    cli = [*words, "-c", "import sys; from multiprocessing import resource_tracker; "
+           f"resource_tracker.ensure_running(); sys.executable = {str(fake)!r}; "
+           "from jacquard_cl_gen.cli import main; main()", *map(str, args)]  # fmt: skip
+    proc = subprocess.run(cli, env=ENV, capture_output=True, text=True, timeout=TIMEOUT)
+    if interpreter == "not executable":
+        line = assert_one_line(proc, "finetune-order0: cannot start the local job", str(fake))
+        assert "Permission denied" in line
+    else:
+        line = assert_one_line(proc, "finetune-order0: local job", "ended without a result")
+        assert line.count("fake python: cannot load its libraries") == 1
+    status = _cli(words, ["-q", "sweep", build, "-o", out, "--methods", "finetune",
+                          "--orders", "0", *QUICK, "--status"],
+                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    shown, _ = status.communicate(timeout=TIMEOUT)
+    assert shown.split()[:2] == ["finetune-order0", "failed"], shown
+    assert ("Permission denied" if interpreter == "not executable" else "fake python") in shown
 
 
 def _fake_slurm(folder: Path) -> dict:

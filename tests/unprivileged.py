@@ -7,8 +7,10 @@ As in ``test_sweep_folder.py``: the tests skip, saying why, where there is no ro
 virtual environment under a 0700 home folder).
 """
 
+import atexit
 import os
 import shutil
+import site
 import subprocess
 import sys
 import tempfile
@@ -58,4 +60,65 @@ def run_as_nobody(*args, timeout: int = 300) -> subprocess.CompletedProcess:
         errors="replace",
         env=ENV,
         timeout=timeout,
+    )
+
+
+def _starts_as_nobody(python: str, modules: str) -> bool:
+    """Whether the unprivileged user can run ``python``, import ``modules`` with it, and start
+    it again from inside (a sweep starts its jobs with ``sys.executable``)."""
+    child = f"import {modules}, subprocess, sys; "
+    child += f"sys.exit(subprocess.run([sys.executable, '-c', 'import {modules}']).returncode)"
+    try:
+        probe = subprocess.run(
+            [*PREFIX, python, "-c", child], capture_output=True, env=ENV, timeout=120
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return probe.returncode == 0
+
+
+_PYTHONS: dict = {}
+
+
+def nobody_python(modules: str = "jacquard_cl_gen, submitit, torch") -> str:
+    """An interpreter the unprivileged user can execute, that imports ``modules`` and starts
+    itself again (what a sweep does for its jobs), or a skip with the reason.
+
+    ``sys.executable`` where that works (a virtual environment under a readable path, as on
+    CI). Where it does not (a virtual environment whose interpreter links into a 0700 home
+    folder), a virtual environment made once per session in a folder everyone may read, from
+    a Python of the same version on ``PATH`` that this user can execute, seeing this
+    interpreter's site-packages (the same packages, nothing installed).
+    """
+    as_nobody()
+    if modules in _PYTHONS:
+        return _PYTHONS[modules]
+    if _starts_as_nobody(sys.executable, modules):
+        _PYTHONS[modules] = sys.executable
+        return sys.executable
+    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    for folder in os.environ.get("PATH", "").split(os.pathsep):
+        base = Path(folder) / version
+        if not base.is_file() or not os.access(base, os.X_OK):
+            continue
+        venv = Path(tempfile.mkdtemp(prefix="jcl-nobody-venv-"))
+        atexit.register(shutil.rmtree, venv, ignore_errors=True)
+        made = subprocess.run(
+            [str(base), "-m", "venv", "--without-pip", str(venv)], capture_output=True
+        )
+        if made.returncode != 0:
+            continue
+        (packages,) = (venv / "lib").glob("python*/site-packages")
+        lines = [f"import site; site.addsitedir({p!r})\n" for p in site.getsitepackages()]
+        (packages / "parent-site-packages.pth").write_text("".join(lines))
+        for path in [venv, *venv.rglob("*")]:
+            if not path.is_symlink():
+                path.chmod(0o755 if path.is_dir() else 0o644)
+        python = str(venv / "bin" / "python")
+        if _starts_as_nobody(python, modules):
+            _PYTHONS[modules] = python
+            return python
+    pytest.skip(
+        f"no interpreter the unprivileged user can execute with {modules} "
+        f"({sys.executable} is not, and no {version} on PATH is)"
     )

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import sys
 import time
 from dataclasses import dataclass, field, fields
 from typing import Optional, Tuple
@@ -204,6 +205,73 @@ def local_executor(folder, *, gpu: Optional[int], timeout_min: int):
         params.update(gpus_per_node=1, visible_gpus=(gpu,))
     executor.update_parameters(**params)
     return executor
+
+
+#: the file beside a local job's own files that takes the stderr of its submitit controller
+CONTROLLER_LOG = "controller-{k}.err"
+
+
+def start_local_job(executor, job, controller_log, runs: str):
+    """``executor.submit(job)``, the stderr of submitit's controller process going to the new
+    file ``controller_log`` (in this start's private jobs folder) instead of the sweep's.
+
+    A controller that cannot start its task (an interpreter it cannot execute, a jobs folder
+    it cannot write) prints a traceback and exits: kept in that file, it is read back as one
+    line when the job is waited for (:func:`job_failure`). An interpreter the sweep itself
+    cannot execute fails here, in one line naming ``runs``.
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+    try:
+        log = os.open(controller_log, flags, 0o600)
+    except OSError as exc:
+        raise TrainError(f"{runs}: cannot start the local job ({_words(exc)})") from None
+    sys.stderr.flush()
+    ours = os.dup(2)
+    try:
+        os.dup2(log, 2)  # the controller inherits file descriptor 2 when it is started
+        return executor.submit(job)
+    except OSError as exc:
+        raise TrainError(f"{runs}: cannot start the local job ({_words(exc)})") from None
+    finally:
+        os.dup2(ours, 2)
+        os.close(ours)
+        os.close(log)
+
+
+def _words(exc: OSError) -> str:
+    return f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror or str(exc)
+
+
+def job_failure(job, controller_log) -> Optional[str]:
+    """Why a finished local job left no result, in one line (None when it left one).
+
+    A local job is done when its controller process has ended, and the task writes its
+    result before that ends: a missing result is final, not late (submitit would wait 15 s
+    for one, then raise with the whole error stream). The reason is the last line of the
+    task's error stream other than submitit's own log lines, else the controller's (see
+    :func:`start_local_job`), else how the controller ended; each read bounded, never
+    through a link.
+    """
+    from .job import read_log_tail
+
+    if job.paths.result_pickle.exists():
+        return None
+    for path in (job.paths.stderr, controller_log):
+        lines = [
+            "".join(c if c.isprintable() else " " for c in line).strip()
+            for line in read_log_tail(path, 8192).splitlines()
+        ]
+        lines = [line for line in lines if line and not line.startswith("submitit ")]
+        if lines:
+            return lines[-1] if len(lines[-1]) <= 200 else lines[-1][:199] + "…"
+    process = getattr(job, "_process", None)
+    code = None if process is None else process.poll()
+    if code is not None and code < 0:
+        try:
+            return f"its process was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"its process was killed by signal {-code}"
+    return f"its process ended with exit status {code} and no error message"
 
 
 def local_split(

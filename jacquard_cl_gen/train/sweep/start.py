@@ -22,7 +22,15 @@ from ..config import TrainError
 from ...fileio import pid_alive
 from ...score.results import read_result, write_json
 from ...signals import starting_workers
-from .executors import local_executor, local_split, slurm_executor, stop_local_jobs
+from .executors import (
+    CONTROLLER_LOG,
+    job_failure,
+    local_executor,
+    local_split,
+    slurm_executor,
+    start_local_job,
+    stop_local_jobs,
+)
 from .job import (
     SweepJob,
     fresh_jobs_folder,
@@ -175,7 +183,7 @@ def start_sweep(
             executor=executor,
             log=str(log_path(plan.out, run)),
         )
-    jobs = []
+    jobs, controller_logs = [], []
     if todo and executor == "slurm":
         ex = slurm_executor(folder, slurm)
         with ex.batch():
@@ -197,11 +205,14 @@ def start_sweep(
         if executor != "local":
             raise TrainError(f"--executor {executor}: choose local or slurm")
         try:
-            _submit_local(plan, todo, local, folder, jobs, workers=workers, cache=cache)
+            controller_logs = _submit_local(
+                plan, todo, local, folder, jobs, workers=workers, cache=cache
+            )
         except KeyboardInterrupt:  # a stop signal while submitting: stop what started
             stop_local_jobs(jobs)
             raise
-    for job, share in zip(jobs, _job_runs(todo, executor, len(jobs))):
+    shares = _job_runs(todo, executor, len(jobs))
+    for job, share in zip(jobs, shares):
         for run in share:
             if read_status(status_path(plan.out, run)).get("state") == "queued":
                 write_status(
@@ -215,21 +226,26 @@ def start_sweep(
                 )
     outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped, "runs": runs}
     if wait if wait is not None else executor == "local":
-        outcome["failed"] = wait_for(jobs, todo, plan.out)
+        outcome["failed"] = wait_for(
+            jobs, todo, plan.out, shares=shares, controller_logs=controller_logs or None
+        )
     return outcome
 
 
-def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> None:
-    """N local jobs over ``todo``, appended to ``jobs`` as each starts.
+def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> List[Path]:
+    """N local jobs over ``todo``, appended to ``jobs`` as each starts; returns the file that
+    takes each job's controller stderr (:func:`~.executors.start_local_job`).
 
     They start with the stop signals ignored (``signals.starting_workers``): a Ctrl-C or a
     ``timeout`` that signals the whole process group reaches only this process, which then
     stops them (:func:`~.executors.stop_local_jobs`); submitit's controller would print a
     traceback, and its jobs keep training after a SIGTERM (submitit ignores it)."""
     split = local_split(min(local.parallel, len(todo)), local.devices, local.cores)
+    logs = []
     for k, (gpu, threads) in enumerate(split):
+        share = todo[k :: len(split)]
         job = SweepJob(
-            todo[k :: len(split)],
+            share,
             plan.out,
             plan.build,
             device="cpu" if gpu is None else "cuda",
@@ -238,8 +254,18 @@ def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> None:
             cache=cache,
         )
         ex = local_executor(folder, gpu=gpu, timeout_min=local.timeout_min)
-        with starting_workers():
-            jobs.append(ex.submit(job))
+        logs.append(Path(folder) / CONTROLLER_LOG.format(k=k))
+        try:
+            with starting_workers():
+                jobs.append(start_local_job(ex, job, logs[-1], ", ".join(r.id for r in share)))
+        except TrainError as exc:  # no job for these runs: stop the others, say why
+            stop_local_jobs(jobs)
+            for run in share:
+                write_status(
+                    plan.out, run, state="failed", error=str(exc), log=str(log_path(plan.out, run))
+                )
+            raise
+    return logs
 
 
 def _job_runs(todo: List[Run], executor: str, n_jobs: int):
@@ -248,9 +274,22 @@ def _job_runs(todo: List[Run], executor: str, n_jobs: int):
     return [todo[k::n_jobs] for k in range(n_jobs)]
 
 
-def wait_for(jobs, runs: Sequence[Run] = (), sweep_out=None, poll: float = 1.0) -> List[str]:
+def wait_for(
+    jobs,
+    runs: Sequence[Run] = (),
+    sweep_out=None,
+    poll: float = 1.0,
+    *,
+    shares: Optional[Sequence[Sequence[Run]]] = None,
+    controller_logs: Optional[Sequence[Path]] = None,
+) -> List[str]:
     """Wait for every job, printing each run's new log lines (its epochs, tests, end) as a
     status line ``<run id>: <line>``; the one-line errors of the jobs that failed.
+
+    ``shares``: the runs of each job; ``controller_logs``: for local jobs, where each one's
+    controller wrote its stderr. A local job that ended without a result (it could not start
+    its task, or its process died) fails at once, in a line naming its runs and what the job
+    said (:func:`~.executors.job_failure`); its runs are marked failed with that line.
 
     A stop signal (Ctrl-C, or SIGTERM / SIGHUP inside ``signals.StopSignals``) stops the
     jobs and every process they started (they resume at the next start), then goes on."""
@@ -261,7 +300,12 @@ def wait_for(jobs, runs: Sequence[Run] = (), sweep_out=None, poll: float = 1.0) 
             time.sleep(poll)
         _show_progress(runs, sweep_out, shown)
         failed = []
-        for job in jobs:
+        for k, job in enumerate(jobs):
+            share = shares[k] if shares else ()
+            why = job_failure(job, controller_logs[k]) if controller_logs else None
+            if why is not None:
+                failed.append(_unfinished(job, share, sweep_out, why))
+                continue
             try:
                 job.result()
             except Exception as exc:  # submitit re-raises the job's error with its traceback
@@ -271,6 +315,18 @@ def wait_for(jobs, runs: Sequence[Run] = (), sweep_out=None, poll: float = 1.0) 
         stop_local_jobs(jobs)
         raise
     return failed
+
+
+def _unfinished(job, share: Sequence[Run], sweep_out, why: str) -> str:
+    """The line for a local job that ended without a result; its unfinished runs are marked
+    failed with it (``--status`` shows it; the next start runs them again)."""
+    left = [run for run in share if not run.result_path.exists()]
+    for run in left:
+        if read_status(status_path(sweep_out, run)).get("state") != "failed":
+            log = str(log_path(sweep_out, run))
+            write_status(sweep_out, run, state="failed", error=why, log=log, job_id=str(job.job_id))
+    named = ", ".join(run.id for run in left) or f"job {job.job_id}"
+    return f"{named}: local job {job.job_id} ended without a result: {why}"
 
 
 def _show_progress(runs: Sequence[Run], sweep_out, shown: dict) -> None:
