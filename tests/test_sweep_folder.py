@@ -8,7 +8,6 @@ import os
 import pickle
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -36,8 +35,8 @@ class _Payload:
 
 
 def sweep(build_dir, out, *extra, prefix=()):
-    if prefix:
-        cmd = [*prefix, sys.executable, "-c", "from jacquard_cl_gen.cli import main; main()"]
+    if prefix:  # setpriv words and the interpreter
+        cmd = [*prefix, "-c", "from jacquard_cl_gen.cli import main; main()"]
         cmd += ["-q", "sweep", str(build_dir), "-o", str(out), *QUICK, *extra]
         return subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
     return run_jcl(
@@ -84,20 +83,12 @@ def test_pickles_planted_for_the_next_pids_are_never_loaded(build_dir, tmp_path)
 
 
 def _as_nobody():
-    if os.geteuid() != 0 or shutil.which("setpriv") is None:
-        pytest.skip("needs root and setpriv to run a command as an unprivileged user")
-    prefix = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", "--"]
-    # submitit starts its jobs with sys.executable: that too must work for the unprivileged user
-    child = (
-        "import subprocess, sys; sys.exit(subprocess.run([sys.executable, '-c', '']).returncode)"
-    )
-    probe = subprocess.run(
-        [*prefix, sys.executable, "-c", f"import jacquard_cl_gen, submitit; {child}"],
-        capture_output=True,
-    )
-    if probe.returncode != 0:
-        pytest.skip("the package is not readable by an unprivileged user here")
-    return prefix
+    """setpriv words and an interpreter the unprivileged user can execute, that imports the
+    package and submitit and starts itself again (submitit starts its jobs with
+    ``sys.executable``): :func:`unprivileged.nobody_python`, which skips where there is none."""
+    from unprivileged import PREFIX, nobody_python
+
+    return [*PREFIX, nobody_python()]
 
 
 @pytest.mark.e2e
