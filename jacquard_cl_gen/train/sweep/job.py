@@ -160,6 +160,10 @@ def run_one(
     )
 
 
+#: what :meth:`SweepJob._train` returns for a run that failed
+_FAILED = object()
+
+
 class SweepJob(Checkpointable):
     """Run ``runs`` one after another in this process, skipping finished ones.
 
@@ -216,7 +220,9 @@ class SweepJob(Checkpointable):
         return [str(run.result_path) for run in self.runs]
 
     def _run(self, run: Run) -> bool:
-        from ...progress import echo, show_progress
+        """Train ``run`` with its log as stdout and stderr; False when it failed (its state
+        says why)."""
+        from ...progress import show_progress
 
         log = log_path(self.sweep_out, run)
         where = job_identity()
@@ -224,10 +230,26 @@ class SweepJob(Checkpointable):
             private_state(self.sweep_out)
             stream = open_log(log)
         except TrainError as exc:  # nothing planted is written through; the state says why
-            print(f"jcl-gen: error: {exc}", file=sys.stderr)
-            write_status(self.sweep_out, run, state="failed", log=str(log), error=str(exc), **where)
+            self._failed(run, log, where, str(exc))
             return False
         write_status(self.sweep_out, run, state="running", log=str(log), **where)
+        # the run's log is its jcl-gen train output: status lines on, as the CLI turns them on
+        with (
+            stream,
+            contextlib.redirect_stderr(stream),
+            contextlib.redirect_stdout(stream),
+            show_progress(),
+        ):
+            result = self._train(run, log, where)
+        if result is _FAILED:
+            return False
+        status_path(self.sweep_out, run).unlink(missing_ok=True)
+        return bool(result)
+
+    def _train(self, run: Run, log: Path, where: dict):
+        """:func:`run_one` inside the run's log, its end echoed; :data:`_FAILED` when it
+        failed (one line in the log and the state; a bug's traceback in the log)."""
+        from ...progress import echo
 
         def heartbeat(position, epoch):
             write_status(
@@ -240,60 +262,48 @@ class SweepJob(Checkpointable):
                 **where,
             )
 
-        # the run's log is its jcl-gen train output: status lines on, as the CLI turns them on
-        with (
-            stream,
-            contextlib.redirect_stderr(stream),
-            contextlib.redirect_stdout(stream),
-            show_progress(),
-        ):
-            echo(
-                f"== {run.id} on {where['host']} (pid {where['pid']}, job {where['job_id']}), "
-                f"{time.strftime('%Y-%m-%d %H:%M:%S')}"
+        echo(
+            f"== {run.id} on {where['host']} (pid {where['pid']}, job {where['job_id']}), "
+            f"{time.strftime('%Y-%m-%d %H:%M:%S')}"
+        )
+        try:
+            result = run_one(
+                self.build,
+                run,
+                device=self.device,
+                workers=self.workers,
+                cache=self.cache,
+                on_epoch_end=heartbeat,
             )
-            try:
-                result = run_one(
-                    self.build,
-                    run,
-                    device=self.device,
-                    workers=self.workers,
-                    cache=self.cache,
-                    on_epoch_end=heartbeat,
-                )
-            except Interrupted as exc:  # the sweep is stopping: the next start resumes
-                echo(f"== {run.id} stopped ({exc}); the next start resumes it")
-                raise SystemExit(128 + exc.signum) from None
-            except UncompletedJobError as exc:  # out of time max_requeues times: not requeued
-                reason = str(exc).strip().removeprefix("Job not requeued because: ").rstrip(".")
-                if "too many" in reason:
-                    reason += " (max_requeues)"
-                message = f"not requeued: {reason}; starting the sweep again resumes it"
-                print(f"jcl-gen: error: {message}", file=sys.stderr)
-                write_status(
-                    self.sweep_out, run, state="failed", log=str(log), error=message, **where
-                )
-                raise
-            except JclError as exc:
-                message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
-                print(f"jcl-gen: error: {message}", file=sys.stderr)
-                write_status(
-                    self.sweep_out, run, state="failed", log=str(log), error=message, **where
-                )
-                return False
-            except Exception as exc:  # a bug: keep the traceback in the log, the line in the state
-                traceback.print_exc()
-                write_status(
-                    self.sweep_out,
-                    run,
-                    state="failed",
-                    log=str(log),
-                    error=f"{type(exc).__name__}: {exc}".splitlines()[0],
-                    **where,
-                )
-                return False
-            echo(f"== {run.id} done: {run.result_path}")
-        status_path(self.sweep_out, run).unlink(missing_ok=True)
-        return bool(result)
+        except Interrupted as exc:  # the sweep is stopping: the next start resumes
+            echo(f"== {run.id} stopped ({exc}); the next start resumes it")
+            raise SystemExit(128 + exc.signum) from None
+        except UncompletedJobError as exc:  # out of time max_requeues times: not requeued
+            reason = str(exc).strip().removeprefix("Job not requeued because: ").rstrip(".")
+            if "too many" in reason:
+                reason += " (max_requeues)"
+            self._failed(
+                run, log, where, f"not requeued: {reason}; starting the sweep again resumes it"
+            )
+            raise
+        except JclError as exc:
+            message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
+            self._failed(run, log, where, message)
+            return _FAILED
+        except Exception as exc:  # a bug: keep the traceback in the log, the line in the state
+            traceback.print_exc()
+            message = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            self._failed(run, log, where, message, show=False)
+            return _FAILED
+        echo(f"== {run.id} done: {run.result_path}")
+        return result
+
+    def _failed(self, run: Run, log: Path, where: dict, message: str, show: bool = True):
+        """The run failed: ``message`` as a ``jcl-gen: error:`` line (``show``) and in its
+        state."""
+        if show:
+            print(f"jcl-gen: error: {message}", file=sys.stderr)
+        write_status(self.sweep_out, run, state="failed", log=str(log), error=message, **where)
 
     def checkpoint(self, *args, **kwargs):
         """Requeue the same job: finished runs are skipped, the current one resumes from its

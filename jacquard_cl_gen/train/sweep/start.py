@@ -164,72 +164,77 @@ def start_sweep(
         when waited for, ``failed`` (run ids).
     """
     runs, _ = prepare(plan)
-    todo, skipped = [], []
-    for run in runs:
-        state = run_state(plan, run)
-        if state["state"] == "done":
-            skipped.append((run.id, "done"))
-        elif state.get("where"):  # running, or queued in a job that is still there
-            skipped.append((run.id, f"{state['state']} ({state['where']})"))
-        else:
-            todo.append(run)
+    todo, skipped = _to_submit(plan, runs)
     folder = fresh_jobs_folder(plan.out)  # never a folder of an earlier start: see there
     for run in todo:  # before submitting: a job that starts at once then writes "running"
-        write_status(
-            plan.out,
-            run,
-            state="queued",
-            host=socket.gethostname(),
-            executor=executor,
-            log=str(log_path(plan.out, run)),
-        )
-    jobs, controller_logs = [], []
-    if todo and executor == "slurm":
-        ex = slurm_executor(folder, slurm)
-        with ex.batch():
-            for run in todo:
-                jobs.append(
-                    ex.submit(
-                        SweepJob(
-                            [run],
-                            plan.out,
-                            plan.build,
-                            device="auto",
-                            threads=slurm.cpus,
-                            workers=workers,
-                            cache=cache,
-                        )
-                    )
-                )
-    elif todo:
-        if executor != "local":
-            raise TrainError(f"--executor {executor}: choose local or slurm")
-        try:
-            controller_logs = _submit_local(
-                plan, todo, local, folder, jobs, workers=workers, cache=cache
-            )
-        except KeyboardInterrupt:  # a stop signal while submitting: stop what started
-            stop_local_jobs(jobs)
-            raise
+        _mark_queued(plan, run, executor)
+    jobs, controller_logs = _submit(
+        plan, todo, folder, executor, local=local, slurm=slurm, workers=workers, cache=cache
+    )
     shares = _job_runs(todo, executor, len(jobs))
     for job, share in zip(jobs, shares):
         for run in share:
             if read_status(status_path(plan.out, run)).get("state") == "queued":
-                write_status(
-                    plan.out,
-                    run,
-                    state="queued",
-                    job_id=str(job.job_id),
-                    host=socket.gethostname(),
-                    executor=executor,
-                    log=str(log_path(plan.out, run)),
-                )
+                _mark_queued(plan, run, executor, job_id=str(job.job_id))
     outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped, "runs": runs}
     if wait if wait is not None else executor == "local":
         outcome["failed"] = wait_for(
             jobs, todo, plan.out, shares=shares, controller_logs=controller_logs or None
         )
     return outcome
+
+
+def _to_submit(plan: SweepPlan, runs: Sequence[Run]):
+    """(runs to submit, (run id, why) of the runs skipped: done, or running / queued in a job
+    that is still there)."""
+    todo, skipped = [], []
+    for run in runs:
+        state = run_state(plan, run)
+        if state["state"] == "done":
+            skipped.append((run.id, "done"))
+        elif state.get("where"):
+            skipped.append((run.id, f"{state['state']} ({state['where']})"))
+        else:
+            todo.append(run)
+    return todo, skipped
+
+
+def _mark_queued(plan: SweepPlan, run: Run, executor: str, **job) -> None:
+    host = socket.gethostname()
+    log = str(log_path(plan.out, run))
+    write_status(plan.out, run, state="queued", **job, host=host, executor=executor, log=log)
+
+
+def _submit(plan, todo, folder, executor, *, local, slurm, workers, cache):
+    """(submitit jobs, the controller stderr file of each local job: empty for Slurm)."""
+    if not todo:
+        return [], []
+    if executor == "slurm":
+        ex = slurm_executor(folder, slurm)
+        with ex.batch():
+            jobs = [
+                ex.submit(
+                    SweepJob(
+                        [run],
+                        plan.out,
+                        plan.build,
+                        device="auto",
+                        threads=slurm.cpus,
+                        workers=workers,
+                        cache=cache,
+                    )
+                )
+                for run in todo
+            ]
+        return jobs, []
+    if executor != "local":
+        raise TrainError(f"--executor {executor}: choose local or slurm")
+    jobs = []
+    try:
+        return jobs, _submit_local(plan, todo, local, folder, jobs, workers=workers, cache=cache)
+    except KeyboardInterrupt:  # a stop signal while submitting: stop what started
+        stop_local_jobs(jobs)
+        raise
 
 
 def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> List[Path]:
@@ -304,7 +309,7 @@ def wait_for(
             share = shares[k] if shares else ()
             why = job_failure(job, controller_logs[k]) if controller_logs else None
             if why is not None:
-                failed.append(_unfinished(job, share, sweep_out, why))
+                failed.append(_ended_without_result(job, share, sweep_out, why))
                 continue
             try:
                 job.result()
@@ -317,7 +322,7 @@ def wait_for(
     return failed
 
 
-def _unfinished(job, share: Sequence[Run], sweep_out, why: str) -> str:
+def _ended_without_result(job, share: Sequence[Run], sweep_out, why: str) -> str:
     """The line for a local job that ended without a result; its unfinished runs are marked
     failed with it (``--status`` shows it; the next start runs them again)."""
     left = [run for run in share if not run.result_path.exists()]
