@@ -196,61 +196,29 @@ def command(
     Starting the same sweep again skips finished runs, resumes interrupted ones from their
     last epoch checkpoint and refuses results or a sweep of other options in OUT.
     """
-    from ..progress import echo
-    from ..train.sweep.plan import SweepPlan
-
-    grids = tuple(
-        (m, v)
-        for m, v in (
-            (m, _grid(grid_options[f"grid_{m.replace('-', '_')}"], f"--grid-{m}"))
-            for m in table1_grids()
-        )
-        if v is not None
-    )
-    plan = SweepPlan(
-        build=str(Path(build).resolve()),
-        out=str(Path(out_dir).resolve()),
-        **(
-            {"methods": tuple(m.strip() for m in methods.split(",") if m.strip())}
-            if methods
-            else {}
-        ),
-        orders=_ints(orders, "--orders"),
-        seeds=_ints(seeds, "--seeds"),
-        grids=grids,
+    plan = _plan(
+        build,
+        out_dir,
+        methods,
+        orders,
+        seeds,
         grid_epochs=grid_epochs,
         profile=profile,
         quick=quick,
         tasks=tasks,
         epochs=epochs,
-        init=str(Path(init).resolve()) if init else None,
+        init=init,
         weights=weights,
+        grid_options=grid_options,
     )
     if show_status:
-        from ..train.sweep.start import status_lines, status_plan, sweep_status
-
-        given = click.get_current_context().get_parameter_source("seeds")
-        plan = status_plan(
-            plan,
-            methods=plan.methods if methods else None,
-            orders=plan.orders,
-            seeds=plan.seeds if given == click.core.ParameterSource.COMMANDLINE else None,
-        )
-        lines, summary = status_lines(sweep_status(plan))
-        click.echo("\n".join(lines))
-        echo(summary)
+        _show_status(plan, methods)
         return
     from .train import _require_torch
 
     _require_torch()
     if dry_run:
-        from ..train.sweep.estimate import estimate, plan_lines
-        from ..train.sweep.start import check_folder
-
-        runs, _ = check_folder(plan)
-        lines, summary = plan_lines(runs, estimate(plan.build, runs, device))
-        click.echo("\n".join(lines))
-        echo(summary)
+        _dry_run(plan, device)
         return
     from ..signals import StopSignals
     from ..train.sweep.executors import load_slurm_settings
@@ -274,6 +242,72 @@ def command(
         outcome = start_sweep(
             plan, executor=executor, local=local, slurm=slurm, workers=workers, cache=cache
         )
+    _report(outcome, build, out_dir, executor)
+
+
+def _plan(build, out_dir, methods, orders, seeds, *, grid_options, init, **options):
+    """The SweepPlan of the command's options (paths made absolute, lists parsed)."""
+    from ..train.sweep.plan import SweepPlan
+
+    grids = tuple(
+        (m, v)
+        for m, v in (
+            (m, _grid(grid_options[f"grid_{m.replace('-', '_')}"], f"--grid-{m}"))
+            for m in table1_grids()
+        )
+        if v is not None
+    )
+    return SweepPlan(
+        build=str(Path(build).resolve()),
+        out=str(Path(out_dir).resolve()),
+        **(
+            {"methods": tuple(m.strip() for m in methods.split(",") if m.strip())}
+            if methods
+            else {}
+        ),
+        orders=_ints(orders, "--orders"),
+        seeds=_ints(seeds, "--seeds"),
+        grids=grids,
+        init=str(Path(init).resolve()) if init else None,
+        **options,
+    )
+
+
+def _show_status(plan, methods) -> None:
+    """``--status``: the plan the folder's sweep was started with, narrowed to the methods,
+    orders and seeds given."""
+    from ..progress import echo
+    from ..train.sweep.start import status_lines, status_plan, sweep_status
+
+    given = click.get_current_context().get_parameter_source("seeds")
+    plan = status_plan(
+        plan,
+        methods=plan.methods if methods else None,
+        orders=plan.orders,
+        seeds=plan.seeds if given == click.core.ParameterSource.COMMANDLINE else None,
+    )
+    lines, summary = status_lines(sweep_status(plan))
+    click.echo("\n".join(lines))
+    echo(summary)
+
+
+def _dry_run(plan, device) -> None:
+    """``--dry-run``: each run with its estimated cost; nothing submitted."""
+    from ..progress import echo
+    from ..train.sweep.estimate import estimate, plan_lines
+    from ..train.sweep.start import check_folder
+
+    runs, _ = check_folder(plan)
+    lines, summary = plan_lines(runs, estimate(plan.build, runs, device))
+    click.echo("\n".join(lines))
+    echo(summary)
+
+
+def _report(outcome, build, out_dir, executor) -> None:
+    """What a start did: runs skipped, runs submitted, the first failure as the error, and
+    the result files there are."""
+    from ..progress import echo
+
     for run_id, why in outcome["skipped"]:
         echo(f"{run_id}: skipped, {why}")
     ids = sorted({str(job.job_id) for job in outcome["jobs"]})
