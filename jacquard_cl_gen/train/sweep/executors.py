@@ -239,7 +239,9 @@ def start_local_job(executor, job, controller_log, runs: str):
 
 
 def _words(exc: OSError) -> str:
-    return f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror or str(exc)
+    from ...fileio import os_reason
+
+    return f"{exc.filename}: {os_reason(exc)}" if exc.filename else os_reason(exc)
 
 
 def job_failure(job, controller_log) -> Optional[str]:

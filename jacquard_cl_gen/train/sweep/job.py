@@ -335,19 +335,25 @@ def read_status(path: Path) -> dict:
     return read_state_json(path, "sweep run state") or {}
 
 
-def read_log_tail(path: Path, size: int) -> str:
-    """The last ``size`` bytes of a run log as text; ``""`` when it is missing or is not a
-    regular file (a FIFO is not waited on, a device not read, a link not followed)."""
+def read_log_bytes(path: Path, start: Optional[int], size: int) -> bytes:
+    """Up to ``size`` bytes of a run log from offset ``start`` (None: its last ``size``
+    bytes); nothing from a file that is missing or not regular (a FIFO is not waited on, a
+    device not read, a link not followed: a link would show another file)."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
     except OSError:
-        return ""
+        return b""
     with os.fdopen(fd, "rb") as stream:
         info = os.fstat(stream.fileno())
         if not stat.S_ISREG(info.st_mode):
-            return ""
-        stream.seek(max(0, info.st_size - size))
-        return stream.read(size).decode("utf-8", "replace")
+            return b""
+        stream.seek(max(0, info.st_size - size) if start is None else start)
+        return stream.read(size)
+
+
+def read_log_tail(path: Path, size: int) -> str:
+    """The last ``size`` bytes of a run log as text (:func:`read_log_bytes`)."""
+    return read_log_bytes(path, None, size).decode("utf-8", "replace")
 
 
 def open_log(path: Path):

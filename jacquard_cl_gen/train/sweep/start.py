@@ -11,7 +11,6 @@ import dataclasses
 import json
 import os
 import socket
-import stat
 import subprocess
 import time
 from dataclasses import dataclass
@@ -36,6 +35,7 @@ from .job import (
     fresh_jobs_folder,
     log_path,
     private_state,
+    read_log_bytes,
     read_log_tail,
     read_state_json,
     read_status,
@@ -341,26 +341,12 @@ def _show_progress(runs: Sequence[Run], sweep_out, shown: dict) -> None:
     for run in runs:
         log = log_path(sweep_out, run)
         start = shown.get(run.id, 0)
-        text = _read_from(log, start)
+        text = read_log_bytes(log, start, 1 << 20)
         complete = text[: text.rfind(b"\n") + 1]
         shown[run.id] = start + len(complete)
         for line in complete.decode("utf-8", "replace").splitlines():
             if line.strip():
                 echo(f"{run.id}: {line.strip()}")
-
-
-def _read_from(path: Path, start: int, limit: int = 1 << 20) -> bytes:
-    """Up to ``limit`` bytes of a run log from ``start``; nothing from a link or a file that is
-    not regular (a planted FIFO would block, a link would show another file)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-    except OSError:
-        return b""
-    with os.fdopen(fd, "rb") as stream:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            return b""
-        stream.seek(start)
-        return stream.read(limit)
 
 
 def _alive(status: dict) -> Optional[str]:
