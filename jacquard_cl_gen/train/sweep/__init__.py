@@ -2,7 +2,8 @@
 
 ``plan`` (torch-free) expands the options into runs; ``job`` is what a submitted job
 runs; ``executors`` makes the submitit executors; ``start`` submits, skips, refuses and
-reports; ``estimate`` prices a plan from a measured step time (``--dry-run``).
+reports; ``wait`` waits for the jobs of a start; ``estimate`` prices a plan from a measured
+step time (``--dry-run``).
 """
 
 from .plan import SweepPlan, Run, expand, make_config
