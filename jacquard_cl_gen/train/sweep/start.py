@@ -11,17 +11,23 @@ import dataclasses
 import json
 import os
 import socket
-import stat
 import subprocess
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
 
 from ..config import TrainError
+from ...fileio import pid_alive
 from ...score.results import read_result, write_json
 from ...signals import starting_workers
-from .executors import local_executor, local_split, slurm_executor, stop_local_jobs
+from .executors import (
+    CONTROLLER_LOG,
+    local_executor,
+    local_split,
+    slurm_executor,
+    start_local_job,
+    stop_local_jobs,
+)
 from .job import (
     SweepJob,
     fresh_jobs_folder,
@@ -34,6 +40,7 @@ from .job import (
     write_status,
 )
 from .plan import Run, SweepPlan, check_result, expand, first_difference
+from .wait import wait_for
 
 STATES = ("pending", "running", "done", "failed")
 # plan fields every run of a results folder shares
@@ -155,80 +162,93 @@ def start_sweep(
         when waited for, ``failed`` (run ids).
     """
     runs, _ = prepare(plan)
+    todo, skipped = _to_submit(plan, runs)
+    folder = fresh_jobs_folder(plan.out)  # never a folder of an earlier start: see there
+    for run in todo:  # before submitting: a job that starts at once then writes "running"
+        _mark_queued(plan, run, executor)
+    jobs, controller_logs = _submit(
+        plan, todo, folder, executor, local=local, slurm=slurm, workers=workers, cache=cache
+    )
+    shares = _job_runs(todo, executor, len(jobs))
+    for job, share in zip(jobs, shares):
+        for run in share:
+            if read_status(status_path(plan.out, run)).get("state") == "queued":
+                _mark_queued(plan, run, executor, job_id=str(job.job_id))
+    outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped, "runs": runs}
+    if wait if wait is not None else executor == "local":
+        outcome["failed"] = wait_for(
+            jobs, todo, plan.out, shares=shares, controller_logs=controller_logs or None
+        )
+    return outcome
+
+
+def _to_submit(plan: SweepPlan, runs: Sequence[Run]):
+    """(runs to submit, (run id, why) of the runs skipped: done, or running / queued in a job
+    that is still there)."""
     todo, skipped = [], []
     for run in runs:
         state = run_state(plan, run)
         if state["state"] == "done":
             skipped.append((run.id, "done"))
-        elif state.get("where"):  # running, or queued in a job that is still there
+        elif state.get("where"):
             skipped.append((run.id, f"{state['state']} ({state['where']})"))
         else:
             todo.append(run)
-    folder = fresh_jobs_folder(plan.out)  # never a folder of an earlier start: see there
-    for run in todo:  # before submitting: a job that starts at once then writes "running"
-        write_status(
-            plan.out,
-            run,
-            state="queued",
-            host=socket.gethostname(),
-            executor=executor,
-            log=str(log_path(plan.out, run)),
-        )
-    jobs = []
-    if todo and executor == "slurm":
+    return todo, skipped
+
+
+def _mark_queued(plan: SweepPlan, run: Run, executor: str, **job) -> None:
+    host = socket.gethostname()
+    log = str(log_path(plan.out, run))
+    write_status(plan.out, run, state="queued", **job, host=host, executor=executor, log=log)
+
+
+def _submit(plan, todo, folder, executor, *, local, slurm, workers, cache):
+    """(submitit jobs, the controller stderr file of each local job: empty for Slurm)."""
+    if not todo:
+        return [], []
+    if executor == "slurm":
         ex = slurm_executor(folder, slurm)
         with ex.batch():
-            for run in todo:
-                jobs.append(
-                    ex.submit(
-                        SweepJob(
-                            [run],
-                            plan.out,
-                            plan.build,
-                            device="auto",
-                            threads=slurm.cpus,
-                            workers=workers,
-                            cache=cache,
-                        )
+            jobs = [
+                ex.submit(
+                    SweepJob(
+                        [run],
+                        plan.out,
+                        plan.build,
+                        device="auto",
+                        threads=slurm.cpus,
+                        workers=workers,
+                        cache=cache,
                     )
                 )
-    elif todo:
-        if executor != "local":
-            raise TrainError(f"--executor {executor}: choose local or slurm")
-        try:
-            _submit_local(plan, todo, local, folder, jobs, workers=workers, cache=cache)
-        except KeyboardInterrupt:  # a stop signal while submitting: stop what started
-            stop_local_jobs(jobs)
-            raise
-    for job, share in zip(jobs, _job_runs(todo, executor, len(jobs))):
-        for run in share:
-            if read_status(status_path(plan.out, run)).get("state") == "queued":
-                write_status(
-                    plan.out,
-                    run,
-                    state="queued",
-                    job_id=str(job.job_id),
-                    host=socket.gethostname(),
-                    executor=executor,
-                    log=str(log_path(plan.out, run)),
-                )
-    outcome = {"jobs": jobs, "submitted": [r.id for r in todo], "skipped": skipped, "runs": runs}
-    if wait if wait is not None else executor == "local":
-        outcome["failed"] = wait_for(jobs, todo, plan.out)
-    return outcome
+                for run in todo
+            ]
+        return jobs, []
+    if executor != "local":
+        raise TrainError(f"--executor {executor}: choose local or slurm")
+    jobs = []
+    try:
+        return jobs, _submit_local(plan, todo, local, folder, jobs, workers=workers, cache=cache)
+    except KeyboardInterrupt:  # a stop signal while submitting: stop what started
+        stop_local_jobs(jobs)
+        raise
 
 
-def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> None:
-    """N local jobs over ``todo``, appended to ``jobs`` as each starts.
+def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> List[Path]:
+    """N local jobs over ``todo``, appended to ``jobs`` as each starts; returns the file that
+    takes each job's controller stderr (:func:`~.executors.start_local_job`).
 
     They start with the stop signals ignored (``signals.starting_workers``): a Ctrl-C or a
     ``timeout`` that signals the whole process group reaches only this process, which then
     stops them (:func:`~.executors.stop_local_jobs`); submitit's controller would print a
     traceback, and its jobs keep training after a SIGTERM (submitit ignores it)."""
     split = local_split(min(local.parallel, len(todo)), local.devices, local.cores)
+    logs = []
     for k, (gpu, threads) in enumerate(split):
+        share = todo[k :: len(split)]
         job = SweepJob(
-            todo[k :: len(split)],
+            share,
             plan.out,
             plan.build,
             device="cpu" if gpu is None else "cuda",
@@ -237,8 +257,18 @@ def _submit_local(plan, todo, local, folder, jobs, *, workers, cache) -> None:
             cache=cache,
         )
         ex = local_executor(folder, gpu=gpu, timeout_min=local.timeout_min)
-        with starting_workers():
-            jobs.append(ex.submit(job))
+        logs.append(Path(folder) / CONTROLLER_LOG.format(k=k))
+        try:
+            with starting_workers():
+                jobs.append(start_local_job(ex, job, logs[-1], ", ".join(r.id for r in share)))
+        except TrainError as exc:  # no job for these runs: stop the others, say why
+            stop_local_jobs(jobs)
+            for run in share:
+                write_status(
+                    plan.out, run, state="failed", error=str(exc), log=str(log_path(plan.out, run))
+                )
+            raise
+    return logs
 
 
 def _job_runs(todo: List[Run], executor: str, n_jobs: int):
@@ -247,65 +277,11 @@ def _job_runs(todo: List[Run], executor: str, n_jobs: int):
     return [todo[k::n_jobs] for k in range(n_jobs)]
 
 
-def wait_for(jobs, runs: Sequence[Run] = (), sweep_out=None, poll: float = 1.0) -> List[str]:
-    """Wait for every job, printing each run's new log lines (its epochs, tests, end) as a
-    status line ``<run id>: <line>``; the one-line errors of the jobs that failed.
-
-    A stop signal (Ctrl-C, or SIGTERM / SIGHUP inside ``signals.StopSignals``) stops the
-    jobs and every process they started (they resume at the next start), then goes on."""
-    shown: dict = {}
-    try:
-        while not all(job.done() for job in jobs):
-            _show_progress(runs, sweep_out, shown)
-            time.sleep(poll)
-        _show_progress(runs, sweep_out, shown)
-        failed = []
-        for job in jobs:
-            try:
-                job.result()
-            except Exception as exc:  # submitit re-raises the job's error with its traceback
-                lines = [line for line in str(exc).splitlines() if line.strip()]
-                failed.append(lines[-1] if lines else type(exc).__name__)
-    except KeyboardInterrupt:
-        stop_local_jobs(jobs)
-        raise
-    return failed
-
-
-def _show_progress(runs: Sequence[Run], sweep_out, shown: dict) -> None:
-    """Echo the lines each run's log gained since the last call (read from where it was)."""
-    from ...progress import echo
-
-    for run in runs:
-        log = log_path(sweep_out, run)
-        start = shown.get(run.id, 0)
-        text = _read_from(log, start)
-        complete = text[: text.rfind(b"\n") + 1]
-        shown[run.id] = start + len(complete)
-        for line in complete.decode("utf-8", "replace").splitlines():
-            if line.strip():
-                echo(f"{run.id}: {line.strip()}")
-
-
-def _read_from(path: Path, start: int, limit: int = 1 << 20) -> bytes:
-    """Up to ``limit`` bytes of a run log from ``start``; nothing from a link or a file that is
-    not regular (a planted FIFO would block, a link would show another file)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-    except OSError:
-        return b""
-    with os.fdopen(fd, "rb") as stream:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            return b""
-        stream.seek(start)
-        return stream.read(limit)
-
-
 def _alive(status: dict) -> Optional[str]:
     """Where the run is running now, or None when its process / job is gone."""
     if status.get("host") == socket.gethostname() and status.get("executor") != "slurm":
         pid = status.get("pid")
-        if isinstance(pid, int) and _pid_alive(pid):
+        if isinstance(pid, int) and pid_alive(pid):
             return f"pid {pid} on {status['host']}"
         return None
     job = status.get("job_id")
@@ -326,16 +302,6 @@ def _alive(status: dict) -> Optional[str]:
             return f"slurm job {job} (squeue failed: {why})"
         return f"slurm job {job}, {out.stdout.split()[0].lower()}" if out.stdout.strip() else None
     return None
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def run_state(plan: SweepPlan, run: Run) -> dict:
