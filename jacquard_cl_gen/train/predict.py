@@ -108,8 +108,17 @@ def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, w
 
     size = int(meta["size"])
     sets, kind = {}, None
+    heads = getattr(model, "head_tasks", None)  # a --multi-head model: each task its head
+    missing = [t for t in chosen if heads is not None and t not in heads]
+    if missing:
+        raise TrainError(
+            f"{build}: task {missing[0]!r} has no class head in these multi-head weights "
+            f"(heads: {', '.join(heads)})"
+        )
     for task_id in progress(chosen, desc="predicting", unit="task"):
         dataset = GraspDataset(build, task_id, split, size=size)
+        if heads is not None:
+            model.current_head = heads.index(task_id)
         maps, logits, _, _ = predict(model, dataset, collate, dev, batch_size, workers)
         arrays = {"sample_id": list(dataset.sample_ids)}
         if size == dataset.source_size:

@@ -86,6 +86,11 @@ def save_weights(
         "tool_version": str(__version__),
         "torch_version": str(torch.__version__),
     }
+    if getattr(model, "task_heads", None) is not None:  # --multi-head: which head is whose
+        content["task_heads"] = {
+            "tasks": list(source.task_ids),
+            "classes": [list(h) for h in model.task_heads],
+        }
     return write_hashed(path, content, "weights")
 
 
@@ -212,9 +217,14 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
         )
     _check_content(path, content)
     config = TrainConfig.from_dict(content["config"])
+    heads = content.get("task_heads")
     model = GraspNet(
-        n_classes=content["n_classes"], in_channels=content["in_channels"], dropout=config.dropout
+        n_classes=content["n_classes"],
+        in_channels=content["in_channels"],
+        dropout=config.dropout,
+        task_heads=None if heads is None else heads["classes"],
     )
+    model.head_tasks = None if heads is None else list(heads["tasks"])
     try:
         model.load_state_dict(content["model"])
     except (RuntimeError, KeyError) as exc:
@@ -272,7 +282,7 @@ def _check_content(path, content: dict) -> None:
             raise TrainError(
                 f"{path}: weights {key} must be an integer, got {type(value).__name__}"
             )
-    head = content["model"].get("classifier.weight")
+    head = content["model"].get("classifier.weight", content["model"].get("classifiers.0.weight"))
     rows = head.shape[0] if isinstance(head, torch.Tensor) and head.ndim == 2 else None
     if content["n_classes"] < 1 or content["n_classes"] != rows:
         raise TrainError(
@@ -299,6 +309,32 @@ def _check_content(path, content: dict) -> None:
             f"{path}: weights width_scale must be a positive number of pixels, got {scale!r}"
         )
     _check_run(path, content)
+    _check_task_heads(path, content)
+
+
+def _check_task_heads(path, content: dict) -> None:
+    """A multi-head file's ``task_heads``: task ids and each head's classes, one per head."""
+    heads = content.get("task_heads")
+    if heads is None:
+        return
+    n = content["n_classes"]
+    ok = (
+        isinstance(heads, dict)
+        and _names(heads.get("tasks"))
+        and isinstance(heads.get("classes"), list)
+        and len(heads["classes"]) == len(heads["tasks"])
+        and all(
+            isinstance(h, list)
+            and h
+            and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < n for c in h)
+            for h in heads["classes"]
+        )
+    )
+    if not ok:
+        raise TrainError(
+            f"{path}: weights task_heads must give task ids and, per head, class labels in "
+            f"0..{n - 1}"
+        )
 
 
 def _names(value) -> bool:
