@@ -189,17 +189,10 @@ def command(
     when a run with the same options was interrupted; the result file equals
     an uninterrupted run's. Wall times go to <out>/timing/<method>-order<N>.json.
     """
-    if workers < 0:
-        raise JclError(f"--workers must be >= 0, got {workers}")
     _require_torch()
     from ..progress import echo
-    from ..train.speed import set_threads
-
-    echo(set_threads(threads))
-    from ..torch_data import retain_freed_memory
-
-    retain_freed_memory()  # batches reuse freed memory instead of faulting in new pages
-    from ..train.config import TrainConfig, TrainError, profile_config, quick_config
+    from ..train.config import TrainConfig, grid_values, profile_config, quick_config
+    from ..train.grid import run_training
 
     config = profile_config(
         TrainConfig(method=method, order=order, seed=seed, tasks=tasks), profile
@@ -218,37 +211,23 @@ def command(
         **method_options,
     )
     config = config.replace(**{k: v for k, v in given.items() if v is not None})
-    from ..fileio import check_output_folder, check_outputs, output_folder
-    from ..signals import StopSignals
-    from ..train.checkpoint import checkpoint_path
-    from ..train.weights import weights_path
-
-    name = config.run_name()
-    check_output_folder(out_dir, "results", TrainError)
-    check_outputs(
-        [
-            Path(out_dir) / f"{name}.json",
-            checkpoint_path(out_dir, name),
-            weights_path(out_dir, name),
-        ],
-        "training output",
-        TrainError,
-    )
-    # SIGTERM/SIGHUP unwind as Ctrl-C does; a results folder made for a run that fails stays only if used
-    with StopSignals(), output_folder(out_dir, "results", TrainError):
-        result = _run(
+    try:  # the library checks the outputs, sets the threads and handles the stop signals
+        result = run_training(
             build,
             config,
-            grid,
-            grid_epochs,
             out_dir,
-            device,
-            workers,
-            compile_model,
-            weights,
-            cache,
-            init,
+            grid=grid_values(grid) if grid else None,
+            grid_epochs=grid_epochs,
+            threads="auto" if threads is None else threads,
+            device=device,
+            workers=workers,
+            compile=compile_model,
+            weights=weights,
+            cache=cache,
+            init=init,
         )
+    except JclError as exc:
+        raise one_line(exc) from None
     one = result["metrics"]["one_grasp"]
     echo(
         f"{result['name']}: A1 {100 * one['final_A']:.1f}%"
@@ -261,43 +240,3 @@ def command(
             f"its accuracies are not benchmark results"
         )
     click.echo(Path(out_dir) / f"{result['name']}.json")
-
-
-def _run(
-    build, config, grid, grid_epochs, out_dir, device, workers, compile_model, weights, cache, init
-):
-    """One run, or a grid search then the final run; a library error in one line."""
-    from ..train.config import grid_values
-
-    try:
-        if grid:
-            from ..train.grid import grid_search
-
-            return grid_search(
-                build,
-                config,
-                grid_values(grid),
-                out_dir,
-                grid_epochs=grid_epochs,
-                device=device,
-                workers=workers,
-                compile=compile_model,
-                weights=weights,
-                cache=cache,
-                init=init,
-            )
-        from ..train.loop import train_run
-
-        return train_run(
-            build,
-            config,
-            out_dir,
-            device=device,
-            workers=workers,
-            compile=compile_model,
-            weights=weights,
-            cache=cache,
-            init=init,
-        )
-    except JclError as exc:
-        raise one_line(exc) from None

@@ -19,10 +19,20 @@ from .catalogue import grid_parameters
 from .. import fileio
 from ..errors import JclError
 from .config import TrainConfig, TrainError, recorded_config
-from .loop import train_run
+from .loop import check_run_outputs, stop_signals, train_run, use_threads
 
 # method -> the hyperparameter its grid searches (the catalogue's ``grid`` entries)
 GRID_PARAMETER = grid_parameters()
+
+
+def run_training(build, config: TrainConfig, out_dir, *, grid=None, grid_epochs: int = 2,
+                 **options) -> dict:  # fmt: skip
+    """What ``jcl-gen train`` runs: :func:`grid_search` over ``grid`` (values of the method's
+    grid hyperparameter) when given, else :func:`~.loop.train_run`; ``options`` go to them
+    (``threads``, ``device``, ``workers``, ``compile``, ``weights``, ``cache``, ``init``)."""
+    if grid:
+        return grid_search(build, config, grid, out_dir, grid_epochs=grid_epochs, **options)
+    return train_run(build, config, out_dir, **options)
 
 
 def grid_search(
@@ -32,17 +42,15 @@ def grid_search(
     out_dir,
     *,
     grid_epochs: int = 2,
-    device: str = "auto",
-    workers: int = 0,
-    compile: bool = False,
-    weights: str = "final",
-    cache: bool = False,
-    init=None,
+    threads=None,
+    **options,
 ) -> dict:
     """Pick ``config``'s regularisation strength from ``values`` by validation; run it fully.
 
-    ``compile``, ``weights``, ``cache`` and ``init`` are passed to :func:`~.loop.train_run` (the short grid
-    runs keep no weights).
+    ``options`` (``device``, ``workers``, ``compile``, ``weights``, ``cache``, ``init``) are
+    passed to :func:`~.loop.train_run` (the short grid runs keep no weights); ``threads`` is
+    set once, before the first short run (:func:`~.loop.use_threads`). The final run's outputs
+    are checked before the grid starts.
 
     Returns
     -------
@@ -53,50 +61,35 @@ def grid_search(
         raise TrainError(
             f"--grid applies to {' and '.join(GRID_PARAMETER)}, not to method {config.method}"
         )
+    use_threads(threads)
+    check_run_outputs(out_dir, config.run_name())
+    with stop_signals(), fileio.output_folder(out_dir, "results", TrainError):
+        grid = _search(build, config, values, out_dir, grid_epochs, options)
+        final = config.replace(**{grid["parameter"]: grid["chosen"]})
+        return train_run(build, final, out_dir, extra={"grid": grid}, **options)
+
+
+def _search(build, config: TrainConfig, values, out_dir, grid_epochs: int, options: dict) -> dict:
+    """The short runs of the grid (those already finished are read back); the grid record."""
     parameter = GRID_PARAMETER[config.method]
+    short_options = {**options, "weights": "none"}
     scores = []
     for value in values:
         short = config.replace(**{parameter: float(value)}, epochs=min(config.epochs, grid_epochs))
         name = f"{config.run_name()}-{parameter}-{value:g}"
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
         fileio.make_own_folder(Path(out_dir) / "grid", "grid search", TrainError)
-        result = _finished(Path(out_dir) / "grid" / f"{name}.json", short, init)
+        result = _finished(Path(out_dir) / "grid" / f"{name}.json", short, options.get("init"))
         if result is None:
-            result = train_run(
-                build,
-                short,
-                Path(out_dir) / "grid",
-                device=device,
-                workers=workers,
-                name=name,
-                compile=compile,
-                weights="none",
-                cache=cache,
-                init=init,
-            )
+            result = train_run(build, short, Path(out_dir) / "grid", name=name, **short_options)
         scores.append(float(np.mean(result["final_validation"]["one_grasp"])))
-    chosen = float(values[int(np.argmax(scores))])
-    final = config.replace(**{parameter: chosen})
-    grid = {
+    return {
         "parameter": parameter,
         "values": [float(v) for v in values],
         "scores": scores,
-        "chosen": chosen,
+        "chosen": float(values[int(np.argmax(scores))]),
         "grid_epochs": min(config.epochs, grid_epochs),
         "criterion": "mean final validation 1-GA over all tasks",
     }
-    return train_run(
-        build,
-        final,
-        out_dir,
-        device=device,
-        workers=workers,
-        extra={"grid": grid},
-        compile=compile,
-        weights=weights,
-        cache=cache,
-        init=init,
-    )
 
 
 def _finished(path: Path, config: TrainConfig, init):
