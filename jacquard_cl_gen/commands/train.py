@@ -6,6 +6,7 @@ import click
 
 from ..errors import JclError
 from ..train.catalogue import CATALOGUE, grid_parameters, hyperparameters
+from ..train.config import EVAL_EVERY
 
 
 def one_line(exc: JclError) -> JclError:
@@ -97,6 +98,21 @@ def _hyperparameter_options(command):
     help="CPU smoke profile: 32 px, 1 epoch, 16 train / 20 val+test images per task.",
 )
 @click.option("--tasks", type=int, help="Only the first K tasks of the order.")
+@click.option(
+    "--online",
+    is_flag=True,
+    help="Online protocol: one pass over each task's training stream in batches of "
+    "--batch-size (1 epoch, no best-epoch selection), the test accuracy of every seen task "
+    "measured every --eval-every samples and at each task's end (the result's anytime curve). "
+    "Not for methods with a joint stage or an extra pass after each task "
+    f"({', '.join(e.name for e in CATALOGUE if e.joint or e.task_end_pass is not None)}).",
+)
+@click.option(
+    "--eval-every",
+    type=int,
+    help="With --online: training samples between two points of the curve, counted over "
+    f"the run [{EVAL_EVERY}].",
+)
 @click.option("--workers", default=0, show_default=True, help="DataLoader workers.")
 @click.option(
     "--precision",
@@ -172,6 +188,8 @@ def command(
     positive_weight,
     quick,
     tasks,
+    online,
+    eval_every,
     workers,
     precision,
     channels_last,
@@ -191,7 +209,13 @@ def command(
     """
     _require_torch()
     from ..progress import echo
-    from ..train.config import TrainConfig, grid_values, profile_config, quick_config
+    from ..train.config import (
+        TrainConfig,
+        grid_values,
+        online_config,
+        profile_config,
+        quick_config,
+    )
     from ..train.grid import run_training
 
     config = profile_config(
@@ -199,6 +223,10 @@ def command(
     )
     if quick:
         config = quick_config(config)
+    if online:
+        config = online_config(config, eval_every)
+    elif eval_every is not None:
+        raise JclError("--eval-every needs --online (the curve of the online protocol)")
     given = dict(
         epochs=epochs,
         size=size,

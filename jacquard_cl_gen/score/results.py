@@ -158,6 +158,10 @@ def _accuracy(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value <= 1
 
 
+# optional fields written only when set, so that a result without them reads as it did before
+_WRITTEN_WHEN_SET = ("anytime",)
+
+
 @dataclasses.dataclass(frozen=True)
 class RunResult:
     """One continual-learning run's result: what every producer writes and the report reads.
@@ -182,6 +186,10 @@ class RunResult:
     decode, build, size, tool_version, python
         Provenance (``docs/training.md``); ``producer`` one of :data:`PRODUCERS`, ``build``
         a :func:`build_provenance` record, ``decode`` a ``DecodeConfig.to_dict()``.
+    anytime : mapping or None
+        The online protocol's curve (``{"eval_every", "batch_size", "points": [{"samples",
+        "task", "accuracy": {metric: [float or None] * T}}]}``, docs/training.md); None for
+        a run without one, and then not written.
     extra : mapping
         What a producer records beyond the shared fields (the trainer's epoch log and
         device, ``record``'s predictions files, ...), written at the top level as given.
@@ -217,6 +225,7 @@ class RunResult:
     size: Optional[int] = None
     tool_version: Optional[str] = None
     python: Optional[str] = None
+    anytime: Optional[Mapping[str, Any]] = None
     extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     upgraded_from: Optional[int] = None
 
@@ -245,8 +254,11 @@ class RunResult:
         """The file's content: plain JSON-ready values, ``metrics`` derived from the matrices."""
         out = {"format": FORMAT, "format_version": FORMAT_VERSION}
         for field in dataclasses.fields(self):
-            if field.name not in ("extra", "upgraded_from"):
+            if field.name not in ("extra", "upgraded_from", *_WRITTEN_WHEN_SET):
                 out[field.name] = _thaw(getattr(self, field.name))
+        for name in _WRITTEN_WHEN_SET:
+            if getattr(self, name) is not None:
+                out[name] = _thaw(getattr(self, name))
         out["metrics"] = self.summaries()
         if self.upgraded_from is not None:
             out["upgraded_from"] = self.upgraded_from
@@ -331,6 +343,7 @@ _FIELD_TYPES = (
     ("config", (Mapping,), "a mapping"),
     ("decode", (Mapping,), "a mapping"),
     ("build", (Mapping,), "a mapping"),
+    ("anytime", (Mapping,), "a mapping"),
 )
 
 

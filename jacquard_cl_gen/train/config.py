@@ -81,6 +81,14 @@ class TrainConfig:
         gradients and optimiser state are float32 either way.
     channels_last : bool
         NHWC memory format for the network (a speed switch; same maths, other kernels).
+    online : bool
+        The online protocol (:func:`online_config`): one pass over each task's training stream
+        (``epochs`` must be 1), the test accuracy of every seen task measured every
+        ``eval_every`` training samples and at each task's end (``RunResult.anytime``).
+        Recorded only when set, so the epoch protocol's configs are what they were.
+    eval_every : int or None
+        Training samples between two measurements of the online protocol's curve (counted over
+        the whole run); None when ``online`` is off.
     """
 
     method: str = "finetune"
@@ -103,6 +111,8 @@ class TrainConfig:
     profile: str = "paper"
     precision: str = "fp32"
     channels_last: bool = False
+    online: bool = False
+    eval_every: Optional[int] = None
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -140,6 +150,7 @@ class TrainConfig:
                 raise TrainError(f"option {name} must be a finite number, got {value}")
         if not 0.0 <= self.dropout < 1.0:
             raise TrainError(f"option dropout must be in [0, 1), got {self.dropout}")
+        _check_online(self)
 
     def to_dict(self) -> dict:
         """Every field by name, the method's hyperparameters flat in the place of the
@@ -148,7 +159,7 @@ class TrainConfig:
         for f in dataclasses.fields(self):
             if f.name == "hyperparameters":
                 out.update(self.hyperparameters)
-            else:
+            elif f.name not in ONLINE_FIELDS or self.online:
                 out[f.name] = getattr(self, f.name)
         return out
 
@@ -193,6 +204,40 @@ class TrainConfig:
     def run_name(self) -> str:
         """File stem of this run's result: ``<method>-order<N>``."""
         return f"{self.method}-order{self.order}"
+
+
+# The online protocol's fields: recorded (results, checkpoint identity, weights) only when
+# ``online`` is set, so that every epoch-protocol run keeps the identity it had before them.
+ONLINE_FIELDS = ("online", "eval_every")
+
+
+def _check_online(config: TrainConfig) -> None:
+    """The online protocol's options, and the methods it cannot run (from their catalogue
+    entries: a joint stage, a pass over the training images after each task)."""
+    if not config.online:
+        if config.eval_every is not None:
+            raise TrainError(
+                "option eval_every (--eval-every) needs the online protocol (--online)"
+            )
+        return
+    if config.eval_every is None or config.eval_every < 1:
+        raise TrainError(f"option eval_every must be >= 1 with --online, got {config.eval_every}")
+    if config.epochs != 1:
+        raise TrainError(
+            f"option epochs must be 1 with --online (one pass over each task's stream), "
+            f"got {config.epochs}"
+        )
+    entry = config.entry
+    if entry.joint:
+        raise TrainError(
+            f"method {config.method} cannot run --online: it trains one joint stage on all "
+            f"tasks' data over epochs, not a stream of tasks"
+        )
+    if entry.task_end_pass is not None:
+        raise TrainError(
+            f"method {config.method} cannot run --online: it makes a second pass over each "
+            f"task's training images after the task (its importance estimate), not one pass"
+        )
 
 
 # The fields every method shares (the hyperparameters are the method's, by name).
@@ -273,6 +318,7 @@ def describe_profile(config: TrainConfig) -> str:
         f"batch {config.batch_size}, Adam lr {config.lr:g} x {config.lr_decay:g}^epoch, "
         f"class weight {config.class_weight:g}, grasp-pixel weight {config.positive_weight:g}, "
         f"augment {'on' if config.augment else 'off'}"
+        + (f", online: one pass, curve every {config.eval_every} samples" if config.online else "")
     )
 
 
@@ -286,6 +332,32 @@ def quick_config(config: TrainConfig) -> TrainConfig:
     the method's hyperparameters at their ``quick`` values (EWC: a 16-image Fisher)."""
     quick = {h.name: h.quick for h in config.entry.hyperparameters if h.quick is not None}
     return config.replace(**QUICK, **quick)
+
+
+#: Training samples between two points of the online curve when ``--eval-every`` is not given:
+#: ten batches of the default size.
+EVAL_EVERY = 80
+
+
+def online_config(config: TrainConfig, eval_every: Optional[int] = None) -> TrainConfig:
+    """``config`` on the online protocol: one epoch per task (one pass over its stream), the
+    accuracy curve measured every ``eval_every`` training samples (default :data:`EVAL_EVERY`).
+
+    Raises
+    ------
+    TrainError
+        For a method that cannot run in one pass (a joint stage, an extra pass after each
+        task), in one line naming it and why.
+
+    Examples
+    --------
+    >>> online_config(TrainConfig(method="replay"), 40).to_dict()["eval_every"]
+    40
+    >>> "online" in TrainConfig(method="replay").to_dict()
+    False
+    """
+    every = EVAL_EVERY if eval_every is None else eval_every
+    return config.replace(online=True, epochs=1, eval_every=every)
 
 
 def derive_seed(*parts) -> int:

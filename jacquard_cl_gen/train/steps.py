@@ -29,6 +29,7 @@ from .evaluate import decode_config_for
 from .methods import make_method
 from .methods.base import TaskContext
 from .model import GraspNet
+from .online import AnytimeCurve, anytime_record
 from .source import BuildSource
 from .speed import SpeedSettings, check_precision
 from .state import Checkpoint, Progress, TaskState
@@ -184,7 +185,7 @@ def prepare_run(
         model=model,
         identity=run_identity(config, source, init),
         collate=collate,
-        progress=Progress.fresh(METRIC_NAMES),
+        progress=Progress.fresh(METRIC_NAMES, online=config.online),
         timing=_fresh_timing(),
         **hooks,
     )
@@ -290,9 +291,13 @@ def train_task(run: Run, position: int, clock: Optional[RunClock] = None) -> Non
     ctx = _task_context(run, position)
     start_model = _begin_task(run, ctx, resume)
     spent = float(resume.seconds) if resume else 0.0
+    curve = None
+    if run.config.online:  # the points of the task so far: a checkpoint's when resumed
+        curve = AnytimeCurve(run, position, list((resume.anytime if resume else None) or []))
 
     def save_epoch(task: TaskState) -> None:
         task.start_model, task.seconds = start_model, spent + time.perf_counter() - started
+        task.anytime = curve.points if curve is not None else None
         run.save(position, task)
         if run.on_epoch_end is not None:
             run.on_epoch_end(position, task.epoch - 1)
@@ -310,21 +315,29 @@ def train_task(run: Run, position: int, clock: Optional[RunClock] = None) -> Non
         resume=resume,
         save=save_epoch,
         clock=clock,
+        after_batch=curve.after_batch if curve is not None else None,
     )
     run.method.after_task(ctx)
     row = test_row(run, label)
-    for metric in METRIC_NAMES:
-        run.progress.rows[metric].append([r[metric] for r in row])
-        run.progress.validation[metric].append(best[metric])
-    run.progress.epochs.append(log)
-    run.timing["epochs"].append(times)
-    run.timing["task_seconds"].append(spent + time.perf_counter() - started)
+    _record_task(run, row, best, log, times, spent + time.perf_counter() - started)
+    if curve is not None:
+        run.progress.anytime.extend(curve.end(row))
     run.save(position + 1)
     if run.weights == "tasks":
         seen = run.source.task_ids if run.method.joint else run.source.task_ids[: position + 1]
         _save_weights(run, weights_path(run.out_dir, run.name, position), seen, position)
     if run.on_task_end is not None:
         run.on_task_end(position)
+
+
+def _record_task(run: Run, row: list, best: dict, log: list, times: list, seconds: float) -> None:
+    """A finished task into the progress: its test row, its validation scores, its epochs."""
+    for metric in METRIC_NAMES:
+        run.progress.rows[metric].append([r[metric] for r in row])
+        run.progress.validation[metric].append(best[metric])
+    run.progress.epochs.append(log)
+    run.timing["epochs"].append(times)
+    run.timing["task_seconds"].append(seconds)
 
 
 def test_row(run: Run, label: str) -> list:
@@ -403,6 +416,7 @@ def _result(run: Run, recorded: dict) -> RunResult:
         tool_version=__version__,
         python=platform.python_version(),
         extra=recorded,
+        anytime=anytime_record(run),
     )
 
 
