@@ -75,6 +75,25 @@ def predict_build(
     unknown = [t for t in chosen if t not in build_tasks]
     if unknown:
         raise TrainError(f"{build}: no task {unknown[0]!r} (tasks: {', '.join(build_tasks)})")
+    with_logits = _with_logits(build, weights, meta)
+    sets, kind = _predict_sets(
+        model, meta, build, chosen, split, dev, batch_size, workers, with_logits
+    )
+    path = _write(output, sets)
+    return {
+        "path": path,
+        "tasks": chosen,
+        "size": int(meta["size"]),
+        "predicted": kind,
+        "class_logits": with_logits,
+    }
+
+
+def _with_logits(build, weights, meta: dict) -> bool:
+    """Whether class logits are written: the model has the build's number of classes (a line
+    says so when not, or when the class names differ)."""
+    from .. import data
+
     classes = list(data.classes(build))
     with_logits = len(classes) == meta["n_classes"]
     if not with_logits:
@@ -87,17 +106,7 @@ def predict_build(
             f"{weights}: class names differ from the build's ({', '.join(meta['classes'])} vs "
             f"{', '.join(classes)}); logits are written by label index"
         )
-    sets, kind = _predict_sets(
-        model, meta, build, chosen, split, dev, batch_size, workers, with_logits
-    )
-    path = _write(output, sets)
-    return {
-        "path": path,
-        "tasks": chosen,
-        "size": int(meta["size"]),
-        "predicted": kind,
-        "class_logits": with_logits,
-    }
+    return with_logits
 
 
 def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, with_logits):
@@ -163,32 +172,11 @@ def predict_run(
     """
     from .. import data
     from .loop import resolve_device
-    from .weights import load_weights
 
     if split not in ("test", "val", "train"):
         raise TrainError(f"--split {split}: choose test, val or train")
     dev = resolve_device(device)
-    loaded = []
-    for path in weights:
-        model, meta = load_weights(path, dev)
-        loaded.append((int(meta["after"]), str(path), model, meta))
-    loaded.sort(key=lambda item: item[0])
-    order = list(loaded[-1][3]["tasks"])
-    for expected, (after, path, _, meta) in enumerate(loaded):
-        if after != expected:
-            raise TrainError(
-                f"{path}: weights after position {after}, expected after{expected} "
-                f"(give one weights file per position 0..{len(loaded) - 1})"
-            )
-        if list(meta["tasks"]) != order[: after + 1] and list(meta["tasks"]) != order:
-            raise TrainError(
-                f"{path}: trained on {', '.join(meta['tasks'])}, not the first "
-                f"{after + 1} task(s) of {', '.join(order)}: weights of another run"
-            )
-        if meta["build"] != loaded[0][3]["build"] or meta["config"] != loaded[0][3]["config"]:
-            raise TrainError(
-                f"{path}: weights of another run than {loaded[0][1]} (build or config differ)"
-            )
+    loaded, order = _run_weights(weights, dev)
     build_tasks = data.tasks(build)
     unknown = [t for t in order if t not in build_tasks]
     if unknown:
@@ -211,6 +199,35 @@ def predict_run(
         "predicted": kind,
         "class_logits": with_logits,
     }
+
+
+def _run_weights(weights: Sequence, dev) -> tuple:
+    """The per-task weights of one run, by position: ``[(after, path, model, meta), ...]`` and
+    the run's order; files of other runs, a position missing or twice refused in one line."""
+    from .weights import load_weights
+
+    loaded = []
+    for path in weights:
+        model, meta = load_weights(path, dev)
+        loaded.append((int(meta["after"]), str(path), model, meta))
+    loaded.sort(key=lambda item: item[0])
+    order = list(loaded[-1][3]["tasks"])
+    for expected, (after, path, _, meta) in enumerate(loaded):
+        if after != expected:
+            raise TrainError(
+                f"{path}: weights after position {after}, expected after{expected} "
+                f"(give one weights file per position 0..{len(loaded) - 1})"
+            )
+        if list(meta["tasks"]) != order[: after + 1] and list(meta["tasks"]) != order:
+            raise TrainError(
+                f"{path}: trained on {', '.join(meta['tasks'])}, not the first "
+                f"{after + 1} task(s) of {', '.join(order)}: weights of another run"
+            )
+        if meta["build"] != loaded[0][3]["build"] or meta["config"] != loaded[0][3]["config"]:
+            raise TrainError(
+                f"{path}: weights of another run than {loaded[0][1]} (build or config differ)"
+            )
+    return loaded, order
 
 
 def _write(output, sets, **run) -> Path:

@@ -126,7 +126,6 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
     PosixPath('a0.weights.pt')
     """
     from .. import data
-    from ..score.results import build_provenance
     from .model import GraspNet
 
     where = f"weights import {state if isinstance(state, (str, Path)) else 'state dict'}"
@@ -135,15 +134,9 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
     names, layout = (
         read_init(state, where) if isinstance(state, (str, Path)) else _named(state, where)
     )
-    head = names.get("classifier.weight")
     info = data.info(build)
     classes = list(info.classes)
-    if not torch.is_tensor(head) or head.ndim != 2 or head.shape[0] != len(classes):
-        rows = head.shape[0] if torch.is_tensor(head) and head.ndim == 2 else "no"
-        raise TrainError(
-            f"{where}: the class head has {rows} rows, the build {info.name} has "
-            f"{len(classes)} classes (a GraspNet state dict with its classifier is needed)"
-        )
+    _check_class_head(names.get("classifier.weight"), info, where)
     try:
         config = TrainConfig(size=size)  # every other field its default: the network's shape
     except TrainError as exc:
@@ -151,8 +144,29 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
     network = GraspNet(n_classes=len(classes), in_channels=4, dropout=config.dropout)
     _fit(network, names, layout, where)
     size = int(size) if size is not None else int(info.image_size)
+    content = _imported_content(network, config, info, size, layout)
+    _check_content(output, content)
+    return write_hashed(output, content, "weights")
+
+
+def _check_class_head(head, info, where: str) -> None:
+    """Refuse, in one line, a class head whose rows are not the build's classes."""
+    classes = list(info.classes)
+    if not torch.is_tensor(head) or head.ndim != 2 or head.shape[0] != len(classes):
+        rows = head.shape[0] if torch.is_tensor(head) and head.ndim == 2 else "no"
+        raise TrainError(
+            f"{where}: the class head has {rows} rows, the build {info.name} has "
+            f"{len(classes)} classes (a GraspNet state dict with its classifier is needed)"
+        )
+
+
+def _imported_content(network, config: TrainConfig, info, size: int, layout: str) -> dict:
+    """What an imported weights file holds (the module doc's fields; no tasks trained here)."""
+    from ..score.results import build_provenance
+
+    classes = list(info.classes)
     provenance = build_provenance(info)
-    content = {
+    return {
         "format": WEIGHTS_FORMAT,
         "format_version": WEIGHTS_FORMAT_VERSION,
         "config": config.to_dict(),
@@ -169,8 +183,6 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
         "tool_version": str(__version__),
         "torch_version": str(torch.__version__),
     }
-    _check_content(output, content)
-    return write_hashed(output, content, "weights")
 
 
 def _fit(network: torch.nn.Module, names: Dict[str, torch.Tensor], layout: str, where: str):
