@@ -17,7 +17,7 @@ PAPER_WITHOUT_MEMORY = ("offline", "finetune", "ewc", "si", "lwf", "podnet")
 PAPER_WITH_MEMORY = ("replay", "agem", "lwf-mem", "podnet-mem")
 # the fields every config records (the online protocol's only when it is on)
 COMMON = {f.name for f in dataclasses.fields(TrainConfig)} - {"hyperparameters"}
-COMMON -= set(config.ONLINE_FIELDS)
+COMMON -= set(config.ONLINE_FIELDS) | {"multi_head"}  # written only when on
 
 # What jcl-gen 0.2.0 recorded in every run's config besides the common fields: every method's
 # hyperparameters at their defaults
