@@ -75,18 +75,7 @@ def predict_build(
     unknown = [t for t in chosen if t not in build_tasks]
     if unknown:
         raise TrainError(f"{build}: no task {unknown[0]!r} (tasks: {', '.join(build_tasks)})")
-    classes = list(data.classes(build))
-    with_logits = len(classes) == meta["n_classes"]
-    if not with_logits:
-        echo(
-            f"{weights}: the model has {meta['n_classes']} classes, the build {len(classes)}: "
-            f"class logits are not written (grasps only)"
-        )
-    elif classes != list(meta.get("classes", classes)):
-        echo(
-            f"{weights}: class names differ from the build's ({', '.join(meta['classes'])} vs "
-            f"{', '.join(classes)}); logits are written by label index"
-        )
+    with_logits = _with_logits(build, weights, meta)
     sets, kind = _predict_sets(
         model, meta, build, chosen, split, dev, batch_size, workers, with_logits
     )
@@ -100,6 +89,26 @@ def predict_build(
     }
 
 
+def _with_logits(build, weights, meta: dict) -> bool:
+    """Whether class logits are written: the model has the build's number of classes (a line
+    says so when not, or when the class names differ)."""
+    from .. import data
+
+    classes = list(data.classes(build))
+    with_logits = len(classes) == meta["n_classes"]
+    if not with_logits:
+        echo(
+            f"{weights}: the model has {meta['n_classes']} classes, the build {len(classes)}: "
+            f"class logits are not written (grasps only)"
+        )
+    elif classes != list(meta.get("classes", classes)):
+        echo(
+            f"{weights}: class names differ from the build's ({', '.join(meta['classes'])} vs "
+            f"{', '.join(classes)}); logits are written by label index"
+        )
+    return with_logits
+
+
 def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, with_logits):
     """Prediction sets (task id -> arrays for ``write_predictions``) of one model, and their kind."""
     from ..score.evaluation import decode_maps, to_build_frame
@@ -108,8 +117,17 @@ def _predict_sets(model, meta, build, chosen, split, dev, batch_size, workers, w
 
     size = int(meta["size"])
     sets, kind = {}, None
+    heads = getattr(model, "head_tasks", None)  # a --multi-head model: each task its head
+    missing = [t for t in chosen if heads is not None and t not in heads]
+    if missing:
+        raise TrainError(
+            f"{build}: task {missing[0]!r} has no class head in these multi-head weights "
+            f"(heads: {', '.join(heads)})"
+        )
     for task_id in progress(chosen, desc="predicting", unit="task"):
         dataset = GraspDataset(build, task_id, split, size=size)
+        if heads is not None:
+            model.current_head = heads.index(task_id)
         maps, logits, _, _ = predict(model, dataset, collate, dev, batch_size, workers)
         arrays = {"sample_id": list(dataset.sample_ids)}
         if size == dataset.source_size:
@@ -163,32 +181,11 @@ def predict_run(
     """
     from .. import data
     from .loop import resolve_device
-    from .weights import load_weights
 
     if split not in ("test", "val", "train"):
         raise TrainError(f"--split {split}: choose test, val or train")
     dev = resolve_device(device)
-    loaded = []
-    for path in weights:
-        model, meta = load_weights(path, dev)
-        loaded.append((int(meta["after"]), str(path), model, meta))
-    loaded.sort(key=lambda item: item[0])
-    order = list(loaded[-1][3]["tasks"])
-    for expected, (after, path, _, meta) in enumerate(loaded):
-        if after != expected:
-            raise TrainError(
-                f"{path}: weights after position {after}, expected after{expected} "
-                f"(give one weights file per position 0..{len(loaded) - 1})"
-            )
-        if list(meta["tasks"]) != order[: after + 1] and list(meta["tasks"]) != order:
-            raise TrainError(
-                f"{path}: trained on {', '.join(meta['tasks'])}, not the first "
-                f"{after + 1} task(s) of {', '.join(order)}: weights of another run"
-            )
-        if meta["build"] != loaded[0][3]["build"] or meta["config"] != loaded[0][3]["config"]:
-            raise TrainError(
-                f"{path}: weights of another run than {loaded[0][1]} (build or config differ)"
-            )
+    loaded, order = _run_weights(weights, dev)
     build_tasks = data.tasks(build)
     unknown = [t for t in order if t not in build_tasks]
     if unknown:
@@ -211,6 +208,35 @@ def predict_run(
         "predicted": kind,
         "class_logits": with_logits,
     }
+
+
+def _run_weights(weights: Sequence, dev) -> tuple:
+    """The per-task weights of one run, by position: ``[(after, path, model, meta), ...]`` and
+    the run's order; files of other runs, a position missing or twice refused in one line."""
+    from .weights import load_weights
+
+    loaded = []
+    for path in weights:
+        model, meta = load_weights(path, dev)
+        loaded.append((int(meta["after"]), str(path), model, meta))
+    loaded.sort(key=lambda item: item[0])
+    order = list(loaded[-1][3]["tasks"])
+    for expected, (after, path, _, meta) in enumerate(loaded):
+        if after != expected:
+            raise TrainError(
+                f"{path}: weights after position {after}, expected after{expected} "
+                f"(give one weights file per position 0..{len(loaded) - 1})"
+            )
+        if list(meta["tasks"]) != order[: after + 1] and list(meta["tasks"]) != order:
+            raise TrainError(
+                f"{path}: trained on {', '.join(meta['tasks'])}, not the first "
+                f"{after + 1} task(s) of {', '.join(order)}: weights of another run"
+            )
+        if meta["build"] != loaded[0][3]["build"] or meta["config"] != loaded[0][3]["config"]:
+            raise TrainError(
+                f"{path}: weights of another run than {loaded[0][1]} (build or config differ)"
+            )
+    return loaded, order
 
 
 def _write(output, sets, **run) -> Path:

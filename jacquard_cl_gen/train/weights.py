@@ -86,6 +86,11 @@ def save_weights(
         "tool_version": str(__version__),
         "torch_version": str(torch.__version__),
     }
+    if getattr(model, "task_heads", None) is not None:  # --multi-head: which head is whose
+        content["task_heads"] = {
+            "tasks": list(source.task_ids),
+            "classes": [list(h) for h in model.task_heads],
+        }
     return write_hashed(path, content, "weights")
 
 
@@ -126,7 +131,6 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
     PosixPath('a0.weights.pt')
     """
     from .. import data
-    from ..score.results import build_provenance
     from .model import GraspNet
 
     where = f"weights import {state if isinstance(state, (str, Path)) else 'state dict'}"
@@ -135,15 +139,9 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
     names, layout = (
         read_init(state, where) if isinstance(state, (str, Path)) else _named(state, where)
     )
-    head = names.get("classifier.weight")
     info = data.info(build)
     classes = list(info.classes)
-    if not torch.is_tensor(head) or head.ndim != 2 or head.shape[0] != len(classes):
-        rows = head.shape[0] if torch.is_tensor(head) and head.ndim == 2 else "no"
-        raise TrainError(
-            f"{where}: the class head has {rows} rows, the build {info.name} has "
-            f"{len(classes)} classes (a GraspNet state dict with its classifier is needed)"
-        )
+    _check_class_head(names.get("classifier.weight"), info, where)
     try:
         config = TrainConfig(size=size)  # every other field its default: the network's shape
     except TrainError as exc:
@@ -151,8 +149,29 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
     network = GraspNet(n_classes=len(classes), in_channels=4, dropout=config.dropout)
     _fit(network, names, layout, where)
     size = int(size) if size is not None else int(info.image_size)
+    content = _imported_content(network, config, info, size, layout)
+    _check_content(output, content)
+    return write_hashed(output, content, "weights")
+
+
+def _check_class_head(head, info, where: str) -> None:
+    """Refuse, in one line, a class head whose rows are not the build's classes."""
+    classes = list(info.classes)
+    if not torch.is_tensor(head) or head.ndim != 2 or head.shape[0] != len(classes):
+        rows = head.shape[0] if torch.is_tensor(head) and head.ndim == 2 else "no"
+        raise TrainError(
+            f"{where}: the class head has {rows} rows, the build {info.name} has "
+            f"{len(classes)} classes (a GraspNet state dict with its classifier is needed)"
+        )
+
+
+def _imported_content(network, config: TrainConfig, info, size: int, layout: str) -> dict:
+    """What an imported weights file holds (the module doc's fields; no tasks trained here)."""
+    from ..score.results import build_provenance
+
+    classes = list(info.classes)
     provenance = build_provenance(info)
-    content = {
+    return {
         "format": WEIGHTS_FORMAT,
         "format_version": WEIGHTS_FORMAT_VERSION,
         "config": config.to_dict(),
@@ -169,8 +188,6 @@ def import_weights(state, build, output, *, size: Optional[int] = None) -> Path:
         "tool_version": str(__version__),
         "torch_version": str(torch.__version__),
     }
-    _check_content(output, content)
-    return write_hashed(output, content, "weights")
 
 
 def _fit(network: torch.nn.Module, names: Dict[str, torch.Tensor], layout: str, where: str):
@@ -212,9 +229,14 @@ def load_weights(path, device=None) -> Tuple[torch.nn.Module, dict]:
         )
     _check_content(path, content)
     config = TrainConfig.from_dict(content["config"])
+    heads = content.get("task_heads")
     model = GraspNet(
-        n_classes=content["n_classes"], in_channels=content["in_channels"], dropout=config.dropout
+        n_classes=content["n_classes"],
+        in_channels=content["in_channels"],
+        dropout=config.dropout,
+        task_heads=None if heads is None else heads["classes"],
     )
+    model.head_tasks = None if heads is None else list(heads["tasks"])
     try:
         model.load_state_dict(content["model"])
     except (RuntimeError, KeyError) as exc:
@@ -272,7 +294,7 @@ def _check_content(path, content: dict) -> None:
             raise TrainError(
                 f"{path}: weights {key} must be an integer, got {type(value).__name__}"
             )
-    head = content["model"].get("classifier.weight")
+    head = content["model"].get("classifier.weight", content["model"].get("classifiers.0.weight"))
     rows = head.shape[0] if isinstance(head, torch.Tensor) and head.ndim == 2 else None
     if content["n_classes"] < 1 or content["n_classes"] != rows:
         raise TrainError(
@@ -299,6 +321,32 @@ def _check_content(path, content: dict) -> None:
             f"{path}: weights width_scale must be a positive number of pixels, got {scale!r}"
         )
     _check_run(path, content)
+    _check_task_heads(path, content)
+
+
+def _check_task_heads(path, content: dict) -> None:
+    """A multi-head file's ``task_heads``: task ids and each head's classes, one per head."""
+    heads = content.get("task_heads")
+    if heads is None:
+        return
+    n = content["n_classes"]
+    ok = (
+        isinstance(heads, dict)
+        and _names(heads.get("tasks"))
+        and isinstance(heads.get("classes"), list)
+        and len(heads["classes"]) == len(heads["tasks"])
+        and all(
+            isinstance(h, list)
+            and h
+            and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < n for c in h)
+            for h in heads["classes"]
+        )
+    )
+    if not ok:
+        raise TrainError(
+            f"{path}: weights task_heads must give task ids and, per head, class labels in "
+            f"0..{n - 1}"
+        )
 
 
 def _names(value) -> bool:
