@@ -392,9 +392,9 @@ def test_a_smoke_test_is_a_row_of_its_own(tmp_path):
 
 @pytest.fixture(scope="module")
 def scenario_results(tiny_sample, tmp_path_factory):
-    """Two recorded online runs on a tiny class-incremental build (tests/scenario_runs.py):
+    """Two recorded online runs on a tiny class-incremental build (tests/support/scenario_runs.py):
     a stub that forgets every earlier task and one that remembers all."""
-    from scenario_runs import build_scenario, record_run
+    from tests.support.scenario_runs import build_scenario, record_run
 
     root = tmp_path_factory.mktemp("scenario-report")
     build = build_scenario("class-incremental", tiny_sample, root / "build")
@@ -461,7 +461,7 @@ def test_cli_prints_every_scenarios_table(scenario_results, tmp_path):
 
 
 def test_scenario_texts_are_plain_text_and_cells_stay_cells(scenario_results, tmp_path):
-    from scenario_runs import record_run
+    from tests.support.scenario_runs import record_run
 
     folder = tmp_path / "results"
     folder.mkdir()

@@ -384,13 +384,13 @@ def test_recorder_refuses_a_build_with_an_empty_split_in_one_line(build_dir, tmp
 
 @pytest.fixture(scope="module")
 def class_build(tiny_sample, tmp_path_factory):
-    from scenario_runs import build_scenario
+    from tests.support.scenario_runs import build_scenario
 
     return build_scenario("class-incremental", tiny_sample, tmp_path_factory.mktemp("ci") / "out")
 
 
 def test_recorder_stamps_the_scenario_and_records_anytime_points(class_build, tmp_path):
-    from scenario_runs import record_run
+    from tests.support.scenario_runs import record_run
 
     from jacquard_cl_gen import data
     from jacquard_cl_gen.score import cl_metrics
@@ -424,7 +424,7 @@ def test_recorder_stamps_the_scenario_and_records_anytime_points(class_build, tm
 
 
 def test_recorder_online_calls_are_checked_in_one_line(class_build):
-    from scenario_runs import StubModel
+    from tests.support.scenario_runs import StubModel
 
     recorder = Recorder(class_build, method="stub", size=32)
     model = StubModel(recorder)
