@@ -36,7 +36,7 @@ from jacquard_cl_gen.builder import build  # noqa: E402
 from jacquard_cl_gen.errors import ArgumentError  # noqa: E402
 from jacquard_cl_gen.train.model import GraspNet  # noqa: E402
 
-from conftest import RECIPES  # noqa: E402
+from tests.conftest import RECIPES  # noqa: E402
 
 CLASS_RECIPE = RECIPES / "class-incremental.yaml"
 UNLABELLED = "task_labels: {train: false, test: false}"

@@ -15,7 +15,7 @@ from jacquard_cl_gen.errors import ArgumentError
 from jacquard_cl_gen.score import evaluation
 from jacquard_cl_gen.score.recorder import Recorder
 
-from conftest import RECIPES
+from tests.conftest import RECIPES
 
 torch = pytest.importorskip("torch")
 
