@@ -268,12 +268,12 @@ def restricted_class_accuracy(logits, labels, allowed: Optional[Sequence[int]] =
     logits = np.asarray(logits)
     if allowed is None:
         return class_accuracy(logits, labels)
-    allowed = np.asarray(sorted(int(c) for c in allowed), dtype=np.int64)
-    if not len(allowed) or allowed[0] < 0 or allowed[-1] >= logits.shape[1]:
+    classes = np.asarray(sorted(int(c) for c in allowed), dtype=np.int64)
+    if not len(classes) or classes[0] < 0 or classes[-1] >= logits.shape[1]:
         raise ArgumentError(
-            f"allowed classes {allowed.tolist()} do not fit {logits.shape[1]} class logits"
+            f"allowed classes {classes.tolist()} do not fit {logits.shape[1]} class logits"
         )
-    return class_accuracy(allowed[logits[:, allowed].argmax(axis=1)], labels)
+    return class_accuracy(classes[logits[:, classes].argmax(axis=1)], labels)
 
 
 def score_rows(
@@ -392,7 +392,7 @@ class Evaluator:
         self.scenario = info.scenario
         self._truths: dict = {}
 
-    def allowed(self, order: Sequence[str], row: int, task: str) -> Optional[list]:
+    def allowed(self, order: Sequence[str], row: int, task: Optional[str]) -> Optional[list]:
         """:func:`allowed_classes` of this build's scenario."""
         return allowed_classes(self.scenario, order, row, task)
 
