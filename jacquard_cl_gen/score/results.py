@@ -355,8 +355,6 @@ _FIELD_TYPES = (
     ("config", (Mapping,), "a mapping"),
     ("decode", (Mapping,), "a mapping"),
     ("build", (Mapping,), "a mapping"),
-    ("anytime", (Mapping,), "a mapping"),
-    ("scenario", (Mapping,), "a mapping"),
 )
 
 

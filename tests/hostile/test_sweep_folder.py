@@ -86,7 +86,7 @@ def _as_nobody():
     """setpriv words and an interpreter the unprivileged user can execute, that imports the
     package and submitit and starts itself again (submitit starts its jobs with
     ``sys.executable``): :func:`unprivileged.nobody_python`, which skips where there is none."""
-    from unprivileged import PREFIX, nobody_python
+    from tests.support.unprivileged import PREFIX, nobody_python
 
     return [*PREFIX, nobody_python()]
 

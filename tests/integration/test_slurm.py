@@ -149,7 +149,9 @@ def test_a_failed_run_and_a_cancelled_one(cluster, build_dir, tmp_path):
     _wait_for(lambda: _queue_empty(cluster), "the second start's jobs", cluster)
     assert (out / "lwf-order0.json").exists() and not (out / "finetune-order0.json").exists()
     log = (out / ".sweep" / "logs" / "lwf-order0.log").read_text()
-    assert "resuming lwf-order0 after epoch" in log, log[-3000:]
+    assert "resuming lwf-order0 after " in log, log[
+        -3000:
+    ]  # mid-task or between tasks: when the cancel lands
     assert os.path.getsize(out / ".sweep" / "logs" / "finetune-order0.log") > 0
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from jacquard_cl_gen.score.recorder import Recorder
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+RECIPES = Path(__file__).resolve().parents[2] / "recipes"
 
 
 def build_scenario(recipe: str, sample: Path, out: Path) -> Path:

@@ -220,7 +220,7 @@ def _as(user, request):
     interpreter that user can execute: :func:`unprivileged.nobody_python`)."""
     if user == "root":
         return [sys.executable], None
-    from unprivileged import PREFIX, nobody_python, shared_folder
+    from tests.support.unprivileged import PREFIX, nobody_python, shared_folder
 
     python = nobody_python()
     return [*PREFIX, python], shared_folder(request)
