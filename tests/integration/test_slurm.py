@@ -156,17 +156,18 @@ def test_a_failed_run_and_a_cancelled_one(cluster, build_dir, tmp_path):
 
 
 def test_a_time_limit_signals_the_job_and_max_requeues_ends_it(cluster, build_dir, tmp_path):
-    """A one-minute limit with USR2 40 s before it and no requeue allowed: submitit's handler
+    """A two-minute limit with USR2 80 s before it (40 s into the job: time for a loaded
+    machine to start the run first) and no requeue allowed: submitit's handler
     finds the job out of time, the run is ``failed`` saying why; with a longer limit, starting
     the sweep again resumes it to the end."""
     out = tmp_path / "r"
     sweep = ("sweep", build_dir, "-o", out, "--methods", "finetune", "--orders", "0", *SMALL)
-    sweep += ("--epochs", "40", "--weights", "none")
+    sweep += ("--epochs", "80", "--weights", "none")
     proc = jcl(
-        cluster, *sweep, *SLURM, "--time", "1", "--signal-delay", "40", "--max-requeues", "0"
+        cluster, *sweep, *SLURM, "--time", "2", "--signal-delay", "80", "--max-requeues", "0"
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "#SBATCH --signal=USR2@40" in next((out / ".sweep" / "jobs").rglob("*.sh")).read_text()
+    assert "#SBATCH --signal=USR2@80" in next((out / ".sweep" / "jobs").rglob("*.sh")).read_text()
     _wait_for(lambda: _queue_empty(cluster), "the job to end", cluster)
     status = jcl(cluster, "sweep", build_dir, "-o", out, "--status")
     line = status.stdout.strip()
