@@ -244,15 +244,19 @@ def _cli(words, args, **popen):
     return subprocess.Popen(cli, env=ENV, **popen)
 
 
-@pytest.mark.parametrize("user", ["root", "nobody"])
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize(
+    ("signum", "user"),
+    [(signal.SIGTERM, "root"), (signal.SIGINT, "root"), (signal.SIGTERM, "nobody")],
+)
 def test_a_stop_signal_to_the_group_stops_every_process_of_a_local_sweep(
     build_dir, tmp_path, signum, user, request
 ):
     """``timeout -s TERM`` and Ctrl-C signal the whole process group: the sweep stops its jobs
     and their runs (none left, not even under PID 1), prints no traceback, and exits 128 + the
     signal; the next start resumes from the last epoch checkpoint. Meanwhile it shows each
-    run's epoch lines (plain lines: the logs are files). The same as an unprivileged user."""
+    run's epoch lines (plain lines: the logs are files). The same as an unprivileged user, for
+    one signal (which signal it is changes nothing a user's rights decide); the resume, which
+    reads the same checkpoint whoever wrote it, runs once, as root."""
     words, shared = _as(user, request)
     out = (shared or tmp_path) / "r"
     args = [*("sweep", _build_for(shared, build_dir), "-o", out, "--methods", "finetune,lwf"),
@@ -289,7 +293,7 @@ def test_a_stop_signal_to_the_group_stops_every_process_of_a_local_sweep(
     for log in (out / ".sweep" / "logs").iterdir():
         log_text = log.read_text()
         assert "\r" not in log_text and "stopped (" in log_text, log_text[-2000:]
-    if signum == signal.SIGTERM:
+    if signum == signal.SIGTERM and user == "root":
         again = _cli(words, args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         _, again_err = again.communicate(timeout=TIMEOUT)
         assert again.returncode == 0, again_err[-3000:]
@@ -300,8 +304,11 @@ def test_a_stop_signal_to_the_group_stops_every_process_of_a_local_sweep(
         ]
 
 
-@pytest.mark.parametrize("user", ["root", "nobody"])
-@pytest.mark.parametrize("interpreter", ["not executable", "ends at once"])
+@pytest.mark.parametrize(
+    ("interpreter", "user"),
+    # root cannot execute a file without any execute bit either: one unprivileged case suffices
+    [("not executable", "root"), ("ends at once", "root"), ("ends at once", "nobody")],
+)
 def test_a_local_job_that_cannot_start_ends_the_sweep_in_one_line(
     build_dir, tmp_path, interpreter, user, request
 ):
