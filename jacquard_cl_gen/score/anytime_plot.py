@@ -10,8 +10,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 from . import cl_metrics
-from .figure6 import LEGEND_LABEL
-from .results import atomic_write
+from .figure6 import LEGEND_LABEL, save_figure
 
 METRIC = "one_grasp"
 
@@ -99,17 +98,7 @@ def plot_anytime(curves: List[dict], path, title: str, stamp: Optional[str] = No
             if curves:
                 ax.legend(fontsize=7)
             ax.set_title(title, fontsize=11)
-            if any(c["quick"] for c in curves):
-                fig.suptitle(
-                    "SMOKE TEST (--quick runs): not benchmark results", color="red", fontsize=10
-                )
-            if stamp:
-                fig.supxlabel(stamp, fontsize=6.5, color="0.3")
-            atomic_write(
-                path,
-                lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}),
-                "figure",
-            )
+            save_figure(fig, path, curves, stamp)
         finally:
             plt.close(fig)
     return path

@@ -51,24 +51,30 @@ def plot_curves(curves: List[dict], path, stamp: Optional[str] = None) -> Option
         try:
             _draw(ax, curves)
             ax.set_title(f"Validation accuracy after each task ({_spread(curves)})", fontsize=11)
-            if any(c["quick"] for c in curves):
-                # a --quick curve must not pass for a result when the PNG travels alone
-                fig.suptitle(
-                    "SMOKE TEST (--quick runs): not benchmark results",
-                    color="red",
-                    fontsize=10,
-                    fontweight="bold",
-                )
-            if stamp:
-                fig.supxlabel(stamp, fontsize=6.5, color="0.3")
-            atomic_write(
-                path,
-                lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}),
-                "figure",
-            )
+            save_figure(fig, path, curves, stamp)
         finally:
             plt.close(fig)
     return path
+
+
+def save_figure(fig, path: Path, curves: List[dict], stamp: Optional[str]) -> None:
+    """Write ``fig`` as a PNG to ``path`` (a temporary name, then renamed), with a red
+    smoke-test banner where any curve comes from ``--quick`` runs (it must not pass for a
+    result when the PNG travels alone) and ``stamp`` (the build and code versions) below."""
+    if any(c["quick"] for c in curves):
+        fig.suptitle(
+            "SMOKE TEST (--quick runs): not benchmark results",
+            color="red",
+            fontsize=10,
+            fontweight="bold",
+        )
+    if stamp:
+        fig.supxlabel(stamp, fontsize=6.5, color="0.3")
+    atomic_write(
+        path,
+        lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}),
+        "figure",
+    )
 
 
 def _draw(ax, curves: List[dict]) -> None:
