@@ -136,4 +136,25 @@ class StopSignals:
         return False
 
 
-__all__ = ["STOP_SIGNALS", "Interrupted", "StopSignals", "ignore_in_worker", "starting_workers"]
+def check_stop() -> None:
+    """Raise the stop exception of the :class:`StopSignals` in effect if a stop signal fired
+    and its first raise was dropped; nothing otherwise (or outside any).
+
+    For loops that do not hold the context object (the trainer's epochs and batches, under the
+    CLI's or a sweep job's context): a signal that lands while a finaliser runs (a data
+    loader's iterator shutting its worker processes down at the end of an epoch) has its
+    exception printed and dropped by Python, and the work would go on to its end.
+    """
+    stop = getattr(signal.getsignal(signal.SIGINT), "__self__", None)
+    if isinstance(stop, StopSignals):
+        stop.check()
+
+
+__all__ = [
+    "STOP_SIGNALS",
+    "Interrupted",
+    "StopSignals",
+    "check_stop",
+    "ignore_in_worker",
+    "starting_workers",
+]

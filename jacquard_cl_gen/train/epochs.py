@@ -19,6 +19,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from ..progress import echo, progress
+from ..signals import check_stop
 from .config import TrainConfig, TrainError, derive_seed
 from .evaluate import evaluate
 from .loss import config_loss
@@ -156,6 +157,8 @@ def train_epoch(
         losses.append(train_step(model, method, ctx, optimiser, batch))
         if after_batch is not None:
             after_batch(len(batch["label"]))
+        check_stop()
+    check_stop()  # a stop signal dropped while the loader shut its workers down
     if ctx.device.type == "cuda":
         torch.cuda.synchronize(ctx.device)
     seconds = time.perf_counter() - started
@@ -200,6 +203,7 @@ def fit_task(
     state = resume or TaskState(0, {}, None, None, [], [], {}, {})
     state.log, state.times = list(state.log), list(state.times)
     for epoch in range(state.epoch, config.epochs):
+        check_stop()
         eta = _eta(clock)
         desc = f"{label} epoch {epoch + 1}/{config.epochs}" + (f" ({eta})" if eta else "")
         lr, loss, seconds = train_epoch(

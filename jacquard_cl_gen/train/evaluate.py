@@ -14,6 +14,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from ..score import evaluation
+from ..signals import check_stop
 from .methods.base import to_device
 
 
@@ -56,6 +57,8 @@ def predict(model, dataset, collate, device, batch_size: int = 16, workers: int 
         logits.append(out["logits"].float().cpu().numpy())
         labels.append(batch["label"].cpu().numpy())
         grasps.extend(np.asarray(g, dtype=np.float32) for g in batch["grasps"])
+        check_stop()
+    check_stop()
     model.train(was_training)
     return np.concatenate(maps), np.concatenate(logits), np.concatenate(labels), grasps
 

@@ -8,7 +8,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from jacquard_cl_gen.signals import StopSignals  # noqa: E402
+from jacquard_cl_gen.signals import Interrupted, StopSignals  # noqa: E402
 from jacquard_cl_gen.train import checkpoint  # noqa: E402
 from jacquard_cl_gen.train.config import TrainConfig, TrainError, quick_config  # noqa: E402
 from jacquard_cl_gen.train.loop import stop_signals, train_run  # noqa: E402
@@ -53,6 +53,29 @@ def test_the_stop_signals_are_taken_unless_a_caller_handles_them():
         inner = stop_signals()  # inside a command or a sweep job: theirs stay
         assert not isinstance(inner, StopSignals)
     assert not isinstance(getattr(signal.getsignal(signal.SIGINT), "__self__", None), StopSignals)
+
+
+def test_a_stop_signal_dropped_at_the_end_of_an_epoch_stops_the_run(tiny_build, tmp_path):
+    """The first raise of a stop signal that lands in a finaliser (a data loader shutting its
+    workers down after an epoch) is dropped by Python; the run still stops before its next
+    epoch ends, instead of training to its end (a ``jcl-gen train --workers 2`` given SIGTERM
+    ran on, once in a few tries on a loaded machine)."""
+    from tests.test_signals import SignalsItselfWhenCollected
+
+    epochs = []
+
+    def signal_in_a_finaliser(position, epoch):
+        epochs.append(epoch)
+        if len(epochs) == 1:
+            SignalsItselfWhenCollected()
+
+    config = TrainConfig(method="finetune", epochs=4, size=32, tasks=1, max_train=8, max_eval=8)
+    with pytest.raises(Interrupted):
+        train_run(
+            tiny_build.h5_path.parent, config, tmp_path / "r", device="cpu",
+            on_epoch_end=signal_in_a_finaliser,
+        )  # fmt: skip
+    assert epochs == [0]
 
 
 def test_the_checkpoint_type_writes_the_checkpoint_layout(tmp_path):
